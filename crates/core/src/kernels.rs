@@ -1,0 +1,199 @@
+//! The kernel table: every compute entry point, the WGSL file it lives in, and its bindings.
+//! This is the only place bind-group layouts are described.
+
+/// One WGSL file in `shaders/`.
+#[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
+pub enum Shader {
+    Conv1d,
+    MaxPool,
+    Depool,
+    Activation,
+    Dropout,
+    Mse,
+    L1,
+    Reduce,
+    Adam,
+    Gram,
+    Fma,
+}
+
+impl Shader {
+    pub const ALL: [Shader; 11] = [
+        Shader::Conv1d,
+        Shader::MaxPool,
+        Shader::Depool,
+        Shader::Activation,
+        Shader::Dropout,
+        Shader::Mse,
+        Shader::L1,
+        Shader::Reduce,
+        Shader::Adam,
+        Shader::Gram,
+        Shader::Fma,
+    ];
+
+    /// File name under `shaders/`.
+    pub fn file(self) -> &'static str {
+        match self {
+            Shader::Conv1d => "conv1d.wgsl",
+            Shader::MaxPool => "maxpool.wgsl",
+            Shader::Depool => "depool.wgsl",
+            Shader::Activation => "activation.wgsl",
+            Shader::Dropout => "dropout.wgsl",
+            Shader::Mse => "mse.wgsl",
+            Shader::L1 => "l1.wgsl",
+            Shader::Reduce => "reduce.wgsl",
+            Shader::Adam => "adam.wgsl",
+            Shader::Gram => "gram.wgsl",
+            Shader::Fma => "fma.wgsl",
+        }
+    }
+
+    pub fn source(self) -> &'static str {
+        match self {
+            Shader::Conv1d => include_str!("../../../shaders/conv1d.wgsl"),
+            Shader::MaxPool => include_str!("../../../shaders/maxpool.wgsl"),
+            Shader::Depool => include_str!("../../../shaders/depool.wgsl"),
+            Shader::Activation => include_str!("../../../shaders/activation.wgsl"),
+            Shader::Dropout => include_str!("../../../shaders/dropout.wgsl"),
+            Shader::Mse => include_str!("../../../shaders/mse.wgsl"),
+            Shader::L1 => include_str!("../../../shaders/l1.wgsl"),
+            Shader::Reduce => include_str!("../../../shaders/reduce.wgsl"),
+            Shader::Adam => include_str!("../../../shaders/adam.wgsl"),
+            Shader::Gram => include_str!("../../../shaders/gram.wgsl"),
+            Shader::Fma => include_str!("../../../shaders/fma.wgsl"),
+        }
+    }
+}
+
+/// How a kernel uses one binding. Binding 0 of every kernel is its uniform params struct.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub enum Access {
+    Uniform,
+    Read,
+    ReadWrite,
+}
+
+use Access::{Read, ReadWrite, Uniform};
+
+/// One compute entry point.
+#[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
+pub enum Kernel {
+    Conv1dForward,
+    Conv1dBackwardInput,
+    Conv1dBackwardWeight,
+    Conv1dBackwardBias,
+    MaxPoolForward,
+    MaxPoolBackward,
+    DepoolForward,
+    DepoolBackward,
+    ActivationForward,
+    ActivationBackward,
+    DropoutForward,
+    DropoutBackward,
+    MseForward,
+    MseBackward,
+    L1Forward,
+    L1Backward,
+    ReduceSum,
+    AdamStep,
+    GramForward,
+    GramBackward,
+    FmaPeak,
+}
+
+impl Kernel {
+    pub fn shader(self) -> Shader {
+        use Kernel::*;
+        match self {
+            Conv1dForward | Conv1dBackwardInput | Conv1dBackwardWeight | Conv1dBackwardBias => {
+                Shader::Conv1d
+            }
+            MaxPoolForward | MaxPoolBackward => Shader::MaxPool,
+            DepoolForward | DepoolBackward => Shader::Depool,
+            ActivationForward | ActivationBackward => Shader::Activation,
+            DropoutForward | DropoutBackward => Shader::Dropout,
+            MseForward | MseBackward => Shader::Mse,
+            L1Forward | L1Backward => Shader::L1,
+            ReduceSum => Shader::Reduce,
+            AdamStep => Shader::Adam,
+            GramForward | GramBackward => Shader::Gram,
+            FmaPeak => Shader::Fma,
+        }
+    }
+
+    /// The WGSL entry point's name.
+    pub fn entry(self) -> &'static str {
+        use Kernel::*;
+        match self {
+            Conv1dForward | MaxPoolForward | DepoolForward | ActivationForward | DropoutForward
+            | MseForward | L1Forward | GramForward => "forward",
+            Conv1dBackwardInput => "backward_input",
+            Conv1dBackwardWeight => "backward_weight",
+            Conv1dBackwardBias => "backward_bias",
+            MaxPoolBackward | DepoolBackward | ActivationBackward | DropoutBackward
+            | MseBackward | L1Backward | GramBackward => "backward",
+            ReduceSum => "sum",
+            AdamStep => "step",
+            FmaPeak => "peak",
+        }
+    }
+
+    /// Bindings in the order a dispatch supplies its buffers, each with its WGSL binding number.
+    /// Binding 0, the params uniform, comes first in every kernel.
+    pub fn bindings(self) -> &'static [(u32, Access)] {
+        use Kernel::*;
+        match self {
+            // params, src (x), weight, bias, dst (y)
+            Conv1dForward => &[
+                (0, Uniform),
+                (1, Read),
+                (2, Read),
+                (3, Read),
+                (4, ReadWrite),
+            ],
+            // params, src (dy), weight, dst (dx)
+            Conv1dBackwardInput => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
+            // params, src (x), grad_out (dy), grad_weight
+            Conv1dBackwardWeight => &[(0, Uniform), (1, Read), (5, Read), (6, ReadWrite)],
+            // params, grad_out (dy), grad_bias
+            Conv1dBackwardBias => &[(0, Uniform), (5, Read), (7, ReadWrite)],
+            // params, x, y, argmax
+            MaxPoolForward => &[(0, Uniform), (1, Read), (2, ReadWrite), (3, ReadWrite)],
+            // params, dy, argmax, dx
+            MaxPoolBackward => &[(0, Uniform), (4, Read), (5, Read), (6, ReadWrite)],
+            // params, x, y
+            DepoolForward | ActivationForward | DropoutForward => {
+                &[(0, Uniform), (1, Read), (2, ReadWrite)]
+            }
+            // params, dy, dx
+            DepoolBackward | DropoutBackward => &[(0, Uniform), (3, Read), (4, ReadWrite)],
+            // params, x, dy, dx
+            ActivationBackward => &[(0, Uniform), (1, Read), (3, Read), (4, ReadWrite)],
+            // params, prediction, target, partials
+            MseForward => &[(0, Uniform), (1, Read), (2, Read), (3, ReadWrite)],
+            // params, prediction, target, grad
+            MseBackward => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
+            // params, x, partials
+            L1Forward => &[(0, Uniform), (1, Read), (2, ReadWrite)],
+            // params, x, grad (accumulated into)
+            L1Backward => &[(0, Uniform), (1, Read), (3, ReadWrite)],
+            // params, partials, out
+            ReduceSum => &[(0, Uniform), (1, Read), (2, ReadWrite)],
+            // params, param, grad, m, v
+            AdamStep => &[
+                (0, Uniform),
+                (1, ReadWrite),
+                (2, Read),
+                (3, ReadWrite),
+                (4, ReadWrite),
+            ],
+            // params, h, g
+            GramForward => &[(0, Uniform), (1, Read), (2, ReadWrite)],
+            // params, h, dg, dh
+            GramBackward => &[(0, Uniform), (1, Read), (3, Read), (4, ReadWrite)],
+            // params, out
+            FmaPeak => &[(0, Uniform), (1, ReadWrite)],
+        }
+    }
+}
