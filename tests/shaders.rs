@@ -1,1 +1,115 @@
+//! Every file in `shaders/` parses and validates with naga, and agrees with the kernel table and the
+//! Rust params structs, so a broken shader fails here and not at first dispatch.
 
+use std::collections::BTreeSet;
+use std::path::Path;
+
+use manifold_core::kernels::{Access, Kernel, Shader};
+use manifold_core::ops;
+use naga::valid::{Capabilities, ValidationFlags, Validator};
+
+fn shader_dir() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shaders"))
+}
+
+fn parse(file: &str, source: &str) -> naga::Module {
+    let module = naga::front::wgsl::parse_str(source)
+        .unwrap_or_else(|e| panic!("{file} does not parse:\n{}", e.emit_to_string(source)));
+    Validator::new(ValidationFlags::all(), Capabilities::default())
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{file} does not validate:\n{}", e.emit_to_string(source)));
+    module
+}
+
+#[test]
+fn every_shader_file_parses_and_validates() {
+    let mut on_disk = BTreeSet::new();
+    for entry in std::fs::read_dir(shader_dir()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "wgsl") {
+            let file = path.file_name().unwrap().to_string_lossy().to_string();
+            parse(&file, &std::fs::read_to_string(&path).unwrap());
+            on_disk.insert(file);
+        }
+    }
+    let known: BTreeSet<String> = Shader::ALL.iter().map(|s| s.file().to_string()).collect();
+    assert_eq!(
+        on_disk, known,
+        "shaders/ and Shader::ALL must list the same files"
+    );
+}
+
+fn params_size(kernel: Kernel) -> usize {
+    use Kernel::*;
+    use std::mem::size_of;
+    match kernel {
+        Conv1dForward | Conv1dBackwardInput | Conv1dBackwardWeight | Conv1dBackwardBias => {
+            size_of::<ops::conv1d::Params>()
+        }
+        MaxPoolForward | MaxPoolBackward => size_of::<ops::maxpool::Params>(),
+        DepoolForward | DepoolBackward => size_of::<ops::depool::Params>(),
+        ActivationForward | ActivationBackward => size_of::<ops::activation::Params>(),
+        DropoutForward | DropoutBackward => size_of::<ops::dropout::Params>(),
+        MseForward | MseBackward => size_of::<ops::mse::Params>(),
+        L1Forward | L1Backward => size_of::<ops::l1::Params>(),
+        ReduceSum => size_of::<ops::reduce::Params>(),
+        AdamStep => size_of::<ops::adam::Params>(),
+        GramForward | GramBackward => size_of::<ops::gram::Params>(),
+        FmaPeak => size_of::<ops::fma::Params>(),
+    }
+}
+
+#[test]
+fn kernel_table_matches_the_shaders() {
+    for kernel in Kernel::ALL {
+        let shader = kernel.shader();
+        let module = parse(shader.file(), shader.source());
+        assert!(
+            module.entry_points.iter().any(|e| e.name == kernel.entry()),
+            "{kernel:?}: no entry point `{}` in {}",
+            kernel.entry(),
+            shader.file()
+        );
+        for &(binding, access) in kernel.bindings() {
+            let (_, global) = module
+                .global_variables
+                .iter()
+                .find(|(_, g)| {
+                    g.binding
+                        .as_ref()
+                        .is_some_and(|b| b.group == 0 && b.binding == binding)
+                })
+                .unwrap_or_else(|| {
+                    panic!("{kernel:?}: {} has no binding {binding}", shader.file())
+                });
+            let space_ok = match (access, global.space) {
+                (Access::Uniform, naga::AddressSpace::Uniform) => true,
+                (Access::Read, naga::AddressSpace::Storage { access }) => {
+                    !access.contains(naga::StorageAccess::STORE)
+                }
+                (Access::ReadWrite, naga::AddressSpace::Storage { access }) => {
+                    access.contains(naga::StorageAccess::STORE)
+                }
+                _ => false,
+            };
+            assert!(
+                space_ok,
+                "{kernel:?}: binding {binding} is {:?} in WGSL, {access:?} in the table",
+                global.space
+            );
+            if access == Access::Uniform {
+                let size = module.types[global.ty].inner.size(module.to_ctx()) as usize;
+                assert_eq!(
+                    size,
+                    params_size(kernel),
+                    "{kernel:?}: WGSL Params is {size} bytes, the Rust struct differs"
+                );
+                assert_eq!(
+                    size % 16,
+                    0,
+                    "{kernel:?}: Params must be padded to 16 bytes"
+                );
+            }
+        }
+    }
+}

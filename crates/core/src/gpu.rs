@@ -188,6 +188,14 @@ impl Gpu {
             .to_string()
     }
 
+    /// How many pipelines have been compiled so far; each kernel compiles once, on first use.
+    pub fn compiled_pipelines(&self) -> usize {
+        self.pipelines
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .len()
+    }
+
     /// Largest buffer one binding may cover.
     pub fn max_binding_bytes(&self) -> u64 {
         self.limits

@@ -103,6 +103,30 @@ pub enum Kernel {
 }
 
 impl Kernel {
+    pub const ALL: [Kernel; 21] = [
+        Kernel::Conv1dForward,
+        Kernel::Conv1dBackwardInput,
+        Kernel::Conv1dBackwardWeight,
+        Kernel::Conv1dBackwardBias,
+        Kernel::MaxPoolForward,
+        Kernel::MaxPoolBackward,
+        Kernel::DepoolForward,
+        Kernel::DepoolBackward,
+        Kernel::ActivationForward,
+        Kernel::ActivationBackward,
+        Kernel::DropoutForward,
+        Kernel::DropoutBackward,
+        Kernel::MseForward,
+        Kernel::MseBackward,
+        Kernel::L1Forward,
+        Kernel::L1Backward,
+        Kernel::ReduceSum,
+        Kernel::AdamStep,
+        Kernel::GramForward,
+        Kernel::GramBackward,
+        Kernel::FmaPeak,
+    ];
+
     pub fn shader(self) -> Shader {
         use Kernel::*;
         match self {
