@@ -9,8 +9,10 @@
 //! Y[10,100] differs by about 3e-2, so a wrong orientation cannot pass.
 
 mod common;
+mod npz;
 
-use common::{NpyArray, assert_close, gpu, read_npz, shared_file};
+use common::{assert_close, gpu, shared_file};
+use npz::{NpyArray, read_npz};
 use manifold_core::ops::activation::{self, Activation};
 use manifold_core::ops::conv1d::{self, Conv1d};
 use manifold_core::ops::depool::{self, Depool};

@@ -1,0 +1,10 @@
+//! Manifold's networks, built from `manifold-core` ops. Model code reads like the paper: a struct of
+//! layers with `encode` and `decode` as separate methods, because the editor needs both.
+
+pub mod autoencoder;
+pub mod init;
+pub mod reference;
+pub mod train;
+
+pub use autoencoder::{Autoencoder, AutoencoderConfig};
+pub use train::TrainStep;
