@@ -6,9 +6,9 @@
 //   db[o]     = sum_{n,t} dy[n,o,t]
 //
 // Register blocking for lavapipe, where memory access is the limit: each invocation owns four
-// consecutive frames (or taps) of eight channels. The row it slides along is one load per step,
-// kept as a vec4 window; the eight weights (or gradients) it multiplies are the same for every
-// lane of the workgroup, so the driver loads them once. Every sum runs in a fixed order.
+// consecutive frames (or taps) of eight channels. The row it slides along costs one load per step,
+// kept as a vec4 window; the eight weights (or output gradients) it multiplies come from a copy
+// blocked by pack.wgsl as two vec4s that every lane shares. Every sum runs in a fixed order.
 
 struct Params {
     batch: u32,
@@ -26,10 +26,10 @@ const BLOCK: u32 = 8u; // channels per invocation
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> src: array<f32>;         // x (forward, backward_weight) or dy (backward_input)
-@group(0) @binding(2) var<storage, read> weight: array<f32>;      // (c_out, c_in, width)
+@group(0) @binding(2) var<storage, read> packed: array<vec4<f32>>; // pack.wgsl: weights, or dy for backward_weight
 @group(0) @binding(3) var<storage, read> bias: array<f32>;        // (c_out)
 @group(0) @binding(4) var<storage, read_write> dst: array<f32>;   // y (forward) or dx (backward_input)
-@group(0) @binding(5) var<storage, read> grad_out: array<f32>;    // dy: (batch, c_out, frames)
+@group(0) @binding(5) var<storage, read> grad_out: array<f32>;    // dy: (batch, c_out, frames), backward_bias
 @group(0) @binding(6) var<storage, read_write> grad_weight: array<f32>; // (c_out, c_in, width)
 @group(0) @binding(7) var<storage, read_write> grad_bias: array<f32>;   // (c_out)
 
@@ -40,17 +40,15 @@ fn src_at(row: u32, t: i32) -> f32 {
     return select(0.0, v, t >= 0 && t <= last);
 }
 
-// Correlates src (c_src channels) with the weights into dst (c_dst channels) for one invocation's
-// four frames and eight destination channels. `flipped` selects backward_input's indexing,
-// w[s, d, width-1-k], instead of forward's w[d, s, k].
-fn correlate(quad: u32, block: u32, n: u32, c_src: u32, c_dst: u32, flipped: bool, b: array<f32, 8>) {
+// Correlates src (c_src channels) with packed weights into dst (c_dst channels) for one
+// invocation's four frames and eight destination channels:
+//   dst[n,d,t] = b[d] + sum_{s,k} packed[block][s][k][d - 8 block] * src[n,s,t+k-pad]
+// forward packs w as is; backward_input packs it transposed and time-reversed.
+fn correlate(quad: u32, block: u32, n: u32, c_src: u32, c_dst: u32, b: array<f32, 8>) {
     let t0 = i32(quad * 4u);
     let pad = i32(params.pad);
     let width = params.width;
     let d0 = block * BLOCK;
-    // Weight index of (d, s, k) = d * d_stride + s * s_stride + tap(k).
-    let d_stride = select(params.c_in * width, width, flipped);
-    let s_stride = select(width, params.c_in * width, flipped);
     var acc0 = vec4<f32>(0.0);
     var acc1 = vec4<f32>(0.0);
     var acc2 = vec4<f32>(0.0);
@@ -59,31 +57,23 @@ fn correlate(quad: u32, block: u32, n: u32, c_src: u32, c_dst: u32, flipped: boo
     var acc5 = vec4<f32>(0.0);
     var acc6 = vec4<f32>(0.0);
     var acc7 = vec4<f32>(0.0);
-    // Channels past c_dst read the last real channel's weights and are never stored.
-    let last = c_dst - 1u;
     for (var s = 0u; s < c_src; s++) {
         let row = (n * c_src + s) * params.frames;
-        let ws = s * s_stride;
-        let w0 = min(d0, last) * d_stride + ws;
-        let w1 = min(d0 + 1u, last) * d_stride + ws;
-        let w2 = min(d0 + 2u, last) * d_stride + ws;
-        let w3 = min(d0 + 3u, last) * d_stride + ws;
-        let w4 = min(d0 + 4u, last) * d_stride + ws;
-        let w5 = min(d0 + 5u, last) * d_stride + ws;
-        let w6 = min(d0 + 6u, last) * d_stride + ws;
-        let w7 = min(d0 + 7u, last) * d_stride + ws;
+        var w = 2u * (block * c_src + s) * width;
         var win = vec4<f32>(0.0, src_at(row, t0 - pad), src_at(row, t0 - pad + 1), src_at(row, t0 - pad + 2));
         for (var k = 0u; k < width; k++) {
             win = vec4<f32>(win.yzw, src_at(row, t0 - pad + 3 + i32(k)));
-            let tap = select(k, width - 1u - k, flipped);
-            acc0 += weight[w0 + tap] * win;
-            acc1 += weight[w1 + tap] * win;
-            acc2 += weight[w2 + tap] * win;
-            acc3 += weight[w3 + tap] * win;
-            acc4 += weight[w4 + tap] * win;
-            acc5 += weight[w5 + tap] * win;
-            acc6 += weight[w6 + tap] * win;
-            acc7 += weight[w7 + tap] * win;
+            let lo = packed[w];
+            let hi = packed[w + 1u];
+            w += 2u;
+            acc0 += lo.x * win;
+            acc1 += lo.y * win;
+            acc2 += lo.z * win;
+            acc3 += lo.w * win;
+            acc4 += hi.x * win;
+            acc5 += hi.y * win;
+            acc6 += hi.z * win;
+            acc7 += hi.w * win;
         }
     }
     let accs = array<vec4<f32>, 8>(acc0, acc1, acc2, acc3, acc4, acc5, acc6, acc7);
@@ -112,7 +102,7 @@ fn forward(@builtin(global_invocation_id) id: vec3<u32>) {
     for (var j = 0u; j < BLOCK; j++) {
         b[j] = bias[min(id.y * BLOCK + j, params.c_out - 1u)];
     }
-    correlate(id.x, id.y, id.z, params.c_in, params.c_out, false, b);
+    correlate(id.x, id.y, id.z, params.c_in, params.c_out, b);
 }
 
 // grid: (frame quads / WG, c_in blocks, batch)
@@ -122,11 +112,12 @@ fn backward_input(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let zero = array<f32, 8>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    correlate(id.x, id.y, id.z, params.c_out, params.c_in, true, zero);
+    correlate(id.x, id.y, id.z, params.c_out, params.c_in, zero);
 }
 
 // grid: (c_in * tap quads / WG, c_out blocks, 1). Each invocation owns taps k0..k0+3 of one input
-// channel for eight output channels and sums over batch and frames in order.
+// channel for eight output channels and sums over batch and frames in order; packed holds dy
+// blocked by pack.wgsl mode 0.
 @compute @workgroup_size(WG)
 fn backward_weight(@builtin(global_invocation_id) id: vec3<u32>) {
     let quads = (params.width + 3u) / 4u;
@@ -136,7 +127,7 @@ fn backward_weight(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x / quads;
     let k0 = i32((id.x % quads) * 4u);
     let o0 = id.y * BLOCK;
-    let last = params.c_out - 1u;
+    let blocks = (params.c_out + BLOCK - 1u) / BLOCK;
     let shift = k0 - i32(params.pad);
     var acc0 = vec4<f32>(0.0);
     var acc1 = vec4<f32>(0.0);
@@ -148,26 +139,21 @@ fn backward_weight(@builtin(global_invocation_id) id: vec3<u32>) {
     var acc7 = vec4<f32>(0.0);
     for (var n = 0u; n < params.batch; n++) {
         let row = (n * params.c_in + i) * params.frames;
-        let g = n * params.c_out;
-        let g0 = (g + min(o0, last)) * params.frames;
-        let g1 = (g + min(o0 + 1u, last)) * params.frames;
-        let g2 = (g + min(o0 + 2u, last)) * params.frames;
-        let g3 = (g + min(o0 + 3u, last)) * params.frames;
-        let g4 = (g + min(o0 + 4u, last)) * params.frames;
-        let g5 = (g + min(o0 + 5u, last)) * params.frames;
-        let g6 = (g + min(o0 + 6u, last)) * params.frames;
-        let g7 = (g + min(o0 + 7u, last)) * params.frames;
+        var g = 2u * (n * blocks + id.y) * params.frames;
         var win = vec4<f32>(0.0, src_at(row, shift), src_at(row, shift + 1), src_at(row, shift + 2));
         for (var t = 0u; t < params.frames; t++) {
             win = vec4<f32>(win.yzw, src_at(row, shift + 3 + i32(t)));
-            acc0 += grad_out[g0 + t] * win;
-            acc1 += grad_out[g1 + t] * win;
-            acc2 += grad_out[g2 + t] * win;
-            acc3 += grad_out[g3 + t] * win;
-            acc4 += grad_out[g4 + t] * win;
-            acc5 += grad_out[g5 + t] * win;
-            acc6 += grad_out[g6 + t] * win;
-            acc7 += grad_out[g7 + t] * win;
+            let lo = packed[g];
+            let hi = packed[g + 1u];
+            g += 2u;
+            acc0 += lo.x * win;
+            acc1 += lo.y * win;
+            acc2 += lo.z * win;
+            acc3 += lo.w * win;
+            acc4 += hi.x * win;
+            acc5 += hi.y * win;
+            acc6 += hi.z * win;
+            acc7 += hi.w * win;
         }
     }
     let accs = array<vec4<f32>, 8>(acc0, acc1, acc2, acc3, acc4, acc5, acc6, acc7);

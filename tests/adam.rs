@@ -33,7 +33,7 @@ fn gpu_matches_reference_over_steps() {
             let (value, m, v) = &mut state[i];
             reference::adam::step(adam, t, value, &grad, m, v);
         }
-        gpu.run(&[&op]).unwrap();
+        gpu.run([&op]).unwrap();
     }
     for (i, name) in names.iter().enumerate() {
         let got = store.download(gpu, Part::Value, name).unwrap();

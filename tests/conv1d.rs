@@ -119,7 +119,7 @@ fn gpu_matches_reference_forward() {
         );
         let y = Tensor::zeros(gpu, shape.with_channels(layer.c_out)).unwrap();
         let op = conv1d::forward(gpu, layer, &xt, wt.view(), bt.view(), &y).unwrap();
-        gpu.run(&[&op]).unwrap();
+        gpu.run(&op).unwrap();
         let want = reference::conv1d::forward(layer, batch, frames, &x, &w, &b);
         assert_close(
             &format!("conv1d forward {layer:?} {shape:?}"),
@@ -142,7 +142,7 @@ fn gpu_matches_reference_backward_input() {
         let (dyt, wt) = (Tensor::from_slice(gpu, shape, &dy).unwrap(), flat(gpu, &w));
         let dx = Tensor::zeros(gpu, shape.with_channels(layer.c_in)).unwrap();
         let op = conv1d::backward_input(gpu, layer, &dyt, wt.view(), &dx).unwrap();
-        gpu.run(&[&op]).unwrap();
+        gpu.run(&op).unwrap();
         let want = reference::conv1d::backward_input(layer, batch, frames, &dy, &w);
         assert_close(
             &format!("conv1d backward_input {layer:?} {shape:?}"),
@@ -166,11 +166,9 @@ fn gpu_matches_reference_backward_weight_and_bias() {
         let dyt = Tensor::from_slice(gpu, shape.with_channels(layer.c_out), &dy).unwrap();
         let dw = Tensor::zeros(gpu, Shape::new(1, 1, layer.weight_len())).unwrap();
         let db = Tensor::zeros(gpu, Shape::new(1, 1, layer.c_out)).unwrap();
-        let ops = [
-            conv1d::backward_weight(gpu, layer, &xt, &dyt, dw.view(), false).unwrap(),
-            conv1d::backward_bias(gpu, layer, &dyt, db.view(), false).unwrap(),
-        ];
-        gpu.run(&[&ops[0], &ops[1]]).unwrap();
+        let weight = conv1d::backward_weight(gpu, layer, &xt, &dyt, dw.view(), false).unwrap();
+        let bias = conv1d::backward_bias(gpu, layer, &dyt, db.view(), false).unwrap();
+        gpu.run(weight.iter().chain([&bias])).unwrap();
         let name = format!("{layer:?} {shape:?}");
         // Sums over batch x frames terms: scale the tolerance with their magnitude.
         let want = reference::conv1d::backward_weight(layer, batch, frames, &x, &dy);
@@ -208,7 +206,7 @@ fn backward_weight_accumulates_when_asked() {
     let dyt = Tensor::from_slice(gpu, shape.with_channels(7), &dy).unwrap();
     let dw = flat(gpu, &start);
     let op = conv1d::backward_weight(gpu, layer, &xt, &dyt, dw.view(), true).unwrap();
-    gpu.run(&[&op]).unwrap();
+    gpu.run(&op).unwrap();
     let want: Vec<f32> = reference::conv1d::backward_weight(layer, 3, 61, &x, &dy)
         .iter()
         .zip(&start)

@@ -82,7 +82,7 @@ fn gpu_matches_reference_maxpool() {
         maxpool::forward(gpu, &xt, &y, &argmax).unwrap(),
         maxpool::backward(gpu, &dyt, &argmax, &dx).unwrap(),
     ];
-    gpu.run(&[&ops[0], &ops[1]]).unwrap();
+    gpu.run(&ops).unwrap();
     let (want_y, want_argmax) = reference::maxpool::forward(&x);
     assert_close(
         "maxpool forward",
@@ -117,7 +117,7 @@ fn gpu_matches_reference_depool() {
             depool::forward(gpu, mode, &xt, &y).unwrap(),
             depool::backward(gpu, mode, &dyt, &dx).unwrap(),
         ];
-        gpu.run(&[&ops[0], &ops[1]]).unwrap();
+        gpu.run(&ops).unwrap();
         let got_y = y.download(gpu).unwrap();
         assert_close(
             &format!("depool {mode:?} forward"),
@@ -161,7 +161,7 @@ fn gpu_matches_reference_activations() {
             activation::forward(gpu, kind, &xt, &y).unwrap(),
             activation::backward(gpu, kind, &xt, &dyt, &dx).unwrap(),
         ];
-        gpu.run(&[&ops[0], &ops[1]]).unwrap();
+        gpu.run(&ops).unwrap();
         let want = reference::activation::forward(kind, &x);
         assert_close(
             &format!("{kind:?} forward"),
@@ -195,7 +195,7 @@ fn gpu_matches_reference_dropout_and_replays_exactly() {
             dropout::forward(gpu, 0.25, seed, &xt, &y).unwrap(),
             dropout::backward(gpu, 0.25, seed, &dyt, &dx).unwrap(),
         ];
-        gpu.run(&[&ops[0], &ops[1]]).unwrap();
+        gpu.run(&ops).unwrap();
         (y.download(gpu).unwrap(), dx.download(gpu).unwrap())
     };
     let seed = Seed(0x1234_5678_9ABC);

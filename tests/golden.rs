@@ -12,12 +12,12 @@ mod common;
 mod npz;
 
 use common::{assert_close, gpu, shared_file};
-use npz::{NpyArray, read_npz};
 use manifold_core::ops::activation::{self, Activation};
 use manifold_core::ops::conv1d::{self, Conv1d};
 use manifold_core::ops::depool::{self, Depool};
 use manifold_core::ops::maxpool;
 use manifold_core::{Gpu, Indices, Shape, Tensor};
+use npz::{NpyArray, read_npz};
 
 /// Reverses the last (time) axis of a (c_out, c_in, width) kernel.
 fn flip(w: &NpyArray) -> Vec<f32> {
@@ -66,14 +66,12 @@ fn cae(
     let argmax = Indices::zeros(gpu, hidden.len()).unwrap();
     let u = Tensor::zeros(gpu, input.with_channels(256)).unwrap();
     let y = Tensor::zeros(gpu, input).unwrap();
-    let ops = [
-        conv1d::forward(gpu, enc, &x, we.view(), be.view(), &z).unwrap(),
-        activation::forward(gpu, Activation::Relu, &z, &a).unwrap(),
-        maxpool::forward(gpu, &a, &h, &argmax).unwrap(),
-        depool::forward(gpu, Depool::Spread, &h, &u).unwrap(),
-        conv1d::forward(gpu, dec, &u, wd.view(), bd.view(), &y).unwrap(),
-    ];
-    gpu.run(&ops.iter().collect::<Vec<_>>()).unwrap();
+    let mut ops = Vec::from(conv1d::forward(gpu, enc, &x, we.view(), be.view(), &z).unwrap());
+    ops.push(activation::forward(gpu, Activation::Relu, &z, &a).unwrap());
+    ops.push(maxpool::forward(gpu, &a, &h, &argmax).unwrap());
+    ops.push(depool::forward(gpu, Depool::Spread, &h, &u).unwrap());
+    ops.extend(conv1d::forward(gpu, dec, &u, wd.view(), bd.view(), &y).unwrap());
+    gpu.run(&ops).unwrap();
     (h.download(gpu).unwrap(), y.download(gpu).unwrap())
 }
 

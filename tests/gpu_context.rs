@@ -92,7 +92,7 @@ fn each_pipeline_compiles_once() {
     );
     let a = activation::forward(&gpu, Activation::Relu, &x, &y).unwrap();
     let b = activation::forward(&gpu, Activation::Tanh, &y, &x).unwrap();
-    gpu.run(&[&a, &b]).unwrap();
+    gpu.run([&a, &b]).unwrap();
     assert_eq!(gpu.compiled_pipelines(), 1);
 }
 

@@ -42,7 +42,7 @@ fn gpu_matches_reference() {
             gram::forward(gpu, scale, &ht, &g).unwrap(),
             gram::backward(gpu, scale, &ht, &dgt, &dh).unwrap(),
         ];
-        gpu.run(&[&ops[0], &ops[1]]).unwrap();
+        gpu.run(&ops).unwrap();
         let (b, c, f) = (shape.batch, shape.channels, shape.frames);
         let want = reference::gram::forward(scale, b, c, f, &h);
         assert_close(

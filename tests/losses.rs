@@ -50,7 +50,7 @@ fn gpu_matches_reference_mse() {
     let losses = Losses::new(gpu, 2).unwrap();
     let [partial, sum] = mse::forward(gpu, &pt, &tt, 0.5, &losses, 1).unwrap();
     let backward = mse::backward(gpu, &pt, &tt, 0.5, &grad).unwrap();
-    gpu.run(&[&partial, &sum, &backward]).unwrap();
+    gpu.run([&partial, &sum, &backward]).unwrap();
     let got = losses.read(gpu).unwrap();
     assert_close(
         "mse loss",
@@ -70,7 +70,7 @@ fn gpu_matches_reference_mse() {
 
     let first = got[1].to_bits();
     for _ in 0..3 {
-        gpu.run(&[&partial, &sum]).unwrap();
+        gpu.run([&partial, &sum]).unwrap();
         assert_eq!(
             losses.read(gpu).unwrap()[1].to_bits(),
             first,
@@ -91,7 +91,7 @@ fn gpu_matches_reference_l1() {
     let scale = l1::weight_scale(0.01, 2.0, x.len());
     let [partial, sum] = l1::forward(gpu, xt.view(), scale, &losses, 0).unwrap();
     let backward = l1::backward(gpu, xt.view(), scale, grad.view()).unwrap();
-    gpu.run(&[&partial, &sum, &backward]).unwrap();
+    gpu.run([&partial, &sum, &backward]).unwrap();
     let want = reference::l1::forward(scale, &x);
     assert_close("l1 loss", &losses.read(gpu).unwrap(), &[want], 0.0, 1e-5);
     let mut want_grad = start.clone();

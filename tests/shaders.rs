@@ -12,13 +12,13 @@ fn shader_dir() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shaders"))
 }
 
-fn parse(file: &str, source: &str) -> naga::Module {
+fn parse(file: &str, source: &str) -> (naga::Module, naga::valid::ModuleInfo) {
     let module = naga::front::wgsl::parse_str(source)
         .unwrap_or_else(|e| panic!("{file} does not parse:\n{}", e.emit_to_string(source)));
-    Validator::new(ValidationFlags::all(), Capabilities::default())
+    let info = Validator::new(ValidationFlags::all(), Capabilities::default())
         .validate(&module)
         .unwrap_or_else(|e| panic!("{file} does not validate:\n{}", e.emit_to_string(source)));
-    module
+    (module, info)
 }
 
 #[test]
@@ -55,6 +55,7 @@ fn params_size(kernel: Kernel) -> usize {
         ReduceSum => size_of::<ops::reduce::Params>(),
         AdamStep => size_of::<ops::adam::Params>(),
         GramForward | GramBackward => size_of::<ops::gram::Params>(),
+        PackBlocks => size_of::<ops::pack::Params>(),
         FmaPeak => size_of::<ops::fma::Params>(),
     }
 }
@@ -63,13 +64,32 @@ fn params_size(kernel: Kernel) -> usize {
 fn kernel_table_matches_the_shaders() {
     for kernel in Kernel::ALL {
         let shader = kernel.shader();
-        let module = parse(shader.file(), shader.source());
-        assert!(
-            module.entry_points.iter().any(|e| e.name == kernel.entry()),
-            "{kernel:?}: no entry point `{}` in {}",
-            kernel.entry(),
-            shader.file()
-        );
+        let (module, info) = parse(shader.file(), shader.source());
+        let index = module
+            .entry_points
+            .iter()
+            .position(|e| e.name == kernel.entry())
+            .unwrap_or_else(|| {
+                panic!(
+                    "{kernel:?}: no entry point `{}` in {}",
+                    kernel.entry(),
+                    shader.file()
+                )
+            });
+        // Every binding the entry point uses is in the table, so the pipeline layout covers it.
+        let uses = info.get_entry_point(index);
+        for (handle, global) in module.global_variables.iter() {
+            if let Some(binding) = &global.binding {
+                if !uses[handle].is_empty() {
+                    assert!(
+                        kernel.bindings().iter().any(|&(b, _)| b == binding.binding),
+                        "{kernel:?} uses binding {} ({:?}) but the kernel table leaves it out",
+                        binding.binding,
+                        global.name
+                    );
+                }
+            }
+        }
         for &(binding, access) in kernel.bindings() {
             let (_, global) = module
                 .global_variables

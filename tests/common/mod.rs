@@ -112,4 +112,3 @@ pub fn shared_file(test: &str, relative: &str) -> Option<PathBuf> {
     );
     Some(path)
 }
-

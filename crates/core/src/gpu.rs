@@ -395,7 +395,10 @@ impl Gpu {
     }
 
     /// Records `dispatches` in order into one encoder and submits it once. Does not wait.
-    pub fn submit(&self, dispatches: &[&Dispatch]) -> Result<wgpu::SubmissionIndex> {
+    pub fn submit<'a>(
+        &self,
+        dispatches: impl IntoIterator<Item = &'a Dispatch>,
+    ) -> Result<wgpu::SubmissionIndex> {
         self.scoped("submit", || {
             let mut encoder = self.device.create_command_encoder(&Default::default());
             {
@@ -409,7 +412,7 @@ impl Gpu {
     }
 
     /// Submits and waits for the GPU to finish.
-    pub fn run(&self, dispatches: &[&Dispatch]) -> Result<()> {
+    pub fn run<'a>(&self, dispatches: impl IntoIterator<Item = &'a Dispatch>) -> Result<()> {
         self.submit(dispatches)?;
         self.wait()
     }

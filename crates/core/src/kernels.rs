@@ -14,11 +14,12 @@ pub enum Shader {
     Reduce,
     Adam,
     Gram,
+    Pack,
     Fma,
 }
 
 impl Shader {
-    pub const ALL: [Shader; 11] = [
+    pub const ALL: [Shader; 12] = [
         Shader::Conv1d,
         Shader::MaxPool,
         Shader::Depool,
@@ -29,6 +30,7 @@ impl Shader {
         Shader::Reduce,
         Shader::Adam,
         Shader::Gram,
+        Shader::Pack,
         Shader::Fma,
     ];
 
@@ -45,6 +47,7 @@ impl Shader {
             Shader::Reduce => "reduce.wgsl",
             Shader::Adam => "adam.wgsl",
             Shader::Gram => "gram.wgsl",
+            Shader::Pack => "pack.wgsl",
             Shader::Fma => "fma.wgsl",
         }
     }
@@ -61,6 +64,7 @@ impl Shader {
             Shader::Reduce => include_str!("../../../shaders/reduce.wgsl"),
             Shader::Adam => include_str!("../../../shaders/adam.wgsl"),
             Shader::Gram => include_str!("../../../shaders/gram.wgsl"),
+            Shader::Pack => include_str!("../../../shaders/pack.wgsl"),
             Shader::Fma => include_str!("../../../shaders/fma.wgsl"),
         }
     }
@@ -99,11 +103,12 @@ pub enum Kernel {
     AdamStep,
     GramForward,
     GramBackward,
+    PackBlocks,
     FmaPeak,
 }
 
 impl Kernel {
-    pub const ALL: [Kernel; 21] = [
+    pub const ALL: [Kernel; 22] = [
         Kernel::Conv1dForward,
         Kernel::Conv1dBackwardInput,
         Kernel::Conv1dBackwardWeight,
@@ -124,6 +129,7 @@ impl Kernel {
         Kernel::AdamStep,
         Kernel::GramForward,
         Kernel::GramBackward,
+        Kernel::PackBlocks,
         Kernel::FmaPeak,
     ];
 
@@ -142,6 +148,7 @@ impl Kernel {
             ReduceSum => Shader::Reduce,
             AdamStep => Shader::Adam,
             GramForward | GramBackward => Shader::Gram,
+            PackBlocks => Shader::Pack,
             FmaPeak => Shader::Fma,
         }
     }
@@ -159,6 +166,7 @@ impl Kernel {
             | MseBackward | L1Backward | GramBackward => "backward",
             ReduceSum => "sum",
             AdamStep => "step",
+            PackBlocks => "blocks",
             FmaPeak => "peak",
         }
     }
@@ -168,7 +176,7 @@ impl Kernel {
     pub fn bindings(self) -> &'static [(u32, Access)] {
         use Kernel::*;
         match self {
-            // params, src (x), weight, bias, dst (y)
+            // params, src (x), packed weight, bias, dst (y)
             Conv1dForward => &[
                 (0, Uniform),
                 (1, Read),
@@ -176,10 +184,10 @@ impl Kernel {
                 (3, Read),
                 (4, ReadWrite),
             ],
-            // params, src (dy), weight, dst (dx)
+            // params, src (dy), packed transposed weight, dst (dx)
             Conv1dBackwardInput => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
-            // params, src (x), grad_out (dy), grad_weight
-            Conv1dBackwardWeight => &[(0, Uniform), (1, Read), (5, Read), (6, ReadWrite)],
+            // params, src (x), packed dy, grad_weight
+            Conv1dBackwardWeight => &[(0, Uniform), (1, Read), (2, Read), (6, ReadWrite)],
             // params, grad_out (dy), grad_bias
             Conv1dBackwardBias => &[(0, Uniform), (5, Read), (7, ReadWrite)],
             // params, x, y, argmax
@@ -216,6 +224,8 @@ impl Kernel {
             GramForward => &[(0, Uniform), (1, Read), (2, ReadWrite)],
             // params, h, dg, dh
             GramBackward => &[(0, Uniform), (1, Read), (3, Read), (4, ReadWrite)],
+            // params, x, out
+            PackBlocks => &[(0, Uniform), (1, Read), (2, ReadWrite)],
             // params, out
             FmaPeak => &[(0, Uniform), (1, ReadWrite)],
         }

@@ -73,8 +73,18 @@ impl Autoencoder {
                 (DECODER_BIAS, decoder.c_out),
             ],
         )?;
-        store.upload(gpu, Part::Value, ENCODER_WEIGHT, &glorot_uniform(encoder, seed.derive(0)))?;
-        store.upload(gpu, Part::Value, DECODER_WEIGHT, &glorot_uniform(decoder, seed.derive(1)))?;
+        store.upload(
+            gpu,
+            Part::Value,
+            ENCODER_WEIGHT,
+            &glorot_uniform(encoder, seed.derive(0)),
+        )?;
+        store.upload(
+            gpu,
+            Part::Value,
+            DECODER_WEIGHT,
+            &glorot_uniform(decoder, seed.derive(1)),
+        )?;
         Ok(Autoencoder {
             config,
             encoder,
@@ -90,19 +100,12 @@ impl Autoencoder {
         let (z, a) = (Tensor::zeros(gpu, wide)?, Tensor::zeros(gpu, wide)?);
         let h = Tensor::zeros(gpu, hidden)?;
         let argmax = Indices::zeros(gpu, hidden.len())?;
-        let ops = [
-            conv1d::forward(
-                gpu,
-                self.encoder,
-                x,
-                self.store.view(Part::Value, ENCODER_WEIGHT)?,
-                self.store.view(Part::Value, ENCODER_BIAS)?,
-                &z,
-            )?,
-            activation::forward(gpu, Activation::Relu, &z, &a)?,
-            maxpool::forward(gpu, &a, &h, &argmax)?,
-        ];
-        gpu.run(&[&ops[0], &ops[1], &ops[2]])?;
+        let weight = self.store.view(Part::Value, ENCODER_WEIGHT)?;
+        let bias = self.store.view(Part::Value, ENCODER_BIAS)?;
+        let conv = conv1d::forward(gpu, self.encoder, x, weight, bias, &z)?;
+        let relu = activation::forward(gpu, Activation::Relu, &z, &a)?;
+        let pool = maxpool::forward(gpu, &a, &h, &argmax)?;
+        gpu.run(conv.iter().chain([&relu, &pool]))?;
         Ok(h)
     }
 
@@ -112,18 +115,11 @@ impl Autoencoder {
         let wide = Shape::new(s.batch, s.channels, s.frames * 2);
         let u = Tensor::zeros(gpu, wide)?;
         let y = Tensor::zeros(gpu, wide.with_channels(self.config.channels))?;
-        let ops = [
-            depool::forward(gpu, Depool::Spread, h, &u)?,
-            conv1d::forward(
-                gpu,
-                self.decoder,
-                &u,
-                self.store.view(Part::Value, DECODER_WEIGHT)?,
-                self.store.view(Part::Value, DECODER_BIAS)?,
-                &y,
-            )?,
-        ];
-        gpu.run(&[&ops[0], &ops[1]])?;
+        let weight = self.store.view(Part::Value, DECODER_WEIGHT)?;
+        let bias = self.store.view(Part::Value, DECODER_BIAS)?;
+        let depool = depool::forward(gpu, Depool::Spread, h, &u)?;
+        let conv = conv1d::forward(gpu, self.decoder, &u, weight, bias, &y)?;
+        gpu.run([&depool].into_iter().chain(&conv))?;
         Ok(y)
     }
 

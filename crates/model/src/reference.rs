@@ -20,28 +20,91 @@ pub struct Weights {
     pub decoder_bias: Vec<f32>,   // (channels)
 }
 
+/// Everything the forward pass keeps for the backward pass.
+pub struct Forward {
+    pub dropped: Vec<f32>, // (batch, channels, frames)
+    pub z: Vec<f32>,       // (batch, hidden, frames), before the ReLU
+    pub argmax: Vec<u32>,  // (batch, hidden, frames/2)
+    pub ud: Vec<f32>,      // (batch, hidden, frames), depooled and dropped
+    pub y: Vec<f32>,       // (batch, channels, frames)
+}
+
+fn layers(config: AutoencoderConfig) -> (Conv1d, Conv1d) {
+    let (c, hid, width) = (config.channels, config.hidden, config.width);
+    (
+        Conv1d {
+            c_in: c,
+            c_out: hid,
+            width,
+        },
+        Conv1d {
+            c_in: hid,
+            c_out: c,
+            width,
+        },
+    )
+}
+
+/// The training-mode forward pass: dropout, conv, ReLU, max-pool, random depool, dropout, conv.
+pub fn forward(
+    config: AutoencoderConfig,
+    weights: &Weights,
+    batch: usize,
+    frames: usize,
+    x: &[f32],        // (batch, channels, frames)
+    seeds: [Seed; 3], // input dropout, depool, hidden dropout
+) -> Forward {
+    let (enc, dec) = layers(config);
+    let rate = config.dropout;
+    let dropped = dropout::forward(rate, seeds[0], x);
+    let z = conv1d::forward(
+        enc,
+        batch,
+        frames,
+        &dropped,
+        &weights.encoder_weight,
+        &weights.encoder_bias,
+    );
+    let (h, argmax) = maxpool::forward(&activation::forward(Activation::Relu, &z));
+    let ud = dropout::forward(
+        rate,
+        seeds[2],
+        &depool::forward(Depool::Random(seeds[1]), &h),
+    );
+    let y = conv1d::forward(
+        dec,
+        batch,
+        frames,
+        &ud,
+        &weights.decoder_weight,
+        &weights.decoder_bias,
+    );
+    Forward {
+        dropped,
+        z,
+        argmax,
+        ud,
+        y,
+    }
+}
+
 /// Loss terms [reconstruction, encoder L1, decoder L1] and the gradients of their sum.
 pub fn step(
     config: AutoencoderConfig,
     weights: &Weights,
     batch: usize,
     frames: usize,
-    x: &[f32],         // (batch, channels, frames)
+    x: &[f32],        // (batch, channels, frames)
     seeds: [Seed; 3], // input dropout, depool, hidden dropout
 ) -> ([f32; 3], Weights) {
-    let (c, hid, width) = (config.channels, config.hidden, config.width);
-    let enc = Conv1d { c_in: c, c_out: hid, width };
-    let dec = Conv1d { c_in: hid, c_out: c, width };
-    let rate = config.dropout;
-    let pool = Depool::Random(seeds[1]);
-    let xd = dropout::forward(rate, seeds[0], x);
-    let z = conv1d::forward(enc, batch, frames, &xd, &weights.encoder_weight, &weights.encoder_bias);
-    let a = activation::forward(Activation::Relu, &z);
-    let (h, argmax) = maxpool::forward(&a);
-    let u = depool::forward(pool, &h);
-    let ud = dropout::forward(rate, seeds[2], &u);
-    let y = conv1d::forward(dec, batch, frames, &ud, &weights.decoder_weight, &weights.decoder_bias);
-
+    let (enc, dec) = layers(config);
+    let Forward {
+        dropped,
+        z,
+        argmax,
+        ud,
+        y,
+    } = forward(config, weights, batch, frames, x, seeds);
     let enc_scale = weight_scale(config.l1, ENCODER_L1_LAYERS, enc.weight_len());
     let dec_scale = weight_scale(config.l1, DECODER_L1_LAYERS, dec.weight_len());
     let losses = [
@@ -50,16 +113,18 @@ pub fn step(
         l1::forward(dec_scale, &weights.decoder_weight),
     ];
 
+    let rate = config.dropout;
     let dy = mse::backward(1.0, &y, x);
     let mut decoder_weight = conv1d::backward_weight(dec, batch, frames, &ud, &dy);
-    let decoder_bias = conv1d::backward_bias(c, batch, frames, &dy);
+    let decoder_bias = conv1d::backward_bias(dec.c_out, batch, frames, &dy);
     let dud = conv1d::backward_input(dec, batch, frames, &dy, &weights.decoder_weight);
-    let du = dropout::backward(rate, seeds[2], &dud);
-    let dh = depool::backward(pool, &du);
-    let da = maxpool::backward(&dh, &argmax);
-    let dz = activation::backward(Activation::Relu, &z, &da);
-    let mut encoder_weight = conv1d::backward_weight(enc, batch, frames, &xd, &dz);
-    let encoder_bias = conv1d::backward_bias(hid, batch, frames, &dz);
+    let dh = depool::backward(
+        Depool::Random(seeds[1]),
+        &dropout::backward(rate, seeds[2], &dud),
+    );
+    let dz = activation::backward(Activation::Relu, &z, &maxpool::backward(&dh, &argmax));
+    let mut encoder_weight = conv1d::backward_weight(enc, batch, frames, &dropped, &dz);
+    let encoder_bias = conv1d::backward_bias(enc.c_out, batch, frames, &dz);
     l1::backward(enc_scale, &weights.encoder_weight, &mut encoder_weight);
     l1::backward(dec_scale, &weights.decoder_weight, &mut decoder_weight);
     (

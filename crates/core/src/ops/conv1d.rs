@@ -5,10 +5,11 @@ use bytemuck::{Pod, Zeroable};
 use crate::error::{Result, shape_error};
 use crate::gpu::{Dispatch, Gpu, View};
 use crate::kernels::Kernel;
+use crate::ops::pack::{self, Layout};
 use crate::tensor::{Shape, Tensor};
 
 /// Channels an invocation owns (`BLOCK` in the WGSL).
-const BLOCK: u32 = 8;
+const BLOCK: u32 = pack::BLOCK as u32;
 const WG: u32 = 64;
 
 /// A conv layer's weight shape: weight `(c_out, c_in, width)`, bias `(c_out)`.
@@ -86,6 +87,7 @@ fn check_shape(what: &'static str, tensor: &Tensor, expected: Shape) -> Result<(
 }
 
 /// `y = conv(x, weight) + bias`; x `(batch, c_in, frames)`, y `(batch, c_out, frames)`.
+/// Two dispatches: blocking the weights, then the convolution.
 pub fn forward(
     gpu: &Gpu,
     layer: Conv1d,
@@ -93,7 +95,7 @@ pub fn forward(
     weight: View<'_>,
     bias: View<'_>,
     y: &Tensor,
-) -> Result<Dispatch> {
+) -> Result<[Dispatch; 2]> {
     let params = Params::new(layer, x.shape(), false)?;
     check_len("conv1d weight", weight, layer.weight_len())?;
     check_len("conv1d bias", bias, layer.c_out)?;
@@ -103,22 +105,22 @@ pub fn forward(
         params.c_out.div_ceil(BLOCK),
         params.batch,
     ];
-    gpu.dispatch(
-        Kernel::Conv1dForward,
-        &params,
-        &[x.view(), weight, bias, y.view()],
-        groups,
-    )
+    let rows = Shape::new(1, layer.c_out, layer.c_in * layer.width);
+    let (packed, pack) = pack::blocks(gpu, Layout::Blocked, weight, rows)?;
+    let views = [x.view(), packed.view(), bias, y.view()];
+    let conv = gpu.dispatch(Kernel::Conv1dForward, &params, &views, groups)?;
+    Ok([pack, conv])
 }
 
 /// `dx = dL/dx` from `dy`; dy `(batch, c_out, frames)`, dx `(batch, c_in, frames)`. Overwrites dx.
+/// Two dispatches: the weights transposed and time-reversed, then the correlation.
 pub fn backward_input(
     gpu: &Gpu,
     layer: Conv1d,
     dy: &Tensor,
     weight: View<'_>,
     dx: &Tensor,
-) -> Result<Dispatch> {
+) -> Result<[Dispatch; 2]> {
     let params = Params::new(layer, dx.shape(), false)?;
     check_len("conv1d weight", weight, layer.weight_len())?;
     check_shape(
@@ -131,15 +133,15 @@ pub fn backward_input(
         params.c_in.div_ceil(BLOCK),
         params.batch,
     ];
-    gpu.dispatch(
-        Kernel::Conv1dBackwardInput,
-        &params,
-        &[dy.view(), weight, dx.view()],
-        groups,
-    )
+    let kernel = Shape::new(layer.c_out, layer.c_in, layer.width);
+    let (packed, pack) = pack::blocks(gpu, Layout::TransposedReversed, weight, kernel)?;
+    let views = [dy.view(), packed.view(), dx.view()];
+    let conv = gpu.dispatch(Kernel::Conv1dBackwardInput, &params, &views, groups)?;
+    Ok([pack, conv])
 }
 
 /// `dw = dL/dw`, summed over batch and frames; overwrites, or adds when `accumulate`.
+/// Two dispatches: blocking dy, then the correlation.
 pub fn backward_weight(
     gpu: &Gpu,
     layer: Conv1d,
@@ -147,7 +149,7 @@ pub fn backward_weight(
     dy: &Tensor,
     grad_weight: View<'_>,
     accumulate: bool,
-) -> Result<Dispatch> {
+) -> Result<[Dispatch; 2]> {
     let params = Params::new(layer, x.shape(), accumulate)?;
     check_len("conv1d weight gradient", grad_weight, layer.weight_len())?;
     check_shape(
@@ -157,12 +159,10 @@ pub fn backward_weight(
     )?;
     let lanes = params.c_in * params.width.div_ceil(4);
     let groups = [lanes.div_ceil(WG), params.c_out.div_ceil(BLOCK), 1];
-    gpu.dispatch(
-        Kernel::Conv1dBackwardWeight,
-        &params,
-        &[x.view(), dy.view(), grad_weight],
-        groups,
-    )
+    let (packed, pack) = pack::blocks(gpu, Layout::Blocked, dy.view(), dy.shape())?;
+    let views = [x.view(), packed.view(), grad_weight];
+    let conv = gpu.dispatch(Kernel::Conv1dBackwardWeight, &params, &views, groups)?;
+    Ok([pack, conv])
 }
 
 /// `db = dL/db`, summed over batch and frames; overwrites, or adds when `accumulate`.

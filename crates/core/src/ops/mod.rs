@@ -11,6 +11,7 @@ pub mod gram;
 pub mod l1;
 pub mod maxpool;
 pub mod mse;
+pub mod pack;
 pub mod reduce;
 
 /// Workgroup size of every element-wise kernel (`const WG` in the WGSL files).

@@ -1,0 +1,352 @@
+//! `manifold bench`: each kernel is validated once against its CPU reference, then timed with the
+//! clock stopped only after the GPU has finished. `--json` prints one object per line.
+
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use manifold_core::ops::adam::Adam;
+use manifold_core::ops::conv1d::{self, Conv1d};
+use manifold_core::ops::fma;
+use manifold_core::{Dispatch, Gpu, Part, Seed, Shape, Tensor, reference};
+use manifold_model::autoencoder::{DECODER_BIAS, DECODER_WEIGHT, ENCODER_BIAS, ENCODER_WEIGHT};
+use manifold_model::reference::Weights;
+use manifold_model::train::step_seeds;
+use manifold_model::{Autoencoder, AutoencoderConfig, TrainStep};
+use serde_json::json;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// One JSON object per line instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Fewer repetitions: the same set in under a minute on lavapipe.
+    #[arg(long)]
+    quick: bool,
+    /// Run only the benchmarks whose name contains this (e.g. `conv1d`, `cae`).
+    #[arg(long)]
+    filter: Option<String>,
+}
+
+impl Args {
+    fn wants(&self, name: &str) -> bool {
+        self.filter
+            .as_ref()
+            .is_none_or(|f| name.contains(f.as_str()))
+    }
+}
+
+enum Rate {
+    Gflops(f64),
+    WindowsPerSecond(f64),
+}
+
+struct Record {
+    name: &'static str,
+    shape: String,
+    /// Seconds per repetition.
+    seconds: f64,
+    rate: Option<Rate>,
+    reps: u32,
+    /// Largest deviation from the reference in the validation run.
+    max_error: f64,
+}
+
+fn emit(gpu: &Gpu, args: &Args, r: &Record) {
+    if args.json {
+        let mut line = json!({
+            "name": r.name,
+            "shape": r.shape,
+            "seconds": r.seconds,
+            "reps": r.reps,
+            "max_error": r.max_error,
+            "adapter": gpu.adapter_name(),
+            "driver": gpu.driver(),
+        });
+        match r.rate {
+            Some(Rate::Gflops(g)) => line["gflops"] = json!(g),
+            Some(Rate::WindowsPerSecond(w)) => line["windows_per_s"] = json!(w),
+            None => {}
+        }
+        println!("{line}");
+    } else {
+        let rate = match r.rate {
+            Some(Rate::Gflops(g)) => format!("{g:8.2} GFLOP/s"),
+            Some(Rate::WindowsPerSecond(w)) => format!("{w:8.2} windows/s"),
+            None => String::new(),
+        };
+        println!(
+            "{:<24} {:<34} {:>10.4} s {rate:>18}   max error {:.1e}",
+            r.name, r.shape, r.seconds, r.max_error
+        );
+    }
+}
+
+fn max_error(got: &[f32], want: &[f32]) -> f64 {
+    got.iter()
+        .zip(want)
+        .map(|(g, w)| f64::from((g - w).abs()))
+        .fold(0.0, f64::max)
+}
+
+/// Fails unless every element is within `atol + |want| * rtol`.
+fn validate(what: &str, got: &[f32], want: &[f32], atol: f32, rtol: f32) -> Result<f64> {
+    if got.len() != want.len() {
+        bail!(
+            "{what}: {} values against the reference's {}",
+            got.len(),
+            want.len()
+        );
+    }
+    if let Some((i, (g, w))) = got
+        .iter()
+        .zip(want)
+        .enumerate()
+        .find(|(_, (g, w))| !((*g - *w).abs() <= atol + w.abs() * rtol))
+    {
+        bail!(
+            "{what} disagrees with its CPU reference at [{i}]: GPU {g}, reference {w}; not timing it"
+        );
+    }
+    Ok(max_error(got, want))
+}
+
+/// Submits `dispatches` `reps` times and waits: seconds per repetition.
+fn time(gpu: &Gpu, dispatches: &[Dispatch], reps: u32) -> Result<f64> {
+    gpu.run(dispatches)?; // warm: compiled, caches touched
+    let start = Instant::now();
+    for _ in 0..reps {
+        gpu.submit(dispatches)?;
+    }
+    gpu.wait()?;
+    Ok(start.elapsed().as_secs_f64() / f64::from(reps))
+}
+
+fn seeded(len: usize, seed: u64) -> Vec<f32> {
+    (0..len)
+        .map(|i| manifold_core::rng::uniform(i as u32, Seed(seed)) * 2.0 - 1.0)
+        .collect()
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let gpu = Gpu::new().context("opening the GPU for the benchmarks")?;
+    eprintln!("benchmarking on {} ({})", gpu.adapter_name(), gpu.driver());
+    if args.wants("fma/peak") {
+        fma_peak(&gpu, args)?;
+    }
+    conv(&gpu, args)?;
+    if args.wants("cae/") {
+        for batch in [1, 16, 64] {
+            train_step(&gpu, args, batch)?;
+        }
+    }
+    Ok(())
+}
+
+fn fma_peak(gpu: &Gpu, args: &Args) -> Result<()> {
+    let invocations = 64 * 1024;
+    let iterations = 4096;
+    let out = Tensor::zeros(gpu, Shape::new(1, 1, invocations))?;
+    let op = fma::peak(gpu, iterations, &out)?;
+    gpu.run([&op])?;
+    let got = out.download(gpu)?;
+    let probe = [0, 1, 777, invocations - 1];
+    let want: Vec<f32> = probe
+        .iter()
+        .map(|&i| fma::reference(i as u32, iterations))
+        .collect();
+    let got: Vec<f32> = probe.iter().map(|&i| got[i]).collect();
+    let error = validate("fma/peak", &got, &want, 1e-3, 1e-4)?;
+    let reps = if args.quick { 3 } else { 20 };
+    let seconds = time(gpu, std::slice::from_ref(&op), reps)?;
+    let flops = (invocations as u64 * u64::from(iterations) * fma::CHAINS * 2) as f64;
+    emit(
+        gpu,
+        args,
+        &Record {
+            name: "fma/peak",
+            shape: format!("{invocations} invocations x {iterations} x 24 chains"),
+            seconds,
+            rate: Some(Rate::Gflops(flops / seconds / 1e9)),
+            reps,
+            max_error: error,
+        },
+    );
+    Ok(())
+}
+
+fn conv(gpu: &Gpu, args: &Args) -> Result<()> {
+    let layer = Conv1d {
+        c_in: 73,
+        c_out: 256,
+        width: 25,
+    };
+    let (batch, frames) = (16, 240);
+    let input = Shape::new(batch, layer.c_in, frames);
+    let output = input.with_channels(layer.c_out);
+    let flat = |data: &[f32]| Tensor::from_slice(gpu, Shape::new(1, 1, data.len()), data);
+    let x = seeded(input.len(), 1);
+    let w = seeded(layer.weight_len(), 2);
+    let b = seeded(layer.c_out, 3);
+    let dy = seeded(output.len(), 4);
+    let (xt, wt, bt) = (Tensor::from_slice(gpu, input, &x)?, flat(&w)?, flat(&b)?);
+    let dyt = Tensor::from_slice(gpu, output, &dy)?;
+    let (yt, dxt, dwt) = (
+        Tensor::zeros(gpu, output)?,
+        Tensor::zeros(gpu, input)?,
+        flat(&vec![0.0; w.len()])?,
+    );
+    let shape = format!(
+        "{}->{} w{} batch {batch} frames {frames}",
+        layer.c_in, layer.c_out, layer.width
+    );
+    let flops = 2.0 * (batch * frames * layer.macs_per_frame()) as f64;
+    let reps = if args.quick { 2 } else { 10 };
+    let cases: [(
+        &'static str,
+        [Dispatch; 2],
+        &Tensor,
+        Box<dyn Fn() -> Vec<f32>>,
+        f32,
+    ); 3] = [
+        (
+            "conv1d/forward",
+            conv1d::forward(gpu, layer, &xt, wt.view(), bt.view(), &yt)?,
+            &yt,
+            Box::new(|| reference::conv1d::forward(layer, batch, frames, &x, &w, &b)),
+            5e-4, // f32 sums of 73 * 25 products in another order
+        ),
+        (
+            "conv1d/backward_input",
+            conv1d::backward_input(gpu, layer, &dyt, wt.view(), &dxt)?,
+            &dxt,
+            Box::new(|| reference::conv1d::backward_input(layer, batch, frames, &dy, &w)),
+            1e-3, // 256 * 25 products
+        ),
+        (
+            "conv1d/backward_weight",
+            conv1d::backward_weight(gpu, layer, &xt, &dyt, dwt.view(), false)?,
+            &dwt,
+            Box::new(|| reference::conv1d::backward_weight(layer, batch, frames, &x, &dy)),
+            4e-3, // 16 * 240 products
+        ),
+    ];
+    for (name, op, result, reference, atol) in cases {
+        if !args.wants(name) {
+            continue;
+        }
+        gpu.run(&op)?;
+        let error = validate(name, &result.download(gpu)?, &reference(), atol, 1e-4)?;
+        let seconds = time(gpu, &op, reps)?;
+        emit(
+            gpu,
+            args,
+            &Record {
+                name,
+                shape: shape.clone(),
+                seconds,
+                rate: Some(Rate::Gflops(flops / seconds / 1e9)),
+                reps,
+                max_error: error,
+            },
+        );
+    }
+    Ok(())
+}
+
+fn train_step(gpu: &Gpu, args: &Args, batch: usize) -> Result<()> {
+    let config = AutoencoderConfig::default();
+    let shape = Shape::new(batch, config.channels, 240);
+    let seed = Seed(7);
+    let started = Instant::now();
+    let model = Autoencoder::new(gpu, config, seed)?;
+    let mut step = TrainStep::new(gpu, &model, shape, Adam::default(), seed)?;
+    let x = seeded(shape.len(), 5);
+    step.input().upload(gpu, &x)?;
+    let get = |name| model.store.download(gpu, Part::Value, name);
+    let weights = Weights {
+        encoder_weight: get(ENCODER_WEIGHT)?,
+        encoder_bias: get(ENCODER_BIAS)?,
+        decoder_weight: get(DECODER_WEIGHT)?,
+        decoder_bias: get(DECODER_BIAS)?,
+    };
+    let first = Instant::now();
+    let losses = step
+        .step(gpu, true)?
+        .context("the first step returns its loss")?;
+    let first_seconds = started.elapsed().as_secs_f64();
+    let first_step_only = first.elapsed().as_secs_f64();
+    // Validate: the first item of the batch against the reference forward pass (the masks depend on
+    // the element index, so item 0 of any batch is item 0 of a batch of one), and the loss against
+    // the mean squared error of the GPU's own output.
+    let frames = shape.frames;
+    let item = config.channels * frames;
+    let y = step.output().download(gpu)?;
+    let want = manifold_model::reference::forward(
+        config,
+        &weights,
+        1,
+        frames,
+        &x[..item],
+        step_seeds(seed, 1),
+    );
+    let mut error = validate("cae/train_step output", &y[..item], &want.y, 1e-4, 1e-3)?;
+    let mse = reference::mse::forward(1.0, &y, &x);
+    error = error.max(validate(
+        "cae/train_step loss",
+        &[losses[0]],
+        &[mse],
+        0.0,
+        1e-4,
+    )?);
+    if batch == 1 {
+        emit(
+            gpu,
+            args,
+            &Record {
+                name: "cae/first_step",
+                shape:
+                    "73->256->73 w25 batch 1 frames 240, model build and pipeline compiles included"
+                        .into(),
+                seconds: first_seconds,
+                rate: None,
+                reps: 1,
+                max_error: error,
+            },
+        );
+        eprintln!("first step alone: {first_step_only:.2} s");
+    }
+    let reps = match (args.quick, batch) {
+        (true, 64) => 1,
+        (true, _) => 2,
+        (false, 64) => 3,
+        (false, _) => 10,
+    };
+    step.step(gpu, true)?;
+    let start = Instant::now();
+    for _ in 0..reps {
+        step.step(gpu, false)?;
+    }
+    let losses = step
+        .step(gpu, true)?
+        .context("the last step returns its loss")?;
+    let seconds = start.elapsed().as_secs_f64() / f64::from(reps + 1);
+    if !losses.iter().all(|l| l.is_finite()) {
+        bail!(
+            "cae/train_step: loss {losses:?} after {} steps",
+            step.steps()
+        );
+    }
+    emit(
+        gpu,
+        args,
+        &Record {
+            name: "cae/train_step",
+            shape: format!("73->256->73 w25 batch {batch} frames 240"),
+            seconds,
+            rate: Some(Rate::WindowsPerSecond(batch as f64 / seconds)),
+            reps: reps + 1,
+            max_error: error,
+        },
+    );
+    Ok(())
+}
