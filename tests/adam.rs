@@ -10,12 +10,8 @@ use manifold_core::{ParamStore, Part};
 #[test]
 fn gpu_matches_reference_over_steps() {
     let gpu = gpu();
-    let store =
-        ParamStore::new(gpu, &[("a.weight", 1000), ("a.bias", 7), ("b.weight", 333)]).unwrap();
-    let adam = Adam {
-        lr: 0.01,
-        ..Adam::default()
-    };
+    let store = ParamStore::new(gpu, &[("a.weight", 1000), ("a.bias", 7), ("b.weight", 333)]).unwrap();
+    let adam = Adam { lr: 0.01, ..Adam::default() };
     let names = ["a.weight", "a.bias", "b.weight"];
     let mut state: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> = Vec::new();
     for (i, name) in names.iter().enumerate() {
@@ -46,10 +42,7 @@ fn gpu_matches_reference_over_steps() {
 #[test]
 fn first_step_moves_each_parameter_by_the_learning_rate() {
     // With bias correction at t = 1, m/c1 = g and v/c2 = g^2, so every step is lr * sign(g).
-    let adam = Adam {
-        lr: 0.01,
-        ..Adam::default()
-    };
+    let adam = Adam { lr: 0.01, ..Adam::default() };
     let mut p = vec![1.0, 1.0, 1.0];
     let (mut m, mut v) = (vec![0.0; 3], vec![0.0; 3]);
     reference::adam::step(adam, 1, &mut p, &[0.5, -3.0, 1e-3], &mut m, &mut v);

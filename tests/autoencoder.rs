@@ -30,13 +30,7 @@ fn released_shape_has_the_released_parameter_count() {
 #[test]
 fn train_step_matches_reference() {
     let gpu = gpu();
-    let config = AutoencoderConfig {
-        channels: 5,
-        hidden: 11,
-        width: 5,
-        dropout: 0.25,
-        l1: 0.01,
-    };
+    let config = AutoencoderConfig { channels: 5, hidden: 11, width: 5, dropout: 0.25, l1: 0.01 };
     let shape = Shape::new(3, 5, 16);
     let seed = Seed(42);
     let model = Autoencoder::new(gpu, config, seed).unwrap();
@@ -45,46 +39,17 @@ fn train_step_matches_reference() {
     step.input().upload(gpu, &x).unwrap();
     let before = weights(gpu, &model, Part::Value);
     let losses = step.step(gpu, true).unwrap().unwrap();
-    let (want_losses, want_grads) =
-        reference::step(config, &before, 3, 16, &x, step_seeds(seed, 1));
+    let (want_losses, want_grads) = reference::step(config, &before, 3, 16, &x, step_seeds(seed, 1));
     assert_close("loss terms", &losses, &want_losses, 1e-6, 1e-4);
     let grads = weights(gpu, &model, Part::Grad);
-    assert_close(
-        "encoder weight grad",
-        &grads.encoder_weight,
-        &want_grads.encoder_weight,
-        1e-5,
-        1e-3,
-    );
-    assert_close(
-        "encoder bias grad",
-        &grads.encoder_bias,
-        &want_grads.encoder_bias,
-        1e-5,
-        1e-3,
-    );
-    assert_close(
-        "decoder weight grad",
-        &grads.decoder_weight,
-        &want_grads.decoder_weight,
-        1e-5,
-        1e-3,
-    );
-    assert_close(
-        "decoder bias grad",
-        &grads.decoder_bias,
-        &want_grads.decoder_bias,
-        1e-5,
-        1e-3,
-    );
+    assert_close("encoder weight grad", &grads.encoder_weight, &want_grads.encoder_weight, 1e-5, 1e-3);
+    assert_close("encoder bias grad", &grads.encoder_bias, &want_grads.encoder_bias, 1e-5, 1e-3);
+    assert_close("decoder weight grad", &grads.decoder_weight, &want_grads.decoder_weight, 1e-5, 1e-3);
+    assert_close("decoder bias grad", &grads.decoder_bias, &want_grads.decoder_bias, 1e-5, 1e-3);
     // Adam moved every weight that had a gradient by at most lr (first step: exactly lr * sign).
     let after = weights(gpu, &model, Part::Value);
     for (b, a) in before.decoder_weight.iter().zip(&after.decoder_weight) {
-        assert!(
-            (b - a).abs() <= 1.001e-3,
-            "first Adam step moved a weight by {}",
-            (b - a).abs()
-        );
+        assert!((b - a).abs() <= 1.001e-3, "first Adam step moved a weight by {}", (b - a).abs());
     }
 }
 
@@ -104,37 +69,17 @@ fn fixed_data(shape: Shape) -> Vec<f32> {
 
 fn train(seed: Seed) -> (f32, f32, Vec<u32>) {
     let gpu = gpu();
-    let config = AutoencoderConfig {
-        channels: 8,
-        hidden: 32,
-        width: 5,
-        dropout: 0.1,
-        l1: 0.01,
-    };
+    let config = AutoencoderConfig { channels: 8, hidden: 32, width: 5, dropout: 0.1, l1: 0.01 };
     let shape = Shape::new(4, 8, 32);
     let model = Autoencoder::new(gpu, config, seed).unwrap();
     let x = fixed_data(shape);
     let input = Tensor::from_slice(gpu, shape, &x).unwrap();
     let eval = |model: &Autoencoder| {
-        let y = model
-            .reconstruct(gpu, &input)
-            .unwrap()
-            .download(gpu)
-            .unwrap();
+        let y = model.reconstruct(gpu, &input).unwrap().download(gpu).unwrap();
         manifold_core::reference::mse::forward(1.0, &y, &x)
     };
     let initial = eval(&model);
-    let mut step = TrainStep::new(
-        gpu,
-        &model,
-        shape,
-        Adam {
-            lr: 0.005,
-            ..Adam::default()
-        },
-        seed,
-    )
-    .unwrap();
+    let mut step = TrainStep::new(gpu, &model, shape, Adam { lr: 0.005, ..Adam::default() }, seed).unwrap();
     step.input().upload(gpu, &x).unwrap();
     let mut sequence = Vec::new();
     for _ in 0..200 {
@@ -148,15 +93,9 @@ fn train(seed: Seed) -> (f32, f32, Vec<u32>) {
 fn two_hundred_steps_cut_the_mse_tenfold_and_replay_exactly() {
     let (initial, trained, sequence) = train(Seed(3));
     println!("MSE {initial} -> {trained} after 200 steps");
-    assert!(
-        trained * 10.0 <= initial,
-        "MSE went from {initial} to {trained}, less than a tenfold cut"
-    );
+    assert!(trained * 10.0 <= initial, "MSE went from {initial} to {trained}, less than a tenfold cut");
     let (_, _, again) = train(Seed(3));
-    assert_eq!(
-        sequence, again,
-        "the same seed must give the same loss sequence, bit for bit"
-    );
+    assert_eq!(sequence, again, "the same seed must give the same loss sequence, bit for bit");
     let (_, _, other) = train(Seed(4));
     assert_ne!(sequence, other, "another seed must give another sequence");
 }
@@ -164,29 +103,14 @@ fn two_hundred_steps_cut_the_mse_tenfold_and_replay_exactly() {
 #[test]
 fn a_non_finite_loss_stops_with_the_step() {
     let gpu = gpu();
-    let config = AutoencoderConfig {
-        channels: 4,
-        hidden: 8,
-        width: 3,
-        dropout: 0.0,
-        l1: 0.0,
-    };
+    let config = AutoencoderConfig { channels: 4, hidden: 8, width: 3, dropout: 0.0, l1: 0.0 };
     let shape = Shape::new(1, 4, 8);
     let model = Autoencoder::new(gpu, config, Seed(1)).unwrap();
     let mut step = TrainStep::new(gpu, &model, shape, Adam::default(), Seed(1)).unwrap();
     let mut x = vec![0.5; shape.len()];
     x[3] = f32::NAN;
     step.input().upload(gpu, &x).unwrap();
-    let error = step
-        .step(gpu, true)
-        .err()
-        .expect("NaN input must stop training");
-    assert!(
-        matches!(error, Error::NonFiniteLoss { step: 1, .. }),
-        "{error:?}"
-    );
-    assert!(
-        error.to_string().contains("lower the learning rate"),
-        "{error}"
-    );
+    let error = step.step(gpu, true).expect_err("NaN input must stop training");
+    assert!(matches!(error, Error::NonFiniteLoss { step: 1, .. }), "{error:?}");
+    assert!(error.to_string().contains("lower the learning rate"), "{error}");
 }

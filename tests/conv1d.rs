@@ -13,88 +13,27 @@ fn flat(gpu: &manifold_core::Gpu, data: &[f32]) -> Tensor {
 
 /// (batch, layer, frames): awkward shapes for every width, then the models' real ones.
 fn cases() -> Vec<(usize, Conv1d, usize)> {
-    let mut cases: Vec<_> = [1, 3, 25, 45, 65]
-        .into_iter()
-        .map(|width| {
-            (
-                3,
-                Conv1d {
-                    c_in: 5,
-                    c_out: 7,
-                    width,
-                },
-                61,
-            )
-        })
-        .collect();
+    let mut cases: Vec<_> =
+        [1, 3, 25, 45, 65].into_iter().map(|width| (3, Conv1d { c_in: 5, c_out: 7, width }, 61)).collect();
     cases.extend([
-        (
-            2,
-            Conv1d {
-                c_in: 73,
-                c_out: 256,
-                width: 25,
-            },
-            240,
-        ),
-        (
-            1,
-            Conv1d {
-                c_in: 256,
-                c_out: 73,
-                width: 25,
-            },
-            240,
-        ),
-        (
-            2,
-            Conv1d {
-                c_in: 7,
-                c_out: 64,
-                width: 45,
-            },
-            240,
-        ),
-        (
-            1,
-            Conv1d {
-                c_in: 64,
-                c_out: 5,
-                width: 45,
-            },
-            62,
-        ),
-        (
-            1,
-            Conv1d {
-                c_in: 3,
-                c_out: 64,
-                width: 65,
-            },
-            30,
-        ),
+        (2, Conv1d { c_in: 73, c_out: 256, width: 25 }, 240),
+        (1, Conv1d { c_in: 256, c_out: 73, width: 25 }, 240),
+        (2, Conv1d { c_in: 7, c_out: 64, width: 45 }, 240),
+        (1, Conv1d { c_in: 64, c_out: 5, width: 45 }, 62),
+        (1, Conv1d { c_in: 3, c_out: 64, width: 65 }, 30),
     ]);
     cases
 }
 
 #[test]
 fn reference_backward_matches_finite_differences() {
-    let layer = Conv1d {
-        c_in: 3,
-        c_out: 4,
-        width: 5,
-    };
+    let layer = Conv1d { c_in: 3, c_out: 4, width: 5 };
     let (batch, frames) = (2, 9);
     let x = seeded(batch * 3 * frames, 1);
     let w = seeded(layer.weight_len(), 2);
     let b = seeded(4, 3);
     let r = seeded(batch * 4 * frames, 4);
-    let loss = |x: &[f32], w: &[f32], b: &[f32]| {
-        dot(
-            &reference::conv1d::forward(layer, batch, frames, x, w, b),
-            &r,
-        )
-    };
+    let loss = |x: &[f32], w: &[f32], b: &[f32]| dot(&reference::conv1d::forward(layer, batch, frames, x, w, b), &r);
     let dx = reference::conv1d::backward_input(layer, batch, frames, &r, &w);
     let dw = reference::conv1d::backward_weight(layer, batch, frames, &x, &r);
     let db = reference::conv1d::backward_bias(4, batch, frames, &r);
@@ -112,22 +51,12 @@ fn gpu_matches_reference_forward() {
         let x = seeded(shape.len(), seed);
         let w = seeded(layer.weight_len(), seed + 1);
         let b = seeded(layer.c_out, seed + 2);
-        let (xt, wt, bt) = (
-            Tensor::from_slice(gpu, shape, &x).unwrap(),
-            flat(gpu, &w),
-            flat(gpu, &b),
-        );
+        let (xt, wt, bt) = (Tensor::from_slice(gpu, shape, &x).unwrap(), flat(gpu, &w), flat(gpu, &b));
         let y = Tensor::zeros(gpu, shape.with_channels(layer.c_out)).unwrap();
         let op = conv1d::forward(gpu, layer, &xt, wt.view(), bt.view(), &y).unwrap();
         gpu.run(&op).unwrap();
         let want = reference::conv1d::forward(layer, batch, frames, &x, &w, &b);
-        assert_close(
-            &format!("conv1d forward {layer:?} {shape:?}"),
-            &y.download(gpu).unwrap(),
-            &want,
-            1e-4,
-            1e-4,
-        );
+        assert_close(&format!("conv1d forward {layer:?} {shape:?}"), &y.download(gpu).unwrap(), &want, 1e-4, 1e-4);
     }
 }
 
@@ -172,32 +101,16 @@ fn gpu_matches_reference_backward_weight_and_bias() {
         let name = format!("{layer:?} {shape:?}");
         // Sums over batch x frames terms: scale the tolerance with their magnitude.
         let want = reference::conv1d::backward_weight(layer, batch, frames, &x, &dy);
-        assert_close(
-            &format!("conv1d backward_weight {name}"),
-            &dw.download(gpu).unwrap(),
-            &want,
-            1e-3,
-            1e-4,
-        );
+        assert_close(&format!("conv1d backward_weight {name}"), &dw.download(gpu).unwrap(), &want, 1e-3, 1e-4);
         let want = reference::conv1d::backward_bias(layer.c_out, batch, frames, &dy);
-        assert_close(
-            &format!("conv1d backward_bias {name}"),
-            &db.download(gpu).unwrap(),
-            &want,
-            1e-3,
-            1e-4,
-        );
+        assert_close(&format!("conv1d backward_bias {name}"), &db.download(gpu).unwrap(), &want, 1e-3, 1e-4);
     }
 }
 
 #[test]
 fn backward_weight_accumulates_when_asked() {
     let gpu = gpu();
-    let layer = Conv1d {
-        c_in: 5,
-        c_out: 7,
-        width: 3,
-    };
+    let layer = Conv1d { c_in: 5, c_out: 7, width: 3 };
     let shape = Shape::new(3, 5, 61);
     let x = seeded(shape.len(), 71);
     let dy = seeded(3 * 7 * 61, 72);
@@ -207,43 +120,22 @@ fn backward_weight_accumulates_when_asked() {
     let dw = flat(gpu, &start);
     let op = conv1d::backward_weight(gpu, layer, &xt, &dyt, dw.view(), true).unwrap();
     gpu.run(&op).unwrap();
-    let want: Vec<f32> = reference::conv1d::backward_weight(layer, 3, 61, &x, &dy)
-        .iter()
-        .zip(&start)
-        .map(|(g, s)| g + s)
-        .collect();
-    assert_close(
-        "conv1d backward_weight accumulate",
-        &dw.download(gpu).unwrap(),
-        &want,
-        1e-3,
-        1e-4,
-    );
+    let want: Vec<f32> =
+        reference::conv1d::backward_weight(layer, 3, 61, &x, &dy).iter().zip(&start).map(|(g, s)| g + s).collect();
+    assert_close("conv1d backward_weight accumulate", &dw.download(gpu).unwrap(), &want, 1e-3, 1e-4);
 }
 
 #[test]
 fn shape_errors_are_typed() {
     let gpu = gpu();
-    let layer = Conv1d {
-        c_in: 5,
-        c_out: 7,
-        width: 4,
-    };
+    let layer = Conv1d { c_in: 5, c_out: 7, width: 4 };
     let x = Tensor::zeros(gpu, Shape::new(1, 5, 8)).unwrap();
     let w = Tensor::zeros(gpu, Shape::new(1, 1, 5 * 7 * 4)).unwrap();
     let b = Tensor::zeros(gpu, Shape::new(1, 1, 7)).unwrap();
     let y = Tensor::zeros(gpu, Shape::new(1, 7, 8)).unwrap();
-    let error = conv1d::forward(gpu, layer, &x, w.view(), b.view(), &y)
-        .err()
-        .expect("even width must be refused");
+    let error = conv1d::forward(gpu, layer, &x, w.view(), b.view(), &y).err().expect("even width must be refused");
     assert!(error.to_string().contains("odd kernel width"), "{error}");
-    let layer = Conv1d {
-        c_in: 6,
-        c_out: 7,
-        width: 3,
-    };
-    let error = conv1d::forward(gpu, layer, &x, w.view(), b.view(), &y)
-        .err()
-        .expect("wrong channels must be refused");
+    let layer = Conv1d { c_in: 6, c_out: 7, width: 3 };
+    let error = conv1d::forward(gpu, layer, &x, w.view(), b.view(), &y).err().expect("wrong channels must be refused");
     assert!(error.to_string().contains("6 input channels"), "{error}");
 }

@@ -29,23 +29,11 @@ fn reference_backward_matches_finite_differences() {
 
     let (_, argmax) = reference::maxpool::forward(&x);
     let dx = reference::maxpool::backward(&half, &argmax);
-    assert_gradient(
-        "maxpool",
-        |x| dot(&reference::maxpool::forward(x).0, &half),
-        &x,
-        &dx,
-        100,
-    );
+    assert_gradient("maxpool", |x| dot(&reference::maxpool::forward(x).0, &half), &x, &dx, 100);
 
     for mode in [Depool::Spread, Depool::Random(Seed(9))] {
         let dh = reference::depool::backward(mode, &r);
-        assert_gradient(
-            "depool",
-            |h| dot(&reference::depool::forward(mode, h), &r),
-            &half,
-            &dh,
-            100,
-        );
+        assert_gradient("depool", |h| dot(&reference::depool::forward(mode, h), &r), &half, &dh, 100);
     }
 
     for kind in [Activation::Relu, Activation::Tanh, Activation::Atanh] {
@@ -57,13 +45,7 @@ fn reference_backward_matches_finite_differences() {
     }
 
     let dx = reference::dropout::backward(0.25, Seed(5), &r);
-    assert_gradient(
-        "dropout",
-        |x| dot(&reference::dropout::forward(0.25, Seed(5), x), &r),
-        &x,
-        &dx,
-        100,
-    );
+    assert_gradient("dropout", |x| dot(&reference::dropout::forward(0.25, Seed(5), x), &r), &x, &dx, 100);
 }
 
 #[test]
@@ -78,28 +60,13 @@ fn gpu_matches_reference_maxpool() {
     let dy = seeded(pooled.len(), 12);
     let dyt = Tensor::from_slice(gpu, pooled, &dy).unwrap();
     let dx = Tensor::zeros(gpu, SHAPE).unwrap();
-    let ops = [
-        maxpool::forward(gpu, &xt, &y, &argmax).unwrap(),
-        maxpool::backward(gpu, &dyt, &argmax, &dx).unwrap(),
-    ];
+    let ops = [maxpool::forward(gpu, &xt, &y, &argmax).unwrap(), maxpool::backward(gpu, &dyt, &argmax, &dx).unwrap()];
     gpu.run(&ops).unwrap();
     let (want_y, want_argmax) = reference::maxpool::forward(&x);
-    assert_close(
-        "maxpool forward",
-        &y.download(gpu).unwrap(),
-        &want_y,
-        0.0,
-        0.0,
-    );
+    assert_close("maxpool forward", &y.download(gpu).unwrap(), &want_y, 0.0, 0.0);
     assert_eq!(argmax.download(gpu).unwrap(), want_argmax, "maxpool argmax");
     let want_dx = reference::maxpool::backward(&dy, &want_argmax);
-    assert_close(
-        "maxpool backward",
-        &dx.download(gpu).unwrap(),
-        &want_dx,
-        0.0,
-        0.0,
-    );
+    assert_close("maxpool backward", &dx.download(gpu).unwrap(), &want_dx, 0.0, 0.0);
 }
 
 #[test]
@@ -113,36 +80,18 @@ fn gpu_matches_reference_depool() {
         let y = Tensor::zeros(gpu, SHAPE).unwrap();
         let dyt = Tensor::from_slice(gpu, SHAPE, &dy).unwrap();
         let dx = Tensor::zeros(gpu, small).unwrap();
-        let ops = [
-            depool::forward(gpu, mode, &xt, &y).unwrap(),
-            depool::backward(gpu, mode, &dyt, &dx).unwrap(),
-        ];
+        let ops = [depool::forward(gpu, mode, &xt, &y).unwrap(), depool::backward(gpu, mode, &dyt, &dx).unwrap()];
         gpu.run(&ops).unwrap();
         let got_y = y.download(gpu).unwrap();
-        assert_close(
-            &format!("depool {mode:?} forward"),
-            &got_y,
-            &reference::depool::forward(mode, &x),
-            0.0,
-            0.0,
-        );
+        assert_close(&format!("depool {mode:?} forward"), &got_y, &reference::depool::forward(mode, &x), 0.0, 0.0);
         let want_dx = reference::depool::backward(mode, &dy);
-        assert_close(
-            &format!("depool {mode:?} backward"),
-            &dx.download(gpu).unwrap(),
-            &want_dx,
-            1e-7,
-            0.0,
-        );
+        assert_close(&format!("depool {mode:?} backward"), &dx.download(gpu).unwrap(), &want_dx, 1e-7, 0.0);
         if let Depool::Random(_) = mode {
             // Exactly one slot of each pair keeps the value, and both slots get used.
             let kept_second = got_y.chunks(2).filter(|pair| pair[0] == 0.0).count();
             assert!(got_y.chunks(2).all(|pair| pair[0] == 0.0 || pair[1] == 0.0));
             let fraction = kept_second as f32 / small.len() as f32;
-            assert!(
-                (0.4..0.6).contains(&fraction),
-                "random depool picks the second slot {fraction} of the time"
-            );
+            assert!((0.4..0.6).contains(&fraction), "random depool picks the second slot {fraction} of the time");
         }
     }
 }
@@ -163,21 +112,9 @@ fn gpu_matches_reference_activations() {
         ];
         gpu.run(&ops).unwrap();
         let want = reference::activation::forward(kind, &x);
-        assert_close(
-            &format!("{kind:?} forward"),
-            &y.download(gpu).unwrap(),
-            &want,
-            1e-6,
-            1e-5,
-        );
+        assert_close(&format!("{kind:?} forward"), &y.download(gpu).unwrap(), &want, 1e-6, 1e-5);
         let want = reference::activation::backward(kind, &x, &dy);
-        assert_close(
-            &format!("{kind:?} backward"),
-            &dx.download(gpu).unwrap(),
-            &want,
-            1e-6,
-            1e-4,
-        );
+        assert_close(&format!("{kind:?} backward"), &dx.download(gpu).unwrap(), &want, 1e-6, 1e-4);
     }
 }
 
@@ -200,37 +137,14 @@ fn gpu_matches_reference_dropout_and_replays_exactly() {
     };
     let seed = Seed(0x1234_5678_9ABC);
     let (y, dx) = run(seed);
-    assert_close(
-        "dropout forward",
-        &y,
-        &reference::dropout::forward(0.25, seed, &x),
-        0.0,
-        1e-7,
-    );
-    assert_close(
-        "dropout backward",
-        &dx,
-        &reference::dropout::backward(0.25, seed, &dy),
-        0.0,
-        1e-7,
-    );
+    assert_close("dropout forward", &y, &reference::dropout::forward(0.25, seed, &x), 0.0, 1e-7);
+    assert_close("dropout backward", &dx, &reference::dropout::backward(0.25, seed, &dy), 0.0, 1e-7);
     let dropped = y.iter().filter(|&&v| v == 0.0).count() as f32 / y.len() as f32;
-    assert!(
-        (0.2..0.3).contains(&dropped),
-        "dropout 0.25 dropped {dropped}"
-    );
+    assert!((0.2..0.3).contains(&dropped), "dropout 0.25 dropped {dropped}");
     let (again, _) = run(seed);
-    assert_eq!(
-        bits(&y),
-        bits(&again),
-        "the same seed must replay the same mask"
-    );
+    assert_eq!(bits(&y), bits(&again), "the same seed must replay the same mask");
     let (other, _) = run(seed.derive(1));
-    assert_ne!(
-        bits(&y),
-        bits(&other),
-        "another seed must give another mask"
-    );
+    assert_ne!(bits(&y), bits(&other), "another seed must give another mask");
 }
 
 fn bits(values: &[f32]) -> Vec<u32> {

@@ -22,10 +22,7 @@ use npz::{NpyArray, read_npz};
 /// Reverses the last (time) axis of a (c_out, c_in, width) kernel.
 fn flip(w: &NpyArray) -> Vec<f32> {
     let width = w.shape[2];
-    w.data
-        .chunks(width)
-        .flat_map(|taps| taps.iter().rev().copied())
-        .collect()
+    w.data.chunks(width).flat_map(|taps| taps.iter().rev().copied()).collect()
 }
 
 fn flat(gpu: &Gpu, data: &[f32]) -> Tensor {
@@ -33,32 +30,12 @@ fn flat(gpu: &Gpu, data: &[f32]) -> Tensor {
 }
 
 /// Runs the CAE with inference settings and returns (H, Y).
-fn cae(
-    gpu: &Gpu,
-    x: &[f32],
-    w_enc: &[f32],
-    b_enc: &[f32],
-    w_dec: &[f32],
-    b_dec: &[f32],
-) -> (Vec<f32>, Vec<f32>) {
+fn cae(gpu: &Gpu, x: &[f32], w_enc: &[f32], b_enc: &[f32], w_dec: &[f32], b_dec: &[f32]) -> (Vec<f32>, Vec<f32>) {
     let input = Shape::new(1, 73, 240);
-    let enc = Conv1d {
-        c_in: 73,
-        c_out: 256,
-        width: 25,
-    };
-    let dec = Conv1d {
-        c_in: 256,
-        c_out: 73,
-        width: 25,
-    };
+    let enc = Conv1d { c_in: 73, c_out: 256, width: 25 };
+    let dec = Conv1d { c_in: 256, c_out: 73, width: 25 };
     let x = Tensor::from_slice(gpu, input, x).unwrap();
-    let (we, be, wd, bd) = (
-        flat(gpu, w_enc),
-        flat(gpu, b_enc),
-        flat(gpu, w_dec),
-        flat(gpu, b_dec),
-    );
+    let (we, be, wd, bd) = (flat(gpu, w_enc), flat(gpu, b_enc), flat(gpu, w_dec), flat(gpu, b_dec));
     let z = Tensor::zeros(gpu, input.with_channels(256)).unwrap();
     let a = Tensor::zeros(gpu, input.with_channels(256)).unwrap();
     let hidden = Shape::new(1, 256, 120);
@@ -91,31 +68,13 @@ fn cae_reproduces_released_weights() {
     let gpu = gpu();
     let (b_enc, b_dec) = (&core["L000_L002_b"].data, &core["L001_L003_b"].data);
 
-    let (h, y) = cae(
-        gpu,
-        &golden["X"].data,
-        &flip(&core["L000_L001_W"]),
-        b_enc,
-        &flip(&core["L001_L002_W"]),
-        b_dec,
-    );
+    let (h, y) = cae(gpu, &golden["X"].data, &flip(&core["L000_L001_W"]), b_enc, &flip(&core["L001_L002_W"]), b_dec);
     assert_close("golden H", &h, &golden["H"].data, 1e-4, 0.0);
     assert_close("golden Y", &y, &golden["Y"].data, 1e-4, 0.0);
-    assert!(
-        (y[10 * 240 + 100] - -0.014_418_8).abs() < 1e-5,
-        "Y[10,100] = {}",
-        y[10 * 240 + 100]
-    );
+    assert!((y[10 * 240 + 100] - -0.014_418_8).abs() < 1e-5, "Y[10,100] = {}", y[10 * 240 + 100]);
 
     // The stored orientation reproduces the deliberately wrong vectors, and is far from the right ones.
-    let (_, y_wrong) = cae(
-        gpu,
-        &golden["X"].data,
-        &core["L000_L001_W"].data,
-        b_enc,
-        &core["L001_L002_W"].data,
-        b_dec,
-    );
+    let (_, y_wrong) = cae(gpu, &golden["X"].data, &core["L000_L001_W"].data, b_enc, &core["L001_L002_W"].data, b_dec);
     assert_close("noflip Y", &y_wrong, &wrong["Y"].data, 1e-4, 0.0);
     assert!((y_wrong[10 * 240 + 100] - y[10 * 240 + 100]).abs() > 1e-2);
 }

@@ -14,12 +14,7 @@ fn reference_backward_matches_finite_differences() {
     let r = seeded(batch * channels * channels, 2);
     for scale in [GramScale::Sum, GramScale::PerFrame] {
         let dh = reference::gram::backward(scale, batch, channels, frames, &h, &r);
-        let loss = |h: &[f32]| {
-            dot(
-                &reference::gram::forward(scale, batch, channels, frames, h),
-                &r,
-            )
-        };
+        let loss = |h: &[f32]| dot(&reference::gram::forward(scale, batch, channels, frames, h), &r);
         assert_gradient(&format!("gram {scale:?}"), loss, &h, &dh, 90);
     }
 }
@@ -27,10 +22,7 @@ fn reference_backward_matches_finite_differences() {
 #[test]
 fn gpu_matches_reference() {
     let gpu = gpu();
-    for (scale, shape) in [
-        (GramScale::Sum, Shape::new(3, 7, 61)),
-        (GramScale::PerFrame, Shape::new(2, 256, 120)),
-    ] {
+    for (scale, shape) in [(GramScale::Sum, Shape::new(3, 7, 61)), (GramScale::PerFrame, Shape::new(2, 256, 120))] {
         let h = seeded(shape.len(), 11);
         let gshape = Shape::new(shape.batch, shape.channels, shape.channels);
         let dg = seeded(gshape.len(), 12);
@@ -38,27 +30,12 @@ fn gpu_matches_reference() {
         let g = Tensor::zeros(gpu, gshape).unwrap();
         let dgt = Tensor::from_slice(gpu, gshape, &dg).unwrap();
         let dh = Tensor::zeros(gpu, shape).unwrap();
-        let ops = [
-            gram::forward(gpu, scale, &ht, &g).unwrap(),
-            gram::backward(gpu, scale, &ht, &dgt, &dh).unwrap(),
-        ];
+        let ops = [gram::forward(gpu, scale, &ht, &g).unwrap(), gram::backward(gpu, scale, &ht, &dgt, &dh).unwrap()];
         gpu.run(&ops).unwrap();
         let (b, c, f) = (shape.batch, shape.channels, shape.frames);
         let want = reference::gram::forward(scale, b, c, f, &h);
-        assert_close(
-            &format!("gram {scale:?} forward"),
-            &g.download(gpu).unwrap(),
-            &want,
-            1e-4,
-            1e-4,
-        );
+        assert_close(&format!("gram {scale:?} forward"), &g.download(gpu).unwrap(), &want, 1e-4, 1e-4);
         let want = reference::gram::backward(scale, b, c, f, &h, &dg);
-        assert_close(
-            &format!("gram {scale:?} backward"),
-            &dh.download(gpu).unwrap(),
-            &want,
-            1e-4,
-            1e-4,
-        );
+        assert_close(&format!("gram {scale:?} backward"), &dh.download(gpu).unwrap(), &want, 1e-4, 1e-4);
     }
 }

@@ -33,10 +33,7 @@ fn every_shader_file_parses_and_validates() {
         }
     }
     let known: BTreeSet<String> = Shader::ALL.iter().map(|s| s.file().to_string()).collect();
-    assert_eq!(
-        on_disk, known,
-        "shaders/ and Shader::ALL must list the same files"
-    );
+    assert_eq!(on_disk, known, "shaders/ and Shader::ALL must list the same files");
 }
 
 fn params_size(kernel: Kernel) -> usize {
@@ -69,13 +66,7 @@ fn kernel_table_matches_the_shaders() {
             .entry_points
             .iter()
             .position(|e| e.name == kernel.entry())
-            .unwrap_or_else(|| {
-                panic!(
-                    "{kernel:?}: no entry point `{}` in {}",
-                    kernel.entry(),
-                    shader.file()
-                )
-            });
+            .unwrap_or_else(|| panic!("{kernel:?}: no entry point `{}` in {}", kernel.entry(), shader.file()));
         // Every binding the entry point uses is in the table, so the pipeline layout covers it.
         let uses = info.get_entry_point(index);
         for (handle, global) in module.global_variables.iter() {
@@ -94,29 +85,17 @@ fn kernel_table_matches_the_shaders() {
             let (_, global) = module
                 .global_variables
                 .iter()
-                .find(|(_, g)| {
-                    g.binding
-                        .as_ref()
-                        .is_some_and(|b| b.group == 0 && b.binding == binding)
-                })
-                .unwrap_or_else(|| {
-                    panic!("{kernel:?}: {} has no binding {binding}", shader.file())
-                });
+                .find(|(_, g)| g.binding.as_ref().is_some_and(|b| b.group == 0 && b.binding == binding))
+                .unwrap_or_else(|| panic!("{kernel:?}: {} has no binding {binding}", shader.file()));
             let space_ok = match (access, global.space) {
                 (Access::Uniform, naga::AddressSpace::Uniform) => true,
-                (Access::Read, naga::AddressSpace::Storage { access }) => {
-                    !access.contains(naga::StorageAccess::STORE)
-                }
+                (Access::Read, naga::AddressSpace::Storage { access }) => !access.contains(naga::StorageAccess::STORE),
                 (Access::ReadWrite, naga::AddressSpace::Storage { access }) => {
                     access.contains(naga::StorageAccess::STORE)
                 }
                 _ => false,
             };
-            assert!(
-                space_ok,
-                "{kernel:?}: binding {binding} is {:?} in WGSL, {access:?} in the table",
-                global.space
-            );
+            assert!(space_ok, "{kernel:?}: binding {binding} is {:?} in WGSL, {access:?} in the table", global.space);
             if access == Access::Uniform {
                 let size = module.types[global.ty].inner.size(module.to_ctx()) as usize;
                 assert_eq!(
@@ -124,11 +103,7 @@ fn kernel_table_matches_the_shaders() {
                     params_size(kernel),
                     "{kernel:?}: WGSL Params is {size} bytes, the Rust struct differs"
                 );
-                assert_eq!(
-                    size % 16,
-                    0,
-                    "{kernel:?}: Params must be padded to 16 bytes"
-                );
+                assert_eq!(size % 16, 0, "{kernel:?}: Params must be padded to 16 bytes");
             }
         }
     }

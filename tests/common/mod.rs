@@ -34,18 +34,15 @@ pub fn seeded(len: usize, seed: u64) -> Vec<f32> {
 /// Fails unless every `|got - want| <= atol + |want| * rtol`; reports the max error and the first
 /// mismatches.
 pub fn assert_close(what: &str, got: &[f32], want: &[f32], atol: f32, rtol: f32) {
-    assert_eq!(
-        got.len(),
-        want.len(),
-        "{what}: length {} against reference {}",
-        got.len(),
-        want.len()
-    );
+    assert_eq!(got.len(), want.len(), "{what}: length {} against reference {}", got.len(), want.len());
     let mut max_error = 0.0f32;
+    let mut failed = 0;
     let mut mismatches = Vec::new();
     for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
         let error = (g - w).abs();
-        if !(error <= atol + w.abs() * rtol) {
+        let ok = error <= atol + w.abs() * rtol; // false for NaN
+        if !ok {
+            failed += 1;
             if mismatches.len() < 5 {
                 mismatches.push(format!("[{i}] got {g} want {w}"));
             }
@@ -55,21 +52,17 @@ pub fn assert_close(what: &str, got: &[f32], want: &[f32], atol: f32, rtol: f32)
         }
     }
     assert!(
-        mismatches.is_empty(),
-        "{what}: max error {max_error:e} over atol {atol:e} + |ref| * rtol {rtol:e}; first mismatches: {}",
+        failed == 0,
+        "{what}: {failed} of {} values off; max error {max_error:e} over atol {atol:e} + |ref| * rtol {rtol:e}; \
+         first mismatches: {}",
+        got.len(),
         mismatches.join(", ")
     );
 }
 
 /// Central finite differences of a scalar `loss` at `x`, checked against `analytic` (dloss/dx).
 /// Perturbs at most `samples` coordinates spread over x.
-pub fn assert_gradient(
-    what: &str,
-    loss: impl Fn(&[f32]) -> f64,
-    x: &[f32],
-    analytic: &[f32],
-    samples: usize,
-) {
+pub fn assert_gradient(what: &str, loss: impl Fn(&[f32]) -> f64, x: &[f32], analytic: &[f32], samples: usize) {
     let eps = 1e-2f32;
     let stride = (x.len() / samples.max(1)).max(1);
     let mut probe = x.to_vec();
@@ -89,26 +82,17 @@ pub fn assert_gradient(
 
 /// `sum(y * r)`: a scalar loss whose gradient with respect to y is r.
 pub fn dot(y: &[f32], r: &[f32]) -> f64 {
-    y.iter()
-        .zip(r)
-        .map(|(&a, &b)| f64::from(a) * f64::from(b))
-        .sum()
+    y.iter().zip(r).map(|(&a, &b)| f64::from(a) * f64::from(b)).sum()
 }
 
 /// `$MANIFOLD_SHARED/<relative>`, or `None` when the variable is unset, after printing that the
 /// named test did not run and why. A set variable with a missing file fails, naming the path.
 pub fn shared_file(test: &str, relative: &str) -> Option<PathBuf> {
     let Some(root) = std::env::var_os("MANIFOLD_SHARED") else {
-        println!(
-            "{test}: not run: MANIFOLD_SHARED is unset (set it to the folder holding data/, e.g. ../shared)"
-        );
+        println!("{test}: not run: MANIFOLD_SHARED is unset (set it to the folder holding data/, e.g. ../shared)");
         return None;
     };
     let path = PathBuf::from(root).join(relative);
-    assert!(
-        path.is_file(),
-        "{test}: MANIFOLD_SHARED is set but {} does not exist",
-        path.display()
-    );
+    assert!(path.is_file(), "{test}: MANIFOLD_SHARED is set but {} does not exist", path.display());
     Some(path)
 }

@@ -29,9 +29,7 @@ pub struct Args {
 
 impl Args {
     fn wants(&self, name: &str) -> bool {
-        self.filter
-            .as_ref()
-            .is_none_or(|f| name.contains(f.as_str()))
+        self.filter.as_ref().is_none_or(|f| name.contains(f.as_str()))
     }
 }
 
@@ -74,57 +72,50 @@ fn emit(gpu: &Gpu, args: &Args, r: &Record) {
             Some(Rate::WindowsPerSecond(w)) => format!("{w:8.2} windows/s"),
             None => String::new(),
         };
-        println!(
-            "{:<24} {:<34} {:>10.4} s {rate:>18}   max error {:.1e}",
-            r.name, r.shape, r.seconds, r.max_error
-        );
+        println!("{:<24} {:<34} {:>10.4} s {rate:>18}   max error {:.1e}", r.name, r.shape, r.seconds, r.max_error);
     }
 }
 
 fn max_error(got: &[f32], want: &[f32]) -> f64 {
-    got.iter()
-        .zip(want)
-        .map(|(g, w)| f64::from((g - w).abs()))
-        .fold(0.0, f64::max)
+    got.iter().zip(want).map(|(g, w)| f64::from((g - w).abs())).fold(0.0, f64::max)
+}
+
+/// NaN is never within.
+fn within(got: f32, want: f32, atol: f32, rtol: f32) -> bool {
+    (got - want).abs() <= atol + want.abs() * rtol
 }
 
 /// Fails unless every element is within `atol + |want| * rtol`.
 fn validate(what: &str, got: &[f32], want: &[f32], atol: f32, rtol: f32) -> Result<f64> {
     if got.len() != want.len() {
-        bail!(
-            "{what}: {} values against the reference's {}",
-            got.len(),
-            want.len()
-        );
+        bail!("{what}: {} values against the reference's {}", got.len(), want.len());
     }
-    if let Some((i, (g, w))) = got
-        .iter()
-        .zip(want)
-        .enumerate()
-        .find(|(_, (g, w))| !((*g - *w).abs() <= atol + w.abs() * rtol))
-    {
-        bail!(
-            "{what} disagrees with its CPU reference at [{i}]: GPU {g}, reference {w}; not timing it"
-        );
+    if let Some((i, (g, w))) = got.iter().zip(want).enumerate().find(|(_, (g, w))| !within(**g, **w, atol, rtol)) {
+        bail!("{what} disagrees with its CPU reference at [{i}]: GPU {g}, reference {w}; not timing it");
     }
     Ok(max_error(got, want))
 }
 
-/// Submits `dispatches` `reps` times and waits: seconds per repetition.
+/// Median seconds of `reps` timed runs, each submitted and waited for, after one warm-up run.
+/// The median, because a shared 2-core machine has outliers both ways.
 fn time(gpu: &Gpu, dispatches: &[Dispatch], reps: u32) -> Result<f64> {
     gpu.run(dispatches)?; // warm: compiled, caches touched
-    let start = Instant::now();
-    for _ in 0..reps {
-        gpu.submit(dispatches)?;
+    median_of(reps, || gpu.run(dispatches).map_err(Into::into))
+}
+
+fn median_of(reps: u32, mut run: impl FnMut() -> Result<()>) -> Result<f64> {
+    let mut seconds = Vec::new();
+    for _ in 0..reps.max(1) {
+        let start = Instant::now();
+        run()?;
+        seconds.push(start.elapsed().as_secs_f64());
     }
-    gpu.wait()?;
-    Ok(start.elapsed().as_secs_f64() / f64::from(reps))
+    seconds.sort_by(f64::total_cmp);
+    Ok(seconds[seconds.len() / 2])
 }
 
 fn seeded(len: usize, seed: u64) -> Vec<f32> {
-    (0..len)
-        .map(|i| manifold_core::rng::uniform(i as u32, Seed(seed)) * 2.0 - 1.0)
-        .collect()
+    (0..len).map(|i| manifold_core::rng::uniform(i as u32, Seed(seed)) * 2.0 - 1.0).collect()
 }
 
 pub fn run(args: &Args) -> Result<()> {
@@ -150,13 +141,10 @@ fn fma_peak(gpu: &Gpu, args: &Args) -> Result<()> {
     gpu.run([&op])?;
     let got = out.download(gpu)?;
     let probe = [0, 1, 777, invocations - 1];
-    let want: Vec<f32> = probe
-        .iter()
-        .map(|&i| fma::reference(i as u32, iterations))
-        .collect();
+    let want: Vec<f32> = probe.iter().map(|&i| fma::reference(i as u32, iterations)).collect();
     let got: Vec<f32> = probe.iter().map(|&i| got[i]).collect();
     let error = validate("fma/peak", &got, &want, 1e-3, 1e-4)?;
-    let reps = if args.quick { 3 } else { 20 };
+    let reps = if args.quick { 5 } else { 21 };
     let seconds = time(gpu, std::slice::from_ref(&op), reps)?;
     let flops = (invocations as u64 * u64::from(iterations) * fma::CHAINS * 2) as f64;
     emit(
@@ -175,11 +163,7 @@ fn fma_peak(gpu: &Gpu, args: &Args) -> Result<()> {
 }
 
 fn conv(gpu: &Gpu, args: &Args) -> Result<()> {
-    let layer = Conv1d {
-        c_in: 73,
-        c_out: 256,
-        width: 25,
-    };
+    let layer = Conv1d { c_in: 73, c_out: 256, width: 25 };
     let (batch, frames) = (16, 240);
     let input = Shape::new(batch, layer.c_in, frames);
     let output = input.with_channels(layer.c_out);
@@ -190,24 +174,12 @@ fn conv(gpu: &Gpu, args: &Args) -> Result<()> {
     let dy = seeded(output.len(), 4);
     let (xt, wt, bt) = (Tensor::from_slice(gpu, input, &x)?, flat(&w)?, flat(&b)?);
     let dyt = Tensor::from_slice(gpu, output, &dy)?;
-    let (yt, dxt, dwt) = (
-        Tensor::zeros(gpu, output)?,
-        Tensor::zeros(gpu, input)?,
-        flat(&vec![0.0; w.len()])?,
-    );
-    let shape = format!(
-        "{}->{} w{} batch {batch} frames {frames}",
-        layer.c_in, layer.c_out, layer.width
-    );
+    let (yt, dxt, dwt) = (Tensor::zeros(gpu, output)?, Tensor::zeros(gpu, input)?, flat(&vec![0.0; w.len()])?);
+    let shape = format!("{}->{} w{} batch {batch} frames {frames}", layer.c_in, layer.c_out, layer.width);
     let flops = 2.0 * (batch * frames * layer.macs_per_frame()) as f64;
-    let reps = if args.quick { 2 } else { 10 };
-    let cases: [(
-        &'static str,
-        [Dispatch; 2],
-        &Tensor,
-        Box<dyn Fn() -> Vec<f32>>,
-        f32,
-    ); 3] = [
+    let reps = if args.quick { 3 } else { 11 };
+    type Reference<'a> = Box<dyn Fn() -> Vec<f32> + 'a>;
+    let cases: [(&'static str, [Dispatch; 2], &Tensor, Reference, f32); 3] = [
         (
             "conv1d/forward",
             conv1d::forward(gpu, layer, &xt, wt.view(), bt.view(), &yt)?,
@@ -270,9 +242,7 @@ fn train_step(gpu: &Gpu, args: &Args, batch: usize) -> Result<()> {
         decoder_bias: get(DECODER_BIAS)?,
     };
     let first = Instant::now();
-    let losses = step
-        .step(gpu, true)?
-        .context("the first step returns its loss")?;
+    let losses = step.step(gpu, true)?.context("the first step returns its loss")?;
     let first_seconds = started.elapsed().as_secs_f64();
     let first_step_only = first.elapsed().as_secs_f64();
     // Validate: the first item of the batch against the reference forward pass (the masks depend on
@@ -281,32 +251,17 @@ fn train_step(gpu: &Gpu, args: &Args, batch: usize) -> Result<()> {
     let frames = shape.frames;
     let item = config.channels * frames;
     let y = step.output().download(gpu)?;
-    let want = manifold_model::reference::forward(
-        config,
-        &weights,
-        1,
-        frames,
-        &x[..item],
-        step_seeds(seed, 1),
-    );
+    let want = manifold_model::reference::forward(config, &weights, 1, frames, &x[..item], step_seeds(seed, 1));
     let mut error = validate("cae/train_step output", &y[..item], &want.y, 1e-4, 1e-3)?;
     let mse = reference::mse::forward(1.0, &y, &x);
-    error = error.max(validate(
-        "cae/train_step loss",
-        &[losses[0]],
-        &[mse],
-        0.0,
-        1e-4,
-    )?);
+    error = error.max(validate("cae/train_step loss", &[losses[0]], &[mse], 0.0, 1e-4)?);
     if batch == 1 {
         emit(
             gpu,
             args,
             &Record {
                 name: "cae/first_step",
-                shape:
-                    "73->256->73 w25 batch 1 frames 240, model build and pipeline compiles included"
-                        .into(),
+                shape: "73->256->73 w25 batch 1 frames 240, model build and pipeline compiles included".into(),
                 seconds: first_seconds,
                 rate: None,
                 reps: 1,
@@ -317,24 +272,17 @@ fn train_step(gpu: &Gpu, args: &Args, batch: usize) -> Result<()> {
     }
     let reps = match (args.quick, batch) {
         (true, 64) => 1,
-        (true, _) => 2,
+        (true, _) => 3,
         (false, 64) => 3,
-        (false, _) => 10,
+        (false, _) => 9,
     };
-    step.step(gpu, true)?;
-    let start = Instant::now();
-    for _ in 0..reps {
+    let seconds = median_of(reps, || {
         step.step(gpu, false)?;
-    }
-    let losses = step
-        .step(gpu, true)?
-        .context("the last step returns its loss")?;
-    let seconds = start.elapsed().as_secs_f64() / f64::from(reps + 1);
+        gpu.wait().map_err(Into::into)
+    })?;
+    let losses = step.step(gpu, true)?.context("the last step returns its loss")?;
     if !losses.iter().all(|l| l.is_finite()) {
-        bail!(
-            "cae/train_step: loss {losses:?} after {} steps",
-            step.steps()
-        );
+        bail!("cae/train_step: loss {losses:?} after {} steps", step.steps());
     }
     emit(
         gpu,
@@ -344,7 +292,7 @@ fn train_step(gpu: &Gpu, args: &Args, batch: usize) -> Result<()> {
             shape: format!("73->256->73 w25 batch {batch} frames 240"),
             seconds,
             rate: Some(Rate::WindowsPerSecond(batch as f64 / seconds)),
-            reps: reps + 1,
+            reps,
             max_error: error,
         },
     );

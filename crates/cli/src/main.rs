@@ -5,11 +5,7 @@ mod bench;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(
-    name = "manifold",
-    version,
-    about = "Learn and use motion manifolds on any Vulkan, Metal or DX12 GPU"
-)]
+#[command(name = "manifold", version, about = "Learn and use motion manifolds on any Vulkan, Metal or DX12 GPU")]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -26,27 +26,13 @@ pub enum Error {
         "{what} needs {bytes} bytes, more than this device's max_storage_buffer_binding_size \
          of {limit} bytes; use a smaller batch or fewer frames"
     )]
-    TooLarge {
-        what: String,
-        bytes: u64,
-        limit: u64,
-    },
+    TooLarge { what: String, bytes: u64, limit: u64 },
 
-    #[error(
-        "{what} needs {groups} workgroups in one dimension, over this device's limit of {limit}"
-    )]
-    TooManyWorkgroups {
-        what: String,
-        groups: u64,
-        limit: u32,
-    },
+    #[error("{what} needs {groups} workgroups in one dimension, over this device's limit of {limit}")]
+    TooManyWorkgroups { what: String, groups: u64, limit: u32 },
 
     #[error("shape mismatch in {op}: expected {expected}, got {got}")]
-    Shape {
-        op: &'static str,
-        expected: String,
-        got: String,
-    },
+    Shape { op: &'static str, expected: String, got: String },
 
     #[error("no parameter named `{0}` in the parameter store")]
     UnknownParameter(String),
@@ -64,14 +50,6 @@ pub enum Error {
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// Builds a shape error from anything printable.
-pub(crate) fn shape_error(
-    op: &'static str,
-    expected: impl std::fmt::Debug,
-    got: impl std::fmt::Debug,
-) -> Error {
-    Error::Shape {
-        op,
-        expected: format!("{expected:?}"),
-        got: format!("{got:?}"),
-    }
+pub(crate) fn shape_error(op: &'static str, expected: impl std::fmt::Debug, got: impl std::fmt::Debug) -> Error {
+    Error::Shape { op, expected: format!("{expected:?}"), got: format!("{got:?}") }
 }

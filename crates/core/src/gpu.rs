@@ -1,6 +1,7 @@
 //! The one GPU context: adapter choice, device and queue, the lazy pipeline cache, dispatch and readback.
 
 use std::collections::HashMap;
+use std::collections::hash_map::Entry;
 use std::num::NonZeroU64;
 use std::sync::{Arc, Mutex};
 
@@ -30,9 +31,7 @@ impl Selection {
             }),
             _ => None,
         };
-        let adapter = std::env::var("MANIFOLD_ADAPTER")
-            .ok()
-            .filter(|name| !name.is_empty());
+        let adapter = std::env::var("MANIFOLD_ADAPTER").ok().filter(|name| !name.is_empty());
         Ok(Selection { backend, adapter })
     }
 }
@@ -69,8 +68,7 @@ impl Dispatch {
 
     /// Queues a params update; it lands before the next submit.
     pub fn set_params<P: Pod>(&self, gpu: &Gpu, params: &P) {
-        gpu.queue
-            .write_buffer(&self.uniform, 0, bytemuck::bytes_of(params));
+        gpu.queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(params));
     }
 
     pub fn record(&self, pass: &mut wgpu::ComputePass<'_>) {
@@ -109,9 +107,8 @@ impl Gpu {
 
     /// Opens the best adapter matching `selection`: discrete, then integrated, then CPU (lavapipe).
     pub fn with_selection(selection: &Selection) -> Result<Self> {
-        let backends = selection
-            .backend
-            .unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12);
+        let backends =
+            selection.backend.unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12);
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
             backends,
             ..wgpu::InstanceDescriptor::new_without_display_handle()
@@ -142,16 +139,11 @@ impl Gpu {
             required_limits: limits.clone(),
             ..Default::default()
         }))
-        .map_err(|e| Error::RequestDevice {
-            adapter: info.name.clone(),
-            message: e.to_string(),
-        })?;
+        .map_err(|e| Error::RequestDevice { adapter: info.name.clone(), message: e.to_string() })?;
         let uncaptured = Arc::new(Mutex::new(Vec::new()));
         let sink = uncaptured.clone();
         device.on_uncaptured_error(Arc::new(move |error: wgpu::Error| {
-            sink.lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .push(error.to_string());
+            sink.lock().unwrap_or_else(|p| p.into_inner()).push(error.to_string());
         }));
         Ok(Gpu {
             device,
@@ -183,24 +175,17 @@ impl Gpu {
 
     /// Driver and version, e.g. `llvmpipe Mesa 22.3.6 (LLVM 15.0.6)`.
     pub fn driver(&self) -> String {
-        format!("{} {}", self.info.driver, self.info.driver_info)
-            .trim()
-            .to_string()
+        format!("{} {}", self.info.driver, self.info.driver_info).trim().to_string()
     }
 
     /// How many pipelines have been compiled so far; each kernel compiles once, on first use.
     pub fn compiled_pipelines(&self) -> usize {
-        self.pipelines
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .len()
+        self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).len()
     }
 
     /// Largest buffer one binding may cover.
     pub fn max_binding_bytes(&self) -> u64 {
-        self.limits
-            .max_storage_buffer_binding_size
-            .min(self.limits.max_buffer_size)
+        self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size)
     }
 
     /// Alignment of storage-binding offsets, in bytes.
@@ -216,26 +201,13 @@ impl Gpu {
         let validation = pollster::block_on(validation.pop());
         let oom = pollster::block_on(oom.pop());
         if oom.is_some() {
-            return Err(Error::OutOfMemory {
-                context: context.to_string(),
-            });
+            return Err(Error::OutOfMemory { context: context.to_string() });
         }
         if let Some(error) = validation {
-            return Err(Error::Validation {
-                context: context.to_string(),
-                message: error.to_string(),
-            });
+            return Err(Error::Validation { context: context.to_string(), message: error.to_string() });
         }
-        if let Some(message) = self
-            .uncaptured
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .pop()
-        {
-            return Err(Error::Validation {
-                context: context.to_string(),
-                message,
-            });
+        if let Some(message) = self.uncaptured.lock().unwrap_or_else(|p| p.into_inner()).pop() {
+            return Err(Error::Validation { context: context.to_string(), message });
         }
         Ok(value)
     }
@@ -244,19 +216,13 @@ impl Gpu {
     pub fn storage_buffer(&self, what: &str, bytes: u64) -> Result<wgpu::Buffer> {
         let limit = self.max_binding_bytes();
         if bytes > limit {
-            return Err(Error::TooLarge {
-                what: what.to_string(),
-                bytes,
-                limit,
-            });
+            return Err(Error::TooLarge { what: what.to_string(), bytes, limit });
         }
         self.scoped(what, || {
             self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(what),
                 size: bytes.max(4).next_multiple_of(4),
-                usage: wgpu::BufferUsages::STORAGE
-                    | wgpu::BufferUsages::COPY_SRC
-                    | wgpu::BufferUsages::COPY_DST,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             })
         })
@@ -269,17 +235,15 @@ impl Gpu {
         }
         let shader = kernel.shader();
         let mut modules = self.modules.lock().unwrap_or_else(|p| p.into_inner());
-        if !modules.contains_key(&shader) {
-            let module = self.scoped(shader.file(), || {
-                self.device
-                    .create_shader_module(wgpu::ShaderModuleDescriptor {
-                        label: Some(shader.file()),
-                        source: wgpu::ShaderSource::Wgsl(shader.source().into()),
-                    })
-            })?;
-            modules.insert(shader, module);
-        }
-        let module = &modules[&shader];
+        let module = match modules.entry(shader) {
+            Entry::Occupied(found) => found.into_mut(),
+            Entry::Vacant(slot) => slot.insert(self.scoped(shader.file(), || {
+                self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                    label: Some(shader.file()),
+                    source: wgpu::ShaderSource::Wgsl(shader.source().into()),
+                })
+            })?),
+        };
         let entries: Vec<wgpu::BindGroupLayoutEntry> = kernel
             .bindings()
             .iter()
@@ -300,29 +264,23 @@ impl Gpu {
             .collect();
         let context = format!("{}::{}", shader.file(), kernel.entry());
         let pipeline = self.scoped(&context, || {
-            let layout = self
-                .device
-                .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                    label: Some(kernel.entry()),
-                    entries: &entries,
-                });
-            let pipeline_layout =
-                self.device
-                    .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                        label: Some(kernel.entry()),
-                        bind_group_layouts: &[Some(&layout)],
-                        immediate_size: 0,
-                    });
-            let pipeline = self
-                .device
-                .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some(&context),
-                    layout: Some(&pipeline_layout),
-                    module,
-                    entry_point: Some(kernel.entry()),
-                    compilation_options: Default::default(),
-                    cache: None,
-                });
+            let layout = self.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some(kernel.entry()),
+                entries: &entries,
+            });
+            let pipeline_layout = self.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(kernel.entry()),
+                bind_group_layouts: &[Some(&layout)],
+                immediate_size: 0,
+            });
+            let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(&context),
+                layout: Some(&pipeline_layout),
+                module,
+                entry_point: Some(kernel.entry()),
+                compilation_options: Default::default(),
+                cache: None,
+            });
             Pipeline { pipeline, layout }
         })?;
         let pipeline = Arc::new(pipeline);
@@ -349,11 +307,7 @@ impl Gpu {
         }
         let limit = self.limits.max_compute_workgroups_per_dimension;
         if let Some(&too_many) = groups.iter().find(|&&g| g > limit) {
-            return Err(Error::TooManyWorkgroups {
-                what: format!("{kernel:?}"),
-                groups: u64::from(too_many),
-                limit,
-            });
+            return Err(Error::TooManyWorkgroups { what: format!("{kernel:?}"), groups: u64::from(too_many), limit });
         }
         let pipeline = self.pipeline(kernel)?;
         let bytes = bytemuck::bytes_of(params);
@@ -365,10 +319,7 @@ impl Gpu {
                 mapped_at_creation: false,
             });
             self.queue.write_buffer(&uniform, 0, bytes);
-            let mut entries = vec![wgpu::BindGroupEntry {
-                binding: table[0].0,
-                resource: uniform.as_entire_binding(),
-            }];
+            let mut entries = vec![wgpu::BindGroupEntry { binding: table[0].0, resource: uniform.as_entire_binding() }];
             for (&(binding, _), view) in table[1..].iter().zip(views) {
                 entries.push(wgpu::BindGroupEntry {
                     binding,
@@ -384,21 +335,12 @@ impl Gpu {
                 layout: &pipeline.layout,
                 entries: &entries,
             });
-            Dispatch {
-                kernel,
-                pipeline: pipeline.clone(),
-                bind_group,
-                uniform,
-                groups,
-            }
+            Dispatch { kernel, pipeline: pipeline.clone(), bind_group, uniform, groups }
         })
     }
 
     /// Records `dispatches` in order into one encoder and submits it once. Does not wait.
-    pub fn submit<'a>(
-        &self,
-        dispatches: impl IntoIterator<Item = &'a Dispatch>,
-    ) -> Result<wgpu::SubmissionIndex> {
+    pub fn submit<'a>(&self, dispatches: impl IntoIterator<Item = &'a Dispatch>) -> Result<wgpu::SubmissionIndex> {
         self.scoped("submit", || {
             let mut encoder = self.device.create_command_encoder(&Default::default());
             {
@@ -419,10 +361,7 @@ impl Gpu {
 
     /// Blocks until all submitted work is done.
     pub fn wait(&self) -> Result<()> {
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map(|_| ())
-            .map_err(|e| Error::Readback(e.to_string()))
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map(|_| ()).map_err(|e| Error::Readback(e.to_string()))
     }
 
     /// Copies `view` back to the host as f32s, waiting for the GPU.
@@ -451,31 +390,20 @@ impl Gpu {
             let _ = sender.send(result);
         });
         self.wait()?;
-        receiver
-            .recv()
-            .map_err(|e| Error::Readback(e.to_string()))?
-            .map_err(|e| Error::Readback(e.to_string()))?;
-        let bytes = staging
-            .get_mapped_range(..)
-            .map_err(|e| Error::Readback(e.to_string()))?
-            .to_vec();
+        receiver.recv().map_err(|e| Error::Readback(e.to_string()))?.map_err(|e| Error::Readback(e.to_string()))?;
+        let bytes = staging.get_mapped_range(..).map_err(|e| Error::Readback(e.to_string()))?.to_vec();
         staging.unmap();
         Ok(bytes[..view.size as usize].to_vec())
     }
 
     /// Writes `data` into `view` (queued; lands before the next submit).
     pub fn write(&self, view: View<'_>, data: &[f32]) {
-        self.queue
-            .write_buffer(view.buffer, view.offset, bytemuck::cast_slice(data));
+        self.queue.write_buffer(view.buffer, view.offset, bytemuck::cast_slice(data));
     }
 
     /// Workgroup grid for `n` workgroups, folded into y when x would exceed the device limit.
     pub fn grid(&self, n: u32) -> [u32; 3] {
         let limit = self.limits.max_compute_workgroups_per_dimension.max(1);
-        if n <= limit {
-            [n.max(1), 1, 1]
-        } else {
-            [limit, n.div_ceil(limit), 1]
-        }
+        if n <= limit { [n.max(1), 1, 1] } else { [limit, n.div_ceil(limit), 1] }
     }
 }

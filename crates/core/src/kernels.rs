@@ -136,9 +136,7 @@ impl Kernel {
     pub fn shader(self) -> Shader {
         use Kernel::*;
         match self {
-            Conv1dForward | Conv1dBackwardInput | Conv1dBackwardWeight | Conv1dBackwardBias => {
-                Shader::Conv1d
-            }
+            Conv1dForward | Conv1dBackwardInput | Conv1dBackwardWeight | Conv1dBackwardBias => Shader::Conv1d,
             MaxPoolForward | MaxPoolBackward => Shader::MaxPool,
             DepoolForward | DepoolBackward => Shader::Depool,
             ActivationForward | ActivationBackward => Shader::Activation,
@@ -157,13 +155,13 @@ impl Kernel {
     pub fn entry(self) -> &'static str {
         use Kernel::*;
         match self {
-            Conv1dForward | MaxPoolForward | DepoolForward | ActivationForward | DropoutForward
-            | MseForward | L1Forward | GramForward => "forward",
+            Conv1dForward | MaxPoolForward | DepoolForward | ActivationForward | DropoutForward | MseForward
+            | L1Forward | GramForward => "forward",
             Conv1dBackwardInput => "backward_input",
             Conv1dBackwardWeight => "backward_weight",
             Conv1dBackwardBias => "backward_bias",
-            MaxPoolBackward | DepoolBackward | ActivationBackward | DropoutBackward
-            | MseBackward | L1Backward | GramBackward => "backward",
+            MaxPoolBackward | DepoolBackward | ActivationBackward | DropoutBackward | MseBackward | L1Backward
+            | GramBackward => "backward",
             ReduceSum => "sum",
             AdamStep => "step",
             PackBlocks => "blocks",
@@ -177,13 +175,7 @@ impl Kernel {
         use Kernel::*;
         match self {
             // params, src (x), packed weight, bias, dst (y)
-            Conv1dForward => &[
-                (0, Uniform),
-                (1, Read),
-                (2, Read),
-                (3, Read),
-                (4, ReadWrite),
-            ],
+            Conv1dForward => &[(0, Uniform), (1, Read), (2, Read), (3, Read), (4, ReadWrite)],
             // params, src (dy), packed transposed weight, dst (dx)
             Conv1dBackwardInput => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
             // params, src (x), packed dy, grad_weight
@@ -195,9 +187,7 @@ impl Kernel {
             // params, dy, argmax, dx
             MaxPoolBackward => &[(0, Uniform), (4, Read), (5, Read), (6, ReadWrite)],
             // params, x, y
-            DepoolForward | ActivationForward | DropoutForward => {
-                &[(0, Uniform), (1, Read), (2, ReadWrite)]
-            }
+            DepoolForward | ActivationForward | DropoutForward => &[(0, Uniform), (1, Read), (2, ReadWrite)],
             // params, dy, dx
             DepoolBackward | DropoutBackward => &[(0, Uniform), (3, Read), (4, ReadWrite)],
             // params, x, dy, dx
@@ -213,13 +203,7 @@ impl Kernel {
             // params, partials, out
             ReduceSum => &[(0, Uniform), (1, Read), (2, ReadWrite)],
             // params, param, grad, m, v
-            AdamStep => &[
-                (0, Uniform),
-                (1, ReadWrite),
-                (2, Read),
-                (3, ReadWrite),
-                (4, ReadWrite),
-            ],
+            AdamStep => &[(0, Uniform), (1, ReadWrite), (2, Read), (3, ReadWrite), (4, ReadWrite)],
             // params, h, g
             GramForward => &[(0, Uniform), (1, Read), (2, ReadWrite)],
             // params, h, dg, dh

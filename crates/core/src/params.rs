@@ -38,11 +38,7 @@ impl ParamStore {
         let mut slots = Vec::with_capacity(layout.len());
         let mut offset = 0;
         for &(name, len) in layout {
-            slots.push(Slot {
-                name: name.to_string(),
-                offset,
-                len,
-            });
+            slots.push(Slot { name: name.to_string(), offset, len });
             offset = (offset + len).next_multiple_of(align);
         }
         let bytes = (offset * 4) as u64;
@@ -75,10 +71,7 @@ impl ParamStore {
     }
 
     pub fn slot(&self, name: &str) -> Result<&Slot> {
-        self.slots
-            .iter()
-            .find(|s| s.name == name)
-            .ok_or_else(|| Error::UnknownParameter(name.to_string()))
+        self.slots.iter().find(|s| s.name == name).ok_or_else(|| Error::UnknownParameter(name.to_string()))
     }
 
     fn buffer(&self, part: Part) -> &wgpu::Buffer {
@@ -93,30 +86,18 @@ impl ParamStore {
     /// The named parameter's range in one of the four buffers.
     pub fn view(&self, part: Part, name: &str) -> Result<View<'_>> {
         let slot = self.slot(name)?;
-        Ok(View {
-            buffer: self.buffer(part),
-            offset: (slot.offset * 4) as u64,
-            size: (slot.len * 4) as u64,
-        })
+        Ok(View { buffer: self.buffer(part), offset: (slot.offset * 4) as u64, size: (slot.len * 4) as u64 })
     }
 
     /// The whole flat buffer.
     pub fn all(&self, part: Part) -> View<'_> {
-        View {
-            buffer: self.buffer(part),
-            offset: 0,
-            size: (self.len * 4) as u64,
-        }
+        View { buffer: self.buffer(part), offset: 0, size: (self.len * 4) as u64 }
     }
 
     pub fn upload(&self, gpu: &Gpu, part: Part, name: &str, data: &[f32]) -> Result<()> {
         let slot = self.slot(name)?;
         if data.len() != slot.len {
-            return Err(crate::error::shape_error(
-                "ParamStore::upload",
-                slot.len,
-                data.len(),
-            ));
+            return Err(crate::error::shape_error("ParamStore::upload", slot.len, data.len()));
         }
         gpu.write(self.view(part, name)?, data);
         Ok(())

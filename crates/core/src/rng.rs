@@ -17,9 +17,7 @@ impl Seed {
 
     /// An independent seed for sub-stream `index` (a layer, a step), by SplitMix64.
     pub fn derive(self, index: u64) -> Seed {
-        let mut z = self
-            .0
-            .wrapping_add(0x9E37_79B9_7F4A_7C15u64.wrapping_mul(index.wrapping_add(1)));
+        let mut z = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15u64.wrapping_mul(index.wrapping_add(1)));
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         Seed(z ^ (z >> 31))

@@ -13,11 +13,7 @@ pub struct Shape {
 
 impl Shape {
     pub const fn new(batch: usize, channels: usize, frames: usize) -> Self {
-        Shape {
-            batch,
-            channels,
-            frames,
-        }
+        Shape { batch, channels, frames }
     }
 
     pub const fn len(&self) -> usize {
@@ -88,11 +84,7 @@ impl Tensor {
     }
 
     pub fn view(&self) -> View<'_> {
-        View {
-            buffer: &self.buffer,
-            offset: 0,
-            size: (self.shape.len() * 4) as u64,
-        }
+        View { buffer: &self.buffer, offset: 0, size: (self.shape.len() * 4) as u64 }
     }
 }
 
@@ -104,10 +96,7 @@ pub struct Indices {
 
 impl Indices {
     pub fn zeros(gpu: &Gpu, len: usize) -> Result<Self> {
-        Ok(Indices {
-            buffer: gpu.storage_buffer("indices", (len * 4) as u64)?,
-            len,
-        })
+        Ok(Indices { buffer: gpu.storage_buffer("indices", (len * 4) as u64)?, len })
     }
 
     pub fn len(&self) -> usize {
@@ -119,11 +108,7 @@ impl Indices {
     }
 
     pub fn view(&self) -> View<'_> {
-        View {
-            buffer: &self.buffer,
-            offset: 0,
-            size: (self.len * 4) as u64,
-        }
+        View { buffer: &self.buffer, offset: 0, size: (self.len * 4) as u64 }
     }
 
     pub fn download(&self, gpu: &Gpu) -> Result<Vec<u32>> {

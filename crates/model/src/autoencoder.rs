@@ -28,13 +28,7 @@ pub struct AutoencoderConfig {
 
 impl Default for AutoencoderConfig {
     fn default() -> Self {
-        AutoencoderConfig {
-            channels: 73,
-            hidden: 256,
-            width: 25,
-            dropout: 0.25,
-            l1: 0.01,
-        }
+        AutoencoderConfig { channels: 73, hidden: 256, width: 25, dropout: 0.25, l1: 0.01 }
     }
 }
 
@@ -54,16 +48,8 @@ pub struct Autoencoder {
 impl Autoencoder {
     /// A fresh model: Glorot-uniform weights from `seed`, zero biases.
     pub fn new(gpu: &Gpu, config: AutoencoderConfig, seed: Seed) -> Result<Self> {
-        let encoder = Conv1d {
-            c_in: config.channels,
-            c_out: config.hidden,
-            width: config.width,
-        };
-        let decoder = Conv1d {
-            c_in: config.hidden,
-            c_out: config.channels,
-            width: config.width,
-        };
+        let encoder = Conv1d { c_in: config.channels, c_out: config.hidden, width: config.width };
+        let decoder = Conv1d { c_in: config.hidden, c_out: config.channels, width: config.width };
         let store = ParamStore::new(
             gpu,
             &[
@@ -73,24 +59,9 @@ impl Autoencoder {
                 (DECODER_BIAS, decoder.c_out),
             ],
         )?;
-        store.upload(
-            gpu,
-            Part::Value,
-            ENCODER_WEIGHT,
-            &glorot_uniform(encoder, seed.derive(0)),
-        )?;
-        store.upload(
-            gpu,
-            Part::Value,
-            DECODER_WEIGHT,
-            &glorot_uniform(decoder, seed.derive(1)),
-        )?;
-        Ok(Autoencoder {
-            config,
-            encoder,
-            decoder,
-            store,
-        })
+        store.upload(gpu, Part::Value, ENCODER_WEIGHT, &glorot_uniform(encoder, seed.derive(0)))?;
+        store.upload(gpu, Part::Value, DECODER_WEIGHT, &glorot_uniform(decoder, seed.derive(1)))?;
+        Ok(Autoencoder { config, encoder, decoder, store })
     }
 
     /// Φ(x) at inference: x `(batch, channels, frames)` to H `(batch, hidden, frames/2)`.

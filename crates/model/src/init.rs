@@ -8,7 +8,5 @@ use manifold_core::rng::uniform;
 pub fn glorot_uniform(layer: Conv1d, seed: Seed) -> Vec<f32> {
     let fan = ((layer.c_in + layer.c_out) * layer.width) as f64;
     let bound = (6.0 / fan).sqrt();
-    (0..layer.weight_len())
-        .map(|i| ((f64::from(uniform(i as u32, seed)) * 2.0 - 1.0) * bound) as f32)
-        .collect()
+    (0..layer.weight_len()).map(|i| ((f64::from(uniform(i as u32, seed)) * 2.0 - 1.0) * bound) as f32).collect()
 }

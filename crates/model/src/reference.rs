@@ -31,18 +31,7 @@ pub struct Forward {
 
 fn layers(config: AutoencoderConfig) -> (Conv1d, Conv1d) {
     let (c, hid, width) = (config.channels, config.hidden, config.width);
-    (
-        Conv1d {
-            c_in: c,
-            c_out: hid,
-            width,
-        },
-        Conv1d {
-            c_in: hid,
-            c_out: c,
-            width,
-        },
-    )
+    (Conv1d { c_in: c, c_out: hid, width }, Conv1d { c_in: hid, c_out: c, width })
 }
 
 /// The training-mode forward pass: dropout, conv, ReLU, max-pool, random depool, dropout, conv.
@@ -57,35 +46,11 @@ pub fn forward(
     let (enc, dec) = layers(config);
     let rate = config.dropout;
     let dropped = dropout::forward(rate, seeds[0], x);
-    let z = conv1d::forward(
-        enc,
-        batch,
-        frames,
-        &dropped,
-        &weights.encoder_weight,
-        &weights.encoder_bias,
-    );
+    let z = conv1d::forward(enc, batch, frames, &dropped, &weights.encoder_weight, &weights.encoder_bias);
     let (h, argmax) = maxpool::forward(&activation::forward(Activation::Relu, &z));
-    let ud = dropout::forward(
-        rate,
-        seeds[2],
-        &depool::forward(Depool::Random(seeds[1]), &h),
-    );
-    let y = conv1d::forward(
-        dec,
-        batch,
-        frames,
-        &ud,
-        &weights.decoder_weight,
-        &weights.decoder_bias,
-    );
-    Forward {
-        dropped,
-        z,
-        argmax,
-        ud,
-        y,
-    }
+    let ud = dropout::forward(rate, seeds[2], &depool::forward(Depool::Random(seeds[1]), &h));
+    let y = conv1d::forward(dec, batch, frames, &ud, &weights.decoder_weight, &weights.decoder_bias);
+    Forward { dropped, z, argmax, ud, y }
 }
 
 /// Loss terms [reconstruction, encoder L1, decoder L1] and the gradients of their sum.
@@ -98,13 +63,7 @@ pub fn step(
     seeds: [Seed; 3], // input dropout, depool, hidden dropout
 ) -> ([f32; 3], Weights) {
     let (enc, dec) = layers(config);
-    let Forward {
-        dropped,
-        z,
-        argmax,
-        ud,
-        y,
-    } = forward(config, weights, batch, frames, x, seeds);
+    let Forward { dropped, z, argmax, ud, y } = forward(config, weights, batch, frames, x, seeds);
     let enc_scale = weight_scale(config.l1, ENCODER_L1_LAYERS, enc.weight_len());
     let dec_scale = weight_scale(config.l1, DECODER_L1_LAYERS, dec.weight_len());
     let losses = [
@@ -118,22 +77,11 @@ pub fn step(
     let mut decoder_weight = conv1d::backward_weight(dec, batch, frames, &ud, &dy);
     let decoder_bias = conv1d::backward_bias(dec.c_out, batch, frames, &dy);
     let dud = conv1d::backward_input(dec, batch, frames, &dy, &weights.decoder_weight);
-    let dh = depool::backward(
-        Depool::Random(seeds[1]),
-        &dropout::backward(rate, seeds[2], &dud),
-    );
+    let dh = depool::backward(Depool::Random(seeds[1]), &dropout::backward(rate, seeds[2], &dud));
     let dz = activation::backward(Activation::Relu, &z, &maxpool::backward(&dh, &argmax));
     let mut encoder_weight = conv1d::backward_weight(enc, batch, frames, &dropped, &dz);
     let encoder_bias = conv1d::backward_bias(enc.c_out, batch, frames, &dz);
     l1::backward(enc_scale, &weights.encoder_weight, &mut encoder_weight);
     l1::backward(dec_scale, &weights.decoder_weight, &mut decoder_weight);
-    (
-        losses,
-        Weights {
-            encoder_weight,
-            encoder_bias,
-            decoder_weight,
-            decoder_bias,
-        },
-    )
+    (losses, Weights { encoder_weight, encoder_bias, decoder_weight, decoder_bias })
 }

@@ -54,13 +54,7 @@ pub struct TrainStep {
 
 impl TrainStep {
     /// Builds every dispatch for batches of `shape` `(batch, channels, frames)`, frames even.
-    pub fn new(
-        gpu: &Gpu,
-        model: &Autoencoder,
-        shape: Shape,
-        adam: Adam,
-        seed: Seed,
-    ) -> Result<Self> {
+    pub fn new(gpu: &Gpu, model: &Autoencoder, shape: Shape, adam: Adam, seed: Seed) -> Result<Self> {
         let cfg = model.config;
         let store = &model.store;
         let wide = shape.with_channels(cfg.hidden);
@@ -71,14 +65,8 @@ impl TrainStep {
         let h = tensor(hidden)?;
         let argmax = Indices::zeros(gpu, hidden.len())?;
         let (u, ud, y) = (tensor(wide)?, tensor(wide)?, tensor(shape)?);
-        let (dy, dud, du, dh, da, dz) = (
-            tensor(shape)?,
-            tensor(wide)?,
-            tensor(wide)?,
-            tensor(hidden)?,
-            tensor(wide)?,
-            tensor(wide)?,
-        );
+        let (dy, dud, du, dh, da, dz) =
+            (tensor(shape)?, tensor(wide)?, tensor(wide)?, tensor(hidden)?, tensor(wide)?, tensor(wide)?);
         let losses = Losses::new(gpu, LOSS_TERMS)?;
         let value = |name| store.view(Part::Value, name);
         let grad = |name| store.view(Part::Grad, name);
@@ -91,101 +79,33 @@ impl TrainStep {
         // Forward.
         let input_dropout = d.len();
         d.push(dropout::forward(gpu, rate, s_in, &input, &dropped)?);
-        d.extend(conv1d::forward(
-            gpu,
-            model.encoder,
-            &dropped,
-            value(ENCODER_WEIGHT)?,
-            value(ENCODER_BIAS)?,
-            &z,
-        )?);
+        d.extend(conv1d::forward(gpu, model.encoder, &dropped, value(ENCODER_WEIGHT)?, value(ENCODER_BIAS)?, &z)?);
         d.push(activation::forward(gpu, Activation::Relu, &z, &a)?);
         d.push(maxpool::forward(gpu, &a, &h, &argmax)?);
         let depool_forward = d.len();
         d.push(depool::forward(gpu, Depool::Random(s_pool), &h, &u)?);
         let hidden_dropout_forward = d.len();
         d.push(dropout::forward(gpu, rate, s_hid, &u, &ud)?);
-        d.extend(conv1d::forward(
-            gpu,
-            model.decoder,
-            &ud,
-            value(DECODER_WEIGHT)?,
-            value(DECODER_BIAS)?,
-            &y,
-        )?);
+        d.extend(conv1d::forward(gpu, model.decoder, &ud, value(DECODER_WEIGHT)?, value(DECODER_BIAS)?, &y)?);
         // Loss terms.
         d.extend(mse::forward(gpu, &y, &input, 1.0, &losses, 0)?);
-        d.extend(l1::forward(
-            gpu,
-            value(ENCODER_WEIGHT)?,
-            enc_scale,
-            &losses,
-            1,
-        )?);
-        d.extend(l1::forward(
-            gpu,
-            value(DECODER_WEIGHT)?,
-            dec_scale,
-            &losses,
-            2,
-        )?);
+        d.extend(l1::forward(gpu, value(ENCODER_WEIGHT)?, enc_scale, &losses, 1)?);
+        d.extend(l1::forward(gpu, value(DECODER_WEIGHT)?, dec_scale, &losses, 2)?);
         // Backward.
         d.push(mse::backward(gpu, &y, &input, 1.0, &dy)?);
-        d.extend(conv1d::backward_weight(
-            gpu,
-            model.decoder,
-            &ud,
-            &dy,
-            grad(DECODER_WEIGHT)?,
-            false,
-        )?);
-        d.push(conv1d::backward_bias(
-            gpu,
-            model.decoder,
-            &dy,
-            grad(DECODER_BIAS)?,
-            false,
-        )?);
-        d.extend(conv1d::backward_input(
-            gpu,
-            model.decoder,
-            &dy,
-            value(DECODER_WEIGHT)?,
-            &dud,
-        )?);
+        d.extend(conv1d::backward_weight(gpu, model.decoder, &ud, &dy, grad(DECODER_WEIGHT)?, false)?);
+        d.push(conv1d::backward_bias(gpu, model.decoder, &dy, grad(DECODER_BIAS)?, false)?);
+        d.extend(conv1d::backward_input(gpu, model.decoder, &dy, value(DECODER_WEIGHT)?, &dud)?);
         let hidden_dropout_backward = d.len();
         d.push(dropout::backward(gpu, rate, s_hid, &dud, &du)?);
         let depool_backward = d.len();
         d.push(depool::backward(gpu, Depool::Random(s_pool), &du, &dh)?);
         d.push(maxpool::backward(gpu, &dh, &argmax, &da)?);
         d.push(activation::backward(gpu, Activation::Relu, &z, &da, &dz)?);
-        d.extend(conv1d::backward_weight(
-            gpu,
-            model.encoder,
-            &dropped,
-            &dz,
-            grad(ENCODER_WEIGHT)?,
-            false,
-        )?);
-        d.push(conv1d::backward_bias(
-            gpu,
-            model.encoder,
-            &dz,
-            grad(ENCODER_BIAS)?,
-            false,
-        )?);
-        d.push(l1::backward(
-            gpu,
-            value(ENCODER_WEIGHT)?,
-            enc_scale,
-            grad(ENCODER_WEIGHT)?,
-        )?);
-        d.push(l1::backward(
-            gpu,
-            value(DECODER_WEIGHT)?,
-            dec_scale,
-            grad(DECODER_WEIGHT)?,
-        )?);
+        d.extend(conv1d::backward_weight(gpu, model.encoder, &dropped, &dz, grad(ENCODER_WEIGHT)?, false)?);
+        d.push(conv1d::backward_bias(gpu, model.encoder, &dz, grad(ENCODER_BIAS)?, false)?);
+        d.push(l1::backward(gpu, value(ENCODER_WEIGHT)?, enc_scale, grad(ENCODER_WEIGHT)?)?);
+        d.push(l1::backward(gpu, value(DECODER_WEIGHT)?, dec_scale, grad(DECODER_WEIGHT)?)?);
         // Update.
         let adam_index = d.len();
         d.push(adam::step(gpu, adam, store, 1)?);
@@ -234,10 +154,7 @@ impl TrainStep {
     fn prepare(&self, gpu: &Gpu, t: u64) {
         let [s_in, s_pool, s_hid] = step_seeds(self.seed, t);
         let d = &self.dispatches;
-        d[self.input_dropout].set_params(
-            gpu,
-            &dropout::Params::new(self.input.len(), self.rate, s_in),
-        );
+        d[self.input_dropout].set_params(gpu, &dropout::Params::new(self.input.len(), self.rate, s_in));
         let pool = depool::Params::new(self.wide_len / 2, Depool::Random(s_pool));
         d[self.depool_forward].set_params(gpu, &pool);
         d[self.depool_backward].set_params(gpu, &pool);
@@ -262,10 +179,7 @@ impl TrainStep {
         let terms = [values[0], values[1], values[2]];
         let total: f32 = terms.iter().sum();
         if !total.is_finite() {
-            return Err(Error::NonFiniteLoss {
-                step: self.step,
-                value: total,
-            });
+            return Err(Error::NonFiniteLoss { step: self.step, value: total });
         }
         Ok(Some(terms))
     }

@@ -34,41 +34,20 @@ fn same(op: &'static str, a: &Tensor, b: &Tensor) -> Result<()> {
 }
 
 fn params(kind: Activation, count: usize) -> Params {
-    Params {
-        count: count as u32,
-        kind: kind as u32,
-        _p0: 0,
-        _p1: 0,
-    }
+    Params { count: count as u32, kind: kind as u32, _p0: 0, _p1: 0 }
 }
 
 /// `y = f(x)`.
 pub fn forward(gpu: &Gpu, kind: Activation, x: &Tensor, y: &Tensor) -> Result<Dispatch> {
     same("activation", x, y)?;
     let groups = gpu.grid(groups_for(x.len()));
-    gpu.dispatch(
-        Kernel::ActivationForward,
-        &params(kind, x.len()),
-        &[x.view(), y.view()],
-        groups,
-    )
+    gpu.dispatch(Kernel::ActivationForward, &params(kind, x.len()), &[x.view(), y.view()], groups)
 }
 
 /// `dx = dy * f'(x)`, with x the forward input.
-pub fn backward(
-    gpu: &Gpu,
-    kind: Activation,
-    x: &Tensor,
-    dy: &Tensor,
-    dx: &Tensor,
-) -> Result<Dispatch> {
+pub fn backward(gpu: &Gpu, kind: Activation, x: &Tensor, dy: &Tensor, dx: &Tensor) -> Result<Dispatch> {
     same("activation gradient", x, dy)?;
     same("activation gradient", x, dx)?;
     let groups = gpu.grid(groups_for(x.len()));
-    gpu.dispatch(
-        Kernel::ActivationBackward,
-        &params(kind, x.len()),
-        &[x.view(), dy.view(), dx.view()],
-        groups,
-    )
+    gpu.dispatch(Kernel::ActivationBackward, &params(kind, x.len()), &[x.view(), dy.view(), dx.view()], groups)
 }

@@ -19,12 +19,7 @@ pub struct Adam {
 
 impl Default for Adam {
     fn default() -> Self {
-        Adam {
-            lr: 1e-3,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-        }
+        Adam { lr: 1e-3, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
     }
 }
 
@@ -74,12 +69,7 @@ pub fn step(gpu: &Gpu, adam: Adam, store: &ParamStore, t: u64) -> Result<Dispatc
     gpu.dispatch(
         Kernel::AdamStep,
         &p,
-        &[
-            store.all(Part::Value),
-            store.all(Part::Grad),
-            store.all(Part::FirstMoment),
-            store.all(Part::SecondMoment),
-        ],
+        &[store.all(Part::Value), store.all(Part::Grad), store.all(Part::FirstMoment), store.all(Part::SecondMoment)],
         groups,
     )
 }

@@ -53,11 +53,7 @@ impl Params {
             return Err(shape_error("conv1d", "an odd kernel width", layer.width));
         }
         if x.channels != layer.c_in {
-            return Err(shape_error(
-                "conv1d",
-                format!("{} input channels", layer.c_in),
-                x,
-            ));
+            return Err(shape_error("conv1d", format!("{} input channels", layer.c_in), x));
         }
         Ok(Params {
             batch: x.batch as u32,
@@ -100,11 +96,7 @@ pub fn forward(
     check_len("conv1d weight", weight, layer.weight_len())?;
     check_len("conv1d bias", bias, layer.c_out)?;
     check_shape("conv1d output", y, x.shape().with_channels(layer.c_out))?;
-    let groups = [
-        params.frames.div_ceil(4 * WG),
-        params.c_out.div_ceil(BLOCK),
-        params.batch,
-    ];
+    let groups = [params.frames.div_ceil(4 * WG), params.c_out.div_ceil(BLOCK), params.batch];
     let rows = Shape::new(1, layer.c_out, layer.c_in * layer.width);
     let (packed, pack) = pack::blocks(gpu, Layout::Blocked, weight, rows)?;
     let views = [x.view(), packed.view(), bias, y.view()];
@@ -114,25 +106,11 @@ pub fn forward(
 
 /// `dx = dL/dx` from `dy`; dy `(batch, c_out, frames)`, dx `(batch, c_in, frames)`. Overwrites dx.
 /// Two dispatches: the weights transposed and time-reversed, then the correlation.
-pub fn backward_input(
-    gpu: &Gpu,
-    layer: Conv1d,
-    dy: &Tensor,
-    weight: View<'_>,
-    dx: &Tensor,
-) -> Result<[Dispatch; 2]> {
+pub fn backward_input(gpu: &Gpu, layer: Conv1d, dy: &Tensor, weight: View<'_>, dx: &Tensor) -> Result<[Dispatch; 2]> {
     let params = Params::new(layer, dx.shape(), false)?;
     check_len("conv1d weight", weight, layer.weight_len())?;
-    check_shape(
-        "conv1d output gradient",
-        dy,
-        dx.shape().with_channels(layer.c_out),
-    )?;
-    let groups = [
-        params.frames.div_ceil(4 * WG),
-        params.c_in.div_ceil(BLOCK),
-        params.batch,
-    ];
+    check_shape("conv1d output gradient", dy, dx.shape().with_channels(layer.c_out))?;
+    let groups = [params.frames.div_ceil(4 * WG), params.c_in.div_ceil(BLOCK), params.batch];
     let kernel = Shape::new(layer.c_out, layer.c_in, layer.width);
     let (packed, pack) = pack::blocks(gpu, Layout::TransposedReversed, weight, kernel)?;
     let views = [dy.view(), packed.view(), dx.view()];
@@ -152,11 +130,7 @@ pub fn backward_weight(
 ) -> Result<[Dispatch; 2]> {
     let params = Params::new(layer, x.shape(), accumulate)?;
     check_len("conv1d weight gradient", grad_weight, layer.weight_len())?;
-    check_shape(
-        "conv1d output gradient",
-        dy,
-        x.shape().with_channels(layer.c_out),
-    )?;
+    check_shape("conv1d output gradient", dy, x.shape().with_channels(layer.c_out))?;
     let lanes = params.c_in * params.width.div_ceil(4);
     let groups = [lanes.div_ceil(WG), params.c_out.div_ceil(BLOCK), 1];
     let (packed, pack) = pack::blocks(gpu, Layout::Blocked, dy.view(), dy.shape())?;
@@ -166,27 +140,12 @@ pub fn backward_weight(
 }
 
 /// `db = dL/db`, summed over batch and frames; overwrites, or adds when `accumulate`.
-pub fn backward_bias(
-    gpu: &Gpu,
-    layer: Conv1d,
-    dy: &Tensor,
-    grad_bias: View<'_>,
-    accumulate: bool,
-) -> Result<Dispatch> {
+pub fn backward_bias(gpu: &Gpu, layer: Conv1d, dy: &Tensor, grad_bias: View<'_>, accumulate: bool) -> Result<Dispatch> {
     let params = Params::new(layer, dy.shape().with_channels(layer.c_in), accumulate)?;
     check_len("conv1d bias gradient", grad_bias, layer.c_out)?;
     if dy.shape().channels != layer.c_out {
-        return Err(shape_error(
-            "conv1d output gradient",
-            layer.c_out,
-            dy.shape(),
-        ));
+        return Err(shape_error("conv1d output gradient", layer.c_out, dy.shape()));
     }
     let groups = [params.c_out.div_ceil(WG), 1, 1];
-    gpu.dispatch(
-        Kernel::Conv1dBackwardBias,
-        &params,
-        &[dy.view(), grad_bias],
-        groups,
-    )
+    gpu.dispatch(Kernel::Conv1dBackwardBias, &params, &[dy.view(), grad_bias], groups)
 }

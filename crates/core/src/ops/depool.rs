@@ -33,12 +33,7 @@ impl Params {
             Depool::Spread => (0, Seed(0)),
             Depool::Random(seed) => (1, seed),
         };
-        Params {
-            pairs: pairs as u32,
-            mode,
-            seed_lo: seed.lo(),
-            seed_hi: seed.hi(),
-        }
+        Params { pairs: pairs as u32, mode, seed_lo: seed.lo(), seed_hi: seed.hi() }
     }
 }
 
@@ -54,22 +49,12 @@ fn check(small: &Tensor, large: &Tensor) -> Result<()> {
 pub fn forward(gpu: &Gpu, mode: Depool, x: &Tensor, y: &Tensor) -> Result<Dispatch> {
     check(x, y)?;
     let p = Params::new(x.len(), mode);
-    gpu.dispatch(
-        Kernel::DepoolForward,
-        &p,
-        &[x.view(), y.view()],
-        gpu.grid(groups_for(x.len())),
-    )
+    gpu.dispatch(Kernel::DepoolForward, &p, &[x.view(), y.view()], gpu.grid(groups_for(x.len())))
 }
 
 /// dy `(batch, channels, 2*frames)` to dx `(batch, channels, frames)`; `mode` must match the forward.
 pub fn backward(gpu: &Gpu, mode: Depool, dy: &Tensor, dx: &Tensor) -> Result<Dispatch> {
     check(dx, dy)?;
     let p = Params::new(dx.len(), mode);
-    gpu.dispatch(
-        Kernel::DepoolBackward,
-        &p,
-        &[dy.view(), dx.view()],
-        gpu.grid(groups_for(dx.len())),
-    )
+    gpu.dispatch(Kernel::DepoolBackward, &p, &[dy.view(), dx.view()], gpu.grid(groups_for(dx.len())))
 }

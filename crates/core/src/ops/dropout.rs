@@ -52,22 +52,12 @@ fn check(rate: f32, a: &Tensor, b: &Tensor) -> Result<()> {
 pub fn forward(gpu: &Gpu, rate: f32, seed: Seed, x: &Tensor, y: &Tensor) -> Result<Dispatch> {
     check(rate, x, y)?;
     let groups = gpu.grid(groups_for(x.len()));
-    gpu.dispatch(
-        Kernel::DropoutForward,
-        &Params::new(x.len(), rate, seed),
-        &[x.view(), y.view()],
-        groups,
-    )
+    gpu.dispatch(Kernel::DropoutForward, &Params::new(x.len(), rate, seed), &[x.view(), y.view()], groups)
 }
 
 /// `dx = dy * keep / (1 - rate)`, the same mask as the forward with the same seed.
 pub fn backward(gpu: &Gpu, rate: f32, seed: Seed, dy: &Tensor, dx: &Tensor) -> Result<Dispatch> {
     check(rate, dy, dx)?;
     let groups = gpu.grid(groups_for(dy.len()));
-    gpu.dispatch(
-        Kernel::DropoutBackward,
-        &Params::new(dy.len(), rate, seed),
-        &[dy.view(), dx.view()],
-        groups,
-    )
+    gpu.dispatch(Kernel::DropoutBackward, &Params::new(dy.len(), rate, seed), &[dy.view(), dx.view()], groups)
 }

@@ -23,12 +23,7 @@ pub struct Params {
 /// One invocation per element of `out`, each running `iterations` rounds of 24 FMAs.
 /// Floating-point operations: `out.len() * iterations * 24 * 2`.
 pub fn peak(gpu: &Gpu, iterations: u32, out: &Tensor) -> Result<Dispatch> {
-    let p = Params {
-        iterations,
-        _p0: 0,
-        m: 0.999_99,
-        k: 1e-6,
-    };
+    let p = Params { iterations, _p0: 0, m: 0.999_99, k: 1e-6 };
     let groups = gpu.grid(groups_for(out.len()));
     gpu.dispatch(Kernel::FmaPeak, &p, &[out.view()], groups)
 }

@@ -49,22 +49,11 @@ pub fn forward(gpu: &Gpu, scale: GramScale, h: &Tensor, g: &Tensor) -> Result<Di
 }
 
 /// dg `(batch, channels, channels)` to dh `(batch, channels, frames)`, overwriting dh.
-pub fn backward(
-    gpu: &Gpu,
-    scale: GramScale,
-    h: &Tensor,
-    dg: &Tensor,
-    dh: &Tensor,
-) -> Result<Dispatch> {
+pub fn backward(gpu: &Gpu, scale: GramScale, h: &Tensor, dg: &Tensor, dh: &Tensor) -> Result<Dispatch> {
     let p = params(h.shape(), dg, scale)?;
     if dh.shape() != h.shape() {
         return Err(shape_error("gram gradient", h.shape(), dh.shape()));
     }
     let groups = [p.frames.div_ceil(WG), p.channels, p.batch];
-    gpu.dispatch(
-        Kernel::GramBackward,
-        &p,
-        &[h.view(), dg.view(), dh.view()],
-        groups,
-    )
+    gpu.dispatch(Kernel::GramBackward, &p, &[h.view(), dg.view(), dh.view()], groups)
 }

@@ -29,22 +29,11 @@ pub fn weight_scale(gamma: f32, layers: f32, len: usize) -> f32 {
 }
 
 fn params(count: usize, scale: f32) -> Params {
-    Params {
-        count: count as u32,
-        chunk: chunking(count).0 as u32,
-        scale,
-        _p0: 0,
-    }
+    Params { count: count as u32, chunk: chunking(count).0 as u32, scale, _p0: 0 }
 }
 
 /// `losses[slot] = scale * sum|x|`.
-pub fn forward(
-    gpu: &Gpu,
-    x: View<'_>,
-    scale: f32,
-    losses: &Losses,
-    slot: usize,
-) -> Result<[Dispatch; 2]> {
+pub fn forward(gpu: &Gpu, x: View<'_>, scale: f32, losses: &Losses, slot: usize) -> Result<[Dispatch; 2]> {
     let count = (x.size / 4) as usize;
     let partials = reduce::partials_for(gpu, count)?;
     let p = params(count, scale);
@@ -57,28 +46,13 @@ pub fn forward(
 pub fn backward(gpu: &Gpu, x: View<'_>, scale: f32, grad: View<'_>) -> Result<Dispatch> {
     let count = (x.size / 4) as usize;
     if grad.size != x.size {
-        return Err(crate::error::shape_error(
-            "l1 gradient",
-            Shape::new(1, 1, count),
-            grad.size / 4,
-        ));
+        return Err(crate::error::shape_error("l1 gradient", Shape::new(1, 1, count), grad.size / 4));
     }
     let groups = gpu.grid(groups_for(count));
-    gpu.dispatch(
-        Kernel::L1Backward,
-        &params(count, scale),
-        &[x, grad],
-        groups,
-    )
+    gpu.dispatch(Kernel::L1Backward, &params(count, scale), &[x, grad], groups)
 }
 
 /// [`forward`] over a whole tensor.
-pub fn forward_tensor(
-    gpu: &Gpu,
-    x: &Tensor,
-    scale: f32,
-    losses: &Losses,
-    slot: usize,
-) -> Result<[Dispatch; 2]> {
+pub fn forward_tensor(gpu: &Gpu, x: &Tensor, scale: f32, losses: &Losses, slot: usize) -> Result<[Dispatch; 2]> {
     forward(gpu, x.view(), scale, losses, slot)
 }

@@ -29,34 +29,19 @@ fn params(x: &Tensor, y: &Tensor, argmax: &Indices) -> Result<Params> {
     if argmax.len() != pooled.len() {
         return Err(shape_error("maxpool switches", pooled.len(), argmax.len()));
     }
-    Ok(Params {
-        pairs: pooled.len() as u32,
-        _p0: 0,
-        _p1: 0,
-        _p2: 0,
-    })
+    Ok(Params { pairs: pooled.len() as u32, _p0: 0, _p1: 0, _p2: 0 })
 }
 
 /// x `(batch, channels, frames)` to y `(batch, channels, frames/2)`, argmax 0/1 per output.
 pub fn forward(gpu: &Gpu, x: &Tensor, y: &Tensor, argmax: &Indices) -> Result<Dispatch> {
     let p = params(x, y, argmax)?;
     let groups = gpu.grid(groups_for(p.pairs as usize));
-    gpu.dispatch(
-        Kernel::MaxPoolForward,
-        &p,
-        &[x.view(), y.view(), argmax.view()],
-        groups,
-    )
+    gpu.dispatch(Kernel::MaxPoolForward, &p, &[x.view(), y.view(), argmax.view()], groups)
 }
 
 /// dy `(batch, channels, frames/2)` to dx `(batch, channels, frames)` through the stored argmax.
 pub fn backward(gpu: &Gpu, dy: &Tensor, argmax: &Indices, dx: &Tensor) -> Result<Dispatch> {
     let p = params(dx, dy, argmax)?;
     let groups = gpu.grid(groups_for(p.pairs as usize));
-    gpu.dispatch(
-        Kernel::MaxPoolBackward,
-        &p,
-        &[dy.view(), argmax.view(), dx.view()],
-        groups,
-    )
+    gpu.dispatch(Kernel::MaxPoolBackward, &p, &[dy.view(), argmax.view(), dx.view()], groups)
 }

@@ -23,12 +23,7 @@ fn params(prediction: &Tensor, target: &Tensor, weight: f32) -> Result<Params> {
         return Err(shape_error("mse", prediction.shape(), target.shape()));
     }
     let count = prediction.len();
-    Ok(Params {
-        count: count as u32,
-        chunk: chunking(count).0 as u32,
-        scale: weight / count as f32,
-        _p0: 0,
-    })
+    Ok(Params { count: count as u32, chunk: chunking(count).0 as u32, scale: weight / count as f32, _p0: 0 })
 }
 
 /// `losses[slot] = weight * mean((prediction - target)^2)`: partial sums, then the ordered reduce.
@@ -43,36 +38,16 @@ pub fn forward(
     let p = params(prediction, target, weight)?;
     let partials = reduce::partials_for(gpu, prediction.len())?;
     let groups = gpu.grid(groups_for(partials.len()));
-    let partial = gpu.dispatch(
-        Kernel::MseForward,
-        &p,
-        &[prediction.view(), target.view(), partials.view()],
-        groups,
-    )?;
+    let partial = gpu.dispatch(Kernel::MseForward, &p, &[prediction.view(), target.view(), partials.view()], groups)?;
     Ok([partial, reduce::sum(gpu, &partials, p.scale, losses, slot)?])
 }
 
 /// `grad = weight * 2 (prediction - target) / count`, overwriting grad.
-pub fn backward(
-    gpu: &Gpu,
-    prediction: &Tensor,
-    target: &Tensor,
-    weight: f32,
-    grad: &Tensor,
-) -> Result<Dispatch> {
+pub fn backward(gpu: &Gpu, prediction: &Tensor, target: &Tensor, weight: f32, grad: &Tensor) -> Result<Dispatch> {
     let p = params(prediction, target, weight)?;
     if grad.shape() != prediction.shape() {
-        return Err(shape_error(
-            "mse gradient",
-            prediction.shape(),
-            grad.shape(),
-        ));
+        return Err(shape_error("mse gradient", prediction.shape(), grad.shape()));
     }
     let groups = gpu.grid(groups_for(prediction.len()));
-    gpu.dispatch(
-        Kernel::MseBackward,
-        &p,
-        &[prediction.view(), target.view(), grad.view()],
-        groups,
-    )
+    gpu.dispatch(Kernel::MseBackward, &p, &[prediction.view(), target.view(), grad.view()], groups)
 }

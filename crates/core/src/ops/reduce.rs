@@ -35,9 +35,7 @@ pub struct Losses {
 
 impl Losses {
     pub fn new(gpu: &Gpu, slots: usize) -> Result<Self> {
-        Ok(Losses {
-            values: Tensor::zeros(gpu, Shape::new(1, slots, 1))?,
-        })
+        Ok(Losses { values: Tensor::zeros(gpu, Shape::new(1, slots, 1))? })
     }
 
     pub fn slots(&self) -> usize {
@@ -55,32 +53,12 @@ impl Losses {
 }
 
 /// `losses[slot] = scale * sum(partials)`.
-pub fn sum(
-    gpu: &Gpu,
-    partials: &Tensor,
-    scale: f32,
-    losses: &Losses,
-    slot: usize,
-) -> Result<Dispatch> {
+pub fn sum(gpu: &Gpu, partials: &Tensor, scale: f32, losses: &Losses, slot: usize) -> Result<Dispatch> {
     if slot >= losses.slots() {
-        return Err(shape_error(
-            "reduce",
-            format!("a slot below {}", losses.slots()),
-            slot,
-        ));
+        return Err(shape_error("reduce", format!("a slot below {}", losses.slots()), slot));
     }
-    let p = Params {
-        count: partials.len() as u32,
-        slot: slot as u32,
-        scale,
-        _p0: 0,
-    };
-    gpu.dispatch(
-        Kernel::ReduceSum,
-        &p,
-        &[partials.view(), losses.view()],
-        [1, 1, 1],
-    )
+    let p = Params { count: partials.len() as u32, slot: slot as u32, scale, _p0: 0 };
+    gpu.dispatch(Kernel::ReduceSum, &p, &[partials.view(), losses.view()], [1, 1, 1])
 }
 
 /// A partials buffer sized for `count` elements.

@@ -3,11 +3,7 @@
 use crate::ops::conv1d::Conv1d;
 
 fn at(row: &[f32], t: isize) -> f64 {
-    if t < 0 || t >= row.len() as isize {
-        0.0
-    } else {
-        f64::from(row[t as usize])
-    }
+    if t < 0 || t >= row.len() as isize { 0.0 } else { f64::from(row[t as usize]) }
 }
 
 /// Returns y `(batch, c_out, frames)`.

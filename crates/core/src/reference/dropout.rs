@@ -3,11 +3,7 @@
 use crate::rng::{Seed, uniform};
 
 fn keep_scale(i: usize, rate: f32, seed: Seed) -> f32 {
-    if uniform(i as u32, seed) >= rate {
-        1.0 / (1.0 - rate)
-    } else {
-        0.0
-    }
+    if uniform(i as u32, seed) >= rate { 1.0 / (1.0 - rate) } else { 0.0 }
 }
 
 pub fn forward(
@@ -15,10 +11,7 @@ pub fn forward(
     seed: Seed,
     x: &[f32], // any shape
 ) -> Vec<f32> {
-    x.iter()
-        .enumerate()
-        .map(|(i, &v)| v * keep_scale(i, rate, seed))
-        .collect()
+    x.iter().enumerate().map(|(i, &v)| v * keep_scale(i, rate, seed)).collect()
 }
 
 pub fn backward(

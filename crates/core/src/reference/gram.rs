@@ -24,8 +24,8 @@ pub fn forward(
             for b in 0..channels {
                 let mut sum = 0.0;
                 for t in 0..frames {
-                    sum += f64::from(h[(n * channels + a) * frames + t])
-                        * f64::from(h[(n * channels + b) * frames + t]);
+                    sum +=
+                        f64::from(h[(n * channels + a) * frames + t]) * f64::from(h[(n * channels + b) * frames + t]);
                 }
                 g[(n * channels + a) * channels + b] = (s * sum) as f32;
             }

@@ -5,11 +5,7 @@ pub fn forward(
     prediction: &[f32], // any shape
     target: &[f32],     // same shape
 ) -> f32 {
-    let sum: f64 = prediction
-        .iter()
-        .zip(target)
-        .map(|(&p, &t)| (f64::from(p) - f64::from(t)).powi(2))
-        .sum();
+    let sum: f64 = prediction.iter().zip(target).map(|(&p, &t)| (f64::from(p) - f64::from(t)).powi(2)).sum();
     (f64::from(weight) * sum / prediction.len() as f64) as f32
 }
 
@@ -19,9 +15,5 @@ pub fn backward(
     target: &[f32],     // same shape
 ) -> Vec<f32> {
     let scale = f64::from(weight) / prediction.len() as f64;
-    prediction
-        .iter()
-        .zip(target)
-        .map(|(&p, &t)| (scale * 2.0 * (f64::from(p) - f64::from(t))) as f32)
-        .collect()
+    prediction.iter().zip(target).map(|(&p, &t)| (scale * 2.0 * (f64::from(p) - f64::from(t))) as f32).collect()
 }
