@@ -40,7 +40,7 @@ mod conv1d {
     const LAYER: Conv1d = Conv1d { c_in: 73, c_out: 256, width: 25 };
     const INPUT: Shape = Shape::new(16, 73, 240);
 
-    fn run(bencher: divan::Bencher, ops: [Dispatch; 2]) {
+    fn run(bencher: divan::Bencher, ops: [Dispatch; 3]) {
         gpu().run(&ops).unwrap();
         bencher.bench(|| gpu().run(&ops).unwrap());
     }

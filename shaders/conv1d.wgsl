@@ -5,10 +5,13 @@
 //   dw[o,i,k] = sum_{n,t} dy[n,o,t] * x[n,i,t+k-pad]
 //   db[o]     = sum_{n,t} dy[n,o,t]
 //
-// Register blocking for lavapipe, where memory access is the limit: each invocation owns four
-// consecutive frames (or taps) of eight channels. The row it slides along costs one load per step,
-// kept as a vec4 window; the eight weights (or output gradients) it multiplies come from a copy
-// blocked by pack.wgsl as two vec4s that every lane shares. Every sum runs in a fixed order.
+// Register blocking for lavapipe, where memory access is the limit. Each invocation owns four
+// consecutive frames (or taps) of eight channels. The row it slides along was zero-padded by
+// pack.wgsl `frames`, so it reads one aligned vec4 per four steps with no bounds checks and shifts
+// the window in registers; the eight weights (or output gradients) it multiplies were blocked by
+// pack.wgsl `blocks` into two vec4s that every lane of the workgroup shares. Taps (and, for the
+// weight gradient, frames) are padded with zeros to a multiple of four. Every sum runs in a fixed
+// order.
 
 struct Params {
     batch: u32,
@@ -18,75 +21,94 @@ struct Params {
     width: u32,
     pad: u32,
     accumulate: u32, // backward_weight/backward_bias: 1 adds to the gradient instead of overwriting
-    _padding: u32,
+    padded: u32,     // frames of the padded source rows: pad + frames + zeros, a multiple of 4
+    taps: u32,       // width rounded up to a multiple of 4
+    frames4: u32,    // frames rounded up to a multiple of 4
+    _p0: u32,
+    _p1: u32,
 }
 
 const WG: u32 = 64u;
 const BLOCK: u32 = 8u; // channels per invocation
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> src: array<f32>;         // x (forward, backward_weight) or dy (backward_input)
-@group(0) @binding(2) var<storage, read> packed: array<vec4<f32>>; // pack.wgsl: weights, or dy for backward_weight
-@group(0) @binding(3) var<storage, read> bias: array<f32>;        // (c_out)
-@group(0) @binding(4) var<storage, read_write> dst: array<f32>;   // y (forward) or dx (backward_input)
-@group(0) @binding(5) var<storage, read> grad_out: array<f32>;    // dy: (batch, c_out, frames), backward_bias
+@group(0) @binding(1) var<storage, read> src: array<vec4<f32>>;    // padded x (forward, backward_weight) or dy (backward_input)
+@group(0) @binding(2) var<storage, read> packed: array<vec4<f32>>; // blocked weights, or blocked dy for backward_weight
+@group(0) @binding(3) var<storage, read> bias: array<f32>;         // (c_out)
+@group(0) @binding(4) var<storage, read_write> dst: array<f32>;    // y (forward) or dx (backward_input)
+@group(0) @binding(5) var<storage, read> grad_out: array<f32>;     // dy: (batch, c_out, frames), backward_bias
 @group(0) @binding(6) var<storage, read_write> grad_weight: array<f32>; // (c_out, c_in, width)
 @group(0) @binding(7) var<storage, read_write> grad_bias: array<f32>;   // (c_out)
 
-// src[row + t], zero outside [0, frames).
-fn src_at(row: u32, t: i32) -> f32 {
-    let last = i32(params.frames) - 1;
-    let v = src[row + u32(clamp(t, 0, last))];
-    return select(0.0, v, t >= 0 && t <= last);
+// Eight channels' accumulators, each over four frames or taps.
+struct Acc {
+    a0: vec4<f32>,
+    a1: vec4<f32>,
+    a2: vec4<f32>,
+    a3: vec4<f32>,
+    a4: vec4<f32>,
+    a5: vec4<f32>,
+    a6: vec4<f32>,
+    a7: vec4<f32>,
 }
 
-// Correlates src (c_src channels) with packed weights into dst (c_dst channels) for one
-// invocation's four frames and eight destination channels:
-//   dst[n,d,t] = b[d] + sum_{s,k} packed[block][s][k][d - 8 block] * src[n,s,t+k-pad]
-// forward packs w as is; backward_input packs it transposed and time-reversed.
+// acc[j] += m[j] * win for the eight multipliers m = (lo, hi) at packed[p], packed[p + 1].
+fn mac(acc: Acc, win: vec4<f32>, p: u32) -> Acc {
+    let lo = packed[p];
+    let hi = packed[p + 1u];
+    return Acc(
+        acc.a0 + lo.x * win, acc.a1 + lo.y * win, acc.a2 + lo.z * win, acc.a3 + lo.w * win,
+        acc.a4 + hi.x * win, acc.a5 + hi.y * win, acc.a6 + hi.z * win, acc.a7 + hi.w * win,
+    );
+}
+
+// Four steps of the sliding window: a holds the current four values, b the next four; step j uses
+// the window shifted by j. p is the packed index of step 0; steps are two vec4s apart.
+fn mac4(acc: Acc, a: vec4<f32>, b: vec4<f32>, p: u32) -> Acc {
+    var r = mac(acc, a, p);
+    r = mac(r, vec4<f32>(a.yzw, b.x), p + 2u);
+    r = mac(r, vec4<f32>(a.zw, b.xy), p + 4u);
+    return mac(r, vec4<f32>(a.w, b.xyz), p + 6u);
+}
+
+fn zero() -> Acc {
+    let z = vec4<f32>(0.0);
+    return Acc(z, z, z, z, z, z, z, z);
+}
+
+fn columns(acc: Acc) -> array<vec4<f32>, 8> {
+    return array<vec4<f32>, 8>(acc.a0, acc.a1, acc.a2, acc.a3, acc.a4, acc.a5, acc.a6, acc.a7);
+}
+
+// Correlates the padded src (c_src channels) with blocked weights into dst (c_dst channels) for one
+// invocation's frames 4q..4q+3 and eight destination channels:
+//   dst[n,d,t] = b[d] + sum_{s,k} packed[block][s][k][d - 8 block] * src[n,s,t+k]   (src padded)
+// forward blocks w as is; backward_input blocks it transposed and time-reversed.
 fn correlate(quad: u32, block: u32, n: u32, c_src: u32, c_dst: u32, b: array<f32, 8>) {
-    let t0 = i32(quad * 4u);
-    let pad = i32(params.pad);
-    let width = params.width;
-    let d0 = block * BLOCK;
-    var acc0 = vec4<f32>(0.0);
-    var acc1 = vec4<f32>(0.0);
-    var acc2 = vec4<f32>(0.0);
-    var acc3 = vec4<f32>(0.0);
-    var acc4 = vec4<f32>(0.0);
-    var acc5 = vec4<f32>(0.0);
-    var acc6 = vec4<f32>(0.0);
-    var acc7 = vec4<f32>(0.0);
+    let rows = params.padded / 4u;
+    var acc = zero();
     for (var s = 0u; s < c_src; s++) {
-        let row = (n * c_src + s) * params.frames;
-        var w = 2u * (block * c_src + s) * width;
-        var win = vec4<f32>(0.0, src_at(row, t0 - pad), src_at(row, t0 - pad + 1), src_at(row, t0 - pad + 2));
-        for (var k = 0u; k < width; k++) {
-            win = vec4<f32>(win.yzw, src_at(row, t0 - pad + 3 + i32(k)));
-            let lo = packed[w];
-            let hi = packed[w + 1u];
-            w += 2u;
-            acc0 += lo.x * win;
-            acc1 += lo.y * win;
-            acc2 += lo.z * win;
-            acc3 += lo.w * win;
-            acc4 += hi.x * win;
-            acc5 += hi.y * win;
-            acc6 += hi.z * win;
-            acc7 += hi.w * win;
+        let row = (n * c_src + s) * rows + quad;
+        var p = 2u * (block * c_src + s) * params.taps;
+        var a = src[row];
+        for (var m = 0u; m < params.taps / 4u; m++) {
+            let next = src[row + m + 1u];
+            acc = mac4(acc, a, next, p);
+            a = next;
+            p += 8u;
         }
     }
-    let accs = array<vec4<f32>, 8>(acc0, acc1, acc2, acc3, acc4, acc5, acc6, acc7);
+    let accs = columns(acc);
+    let t0 = quad * 4u;
     for (var j = 0u; j < BLOCK; j++) {
-        let d = d0 + j;
+        let d = block * BLOCK + j;
         if (d >= c_dst) {
             break;
         }
-        let row = (n * c_dst + d) * params.frames;
+        let out_row = (n * c_dst + d) * params.frames;
         for (var f = 0u; f < 4u; f++) {
-            let t = u32(t0) + f;
-            if (t < params.frames) {
-                dst[row + t] = accs[j][f] + b[j];
+            if (t0 + f < params.frames) {
+                dst[out_row + t0 + f] = accs[j][f] + b[j];
             }
         }
     }
@@ -115,55 +137,40 @@ fn backward_input(@builtin(global_invocation_id) id: vec3<u32>) {
     correlate(id.x, id.y, id.z, params.c_out, params.c_in, zero);
 }
 
-// grid: (c_in * tap quads / WG, c_out blocks, 1). Each invocation owns taps k0..k0+3 of one input
-// channel for eight output channels and sums over batch and frames in order; packed holds dy
-// blocked by pack.wgsl mode 0.
+// grid: (c_in * tap quads / WG, c_out blocks, 1). Each invocation owns taps 4q..4q+3 of one input
+// channel for eight output channels and sums over batch and frames in order; src is the padded x,
+// packed the blocked dy (frames zero-padded to frames4).
 @compute @workgroup_size(WG)
 fn backward_weight(@builtin(global_invocation_id) id: vec3<u32>) {
-    let quads = (params.width + 3u) / 4u;
+    let quads = params.taps / 4u;
     if (id.x >= params.c_in * quads) {
         return;
     }
     let i = id.x / quads;
-    let k0 = i32((id.x % quads) * 4u);
-    let o0 = id.y * BLOCK;
+    let q = id.x % quads;
     let blocks = (params.c_out + BLOCK - 1u) / BLOCK;
-    let shift = k0 - i32(params.pad);
-    var acc0 = vec4<f32>(0.0);
-    var acc1 = vec4<f32>(0.0);
-    var acc2 = vec4<f32>(0.0);
-    var acc3 = vec4<f32>(0.0);
-    var acc4 = vec4<f32>(0.0);
-    var acc5 = vec4<f32>(0.0);
-    var acc6 = vec4<f32>(0.0);
-    var acc7 = vec4<f32>(0.0);
+    let rows = params.padded / 4u;
+    var acc = zero();
     for (var n = 0u; n < params.batch; n++) {
-        let row = (n * params.c_in + i) * params.frames;
-        var g = 2u * (n * blocks + id.y) * params.frames;
-        var win = vec4<f32>(0.0, src_at(row, shift), src_at(row, shift + 1), src_at(row, shift + 2));
-        for (var t = 0u; t < params.frames; t++) {
-            win = vec4<f32>(win.yzw, src_at(row, shift + 3 + i32(t)));
-            let lo = packed[g];
-            let hi = packed[g + 1u];
-            g += 2u;
-            acc0 += lo.x * win;
-            acc1 += lo.y * win;
-            acc2 += lo.z * win;
-            acc3 += lo.w * win;
-            acc4 += hi.x * win;
-            acc5 += hi.y * win;
-            acc6 += hi.z * win;
-            acc7 += hi.w * win;
+        // The window of frame t and taps 4q..4q+3 is padded x[t + 4q ..]: vec4 index row + t/4.
+        let row = (n * params.c_in + i) * rows + q;
+        var p = 2u * (n * blocks + id.y) * params.frames4;
+        var a = src[row];
+        for (var m = 0u; m < params.frames4 / 4u; m++) {
+            let next = src[row + m + 1u];
+            acc = mac4(acc, a, next, p);
+            a = next;
+            p += 8u;
         }
     }
-    let accs = array<vec4<f32>, 8>(acc0, acc1, acc2, acc3, acc4, acc5, acc6, acc7);
+    let accs = columns(acc);
     for (var j = 0u; j < BLOCK; j++) {
-        let o = o0 + j;
+        let o = id.y * BLOCK + j;
         if (o >= params.c_out) {
             break;
         }
         for (var f = 0u; f < 4u; f++) {
-            let k = u32(k0) + f;
+            let k = q * 4u + f;
             if (k < params.width) {
                 let index = (o * params.c_in + i) * params.width + k;
                 let previous = select(0.0, grad_weight[index], params.accumulate != 0u);

@@ -52,7 +52,7 @@ fn params_size(kernel: Kernel) -> usize {
         ReduceSum => size_of::<ops::reduce::Params>(),
         AdamStep => size_of::<ops::adam::Params>(),
         GramForward | GramBackward => size_of::<ops::gram::Params>(),
-        PackBlocks => size_of::<ops::pack::Params>(),
+        PackBlocks | PackFrames => size_of::<ops::pack::Params>(),
         FmaPeak => size_of::<ops::fma::Params>(),
     }
 }

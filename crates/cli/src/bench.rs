@@ -179,7 +179,7 @@ fn conv(gpu: &Gpu, args: &Args) -> Result<()> {
     let flops = 2.0 * (batch * frames * layer.macs_per_frame()) as f64;
     let reps = if args.quick { 3 } else { 11 };
     type Reference<'a> = Box<dyn Fn() -> Vec<f32> + 'a>;
-    let cases: [(&'static str, [Dispatch; 2], &Tensor, Reference, f32); 3] = [
+    let cases: [(&'static str, [Dispatch; 3], &Tensor, Reference, f32); 3] = [
         (
             "conv1d/forward",
             conv1d::forward(gpu, layer, &xt, wt.view(), bt.view(), &yt)?,

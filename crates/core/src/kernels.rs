@@ -104,11 +104,12 @@ pub enum Kernel {
     GramForward,
     GramBackward,
     PackBlocks,
+    PackFrames,
     FmaPeak,
 }
 
 impl Kernel {
-    pub const ALL: [Kernel; 22] = [
+    pub const ALL: [Kernel; 23] = [
         Kernel::Conv1dForward,
         Kernel::Conv1dBackwardInput,
         Kernel::Conv1dBackwardWeight,
@@ -130,6 +131,7 @@ impl Kernel {
         Kernel::GramForward,
         Kernel::GramBackward,
         Kernel::PackBlocks,
+        Kernel::PackFrames,
         Kernel::FmaPeak,
     ];
 
@@ -146,7 +148,7 @@ impl Kernel {
             ReduceSum => Shader::Reduce,
             AdamStep => Shader::Adam,
             GramForward | GramBackward => Shader::Gram,
-            PackBlocks => Shader::Pack,
+            PackBlocks | PackFrames => Shader::Pack,
             FmaPeak => Shader::Fma,
         }
     }
@@ -165,6 +167,7 @@ impl Kernel {
             ReduceSum => "sum",
             AdamStep => "step",
             PackBlocks => "blocks",
+            PackFrames => "frames",
             FmaPeak => "peak",
         }
     }
@@ -174,11 +177,11 @@ impl Kernel {
     pub fn bindings(self) -> &'static [(u32, Access)] {
         use Kernel::*;
         match self {
-            // params, src (x), packed weight, bias, dst (y)
+            // params, padded src (x), blocked weight, bias, dst (y)
             Conv1dForward => &[(0, Uniform), (1, Read), (2, Read), (3, Read), (4, ReadWrite)],
-            // params, src (dy), packed transposed weight, dst (dx)
+            // params, padded src (dy), blocked transposed weight, dst (dx)
             Conv1dBackwardInput => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
-            // params, src (x), packed dy, grad_weight
+            // params, padded src (x), blocked dy, grad_weight
             Conv1dBackwardWeight => &[(0, Uniform), (1, Read), (2, Read), (6, ReadWrite)],
             // params, grad_out (dy), grad_bias
             Conv1dBackwardBias => &[(0, Uniform), (5, Read), (7, ReadWrite)],
@@ -209,7 +212,7 @@ impl Kernel {
             // params, h, dg, dh
             GramBackward => &[(0, Uniform), (1, Read), (3, Read), (4, ReadWrite)],
             // params, x, out
-            PackBlocks => &[(0, Uniform), (1, Read), (2, ReadWrite)],
+            PackBlocks | PackFrames => &[(0, Uniform), (1, Read), (2, ReadWrite)],
             // params, out
             FmaPeak => &[(0, Uniform), (1, ReadWrite)],
         }

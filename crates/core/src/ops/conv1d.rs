@@ -1,11 +1,14 @@
 //! Conv1d with zero "same" padding: `shaders/conv1d.wgsl`. Reference: [`crate::reference::conv1d`].
+//!
+//! Each op is three dispatches: pad the row the kernel slides along, block the eight-channel
+//! multipliers (weights, or the output gradient), then the register-blocked correlation.
 
 use bytemuck::{Pod, Zeroable};
 
 use crate::error::{Result, shape_error};
 use crate::gpu::{Dispatch, Gpu, View};
 use crate::kernels::Kernel;
-use crate::ops::pack::{self, Layout};
+use crate::ops::pack::{self, Dims, Layout};
 use crate::tensor::{Shape, Tensor};
 
 /// Channels an invocation owns (`BLOCK` in the WGSL).
@@ -43,11 +46,15 @@ pub struct Params {
     pub width: u32,
     pub pad: u32,
     pub accumulate: u32,
-    pub _padding: u32,
+    pub padded: u32,
+    pub taps: u32,
+    pub frames4: u32,
+    pub _p0: u32,
+    pub _p1: u32,
 }
 
 impl Params {
-    /// Checks `x` against the layer and builds the params.
+    /// Checks `x` `(batch, c_in, frames)` against the layer and derives every padded size.
     pub fn new(layer: Conv1d, x: Shape, accumulate: bool) -> Result<Self> {
         if layer.width % 2 == 0 {
             return Err(shape_error("conv1d", "an odd kernel width", layer.width));
@@ -55,6 +62,8 @@ impl Params {
         if x.channels != layer.c_in {
             return Err(shape_error("conv1d", format!("{} input channels", layer.c_in), x));
         }
+        let taps = layer.width.next_multiple_of(4);
+        let frames4 = x.frames.next_multiple_of(4);
         Ok(Params {
             batch: x.batch as u32,
             c_in: layer.c_in as u32,
@@ -63,7 +72,12 @@ impl Params {
             width: layer.width as u32,
             pad: (layer.width / 2) as u32,
             accumulate: u32::from(accumulate),
-            _padding: 0,
+            // The window of the last frame quad reaches taps past it, plus one vec4 of lookahead.
+            padded: (frames4 + taps) as u32,
+            taps: taps as u32,
+            frames4: frames4 as u32,
+            _p0: 0,
+            _p1: 0,
         })
     }
 }
@@ -83,7 +97,6 @@ fn check_shape(what: &'static str, tensor: &Tensor, expected: Shape) -> Result<(
 }
 
 /// `y = conv(x, weight) + bias`; x `(batch, c_in, frames)`, y `(batch, c_out, frames)`.
-/// Two dispatches: blocking the weights, then the convolution.
 pub fn forward(
     gpu: &Gpu,
     layer: Conv1d,
@@ -91,35 +104,33 @@ pub fn forward(
     weight: View<'_>,
     bias: View<'_>,
     y: &Tensor,
-) -> Result<[Dispatch; 2]> {
-    let params = Params::new(layer, x.shape(), false)?;
+) -> Result<[Dispatch; 3]> {
+    let p = Params::new(layer, x.shape(), false)?;
     check_len("conv1d weight", weight, layer.weight_len())?;
     check_len("conv1d bias", bias, layer.c_out)?;
     check_shape("conv1d output", y, x.shape().with_channels(layer.c_out))?;
-    let groups = [params.frames.div_ceil(4 * WG), params.c_out.div_ceil(BLOCK), params.batch];
-    let rows = Shape::new(1, layer.c_out, layer.c_in * layer.width);
-    let (packed, pack) = pack::blocks(gpu, Layout::Blocked, weight, rows)?;
-    let views = [x.view(), packed.view(), bias, y.view()];
-    let conv = gpu.dispatch(Kernel::Conv1dForward, &params, &views, groups)?;
-    Ok([pack, conv])
+    let (padded, pad) = pack::frames(gpu, x, p.pad as usize, p.padded as usize)?;
+    let dims = Dims { batch: 1, channels: layer.c_out, groups: layer.c_in, frames: layer.width };
+    let (blocked, block) = pack::blocks(gpu, Layout::Blocked, weight, dims, p.taps as usize)?;
+    let groups = [p.frames.div_ceil(4 * WG), p.c_out.div_ceil(BLOCK), p.batch];
+    let views = [padded.view(), blocked.view(), bias, y.view()];
+    Ok([pad, block, gpu.dispatch(Kernel::Conv1dForward, &p, &views, groups)?])
 }
 
 /// `dx = dL/dx` from `dy`; dy `(batch, c_out, frames)`, dx `(batch, c_in, frames)`. Overwrites dx.
-/// Two dispatches: the weights transposed and time-reversed, then the correlation.
-pub fn backward_input(gpu: &Gpu, layer: Conv1d, dy: &Tensor, weight: View<'_>, dx: &Tensor) -> Result<[Dispatch; 2]> {
-    let params = Params::new(layer, dx.shape(), false)?;
+pub fn backward_input(gpu: &Gpu, layer: Conv1d, dy: &Tensor, weight: View<'_>, dx: &Tensor) -> Result<[Dispatch; 3]> {
+    let p = Params::new(layer, dx.shape(), false)?;
     check_len("conv1d weight", weight, layer.weight_len())?;
     check_shape("conv1d output gradient", dy, dx.shape().with_channels(layer.c_out))?;
-    let groups = [params.frames.div_ceil(4 * WG), params.c_in.div_ceil(BLOCK), params.batch];
-    let kernel = Shape::new(layer.c_out, layer.c_in, layer.width);
-    let (packed, pack) = pack::blocks(gpu, Layout::TransposedReversed, weight, kernel)?;
-    let views = [dy.view(), packed.view(), dx.view()];
-    let conv = gpu.dispatch(Kernel::Conv1dBackwardInput, &params, &views, groups)?;
-    Ok([pack, conv])
+    let (padded, pad) = pack::frames(gpu, dy, p.pad as usize, p.padded as usize)?;
+    let dims = Dims { batch: layer.c_out, channels: layer.c_in, groups: 1, frames: layer.width };
+    let (blocked, block) = pack::blocks(gpu, Layout::TransposedReversed, weight, dims, p.taps as usize)?;
+    let groups = [p.frames.div_ceil(4 * WG), p.c_in.div_ceil(BLOCK), p.batch];
+    let views = [padded.view(), blocked.view(), dx.view()];
+    Ok([pad, block, gpu.dispatch(Kernel::Conv1dBackwardInput, &p, &views, groups)?])
 }
 
 /// `dw = dL/dw`, summed over batch and frames; overwrites, or adds when `accumulate`.
-/// Two dispatches: blocking dy, then the correlation.
 pub fn backward_weight(
     gpu: &Gpu,
     layer: Conv1d,
@@ -127,25 +138,27 @@ pub fn backward_weight(
     dy: &Tensor,
     grad_weight: View<'_>,
     accumulate: bool,
-) -> Result<[Dispatch; 2]> {
-    let params = Params::new(layer, x.shape(), accumulate)?;
+) -> Result<[Dispatch; 3]> {
+    let p = Params::new(layer, x.shape(), accumulate)?;
     check_len("conv1d weight gradient", grad_weight, layer.weight_len())?;
     check_shape("conv1d output gradient", dy, x.shape().with_channels(layer.c_out))?;
-    let lanes = params.c_in * params.width.div_ceil(4);
-    let groups = [lanes.div_ceil(WG), params.c_out.div_ceil(BLOCK), 1];
-    let (packed, pack) = pack::blocks(gpu, Layout::Blocked, dy.view(), dy.shape())?;
-    let views = [x.view(), packed.view(), grad_weight];
-    let conv = gpu.dispatch(Kernel::Conv1dBackwardWeight, &params, &views, groups)?;
-    Ok([pack, conv])
+    let (padded, pad) = pack::frames(gpu, x, p.pad as usize, p.padded as usize)?;
+    let s = dy.shape();
+    let dims = Dims { batch: s.batch, channels: s.channels, groups: 1, frames: s.frames };
+    let (blocked, block) = pack::blocks(gpu, Layout::Blocked, dy.view(), dims, p.frames4 as usize)?;
+    let lanes = p.c_in * (p.taps / 4);
+    let groups = [lanes.div_ceil(WG), p.c_out.div_ceil(BLOCK), 1];
+    let views = [padded.view(), blocked.view(), grad_weight];
+    Ok([pad, block, gpu.dispatch(Kernel::Conv1dBackwardWeight, &p, &views, groups)?])
 }
 
 /// `db = dL/db`, summed over batch and frames; overwrites, or adds when `accumulate`.
 pub fn backward_bias(gpu: &Gpu, layer: Conv1d, dy: &Tensor, grad_bias: View<'_>, accumulate: bool) -> Result<Dispatch> {
-    let params = Params::new(layer, dy.shape().with_channels(layer.c_in), accumulate)?;
+    let p = Params::new(layer, dy.shape().with_channels(layer.c_in), accumulate)?;
     check_len("conv1d bias gradient", grad_bias, layer.c_out)?;
     if dy.shape().channels != layer.c_out {
         return Err(shape_error("conv1d output gradient", layer.c_out, dy.shape()));
     }
-    let groups = [params.c_out.div_ceil(WG), 1, 1];
-    gpu.dispatch(Kernel::Conv1dBackwardBias, &params, &[dy.view(), grad_bias], groups)
+    let groups = [p.c_out.div_ceil(WG), 1, 1];
+    gpu.dispatch(Kernel::Conv1dBackwardBias, &p, &[dy.view(), grad_bias], groups)
 }

@@ -1,5 +1,5 @@
-//! Channel blocking for conv1d (`shaders/pack.wgsl`): eight channels of a frame as two adjacent vec4s.
-//! An internal step of [`crate::ops::conv1d`]; its correctness is covered by conv1d's tests.
+//! Layout changes for conv1d (`shaders/pack.wgsl`): channel blocks of eight as two adjacent vec4s,
+//! and zero-padded frame rows. Internal steps of [`crate::ops::conv1d`], covered by its tests.
 
 use bytemuck::{Pod, Zeroable};
 
@@ -14,10 +14,10 @@ pub const BLOCK: usize = 8;
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 pub enum Layout {
-    /// `out[n][cb][t][j] = x[n][8cb + j][t]`.
+    /// `out[n][cb][g][f][j] = x[n][8cb + j][g][f]`.
     Blocked = 0,
-    /// `out[cb][n][frames-1-t][j] = x[n][8cb + j][t]`: a weight `(c_out, c_in, width)` ready for
-    /// the input gradient.
+    /// `out[cb][n][g][f][j] = x[n][8cb + j][g][frames-1-f]`: a weight `(c_out, c_in, 1, width)`
+    /// ready for the input gradient.
     TransposedReversed = 1,
 }
 
@@ -26,25 +26,57 @@ pub enum Layout {
 pub struct Params {
     pub batch: u32,
     pub channels: u32,
+    pub groups: u32,
     pub frames: u32,
+    pub padded: u32,
     pub mode: u32,
+    pub pad: u32,
+    pub _p0: u32,
 }
 
-/// Floats a packed copy of `shape` takes: channels rounded up to whole blocks.
-pub fn packed_len(shape: Shape) -> usize {
-    shape.batch * shape.channels.div_ceil(BLOCK) * BLOCK * shape.frames
+/// `x` viewed as `(batch, channels, groups, frames)`.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub struct Dims {
+    pub batch: usize,
+    pub channels: usize,
+    pub groups: usize,
+    pub frames: usize,
 }
 
-/// A buffer for the packed copy of `shape` and the dispatch that fills it from `x`.
-pub fn blocks(gpu: &Gpu, layout: Layout, x: View<'_>, shape: Shape) -> Result<(Tensor, Dispatch)> {
-    let out = Tensor::zeros(gpu, Shape::new(1, 1, packed_len(shape)))?;
+/// A blocked copy of `x` with frames zero-padded to `padded`, and the dispatch that fills it.
+pub fn blocks(gpu: &Gpu, layout: Layout, x: View<'_>, dims: Dims, padded: usize) -> Result<(Tensor, Dispatch)> {
+    let len = dims.batch * dims.channels.div_ceil(BLOCK) * BLOCK * dims.groups * padded;
+    let out = Tensor::zeros(gpu, Shape::new(1, 1, len))?;
     let p = Params {
-        batch: shape.batch as u32,
-        channels: shape.channels as u32,
-        frames: shape.frames as u32,
+        batch: dims.batch as u32,
+        channels: dims.channels as u32,
+        groups: dims.groups as u32,
+        frames: dims.frames as u32,
+        padded: padded as u32,
         mode: layout as u32,
+        pad: 0,
+        _p0: 0,
     };
-    let groups = gpu.grid(groups_for(packed_len(shape) / BLOCK));
-    let dispatch = gpu.dispatch(Kernel::PackBlocks, &p, &[x, out.view()], groups)?;
+    let dispatch = gpu.dispatch(Kernel::PackBlocks, &p, &[x, out.view()], gpu.grid(groups_for(len / BLOCK)))?;
+    Ok((out, dispatch))
+}
+
+/// A copy of `x` whose rows are `pad` zeros, the frames, then zeros up to `padded` (a multiple
+/// of 4), and the dispatch that fills it.
+pub fn frames(gpu: &Gpu, x: &Tensor, pad: usize, padded: usize) -> Result<(Tensor, Dispatch)> {
+    let s = x.shape();
+    let out = Tensor::zeros(gpu, Shape::new(s.batch, s.channels, padded))?;
+    let p = Params {
+        batch: s.batch as u32,
+        channels: s.channels as u32,
+        groups: 1,
+        frames: s.frames as u32,
+        padded: padded as u32,
+        mode: 0,
+        pad: pad as u32,
+        _p0: 0,
+    };
+    let groups = gpu.grid(groups_for(out.len() / 4));
+    let dispatch = gpu.dispatch(Kernel::PackFrames, &p, &[x.view(), out.view()], groups)?;
     Ok((out, dispatch))
 }
