@@ -89,7 +89,12 @@ pub fn dot(y: &[f32], r: &[f32]) -> f64 {
 /// named test did not run and why. A set variable with a missing file fails, naming the path.
 pub fn shared_file(test: &str, relative: &str) -> Option<PathBuf> {
     let Some(root) = std::env::var_os("MANIFOLD_SHARED") else {
-        println!("{test}: not run: MANIFOLD_SHARED is unset (set it to the folder holding data/, e.g. ../shared)");
+        // Straight to the stderr handle: the test harness captures print macros but not this.
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "{test}: not run: MANIFOLD_SHARED is unset (set it to the folder that holds data/, e.g. ../shared)"
+        );
         return None;
     };
     let path = PathBuf::from(root).join(relative);
