@@ -11,7 +11,8 @@ fn flat(gpu: &manifold_core::Gpu, data: &[f32]) -> Tensor {
     Tensor::from_slice(gpu, Shape::new(1, 1, data.len()), data).unwrap()
 }
 
-/// (batch, layer, frames): awkward shapes for every width, then the models' real ones.
+/// (batch, layer, frames): awkward shapes for every width, then every layer of the three networks,
+/// and batch 64.
 fn cases() -> Vec<(usize, Conv1d, usize)> {
     let mut cases: Vec<_> =
         [1, 3, 25, 45, 65].into_iter().map(|width| (3, Conv1d { c_in: 5, c_out: 7, width }, 61)).collect();
@@ -19,8 +20,11 @@ fn cases() -> Vec<(usize, Conv1d, usize)> {
         (2, Conv1d { c_in: 73, c_out: 256, width: 25 }, 240),
         (1, Conv1d { c_in: 256, c_out: 73, width: 25 }, 240),
         (2, Conv1d { c_in: 7, c_out: 64, width: 45 }, 240),
+        (1, Conv1d { c_in: 64, c_out: 128, width: 25 }, 240),
+        (1, Conv1d { c_in: 128, c_out: 256, width: 15 }, 120),
         (1, Conv1d { c_in: 64, c_out: 5, width: 45 }, 62),
         (1, Conv1d { c_in: 3, c_out: 64, width: 65 }, 30),
+        (64, Conv1d { c_in: 7, c_out: 64, width: 45 }, 30),
     ]);
     cases
 }
