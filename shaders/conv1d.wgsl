@@ -71,6 +71,19 @@ fn mac4(acc: Acc, a: vec4<f32>, b: vec4<f32>, p: u32) -> Acc {
     return mac(r, vec4<f32>(a.w, b.xyz), p + 6u);
 }
 
+// Slides the window along src from vec4 index `row` for `quads` groups of four steps, the
+// multipliers starting at packed[p].
+fn slide(acc: Acc, row: u32, p: u32, quads: u32) -> Acc {
+    var r = acc;
+    var a = src[row];
+    for (var m = 0u; m < quads; m++) {
+        let next = src[row + m + 1u];
+        r = mac4(r, a, next, p + 8u * m);
+        a = next;
+    }
+    return r;
+}
+
 fn zero() -> Acc {
     let z = vec4<f32>(0.0);
     return Acc(z, z, z, z, z, z, z, z);
@@ -89,14 +102,7 @@ fn correlate(quad: u32, block: u32, n: u32, c_src: u32, c_dst: u32, b: array<f32
     var acc = zero();
     for (var s = 0u; s < c_src; s++) {
         let row = (n * c_src + s) * rows + quad;
-        var p = 2u * (block * c_src + s) * params.taps;
-        var a = src[row];
-        for (var m = 0u; m < params.taps / 4u; m++) {
-            let next = src[row + m + 1u];
-            acc = mac4(acc, a, next, p);
-            a = next;
-            p += 8u;
-        }
+        acc = slide(acc, row, 2u * (block * c_src + s) * params.taps, params.taps / 4u);
     }
     let accs = columns(acc);
     let t0 = quad * 4u;
@@ -154,14 +160,7 @@ fn backward_weight(@builtin(global_invocation_id) id: vec3<u32>) {
     for (var n = 0u; n < params.batch; n++) {
         // The window of frame t and taps 4q..4q+3 is padded x[t + 4q ..]: vec4 index row + t/4.
         let row = (n * params.c_in + i) * rows + q;
-        var p = 2u * (n * blocks + id.y) * params.frames4;
-        var a = src[row];
-        for (var m = 0u; m < params.frames4 / 4u; m++) {
-            let next = src[row + m + 1u];
-            acc = mac4(acc, a, next, p);
-            a = next;
-            p += 8u;
-        }
+        acc = slide(acc, row, 2u * (n * blocks + id.y) * params.frames4, params.frames4 / 4u);
     }
     let accs = columns(acc);
     for (var j = 0u; j < BLOCK; j++) {
