@@ -11,7 +11,7 @@ use crate::gpu::{Dispatch, Gpu, View};
 use crate::kernels::Kernel;
 use crate::ops::groups_for;
 use crate::ops::reduce::{self, Losses, chunking};
-use crate::tensor::{Shape, Tensor};
+use crate::tensor::Shape;
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
@@ -50,9 +50,4 @@ pub fn backward(gpu: &Gpu, x: View<'_>, scale: f32, grad: View<'_>) -> Result<Di
     }
     let groups = gpu.grid(groups_for(count));
     gpu.dispatch(Kernel::L1Backward, &params(count, scale), &[x, grad], groups)
-}
-
-/// [`forward`] over a whole tensor.
-pub fn forward_tensor(gpu: &Gpu, x: &Tensor, scale: f32, losses: &Losses, slot: usize) -> Result<[Dispatch; 2]> {
-    forward(gpu, x.view(), scale, losses, slot)
 }
