@@ -1,0 +1,435 @@
+//! BVH in and out: our own small parser and writer (README, "Dependencies", says why not `bvh_anim`).
+//!
+//! The reader rejects, with the file, the line and the problem: motion rows whose value count does not
+//! match the hierarchy's channels, a row count that does not match `Frames:`, non-finite values, zero
+//! frames, unsupported channel layouts, duplicate joint names, and sizes past [`Limits`]. It never
+//! panics and never allocates more than the file's own size suggests.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use glam::{Quat, Vec3};
+
+use crate::error::{BvhError, BvhErrorKind};
+use crate::skeleton::{Channel, Joint, Motion, Skeleton, degrees_from_rotation, rotation_from_degrees};
+
+/// Sizes past which a file is refused rather than read.
+#[derive(Clone, Copy, Debug)]
+pub struct Limits {
+    pub max_bytes: u64,
+    pub max_joints: usize,
+    pub max_frames: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        // 1 GiB of text, 1024 joints, 24 hours at 60 fps.
+        Limits { max_bytes: 1 << 30, max_joints: 1024, max_frames: 24 * 3600 * 60 }
+    }
+}
+
+/// Reads a BVH file.
+pub fn read(path: &Path) -> Result<Motion, BvhError> {
+    read_with(path, Limits::default())
+}
+
+pub fn read_with(path: &Path, limits: Limits) -> Result<Motion, BvhError> {
+    let fail = |kind| BvhError { path: path.to_path_buf(), line: None, kind };
+    let file = std::fs::File::open(path).map_err(|e| fail(e.into()))?;
+    let size = file.metadata().map_err(|e| fail(e.into()))?.len();
+    if size > limits.max_bytes {
+        return Err(fail(BvhErrorKind::TooLarge { what: "the file size in bytes", value: size, limit: limits.max_bytes }));
+    }
+    let mut bytes = Vec::with_capacity(size as usize);
+    file.take(limits.max_bytes + 1).read_to_end(&mut bytes).map_err(|e| fail(e.into()))?;
+    parse_with(&String::from_utf8_lossy(&bytes), path, limits)
+}
+
+/// Parses BVH text; `path` only names the source in errors.
+pub fn parse(text: &str, path: &Path) -> Result<Motion, BvhError> {
+    parse_with(text, path, Limits::default())
+}
+
+pub fn parse_with(text: &str, path: &Path, limits: Limits) -> Result<Motion, BvhError> {
+    Parser { path, limits, lines: text.lines().enumerate(), line: 0, pending: Vec::new() }.parse()
+}
+
+struct Parser<'a, I> {
+    path: &'a Path,
+    limits: Limits,
+    lines: I,
+    /// 1-based number of the line the last token came from.
+    line: usize,
+    /// Tokens left on the current line, reversed.
+    pending: Vec<&'a str>,
+}
+
+impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
+    fn error(&self, kind: BvhErrorKind) -> BvhError {
+        BvhError { path: self.path.to_path_buf(), line: Some(self.line), kind }
+    }
+
+    fn next_token(&mut self, section: &'static str) -> Result<&'a str, BvhError> {
+        loop {
+            if let Some(token) = self.pending.pop() {
+                return Ok(token);
+            }
+            let Some((index, line)) = self.lines.next() else {
+                return Err(self.error(BvhErrorKind::UnexpectedEnd { section }));
+            };
+            self.line = index + 1;
+            self.pending = line.split_ascii_whitespace().rev().collect();
+        }
+    }
+
+    fn expect(&mut self, keyword: &'static str, section: &'static str) -> Result<(), BvhError> {
+        let token = self.next_token(section)?;
+        if token.eq_ignore_ascii_case(keyword) {
+            Ok(())
+        } else {
+            Err(self.error(BvhErrorKind::Syntax { expected: keyword, found: shorten(token) }))
+        }
+    }
+
+    fn number<T: std::str::FromStr + Into<f64> + Copy>(&self, token: &str) -> Result<T, BvhError> {
+        let value: T = token.parse().map_err(|_| self.error(BvhErrorKind::NotANumber { token: shorten(token) }))?;
+        if value.into().is_finite() {
+            Ok(value)
+        } else {
+            Err(self.error(BvhErrorKind::NotFinite { token: shorten(token) }))
+        }
+    }
+
+    fn vector(&mut self) -> Result<Vec3, BvhError> {
+        let mut v = [0.0f32; 3];
+        for x in &mut v {
+            let token = self.next_token("OFFSET")?;
+            *x = self.number(token)?;
+        }
+        Ok(Vec3::from(v))
+    }
+
+    fn parse(mut self) -> Result<Motion, BvhError> {
+        self.expect("HIERARCHY", "header")?;
+        self.expect("ROOT", "header")?;
+        let skeleton = self.hierarchy()?;
+        self.expect("MOTION", "MOTION section")?;
+        let frames = self.frame_count()?;
+        let frame_time = self.frame_time()?;
+        let values = self.rows(frames, skeleton.channel_count())?;
+        Ok(build_motion(skeleton, frame_time, &values))
+    }
+
+    /// Everything from the root's name to its closing brace.
+    fn hierarchy(&mut self) -> Result<Skeleton, BvhError> {
+        let mut joints: Vec<Joint> = Vec::new();
+        // The open joints, innermost last; `None` marks an End Site block.
+        let mut open: Vec<Option<usize>> = Vec::new();
+        let mut name = self.next_token("hierarchy")?;
+        let mut parent = None;
+        loop {
+            // A new joint `name` under `parent`.
+            if joints.iter().any(|j| j.name == name) {
+                return Err(self.error(BvhErrorKind::DuplicateJoint(name.to_string())));
+            }
+            if joints.len() >= self.limits.max_joints {
+                return Err(self.error(BvhErrorKind::TooLarge {
+                    what: "the joint count",
+                    value: joints.len() as u64 + 1,
+                    limit: self.limits.max_joints as u64,
+                }));
+            }
+            joints.push(Joint { name: name.to_string(), parent, offset: Vec3::ZERO, channels: Vec::new(), end_site: None });
+            self.expect("{", "hierarchy")?;
+            open.push(Some(joints.len() - 1));
+            // Read items until a nested JOINT starts or the hierarchy closes.
+            let next = loop {
+                let token = self.next_token("hierarchy")?;
+                let current = open.last().copied().flatten();
+                match token {
+                    "OFFSET" => {
+                        let offset = self.vector()?;
+                        match (current, open.last()) {
+                            (Some(j), _) => joints[j].offset = offset,
+                            (None, Some(None)) => {
+                                let owner = open.iter().rev().find_map(|o| *o);
+                                if let Some(j) = owner {
+                                    joints[j].end_site = Some(offset);
+                                }
+                            }
+                            _ => {}
+                        }
+                    }
+                    "CHANNELS" => {
+                        let Some(j) = current else {
+                            return Err(self.error(BvhErrorKind::Syntax { expected: "OFFSET or }", found: token.into() }));
+                        };
+                        joints[j].channels = self.channels(&joints[j].name)?;
+                    }
+                    "JOINT" if current.is_some() => break Some(self.next_token("hierarchy")?),
+                    "End" if current.is_some() => {
+                        self.expect("Site", "hierarchy")?;
+                        self.expect("{", "hierarchy")?;
+                        open.push(None);
+                    }
+                    "}" => {
+                        open.pop();
+                        if open.is_empty() {
+                            break None;
+                        }
+                    }
+                    "ROOT" => return Err(self.error(BvhErrorKind::SeveralRoots)),
+                    other => {
+                        return Err(self.error(BvhErrorKind::Syntax {
+                            expected: "OFFSET, CHANNELS, JOINT, End Site or }",
+                            found: shorten(other),
+                        }));
+                    }
+                }
+            };
+            match next {
+                Some(child) => {
+                    name = child;
+                    parent = open.last().copied().flatten();
+                }
+                None => break,
+            }
+        }
+        Ok(Skeleton { joints })
+    }
+
+    fn channels(&mut self, joint: &str) -> Result<Vec<Channel>, BvhError> {
+        let token = self.next_token("CHANNELS")?;
+        let count: usize = token.parse().map_err(|_| self.error(BvhErrorKind::NotANumber { token: shorten(token) }))?;
+        if count > 6 {
+            return Err(self.error(BvhErrorKind::ChannelOrder {
+                joint: joint.into(),
+                channels: count.to_string(),
+                reason: "a joint has at most 6 channels",
+            }));
+        }
+        let mut channels = Vec::with_capacity(count);
+        let mut names = Vec::with_capacity(count);
+        for _ in 0..count {
+            let token = self.next_token("CHANNELS")?;
+            names.push(token);
+            let channel = Channel::from_bvh_name(token).ok_or_else(|| {
+                self.error(BvhErrorKind::Syntax { expected: "a channel name such as Xrotation", found: shorten(token) })
+            })?;
+            channels.push(channel);
+        }
+        let reject = |reason| {
+            self.error(BvhErrorKind::ChannelOrder { joint: joint.into(), channels: names.join(" "), reason })
+        };
+        let mut seen = [false; 6];
+        for c in &channels {
+            let slot = &mut seen[*c as usize];
+            if *slot {
+                return Err(reject("a channel appears twice"));
+            }
+            *slot = true;
+        }
+        let positions = channels.iter().filter(|c| !c.is_rotation()).count();
+        let rotations = channels.len() - positions;
+        if positions != 0 && positions != 3 {
+            return Err(reject("position channels must be all three of X, Y and Z, or none"));
+        }
+        if rotations != 0 && rotations != 3 {
+            return Err(reject("rotation channels must be all three of X, Y and Z, or none"));
+        }
+        Ok(channels)
+    }
+
+    fn frame_count(&mut self) -> Result<usize, BvhError> {
+        let token = self.next_token("MOTION section")?;
+        let value = match token.strip_prefix("Frames:") {
+            Some("") => self.next_token("MOTION section")?,
+            Some(rest) => rest,
+            None if token == "Frames" => {
+                self.expect(":", "MOTION section")?;
+                self.next_token("MOTION section")?
+            }
+            None => return Err(self.error(BvhErrorKind::Syntax { expected: "Frames:", found: shorten(token) })),
+        };
+        let frames: u64 = value.parse().map_err(|_| self.error(BvhErrorKind::NotANumber { token: shorten(value) }))?;
+        if frames == 0 {
+            return Err(self.error(BvhErrorKind::ZeroFrames));
+        }
+        if frames > self.limits.max_frames as u64 {
+            return Err(self.error(BvhErrorKind::TooLarge {
+                what: "the frame count",
+                value: frames,
+                limit: self.limits.max_frames as u64,
+            }));
+        }
+        Ok(frames as usize)
+    }
+
+    fn frame_time(&mut self) -> Result<f64, BvhError> {
+        self.expect("Frame", "MOTION section")?;
+        let token = self.next_token("MOTION section")?;
+        let value = match token.strip_prefix("Time:") {
+            Some("") => self.next_token("MOTION section")?,
+            Some(rest) => rest,
+            None => return Err(self.error(BvhErrorKind::Syntax { expected: "Time:", found: shorten(token) })),
+        };
+        let seconds: f64 = self.number(value)?;
+        if !(seconds > 0.0 && seconds <= 10.0) {
+            return Err(self.error(BvhErrorKind::FrameTime(seconds)));
+        }
+        Ok(seconds)
+    }
+
+    /// The motion rows: one line per frame, each with exactly `channels` numbers.
+    fn rows(&mut self, frames: usize, channels: usize) -> Result<Vec<f32>, BvhError> {
+        if !self.pending.is_empty() {
+            let found = shorten(self.pending[self.pending.len() - 1]);
+            return Err(self.error(BvhErrorKind::Syntax { expected: "the end of the Frame Time line", found }));
+        }
+        let mut values = Vec::new();
+        let mut rows = 0usize;
+        for (index, line) in self.lines.by_ref() {
+            self.line = index + 1;
+            let mut count = 0usize;
+            for token in line.split_ascii_whitespace() {
+                count += 1;
+                if count > channels {
+                    break;
+                }
+                let value: f32 = token
+                    .parse()
+                    .map_err(|_| BvhError { path: self.path.into(), line: Some(self.line), kind: BvhErrorKind::NotANumber { token: shorten(token) } })?;
+                if !value.is_finite() {
+                    return Err(BvhError { path: self.path.into(), line: Some(self.line), kind: BvhErrorKind::NotFinite { token: shorten(token) } });
+                }
+                values.push(value);
+            }
+            if count == 0 {
+                continue;
+            }
+            if count != channels {
+                let found = line.split_ascii_whitespace().count();
+                return Err(self.error(BvhErrorKind::RowLength { found, expected: channels }));
+            }
+            rows += 1;
+            if rows > frames {
+                return Err(self.error(BvhErrorKind::RowCount { found: rows, expected: frames }));
+            }
+        }
+        if rows != frames {
+            return Err(self.error(BvhErrorKind::RowCount { found: rows, expected: frames }));
+        }
+        Ok(values)
+    }
+}
+
+fn shorten(token: &str) -> String {
+    match token.char_indices().nth(40) {
+        Some((cut, _)) => format!("{}…", &token[..cut]),
+        None => token.to_string(),
+    }
+}
+
+fn build_motion(skeleton: Skeleton, frame_time: f64, values: &[f32]) -> Motion {
+    let per_frame = skeleton.channel_count();
+    let frames = values.len().checked_div(per_frame).unwrap_or(1);
+    let mut motion = Motion::rest(skeleton, frames, frame_time);
+    let joints = motion.skeleton.len();
+    for f in 0..frames {
+        let mut row = values[f * per_frame..(f + 1) * per_frame].iter().copied();
+        for (j, joint) in motion.skeleton.joints.iter().enumerate() {
+            let mut translation = joint.offset;
+            let mut rotation = Vec::with_capacity(3);
+            for (&channel, value) in joint.channels.iter().zip(row.by_ref()) {
+                match channel {
+                    Channel::PositionX => translation.x = value,
+                    Channel::PositionY => translation.y = value,
+                    Channel::PositionZ => translation.z = value,
+                    rot => rotation.push((rot, value)),
+                }
+            }
+            motion.translations[f * joints + j] = translation;
+            motion.rotations[f * joints + j] =
+                if rotation.is_empty() { Quat::IDENTITY } else { rotation_from_degrees(rotation.into_iter()) };
+        }
+    }
+    motion
+}
+
+/// BVH text for `motion`, every number at full f32 precision (Rust's shortest round-trip form).
+pub fn to_string(motion: &Motion) -> String {
+    use std::fmt::Write;
+    let skeleton = &motion.skeleton;
+    let mut out = String::from("HIERARCHY\n");
+    let depth = |mut j: usize| {
+        let mut d = 0;
+        while let Some(p) = skeleton.joints[j].parent {
+            d += 1;
+            j = p;
+        }
+        d
+    };
+    let mut open: Vec<usize> = Vec::new();
+    for (j, joint) in skeleton.joints.iter().enumerate() {
+        while let Some(&top) = open.last() {
+            if Some(top) == joint.parent {
+                break;
+            }
+            close_joint(&mut out, skeleton, top, depth(top));
+            open.pop();
+        }
+        let indent = "\t".repeat(depth(j));
+        let keyword = if joint.parent.is_none() { "ROOT" } else { "JOINT" };
+        let o = joint.offset;
+        let _ = writeln!(out, "{indent}{keyword} {}\n{indent}{{\n{indent}\tOFFSET {} {} {}", joint.name, o.x, o.y, o.z);
+        let names: Vec<_> = joint.channels.iter().map(|c| c.bvh_name()).collect();
+        let _ = writeln!(out, "{indent}\tCHANNELS {} {}", names.len(), names.join(" "));
+        open.push(j);
+    }
+    while let Some(top) = open.pop() {
+        close_joint(&mut out, skeleton, top, depth(top));
+    }
+    let _ = writeln!(out, "MOTION\nFrames: {}\nFrame Time: {}", motion.frames(), motion.frame_time);
+    let mut row = String::new();
+    for f in 0..motion.frames() {
+        row.clear();
+        let (t, r) = (motion.local_translations(f), motion.local_rotations(f));
+        for (j, joint) in skeleton.joints.iter().enumerate() {
+            let order: Vec<Channel> = joint.rotation_order().collect();
+            let angles = <[Channel; 3]>::try_from(order).map(|o| degrees_from_rotation(o, r[j])).ok();
+            let mut next_angle = angles.into_iter().flatten();
+            for channel in &joint.channels {
+                let value = match channel {
+                    Channel::PositionX => t[j].x,
+                    Channel::PositionY => t[j].y,
+                    Channel::PositionZ => t[j].z,
+                    _ => next_angle.next().unwrap_or(0.0) as f32,
+                };
+                let _ = write!(row, "{value} ");
+            }
+        }
+        out.push_str(row.trim_end());
+        out.push('\n');
+    }
+    out
+}
+
+fn close_joint(out: &mut String, skeleton: &Skeleton, joint: usize, depth: usize) {
+    use std::fmt::Write;
+    let indent = "\t".repeat(depth);
+    let has_children = skeleton.children(joint).next().is_some();
+    if let Some(e) = skeleton.joints[joint].end_site.or((!has_children).then_some(Vec3::ZERO)) {
+        let _ = writeln!(out, "{indent}\tEnd Site\n{indent}\t{{\n{indent}\t\tOFFSET {} {} {}\n{indent}\t}}", e.x, e.y, e.z);
+    }
+    let _ = writeln!(out, "{indent}}}");
+}
+
+/// Writes `motion` to `path` atomically (a temporary file beside it, then a rename).
+pub fn write(motion: &Motion, path: &Path) -> std::io::Result<()> {
+    crate::fsutil::write_atomic(path, to_string(motion).as_bytes())
+}
+
+/// The path used in errors about text that did not come from a file.
+pub fn memory_path() -> PathBuf {
+    PathBuf::from("<memory>")
+}

@@ -1,0 +1,86 @@
+//! The whole path for one file: BVH → canonical motion at the model rate → features, and back.
+
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+
+use crate::bvh;
+use crate::canonical::JOINTS;
+use crate::error::{Error, Result};
+use crate::features::{self, Features, Placement, Quirks};
+use crate::ik::{self, Sweeps};
+use crate::resample::resample;
+use crate::retarget::{Binding, CanonicalMotion, SkeletonChoice, to_canonical};
+use crate::skeleton::{Motion, Skeleton};
+
+/// The model frame rate of the original (120 fps captures, every second frame).
+pub const MODEL_FPS: f64 = 60.0;
+
+/// A BVH file read, bound to its joint map and brought to the canonical skeleton at `fps`.
+#[derive(Clone, Debug)]
+pub struct Clip {
+    pub path: PathBuf,
+    pub source: Motion,
+    pub binding: Binding,
+    pub canonical: CanonicalMotion,
+}
+
+impl Clip {
+    pub fn load(path: &Path, skeleton: &SkeletonChoice, fps: f64) -> Result<Clip> {
+        let source = bvh::read(path)?;
+        Clip::from_motion(path, source, skeleton, fps)
+    }
+
+    pub fn from_motion(path: &Path, source: Motion, skeleton: &SkeletonChoice, fps: f64) -> Result<Clip> {
+        let binding = skeleton.bind(&source.skeleton, path)?;
+        let resampled = resample(&source, fps);
+        if resampled.frames() < 2 {
+            return Err(Error::Unusable {
+                path: path.into(),
+                problem: format!("{} frame(s) at {fps} fps; features need at least 2", resampled.frames()),
+            });
+        }
+        let canonical = to_canonical(&resampled, &binding);
+        Ok(Clip { path: path.into(), source, binding, canonical })
+    }
+
+    pub fn features(&self, quirks: Quirks) -> Features {
+        features::extract(&self.canonical, quirks)
+    }
+}
+
+/// The skeleton a motion goes back onto.
+#[derive(Clone, Debug)]
+pub struct Target {
+    pub skeleton: Skeleton,
+    pub binding: Binding,
+}
+
+impl Target {
+    /// The canonical 21-joint skeleton, in canonical units.
+    pub fn canonical() -> Target {
+        let skeleton = crate::canonical::skeleton();
+        let mut indices = [None; JOINTS];
+        for (j, index) in indices.iter_mut().enumerate().skip(1) {
+            *index = Some(j - 1);
+        }
+        let binding = Binding { map: crate::retarget::JointMap::cmu(), indices, scale: 1.0 };
+        Target { skeleton, binding }
+    }
+
+    pub fn of(skeleton: &Skeleton, binding: &Binding) -> Target {
+        Target { skeleton: skeleton.clone(), binding: binding.clone() }
+    }
+}
+
+/// World-space canonical joint positions of features, with `placement` put back.
+pub fn world_positions(features: &Features) -> Vec<Vec3> {
+    features::to_world(&features.data, features.placement, false)
+}
+
+/// Features back to a motion on `target`, by IK onto its skeleton. The motion has one frame more than
+/// the features (see [`features::to_world`]), as many as the clip they came from.
+pub fn to_motion(data: &[f32], frame_time: f64, placement: Placement, target: &Target) -> Result<Motion> {
+    let world = features::to_world(data, placement, true);
+    ik::solve(&world, frame_time, &target.skeleton, &target.binding, Sweeps::default())
+}

@@ -1,0 +1,200 @@
+//! The original's 73-channel export (spec §1.3, steps 4–12) and the way back to world space.
+//!
+//! Input is canonical motion at the model rate (60 fps by default); output has one frame fewer,
+//! because velocities and contacts look one frame ahead.
+
+use glam::{Quat, Vec3};
+
+use crate::canonical::{JOINTS, joint};
+use crate::layout::{self, CHANNELS};
+use crate::retarget::CanonicalMotion;
+
+/// Where the original deliberately or accidentally differs from the obvious rule (spec §1.13).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Quirks {
+    /// Floor at the lowest heel or toe; windows that cover the clip without short tails.
+    #[default]
+    Corrected,
+    /// Exactly the original export, which the released weights were trained on: the floor from the
+    /// wrong joint indices and the soft minimum that lifts it about 0.2–0.7 units (§1.3 quirks A and B),
+    /// and window starts `range(0, L − 30, 120)`, which pads short tails and drops clips under 30 frames.
+    Original,
+}
+
+impl Quirks {
+    pub const fn name(self) -> &'static str {
+        match self {
+            Quirks::Corrected => "corrected",
+            Quirks::Original => "original",
+        }
+    }
+}
+
+/// The world placement that the features remove: putting it back restores the input's positions.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Placement {
+    /// Height subtracted from every joint.
+    pub floor: f32,
+    /// Heading of the first frame's forward direction, atan2(x, z).
+    pub heading: f32,
+    /// The reference joint's position in the first frame.
+    pub origin: Vec3,
+}
+
+/// A clip's features: (frames, CHANNELS), frame-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Features {
+    pub data: Vec<f32>,
+    pub frame_time: f64,
+    pub placement: Placement,
+}
+
+impl Features {
+    pub fn frames(&self) -> usize {
+        self.data.len() / CHANNELS
+    }
+
+    pub fn frame(&self, f: usize) -> &[f32] {
+        &self.data[f * CHANNELS..(f + 1) * CHANNELS]
+    }
+}
+
+/// The 73-channel features of `motion`, which needs at least 2 frames.
+pub fn extract(motion: &CanonicalMotion, quirks: Quirks) -> Features {
+    let frames = motion.frames();
+    let mut p = motion.positions.clone();
+
+    // 4. Floor placement.
+    let floor = floor_height(&p, frames, quirks);
+    for v in &mut p {
+        v.y -= floor;
+    }
+
+    // 5. The reference joint: the hips on the ground, smoothed (σ = 3 frames).
+    let hips: Vec<Vec3> = (0..frames).map(|f| p[f * JOINTS + joint::HIPS] * Vec3::new(1.0, 0.0, 1.0)).collect();
+    let reference = gaussian_filter(&hips, 3.0);
+    for f in 0..frames {
+        p[f * JOINTS + joint::REFERENCE] = reference[f];
+    }
+
+    // 6. Contacts: slow and low, per heel and toe.
+    let mut contacts = vec![[0.0f32; 4]; frames.saturating_sub(1)];
+    for (f, c) in contacts.iter_mut().enumerate() {
+        for (k, &j) in layout::CONTACT_JOINTS.iter().enumerate() {
+            let (now, next) = (p[f * JOINTS + j], p[(f + 1) * JOINTS + j]);
+            let slow = (next - now).length_squared() < layout::CONTACT_SPEED2;
+            c[k] = f32::from(u8::from(slow && now.y < layout::CONTACT_HEIGHTS[k]));
+        }
+    }
+
+    // 7. Root velocity in the world frame.
+    let velocity: Vec<Vec3> = reference.windows(2).map(|w| w[1] - w[0]).collect();
+
+    // 8. Remove the translation (x and z only).
+    for f in 0..frames {
+        let r = reference[f];
+        for v in &mut p[f * JOINTS..(f + 1) * JOINTS] {
+            v.x -= r.x;
+            v.z -= r.z;
+        }
+    }
+
+    // 9. Forward direction from hips and shoulders, smoothed over σ = 20 frames.
+    let forward: Vec<Vec3> = (0..frames)
+        .map(|f| {
+            let q = &p[f * JOINTS..(f + 1) * JOINTS];
+            let across = (q[joint::LEFT_UP_LEG] - q[joint::RIGHT_UP_LEG]) + (q[joint::LEFT_ARM] - q[joint::RIGHT_ARM]);
+            across.normalize_or_zero().cross(Vec3::Y)
+        })
+        .collect();
+    let forward = gaussian_filter(&forward, 20.0);
+    let heading: Vec<f32> = forward.iter().map(|f| f.x.atan2(f.z)).collect();
+
+    // 10. Remove the Y rotation: R_t turns forward_t onto +Z.
+    let rotation: Vec<Quat> = heading.iter().map(|&h| Quat::from_rotation_y(-h)).collect();
+    for f in 0..frames {
+        for v in &mut p[f * JOINTS..(f + 1) * JOINTS] {
+            *v = rotation[f] * *v;
+        }
+    }
+
+    // 11–12. Assemble: positions, local root velocity (R_{t+1} · v_t), yaw velocity, contacts.
+    let mut data = Vec::with_capacity((frames - 1) * CHANNELS);
+    for f in 0..frames - 1 {
+        for v in &p[f * JOINTS..(f + 1) * JOINTS] {
+            data.extend([v.x, v.y, v.z]);
+        }
+        let local = rotation[f + 1] * velocity[f];
+        data.extend([local.x, local.z, wrap_angle(heading[f] - heading[f + 1])]);
+        data.extend(contacts[f]);
+    }
+    let placement = Placement { floor, heading: heading[0], origin: reference[0] };
+    Features { data, frame_time: motion.frame_time, placement }
+}
+
+fn floor_height(p: &[Vec3], frames: usize, quirks: Quirks) -> f32 {
+    match quirks {
+        Quirks::Corrected => {
+            let feet = layout::CONTACT_JOINTS;
+            (0..frames).flat_map(|f| feet.map(|j| p[f * JOINTS + j].y)).fold(f32::INFINITY, f32::min)
+        }
+        Quirks::Original => {
+            // Indices [4, 5] and [8, 9] meant for the 22-joint array, applied to the 21 body joints.
+            let body = |f: usize, i: usize| p[f * JOINTS + 1 + i].y;
+            let heights: Vec<f32> = (0..frames).map(|f| [4, 5, 8, 9].map(|i| body(f, i)).into_iter().fold(f32::INFINITY, f32::min)).collect();
+            let (lo, hi) = heights.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &h| (a.min(h), b.max(h)));
+            // softmin(x, softness = 0.5) = min − log(0.5 + exp(min − max))
+            (f64::from(lo) - (0.5 + f64::from(lo - hi).exp()).ln()) as f32
+        }
+    }
+}
+
+/// `scipy.ndimage.gaussian_filter1d(x, sigma, mode='nearest')`: truncated at 4σ, edges repeated.
+pub fn gaussian_filter(x: &[Vec3], sigma: f64) -> Vec<Vec3> {
+    let radius = (4.0 * sigma + 0.5) as isize;
+    let weights: Vec<f64> = (-radius..=radius).map(|k| (-0.5 * (k * k) as f64 / (sigma * sigma)).exp()).collect();
+    let total: f64 = weights.iter().sum();
+    let last = x.len() as isize - 1;
+    (0..x.len() as isize)
+        .map(|t| {
+            let mut acc = glam::DVec3::ZERO;
+            for (k, w) in (-radius..=radius).zip(&weights) {
+                acc += x[(t + k).clamp(0, last) as usize].as_dvec3() * *w;
+            }
+            (acc / total).as_vec3()
+        })
+        .collect()
+}
+
+fn wrap_angle(a: f32) -> f32 {
+    let a = f64::from(a);
+    let two_pi = std::f64::consts::TAU;
+    let w = a - two_pi * ((a + std::f64::consts::PI) / two_pi).floor();
+    w as f32
+}
+
+/// World-space joint positions of features, (frames, JOINTS): the root velocities integrated from the
+/// identity (spec "Back to world space"), then `placement` applied. With `extend`, one more frame is
+/// added after the last: its pose held and moved by its root velocity, which restores the frame that
+/// the features' look-ahead drops, so a clip keeps its length through features and back.
+pub fn to_world(data: &[f32], placement: Placement, extend: bool) -> Vec<Vec3> {
+    let frames = data.len() / CHANNELS;
+    let total = frames + usize::from(extend && frames > 0);
+    let mut out = Vec::with_capacity(total * JOINTS);
+    let mut rotation = Quat::IDENTITY;
+    let mut translation = Vec3::ZERO;
+    let place = Quat::from_rotation_y(placement.heading);
+    for f in 0..total {
+        let frame = &data[f.min(frames - 1) * CHANNELS..(f.min(frames - 1) + 1) * CHANNELS];
+        for j in 0..JOINTS {
+            let c = &frame[layout::joint(j)];
+            let world = rotation * Vec3::new(c[0], 0.0, c[2]) + translation;
+            let placed = place * world + placement.origin;
+            out.push(Vec3::new(placed.x, c[1] + placement.floor, placed.z));
+        }
+        let v = &frame[layout::ROOT_VELOCITY];
+        rotation = (Quat::from_rotation_y(-frame[layout::ROOT_YAW]) * rotation).normalize();
+        translation += rotation * Vec3::new(v[0], 0.0, v[1]);
+    }
+    out
+}

@@ -1,0 +1,192 @@
+//! Joint positions back onto a skeleton: inverse kinematics giving local rotations and the root
+//! translation.
+//!
+//! The solver sweeps the skeleton parents first. Each joint is turned about its own position by the
+//! rotation that best maps the nearest mapped joint down each of its branches onto its target (Wahba's
+//! problem, solved with Horn's quaternion method). When the targets come from the same skeleton, one
+//! sweep is exact wherever the joints between are mapped; a few more settle the unmapped ones between
+//! (Bandai-Namco's shoulders, CMU's zero-length hip and spine joints). A joint with a single mapped descendant gets the smallest turn that
+//! aligns it, so twist carries over from the previous frame instead of jittering. Joints above the
+//! hips and joints without rotation channels keep their rest rotation.
+
+use glam::{DMat3, DQuat, DVec3, DVec4, Quat, Vec3};
+
+use crate::canonical::{JOINTS, joint};
+use crate::error::{Error, Result};
+use crate::retarget::Binding;
+use crate::skeleton::{Motion, Pose, Skeleton, forward_kinematics};
+
+/// Sweeps over the skeleton for the first frame and for every later one (warm-started from the
+/// previous frame).
+#[derive(Clone, Copy, Debug)]
+pub struct Sweeps {
+    pub first: usize,
+    pub later: usize,
+}
+
+impl Default for Sweeps {
+    fn default() -> Self {
+        Sweeps { first: 12, later: 4 }
+    }
+}
+
+/// A motion on `skeleton` whose mapped joints follow `positions`, (frames, JOINTS) canonical joint
+/// positions in canonical units.
+pub fn solve(positions: &[Vec3], frame_time: f64, skeleton: &Skeleton, binding: &Binding, sweeps: Sweeps) -> Result<Motion> {
+    let solver = Solver::new(skeleton, binding)?;
+    let frames = positions.len() / JOINTS;
+    let mut motion = Motion::rest(skeleton.clone(), frames, frame_time);
+    let joints = skeleton.len();
+    let mut rotations = vec![Quat::IDENTITY; joints];
+    let mut translations: Vec<Vec3> = skeleton.joints.iter().map(|j| j.offset).collect();
+    let mut targets = vec![None; joints];
+    for f in 0..frames {
+        for (c, index) in binding.indices.iter().enumerate() {
+            if let Some(i) = *index {
+                targets[i] = Some(positions[f * JOINTS + c] / binding.scale);
+            }
+        }
+        let count = if f == 0 { sweeps.first } else { sweeps.later };
+        solver.frame(&targets, &mut translations, &mut rotations, count);
+        motion.translations[f * joints..(f + 1) * joints].copy_from_slice(&translations);
+        motion.rotations[f * joints..(f + 1) * joints].copy_from_slice(&rotations);
+    }
+    Ok(motion)
+}
+
+struct Solver<'a> {
+    skeleton: &'a Skeleton,
+    /// The joint whose translation places the character.
+    placed: usize,
+    hips: usize,
+    /// Per joint, the nearest mapped joint down each branch.
+    descendants: Vec<Vec<usize>>,
+    /// Joints the solver turns, parents first.
+    free: Vec<usize>,
+}
+
+impl<'a> Solver<'a> {
+    fn new(skeleton: &'a Skeleton, binding: &Binding) -> Result<Solver<'a>> {
+        let unusable = |problem: String| Error::Unusable { path: crate::retarget::unnamed(), problem };
+        let hips = binding.indices[joint::HIPS].ok_or_else(|| unusable("the joint map has no hips".into()))?;
+        let placed = if skeleton.joints[hips].has_position() { hips } else { 0 };
+        if !skeleton.joints[placed].has_position() {
+            return Err(unusable(format!(
+                "neither the hips `{}` nor the root `{}` has position channels, so the character cannot move",
+                skeleton.joints[hips].name, skeleton.joints[0].name
+            )));
+        }
+        let mapped: Vec<bool> = (0..skeleton.len()).map(|i| binding.indices.contains(&Some(i))).collect();
+        // Nearest mapped joints below each joint: the first mapped joint down every branch.
+        let mut descendants: Vec<Vec<usize>> = vec![Vec::new(); skeleton.len()];
+        for i in (0..skeleton.len()).rev() {
+            if let Some(p) = skeleton.joints[i].parent {
+                let below = if mapped[i] { vec![i] } else { descendants[i].clone() };
+                descendants[p].extend(below);
+            }
+        }
+        let above_hips = |i: usize| {
+            let mut j = hips;
+            while let Some(p) = skeleton.joints[j].parent {
+                if p == i {
+                    return true;
+                }
+                j = p;
+            }
+            false
+        };
+        let free = (0..skeleton.len())
+            .filter(|&i| !descendants[i].is_empty() && skeleton.joints[i].rotation_order().count() == 3 && !above_hips(i))
+            .collect();
+        Ok(Solver { skeleton, placed, hips, descendants, free })
+    }
+
+    fn frame(&self, targets: &[Option<Vec3>], translations: &mut [Vec3], rotations: &mut [Quat], sweeps: usize) {
+        let mut pose = Pose::default();
+        // Place the character: the placed joint's parents are fixed, so one correction is exact.
+        forward_kinematics(self.skeleton, translations, rotations, &mut pose);
+        if let Some(target) = targets[self.hips] {
+            let error = target - pose.positions[self.hips];
+            let parent = self.skeleton.joints[self.placed].parent.map_or(Quat::IDENTITY, |p| pose.rotations[p]);
+            translations[self.placed] += parent.inverse() * error;
+        }
+        for _ in 0..sweeps {
+            for &j in &self.free {
+                forward_kinematics(self.skeleton, translations, rotations, &mut pose);
+                let origin = pose.positions[j].as_dvec3();
+                let pairs = self.descendants[j].iter().filter_map(|&d| {
+                    let t = targets[d]?;
+                    Some((pose.positions[d].as_dvec3() - origin, t.as_dvec3() - origin))
+                });
+                let turn = best_rotation(pairs);
+                let parent = self.skeleton.joints[j].parent.map_or(DQuat::IDENTITY, |p| pose.rotations[p].as_dquat());
+                let global = turn * pose.rotations[j].as_dquat();
+                rotations[j] = (parent.inverse() * global).normalize().as_quat();
+            }
+        }
+    }
+}
+
+/// The rotation R closest to the identity that minimises Σ |R·a − b|² over the pairs (a, b): Horn's
+/// method, the dominant eigenvector of his 4×4 matrix, by power iteration from the identity.
+pub fn best_rotation(pairs: impl Iterator<Item = (DVec3, DVec3)>) -> DQuat {
+    let mut m = DMat3::ZERO;
+    let mut bound = 0.0;
+    for (a, b) in pairs {
+        // m[i][j] = Σ a_i b_j
+        m += DMat3::from_cols(a * b.x, a * b.y, a * b.z);
+        bound += a.length() * b.length();
+    }
+    if bound < 1e-12 {
+        return DQuat::IDENTITY;
+    }
+    let s = |i: usize, j: usize| m.col(j)[i];
+    let (sxx, sxy, sxz, syx, syy, syz, szx, szy, szz) =
+        (s(0, 0), s(0, 1), s(0, 2), s(1, 0), s(1, 1), s(1, 2), s(2, 0), s(2, 1), s(2, 2));
+    // Horn's N (rows and columns in the order w, x, y, z), shifted by `bound` to make it positive.
+    let n = [
+        [sxx + syy + szz, syz - szy, szx - sxz, sxy - syx],
+        [syz - szy, sxx - syy - szz, sxy + syx, szx + sxz],
+        [szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy],
+        [sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz],
+    ];
+    let apply = |v: DVec4| {
+        DVec4::new(
+            n[0][0] * v.x + n[0][1] * v.y + n[0][2] * v.z + n[0][3] * v.w + bound * v.x,
+            n[1][0] * v.x + n[1][1] * v.y + n[1][2] * v.z + n[1][3] * v.w + bound * v.y,
+            n[2][0] * v.x + n[2][1] * v.y + n[2][2] * v.z + n[2][3] * v.w + bound * v.z,
+            n[3][0] * v.x + n[3][1] * v.y + n[3][2] * v.z + n[3][3] * v.w + bound * v.w,
+        )
+    };
+    // v = (w, x, y, z)
+    let mut v = DVec4::new(1.0, 0.0, 0.0, 0.0);
+    for _ in 0..64 {
+        let next = apply(v).normalize();
+        let done = (next - v).length_squared() < 1e-26;
+        v = next;
+        if done {
+            break;
+        }
+    }
+    DQuat::from_xyzw(v.y, v.z, v.w, v.x).normalize()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn horn_recovers_a_known_rotation() {
+        let r = DQuat::from_euler(glam::EulerRot::ZXY, 0.4, -0.9, 1.3);
+        let points = [DVec3::X, DVec3::new(0.0, 2.0, 0.5), DVec3::new(-1.0, 0.3, 3.0)];
+        let q = best_rotation(points.iter().map(|&a| (a, r * a)));
+        assert!(q.dot(r).abs() > 1.0 - 1e-9, "{q} vs {r}");
+    }
+
+    #[test]
+    fn one_pair_gives_the_smallest_turn() {
+        let q = best_rotation([(DVec3::X, DVec3::Y * 2.0)].into_iter());
+        let expect = DQuat::from_rotation_arc(DVec3::X, DVec3::Y);
+        assert!(q.dot(expect).abs() > 1.0 - 1e-9, "{q}");
+    }
+}

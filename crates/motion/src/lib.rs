@@ -1,0 +1,18 @@
+//! Manifold's motion data, with no GPU in it: BVH in and out, skeletons and forward kinematics,
+//! retargeting onto the canonical 22-joint skeleton, the original 73-channel features and back,
+//! windows, normalisation and datasets.
+
+pub mod bvh;
+pub mod canonical;
+pub mod clip;
+pub mod error;
+pub mod features;
+pub mod fsutil;
+pub mod ik;
+pub mod layout;
+pub mod resample;
+pub mod retarget;
+pub mod skeleton;
+
+pub use error::{BvhError, BvhErrorKind, Error, Result};
+pub use skeleton::{Channel, Joint, Motion, Pose, Skeleton};
