@@ -1,6 +1,9 @@
 //! `manifold`: Manifold's tool for everything but training.
 
 mod bench;
+mod prepare;
+mod progress;
+mod retarget;
 
 use clap::{Parser, Subcommand};
 
@@ -15,10 +18,17 @@ struct Cli {
 enum Command {
     /// Time the kernels and the autoencoder's training step on this machine's GPU.
     Bench(bench::Args),
+    /// Turn BVH files or folders into a training dataset: windows of the 73-channel features, their
+    /// normalisation and per-file metadata, in one safetensors file.
+    Prepare(prepare::Args),
+    /// Move a clip onto another skeleton through the features and back (IK), writing BVH.
+    Retarget(retarget::Args),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Bench(args) => bench::run(&args),
+        Command::Prepare(args) => prepare::run(&args),
+        Command::Retarget(args) => retarget::run(&args),
     }
 }

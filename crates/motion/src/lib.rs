@@ -5,6 +5,7 @@
 pub mod bvh;
 pub mod canonical;
 pub mod clip;
+pub mod dataset;
 pub mod error;
 pub mod features;
 pub mod fsutil;
@@ -13,6 +14,7 @@ pub mod layout;
 pub mod resample;
 pub mod retarget;
 pub mod skeleton;
+pub mod window;
 
 pub use error::{BvhError, BvhErrorKind, Error, Result};
 pub use skeleton::{Channel, Joint, Motion, Pose, Skeleton};

@@ -1,0 +1,122 @@
+//! `manifold prepare`: BVH files and folders to a training dataset.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use manifold_motion::dataset::{self, PrepareOptions};
+use manifold_motion::features::Quirks;
+use manifold_motion::retarget::SkeletonChoice;
+use manifold_motion::window::Windowing;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// BVH files, or folders searched recursively for *.bvh.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// The dataset to write (safetensors).
+    #[arg(long)]
+    out: PathBuf,
+    /// Joint map: auto (detect CMU or Bandai-Namco names), cmu, bandai, or a TOML map file.
+    #[arg(long, default_value = "auto")]
+    skeleton: String,
+    /// Model frame rate.
+    #[arg(long, default_value_t = 60.0)]
+    fps: f64,
+    /// Window length in frames.
+    #[arg(long, default_value_t = 240)]
+    window: usize,
+    /// Frames between window starts.
+    #[arg(long, default_value_t = 120)]
+    step: usize,
+    /// Also add every clip mirrored left to right.
+    #[arg(long)]
+    mirror: bool,
+    /// `corrected`, or `original` to reproduce the original export exactly (floor and windowing quirks,
+    /// which the released weights were trained on).
+    #[arg(long, value_enum, default_value_t = QuirksArg::Corrected)]
+    quirks: QuirksArg,
+    /// Fraction of source files held out for validation.
+    #[arg(long, default_value_t = 0.1)]
+    validation: f64,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum QuirksArg {
+    Corrected,
+    Original,
+}
+
+impl From<QuirksArg> for Quirks {
+    fn from(q: QuirksArg) -> Quirks {
+        match q {
+            QuirksArg::Corrected => Quirks::Corrected,
+            QuirksArg::Original => Quirks::Original,
+        }
+    }
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    if !(args.fps > 0.0 && args.fps <= 1000.0) {
+        bail!("--fps {} must be between 0 and 1000", args.fps);
+    }
+    if args.window < 2 || args.window % 2 != 0 || args.step == 0 {
+        bail!("--window {} must be even and at least 2, and --step {} at least 1", args.window, args.step);
+    }
+    if !(0.0..1.0).contains(&args.validation) {
+        bail!("--validation {} must be in [0, 1)", args.validation);
+    }
+    let options = PrepareOptions {
+        skeleton: SkeletonChoice::parse(&args.skeleton)?,
+        fps: args.fps,
+        windowing: Windowing { window: args.window, step: args.step },
+        quirks: args.quirks.into(),
+        mirror: args.mirror,
+        validation: args.validation,
+    };
+    let files = dataset::collect_inputs(&args.inputs)?;
+    if files.is_empty() {
+        bail!("no .bvh files found in {}", args.inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+    }
+    let bar = crate::progress::bar(files.len() as u64, "files");
+    let data = dataset::prepare(&files, &options, |path| {
+        bar.set_message(path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+
+    for (path, reason) in &data.skipped {
+        eprintln!("skipped {}: {reason}", path.display());
+    }
+    if data.is_empty() {
+        bail!("none of the {} files gave a training window; nothing written", files.len());
+    }
+    dataset::write(&data, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+
+    let (frames, minutes) = data.frames_and_minutes();
+    let validation = data.window_split.iter().filter(|&&s| s == 1).count();
+    let held_out = data.files.iter().filter(|f| f.validation).count();
+    let size = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
+    println!("wrote {} ({:.1} MB)", args.out.display(), size as f64 / 1e6);
+    println!(
+        "  files     {} used, {} skipped ({} held out for validation)",
+        data.files.len(),
+        data.skipped.len(),
+        held_out
+    );
+    println!("  frames    {frames} at {} fps, {minutes:.1} minutes{}", args.fps, if args.mirror { " (before mirroring)" } else { "" });
+    println!("  windows   {} ({} training, {validation} validation) of {} frames, step {}", data.len(), data.len() - validation, args.window, args.step);
+    let mut maps: Vec<(String, f32, f64)> = Vec::new();
+    for f in &data.files {
+        if !maps.iter().any(|(m, s, _)| *m == f.joint_map && (s - f.scale).abs() < 1e-6) {
+            maps.push((f.joint_map.clone(), f.scale, f.unit_cm / f64::from(f.scale)));
+        }
+    }
+    for (map, scale, cm) in maps.iter().take(5) {
+        println!("  skeleton  {map}: scaled ×{scale:.5} to the canonical leg length (1 unit = {cm:.3} cm)");
+    }
+    if maps.len() > 5 {
+        println!("  skeleton  … and {} more scale factors", maps.len() - 5);
+    }
+    println!("  quirks    {}", options.quirks.name());
+    Ok(())
+}

@@ -1,0 +1,87 @@
+//! `manifold retarget`: a clip through the 73-channel features and back onto a skeleton.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use manifold_motion::clip::{self, Clip, Target};
+use manifold_motion::features::Quirks;
+use manifold_motion::resample::resample;
+use manifold_motion::retarget::SkeletonChoice;
+use manifold_motion::bvh;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The BVH clip to retarget.
+    input: PathBuf,
+    /// Where to write the result.
+    #[arg(long)]
+    out: PathBuf,
+    /// The skeleton to write onto: canonical (the original's 21 joints, CMU proportions), source (the
+    /// input's own), or another BVH file whose skeleton to use.
+    #[arg(long, default_value = "canonical")]
+    onto: String,
+    /// Output frame rate; the features are computed at this rate.
+    #[arg(long, default_value_t = 60.0)]
+    fps: f64,
+    /// Joint map of the input (and of an --onto file): auto, cmu, bandai, or a TOML map file.
+    #[arg(long, default_value = "auto")]
+    skeleton: String,
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    if !(args.fps > 0.0 && args.fps <= 1000.0) {
+        bail!("--fps {} must be between 0 and 1000", args.fps);
+    }
+    let choice = SkeletonChoice::parse(&args.skeleton)?;
+    let clip = Clip::load(&args.input, &choice, args.fps)?;
+    let features = clip.features(Quirks::Corrected);
+    let (target, unit_cm) = match args.onto.as_str() {
+        "canonical" => (Target::canonical(), clip.binding.cm_per_unit()),
+        "source" => (Target::of(&clip.source.skeleton, &clip.binding), clip.binding.map.unit_cm),
+        other => {
+            let path = Path::new(other);
+            let motion = bvh::read(path)?;
+            let binding = choice.bind(&motion.skeleton, path)?;
+            let unit = binding.map.unit_cm;
+            (Target::of(&motion.skeleton, &binding), unit)
+        }
+    };
+    // The placement puts the result where the input stood and faced.
+    let motion = clip::to_motion(&features.data, features.frame_time, features.placement, &target)?;
+    bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+
+    println!(
+        "{} → {}: {} joints ({}) → {} joints, {} frames at {} fps",
+        args.input.display(),
+        args.out.display(),
+        clip.source.skeleton.len(),
+        clip.binding.map.name,
+        motion.skeleton.len(),
+        motion.frames(),
+        args.fps
+    );
+    println!("  scale     ×{:.5} to the canonical leg length (1 canonical unit = {:.3} cm)", clip.binding.scale, clip.binding.cm_per_unit());
+    if args.onto == "source" {
+        let input = resample(&clip.source, args.fps);
+        let (mean, max) = joint_error(&input, &motion, &clip.binding.indices);
+        println!("  round trip joint error  mean {:.4} cm, max {:.4} cm", mean * unit_cm, max * unit_cm);
+    }
+    Ok(())
+}
+
+/// Mean and max distance of the mapped joints, over the frames both motions have.
+pub fn joint_error(a: &manifold_motion::Motion, b: &manifold_motion::Motion, joints: &[Option<usize>]) -> (f64, f64) {
+    let (pa, pb) = (a.global_positions(), b.global_positions());
+    let n = a.skeleton.len();
+    let frames = a.frames().min(b.frames());
+    let (mut sum, mut max, mut count) = (0.0f64, 0.0f64, 0usize);
+    for f in 0..frames {
+        for &j in joints.iter().flatten() {
+            let e = f64::from((pa[f * n + j] - pb[f * n + j]).length());
+            sum += e;
+            max = max.max(e);
+            count += 1;
+        }
+    }
+    (sum / count.max(1) as f64, max)
+}

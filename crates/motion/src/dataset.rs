@@ -1,0 +1,308 @@
+//! Datasets: many BVH files to training windows with their normalisation, in one safetensors file.
+//!
+//! | tensor | dtype | shape | content |
+//! |---|---|---|---|
+//! | `windows` | F32 | (N, 73, window) | features, unnormalised |
+//! | `mean`, `std` | F32 | (73,) | spec §1.4 statistics of the training windows |
+//! | `window_file` | I32 | (N,) | index into the `files` metadata list |
+//! | `window_start` | I32 | (N,) | first feature frame of the window in its clip |
+//! | `window_mirrored` | U8 | (N,) | 1 for left/right mirrored copies |
+//! | `window_split` | U8 | (N,) | 0 training, 1 validation; split by source file |
+//!
+//! Metadata (strings): `format`, `frame_rate`, `window`, `step`, `quirks`, `mirror`, and `files`, a
+//! JSON list with each file's path, joint map, scale, unit, frame counts and split.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+
+use crate::clip::Clip;
+use crate::error::{Error, Result};
+use crate::features::Quirks;
+use crate::layout::CHANNELS;
+use crate::retarget::SkeletonChoice;
+use crate::window::{Normalisation, Windowing, windows};
+
+pub const FORMAT: &str = "manifold-dataset-1";
+
+#[derive(Clone, Debug)]
+pub struct PrepareOptions {
+    pub skeleton: SkeletonChoice,
+    pub fps: f64,
+    pub windowing: Windowing,
+    pub quirks: Quirks,
+    pub mirror: bool,
+    /// Fraction of source files held out for validation.
+    pub validation: f64,
+}
+
+impl Default for PrepareOptions {
+    fn default() -> Self {
+        PrepareOptions {
+            skeleton: SkeletonChoice::Auto,
+            fps: crate::clip::MODEL_FPS,
+            windowing: Windowing::default(),
+            quirks: Quirks::Corrected,
+            mirror: false,
+            validation: 0.1,
+        }
+    }
+}
+
+/// One source file of a dataset.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FileEntry {
+    pub path: String,
+    pub joint_map: String,
+    /// Canonical units per source unit.
+    pub scale: f32,
+    pub unit_cm: f64,
+    pub source_fps: f64,
+    pub source_frames: usize,
+    /// Feature frames at the dataset rate.
+    pub frames: usize,
+    pub windows: usize,
+    pub validation: bool,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct Dataset {
+    pub frame_rate: f64,
+    pub window: usize,
+    pub step: usize,
+    pub quirks: String,
+    pub mirror: bool,
+    pub files: Vec<FileEntry>,
+    /// (N, CHANNELS, window)
+    pub windows: Vec<f32>,
+    pub window_file: Vec<i32>,
+    pub window_start: Vec<i32>,
+    pub window_mirrored: Vec<u8>,
+    pub window_split: Vec<u8>,
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+    /// Files that were left out, with the reason.
+    pub skipped: Vec<(PathBuf, String)>,
+}
+
+impl Dataset {
+    pub fn len(&self) -> usize {
+        self.window_file.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.window_file.is_empty()
+    }
+
+    pub fn window(&self, n: usize) -> &[f32] {
+        let size = CHANNELS * self.window;
+        &self.windows[n * size..(n + 1) * size]
+    }
+
+    /// Total feature frames and minutes of the files that made it in.
+    pub fn frames_and_minutes(&self) -> (usize, f64) {
+        let frames: usize = self.files.iter().map(|f| f.frames).sum();
+        (frames, frames as f64 / self.frame_rate / 60.0)
+    }
+}
+
+/// Every `.bvh` file under `inputs` (files as given, folders searched recursively), sorted.
+pub fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let mut stack: Vec<PathBuf> = inputs.to_vec();
+    while let Some(path) = stack.pop() {
+        let meta = std::fs::metadata(&path).map_err(|source| Error::Io { path: path.clone(), source })?;
+        if meta.is_dir() {
+            let entries = std::fs::read_dir(&path).map_err(|source| Error::Io { path: path.clone(), source })?;
+            for entry in entries.flatten() {
+                let p = entry.path();
+                let is_bvh = p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh"));
+                if p.is_dir() || is_bvh {
+                    stack.push(p);
+                }
+            }
+        } else {
+            out.push(path);
+        }
+    }
+    out.sort();
+    out.dedup();
+    Ok(out)
+}
+
+/// Whether a file goes to validation: a stable hash of its file name, so splits do not change when
+/// files are added or folders move. At least one file is held out when there are two or more.
+fn validation_files(files: &[PathBuf], fraction: f64) -> Vec<bool> {
+    let hash = |p: &PathBuf| {
+        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        // FNV-1a, then a SplitMix finaliser to spread the bits.
+        let mut h: u64 = 0xcbf29ce484222325;
+        for b in name.bytes() {
+            h = (h ^ u64::from(b)).wrapping_mul(0x100000001b3);
+        }
+        h ^= h >> 30;
+        h = h.wrapping_mul(0xbf58476d1ce4e5b9);
+        h ^= h >> 27;
+        (h >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let hashes: Vec<f64> = files.iter().map(hash).collect();
+    let mut split: Vec<bool> = hashes.iter().map(|&h| h < fraction).collect();
+    if files.len() >= 2 && fraction > 0.0 && !split.contains(&true) {
+        let lowest = hashes.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i);
+        split[lowest] = true;
+    }
+    split
+}
+
+/// Reads, retargets and windows every file. Files that fail are listed in `skipped` with the reason;
+/// `progress` is called after each file.
+pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl FnMut(&Path)) -> Dataset {
+    let w = options.windowing.window;
+    let mut data = Dataset {
+        frame_rate: options.fps,
+        window: w,
+        step: options.windowing.step,
+        quirks: options.quirks.name().into(),
+        mirror: options.mirror,
+        ..Dataset::default()
+    };
+    let validation = validation_files(files, options.validation);
+    for (path, &held_out) in files.iter().zip(&validation) {
+        let clip = match Clip::load(path, &options.skeleton, options.fps) {
+            Ok(clip) => clip,
+            Err(e) => {
+                data.skipped.push((path.clone(), e.to_string()));
+                progress(path);
+                continue;
+            }
+        };
+        let mut versions = vec![(clip.canonical.clone(), 0u8)];
+        if options.mirror {
+            versions.push((clip.canonical.mirrored(), 1));
+        }
+        let index = data.files.len() as i32;
+        let mut count = 0;
+        let mut frames = 0;
+        for (motion, mirrored) in versions {
+            let features = crate::features::extract(&motion, options.quirks);
+            frames = features.frames();
+            for window in windows(&features, options.windowing, options.quirks) {
+                data.windows.extend_from_slice(&window.data);
+                data.window_file.push(index);
+                data.window_start.push(window.start as i32);
+                data.window_mirrored.push(mirrored);
+                data.window_split.push(u8::from(held_out));
+                count += 1;
+            }
+        }
+        if count == 0 {
+            let why = format!("{frames} feature frames give no {w}-frame window under the {} quirks", options.quirks.name());
+            data.skipped.push((path.clone(), why));
+            progress(path);
+            continue;
+        }
+        data.files.push(FileEntry {
+            path: path.to_string_lossy().into_owned(),
+            joint_map: clip.binding.map.name.clone(),
+            scale: clip.binding.scale,
+            unit_cm: clip.binding.map.unit_cm,
+            source_fps: clip.source.fps(),
+            source_frames: clip.source.frames(),
+            frames,
+            windows: count,
+            validation: held_out,
+        });
+        progress(path);
+    }
+    let train: Vec<f32> = (0..data.len())
+        .filter(|&n| data.window_split[n] == 0)
+        .flat_map(|n| data.window(n).iter().copied())
+        .collect();
+    let stats_from = if train.is_empty() { &data.windows } else { &train };
+    let stats = Normalisation::of(stats_from, w);
+    data.mean = stats.mean;
+    data.std = stats.std;
+    data
+}
+
+fn bytes<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
+    bytemuck::cast_slice(v)
+}
+
+/// Writes the dataset atomically.
+pub fn write(data: &Dataset, path: &Path) -> Result<()> {
+    let fail = |problem: String| Error::Dataset { path: path.into(), problem };
+    let n = data.len();
+    let view = |dtype, shape: Vec<usize>, b| TensorView::new(dtype, shape, b).map_err(|e| fail(e.to_string()));
+    let tensors = vec![
+        ("windows", view(Dtype::F32, vec![n, CHANNELS, data.window], bytes(&data.windows))?),
+        ("mean", view(Dtype::F32, vec![CHANNELS], bytes(&data.mean))?),
+        ("std", view(Dtype::F32, vec![CHANNELS], bytes(&data.std))?),
+        ("window_file", view(Dtype::I32, vec![n], bytes(&data.window_file))?),
+        ("window_start", view(Dtype::I32, vec![n], bytes(&data.window_start))?),
+        ("window_mirrored", view(Dtype::U8, vec![n], &data.window_mirrored)?),
+        ("window_split", view(Dtype::U8, vec![n], &data.window_split)?),
+    ];
+    let files = serde_json::to_string(&data.files).map_err(|e| fail(e.to_string()))?;
+    let metadata = HashMap::from([
+        ("format".to_string(), FORMAT.to_string()),
+        ("frame_rate".into(), data.frame_rate.to_string()),
+        ("window".into(), data.window.to_string()),
+        ("step".into(), data.step.to_string()),
+        ("quirks".into(), data.quirks.clone()),
+        ("mirror".into(), data.mirror.to_string()),
+        ("channels".into(), CHANNELS.to_string()),
+        ("files".into(), files),
+    ]);
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let result = safetensors::tensor::serialize_to_file(tensors, Some(metadata), &tmp)
+        .map_err(|e| fail(e.to_string()))
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|source| Error::Io { path: path.into(), source }));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Reads a dataset written by [`write`].
+pub fn read(path: &Path) -> Result<Dataset> {
+    let fail = |problem: String| Error::Dataset { path: path.into(), problem };
+    let buffer = std::fs::read(path).map_err(|source| Error::Io { path: path.into(), source })?;
+    let (_, header) = SafeTensors::read_metadata(&buffer).map_err(|e| fail(format!("not a safetensors file: {e}")))?;
+    let meta = header.metadata().clone().unwrap_or_default();
+    if meta.get("format").map(String::as_str) != Some(FORMAT) {
+        return Err(fail(format!("not a Manifold dataset (format `{}`); make one with `manifold prepare`", meta.get("format").map_or("none", |s| s))));
+    }
+    let tensors = SafeTensors::deserialize(&buffer).map_err(|e| fail(e.to_string()))?;
+    let get = |name: &str, dtype: Dtype| {
+        let t = tensors.tensor(name).map_err(|e| fail(format!("tensor `{name}`: {e}")))?;
+        if t.dtype() != dtype {
+            return Err(fail(format!("tensor `{name}` is {:?}, expected {dtype:?}", t.dtype())));
+        }
+        Ok(t.data().to_vec())
+    };
+    let f32s = |b: Vec<u8>| b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>();
+    let i32s = |b: Vec<u8>| b.chunks_exact(4).map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>();
+    let number = |key: &str| meta.get(key).and_then(|v| v.parse::<f64>().ok()).ok_or_else(|| fail(format!("metadata `{key}` missing")));
+    let files: Vec<FileEntry> =
+        serde_json::from_str(meta.get("files").map_or("[]", |s| s)).map_err(|e| fail(format!("metadata `files`: {e}")))?;
+    Ok(Dataset {
+        frame_rate: number("frame_rate")?,
+        window: number("window")? as usize,
+        step: number("step")? as usize,
+        quirks: meta.get("quirks").cloned().unwrap_or_default(),
+        mirror: meta.get("mirror").is_some_and(|m| m == "true"),
+        files,
+        windows: f32s(get("windows", Dtype::F32)?),
+        window_file: i32s(get("window_file", Dtype::I32)?),
+        window_start: i32s(get("window_start", Dtype::I32)?),
+        window_mirrored: get("window_mirrored", Dtype::U8)?,
+        window_split: get("window_split", Dtype::U8)?,
+        mean: f32s(get("mean", Dtype::F32)?),
+        std: f32s(get("std", Dtype::F32)?),
+        skipped: Vec::new(),
+    })
+}
