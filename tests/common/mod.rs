@@ -2,10 +2,13 @@
 //! central finite differences and the shared-data lookup.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use manifold_core::Gpu;
+
+#[path = "../support/shared.rs"]
+mod shared;
+pub use shared::shared_file;
 
 /// The GPU every test in this binary shares. No adapter is a failure that names the fix.
 pub fn gpu() -> &'static Gpu {
@@ -85,19 +88,3 @@ pub fn dot(y: &[f32], r: &[f32]) -> f64 {
     y.iter().zip(r).map(|(&a, &b)| f64::from(a) * f64::from(b)).sum()
 }
 
-/// `$MANIFOLD_SHARED/<relative>`, or `None` when the variable is unset, after printing that the
-/// named test did not run and why. A set variable with a missing file fails, naming the path.
-pub fn shared_file(test: &str, relative: &str) -> Option<PathBuf> {
-    let Some(root) = std::env::var_os("MANIFOLD_SHARED") else {
-        // Straight to the stderr handle: the test harness captures print macros but not this.
-        use std::io::Write;
-        let _ = writeln!(
-            std::io::stderr(),
-            "{test}: not run: MANIFOLD_SHARED is unset (set it to the folder that holds data/, e.g. ../shared)"
-        );
-        return None;
-    };
-    let path = PathBuf::from(root).join(relative);
-    assert!(path.is_file(), "{test}: MANIFOLD_SHARED is set but {} does not exist", path.display());
-    Some(path)
-}

@@ -21,7 +21,7 @@ use crate::clip::Clip;
 use crate::error::{Error, Result};
 use crate::features::Quirks;
 use crate::layout::CHANNELS;
-use crate::retarget::SkeletonChoice;
+use crate::retarget::{CanonicalMotion, SkeletonChoice};
 use crate::window::{Normalisation, Windowing, windows};
 
 pub const FORMAT: &str = "manifold-dataset-1";
@@ -177,25 +177,8 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
                 continue;
             }
         };
-        let mut versions = vec![(clip.canonical.clone(), 0u8)];
-        if options.mirror {
-            versions.push((clip.canonical.mirrored(), 1));
-        }
         let index = data.files.len() as i32;
-        let mut count = 0;
-        let mut frames = 0;
-        for (motion, mirrored) in versions {
-            let features = crate::features::extract(&motion, options.quirks);
-            frames = features.frames();
-            for window in windows(&features, options.windowing, options.quirks) {
-                data.windows.extend_from_slice(&window.data);
-                data.window_file.push(index);
-                data.window_start.push(window.start as i32);
-                data.window_mirrored.push(mirrored);
-                data.window_split.push(u8::from(held_out));
-                count += 1;
-            }
-        }
+        let (count, frames) = add_windows(&mut data, options, &clip.canonical, index, held_out);
         if count == 0 {
             let why = format!("{frames} feature frames give no {w}-frame window under the {} quirks", options.quirks.name());
             data.skipped.push((path.clone(), why));
@@ -215,14 +198,73 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
         });
         progress(path);
     }
+    finish(&mut data);
+    data
+}
+
+/// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`;
+/// returns the window count and the feature frames.
+fn add_windows(data: &mut Dataset, options: &PrepareOptions, motion: &CanonicalMotion, index: i32, held_out: bool) -> (usize, usize) {
+    let mut versions = vec![(motion.clone(), 0u8)];
+    if options.mirror {
+        versions.push((motion.mirrored(), 1));
+    }
+    let (mut count, mut frames) = (0, 0);
+    for (motion, mirrored) in versions {
+        let features = crate::features::extract(&motion, options.quirks);
+        frames = features.frames();
+        for window in windows(&features, options.windowing, options.quirks) {
+            data.windows.extend_from_slice(&window.data);
+            data.window_file.push(index);
+            data.window_start.push(window.start as i32);
+            data.window_mirrored.push(mirrored);
+            data.window_split.push(u8::from(held_out));
+            count += 1;
+        }
+    }
+    (count, frames)
+}
+
+/// The normalisation of the training windows (of all windows, when none are held for training).
+fn finish(data: &mut Dataset) {
     let train: Vec<f32> = (0..data.len())
         .filter(|&n| data.window_split[n] == 0)
         .flat_map(|n| data.window(n).iter().copied())
         .collect();
     let stats_from = if train.is_empty() { &data.windows } else { &train };
-    let stats = Normalisation::of(stats_from, w);
+    let stats = Normalisation::of(stats_from, data.window);
     data.mean = stats.mean;
     data.std = stats.std;
+}
+
+/// The embedded synthetic locomotion set ([`crate::synth::locomotion_set`]) as a dataset, every fifth
+/// clip held out for validation.
+pub fn synthetic(options: &PrepareOptions) -> Dataset {
+    let mut data = Dataset {
+        frame_rate: crate::clip::MODEL_FPS,
+        window: options.windowing.window,
+        step: options.windowing.step,
+        quirks: options.quirks.name().into(),
+        mirror: options.mirror,
+        ..Dataset::default()
+    };
+    for (i, (name, clip)) in crate::synth::locomotion_set().into_iter().enumerate() {
+        let held_out = i % 5 == 2;
+        let index = data.files.len() as i32;
+        let (count, frames) = add_windows(&mut data, options, &clip.motion, index, held_out);
+        data.files.push(FileEntry {
+            path: name,
+            joint_map: "canonical".into(),
+            scale: 1.0,
+            unit_cm: 5.644,
+            source_fps: crate::clip::MODEL_FPS,
+            source_frames: clip.motion.frames(),
+            frames,
+            windows: count,
+            validation: held_out,
+        });
+    }
+    finish(&mut data);
     data
 }
 

@@ -14,6 +14,7 @@ pub mod layout;
 pub mod resample;
 pub mod retarget;
 pub mod skeleton;
+pub mod synth;
 pub mod window;
 
 pub use error::{BvhError, BvhErrorKind, Error, Result};

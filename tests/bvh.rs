@@ -1,0 +1,215 @@
+//! The BVH reader and writer on real files written to disk: every rejection path with a malformed file
+//! for each, the error naming file and line, and the writer's output read back.
+
+use std::path::{Path, PathBuf};
+
+use manifold_motion::bvh::{self, Limits};
+use manifold_motion::{BvhError, BvhErrorKind};
+
+#[path = "support/shared.rs"]
+mod shared;
+
+const VALID: &str = "HIERARCHY
+ROOT hips
+{
+\tOFFSET 0 0 0
+\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+\tJOINT knee
+\t{
+\t\tOFFSET 0 -2 0
+\t\tCHANNELS 3 Zrotation Xrotation Yrotation
+\t\tEnd Site
+\t\t{
+\t\t\tOFFSET 0 -1 0
+\t\t}
+\t}
+}
+MOTION
+Frames: 2
+Frame Time: 0.0333333
+0 1 2 0 0 0 0 0 0
+0 1 2 90 0 0 0 0 0
+";
+
+/// A file in a fresh folder under the system temp dir.
+fn file(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("manifold-bvh-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn rejected(name: &str, text: &str) -> BvhError {
+    let path = file(name, text);
+    let error = bvh::read(&path).expect_err("a malformed file must be rejected");
+    let message = error.to_string();
+    assert!(message.contains(&path.display().to_string()), "{message} does not name the file");
+    error
+}
+
+fn line_of(error: &BvhError) -> usize {
+    error.line.unwrap_or_else(|| panic!("{error} names no line"))
+}
+
+#[test]
+fn a_valid_file_reads_with_its_skeleton_and_motion() {
+    let motion = bvh::read(&file("valid.bvh", VALID)).unwrap();
+    assert_eq!(motion.skeleton.len(), 2);
+    assert_eq!(motion.frames(), 2);
+    assert_eq!(motion.skeleton.joints[1].end_site, Some(glam::Vec3::new(0.0, -1.0, 0.0)));
+    // Frame 1 turns the root 90° about Z, so the knee (2 below) swings to +X.
+    let knee = motion.pose(1).positions[1];
+    assert!((knee - glam::Vec3::new(2.0, 1.0, 2.0)).length() < 1e-5, "{knee}");
+}
+
+#[test]
+fn a_row_with_the_wrong_value_count_is_rejected_at_its_line() {
+    let text = VALID.replace("0 1 2 90 0 0 0 0 0", "0 1 2 90 0 0 0 0");
+    let e = rejected("row-length.bvh", &text);
+    assert!(matches!(e.kind, BvhErrorKind::RowLength { found: 8, expected: 9 }), "{e}");
+    assert_eq!(line_of(&e), 20);
+}
+
+#[test]
+fn a_row_count_that_disagrees_with_frames_is_rejected() {
+    let e = rejected("row-count.bvh", &VALID.replace("Frames: 2", "Frames: 3"));
+    assert!(matches!(e.kind, BvhErrorKind::RowCount { found: 2, expected: 3 }), "{e}");
+    let e = rejected("row-count-extra.bvh", &format!("{VALID}0 0 0 0 0 0 0 0 0\n"));
+    assert!(matches!(e.kind, BvhErrorKind::RowCount { found: 3, expected: 2 }), "{e}");
+    assert_eq!(line_of(&e), 21);
+}
+
+#[test]
+fn non_finite_values_are_rejected() {
+    for (name, token) in [("nan", "NaN"), ("inf", "inf"), ("overflow", "1e39")] {
+        let e = rejected(&format!("{name}.bvh"), &VALID.replace("0 1 2 90", &format!("0 1 {token} 90")));
+        assert!(matches!(e.kind, BvhErrorKind::NotFinite { .. }), "{e}");
+        assert_eq!(line_of(&e), 20);
+    }
+    let e = rejected("offset-nan.bvh", &VALID.replace("OFFSET 0 -2 0", "OFFSET 0 nan 0"));
+    assert!(matches!(e.kind, BvhErrorKind::NotFinite { .. }), "{e}");
+    assert_eq!(line_of(&e), 8);
+    let e = rejected("not-a-number.bvh", &VALID.replace("0 1 2 90", "0 1 two 90"));
+    assert!(matches!(e.kind, BvhErrorKind::NotANumber { .. }), "{e}");
+}
+
+#[test]
+fn zero_frames_are_rejected() {
+    let text = VALID.replace("Frames: 2", "Frames: 0").replace("0 1 2 0 0 0 0 0 0\n0 1 2 90 0 0 0 0 0\n", "");
+    let e = rejected("zero-frames.bvh", &text);
+    assert!(matches!(e.kind, BvhErrorKind::ZeroFrames), "{e}");
+    assert_eq!(line_of(&e), 17);
+}
+
+#[test]
+fn unsupported_channel_layouts_are_rejected() {
+    for (name, channels) in [
+        ("repeated", "CHANNELS 3 Zrotation Zrotation Yrotation"),
+        ("two-rotations", "CHANNELS 2 Zrotation Xrotation"),
+        ("two-positions", "CHANNELS 5 Xposition Yposition Zrotation Xrotation Yrotation"),
+        ("seven", "CHANNELS 7 Xposition Yposition Zposition Zrotation Xrotation Yrotation Xrotation"),
+    ] {
+        let e = rejected(&format!("{name}.bvh"), &VALID.replace("CHANNELS 3 Zrotation Xrotation Yrotation", channels));
+        assert!(matches!(e.kind, BvhErrorKind::ChannelOrder { .. }), "{name}: {e}");
+        assert_eq!(line_of(&e), 9, "{name}");
+        assert!(e.to_string().contains("knee"), "{e} does not name the joint");
+    }
+    let e = rejected("unknown-channel.bvh", &VALID.replace("Zrotation Xrotation Yrotation\n\t\tEnd", "Wrotation Xrotation Yrotation\n\t\tEnd"));
+    assert!(matches!(e.kind, BvhErrorKind::Syntax { .. }), "{e}");
+}
+
+#[test]
+fn absurd_sizes_are_rejected_before_reading_the_motion() {
+    let e = rejected("huge-frames.bvh", &VALID.replace("Frames: 2", "Frames: 99999999999999"));
+    assert!(matches!(e.kind, BvhErrorKind::TooLarge { what: "the frame count", .. }), "{e}");
+
+    let path = file("valid-small-limits.bvh", VALID);
+    let tight = |limits: Limits| bvh::read_with(&path, limits).expect_err("past the limit");
+    let e = tight(Limits { max_joints: 1, ..Limits::default() });
+    assert!(matches!(e.kind, BvhErrorKind::TooLarge { what: "the joint count", .. }), "{e}");
+    let e = tight(Limits { max_bytes: 100, ..Limits::default() });
+    assert!(matches!(e.kind, BvhErrorKind::TooLarge { what: "the file size in bytes", .. }), "{e}");
+    let e = tight(Limits { max_frames: 1, ..Limits::default() });
+    assert!(matches!(e.kind, BvhErrorKind::TooLarge { what: "the frame count", .. }), "{e}");
+}
+
+#[test]
+fn structural_mistakes_are_rejected_with_the_line() {
+    let e = rejected("duplicate.bvh", &VALID.replace("JOINT knee", "JOINT hips"));
+    assert!(matches!(e.kind, BvhErrorKind::DuplicateJoint(_)), "{e}");
+    assert_eq!(line_of(&e), 6);
+    let e = rejected("truncated.bvh", &VALID[..VALID.find("MOTION").unwrap() - 3]);
+    assert!(matches!(e.kind, BvhErrorKind::UnexpectedEnd { .. }), "{e}");
+    let e = rejected("no-header.bvh", &VALID.replace("HIERARCHY", "HIERARCH"));
+    assert!(matches!(e.kind, BvhErrorKind::Syntax { .. }), "{e}");
+    assert_eq!(line_of(&e), 1);
+    let e = rejected("frame-time.bvh", &VALID.replace("Frame Time: 0.0333333", "Frame Time: 0"));
+    assert!(matches!(e.kind, BvhErrorKind::FrameTime(_)), "{e}");
+    let e = rejected("two-roots.bvh", &VALID.replace("\tJOINT knee", "\tROOT knee"));
+    assert!(matches!(e.kind, BvhErrorKind::SeveralRoots), "{e}");
+}
+
+#[test]
+fn a_missing_file_names_its_path() {
+    let path = Path::new("/definitely/not/here.bvh");
+    let e = bvh::read(path).expect_err("missing");
+    assert!(matches!(e.kind, BvhErrorKind::Io(_)));
+    assert!(e.to_string().contains("/definitely/not/here.bvh"), "{e}");
+}
+
+/// Cheap, deterministic cousin of the cargo-fuzz target: thousands of mutated files, no panic.
+#[test]
+fn mutated_files_never_panic() {
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let alphabet = b" \t\n{}-.0123456789eE:abcdefghijklmnopqrstuvwxyzHIERARCHYROOTJOINTMOTIONFrames";
+    for _ in 0..5000 {
+        let mut bytes = VALID.as_bytes().to_vec();
+        for _ in 0..1 + next() % 4 {
+            if bytes.is_empty() {
+                break;
+            }
+            let at = (next() as usize) % bytes.len().max(1);
+            match next() % 4 {
+                0 => bytes[at] = alphabet[(next() as usize) % alphabet.len()],
+                1 => {
+                    bytes.remove(at);
+                }
+                2 => bytes.insert(at, alphabet[(next() as usize) % alphabet.len()]),
+                _ => bytes.truncate(at),
+            }
+        }
+        let text = String::from_utf8_lossy(&bytes);
+        let _ = bvh::parse(&text, Path::new("mutated.bvh"));
+    }
+}
+
+#[test]
+fn written_files_read_back_to_the_same_joint_positions() {
+    let test = "bvh::written_files_read_back_to_the_same_joint_positions";
+    let mut sources = vec![file("valid-written.bvh", VALID)];
+    for relative in ["data/cmu-xia-sample/old_13_000.bvh", "data/bandai-namco-2/dataset-2_walk_normal_001.bvh"] {
+        match shared::shared_file(test, relative) {
+            Some(path) => sources.push(path),
+            None => return,
+        }
+    }
+    for source in sources {
+        let motion = bvh::read(&source).unwrap();
+        let out = file("written.bvh", &bvh::to_string(&motion));
+        let back = bvh::read(&out).unwrap();
+        assert_eq!(back.skeleton.len(), motion.skeleton.len());
+        assert_eq!(back.frames(), motion.frames());
+        assert_eq!(back.frame_time, motion.frame_time);
+        let (a, b) = (motion.global_positions(), back.global_positions());
+        let worst = a.iter().zip(&b).map(|(p, q)| (*p - *q).length()).fold(0.0f32, f32::max);
+        let size = a.iter().map(|p| p.length()).fold(0.0f32, f32::max);
+        assert!(worst <= 1e-5 * size.max(1.0), "{}: positions moved by {worst}", source.display());
+    }
+}

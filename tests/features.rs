@@ -1,0 +1,171 @@
+//! The 73-channel features on synthetic walks whose answers are known, and their way back.
+
+use glam::Vec3;
+use manifold_motion::canonical::{self, JOINTS, joint};
+use manifold_motion::features::{self, Quirks};
+use manifold_motion::layout::{self, CHANNELS};
+use manifold_motion::synth::{self, Gait};
+use manifold_motion::window::{self, Normalisation, Windowing};
+
+/// Frames far enough from both ends that the σ = 20 heading filter does not see the edges.
+fn interior(frames: usize) -> std::ops::Range<usize> {
+    90..frames - 90
+}
+
+#[test]
+fn a_synthetic_walk_keeps_every_bone_length() {
+    let walk = synth::walk(Gait::walk(11.0, 0.3));
+    for f in 0..walk.motion.frames() {
+        let p = walk.motion.frame(f);
+        for j in 2..JOINTS {
+            let parent = canonical::PARENTS[j].unwrap();
+            if parent == joint::HIPS && j != joint::LEFT_UP_LEG && j != joint::RIGHT_UP_LEG && j != joint::SPINE {
+                continue;
+            }
+            let length = (p[j] - p[parent]).length();
+            let rest = canonical::bone_length(j);
+            assert!((length - rest).abs() < 1e-3 * rest.max(1.0), "frame {f} {}: {length} vs {rest}", canonical::NAMES[j]);
+        }
+    }
+}
+
+#[test]
+fn straight_walk_features_show_the_known_speed_and_no_turning() {
+    let gait = Gait::walk(10.0, 0.0);
+    let walk = synth::walk(gait);
+    let f = features::extract(&walk.motion, Quirks::Corrected);
+    let per_frame = gait.speed / gait.fps as f32;
+    for t in interior(f.frames()) {
+        let frame = f.frame(t);
+        let v = &frame[layout::ROOT_VELOCITY];
+        assert!((v[1] - per_frame).abs() < 0.02 * per_frame, "frame {t}: forward {} vs {per_frame}", v[1]);
+        assert!(v[0].abs() < 0.02 * per_frame, "frame {t}: sideways {}", v[0]);
+        assert!(frame[layout::ROOT_YAW].abs() < 1e-4, "frame {t}: yaw {}", frame[layout::ROOT_YAW]);
+        assert_eq!(&frame[layout::REFERENCE], &[0.0, 0.0, 0.0]);
+    }
+}
+
+#[test]
+fn turning_walk_features_show_the_known_yaw_velocity() {
+    for turn in [0.5f32, -0.25] {
+        let gait = Gait::walk(8.0, turn);
+        let f = features::extract(&synth::walk(gait).motion, Quirks::Corrected);
+        // ω is minus the change in heading per frame (spec errata).
+        let expect = -turn / gait.fps as f32;
+        for t in interior(f.frames()) {
+            let yaw = f.frame(t)[layout::ROOT_YAW];
+            assert!((yaw - expect).abs() < 0.01 * expect.abs(), "turn {turn} frame {t}: {yaw} vs {expect}");
+        }
+    }
+}
+
+#[test]
+fn contacts_match_the_planted_feet() {
+    let walk = synth::walk(Gait::walk(11.0, 0.25));
+    let f = features::extract(&walk.motion, Quirks::Corrected);
+    let frames = f.frames();
+    let near_transition = |t: usize, k: usize| {
+        let lo = t.saturating_sub(4);
+        let hi = (t + 5).min(frames);
+        (lo..hi).any(|u| walk.contacts[u][k] != walk.contacts[u + 1][k])
+    };
+    let mut disagree = 0;
+    for t in 0..frames {
+        let c = &f.frame(t)[layout::CONTACTS];
+        for k in 0..4 {
+            let known = walk.contacts[t][k] && walk.contacts[t + 1][k];
+            if (c[k] == 1.0) != known {
+                // The original's rule (slow and low) also fires as a foot eases off or onto the ground.
+                assert!(near_transition(t, k), "frame {t} contact {k}: feature {} but planted {known}", c[k]);
+                disagree += 1;
+            }
+        }
+    }
+    assert!(disagree * 10 < frames * 4, "{disagree} of {} labels disagree", frames * 4);
+    let duty: f32 = (0..frames).map(|t| f.frame(t)[layout::CONTACTS.start]).sum::<f32>() / frames as f32;
+    assert!((duty - 0.6).abs() < 0.08, "left heel duty {duty} against the planted 0.6");
+}
+
+#[test]
+fn features_integrate_back_to_the_input_trajectory() {
+    let walk = synth::walk(Gait::walk(12.0, 0.4));
+    let f = features::extract(&walk.motion, Quirks::Corrected);
+    let world = features::to_world(&f.data, f.placement, false);
+    let mut worst = 0.0f32;
+    for t in 0..f.frames() {
+        for j in 1..JOINTS {
+            worst = worst.max((world[t * JOINTS + j] - walk.motion.frame(t)[j]).length());
+        }
+    }
+    assert!(worst < 1e-2, "integrated positions are {worst} units from the input");
+}
+
+#[test]
+fn the_original_floor_quirk_lifts_the_floor_by_the_soft_minimum_offset() {
+    let walk = synth::walk(Gait::walk(11.0, 0.0));
+    let toes = |q| {
+        let f = features::extract(&walk.motion, q);
+        let lower_toe: Vec<f32> = (0..f.frames())
+            .map(|t| {
+                let y = |j| f.frame(t)[layout::joint(j)][1];
+                y(joint::LEFT_TOE).min(y(joint::RIGHT_TOE))
+            })
+            .collect();
+        let lo = lower_toe.iter().copied().fold(f32::INFINITY, f32::min);
+        let hi = lower_toe.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        (lo, hi - lo)
+    };
+    let (corrected, _) = toes(Quirks::Corrected);
+    assert!(corrected.abs() < 1e-5, "corrected floor leaves the lowest toe at {corrected}");
+    // softmin(x) = min − log(0.5 + exp(min − max)) on the lower toe's height leaves the lowest toe at
+    // log(0.5 + exp(−range)), in (−0.69, +0.41] as the spec's errata says (its formula drops this sign).
+    // The last frame has no features, hence the tolerance.
+    let (original, range) = toes(Quirks::Original);
+    let expect = (0.5 + (-range).exp()).ln();
+    assert!((original - expect).abs() < 0.02, "original floor leaves the lowest toe at {original}, expected {expect}");
+}
+
+#[test]
+fn short_windows_are_padded_with_still_frames() {
+    let walk = synth::walk(Gait { seconds: 2.0, ..Gait::walk(10.0, 0.0) });
+    let f = features::extract(&walk.motion, Quirks::Original);
+    let n = f.frames();
+    let windows = window::windows(&f, Windowing::default(), Quirks::Original);
+    assert_eq!(windows.len(), 1);
+    let w = 240;
+    let before = (w - n) / 2 + (w - n) % 2;
+    let data = &windows[0].data;
+    let at = |c: usize, t: usize| data[c * w + t];
+    for c in layout::ROOT_MOTION {
+        assert_eq!(at(c, 0), 0.0);
+        assert_eq!(at(c, w - 1), 0.0);
+        assert_eq!(at(c, before), f.frame(0)[c]);
+    }
+    for c in layout::POSITIONS.chain(layout::CONTACTS) {
+        assert_eq!(at(c, 0), f.frame(0)[c]);
+        assert_eq!(at(c, w - 1), f.frame(n - 1)[c]);
+    }
+}
+
+#[test]
+fn normalisation_follows_the_original_formula() {
+    let walk = synth::walk(Gait::walk(11.0, 0.3));
+    let f = features::extract(&walk.motion, Quirks::Corrected);
+    let windows: Vec<f32> = window::windows(&f, Windowing::default(), Quirks::Corrected).into_iter().flat_map(|w| w.data).collect();
+    let stats = Normalisation::of(&windows, 240);
+    let all: Vec<f64> = windows.iter().map(|&x| f64::from(x)).collect();
+    let mean = all.iter().sum::<f64>() / all.len() as f64;
+    let pooled = (all.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / all.len() as f64).sqrt() as f32;
+    assert!((stats.std[layout::joint(1).start] - pooled).abs() < 1e-4 * pooled);
+    for c in layout::foot_channels() {
+        assert!((stats.std[c] - 0.9 * pooled).abs() < 1e-4 * pooled);
+    }
+    for c in layout::CONTACTS {
+        assert_eq!((stats.mean[c], stats.std[c]), (0.5, 0.5));
+    }
+    for c in layout::ROOT_MOTION {
+        assert_eq!(stats.mean[c], 0.0);
+    }
+    assert_eq!(stats.mean.len(), CHANNELS);
+    let _ = Vec3::ZERO;
+}
