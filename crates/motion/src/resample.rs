@@ -5,7 +5,9 @@ use glam::Vec3;
 use crate::skeleton::Motion;
 
 /// `motion` at `fps` frames per second. When the rate ratio is within 0.1 % of a whole number (CMU's
-/// 120.0048 fps to 60), frames are taken at that exact stride, as the original's `anim[::2]` does.
+/// 120.0048 fps to 60), frames are taken at that exact stride, as the original's `anim[::2]` does; when
+/// its inverse is (30 to 60), every source frame is kept and whole-factor in-betweens are added. Either
+/// way the frame time follows the source's clock.
 pub fn resample(motion: &Motion, fps: f64) -> Motion {
     let ratio = motion.fps() / fps;
     let joints = motion.skeleton.len();
@@ -20,7 +22,14 @@ pub fn resample(motion: &Motion, fps: f64) -> Motion {
             rotations: keep.iter().flat_map(|&f| motion.local_rotations(f).iter().copied()).collect(),
         };
     }
-    let count = ((frames - 1) as f64 / ratio + 1e-9).floor() as usize + 1;
+    // Upsampling by a whole factor (Bandai-Namco's 30.00003 fps to 60) keeps every source frame.
+    let (ratio, frame_time) = if (1.0 / ratio - (1.0 / ratio).round()).abs() < 1e-3 {
+        let factor = (1.0 / ratio).round();
+        (1.0 / factor, motion.frame_time / factor)
+    } else {
+        (ratio, 1.0 / fps)
+    };
+    let count = ((frames - 1) as f64 / ratio + 1e-6).floor() as usize + 1;
     let mut translations = Vec::with_capacity(count * joints);
     let mut rotations = Vec::with_capacity(count * joints);
     for k in 0..count {
@@ -33,5 +42,5 @@ pub fn resample(motion: &Motion, fps: f64) -> Motion {
         translations.extend(t0.iter().zip(t1).map(|(p, q)| Vec3::lerp(*p, *q, a)));
         rotations.extend(r0.iter().zip(r1).map(|(p, q)| p.slerp(*q, a).normalize()));
     }
-    Motion { skeleton: motion.skeleton.clone(), frame_time: 1.0 / fps, translations, rotations }
+    Motion { skeleton: motion.skeleton.clone(), frame_time, translations, rotations }
 }

@@ -1,0 +1,209 @@
+//! The motion pipeline on real captures from `../shared/data`: Bandai-Namco (22 joints, 30 fps, cm)
+//! and CMU (31 joints, 120 fps).
+
+use std::path::PathBuf;
+
+use manifold_motion::canonical::{JOINTS, joint};
+use manifold_motion::clip::{self, Clip, Target};
+use manifold_motion::features::{self, Quirks};
+use manifold_motion::layout;
+use manifold_motion::resample::resample;
+use manifold_motion::retarget::{JointMap, SkeletonChoice};
+use manifold_motion::{Error, bvh};
+
+#[path = "support/shared.rs"]
+mod shared;
+
+const BANDAI: &str = "data/bandai-namco-2";
+
+fn bandai(test: &str, filter: impl Fn(&str) -> bool) -> Option<Vec<PathBuf>> {
+    let dir = shared::shared_dir(test, BANDAI)?;
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "bvh") && filter(&p.file_name().unwrap().to_string_lossy()))
+        .collect();
+    files.sort();
+    assert!(!files.is_empty(), "{test}: no matching BVH files in {}", dir.display());
+    Some(files)
+}
+
+#[test]
+fn bandai_skeletons_are_detected_and_scaled() {
+    let Some(files) = bandai("mocap::bandai_skeletons_are_detected_and_scaled", |n| n.ends_with("_001.bvh")) else { return };
+    for path in files {
+        let clip = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+        assert_eq!(clip.binding.map.name, "bandai", "{}", path.display());
+        // Thigh + shin ≈ 80 cm against the canonical 14.8 units.
+        assert!((clip.binding.scale - 0.1848).abs() < 0.002, "{}: scale {}", path.display(), clip.binding.scale);
+        // 30 fps resampled to 60: 2F − 1 frames.
+        assert_eq!(clip.canonical.frames(), 2 * clip.source.frames() - 1);
+    }
+}
+
+#[test]
+fn bandai_features_have_a_zero_reference_joint_and_rigid_bones() {
+    let Some(files) = bandai("mocap::bandai_features_have_a_zero_reference_joint_and_rigid_bones", |n| n.ends_with("1.bvh")) else { return };
+    // Canonical bones that are one rigid source bone in the Bandai skeleton (the shoulders are not).
+    let bones = [
+        (joint::HIPS, joint::LEFT_UP_LEG),
+        (joint::LEFT_UP_LEG, joint::LEFT_LEG),
+        (joint::LEFT_LEG, joint::LEFT_FOOT),
+        (joint::LEFT_FOOT, joint::LEFT_TOE),
+        (joint::RIGHT_LEG, joint::RIGHT_FOOT),
+        (joint::HIPS, joint::SPINE),
+        (joint::SPINE, joint::SPINE + 1),
+        (joint::NECK, joint::NECK + 1),
+        (joint::LEFT_ARM, joint::LEFT_FORE_ARM),
+        (joint::RIGHT_FORE_ARM, joint::RIGHT_HAND),
+        (joint::LEFT_HAND, joint::LEFT_HAND_INDEX),
+    ];
+    for path in files {
+        let f = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap().features(Quirks::Corrected);
+        let n = f.frames();
+        for t in 0..n {
+            assert_eq!(&f.frame(t)[layout::REFERENCE], &[0.0; 3], "{} frame {t}", path.display());
+        }
+        let world = features::to_world(&f.data, f.placement, false);
+        for (a, b) in bones {
+            let lengths: Vec<f32> = (0..n).map(|t| (world[t * JOINTS + a] - world[t * JOINTS + b]).length()).collect();
+            let mean = lengths.iter().sum::<f32>() / n as f32;
+            let spread = lengths.iter().fold(0.0f32, |m, l| m.max((l - mean).abs()));
+            assert!(spread < 0.01 * mean, "{}: bone {a}-{b} varies by {spread} around {mean}", path.display());
+        }
+    }
+}
+
+#[test]
+fn bandai_walks_have_contact_duty_factors_between_0_4_and_0_8() {
+    let Some(files) = bandai("mocap::bandai_walks_have_contact_duty_factors_between_0_4_and_0_8", |n| n.contains("_walk_")) else {
+        return;
+    };
+    for path in files {
+        let f = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap().features(Quirks::Corrected);
+        for c in layout::CONTACTS {
+            let duty = (0..f.frames()).map(|t| f.frame(t)[c]).sum::<f32>() / f.frames() as f32;
+            assert!((0.4..=0.8).contains(&duty), "{}: contact channel {c} duty {duty}", path.display());
+        }
+    }
+}
+
+#[test]
+fn bandai_clips_round_trip_onto_their_own_skeleton() {
+    let test = "mocap::bandai_clips_round_trip_onto_their_own_skeleton";
+    let names = ["walk_normal_001", "run_active_003", "walk-turn-left_elderly_002", "walk-turn-right_feminine_004"];
+    let Some(files) = bandai(test, |n| names.iter().any(|m| n.contains(m))) else { return };
+    assert_eq!(files.len(), names.len());
+    for path in files {
+        // At the source rate, so that every input frame has an output frame to compare with.
+        let clip = Clip::load(&path, &SkeletonChoice::Auto, 30.0).unwrap();
+        let f = clip.features(Quirks::Corrected);
+        let motion = clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source.skeleton, &clip.binding)).unwrap();
+        assert_eq!(motion.frames(), clip.source.frames());
+
+        // Joint positions, Bandai units are cm. The last frame is extrapolated (its pose is not in the
+        // features), so it is measured apart.
+        let (a, b) = (clip.source.global_positions(), motion.global_positions());
+        let j = clip.source.skeleton.len();
+        let frames = f.frames();
+        let (mut sum, mut max, mut count) = (0.0f64, 0.0f32, 0);
+        for t in 0..frames {
+            for &i in clip.binding.indices.iter().flatten() {
+                let e = (a[t * j + i] - b[t * j + i]).length();
+                sum += f64::from(e);
+                max = max.max(e);
+                count += 1;
+            }
+        }
+        let mean = sum / f64::from(count);
+        eprintln!("{}: round trip mean {mean:.4} cm, max {max:.4} cm", path.file_name().unwrap().to_string_lossy());
+        assert!(mean < 0.5, "{}: mean joint error {mean} cm", path.display());
+        assert!(max < 2.0, "{}: max joint error {max} cm", path.display());
+
+        // The features of the output match the input's, away from the last 81 frames, which the σ = 20
+        // heading filter lets the extrapolated frame reach.
+        let back = Clip::from_motion(&path, motion, &SkeletonChoice::Auto, 30.0).unwrap().features(Quirks::Corrected);
+        assert_eq!(back.frames(), f.frames());
+        for t in 0..frames.saturating_sub(81) {
+            for c in 0..layout::CONTACTS.start {
+                let d = (f.frame(t)[c] - back.frame(t)[c]).abs();
+                assert!(d < 0.02, "{}: frame {t} channel {c} differs by {d}", path.display());
+            }
+        }
+    }
+}
+
+#[test]
+fn retargeting_onto_the_canonical_skeleton_keeps_the_motion() {
+    let Some(files) = bandai("mocap::retargeting_onto_the_canonical_skeleton_keeps_the_motion", |n| n.contains("walk_youthful_002")) else {
+        return;
+    };
+    let clip = Clip::load(&files[0], &SkeletonChoice::Auto, 60.0).unwrap();
+    let f = clip.features(Quirks::Corrected);
+    let motion = clip::to_motion(&f.data, f.frame_time, f.placement, &Target::canonical()).unwrap();
+    let written = std::env::temp_dir().join(format!("manifold-canonical-{}.bvh", std::process::id()));
+    bvh::write(&motion, &written).unwrap();
+    let again = Clip::load(&written, &SkeletonChoice::Map(JointMap::cmu()), 60.0).unwrap();
+    assert!((again.binding.scale - 1.0).abs() < 1e-5, "the canonical skeleton is canonical: scale {}", again.binding.scale);
+    // Different proportions move the joints, but the root motion and contacts must survive.
+    let g = again.features(Quirks::Corrected);
+    for t in 0..f.frames().saturating_sub(81) {
+        for c in layout::ROOT_MOTION {
+            let d = (f.frame(t)[c] - g.frame(t)[c]).abs();
+            assert!(d < 0.05, "frame {t} channel {c}: {} vs {}", f.frame(t)[c], g.frame(t)[c]);
+        }
+    }
+}
+
+#[test]
+fn cmu_clips_read_at_unit_scale_with_the_original_foot_heights() {
+    let test = "mocap::cmu_clips_read_at_unit_scale_with_the_original_foot_heights";
+    for name in ["neutral_01_000.bvh", "old_13_000.bvh"] {
+        let Some(path) = shared::shared_file(test, &format!("data/cmu-xia-sample/{name}")) else { return };
+        let clip = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+        assert_eq!(clip.binding.map.name, "cmu");
+        assert!((clip.binding.scale - 1.0).abs() < 1e-5, "CMU is the canonical skeleton: {}", clip.binding.scale);
+        // 120 fps taken every second frame, as the original's anim[::2].
+        assert_eq!(clip.canonical.frames(), clip.source.frames().div_ceil(2));
+        let f = clip.features(Quirks::Original);
+        let n = f.frames() as f32;
+        let mean = |c: usize| (0..f.frames()).map(|t| f.frame(t)[c]).sum::<f32>() / n;
+        // Spec errata: heels about 1.8 units and toes about 0.7 on CMU clips, contacts on 55–62 % of normal
+    // walks (the old-person style walks with its heels higher).
+        let heel = mean(layout::joint(joint::LEFT_FOOT).start + 1);
+        let toe = mean(layout::joint(joint::LEFT_TOE).start + 1);
+        assert!((1.4..2.5).contains(&heel), "{name}: heel {heel}");
+        assert!((0.4..1.1).contains(&toe), "{name}: toe {toe}");
+        let contacts = layout::CONTACTS.map(mean).sum::<f32>() / 4.0;
+        if name.starts_with("neutral") {
+            assert!((0.5..0.65).contains(&contacts), "{name}: contacts {contacts}");
+        }
+        let _ = resample(&clip.source, 60.0);
+    }
+}
+
+#[test]
+fn unknown_skeletons_and_incomplete_maps_say_what_is_missing() {
+    let Some(files) = bandai("mocap::unknown_skeletons_and_incomplete_maps_say_what_is_missing", |n| n.contains("walk_normal_001")) else {
+        return;
+    };
+    let e = Clip::load(&files[0], &SkeletonChoice::Map(JointMap::cmu()), 60.0).unwrap_err();
+    let message = e.to_string();
+    assert!(matches!(e, Error::UnmappedJoints { .. }), "{message}");
+    assert!(message.contains("LeftUpLeg") && message.contains("RightHandIndex1"), "{message}");
+
+    let dir = std::env::temp_dir().join(format!("manifold-map-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let map = dir.join("partial.toml");
+    std::fs::write(&map, "unit_cm = 1.0\n[joints]\nHips = \"Hips\"\nLeftUpLeg = \"UpperLeg_L\"\n").unwrap();
+    let e = SkeletonChoice::parse(map.to_str().unwrap()).unwrap_err().to_string();
+    assert!(e.contains("partial.toml") && e.contains("RightFoot") && !e.contains("LeftHandIndex1"), "{e}");
+
+    // The Bandai map written as TOML reads back and binds like the built-in one.
+    let full = dir.join("bandai.toml");
+    std::fs::write(&full, JointMap::bandai().to_toml()).unwrap();
+    let choice = SkeletonChoice::parse(full.to_str().unwrap()).unwrap();
+    let clip = Clip::load(&files[0], &choice, 60.0).unwrap();
+    assert!((clip.binding.scale - 0.1848).abs() < 0.002);
+}
