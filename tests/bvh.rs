@@ -115,7 +115,10 @@ fn unsupported_channel_layouts_are_rejected() {
         assert_eq!(line_of(&e), 9, "{name}");
         assert!(e.to_string().contains("knee"), "{e} does not name the joint");
     }
-    let e = rejected("unknown-channel.bvh", &VALID.replace("Zrotation Xrotation Yrotation\n\t\tEnd", "Wrotation Xrotation Yrotation\n\t\tEnd"));
+    let e = rejected(
+        "unknown-channel.bvh",
+        &VALID.replace("Zrotation Xrotation Yrotation\n\t\tEnd", "Wrotation Xrotation Yrotation\n\t\tEnd"),
+    );
     assert!(matches!(e.kind, BvhErrorKind::Syntax { .. }), "{e}");
 }
 

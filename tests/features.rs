@@ -24,7 +24,11 @@ fn a_synthetic_walk_keeps_every_bone_length() {
             }
             let length = (p[j] - p[parent]).length();
             let rest = canonical::bone_length(j);
-            assert!((length - rest).abs() < 1e-3 * rest.max(1.0), "frame {f} {}: {length} vs {rest}", canonical::NAMES[j]);
+            assert!(
+                (length - rest).abs() < 1e-3 * rest.max(1.0),
+                "frame {f} {}: {length} vs {rest}",
+                canonical::NAMES[j]
+            );
         }
     }
 }
@@ -72,11 +76,11 @@ fn contacts_match_the_planted_feet() {
     let mut disagree = 0;
     for t in 0..frames {
         let c = &f.frame(t)[layout::CONTACTS];
-        for k in 0..4 {
+        for (k, &label) in c.iter().enumerate() {
             let known = walk.contacts[t][k] && walk.contacts[t + 1][k];
-            if (c[k] == 1.0) != known {
+            if (label == 1.0) != known {
                 // The original's rule (slow and low) also fires as a foot eases off or onto the ground.
-                assert!(near_transition(t, k), "frame {t} contact {k}: feature {} but planted {known}", c[k]);
+                assert!(near_transition(t, k), "frame {t} contact {k}: feature {label} but planted {known}");
                 disagree += 1;
             }
         }
@@ -151,7 +155,8 @@ fn short_windows_are_padded_with_still_frames() {
 fn normalisation_follows_the_original_formula() {
     let walk = synth::walk(Gait::walk(11.0, 0.3));
     let f = features::extract(&walk.motion, Quirks::Corrected);
-    let windows: Vec<f32> = window::windows(&f, Windowing::default(), Quirks::Corrected).into_iter().flat_map(|w| w.data).collect();
+    let windows: Vec<f32> =
+        window::windows(&f, Windowing::default(), Quirks::Corrected).into_iter().flat_map(|w| w.data).collect();
     let stats = Normalisation::of(&windows, 240);
     let all: Vec<f64> = windows.iter().map(|&x| f64::from(x)).collect();
     let mean = all.iter().sum::<f64>() / all.len() as f64;

@@ -31,7 +31,9 @@ fn bandai(test: &str, filter: impl Fn(&str) -> bool) -> Option<Vec<PathBuf>> {
 
 #[test]
 fn bandai_skeletons_are_detected_and_scaled() {
-    let Some(files) = bandai("mocap::bandai_skeletons_are_detected_and_scaled", |n| n.ends_with("_001.bvh")) else { return };
+    let Some(files) = bandai("mocap::bandai_skeletons_are_detected_and_scaled", |n| n.ends_with("_001.bvh")) else {
+        return;
+    };
     for path in files {
         let clip = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
         assert_eq!(clip.binding.map.name, "bandai", "{}", path.display());
@@ -44,7 +46,11 @@ fn bandai_skeletons_are_detected_and_scaled() {
 
 #[test]
 fn bandai_features_have_a_zero_reference_joint_and_rigid_bones() {
-    let Some(files) = bandai("mocap::bandai_features_have_a_zero_reference_joint_and_rigid_bones", |n| n.ends_with("1.bvh")) else { return };
+    let Some(files) =
+        bandai("mocap::bandai_features_have_a_zero_reference_joint_and_rigid_bones", |n| n.ends_with("1.bvh"))
+    else {
+        return;
+    };
     // Canonical bones that are one rigid source bone in the Bandai skeleton (the shoulders are not).
     let bones = [
         (joint::HIPS, joint::LEFT_UP_LEG),
@@ -77,7 +83,9 @@ fn bandai_features_have_a_zero_reference_joint_and_rigid_bones() {
 
 #[test]
 fn bandai_walks_have_contact_duty_factors_between_0_4_and_0_8() {
-    let Some(files) = bandai("mocap::bandai_walks_have_contact_duty_factors_between_0_4_and_0_8", |n| n.contains("_walk_")) else {
+    let Some(files) =
+        bandai("mocap::bandai_walks_have_contact_duty_factors_between_0_4_and_0_8", |n| n.contains("_walk_"))
+    else {
         return;
     };
     for path in files {
@@ -99,7 +107,9 @@ fn bandai_clips_round_trip_onto_their_own_skeleton() {
         // At the source rate, so that every input frame has an output frame to compare with.
         let clip = Clip::load(&path, &SkeletonChoice::Auto, 30.0).unwrap();
         let f = clip.features(Quirks::Corrected);
-        let motion = clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source.skeleton, &clip.binding)).unwrap();
+        let motion =
+            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source.skeleton, &clip.binding))
+                .unwrap();
         assert_eq!(motion.frames(), clip.source.frames());
 
         // Joint positions, Bandai units are cm. The last frame is extrapolated (its pose is not in the
@@ -136,7 +146,9 @@ fn bandai_clips_round_trip_onto_their_own_skeleton() {
 
 #[test]
 fn retargeting_onto_the_canonical_skeleton_keeps_the_motion() {
-    let Some(files) = bandai("mocap::retargeting_onto_the_canonical_skeleton_keeps_the_motion", |n| n.contains("walk_youthful_002")) else {
+    let Some(files) =
+        bandai("mocap::retargeting_onto_the_canonical_skeleton_keeps_the_motion", |n| n.contains("walk_youthful_002"))
+    else {
         return;
     };
     let clip = Clip::load(&files[0], &SkeletonChoice::Auto, 60.0).unwrap();
@@ -145,7 +157,11 @@ fn retargeting_onto_the_canonical_skeleton_keeps_the_motion() {
     let written = std::env::temp_dir().join(format!("manifold-canonical-{}.bvh", std::process::id()));
     bvh::write(&motion, &written).unwrap();
     let again = Clip::load(&written, &SkeletonChoice::Map(JointMap::cmu()), 60.0).unwrap();
-    assert!((again.binding.scale - 1.0).abs() < 1e-5, "the canonical skeleton is canonical: scale {}", again.binding.scale);
+    assert!(
+        (again.binding.scale - 1.0).abs() < 1e-5,
+        "the canonical skeleton is canonical: scale {}",
+        again.binding.scale
+    );
     // Different proportions move the joints, but the root motion and contacts must survive.
     let g = again.features(Quirks::Corrected);
     for t in 0..f.frames().saturating_sub(81) {
@@ -170,7 +186,7 @@ fn cmu_clips_read_at_unit_scale_with_the_original_foot_heights() {
         let n = f.frames() as f32;
         let mean = |c: usize| (0..f.frames()).map(|t| f.frame(t)[c]).sum::<f32>() / n;
         // Spec errata: heels about 1.8 units and toes about 0.7 on CMU clips, contacts on 55–62 % of normal
-    // walks (the old-person style walks with its heels higher).
+        // walks (the old-person style walks with its heels higher).
         let heel = mean(layout::joint(joint::LEFT_FOOT).start + 1);
         let toe = mean(layout::joint(joint::LEFT_TOE).start + 1);
         assert!((1.4..2.5).contains(&heel), "{name}: heel {heel}");
@@ -185,7 +201,9 @@ fn cmu_clips_read_at_unit_scale_with_the_original_foot_heights() {
 
 #[test]
 fn unknown_skeletons_and_incomplete_maps_say_what_is_missing() {
-    let Some(files) = bandai("mocap::unknown_skeletons_and_incomplete_maps_say_what_is_missing", |n| n.contains("walk_normal_001")) else {
+    let Some(files) =
+        bandai("mocap::unknown_skeletons_and_incomplete_maps_say_what_is_missing", |n| n.contains("walk_normal_001"))
+    else {
         return;
     };
     let e = Clip::load(&files[0], &SkeletonChoice::Map(JointMap::cmu()), 60.0).unwrap_err();

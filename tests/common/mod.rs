@@ -8,6 +8,7 @@ use manifold_core::Gpu;
 
 #[path = "../support/shared.rs"]
 mod shared;
+#[allow(unused_imports)]
 pub use shared::shared_file;
 
 /// The GPU every test in this binary shares. No adapter is a failure that names the fix.
@@ -87,4 +88,3 @@ pub fn assert_gradient(what: &str, loss: impl Fn(&[f32]) -> f64, x: &[f32], anal
 pub fn dot(y: &[f32], r: &[f32]) -> f64 {
     y.iter().zip(r).map(|(&a, &b)| f64::from(a) * f64::from(b)).sum()
 }
-

@@ -75,7 +75,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let files = dataset::collect_inputs(&args.inputs)?;
     if files.is_empty() {
-        bail!("no .bvh files found in {}", args.inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+        bail!(
+            "no .bvh files found in {}",
+            args.inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        );
     }
     let bar = crate::progress::bar(files.len() as u64, "files");
     let data = dataset::prepare(&files, &options, |path| {
@@ -103,8 +106,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         data.skipped.len(),
         held_out
     );
-    println!("  frames    {frames} at {} fps, {minutes:.1} minutes{}", args.fps, if args.mirror { " (before mirroring)" } else { "" });
-    println!("  windows   {} ({} training, {validation} validation) of {} frames, step {}", data.len(), data.len() - validation, args.window, args.step);
+    println!(
+        "  frames    {frames} at {} fps, {minutes:.1} minutes{}",
+        args.fps,
+        if args.mirror { " (before mirroring)" } else { "" }
+    );
+    println!(
+        "  windows   {} ({} training, {validation} validation) of {} frames, step {}",
+        data.len(),
+        data.len() - validation,
+        args.window,
+        args.step
+    );
     let mut maps: Vec<(String, f32, f64)> = Vec::new();
     for f in &data.files {
         if !maps.iter().any(|(m, s, _)| *m == f.joint_map && (s - f.scale).abs() < 1e-6) {

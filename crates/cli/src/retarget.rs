@@ -3,11 +3,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
+use manifold_motion::bvh;
 use manifold_motion::clip::{self, Clip, Target};
 use manifold_motion::features::Quirks;
 use manifold_motion::resample::resample;
 use manifold_motion::retarget::SkeletonChoice;
-use manifold_motion::bvh;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -60,7 +60,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         motion.frames(),
         args.fps
     );
-    println!("  scale     ×{:.5} to the canonical leg length (1 canonical unit = {:.3} cm)", clip.binding.scale, clip.binding.cm_per_unit());
+    println!(
+        "  scale     ×{:.5} to the canonical leg length (1 canonical unit = {:.3} cm)",
+        clip.binding.scale,
+        clip.binding.cm_per_unit()
+    );
     if args.onto == "source" {
         let input = resample(&clip.source, args.fps);
         let (mean, max) = joint_error(&input, &motion, &clip.binding.indices);

@@ -38,7 +38,11 @@ pub fn read_with(path: &Path, limits: Limits) -> Result<Motion, BvhError> {
     let file = std::fs::File::open(path).map_err(|e| fail(e.into()))?;
     let size = file.metadata().map_err(|e| fail(e.into()))?.len();
     if size > limits.max_bytes {
-        return Err(fail(BvhErrorKind::TooLarge { what: "the file size in bytes", value: size, limit: limits.max_bytes }));
+        return Err(fail(BvhErrorKind::TooLarge {
+            what: "the file size in bytes",
+            value: size,
+            limit: limits.max_bytes,
+        }));
     }
     let mut bytes = Vec::with_capacity(size as usize);
     file.take(limits.max_bytes + 1).read_to_end(&mut bytes).map_err(|e| fail(e.into()))?;
@@ -139,7 +143,13 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                     limit: self.limits.max_joints as u64,
                 }));
             }
-            joints.push(Joint { name: name.to_string(), parent, offset: Vec3::ZERO, channels: Vec::new(), end_site: None });
+            joints.push(Joint {
+                name: name.to_string(),
+                parent,
+                offset: Vec3::ZERO,
+                channels: Vec::new(),
+                end_site: None,
+            });
             self.expect("{", "hierarchy")?;
             open.push(Some(joints.len() - 1));
             // Read items until a nested JOINT starts or the hierarchy closes.
@@ -162,7 +172,9 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                     }
                     "CHANNELS" => {
                         let Some(j) = current else {
-                            return Err(self.error(BvhErrorKind::Syntax { expected: "OFFSET or }", found: token.into() }));
+                            return Err(
+                                self.error(BvhErrorKind::Syntax { expected: "OFFSET or }", found: token.into() })
+                            );
                         };
                         joints[j].channels = self.channels(&joints[j].name)?;
                     }
@@ -218,9 +230,8 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
             })?;
             channels.push(channel);
         }
-        let reject = |reason| {
-            self.error(BvhErrorKind::ChannelOrder { joint: joint.into(), channels: names.join(" "), reason })
-        };
+        let reject =
+            |reason| self.error(BvhErrorKind::ChannelOrder { joint: joint.into(), channels: names.join(" "), reason });
         let mut seen = [false; 6];
         for c in &channels {
             let slot = &mut seen[*c as usize];
@@ -296,11 +307,17 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                 if count > channels {
                     break;
                 }
-                let value: f32 = token
-                    .parse()
-                    .map_err(|_| BvhError { path: self.path.into(), line: Some(self.line), kind: BvhErrorKind::NotANumber { token: shorten(token) } })?;
+                let value: f32 = token.parse().map_err(|_| BvhError {
+                    path: self.path.into(),
+                    line: Some(self.line),
+                    kind: BvhErrorKind::NotANumber { token: shorten(token) },
+                })?;
                 if !value.is_finite() {
-                    return Err(BvhError { path: self.path.into(), line: Some(self.line), kind: BvhErrorKind::NotFinite { token: shorten(token) } });
+                    return Err(BvhError {
+                        path: self.path.into(),
+                        line: Some(self.line),
+                        kind: BvhErrorKind::NotFinite { token: shorten(token) },
+                    });
                 }
                 values.push(value);
             }
@@ -419,7 +436,8 @@ fn close_joint(out: &mut String, skeleton: &Skeleton, joint: usize, depth: usize
     let indent = "\t".repeat(depth);
     let has_children = skeleton.children(joint).next().is_some();
     if let Some(e) = skeleton.joints[joint].end_site.or((!has_children).then_some(Vec3::ZERO)) {
-        let _ = writeln!(out, "{indent}\tEnd Site\n{indent}\t{{\n{indent}\t\tOFFSET {} {} {}\n{indent}\t}}", e.x, e.y, e.z);
+        let _ =
+            writeln!(out, "{indent}\tEnd Site\n{indent}\t{{\n{indent}\t\tOFFSET {} {} {}\n{indent}\t}}", e.x, e.y, e.z);
     }
     let _ = writeln!(out, "{indent}}}");
 }

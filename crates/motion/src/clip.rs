@@ -44,7 +44,10 @@ impl Clip {
         if let Some(f) = canonical.positions.iter().position(|p| !p.is_finite()) {
             return Err(Error::Unusable {
                 path: path.into(),
-                problem: format!("joint positions overflow at frame {}; offsets or translations are absurdly large", f / JOINTS),
+                problem: format!(
+                    "joint positions overflow at frame {}; offsets or translations are absurdly large",
+                    f / JOINTS
+                ),
             });
         }
         Ok(Clip { path: path.into(), source, binding, canonical })

@@ -180,7 +180,8 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
         let index = data.files.len() as i32;
         let (count, frames) = add_windows(&mut data, options, &clip.canonical, index, held_out);
         if count == 0 {
-            let why = format!("{frames} feature frames give no {w}-frame window under the {} quirks", options.quirks.name());
+            let why =
+                format!("{frames} feature frames give no {w}-frame window under the {} quirks", options.quirks.name());
             data.skipped.push((path.clone(), why));
             progress(path);
             continue;
@@ -204,7 +205,13 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
 
 /// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`;
 /// returns the window count and the feature frames.
-fn add_windows(data: &mut Dataset, options: &PrepareOptions, motion: &CanonicalMotion, index: i32, held_out: bool) -> (usize, usize) {
+fn add_windows(
+    data: &mut Dataset,
+    options: &PrepareOptions,
+    motion: &CanonicalMotion,
+    index: i32,
+    held_out: bool,
+) -> (usize, usize) {
     let mut versions = vec![(motion.clone(), 0u8)];
     if options.mirror {
         versions.push((motion.mirrored(), 1));
@@ -227,10 +234,8 @@ fn add_windows(data: &mut Dataset, options: &PrepareOptions, motion: &CanonicalM
 
 /// The normalisation of the training windows (of all windows, when none are held for training).
 fn finish(data: &mut Dataset) {
-    let train: Vec<f32> = (0..data.len())
-        .filter(|&n| data.window_split[n] == 0)
-        .flat_map(|n| data.window(n).iter().copied())
-        .collect();
+    let train: Vec<f32> =
+        (0..data.len()).filter(|&n| data.window_split[n] == 0).flat_map(|n| data.window(n).iter().copied()).collect();
     let stats_from = if train.is_empty() { &data.windows } else { &train };
     let stats = Normalisation::of(stats_from, data.window);
     data.mean = stats.mean;
@@ -316,7 +321,10 @@ pub fn read(path: &Path) -> Result<Dataset> {
     let (_, header) = SafeTensors::read_metadata(&buffer).map_err(|e| fail(format!("not a safetensors file: {e}")))?;
     let meta = header.metadata().clone().unwrap_or_default();
     if meta.get("format").map(String::as_str) != Some(FORMAT) {
-        return Err(fail(format!("not a Manifold dataset (format `{}`); make one with `manifold prepare`", meta.get("format").map_or("none", |s| s))));
+        return Err(fail(format!(
+            "not a Manifold dataset (format `{}`); make one with `manifold prepare`",
+            meta.get("format").map_or("none", |s| s)
+        )));
     }
     let tensors = SafeTensors::deserialize(&buffer).map_err(|e| fail(e.to_string()))?;
     let get = |name: &str, dtype: Dtype| {
@@ -328,9 +336,11 @@ pub fn read(path: &Path) -> Result<Dataset> {
     };
     let f32s = |b: Vec<u8>| b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>();
     let i32s = |b: Vec<u8>| b.chunks_exact(4).map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>();
-    let number = |key: &str| meta.get(key).and_then(|v| v.parse::<f64>().ok()).ok_or_else(|| fail(format!("metadata `{key}` missing")));
-    let files: Vec<FileEntry> =
-        serde_json::from_str(meta.get("files").map_or("[]", |s| s)).map_err(|e| fail(format!("metadata `files`: {e}")))?;
+    let number = |key: &str| {
+        meta.get(key).and_then(|v| v.parse::<f64>().ok()).ok_or_else(|| fail(format!("metadata `{key}` missing")))
+    };
+    let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
+        .map_err(|e| fail(format!("metadata `files`: {e}")))?;
     Ok(Dataset {
         frame_rate: number("frame_rate")?,
         window: number("window")? as usize,

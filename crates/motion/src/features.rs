@@ -141,7 +141,9 @@ fn floor_height(p: &[Vec3], frames: usize, quirks: Quirks) -> f32 {
         Quirks::Original => {
             // Indices [4, 5] and [8, 9] meant for the 22-joint array, applied to the 21 body joints.
             let body = |f: usize, i: usize| p[f * JOINTS + 1 + i].y;
-            let heights: Vec<f32> = (0..frames).map(|f| [4, 5, 8, 9].map(|i| body(f, i)).into_iter().fold(f32::INFINITY, f32::min)).collect();
+            let heights: Vec<f32> = (0..frames)
+                .map(|f| [4, 5, 8, 9].map(|i| body(f, i)).into_iter().fold(f32::INFINITY, f32::min))
+                .collect();
             let (lo, hi) = heights.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &h| (a.min(h), b.max(h)));
             // softmin(x, softness = 0.5) = min − log(0.5 + exp(min − max))
             (f64::from(lo) - (0.5 + f64::from(lo - hi).exp()).ln()) as f32

@@ -32,7 +32,13 @@ impl Default for Sweeps {
 
 /// A motion on `skeleton` whose mapped joints follow `positions`, (frames, JOINTS) canonical joint
 /// positions in canonical units.
-pub fn solve(positions: &[Vec3], frame_time: f64, skeleton: &Skeleton, binding: &Binding, sweeps: Sweeps) -> Result<Motion> {
+pub fn solve(
+    positions: &[Vec3],
+    frame_time: f64,
+    skeleton: &Skeleton,
+    binding: &Binding,
+    sweeps: Sweeps,
+) -> Result<Motion> {
     let solver = Solver::new(skeleton, binding)?;
     let frames = positions.len() / JOINTS;
     let mut motion = Motion::rest(skeleton.clone(), frames, frame_time);
@@ -96,7 +102,9 @@ impl<'a> Solver<'a> {
             false
         };
         let free = (0..skeleton.len())
-            .filter(|&i| !descendants[i].is_empty() && skeleton.joints[i].rotation_order().count() == 3 && !above_hips(i))
+            .filter(|&i| {
+                !descendants[i].is_empty() && skeleton.joints[i].rotation_order().count() == 3 && !above_hips(i)
+            })
             .collect();
         Ok(Solver { skeleton, placed, hips, descendants, free })
     }

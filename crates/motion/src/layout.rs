@@ -28,8 +28,12 @@ pub const ROOT_MOTION: Range<usize> = 66..69;
 /// Foot contacts, in [`CONTACT_JOINTS`] order.
 pub const CONTACTS: Range<usize> = 69..73;
 /// The joints whose contacts are the four contact channels: left heel, left toe, right heel, right toe.
-pub const CONTACT_JOINTS: [usize; 4] =
-    [canonical::joint::LEFT_FOOT, canonical::joint::LEFT_TOE, canonical::joint::RIGHT_FOOT, canonical::joint::RIGHT_TOE];
+pub const CONTACT_JOINTS: [usize; 4] = [
+    canonical::joint::LEFT_FOOT,
+    canonical::joint::LEFT_TOE,
+    canonical::joint::RIGHT_FOOT,
+    canonical::joint::RIGHT_TOE,
+];
 /// Contact height thresholds of [`CONTACT_JOINTS`] (heel 3.0, toe 2.0 units; spec §0 #11).
 pub const CONTACT_HEIGHTS: [f32; 4] = [3.0, 2.0, 3.0, 2.0];
 /// Squared per-frame displacement below which a foot may be in contact (at 60 fps).

@@ -166,12 +166,7 @@ impl Motion {
     /// Forward kinematics of one frame.
     pub fn pose(&self, frame: usize) -> Pose {
         let mut pose = Pose::default();
-        forward_kinematics(
-            &self.skeleton,
-            self.local_translations(frame),
-            self.local_rotations(frame),
-            &mut pose,
-        );
+        forward_kinematics(&self.skeleton, self.local_translations(frame), self.local_rotations(frame), &mut pose);
         pose
     }
 

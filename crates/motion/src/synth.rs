@@ -33,7 +33,9 @@ impl Gait {
     /// The fastest speed at which the planted foot stays within reach of the hip.
     pub fn max_speed(&self) -> f32 {
         let vertical = HIP_HEIGHT - BOB - 1.79463 - ANKLE_HEIGHT;
-        let leg = 0.995 * (bone_length(joint::LEFT_LEG) + bone_length(joint::LEFT_FOOT)).min(bone_length(joint::RIGHT_LEG) + bone_length(joint::RIGHT_FOOT));
+        let leg = 0.995
+            * (bone_length(joint::LEFT_LEG) + bone_length(joint::LEFT_FOOT))
+                .min(bone_length(joint::RIGHT_LEG) + bone_length(joint::RIGHT_FOOT));
         let reach = (leg * leg - vertical * vertical).sqrt();
         2.0 * reach / (self.period * self.duty)
     }

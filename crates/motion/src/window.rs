@@ -100,7 +100,9 @@ impl Normalisation {
             let total = (channels.len() * n * frames).max(1) as f64;
             let row = |w: usize, c: usize| &windows[(w * CHANNELS + c) * frames..(w * CHANNELS + c + 1) * frames];
             let m = values().map(|(w, c)| row(w, c).iter().map(|&x| f64::from(x)).sum::<f64>()).sum::<f64>() / total;
-            let var = values().map(|(w, c)| row(w, c).iter().map(|&x| (f64::from(x) - m).powi(2)).sum::<f64>()).sum::<f64>() / total;
+            let var =
+                values().map(|(w, c)| row(w, c).iter().map(|&x| (f64::from(x) - m).powi(2)).sum::<f64>()).sum::<f64>()
+                    / total;
             var.sqrt()
         };
         let all: Vec<usize> = (0..CHANNELS).collect();

@@ -1,0 +1,198 @@
+//! `manifold prepare` and `manifold retarget` run as a user runs them: the built binary on real files,
+//! and Blender (opt-in) as the real client of what they write.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use manifold_motion::{bvh, dataset};
+
+#[path = "support/shared.rs"]
+mod shared;
+
+fn manifold(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_manifold")).args(args).output().expect("the manifold binary runs")
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("manifold-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+const BANDAI: &str = "data/bandai-namco-2";
+
+#[test]
+fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
+    let test = "cli::prepare_writes_windows_splits_and_metadata_and_lists_skipped_files";
+    let Some(data) = shared::shared_dir(test, BANDAI) else { return };
+    let dir = scratch("prepare");
+    let input = dir.join("clips");
+    std::fs::create_dir_all(input.join("nested")).unwrap();
+    let names =
+        ["walk_normal_001", "walk_normal_002", "run_active_001", "walk-turn-left_youthful_003", "walk_elderly_004"];
+    for (i, name) in names.iter().enumerate() {
+        let to = if i % 2 == 0 {
+            input.join(format!("{name}.bvh"))
+        } else {
+            input.join("nested").join(format!("{name}.bvh"))
+        };
+        std::fs::copy(data.join(format!("dataset-2_{name}.bvh")), to).unwrap();
+    }
+    std::fs::write(input.join("broken.bvh"), "HIERARCHY\nROOT Hips\n{\n\tOFFSET 0 0\n").unwrap();
+    std::fs::write(input.join("notes.txt"), "not motion").unwrap();
+    let out = dir.join("data.safetensors");
+
+    let run = manifold(&[
+        "prepare",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--mirror",
+        "--validation",
+        "0.3",
+    ]);
+    let (stdout, stderr) = (text(&run.stdout), text(&run.stderr));
+    assert!(run.status.success(), "prepare failed:\n{stdout}\n{stderr}");
+    assert!(
+        stderr.contains("broken.bvh") && stderr.contains(":4:"),
+        "the broken file and its line are reported:\n{stderr}"
+    );
+    assert!(
+        stdout.contains("5 used, 1 skipped") && stdout.contains("windows") && stdout.contains("minutes"),
+        "{stdout}"
+    );
+
+    let data = dataset::read(&out).unwrap();
+    assert_eq!(data.files.len(), 5);
+    assert_eq!(data.windows.len(), data.len() * 73 * 240);
+    assert_eq!(data.window_mirrored.iter().filter(|&&m| m == 1).count() * 2, data.len());
+    // Splits by source file: every window of a file is on its file's side.
+    for n in 0..data.len() {
+        let file = &data.files[data.window_file[n] as usize];
+        assert_eq!(data.window_split[n] == 1, file.validation, "window {n} of {}", file.path);
+    }
+    let held = data.files.iter().filter(|f| f.validation).count();
+    assert!((1..5).contains(&held), "{held} of 5 files held out");
+    assert_eq!(data.mean.len(), 73);
+    assert!(data.std.iter().all(|s| s.is_finite() && *s > 0.0));
+    assert!(data.files.iter().all(|f| f.joint_map == "bandai" && (f.scale - 0.1848).abs() < 0.002));
+
+    // Python's safetensors reads it too, where the check is switched on (.ci/run installs it).
+    match std::env::var("MANIFOLD_PYTHON") {
+        Err(_) => shared::not_run(
+            &format!("{test} (python part)"),
+            "MANIFOLD_PYTHON is unset (a python3 with safetensors and numpy)",
+        ),
+        Ok(python) => {
+            let script = "import sys, json\nfrom safetensors.numpy import load_file\nfrom safetensors import safe_open\n\
+                d = load_file(sys.argv[1])\nm = safe_open(sys.argv[1], 'np').metadata()\n\
+                print(json.dumps({'windows': list(d['windows'].shape), 'files': len(json.loads(m['files']))}))";
+            let run = Command::new(python).args(["-c", script, out.to_str().unwrap()]).output().expect("python runs");
+            assert!(run.status.success(), "python could not read the dataset: {}", text(&run.stderr));
+            let expect = format!("{{\"windows\": [{}, 73, 240], \"files\": 5}}", data.len());
+            assert_eq!(text(&run.stdout).trim(), expect);
+        }
+    }
+}
+
+#[test]
+fn prepare_with_nothing_usable_fails_and_writes_nothing() {
+    let dir = scratch("prepare-empty");
+    std::fs::write(dir.join("broken.bvh"), "HIERARCHY\nROOT Hips\n").unwrap();
+    let out = dir.join("data.safetensors");
+    let run = manifold(&["prepare", dir.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(!run.status.success());
+    let stderr = text(&run.stderr);
+    assert!(stderr.contains("broken.bvh") && stderr.contains("nothing written"), "{stderr}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn retarget_names_a_missing_input() {
+    let run = manifold(&["retarget", "/no/such/clip.bvh", "--out", "/tmp/never.bvh"]);
+    assert!(!run.status.success());
+    assert!(text(&run.stderr).contains("/no/such/clip.bvh"), "{}", text(&run.stderr));
+}
+
+/// Exports one clip with `manifold retarget` and returns the written file.
+fn retarget(test: &str, source: &Path, onto: &str, fps: &str) -> (PathBuf, String) {
+    let dir = scratch(test);
+    let out = dir.join("out.bvh");
+    let run =
+        manifold(&["retarget", source.to_str().unwrap(), "--out", out.to_str().unwrap(), "--onto", onto, "--fps", fps]);
+    assert!(run.status.success(), "retarget failed: {}", text(&run.stderr));
+    (out, text(&run.stdout))
+}
+
+#[test]
+fn retarget_onto_the_source_reports_a_small_round_trip_error() {
+    let test = "cli::retarget_onto_the_source_reports_a_small_round_trip_error";
+    let Some(source) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_walk-turn-right_normal_002.bvh")) else {
+        return;
+    };
+    let (out, stdout) = retarget("source", &source, "source", "30");
+    let mean: f64 = stdout
+        .split("mean ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no round-trip error in:\n{stdout}"));
+    assert!(mean < 0.5, "{stdout}");
+    let (a, b) = (bvh::read(&source).unwrap(), bvh::read(&out).unwrap());
+    assert_eq!((a.frames(), a.skeleton.len()), (b.frames(), b.skeleton.len()));
+}
+
+#[test]
+fn retarget_onto_another_file_uses_that_skeleton() {
+    let test = "cli::retarget_onto_another_file_uses_that_skeleton";
+    let Some(cmu) = shared::shared_file(test, "data/cmu-xia-sample/old_13_000.bvh") else { return };
+    let Some(bandai) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_walk_normal_003.bvh")) else { return };
+    let (out, _) = retarget("other", &bandai, cmu.to_str().unwrap(), "60");
+    let motion = bvh::read(&out).unwrap();
+    assert_eq!(motion.skeleton, bvh::read(&cmu).unwrap().skeleton);
+}
+
+/// Blender imports what we export, and its joint positions are ours (opt-in: `MANIFOLD_BLENDER` is the
+/// blender binary; `.ci/run` installs Debian's and sets it).
+#[test]
+fn blender_imports_exported_clips_with_our_joint_positions() {
+    let test = "cli::blender_imports_exported_clips_with_our_joint_positions";
+    let Ok(blender) = std::env::var("MANIFOLD_BLENDER") else {
+        shared::not_run(test, "MANIFOLD_BLENDER is unset (the blender binary; apt-get install blender)");
+        return;
+    };
+    let Some(bandai) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_run_feminine_002.bvh")) else { return };
+    let Some(cmu) = shared::shared_file(test, "data/cmu-xia-sample/neutral_01_000.bvh") else { return };
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/blender-check.py");
+    for (name, source, onto) in [("blender-source", &bandai, "source"), ("blender-canonical", &cmu, "canonical")] {
+        let (out, _) = retarget(name, source, onto, "60");
+        let motion = bvh::read(&out).unwrap();
+        let positions = motion.global_positions();
+        let joints: Vec<&str> = motion.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
+        let frames: Vec<Vec<[f32; 3]>> =
+            positions.chunks(joints.len()).map(|f| f.iter().map(|p| p.to_array()).collect()).collect();
+        // Blender works in f32: allow a few ulps of the largest coordinate.
+        let extent = positions.iter().map(|p| p.abs().max_element()).fold(0.0f32, f32::max);
+        let tolerance = format!("{}", 1e-4 + 1e-5 * f64::from(extent));
+        let ours = out.with_extension("json");
+        std::fs::write(&ours, serde_json::json!({ "joints": joints, "positions": frames }).to_string()).unwrap();
+        let run = Command::new(&blender)
+            .args(["-b", "--factory-startup", "--python"])
+            .arg(&script)
+            .args(["--", out.to_str().unwrap(), ours.to_str().unwrap(), &tolerance])
+            .output()
+            .expect("blender runs");
+        let stdout = text(&run.stdout);
+        let report = stdout
+            .lines()
+            .find(|l| l.starts_with("BLENDER-CHECK"))
+            .unwrap_or_else(|| panic!("{name}: no report\n{stdout}\n{}", text(&run.stderr)));
+        eprintln!("{name}: {report}");
+        assert!(run.status.success(), "{name}: Blender's joints differ from ours: {report}");
+    }
+}
