@@ -234,10 +234,12 @@ fn add_windows(
 
 /// The normalisation of the training windows (of all windows, when none are held for training).
 fn finish(data: &mut Dataset) {
-    let train: Vec<f32> =
-        (0..data.len()).filter(|&n| data.window_split[n] == 0).flat_map(|n| data.window(n).iter().copied()).collect();
-    let stats_from = if train.is_empty() { &data.windows } else { &train };
-    let stats = Normalisation::of(stats_from, data.window);
+    let mut train: Vec<&[f32]> =
+        (0..data.len()).filter(|&n| data.window_split[n] == 0).map(|n| data.window(n)).collect();
+    if train.is_empty() {
+        train = (0..data.len()).map(|n| data.window(n)).collect();
+    }
+    let stats = Normalisation::of_windows(&train, data.window);
     data.mean = stats.mean;
     data.std = stats.std;
 }

@@ -85,12 +85,18 @@ impl Normalisation {
     /// - std: one scalar over every value, then 0.9× on the foot joints, 0.9× the pooled std of vx, vz
     ///   on those two, 0.9× the std of the yaw velocity on it, and 0.5 on the contacts.
     pub fn of(windows: &[f32], frames: usize) -> Normalisation {
-        let n = windows.len() / (CHANNELS * frames);
+        let list: Vec<&[f32]> = windows.chunks_exact(CHANNELS * frames).collect();
+        Normalisation::of_windows(&list, frames)
+    }
+
+    /// [`Normalisation::of`] over windows held apart, each `(CHANNELS, frames)`.
+    pub fn of_windows(windows: &[&[f32]], frames: usize) -> Normalisation {
+        let n = windows.len();
+        let row = |w: usize, c: usize| &windows[w][c * frames..(c + 1) * frames];
         let mut sum = [0.0f64; CHANNELS];
         for w in 0..n {
             for (c, s) in sum.iter_mut().enumerate() {
-                let row = &windows[(w * CHANNELS + c) * frames..(w * CHANNELS + c + 1) * frames];
-                *s += row.iter().map(|&x| f64::from(x)).sum::<f64>();
+                *s += row(w, c).iter().map(|&x| f64::from(x)).sum::<f64>();
             }
         }
         let count = (n * frames).max(1) as f64;
@@ -98,7 +104,6 @@ impl Normalisation {
         let std_of = |channels: &[usize]| {
             let values = || (0..n).flat_map(|w| channels.iter().map(move |&c| (w, c)));
             let total = (channels.len() * n * frames).max(1) as f64;
-            let row = |w: usize, c: usize| &windows[(w * CHANNELS + c) * frames..(w * CHANNELS + c + 1) * frames];
             let m = values().map(|(w, c)| row(w, c).iter().map(|&x| f64::from(x)).sum::<f64>()).sum::<f64>() / total;
             let var =
                 values().map(|(w, c)| row(w, c).iter().map(|&x| (f64::from(x) - m).powi(2)).sum::<f64>()).sum::<f64>()
