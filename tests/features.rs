@@ -174,3 +174,28 @@ fn normalisation_follows_the_original_formula() {
     assert_eq!(stats.mean.len(), CHANNELS);
     let _ = Vec3::ZERO;
 }
+
+#[test]
+fn a_mirrored_walk_turns_the_other_way_on_swapped_feet() {
+    let walk = synth::walk(Gait::walk(9.0, 0.4));
+    let f = features::extract(&walk.motion, Quirks::Corrected);
+    let m = features::extract(&walk.motion.mirrored(), Quirks::Corrected);
+    let left_right = [
+        (joint::LEFT_UP_LEG, joint::RIGHT_UP_LEG),
+        (joint::LEFT_HAND, joint::RIGHT_HAND),
+        (joint::LEFT_TOE, joint::RIGHT_TOE),
+    ];
+    for t in interior(f.frames()) {
+        let (a, b) = (f.frame(t), m.frame(t));
+        let close = |x: f32, y: f32| (x - y).abs() < 1e-3;
+        assert!(close(b[layout::ROOT_YAW], -a[layout::ROOT_YAW]), "frame {t}: yaw");
+        let (va, vb) = (&a[layout::ROOT_VELOCITY], &b[layout::ROOT_VELOCITY]);
+        assert!(close(vb[0], -va[0]) && close(vb[1], va[1]), "frame {t}: velocity");
+        let (ca, cb) = (&a[layout::CONTACTS], &b[layout::CONTACTS]);
+        assert_eq!([cb[0], cb[1], cb[2], cb[3]], [ca[2], ca[3], ca[0], ca[1]], "frame {t}: contacts");
+        for (l, r) in left_right {
+            let (pl, pr) = (&a[layout::joint(l)], &b[layout::joint(r)]);
+            assert!(close(pr[0], -pl[0]) && close(pr[1], pl[1]) && close(pr[2], pl[2]), "frame {t}: joint {l}");
+        }
+    }
+}

@@ -71,6 +71,9 @@ fn bandai_features_have_a_zero_reference_joint_and_rigid_bones() {
         for t in 0..n {
             assert_eq!(&f.frame(t)[layout::REFERENCE], &[0.0; 3], "{} frame {t}", path.display());
         }
+        // Facing +Z, left is +X (the released Xmean has LeftUpLeg x = +1.38, RightUpLeg x = −1.46).
+        let x = |j: usize| (0..n).map(|t| f.frame(t)[layout::joint(j).start]).sum::<f32>() / n as f32;
+        assert!(x(joint::LEFT_UP_LEG) > 0.5 && x(joint::RIGHT_UP_LEG) < -0.5, "{}: left/right", path.display());
         let world = features::to_world(&f.data, f.placement, false);
         for (a, b) in bones {
             let lengths: Vec<f32> = (0..n).map(|t| (world[t * JOINTS + a] - world[t * JOINTS + b]).length()).collect();
