@@ -304,16 +304,13 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         ("channels".into(), CHANNELS.to_string()),
         ("files".into(), files),
     ]);
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = safetensors::tensor::serialize_to_file(tensors, Some(metadata), &tmp)
-        .map_err(|e| fail(e.to_string()))
-        .and_then(|()| std::fs::rename(&tmp, path).map_err(|source| Error::Io { path: path.into(), source }));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    crate::fsutil::replace_with(path, |tmp| {
+        safetensors::tensor::serialize_to_file(tensors, Some(metadata), tmp).map_err(|e| match e {
+            safetensors::SafeTensorError::IoError(source) => source,
+            other => std::io::Error::other(other.to_string()),
+        })
+    })
+    .map_err(|source| Error::Io { path: path.into(), source })
 }
 
 /// Reads a dataset written by [`write`].
