@@ -1,6 +1,7 @@
 //! `manifold`: Manifold's tool for everything but training.
 
 mod bench;
+mod joint_map;
 mod prepare;
 mod progress;
 mod retarget;
@@ -23,12 +24,23 @@ enum Command {
     Prepare(prepare::Args),
     /// Move a clip onto another skeleton through the features and back (IK), writing BVH.
     Retarget(retarget::Args),
+    /// Print a BVH file's joint map as TOML: the built-in one it matches, or a template to fill in.
+    JointMap(joint_map::Args),
 }
 
-fn main() -> anyhow::Result<()> {
-    match Cli::parse().command {
+fn main() -> std::process::ExitCode {
+    let result = match Cli::parse().command {
         Command::Bench(args) => bench::run(&args),
         Command::Prepare(args) => prepare::run(&args),
         Command::Retarget(args) => retarget::run(&args),
+        Command::JointMap(args) => joint_map::run(&args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        // The message and its causes, without a backtrace: these are a user's errors, not crashes.
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            std::process::ExitCode::FAILURE
+        }
     }
 }

@@ -67,19 +67,32 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     if args.onto == "source" {
         let input = resample(&clip.source, args.fps);
-        let (mean, max) = joint_error(&input, &motion, &clip.binding.indices);
-        println!("  round trip joint error  mean {:.4} cm, max {:.4} cm", mean * unit_cm, max * unit_cm);
+        // The last frame is not in the features (they look one frame ahead); it is extrapolated.
+        let carried = features.frames();
+        let (mean, max) = joint_error(&input, &motion, &clip.binding.indices, 0..carried);
+        let (last, _) = joint_error(&input, &motion, &clip.binding.indices, carried..carried + 1);
+        println!(
+            "  round trip joint error  mean {:.4} cm, max {:.4} cm over {carried} frames; last frame (extrapolated) {:.2} cm",
+            mean * unit_cm,
+            max * unit_cm,
+            last * unit_cm
+        );
     }
     Ok(())
 }
 
-/// Mean and max distance of the mapped joints, over the frames both motions have.
-pub fn joint_error(a: &manifold_motion::Motion, b: &manifold_motion::Motion, joints: &[Option<usize>]) -> (f64, f64) {
+/// Mean and max distance of the mapped joints over `frames` (those both motions have).
+fn joint_error(
+    a: &manifold_motion::Motion,
+    b: &manifold_motion::Motion,
+    joints: &[Option<usize>],
+    frames: std::ops::Range<usize>,
+) -> (f64, f64) {
     let (pa, pb) = (a.global_positions(), b.global_positions());
     let n = a.skeleton.len();
-    let frames = a.frames().min(b.frames());
+    let end = frames.end.min(a.frames()).min(b.frames());
     let (mut sum, mut max, mut count) = (0.0f64, 0.0f64, 0usize);
-    for f in 0..frames {
+    for f in frames.start..end {
         for &j in joints.iter().flatten() {
             let e = f64::from((pa[f * n + j] - pb[f * n + j]).length());
             sum += e;

@@ -19,7 +19,7 @@ pub enum Error {
 
     #[error(
         "{path}: skeleton not recognised (joints: {joints}); pass --skeleton cmu, --skeleton bandai or a \
-         joint-map TOML file (see README, \"Joint maps\")"
+         joint-map TOML file (`manifold joint-map {path}` writes a template to fill in)"
     )]
     UnknownSkeleton { path: PathBuf, joints: String },
 

@@ -177,17 +177,26 @@ fn wrap_angle(a: f32) -> f32 {
 
 /// World-space joint positions of features, (frames, JOINTS): the root velocities integrated from the
 /// identity (spec "Back to world space"), then `placement` applied. With `extend`, one more frame is
-/// added after the last: its pose held and moved by its root velocity, which restores the frame that
-/// the features' look-ahead drops, so a clip keeps its length through features and back.
+/// added after the last, restoring the frame that the features' look-ahead drops so that a clip keeps
+/// its length: its root moved by the last root velocity, its pose extrapolated linearly from the last
+/// two.
 pub fn to_world(data: &[f32], placement: Placement, extend: bool) -> Vec<Vec3> {
     let frames = data.len() / CHANNELS;
-    let total = frames + usize::from(extend && frames > 0);
-    let mut out = Vec::with_capacity(total * JOINTS);
+    let mut frame_list: Vec<&[f32]> = data.chunks_exact(CHANNELS).collect();
+    let extra: Vec<f32>;
+    if extend && frames > 0 {
+        let last = frame_list[frames - 1];
+        let before = frame_list[frames.saturating_sub(2)];
+        extra = (0..CHANNELS)
+            .map(|c| if layout::POSITIONS.contains(&c) { 2.0 * last[c] - before[c] } else { last[c] })
+            .collect();
+        frame_list.push(&extra);
+    }
+    let mut out = Vec::with_capacity(frame_list.len() * JOINTS);
     let mut rotation = Quat::IDENTITY;
     let mut translation = Vec3::ZERO;
     let place = Quat::from_rotation_y(placement.heading);
-    for f in 0..total {
-        let frame = &data[f.min(frames - 1) * CHANNELS..(f.min(frames - 1) + 1) * CHANNELS];
+    for frame in frame_list {
         for j in 0..JOINTS {
             let c = &frame[layout::joint(j)];
             let world = rotation * Vec3::new(c[0], 0.0, c[2]) + translation;
