@@ -196,3 +196,44 @@ fn blender_imports_exported_clips_with_our_joint_positions() {
         assert!(run.status.success(), "{name}: Blender's joints differ from ours: {report}");
     }
 }
+
+#[test]
+fn joint_map_writes_a_template_that_makes_an_unknown_skeleton_usable() {
+    let test = "cli::joint_map_writes_a_template_that_makes_an_unknown_skeleton_usable";
+    let Some(source) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_walk_active_002.bvh")) else { return };
+    let dir = scratch("joint-map");
+    // The same capture with two joints renamed, so no built-in map matches.
+    let renamed = dir.join("renamed.bvh");
+    let text = std::fs::read_to_string(&source)
+        .unwrap()
+        .replace("JOINT Hips", "JOINT pelvis")
+        .replace("UpperLeg_L", "thigh_l");
+    std::fs::write(&renamed, text).unwrap();
+    let out = dir.join("out.bvh");
+    let run = manifold(&["retarget", renamed.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let stderr = text(&run.stderr);
+    assert!(
+        !run.status.success() && stderr.contains("not recognised") && stderr.contains("manifold joint-map"),
+        "{stderr}"
+    );
+
+    let map = dir.join("map.toml");
+    let run = manifold(&["joint-map", renamed.to_str().unwrap(), "--out", map.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let template = std::fs::read_to_string(&map).unwrap();
+    let empty: Vec<&str> = template.lines().filter(|l| l.ends_with("= \"\"")).collect();
+    assert_eq!(empty, ["Hips = \"\"", "LeftUpLeg = \"\""], "the closest built-in map fills the rest:\n{template}");
+    let filled =
+        template.replace("Hips = \"\"", "Hips = \"pelvis\"").replace("LeftUpLeg = \"\"", "LeftUpLeg = \"thigh_l\"");
+    std::fs::write(&map, filled).unwrap();
+    let run = manifold(&[
+        "retarget",
+        renamed.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--skeleton",
+        map.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    assert_eq!(bvh::read(&out).unwrap().skeleton.len(), 21);
+}
