@@ -204,11 +204,11 @@ fn joint_map_writes_a_template_that_makes_an_unknown_skeleton_usable() {
     let dir = scratch("joint-map");
     // The same capture with two joints renamed, so no built-in map matches.
     let renamed = dir.join("renamed.bvh");
-    let text = std::fs::read_to_string(&source)
+    let edited = std::fs::read_to_string(&source)
         .unwrap()
         .replace("JOINT Hips", "JOINT pelvis")
         .replace("UpperLeg_L", "thigh_l");
-    std::fs::write(&renamed, text).unwrap();
+    std::fs::write(&renamed, edited).unwrap();
     let out = dir.join("out.bvh");
     let run = manifold(&["retarget", renamed.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     let stderr = text(&run.stderr);
