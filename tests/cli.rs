@@ -82,6 +82,13 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
     assert!(data.std.iter().all(|s| s.is_finite() && *s > 0.0));
     assert!(data.files.iter().all(|f| f.joint_map == "bandai" && (f.scale - 0.1848).abs() < 0.002));
 
+    // The viewer shows chosen windows of it, one clip each.
+    let page = dir.join("windows.html");
+    let run = manifold(&["view", out.to_str().unwrap(), "--windows", "1..3", "--out", page.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let listed = text(&run.stdout);
+    assert!(listed.contains("data#1 (") && listed.contains("data#2 (") && !listed.contains("data#3"), "{listed}");
+
     // Python's safetensors reads it too, where the check is switched on (.ci/run installs it).
     match std::env::var("MANIFOLD_PYTHON") {
         Err(_) => shared::not_run(
@@ -236,4 +243,85 @@ fn joint_map_writes_a_template_that_makes_an_unknown_skeleton_usable() {
     ]);
     assert!(run.status.success(), "{}", text(&run.stderr));
     assert_eq!(bvh::read(&out).unwrap().skeleton.len(), 21);
+}
+
+/// `manifold view` writes a page and a filmstrip; headless Chromium (Debian's, opt-in through
+/// `MANIFOLD_CHROMIUM`, which `.ci/run` sets) opens the page from disk, advances frames and finds the
+/// skeletons moving with no script errors.
+#[test]
+fn view_pages_play_in_headless_chromium() {
+    let test = "cli::view_pages_play_in_headless_chromium";
+    let Some(clip) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_walk-turn-left_active_002.bvh")) else {
+        return;
+    };
+    let dir = scratch("view");
+    let (retargeted, _) = retarget("view-retarget", &clip, "canonical", "60");
+    let page = dir.join("view.html");
+    let strip = dir.join("strip.png");
+    let run = manifold(&[
+        "view",
+        clip.to_str().unwrap(),
+        retargeted.to_str().unwrap(),
+        "--out",
+        page.to_str().unwrap(),
+        "--png",
+        strip.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let film = tiny_skia::Pixmap::load_png(&strip).unwrap();
+    assert_eq!((film.width(), film.height()), (8 * 200, 2 * 260));
+
+    let Ok(chromium) = std::env::var("MANIFOLD_CHROMIUM") else {
+        shared::not_run(&format!("{test} (browser part)"), "MANIFOLD_CHROMIUM is unset (Debian's chromium binary)");
+        return;
+    };
+    let browser = |extra: &[&str], fragment: &str| {
+        let profile = dir.join(format!("profile-{}", fragment.len()));
+        Command::new(&chromium)
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-background-networking",
+                "--disable-component-update",
+            ])
+            .args(["--no-first-run", "--disable-sync", "--disable-quic", "--virtual-time-budget=5000"])
+            .arg(format!("--user-data-dir={}", profile.display()))
+            .args(extra)
+            .arg(format!("file://{}#{fragment}", page.display()))
+            .output()
+            .expect("chromium runs")
+    };
+    let dom = text(&browser(&["--dump-dom"], "selftest").stdout);
+    let report = dom
+        .split("<pre id=\"selftest\">")
+        .nth(1)
+        .and_then(|s| s.split("</pre>").next())
+        .unwrap_or_else(|| panic!("no self-test report in the page:\n{dom}"));
+    let report: serde_json::Value = serde_json::from_str(report).unwrap();
+    assert_eq!(report["errors"], serde_json::json!([]), "{report}");
+    assert_eq!(report["clips"], 2, "{report}");
+    assert_eq!(report["moved"], true, "the skeletons did not move between frames 0 and 10: {report}");
+    assert!(report["lit"].as_u64().unwrap() > 100, "{report}");
+
+    let shot = dir.join("shot.png");
+    let run = browser(&["--window-size=1000,700", &format!("--screenshot={}", shot.display())], "selftest-frame10");
+    assert!(shot.is_file(), "no screenshot: {}", text(&run.stderr));
+    let image = tiny_skia::Pixmap::load_png(&shot).unwrap();
+    let coloured = |rgb: [u8; 3]| {
+        image
+            .pixels()
+            .iter()
+            .filter(|p| {
+                [p.red(), p.green(), p.blue()].iter().zip(rgb).all(|(a, b)| (i32::from(*a) - i32::from(b)).abs() < 30)
+            })
+            .count()
+    };
+    let palette = manifold_view::png::PALETTE;
+    assert!(
+        coloured(palette[0]) > 100 && coloured(palette[1]) > 100,
+        "skeleton colours in the screenshot: {} and {}",
+        coloured(palette[0]),
+        coloured(palette[1])
+    );
 }

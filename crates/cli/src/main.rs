@@ -5,6 +5,7 @@ mod joint_map;
 mod prepare;
 mod progress;
 mod retarget;
+mod view;
 
 use clap::{Parser, Subcommand};
 
@@ -26,6 +27,8 @@ enum Command {
     Retarget(retarget::Args),
     /// Print a BVH file's joint map as TOML: the built-in one it matches, or a template to fill in.
     JointMap(joint_map::Args),
+    /// Write clips as one self-contained HTML skeleton viewer, and optionally a PNG filmstrip.
+    View(view::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -34,6 +37,7 @@ fn main() -> std::process::ExitCode {
         Command::Prepare(args) => prepare::run(&args),
         Command::Retarget(args) => retarget::run(&args),
         Command::JointMap(args) => joint_map::run(&args),
+        Command::View(args) => view::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

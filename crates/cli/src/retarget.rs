@@ -8,6 +8,8 @@ use manifold_motion::clip::{self, Clip, Target};
 use manifold_motion::features::Quirks;
 use manifold_motion::resample::resample;
 use manifold_motion::retarget::SkeletonChoice;
+use manifold_view::ViewClip;
+use manifold_view::png::{self, Filmstrip};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -26,6 +28,9 @@ pub struct Args {
     /// Joint map of the input (and of an --onto file): auto, cmu, bandai, or a TOML map file.
     #[arg(long, default_value = "auto")]
     skeleton: String,
+    /// Also write a filmstrip PNG of the input (top) and the result (bottom).
+    #[arg(long)]
+    preview: Option<PathBuf>,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
@@ -65,6 +70,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         clip.binding.scale,
         clip.binding.cm_per_unit()
     );
+    if let Some(path) = &args.preview {
+        let name = |p: &Path| p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let input =
+            ViewClip::from_features(&name(&args.input), &features.data, features.frame_time, features.placement);
+        // The result through the features too, so both rows share the canonical units.
+        let choice = SkeletonChoice::Map(target.binding.map.clone());
+        let again = Clip::from_motion(&args.out, motion.clone(), &choice, args.fps)?.features(Quirks::Corrected);
+        let output = ViewClip::from_features(&name(&args.out), &again.data, again.frame_time, again.placement);
+        png::write(&[input, output], Filmstrip::default(), path)?;
+        println!("  preview   {}", path.display());
+    }
     if args.onto == "source" {
         let input = resample(&clip.source, args.fps);
         // The last frame is not in the features (they look one frame ahead); it is extrapolated.
