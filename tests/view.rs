@@ -108,3 +108,38 @@ fn ten_minutes_fit_in_a_few_megabytes_and_longer_inputs_are_decimated() {
     assert_eq!(every, 2);
     assert!(page.len() < 4 * 6_000_000, "{} bytes", page.len());
 }
+
+#[test]
+fn loss_curves_are_drawn_with_both_series() {
+    let dir = std::env::temp_dir().join(format!("manifold-plot-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("loss.png");
+    let train: Vec<f64> = (0..30).map(|e| 0.6 * (-0.12 * e as f64).exp() + 0.02).collect();
+    let validation: Vec<f64> = (0..30).map(|e| 0.65 * (-0.1 * e as f64).exp() + 0.03).collect();
+    let series = [
+        manifold_view::plot::Series { name: "training", values: &train },
+        manifold_view::plot::Series { name: "validation", values: &validation },
+    ];
+    let labels = manifold_view::plot::loss_curve(&path, "cae", &series).unwrap();
+    eprintln!("labels: {labels:?}");
+    let image = tiny_skia::Pixmap::load_png(&path).unwrap();
+    assert_eq!((image.width(), image.height()), (900, 500));
+    let count = |rgb: [u8; 3]| {
+        image
+            .pixels()
+            .iter()
+            .filter(|p| {
+                [p.red(), p.green(), p.blue()].iter().zip(rgb).all(|(a, b)| (i32::from(*a) - i32::from(b)).abs() < 40)
+            })
+            .count()
+    };
+    assert!(count([220, 110, 20]) > 300 && count([40, 110, 210]) > 300, "both curves are drawn");
+    assert!(
+        manifold_view::plot::loss_curve(
+            &path,
+            "cae",
+            &[manifold_view::plot::Series { name: "nan", values: &[f64::NAN] }]
+        )
+        .is_err()
+    );
+}

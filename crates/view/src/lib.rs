@@ -3,6 +3,7 @@
 
 pub mod error;
 pub mod html;
+pub mod plot;
 pub mod png;
 pub mod scene;
 

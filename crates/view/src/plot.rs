@@ -1,0 +1,121 @@
+//! Loss curves as PNG, with plotters: training and validation loss per epoch on a log scale.
+//!
+//! Text needs a TrueType font. plotters' pure-Rust `ab_glyph` path takes one from `MANIFOLD_FONT`
+//! or a usual system location (DejaVu or Liberation Sans on Linux, Arial on macOS and Windows).
+//! With none, the curve is drawn without labels, and the caller is told.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::prelude::*;
+
+use crate::error::{Error, Result};
+
+const FONT_PATHS: [&str; 6] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    "/System/Library/Fonts/Supplemental/Arial.ttf",
+    "C:\\Windows\\Fonts\\arial.ttf",
+];
+
+/// Registers a system font with plotters once; whether one was found.
+fn font() -> bool {
+    static FOUND: OnceLock<bool> = OnceLock::new();
+    *FOUND.get_or_init(|| {
+        let from_env = std::env::var("MANIFOLD_FONT").ok();
+        for path in from_env.iter().map(String::as_str).chain(FONT_PATHS) {
+            if let Ok(bytes) = std::fs::read(path) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
+/// One curve: a name and a value per epoch (non-finite values are left out).
+pub struct Series<'a> {
+    pub name: &'a str,
+    pub values: &'a [f64],
+}
+
+/// Whether the picture has its labels (a font was found).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Labels {
+    Drawn,
+    Missing,
+}
+
+/// Draws the series against epoch (1-based) on a log axis and writes a 900×500 PNG atomically.
+pub fn loss_curve(path: &Path, title: &str, series: &[Series<'_>]) -> Result<Labels> {
+    let fail = |e: String| Error::Render(format!("{}: {e}", path.display()));
+    let finite = || series.iter().flat_map(|s| s.values.iter().copied().filter(|v| v.is_finite() && *v > 0.0));
+    let lo = finite().fold(f64::INFINITY, f64::min);
+    let hi = finite().fold(f64::NEG_INFINITY, f64::max);
+    if !lo.is_finite() {
+        return Err(fail("no positive, finite loss to plot".into()));
+    }
+    let (lo, hi) = (lo * 0.8, hi * 1.25);
+    let epochs = series.iter().map(|s| s.values.len()).max().unwrap_or(1).max(2);
+    let labels = font();
+    let (width, height) = (900u32, 500u32);
+    let mut buffer = vec![0u8; (width * height * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+        let mut builder = ChartBuilder::on(&root);
+        builder.margin(20);
+        if labels {
+            builder.caption(title, ("sans-serif", 22)).x_label_area_size(40).y_label_area_size(70);
+        }
+        let mut chart =
+            builder.build_cartesian_2d(1f64..epochs as f64, (lo..hi).log_scale()).map_err(|e| fail(e.to_string()))?;
+        let mut mesh = chart.configure_mesh();
+        if labels {
+            mesh.x_desc("epoch")
+                .y_desc("loss")
+                .x_label_formatter(&|e| format!("{e:.0}"))
+                .y_label_formatter(&|v| format!("{v:.3}"));
+        } else {
+            mesh.disable_x_axis().disable_y_axis();
+        }
+        mesh.draw().map_err(|e| fail(e.to_string()))?;
+        let colours = [RGBColor(220, 110, 20), RGBColor(40, 110, 210), RGBColor(40, 160, 90)];
+        for (k, s) in series.iter().enumerate() {
+            let colour = colours[k % colours.len()];
+            let points = s
+                .values
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v.is_finite() && **v > 0.0)
+                .map(|(e, v)| ((e + 1) as f64, *v));
+            let drawn =
+                chart.draw_series(LineSeries::new(points, colour.stroke_width(2))).map_err(|e| fail(e.to_string()))?;
+            if labels {
+                drawn
+                    .label(s.name)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+            }
+        }
+        if labels {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| fail(e.to_string()))?;
+        }
+        root.present().map_err(|e| fail(e.to_string()))?;
+    }
+    let mut pixmap = tiny_skia::Pixmap::new(width, height).ok_or_else(|| fail("image".into()))?;
+    for (dst, src) in pixmap.pixels_mut().iter_mut().zip(buffer.chunks_exact(3)) {
+        *dst = tiny_skia::ColorU8::from_rgba(src[0], src[1], src[2], 255).premultiply();
+    }
+    let png = pixmap.encode_png().map_err(|e| fail(e.to_string()))?;
+    manifold_motion::fsutil::write_atomic(path, &png).map_err(|source| Error::Io { path: path.into(), source })?;
+    Ok(if labels { Labels::Drawn } else { Labels::Missing })
+}
