@@ -6,7 +6,7 @@
 //! panics and never allocates more than the file's own size suggests.
 
 use std::io::Read;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use glam::{Quat, Vec3};
 
@@ -445,9 +445,4 @@ fn close_joint(out: &mut String, skeleton: &Skeleton, joint: usize, depth: usize
 /// Writes `motion` to `path` atomically (a temporary file beside it, then a rename).
 pub fn write(motion: &Motion, path: &Path) -> std::io::Result<()> {
     crate::fsutil::write_atomic(path, to_string(motion).as_bytes())
-}
-
-/// The path used in errors about text that did not come from a file.
-pub fn memory_path() -> PathBuf {
-    PathBuf::from("<memory>")
 }

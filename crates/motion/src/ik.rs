@@ -73,7 +73,11 @@ struct Solver<'a> {
 
 impl<'a> Solver<'a> {
     fn new(skeleton: &'a Skeleton, binding: &Binding) -> Result<Solver<'a>> {
-        let unusable = |problem: String| Error::Unusable { path: crate::retarget::unnamed(), problem };
+        let unusable = |problem: String| Error::Unusable {
+            path: format!("the target skeleton (root `{}`)", skeleton.joints.first().map_or("?", |j| j.name.as_str()))
+                .into(),
+            problem,
+        };
         let hips = binding.indices[joint::HIPS].ok_or_else(|| unusable("the joint map has no hips".into()))?;
         let placed = if skeleton.joints[hips].has_position() { hips } else { 0 };
         if !skeleton.joints[placed].has_position() {

@@ -6,7 +6,7 @@
 //! canonical one. That makes cm, inch and metre files alike.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use glam::Vec3;
 use serde::Deserialize;
@@ -285,9 +285,4 @@ fn derive_missing(frame: &mut [Vec3], binding: &Binding) {
             frame[j] = frame[parent] + direction * canonical::bone_length(j);
         }
     }
-}
-
-/// The path used in errors about a motion that was not read from a file.
-pub fn unnamed() -> PathBuf {
-    PathBuf::from("<motion>")
 }
