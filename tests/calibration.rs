@@ -12,8 +12,6 @@
 //! truth, so the error is the distance of every joint from the mean pose. Features that match the
 //! original's land within a few tenths of a centimetre of both columns.
 
-mod npz;
-
 #[path = "support/shared.rs"]
 mod shared;
 
@@ -21,18 +19,19 @@ use manifold_core::ops::activation::Activation;
 use manifold_core::ops::conv1d::Conv1d;
 use manifold_core::ops::depool::Depool;
 use manifold_core::reference::{activation, conv1d, depool, maxpool};
+use manifold_model::holden::flip;
+use manifold_model::npz;
 use manifold_motion::canonical::JOINTS;
 use manifold_motion::clip::Clip;
 use manifold_motion::features::Quirks;
 use manifold_motion::layout::{self, CHANNELS};
 use manifold_motion::retarget::SkeletonChoice;
-use npz::read_npz;
+
+fn read_npz(path: &std::path::Path) -> std::collections::HashMap<String, npz::NpyArray> {
+    npz::read(path).unwrap_or_else(|e| panic!("{e}"))
+}
 
 const CM_PER_UNIT: f64 = 5.644;
-
-fn flip(data: &[f32], width: usize) -> Vec<f32> {
-    data.chunks(width).flat_map(|taps| taps.iter().rev().copied()).collect()
-}
 
 /// Mean distance over frames and the 21 body joints between two (channels, frames) feature blocks.
 fn mpjpe(a: &[f32], b: &[f32], frames: usize) -> f64 {

@@ -325,3 +325,73 @@ fn view_pages_play_in_headless_chromium() {
         coloured(palette[1])
     );
 }
+
+/// The released CAE, imported and evaluated through our features, lands on the independent numpy
+/// calibration (`data/cmu-xia-sample/README.md`): root-local error, world error, foot skating in and
+/// out, and the mask-free corrupted error.
+#[test]
+fn eval_of_the_imported_release_matches_the_calibration() {
+    let test = "cli::eval_of_the_imported_release_matches_the_calibration";
+    let Some(network) = shared::shared_file(test, "data/holden-release/network_core.npz") else { return };
+    let preprocess = shared::shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
+    let dir = scratch("eval");
+    let model = dir.join("holden.safetensors");
+    let run = manifold(&[
+        "import-holden",
+        network.to_str().unwrap(),
+        preprocess.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    // (clip, root-local, world, skating in, skating out, corrupted) in cm
+    for (name, clean, world, skate_in, skate_out, corrupted) in
+        [("neutral_01_000", 1.64, 25.6, 0.13, 0.54, 14.0), ("old_13_000", 2.46, 17.6, 0.20, 0.65, 15.1)]
+    {
+        let clip = shared::shared_file(test, &format!("data/cmu-xia-sample/{name}.bvh")).unwrap();
+        let run = manifold(&[
+            "eval",
+            "--model",
+            model.to_str().unwrap(),
+            clip.to_str().unwrap(),
+            "--corrupt",
+            "dropout:0.5",
+            "--json",
+        ]);
+        assert!(run.status.success(), "{}", text(&run.stderr));
+        let json: serde_json::Value = serde_json::from_str(text(&run.stdout).trim()).unwrap();
+        let get = |key: &str| json[key].as_f64().unwrap_or_else(|| panic!("no {key} in {json}"));
+        eprintln!("{name}: {json}");
+        assert!((get("mpjpe_cm") - clean).abs() < 0.1, "{name}: {json}");
+        assert!((get("mpjpe_world_cm") - world).abs() < 1.0, "{name}: {json}");
+        assert!((get("foot_skate_input_cm_per_frame") - skate_in).abs() < 0.02, "{name}: {json}");
+        assert!((get("foot_skate_cm_per_frame") - skate_out).abs() < 0.05, "{name}: {json}");
+        assert!((get("corrupted_input_mpjpe_cm") - corrupted).abs() < 0.2, "{name}: {json}");
+        assert!(get("corrupted_mpjpe_cm") < corrupted / 3.0, "{name}: projection cuts the corruption 3×: {json}");
+    }
+
+    // reconstruct writes the projection and, with a corruption, the corrupted clip.
+    let clip = shared::shared_file(test, "data/cmu-xia-sample/old_13_000.bvh").unwrap();
+    let out = dir.join("denoised.bvh");
+    let run = manifold(&[
+        "reconstruct",
+        "--model",
+        model.to_str().unwrap(),
+        "--input",
+        clip.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+        "--corrupt",
+        "dropout:0.5",
+    ]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let (a, b) = (bvh::read(&out).unwrap(), bvh::read(&dir.join("denoised.corrupted.bvh")).unwrap());
+    assert_eq!((a.skeleton.len(), a.frames()), (b.skeleton.len(), b.frames()));
+    assert_eq!(a.skeleton, bvh::read(&clip).unwrap().skeleton);
+
+    // A damaged model is an error naming it.
+    let broken = dir.join("broken.safetensors");
+    std::fs::write(&broken, &std::fs::read(&model).unwrap()[..1000]).unwrap();
+    let run = manifold(&["eval", "--model", broken.to_str().unwrap(), clip.to_str().unwrap()]);
+    assert!(!run.status.success() && text(&run.stderr).contains("broken.safetensors"), "{}", text(&run.stderr));
+}

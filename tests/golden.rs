@@ -9,7 +9,6 @@
 //! Y[10,100] differs by about 3e-2, so a wrong orientation cannot pass.
 
 mod common;
-mod npz;
 
 use common::{assert_close, gpu, shared_file};
 use manifold_core::ops::activation::{self, Activation};
@@ -17,7 +16,11 @@ use manifold_core::ops::conv1d::{self, Conv1d};
 use manifold_core::ops::depool::{self, Depool};
 use manifold_core::ops::maxpool;
 use manifold_core::{Gpu, Indices, Shape, Tensor};
-use npz::{NpyArray, read_npz};
+use manifold_model::npz::{self, NpyArray};
+
+fn read_npz(path: &std::path::Path) -> std::collections::HashMap<String, NpyArray> {
+    npz::read(path).unwrap_or_else(|e| panic!("{e}"))
+}
 
 /// Reverses the last (time) axis of a (c_out, c_in, width) kernel.
 fn flip(w: &NpyArray) -> Vec<f32> {

@@ -5,6 +5,7 @@ mod joint_map;
 mod prepare;
 mod progress;
 mod retarget;
+mod use_model;
 mod view;
 
 use clap::{Parser, Subcommand};
@@ -29,6 +30,12 @@ enum Command {
     JointMap(joint_map::Args),
     /// Write clips as one self-contained HTML skeleton viewer, and optionally a PNG filmstrip.
     View(view::Args),
+    /// Convert the authors' released CAE weights and normalisation into a checkpoint.
+    ImportHolden(use_model::ImportArgs),
+    /// Project a clip onto the manifold (optionally corrupted first) and write it as BVH.
+    Reconstruct(use_model::ReconstructArgs),
+    /// Measure a model's reconstruction (and denoising) errors on BVH files.
+    Eval(use_model::EvalArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -38,6 +45,9 @@ fn main() -> std::process::ExitCode {
         Command::Retarget(args) => retarget::run(&args),
         Command::JointMap(args) => joint_map::run(&args),
         Command::View(args) => view::run(&args),
+        Command::ImportHolden(args) => use_model::import_holden(&args),
+        Command::Reconstruct(args) => use_model::reconstruct(&args),
+        Command::Eval(args) => use_model::eval(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -13,6 +13,9 @@ use manifold_core::ops::depool::{self, Depool};
 use manifold_core::ops::maxpool;
 use manifold_core::{Gpu, Indices, ParamStore, Part, Result, Seed, Shape, Tensor};
 
+use std::path::Path;
+
+use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::init::glorot_uniform;
 
 /// Sizes and regularisation; the defaults are the released model's.
@@ -97,6 +100,27 @@ impl Autoencoder {
     /// Φ†(Φ(x)).
     pub fn reconstruct(&self, gpu: &Gpu, x: &Tensor) -> Result<Tensor> {
         self.decode(gpu, &self.encode(gpu, x)?)
+    }
+
+    /// A model with a checkpoint's weights. The checkpoint must be a `cae2016` of the default shape.
+    pub fn from_checkpoint(gpu: &Gpu, checkpoint: &Checkpoint, path: &Path) -> Result<Self, crate::Error> {
+        let fail = |problem: String| CheckpointError { path: path.into(), problem };
+        if checkpoint.arch != "cae2016" {
+            return Err(
+                fail(format!("architecture `{}` is not the 2016 autoencoder (cae2016)", checkpoint.arch)).into()
+            );
+        }
+        let model = Autoencoder::new(gpu, AutoencoderConfig::default(), Seed(0))?;
+        for slot in model.store.slots() {
+            let p = checkpoint.param(&slot.name).ok_or_else(|| fail(format!("no parameter `{}`", slot.name)))?;
+            if p.data.len() != slot.len {
+                return Err(
+                    fail(format!("`{}` has {} values, the model needs {}", slot.name, p.data.len(), slot.len)).into()
+                );
+            }
+            model.store.upload(gpu, Part::Value, &slot.name, &p.data)?;
+        }
+        Ok(model)
     }
 
     /// Number of trainable parameters (934,729 for the released shape).

@@ -2,9 +2,16 @@
 //! layers with `encode` and `decode` as separate methods, because the editor needs both.
 
 pub mod autoencoder;
+pub mod checkpoint;
+pub mod error;
+pub mod holden;
 pub mod init;
+pub mod manifold;
+pub mod npz;
 pub mod reference;
 pub mod train;
 
 pub use autoencoder::{Autoencoder, AutoencoderConfig};
+pub use checkpoint::Checkpoint;
+pub use error::Error;
 pub use train::TrainStep;

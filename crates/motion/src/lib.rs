@@ -11,6 +11,7 @@ pub mod features;
 pub mod fsutil;
 pub mod ik;
 pub mod layout;
+pub mod metrics;
 pub mod resample;
 pub mod retarget;
 pub mod skeleton;

@@ -1,0 +1,243 @@
+//! Using a trained or imported autoencoder: `import-holden`, `reconstruct` and `eval`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use manifold_core::Gpu;
+use manifold_model::holden;
+use manifold_model::manifold::{Corruption, Manifold};
+use manifold_motion::clip::{self, Clip, MODEL_FPS, Target};
+use manifold_motion::metrics::{self, Errors};
+use manifold_motion::retarget::SkeletonChoice;
+use manifold_motion::{bvh, dataset};
+
+#[derive(clap::Args)]
+pub struct ImportArgs {
+    /// The released network_core.npz.
+    network: PathBuf,
+    /// The released preprocess_core.npz.
+    preprocess: PathBuf,
+    /// The checkpoint to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub fn import_holden(args: &ImportArgs) -> anyhow::Result<()> {
+    let name = args.network.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    if name.contains("footstepper") {
+        bail!(
+            "{}: the foot-contact network is not implemented yet (issue 4); only network_core.npz imports",
+            args.network.display()
+        );
+    }
+    let checkpoint = holden::import_core(&args.network, &args.preprocess)?;
+    checkpoint.write(&args.out)?;
+    let count: usize = checkpoint.params.iter().map(|p| p.data.len()).sum();
+    println!(
+        "wrote {}: the released 2016 CAE, {count} parameters, kernels reversed in time, original quirks",
+        args.out.display()
+    );
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct ReconstructArgs {
+    /// A checkpoint (from `train` or `import-holden`).
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    input: PathBuf,
+    /// The projected clip, on the input's own skeleton.
+    #[arg(long)]
+    output: PathBuf,
+    /// Corrupt the input first: dropout:RATE or missing-joint:JOINT. The corrupted clip is written
+    /// beside the output as NAME.corrupted.bvh.
+    #[arg(long)]
+    corrupt: Option<String>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Joint map of the input: auto, cmu, bandai or a TOML file.
+    #[arg(long, default_value = "auto")]
+    skeleton: String,
+    /// Also write a filmstrip: input, (corrupted,) reconstruction.
+    #[arg(long)]
+    preview: Option<PathBuf>,
+}
+
+pub fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<()> {
+    let gpu = Gpu::new()?;
+    let model = Manifold::load(&gpu, &args.model)?;
+    let corruption = args.corrupt.as_deref().map(Corruption::parse).transpose().map_err(anyhow::Error::msg)?;
+    let clip = Clip::load(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
+    let features = clip.features(model.quirks());
+    let cm = clip.binding.cm_per_unit();
+    let input = match corruption {
+        Some(c) => model.corrupt(&features.data, c, args.seed),
+        None => features.data.clone(),
+    };
+    let output = model.reconstruct(&gpu, &input)?;
+    let target = Target::of(&clip.source.skeleton, &clip.binding);
+    let write = |data: &[f32], path: &Path| -> anyhow::Result<()> {
+        let motion = clip::to_motion(data, features.frame_time, features.placement, &target)?;
+        bvh::write(&motion, path).with_context(|| format!("writing {}", path.display()))
+    };
+    write(&output, &args.output)?;
+    let e = metrics::errors(&features.data, &output);
+    println!(
+        "wrote {}: mean joint error {:.2} cm (root-local), {:.2} cm (world)",
+        args.output.display(),
+        e.mpjpe * cm,
+        e.mpjpe_world * cm
+    );
+    let mut clips = vec![("input", features.data.clone())];
+    if corruption.is_some() {
+        let path = args.output.with_extension("corrupted.bvh");
+        write(&input, &path)?;
+        let c = metrics::errors(&features.data, &input);
+        println!("wrote {}: mean joint error {:.2} cm (root-local)", path.display(), c.mpjpe * cm);
+        clips.push(("corrupted", input));
+    }
+    clips.push(("reconstruction", output));
+    if let Some(path) = &args.preview {
+        let views: Vec<_> = clips
+            .iter()
+            .map(|(name, data)| {
+                manifold_view::ViewClip::from_features(name, data, features.frame_time, features.placement)
+            })
+            .collect();
+        manifold_view::png::write(&views, manifold_view::png::Filmstrip::default(), path)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    #[arg(long)]
+    model: PathBuf,
+    /// BVH files or folders.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Also measure a corrupted input and its projection: dropout:RATE or missing-joint:JOINT.
+    #[arg(long)]
+    corrupt: Option<String>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long, default_value = "auto")]
+    skeleton: String,
+    /// One JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Default)]
+struct Sum {
+    frames: f64,
+    errors: Errors,
+    input_skate: f64,
+}
+
+impl Sum {
+    fn add(&mut self, e: Errors, input_skate: f64, frames: usize, cm: f64) {
+        let w = frames as f64;
+        self.frames += w;
+        self.errors.mpjpe += e.mpjpe * cm * w;
+        self.errors.mpjpe_world += e.mpjpe_world * cm * w;
+        self.errors.foot_skate += e.foot_skate * cm * w;
+        self.errors.bone_length += e.bone_length * cm * w;
+        self.input_skate += input_skate * cm * w;
+    }
+
+    fn mean(&self) -> (Errors, f64) {
+        let n = self.frames.max(1.0);
+        let e = self.errors;
+        (
+            Errors {
+                mpjpe: e.mpjpe / n,
+                mpjpe_world: e.mpjpe_world / n,
+                foot_skate: e.foot_skate / n,
+                bone_length: e.bone_length / n,
+            },
+            self.input_skate / n,
+        )
+    }
+}
+
+pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
+    let gpu = Gpu::new()?;
+    let model = Manifold::load(&gpu, &args.model)?;
+    let corruption = args.corrupt.as_deref().map(Corruption::parse).transpose().map_err(anyhow::Error::msg)?;
+    let choice = SkeletonChoice::parse(&args.skeleton)?;
+    let files = dataset::collect_inputs(&args.inputs)?;
+    let (mut clean, mut corrupted, mut projected) = (Sum::default(), Sum::default(), Sum::default());
+    let mut frames = 0usize;
+    let mut clips = 0usize;
+    for (i, path) in files.iter().enumerate() {
+        let clip = match Clip::load(path, &choice, MODEL_FPS) {
+            Ok(clip) => clip,
+            Err(e) => {
+                eprintln!("skipped {}: {e}", path.display());
+                continue;
+            }
+        };
+        let f = clip.features(model.quirks());
+        let cm = clip.binding.cm_per_unit();
+        let n = f.frames();
+        let input_skate = metrics::errors(&f.data, &f.data).foot_skate;
+        clean.add(metrics::errors(&f.data, &model.reconstruct(&gpu, &f.data)?), input_skate, n, cm);
+        if let Some(c) = corruption {
+            let bad = model.corrupt(&f.data, c, args.seed.wrapping_add(i as u64));
+            corrupted.add(metrics::errors(&f.data, &bad), input_skate, n, cm);
+            projected.add(metrics::errors(&f.data, &model.reconstruct(&gpu, &bad)?), input_skate, n, cm);
+        }
+        frames += n;
+        clips += 1;
+    }
+    if clips == 0 {
+        bail!("none of the {} files could be evaluated", files.len());
+    }
+    let (e, skate_in) = clean.mean();
+    let mut json = serde_json::json!({
+        "clips": clips,
+        "frames": frames,
+        "mpjpe_cm": e.mpjpe,
+        "mpjpe_world_cm": e.mpjpe_world,
+        "foot_skate_cm_per_frame": e.foot_skate,
+        "foot_skate_input_cm_per_frame": skate_in,
+        "bone_length_error_cm": e.bone_length,
+    });
+    if corruption.is_some() {
+        let (c, _) = corrupted.mean();
+        let (p, _) = projected.mean();
+        let extra = serde_json::json!({
+            "corruption": args.corrupt,
+            "corrupted_input_mpjpe_cm": c.mpjpe,
+            "corrupted_mpjpe_cm": p.mpjpe,
+            "corrupted_mpjpe_world_cm": p.mpjpe_world,
+            "corrupted_foot_skate_cm_per_frame": p.foot_skate,
+            "corrupted_bone_length_error_cm": p.bone_length,
+        });
+        if let (Some(a), Some(b)) = (json.as_object_mut(), extra.as_object()) {
+            a.extend(b.clone());
+        }
+    }
+    if args.json {
+        println!("{json}");
+    } else {
+        println!("{clips} clips, {frames} frames at 60 fps");
+        println!("  reconstruction  {:.2} cm root-local, {:.2} cm world", e.mpjpe, e.mpjpe_world);
+        println!("  foot skating    {:.3} cm/frame on contact frames (input {:.3})", e.foot_skate, skate_in);
+        println!("  bone lengths    {:.2} cm off", e.bone_length);
+        if corruption.is_some() {
+            let (c, _) = corrupted.mean();
+            let (p, _) = projected.mean();
+            println!(
+                "  corrupted       {:.2} cm; projected back {:.2} cm ({:.1}× better)",
+                c.mpjpe,
+                p.mpjpe,
+                c.mpjpe / p.mpjpe.max(1e-9)
+            );
+        }
+    }
+    Ok(())
+}

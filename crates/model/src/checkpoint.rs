@@ -1,0 +1,125 @@
+//! Checkpoints: one safetensors file that Python can open, holding a model's parameters (and, when
+//! training, its Adam moments), the normalisation its inputs need, and metadata strings.
+//!
+//! | tensor | content |
+//! |---|---|
+//! | `param/<name>` | parameter values, e.g. `param/encoder.weight` (256, 73, 25) |
+//! | `adam.m/<name>`, `adam.v/<name>` | Adam's moments (training checkpoints only) |
+//! | `mean`, `std` | the input normalisation, (73,) |
+//!
+//! Metadata: `format`, `arch`, and whatever the writer adds (`quirks`, `joint_map`, `source`, `step`…).
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+
+pub const FORMAT: &str = "manifold-checkpoint-1";
+
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {problem}")]
+pub struct CheckpointError {
+    pub path: PathBuf,
+    pub problem: String,
+}
+
+/// A named tensor: shape and f32 values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Named {
+    pub name: String,
+    pub shape: Vec<usize>,
+    pub data: Vec<f32>,
+}
+
+/// Adam's first and second moments, one vector per parameter.
+pub type Moments = (Vec<Vec<f32>>, Vec<Vec<f32>>);
+
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Checkpoint {
+    pub arch: String,
+    pub params: Vec<Named>,
+    /// Adam's first and second moments, in `params` order.
+    pub adam: Option<Moments>,
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+    pub meta: BTreeMap<String, String>,
+}
+
+impl Checkpoint {
+    pub fn param(&self, name: &str) -> Option<&Named> {
+        self.params.iter().find(|p| p.name == name)
+    }
+
+    /// Writes the checkpoint atomically: a temporary file beside `path`, then a rename, so an
+    /// interrupted write leaves the previous checkpoint whole.
+    pub fn write(&self, path: &Path) -> Result<(), CheckpointError> {
+        let fail = |problem: String| CheckpointError { path: path.into(), problem };
+        let bytes = |v: &[f32]| -> Vec<u8> { v.iter().flat_map(|x| x.to_le_bytes()).collect() };
+        let mut owned: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+        for p in &self.params {
+            owned.push((format!("param/{}", p.name), p.shape.clone(), bytes(&p.data)));
+        }
+        if let Some((m, v)) = &self.adam {
+            for (p, (m, v)) in self.params.iter().zip(m.iter().zip(v)) {
+                owned.push((format!("adam.m/{}", p.name), p.shape.clone(), bytes(m)));
+                owned.push((format!("adam.v/{}", p.name), p.shape.clone(), bytes(v)));
+            }
+        }
+        owned.push(("mean".into(), vec![self.mean.len()], bytes(&self.mean)));
+        owned.push(("std".into(), vec![self.std.len()], bytes(&self.std)));
+        let views = owned
+            .iter()
+            .map(|(n, s, b)| {
+                Ok((n.clone(), TensorView::new(Dtype::F32, s.clone(), b).map_err(|e| fail(format!("{n}: {e}")))?))
+            })
+            .collect::<Result<Vec<_>, CheckpointError>>()?;
+        let mut meta: HashMap<String, String> = self.meta.clone().into_iter().collect();
+        meta.insert("format".into(), FORMAT.into());
+        meta.insert("arch".into(), self.arch.clone());
+        meta.insert("params".into(), self.params.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(","));
+        let data = safetensors::tensor::serialize(views, Some(meta)).map_err(|e| fail(e.to_string()))?;
+        manifold_motion::fsutil::write_atomic(path, &data).map_err(|e| fail(e.to_string()))
+    }
+
+    /// Reads a checkpoint; a truncated, corrupted or foreign file is an error that says which.
+    pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
+        let fail = |problem: String| CheckpointError { path: path.into(), problem };
+        let buffer = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
+        let (_, header) = SafeTensors::read_metadata(&buffer)
+            .map_err(|e| fail(format!("not a readable safetensors file (truncated or corrupted?): {e}")))?;
+        let mut meta: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
+        if meta.get("format").map(String::as_str) != Some(FORMAT) {
+            return Err(fail(format!(
+                "not a Manifold checkpoint (format `{}`); make one with `train` or `manifold import-holden`",
+                meta.get("format").map_or("none", |s| s)
+            )));
+        }
+        let tensors = SafeTensors::deserialize(&buffer).map_err(|e| fail(format!("corrupted tensors: {e}")))?;
+        let get = |name: &str| -> Result<(Vec<usize>, Vec<f32>), CheckpointError> {
+            let t = tensors.tensor(name).map_err(|e| fail(format!("tensor `{name}`: {e}")))?;
+            if t.dtype() != Dtype::F32 {
+                return Err(fail(format!("tensor `{name}` is {:?}, expected F32", t.dtype())));
+            }
+            let data = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            Ok((t.shape().to_vec(), data))
+        };
+        let names: Vec<String> =
+            meta.get("params").map(|s| s.split(',').map(String::from).collect()).unwrap_or_default();
+        let mut params = Vec::with_capacity(names.len());
+        for name in &names {
+            let (shape, data) = get(&format!("param/{name}"))?;
+            params.push(Named { name: name.clone(), shape, data });
+        }
+        let adam = if tensors.names().iter().any(|n| n.starts_with("adam.m/")) {
+            let m = names.iter().map(|n| get(&format!("adam.m/{n}")).map(|t| t.1)).collect::<Result<Vec<_>, _>>()?;
+            let v = names.iter().map(|n| get(&format!("adam.v/{n}")).map(|t| t.1)).collect::<Result<Vec<_>, _>>()?;
+            Some((m, v))
+        } else {
+            None
+        };
+        let arch = meta.remove("arch").unwrap_or_default();
+        meta.remove("format");
+        meta.remove("params");
+        Ok(Checkpoint { arch, params, adam, mean: get("mean")?.1, std: get("std")?.1, meta })
+    }
+}

@@ -1,0 +1,128 @@
+//! A trained autoencoder as a motion manifold: features in, their projection onto the manifold out,
+//! with the checkpoint's normalisation and feature conventions.
+
+use std::path::Path;
+
+use manifold_core::{Gpu, Shape, Tensor};
+use manifold_motion::canonical;
+use manifold_motion::features::Quirks;
+use manifold_motion::layout::{self, CHANNELS};
+
+use crate::autoencoder::Autoencoder;
+use crate::checkpoint::{Checkpoint, CheckpointError};
+use crate::error::Error;
+
+/// A corruption applied in normalised space, as in the 2015 paper's Fig. 1 and the missing-joint demo.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Corruption {
+    /// Each normalised value dropped with probability `rate`, the rest scaled by 1/(1 − rate).
+    Dropout(f32),
+    /// One canonical joint's three channels set to the mean (0 once normalised).
+    MissingJoint(usize),
+}
+
+impl Corruption {
+    /// `dropout:0.5` or `missing-joint:LeftHand`.
+    pub fn parse(text: &str) -> Result<Corruption, String> {
+        match text.split_once(':') {
+            Some(("dropout", rate)) => match rate.parse::<f32>() {
+                Ok(r) if (0.0..1.0).contains(&r) => Ok(Corruption::Dropout(r)),
+                _ => Err(format!("`{text}`: the dropout rate must be a number in [0, 1)")),
+            },
+            Some(("missing-joint", name)) => canonical::NAMES[1..]
+                .iter()
+                .position(|n| n.eq_ignore_ascii_case(name))
+                .map(|j| Corruption::MissingJoint(j + 1))
+                .ok_or_else(|| {
+                    format!("`{name}` is not a canonical joint; they are {}", canonical::NAMES[1..].join(", "))
+                }),
+            _ => Err(format!("`{text}`: expected dropout:RATE or missing-joint:JOINT")),
+        }
+    }
+}
+
+pub struct Manifold {
+    pub model: Autoencoder,
+    pub checkpoint: Checkpoint,
+}
+
+impl Manifold {
+    pub fn load(gpu: &Gpu, path: &Path) -> Result<Manifold, Error> {
+        let checkpoint = Checkpoint::read(path)?;
+        if checkpoint.mean.len() != CHANNELS || checkpoint.std.len() != CHANNELS {
+            let problem = format!(
+                "normalisation has {} / {} channels, expected {CHANNELS}",
+                checkpoint.mean.len(),
+                checkpoint.std.len()
+            );
+            return Err(CheckpointError { path: path.into(), problem }.into());
+        }
+        let model = Autoencoder::from_checkpoint(gpu, &checkpoint, path)?;
+        Ok(Manifold { model, checkpoint })
+    }
+
+    /// The feature conventions the model was trained on.
+    pub fn quirks(&self) -> Quirks {
+        match self.checkpoint.meta.get("quirks").map(String::as_str) {
+            Some("original") => Quirks::Original,
+            _ => Quirks::Corrected,
+        }
+    }
+
+    /// `features` (frames, CHANNELS) corrupted in normalised space; deterministic in `seed`.
+    pub fn corrupt(&self, features: &[f32], corruption: Corruption, seed: u64) -> Vec<f32> {
+        let (mean, std) = (&self.checkpoint.mean, &self.checkpoint.std);
+        let mut state = seed ^ 0x9E37_79B9_7F4A_7C15;
+        let mut uniform = move || {
+            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+        };
+        features
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| {
+                let c = i % CHANNELS;
+                let n = (x - mean[c]) / std[c];
+                let n = match corruption {
+                    Corruption::Dropout(rate) => {
+                        if uniform() < rate {
+                            0.0
+                        } else {
+                            n / (1.0 - rate)
+                        }
+                    }
+                    Corruption::MissingJoint(j) if layout::joint(j).contains(&c) => 0.0,
+                    Corruption::MissingJoint(_) => n,
+                };
+                n * std[c] + mean[c]
+            })
+            .collect()
+    }
+
+    /// Φ†(Φ(x)) of `features` (frames, CHANNELS), normalised in and out. An odd frame count is padded
+    /// by repeating the last frame, which is dropped again.
+    pub fn reconstruct(&self, gpu: &Gpu, features: &[f32]) -> Result<Vec<f32>, Error> {
+        let frames = features.len() / CHANNELS;
+        let padded = frames + frames % 2;
+        let (mean, std) = (&self.checkpoint.mean, &self.checkpoint.std);
+        let mut x = vec![0.0f32; CHANNELS * padded];
+        for t in 0..padded {
+            let source = t.min(frames - 1);
+            for c in 0..CHANNELS {
+                x[c * padded + t] = (features[source * CHANNELS + c] - mean[c]) / std[c];
+            }
+        }
+        let input = Tensor::from_slice(gpu, Shape::new(1, CHANNELS, padded), &x)?;
+        let y = self.model.reconstruct(gpu, &input)?.download(gpu)?;
+        let mut out = vec![0.0f32; frames * CHANNELS];
+        for t in 0..frames {
+            for c in 0..CHANNELS {
+                out[t * CHANNELS + c] = y[c * padded + t] * std[c] + mean[c];
+            }
+        }
+        Ok(out)
+    }
+}

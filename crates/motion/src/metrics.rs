@@ -1,0 +1,86 @@
+//! How far a motion is from another, in the measures of Kaufmann et al. 2020 and the spec's
+//! calibration: mean joint position error in the root-local frame and in world space, foot skating
+//! on contact frames, and bone-length error. Inputs are features (frames, CHANNELS); results are in
+//! canonical units (multiply by cm per unit).
+
+use glam::Vec3;
+
+use crate::canonical::{self, JOINTS};
+use crate::features::{self, Placement};
+use crate::layout::{self, CHANNELS};
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Errors {
+    /// Mean joint distance in the root-local frame, the reference joint excluded.
+    pub mpjpe: f64,
+    /// The same after each motion is integrated along its own root velocities.
+    pub mpjpe_world: f64,
+    /// Mean horizontal movement per frame of feet on the reference's contact frames.
+    pub foot_skate: f64,
+    /// Mean |bone length − the reference's mean length of that bone|.
+    pub bone_length: f64,
+}
+
+fn joints_local(frame: &[f32]) -> impl Iterator<Item = Vec3> + '_ {
+    (1..JOINTS).map(move |j| {
+        let c = &frame[layout::joint(j)];
+        Vec3::new(c[0], c[1], c[2])
+    })
+}
+
+/// The errors of `test` against `reference`, over the frames both have.
+pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
+    let frames = (reference.len() / CHANNELS).min(test.len() / CHANNELS);
+    if frames == 0 {
+        return Errors::default();
+    }
+    let frame = |d: &[f32], t: usize| d[t * CHANNELS..(t + 1) * CHANNELS].to_vec();
+    let (mut local, mut count) = (0.0f64, 0usize);
+    for t in 0..frames {
+        let (a, b) = (frame(reference, t), frame(test, t));
+        for (p, q) in joints_local(&a).zip(joints_local(&b)) {
+            local += f64::from((p - q).length());
+            count += 1;
+        }
+    }
+    let world_ref = features::to_world(&reference[..frames * CHANNELS], Placement::default(), false);
+    let world_test = features::to_world(&test[..frames * CHANNELS], Placement::default(), false);
+    let mut world = 0.0f64;
+    for t in 0..frames {
+        for j in 1..JOINTS {
+            world += f64::from((world_ref[t * JOINTS + j] - world_test[t * JOINTS + j]).length());
+        }
+    }
+    // Skating: the test motion's feet on the frames where the reference's feet are in contact.
+    let (mut skate, mut contacts) = (0.0f64, 0usize);
+    for t in 0..frames.saturating_sub(1) {
+        let on = &reference[t * CHANNELS + layout::CONTACTS.start..t * CHANNELS + layout::CONTACTS.end];
+        for (k, &joint) in layout::CONTACT_JOINTS.iter().enumerate() {
+            if on[k] > 0.5 {
+                let d = world_test[(t + 1) * JOINTS + joint] - world_test[t * JOINTS + joint];
+                skate += f64::from(Vec3::new(d.x, 0.0, d.z).length());
+                contacts += 1;
+            }
+        }
+    }
+    // Bone lengths against the reference's mean length of each bone.
+    let bone = |w: &[Vec3], t: usize, j: usize| {
+        let p = canonical::PARENTS[j].unwrap_or(0);
+        (w[t * JOINTS + j] - w[t * JOINTS + p]).length()
+    };
+    let bones: Vec<usize> = (2..JOINTS).collect();
+    let rest: Vec<f32> =
+        bones.iter().map(|&j| (0..frames).map(|t| bone(&world_ref, t, j)).sum::<f32>() / frames as f32).collect();
+    let mut length = 0.0f64;
+    for t in 0..frames {
+        for (k, &j) in bones.iter().enumerate() {
+            length += f64::from((bone(&world_test, t, j) - rest[k]).abs());
+        }
+    }
+    Errors {
+        mpjpe: local / count.max(1) as f64,
+        mpjpe_world: world / (frames * (JOINTS - 1)) as f64,
+        foot_skate: skate / contacts.max(1) as f64,
+        bone_length: length / (frames * bones.len()) as f64,
+    }
+}

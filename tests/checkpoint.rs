@@ -1,0 +1,83 @@
+//! Checkpoints on disk: the released weights through `import-holden`'s path reproduce the golden
+//! vectors, a checkpoint reads back as written, and damaged files are errors that say so.
+
+mod common;
+
+use common::{assert_close, gpu, shared_file};
+use manifold_core::{Shape, Tensor};
+use manifold_model::checkpoint::{Checkpoint, Named};
+use manifold_model::{Autoencoder, holden, npz};
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("manifold-checkpoint-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn imported_release_reproduces_the_golden_vectors_through_the_model() {
+    let test = "checkpoint::imported_release_reproduces_the_golden_vectors_through_the_model";
+    let Some(network) = shared_file(test, "data/holden-release/network_core.npz") else { return };
+    let preprocess = shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
+    let golden = npz::read(&shared_file(test, "data/holden-release/golden_cae_flip.npz").unwrap()).unwrap();
+    let path = scratch("holden.safetensors");
+    holden::import_core(&network, &preprocess).unwrap().write(&path).unwrap();
+    let checkpoint = Checkpoint::read(&path).unwrap();
+    assert_eq!(checkpoint.meta.get("quirks").map(String::as_str), Some("original"));
+    assert!((checkpoint.std[3] - 8.067_039).abs() < 1e-5, "pooled Xstd {}", checkpoint.std[3]);
+    let gpu = gpu();
+    let model = Autoencoder::from_checkpoint(gpu, &checkpoint, &path).unwrap();
+    assert_eq!(model.parameter_count(), 934_729);
+    let x = Tensor::from_slice(gpu, Shape::new(1, 73, 240), &golden["X"].data).unwrap();
+    let y = model.reconstruct(gpu, &x).unwrap().download(gpu).unwrap();
+    assert_close("golden Y through the checkpoint", &y, &golden["Y"].data, 1e-4, 0.0);
+}
+
+#[test]
+fn a_checkpoint_reads_back_as_written() {
+    let path = scratch("round-trip.safetensors");
+    let checkpoint = Checkpoint {
+        arch: "cae2016".into(),
+        params: vec![
+            Named { name: "a".into(), shape: vec![2, 3], data: vec![1.0, -2.0, 3.5, 0.0, 1e-8, 7.0] },
+            Named { name: "b".into(), shape: vec![1], data: vec![0.25] },
+        ],
+        adam: Some((vec![vec![0.1; 6], vec![0.2]], vec![vec![0.3; 6], vec![0.4]])),
+        mean: vec![0.5; 73],
+        std: vec![2.0; 73],
+        meta: [("step".to_string(), "1200".to_string()), ("quirks".to_string(), "corrected".to_string())].into(),
+    };
+    checkpoint.write(&path).unwrap();
+    assert_eq!(Checkpoint::read(&path).unwrap(), checkpoint);
+}
+
+#[test]
+fn damaged_checkpoints_are_errors_that_name_the_file() {
+    let good = scratch("good.safetensors");
+    let checkpoint =
+        Checkpoint { arch: "cae2016".into(), mean: vec![0.0; 73], std: vec![1.0; 73], ..Checkpoint::default() };
+    checkpoint.write(&good).unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    let cases: [(&str, Vec<u8>); 4] = [
+        ("truncated", bytes[..bytes.len() / 2].to_vec()),
+        ("empty", Vec::new()),
+        ("garbage", b"definitely not a checkpoint".to_vec()),
+        ("header-flipped", {
+            let mut b = bytes.clone();
+            b[12] ^= 0xff;
+            b
+        }),
+    ];
+    for (name, damaged) in cases {
+        let path = scratch(&format!("{name}.safetensors"));
+        std::fs::write(&path, damaged).unwrap();
+        let error = Checkpoint::read(&path).expect_err(name).to_string();
+        assert!(error.contains(&path.display().to_string()), "{name}: {error}");
+    }
+    // A dataset is a safetensors file too, but not a checkpoint.
+    let other = scratch("foreign.safetensors");
+    let tensor = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![1], &[0, 0, 0, 0]).unwrap();
+    safetensors::tensor::serialize_to_file([("x", tensor)], None, &other).unwrap();
+    let error = Checkpoint::read(&other).unwrap_err().to_string();
+    assert!(error.contains("not a Manifold checkpoint"), "{error}");
+}
