@@ -395,3 +395,71 @@ fn eval_of_the_imported_release_matches_the_calibration() {
     let run = manifold(&["eval", "--model", broken.to_str().unwrap(), clip.to_str().unwrap()]);
     assert!(!run.status.success() && text(&run.stderr).contains("broken.safetensors"), "{}", text(&run.stderr));
 }
+
+/// `train cae` on the embedded synthetic walks: a checkpoint, its loss curve and log; Ctrl-C stops it
+/// cleanly with a checkpoint that `--resume` continues; `manifold eval` uses the result.
+#[test]
+fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
+    use std::io::{BufRead, BufReader};
+    let dir = scratch("train");
+    let out = dir.join("cae.safetensors");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["cae", "--epochs", "40", "--batch", "8", "--out", out.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("train runs");
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut seen = Vec::new();
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        seen.push(line.clone());
+        if line.starts_with("epoch   1") {
+            break;
+        }
+    }
+    assert!(seen.iter().any(|l| l.starts_with("epoch   1")), "no first epoch:\n{}", seen.join("\n"));
+    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let rest: Vec<String> = lines.map(|l| l.unwrap()).collect();
+    let status = child.wait().unwrap();
+    assert!(status.success(), "train did not exit cleanly after Ctrl-C: {rest:?}");
+    let said = rest.join("\n");
+    assert!(said.contains("interrupted: wrote") && said.contains("--resume"), "{said}");
+    let stopped = manifold_model::Checkpoint::read(&out).unwrap();
+    assert!(stopped.meta["epoch"].parse::<u64>().unwrap() >= 1);
+    assert!(dir.join("cae.loss.png").is_file() && dir.join("cae.log.csv").is_file());
+
+    // Resume to the end of the next epoch.
+    let epochs = (stopped.meta["epoch"].parse::<u64>().unwrap() + 1).to_string();
+    let run = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args([
+            "cae",
+            "--epochs",
+            &epochs,
+            "--batch",
+            "8",
+            "--out",
+            out.to_str().unwrap(),
+            "--resume",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    assert!(text(&run.stdout).contains("resuming at epoch"), "{}", text(&run.stdout));
+    let log = std::fs::read_to_string(dir.join("cae.log.csv")).unwrap();
+    assert_eq!(log.lines().count(), 1 + epochs.parse::<usize>().unwrap(), "one log line per epoch:\n{log}");
+
+    // The trained model evaluates (and the unimplemented networks say so).
+    let Some(clip) = shared::shared_file(
+        "cli::train_writes_checkpoints_stops_on_ctrl_c_and_resumes",
+        &format!("{BANDAI}/dataset-2_walk_normal_001.bvh"),
+    ) else {
+        return;
+    };
+    let run = manifold(&["eval", "--model", out.to_str().unwrap(), clip.to_str().unwrap(), "--json"]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let run = Command::new(env!("CARGO_BIN_EXE_train")).args(["regressor"]).output().unwrap();
+    assert!(!run.status.success() && text(&run.stderr).contains("not implemented yet"));
+}

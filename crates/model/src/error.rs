@@ -8,4 +8,6 @@ pub enum Error {
     Checkpoint(#[from] crate::checkpoint::CheckpointError),
     #[error(transparent)]
     Motion(#[from] manifold_motion::Error),
+    #[error("{0}")]
+    Train(String),
 }

@@ -10,6 +10,7 @@ pub mod manifold;
 pub mod npz;
 pub mod reference;
 pub mod train;
+pub mod trainer;
 
 pub use autoencoder::{Autoencoder, AutoencoderConfig};
 pub use checkpoint::Checkpoint;

@@ -145,6 +145,12 @@ impl TrainStep {
         self.step
     }
 
+    /// Continues counting from `steps` (resuming a checkpoint): the next step is `steps + 1`, with
+    /// that step's masks and Adam bias correction.
+    pub fn set_steps(&mut self, steps: u64) {
+        self.step = steps;
+    }
+
     /// The number of dispatches one step records.
     pub fn dispatch_count(&self) -> usize {
         self.dispatches.len()
