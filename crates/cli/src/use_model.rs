@@ -40,18 +40,13 @@ pub fn import_holden(args: &ImportArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// What `reconstruct` and `eval` share: the model, the corruption and the input's joint map.
 #[derive(clap::Args)]
-pub struct ReconstructArgs {
+struct Using {
     /// A checkpoint (from `train` or `import-holden`).
     #[arg(long)]
     model: PathBuf,
-    #[arg(long)]
-    input: PathBuf,
-    /// The projected clip, on the input's own skeleton.
-    #[arg(long)]
-    output: PathBuf,
-    /// Corrupt the input first: dropout:RATE or missing-joint:JOINT. The corrupted clip is written
-    /// beside the output as NAME.corrupted.bvh.
+    /// Corrupt the input first: dropout:RATE or missing-joint:JOINT.
     #[arg(long)]
     corrupt: Option<String>,
     #[arg(long, default_value_t = 1)]
@@ -59,20 +54,39 @@ pub struct ReconstructArgs {
     /// Joint map of the input: auto, cmu, bandai or a TOML file.
     #[arg(long, default_value = "auto")]
     skeleton: String,
+}
+
+impl Using {
+    fn open(&self) -> anyhow::Result<(Gpu, Manifold, Option<Corruption>, SkeletonChoice)> {
+        let gpu = Gpu::new()?;
+        let model = Manifold::load(&gpu, &self.model)?;
+        let corruption = self.corrupt.as_deref().map(Corruption::parse).transpose().map_err(anyhow::Error::msg)?;
+        Ok((gpu, model, corruption, SkeletonChoice::parse(&self.skeleton)?))
+    }
+}
+
+#[derive(clap::Args)]
+pub struct ReconstructArgs {
+    #[command(flatten)]
+    using: Using,
+    #[arg(long)]
+    input: PathBuf,
+    /// The projected clip, on the input's own skeleton. With --corrupt the corrupted clip is written
+    /// beside it as NAME.corrupted.bvh.
+    #[arg(long)]
+    output: PathBuf,
     /// Also write a filmstrip: input, (corrupted,) reconstruction.
     #[arg(long)]
     preview: Option<PathBuf>,
 }
 
 pub fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<()> {
-    let gpu = Gpu::new()?;
-    let model = Manifold::load(&gpu, &args.model)?;
-    let corruption = args.corrupt.as_deref().map(Corruption::parse).transpose().map_err(anyhow::Error::msg)?;
-    let clip = Clip::load(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
+    let (gpu, model, corruption, choice) = args.using.open()?;
+    let clip = Clip::load(&args.input, &choice, MODEL_FPS)?;
     let features = clip.features(model.quirks());
     let cm = clip.binding.cm_per_unit();
     let input = match corruption {
-        Some(c) => model.corrupt(&features.data, c, args.seed),
+        Some(c) => model.corrupt(&features.data, c, args.using.seed),
         None => features.data.clone(),
     };
     let output = model.reconstruct(&gpu, &input)?;
@@ -113,18 +127,11 @@ pub fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<()> {
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
-    #[arg(long)]
-    model: PathBuf,
+    #[command(flatten)]
+    using: Using,
     /// BVH files or folders.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// Also measure a corrupted input and its projection: dropout:RATE or missing-joint:JOINT.
-    #[arg(long)]
-    corrupt: Option<String>,
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    #[arg(long, default_value = "auto")]
-    skeleton: String,
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -164,10 +171,7 @@ impl Sum {
 }
 
 pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
-    let gpu = Gpu::new()?;
-    let model = Manifold::load(&gpu, &args.model)?;
-    let corruption = args.corrupt.as_deref().map(Corruption::parse).transpose().map_err(anyhow::Error::msg)?;
-    let choice = SkeletonChoice::parse(&args.skeleton)?;
+    let (gpu, model, corruption, choice) = args.using.open()?;
     let files = dataset::collect_inputs(&args.inputs)?;
     let (mut clean, mut corrupted, mut projected) = (Sum::default(), Sum::default(), Sum::default());
     let mut frames = 0usize;
@@ -186,7 +190,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let input_skate = metrics::errors(&f.data, &f.data).foot_skate;
         clean.add(metrics::errors(&f.data, &model.reconstruct(&gpu, &f.data)?), input_skate, n, cm);
         if let Some(c) = corruption {
-            let bad = model.corrupt(&f.data, c, args.seed.wrapping_add(i as u64));
+            let bad = model.corrupt(&f.data, c, args.using.seed.wrapping_add(i as u64));
             corrupted.add(metrics::errors(&f.data, &bad), input_skate, n, cm);
             projected.add(metrics::errors(&f.data, &model.reconstruct(&gpu, &bad)?), input_skate, n, cm);
         }
@@ -210,7 +214,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let (c, _) = corrupted.mean();
         let (p, _) = projected.mean();
         let extra = serde_json::json!({
-            "corruption": args.corrupt,
+            "corruption": args.using.corrupt,
             "corrupted_input_mpjpe_cm": c.mpjpe,
             "corrupted_mpjpe_cm": p.mpjpe,
             "corrupted_mpjpe_world_cm": p.mpjpe_world,
