@@ -1,6 +1,5 @@
 //! The 73-channel features on synthetic walks whose answers are known, and their way back.
 
-use glam::Vec3;
 use manifold_motion::canonical::{self, JOINTS, joint};
 use manifold_motion::features::{self, Quirks};
 use manifold_motion::layout::{self, CHANNELS};
@@ -172,7 +171,6 @@ fn normalisation_follows_the_original_formula() {
         assert_eq!(stats.mean[c], 0.0);
     }
     assert_eq!(stats.mean.len(), CHANNELS);
-    let _ = Vec3::ZERO;
 }
 
 #[test]

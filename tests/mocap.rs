@@ -7,7 +7,6 @@ use manifold_motion::canonical::{JOINTS, joint};
 use manifold_motion::clip::{self, Clip, Target};
 use manifold_motion::features::{self, Quirks};
 use manifold_motion::layout;
-use manifold_motion::resample::resample;
 use manifold_motion::retarget::{JointMap, SkeletonChoice};
 use manifold_motion::{Error, bvh};
 
@@ -198,7 +197,6 @@ fn cmu_clips_read_at_unit_scale_with_the_original_foot_heights() {
         if name.starts_with("neutral") {
             assert!((0.5..0.65).contains(&contacts), "{name}: contacts {contacts}");
         }
-        let _ = resample(&clip.source, 60.0);
     }
 }
 

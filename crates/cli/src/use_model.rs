@@ -187,7 +187,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let f = clip.features(model.quirks());
         let cm = clip.binding.cm_per_unit();
         let n = f.frames();
-        let input_skate = metrics::errors(&f.data, &f.data).foot_skate;
+        let input_skate = metrics::foot_skate(&f.data, &f.data);
         clean.add(metrics::errors(&f.data, &model.reconstruct(&gpu, &f.data)?), input_skate, n, cm);
         if let Some(c) = corruption {
             let bad = model.corrupt(&f.data, c, args.using.seed.wrapping_add(i as u64));

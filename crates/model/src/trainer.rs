@@ -66,6 +66,9 @@ pub struct Trainer {
     meta: Vec<(String, String)>,
     /// Losses of the epoch so far (for the epoch's mean).
     epoch_losses: Vec<f32>,
+    /// The window order of `order_epoch`, computed once per epoch.
+    order: Vec<usize>,
+    order_epoch: Option<u64>,
 }
 
 impl Trainer {
@@ -153,6 +156,8 @@ impl Trainer {
             std: data.std.clone(),
             meta,
             epoch_losses: Vec::new(),
+            order: Vec::new(),
+            order_epoch: None,
         })
     }
 
@@ -189,11 +194,14 @@ impl Trainer {
         if self.position.batch >= self.batches_per_epoch() {
             return Ok(None);
         }
-        let order = self.order(self.position.epoch);
+        if self.order_epoch != Some(self.position.epoch) {
+            self.order = self.order(self.position.epoch);
+            self.order_epoch = Some(self.position.epoch);
+        }
         let size = CHANNELS * self.frames;
         let b = self.options.batch;
         let mut batch = Vec::with_capacity(b * size);
-        for &w in &order[self.position.batch * b..(self.position.batch + 1) * b] {
+        for &w in &self.order[self.position.batch * b..(self.position.batch + 1) * b] {
             batch.extend_from_slice(&self.train[w * size..(w + 1) * size]);
         }
         self.step.input().upload(gpu, &batch)?;
@@ -252,9 +260,10 @@ impl Trainer {
         let mut params = Vec::new();
         let (mut m, mut v) = (Vec::new(), Vec::new());
         for slot in store.slots() {
+            let (enc, dec) = (self.model.encoder, self.model.decoder);
             let shape = match slot.name.as_str() {
-                crate::autoencoder::ENCODER_WEIGHT => vec![256, CHANNELS, 25],
-                crate::autoencoder::DECODER_WEIGHT => vec![CHANNELS, 256, 25],
+                crate::autoencoder::ENCODER_WEIGHT => vec![enc.c_out, enc.c_in, enc.width],
+                crate::autoencoder::DECODER_WEIGHT => vec![dec.c_out, dec.c_in, dec.width],
                 _ => vec![slot.len],
             };
             params.push(Named { name: slot.name.clone(), shape, data: store.download(gpu, Part::Value, &slot.name)? });

@@ -51,18 +51,7 @@ pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
             world += f64::from((world_ref[t * JOINTS + j] - world_test[t * JOINTS + j]).length());
         }
     }
-    // Skating: the test motion's feet on the frames where the reference's feet are in contact.
-    let (mut skate, mut contacts) = (0.0f64, 0usize);
-    for t in 0..frames.saturating_sub(1) {
-        let on = &reference[t * CHANNELS + layout::CONTACTS.start..t * CHANNELS + layout::CONTACTS.end];
-        for (k, &joint) in layout::CONTACT_JOINTS.iter().enumerate() {
-            if on[k] > 0.5 {
-                let d = world_test[(t + 1) * JOINTS + joint] - world_test[t * JOINTS + joint];
-                skate += f64::from(Vec3::new(d.x, 0.0, d.z).length());
-                contacts += 1;
-            }
-        }
-    }
+    let skate = skating(reference, &world_test, frames);
     // Bone lengths against the reference's mean length of each bone.
     let bone = |w: &[Vec3], t: usize, j: usize| {
         let p = canonical::PARENTS[j].unwrap_or(0);
@@ -80,7 +69,29 @@ pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
     Errors {
         mpjpe: local / count.max(1) as f64,
         mpjpe_world: world / (frames * (JOINTS - 1)) as f64,
-        foot_skate: skate / contacts.max(1) as f64,
+        foot_skate: skate,
         bone_length: length / (frames * bones.len()) as f64,
     }
+}
+
+/// Mean horizontal movement per frame of `test`'s feet on `reference`'s contact frames.
+pub fn foot_skate(reference: &[f32], test: &[f32]) -> f64 {
+    let frames = (reference.len() / CHANNELS).min(test.len() / CHANNELS);
+    let world = features::to_world(&test[..frames * CHANNELS], Placement::default(), false);
+    skating(reference, &world, frames)
+}
+
+fn skating(reference: &[f32], world_test: &[Vec3], frames: usize) -> f64 {
+    let (mut skate, mut contacts) = (0.0f64, 0usize);
+    for t in 0..frames.saturating_sub(1) {
+        let on = &reference[t * CHANNELS + layout::CONTACTS.start..t * CHANNELS + layout::CONTACTS.end];
+        for (k, &joint) in layout::CONTACT_JOINTS.iter().enumerate() {
+            if on[k] > 0.5 {
+                let d = world_test[(t + 1) * JOINTS + joint] - world_test[t * JOINTS + joint];
+                skate += f64::from(Vec3::new(d.x, 0.0, d.z).length());
+                contacts += 1;
+            }
+        }
+    }
+    skate / contacts.max(1) as f64
 }
