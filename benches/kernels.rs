@@ -10,7 +10,7 @@ use manifold_core::ops::adam::Adam;
 use manifold_core::ops::conv1d::{self as conv, Conv1d};
 use manifold_core::ops::fma;
 use manifold_core::{Dispatch, Gpu, Seed, Shape, Tensor};
-use manifold_model::{Autoencoder, AutoencoderConfig, TrainStep};
+use manifold_model::{Autoencoder, AutoencoderConfig};
 
 fn main() {
     divan::main();
@@ -72,7 +72,7 @@ fn cae_train_step(bencher: divan::Bencher, batch: usize) {
     let gpu = gpu();
     let model = Autoencoder::new(gpu, AutoencoderConfig::default(), Seed(7)).unwrap();
     let shape = Shape::new(batch, 73, 240);
-    let mut step = TrainStep::new(gpu, &model, shape, Adam::default(), Seed(7)).unwrap();
+    let mut step = model.train_step(gpu, shape, Adam::default(), Seed(7)).unwrap();
     step.input().upload(gpu, &vec![0.1; shape.len()]).unwrap();
     step.step(gpu, true).unwrap();
     bencher.counter(divan::counter::ItemsCount::new(batch)).bench_local(|| {

@@ -2,7 +2,9 @@
 // atanh inverse projection):
 //   relu:  y = max(x, 0)          dx = dy * (x > 0)
 //   tanh:  y = tanh(x)            dx = dy * (1 - tanh(x)^2)
-//   atanh: y = atanh(x), |x| < 1  dx = dy / (1 - x^2)
+//   atanh: y = atanh(clamp(x, -L, L))   dx = dy / (1 - x^2) inside, 0 outside; L = ATANH_LIMIT.
+//          The 2015 decoder feeds a lower layer's reconstruction, which is not bounded, into atanh;
+//          the clamp keeps it finite (atanh(L) = 3.8) instead of NaN.
 
 struct Params {
     count: u32,
@@ -12,6 +14,7 @@ struct Params {
 }
 
 const WG: u32 = 64u;
+const ATANH_LIMIT: f32 = 0.999; // manifold_core::ops::activation::ATANH_LIMIT
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> x: array<f32>;
@@ -33,7 +36,10 @@ fn forward(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups
     switch params.kind {
         case 0u: { y[i] = max(v, 0.0); }
         case 1u: { y[i] = tanh(v); }
-        default: { y[i] = 0.5 * log((1.0 + v) / (1.0 - v)); }
+        default: {
+            let c = clamp(v, -ATANH_LIMIT, ATANH_LIMIT);
+            y[i] = 0.5 * log((1.0 + c) / (1.0 - c));
+        }
     }
 }
 
@@ -51,6 +57,6 @@ fn backward(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
             let t = tanh(v);
             dx[i] = g * (1.0 - t * t);
         }
-        default: { dx[i] = g / (1.0 - v * v); }
+        default: { dx[i] = select(0.0, g / (1.0 - v * v), abs(v) < ATANH_LIMIT); }
     }
 }

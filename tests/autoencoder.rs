@@ -6,10 +6,10 @@ mod common;
 use common::{assert_close, gpu, seeded};
 use manifold_core::ops::adam::Adam;
 use manifold_core::{Error, Gpu, Part, Seed, Shape, Tensor};
+use manifold_model::autoencoder::step_seeds;
 use manifold_model::autoencoder::{DECODER_BIAS, DECODER_WEIGHT, ENCODER_BIAS, ENCODER_WEIGHT};
 use manifold_model::reference::{self, Weights};
-use manifold_model::train::step_seeds;
-use manifold_model::{Autoencoder, AutoencoderConfig, TrainStep};
+use manifold_model::{Autoencoder, AutoencoderConfig};
 
 fn weights(gpu: &Gpu, model: &Autoencoder, part: Part) -> Weights {
     let get = |name| model.store.download(gpu, part, name).unwrap();
@@ -30,11 +30,18 @@ fn released_shape_has_the_released_parameter_count() {
 #[test]
 fn train_step_matches_reference() {
     let gpu = gpu();
-    let config = AutoencoderConfig { channels: 5, hidden: 11, width: 5, dropout: 0.25, l1: 0.01 };
+    let config = AutoencoderConfig {
+        channels: 5,
+        hidden: 11,
+        width: 5,
+        dropout: 0.25,
+        l1: 0.01,
+        ..AutoencoderConfig::default()
+    };
     let shape = Shape::new(3, 5, 16);
     let seed = Seed(42);
     let model = Autoencoder::new(gpu, config, seed).unwrap();
-    let mut step = TrainStep::new(gpu, &model, shape, Adam::default(), seed).unwrap();
+    let mut step = model.train_step(gpu, shape, Adam::default(), seed).unwrap();
     let x = seeded(shape.len(), 7);
     step.input().upload(gpu, &x).unwrap();
     let before = weights(gpu, &model, Part::Value);
@@ -69,7 +76,8 @@ fn fixed_data(shape: Shape) -> Vec<f32> {
 
 fn train(seed: Seed) -> (f32, f32, Vec<u32>) {
     let gpu = gpu();
-    let config = AutoencoderConfig { channels: 8, hidden: 32, width: 5, dropout: 0.1, l1: 0.01 };
+    let config =
+        AutoencoderConfig { channels: 8, hidden: 32, width: 5, dropout: 0.1, l1: 0.01, ..AutoencoderConfig::default() };
     let shape = Shape::new(4, 8, 32);
     let model = Autoencoder::new(gpu, config, seed).unwrap();
     let x = fixed_data(shape);
@@ -79,7 +87,7 @@ fn train(seed: Seed) -> (f32, f32, Vec<u32>) {
         manifold_core::reference::mse::forward(1.0, &y, &x)
     };
     let initial = eval(&model);
-    let mut step = TrainStep::new(gpu, &model, shape, Adam { lr: 0.005, ..Adam::default() }, seed).unwrap();
+    let mut step = model.train_step(gpu, shape, Adam { lr: 0.005, ..Adam::default() }, seed).unwrap();
     step.input().upload(gpu, &x).unwrap();
     let mut sequence = Vec::new();
     for _ in 0..200 {
@@ -103,10 +111,11 @@ fn two_hundred_steps_cut_the_mse_tenfold_and_replay_exactly() {
 #[test]
 fn a_non_finite_loss_stops_with_the_step() {
     let gpu = gpu();
-    let config = AutoencoderConfig { channels: 4, hidden: 8, width: 3, dropout: 0.0, l1: 0.0 };
+    let config =
+        AutoencoderConfig { channels: 4, hidden: 8, width: 3, dropout: 0.0, l1: 0.0, ..AutoencoderConfig::default() };
     let shape = Shape::new(1, 4, 8);
     let model = Autoencoder::new(gpu, config, Seed(1)).unwrap();
-    let mut step = TrainStep::new(gpu, &model, shape, Adam::default(), Seed(1)).unwrap();
+    let mut step = model.train_step(gpu, shape, Adam::default(), Seed(1)).unwrap();
     let mut x = vec![0.5; shape.len()];
     x[3] = f32::NAN;
     step.input().upload(gpu, &x).unwrap();

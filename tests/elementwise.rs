@@ -6,7 +6,7 @@ mod common;
 use common::{assert_close, assert_gradient, dot, gpu, seeded};
 use manifold_core::ops::activation::{self, Activation};
 use manifold_core::ops::depool::{self, Depool};
-use manifold_core::ops::{dropout, maxpool};
+use manifold_core::ops::{bias, dropout, maxpool};
 use manifold_core::reference;
 use manifold_core::{Indices, Seed, Shape, Tensor};
 
@@ -99,7 +99,10 @@ fn gpu_matches_reference_depool() {
 #[test]
 fn gpu_matches_reference_activations() {
     let gpu = gpu();
-    let x: Vec<f32> = seeded(SHAPE.len(), 31).iter().map(|v| v * 0.99).collect();
+    let mut x: Vec<f32> = seeded(SHAPE.len(), 31).iter().map(|v| v * 0.99).collect();
+    // Past atanh's clamp: finite, with a zero gradient.
+    x[7] = 1.5;
+    x[8] = -2.0;
     let dy = seeded(SHAPE.len(), 32);
     for kind in [Activation::Relu, Activation::Tanh, Activation::Atanh] {
         let xt = Tensor::from_slice(gpu, SHAPE, &x).unwrap();
@@ -115,6 +118,10 @@ fn gpu_matches_reference_activations() {
         assert_close(&format!("{kind:?} forward"), &y.download(gpu).unwrap(), &want, 1e-6, 1e-5);
         let want = reference::activation::backward(kind, &x, &dy);
         assert_close(&format!("{kind:?} backward"), &dx.download(gpu).unwrap(), &want, 1e-6, 1e-4);
+        if kind == Activation::Atanh {
+            assert!(want[7] == 0.0 && want[8] == 0.0, "atanh's gradient past the clamp");
+            assert!(y.download(gpu).unwrap().iter().all(|v| v.is_finite()), "atanh past the clamp is finite");
+        }
     }
 }
 
@@ -149,4 +156,33 @@ fn gpu_matches_reference_dropout_and_replays_exactly() {
 
 fn bits(values: &[f32]) -> Vec<u32> {
     values.iter().map(|v| v.to_bits()).collect()
+}
+
+#[test]
+fn gpu_matches_reference_bias() {
+    let gpu = gpu();
+    let x = seeded(SHAPE.len(), 51);
+    let b = seeded(SHAPE.channels, 52);
+    let dy = seeded(SHAPE.len(), 53);
+    let previous = seeded(SHAPE.channels, 54);
+    for (scale, accumulate) in [(1.0, false), (-1.0, true)] {
+        let xt = Tensor::from_slice(gpu, SHAPE, &x).unwrap();
+        let bt = Tensor::from_slice(gpu, Shape::new(1, SHAPE.channels, 1), &b).unwrap();
+        let dyt = Tensor::from_slice(gpu, SHAPE, &dy).unwrap();
+        let db = Tensor::from_slice(gpu, Shape::new(1, SHAPE.channels, 1), &previous).unwrap();
+        let ops = [
+            bias::forward(gpu, &xt, bt.view(), scale).unwrap(),
+            bias::backward(gpu, &dyt, scale, db.view(), accumulate).unwrap(),
+        ];
+        gpu.run(&ops).unwrap();
+        let want = reference::bias::forward(SHAPE, &x, &b, scale);
+        assert_close("bias forward", &xt.download(gpu).unwrap(), &want, 0.0, 0.0);
+        let mut want = reference::bias::backward(SHAPE, &dy, scale);
+        if accumulate {
+            want.iter_mut().zip(&previous).for_each(|(w, p)| *w += p);
+        }
+        assert_close("bias backward", &db.download(gpu).unwrap(), &want, 1e-5, 1e-5);
+    }
+    let db = reference::bias::backward(SHAPE, &dy, -1.0);
+    assert_gradient("bias", |b| -dot(&reference::bias::forward(SHAPE, &x, b, 1.0), &dy), &b, &db, SHAPE.channels);
 }

@@ -54,6 +54,7 @@ fn params_size(kernel: Kernel) -> usize {
         GramForward | GramBackward => size_of::<ops::gram::Params>(),
         PackBlocks | PackFrames => size_of::<ops::pack::Params>(),
         FmaPeak => size_of::<ops::fma::Params>(),
+        BiasForward | BiasBackward => size_of::<ops::bias::Params>(),
     }
 }
 

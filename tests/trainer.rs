@@ -1,11 +1,28 @@
-//! Training the 2016 CAE: a resumed run repeats the uninterrupted one bit for bit, real data lowers
-//! the validation loss, and a diverging run stops with an error that says what to do.
+//! Training every network: a resumed run repeats the uninterrupted one bit for bit, real data
+//! lowers the validation loss (the 2016 CAE, the 2015 CAE, Υ and Γ), and a diverging run stops
+//! with an error that says what to do.
 
 mod common;
 
 use common::{gpu, shared_file};
-use manifold_model::Checkpoint;
-use manifold_model::trainer::{TrainOptions, Trainer};
+use manifold_core::Seed;
+use manifold_model::autoencoder::{Arch, AutoencoderConfig};
+use manifold_model::trainer::{Kind, TrainOptions, Trainer};
+use manifold_model::{Autoencoder, Checkpoint};
+
+const CAE: Kind = Kind::Autoencoder(AutoencoderConfig {
+    arch: Arch::Cae2016,
+    channels: 73,
+    hidden: 256,
+    width: 25,
+    dropout: 0.25,
+    l1: 0.01,
+});
+
+/// A fresh (untrained) CAE for the trajectory network to train through.
+fn cae_for(kind: Kind) -> Option<Autoencoder> {
+    matches!(kind, Kind::Regressor).then(|| Autoencoder::new(gpu(), AutoencoderConfig::default(), Seed(5)).unwrap())
+}
 use manifold_motion::dataset::{self, Dataset, PrepareOptions};
 
 /// The first `train` training and `validation` validation windows of `data`.
@@ -51,29 +68,46 @@ fn run(trainer: &mut Trainer, until_epoch: u64, stop_at: Option<(u64, usize)>) -
     losses
 }
 
-#[test]
-fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
+/// Trains `kind` on `data` for `epochs`, stops at `stop` (epoch, batch), checkpoints to disk,
+/// resumes in a new trainer, and checks the loss sequence against an uninterrupted run.
+fn resume_repeats(kind: Kind, name: &str, data: &Dataset, epochs: u64, stop: (u64, usize)) {
     let gpu = gpu();
-    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 12, 3);
-    let options = TrainOptions { epochs: 3, batch: 4, lr: 1e-3, seed: 11 };
-    let mut whole = Trainer::new(gpu, &data, options, None).unwrap();
-    let straight = run(&mut whole, 3, None);
-    assert_eq!(straight.len(), 9);
+    let options = TrainOptions { epochs, batch: 4, lr: 1e-3, seed: 11 };
+    let mut whole = Trainer::new(gpu, data, kind, cae_for(kind), options, None).unwrap();
+    let straight = run(&mut whole, epochs, None);
+    assert_eq!(straight.len() as u64, epochs * whole.batches_per_epoch() as u64, "{name}");
 
-    // Stop in the middle of the second epoch, checkpoint to disk, and resume in a new trainer.
-    let mut first = Trainer::new(gpu, &data, options, None).unwrap();
-    let mut resumed = run(&mut first, 3, Some((1, 2)));
-    let path = std::env::temp_dir().join(format!("manifold-resume-{}.safetensors", std::process::id()));
+    let mut first = Trainer::new(gpu, data, kind, cae_for(kind), options, None).unwrap();
+    let mut resumed = run(&mut first, epochs, Some(stop));
+    let path = std::env::temp_dir().join(format!("manifold-resume-{name}-{}.safetensors", std::process::id()));
     first.checkpoint(gpu, &[]).unwrap().write(&path).unwrap();
     let checkpoint = Checkpoint::read(&path).unwrap();
-    let mut second = Trainer::new(gpu, &data, options, Some((&checkpoint, &path))).unwrap();
-    assert_eq!(second.position, first.position);
-    resumed.extend(run(&mut second, 3, None));
-    assert_eq!(resumed, straight, "the resumed loss sequence differs");
+    assert_eq!(checkpoint.arch, first.model.arch());
+    let mut second = Trainer::new(gpu, data, kind, None, options, Some((&checkpoint, &path))).unwrap();
+    std::fs::remove_file(&path).ok();
+    assert_eq!(second.position, first.position, "{name}");
+    resumed.extend(run(&mut second, epochs, None));
+    assert_eq!(resumed, straight, "{name}: the resumed loss sequence differs");
 
     // A different seed gives a different run.
-    let mut other = Trainer::new(gpu, &data, TrainOptions { seed: 12, ..options }, None).unwrap();
-    assert_ne!(run(&mut other, 1, None), straight[..3].to_vec());
+    let mut other = Trainer::new(gpu, data, kind, cae_for(kind), TrainOptions { seed: 12, ..options }, None).unwrap();
+    assert_ne!(run(&mut other, 1, None), straight[..whole.batches_per_epoch()].to_vec(), "{name}");
+}
+
+#[test]
+fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
+    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 12, 3);
+    resume_repeats(CAE, "cae2016", &data, 3, (1, 2));
+}
+
+#[test]
+fn every_other_network_resumes_bit_for_bit_too() {
+    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);
+    let tied = Kind::Autoencoder(AutoencoderConfig::of(Arch::Cae2016Tied));
+    resume_repeats(tied, "cae2016-tied", &data, 2, (1, 1));
+    resume_repeats(Kind::Autoencoder(AutoencoderConfig::cae2015()), "cae2015", &data, 2, (1, 1));
+    resume_repeats(Kind::Regressor, "regressor", &data, 2, (1, 1));
+    resume_repeats(Kind::Footstepper, "footstepper", &data, 2, (1, 1));
 }
 
 #[test]
@@ -97,20 +131,38 @@ fn training_on_real_captures_lowers_the_validation_loss() {
     let data = dataset::prepare(&files, &PrepareOptions { validation: 0.25, ..PrepareOptions::default() }, |_| {});
     assert!(data.skipped.is_empty(), "{:?}", data.skipped);
     let gpu = gpu();
-    let mut trainer = Trainer::new(gpu, &data, TrainOptions { epochs: 4, batch: 4, lr: 1e-3, seed: 3 }, None).unwrap();
+    let options = TrainOptions { epochs: 4, batch: 4, lr: 1e-3, seed: 3 };
+    let mut trainer = Trainer::new(gpu, &data, CAE, None, options, None).unwrap();
     assert!(trainer.validation_windows() > 0);
     let before = trainer.validation_loss(gpu).unwrap();
     run(&mut trainer, 4, None);
     let after = trainer.validation_loss(gpu).unwrap();
-    eprintln!("validation loss {before:.4} → {after:.4} over {} training windows", trainer.train_windows());
+    eprintln!("cae2016: validation loss {before:.4} → {after:.4} over {} training windows", trainer.train_windows());
     assert!(after < 0.7 * before, "validation loss {before} → {after}");
+
+    // The 2015 model, then Υ through the CAE just trained, then Γ, on the same captures.
+    let manifold_model::trainer::Model::Autoencoder(cae) = trainer.model else { unreachable!() };
+    let cae2015 = Kind::Autoencoder(AutoencoderConfig::cae2015());
+    for (kind, name, cae, epochs, factor) in [
+        (cae2015, "cae2015", None, 4, 0.7),
+        (Kind::Regressor, "regressor", Some(cae), 4, 0.9),
+        (Kind::Footstepper, "footstepper", None, 4, 0.9),
+    ] {
+        let mut trainer = Trainer::new(gpu, &data, kind, cae, TrainOptions { epochs, ..options }, None).unwrap();
+        let before = trainer.validation_loss(gpu).unwrap();
+        run(&mut trainer, epochs, None);
+        let after = trainer.validation_loss(gpu).unwrap();
+        eprintln!("{name}: validation loss {before:.4} → {after:.4}");
+        assert!(after < factor * before, "{name}: validation loss {before} → {after}");
+    }
 }
 
 #[test]
 fn a_diverging_run_stops_naming_the_step_and_the_fix() {
     let gpu = gpu();
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
-    let mut trainer = Trainer::new(gpu, &data, TrainOptions { epochs: 50, batch: 4, lr: 1e9, seed: 1 }, None).unwrap();
+    let options = TrainOptions { epochs: 50, batch: 4, lr: 1e9, seed: 1 };
+    let mut trainer = Trainer::new(gpu, &data, CAE, None, options, None).unwrap();
     let error = loop {
         match trainer.next_batch(gpu) {
             Ok(Some(_)) => {}

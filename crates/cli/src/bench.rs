@@ -8,10 +8,11 @@ use manifold_core::ops::adam::Adam;
 use manifold_core::ops::conv1d::{self, Conv1d};
 use manifold_core::ops::fma;
 use manifold_core::{Dispatch, Gpu, Part, Seed, Shape, Tensor, reference};
+use manifold_model::autoencoder::step_seeds;
 use manifold_model::autoencoder::{DECODER_BIAS, DECODER_WEIGHT, ENCODER_BIAS, ENCODER_WEIGHT};
+use manifold_model::net::{Stores, Task};
 use manifold_model::reference::Weights;
-use manifold_model::train::step_seeds;
-use manifold_model::{Autoencoder, AutoencoderConfig, TrainStep};
+use manifold_model::{Autoencoder, AutoencoderConfig, Footstepper, Regressor, TrainGraph};
 use serde_json::json;
 
 #[derive(clap::Args)]
@@ -130,6 +131,69 @@ pub fn run(args: &Args) -> Result<()> {
             train_step(&gpu, args, batch)?;
         }
     }
+    if args.wants("regressor/") || args.wants("footstepper/") {
+        other_steps(&gpu, args)?;
+    }
+    Ok(())
+}
+
+/// The trajectory network's step (through the frozen decoder) and the foot-contact network's, at
+/// batch 16 of 240 frames. Checked: the first loss equals the MSE of the step's own output against
+/// its target.
+fn other_steps(gpu: &Gpu, args: &Args) -> Result<()> {
+    let (batch, frames, seed) = (16, 240, Seed(7));
+    let cae = Autoencoder::new(gpu, AutoencoderConfig::default(), seed)?;
+    let regressor = Regressor::new(gpu, 256, seed)?;
+    let footstepper = Footstepper::new(gpu, seed)?;
+    let cases = [
+        (
+            "regressor/train_step",
+            "7->64 w45->128 w25->256 w15 + frozen decoder 256->73 w25",
+            regressor.training_layers(&cae),
+            Stores { own: &regressor.store, frozen: Some(&cae.store) },
+            regressor.objective(),
+            (7, 73),
+        ),
+        (
+            "footstepper/train_step",
+            "3->64 w65->5 w45",
+            footstepper.layers.clone(),
+            Stores::own(&footstepper.store),
+            footstepper.objective(),
+            (3, 5),
+        ),
+    ];
+    for (name, what, layers, stores, objective, (inputs, outputs)) in cases {
+        if !args.wants(name) {
+            continue;
+        }
+        let shape = Shape::new(batch, inputs, frames);
+        let task = Task { layers: &layers, stores, target: Some(outputs), objective: &objective };
+        let mut step = TrainGraph::new(gpu, task, shape, Adam::default(), seed)?;
+        let (x, target) = (seeded(shape.len(), 5), seeded(batch * outputs * frames, 6));
+        step.input().upload(gpu, &x)?;
+        step.target().context("a separate target")?.upload(gpu, &target)?;
+        let losses = step.step(gpu, true)?.context("the first step returns its loss")?;
+        let mse = reference::mse::forward(1.0, &step.output().download(gpu)?, &target);
+        let error = validate(name, &[losses[0]], &[mse], 0.0, 1e-4)?;
+        let reps = if args.quick { 3 } else { 9 };
+        let seconds = median_of(reps, || {
+            step.step(gpu, false)?;
+            gpu.wait().map_err(Into::into)
+        })?;
+        emit(
+            gpu,
+            args,
+            &Record {
+                name,
+                shape: format!("{what} batch {batch} frames {frames}"),
+                seconds,
+                rate: Some(Rate::WindowsPerSecond(batch as f64 / seconds)),
+                reps,
+                max_error: error,
+            },
+        );
+    }
     Ok(())
 }
 
@@ -231,7 +295,7 @@ fn train_step(gpu: &Gpu, args: &Args, batch: usize) -> Result<()> {
     let seed = Seed(7);
     let started = Instant::now();
     let model = Autoencoder::new(gpu, config, seed)?;
-    let mut step = TrainStep::new(gpu, &model, shape, Adam::default(), seed)?;
+    let mut step = model.train_step(gpu, shape, Adam::default(), seed)?;
     let x = seeded(shape.len(), 5);
     step.input().upload(gpu, &x)?;
     let get = |name| model.store.download(gpu, Part::Value, name);

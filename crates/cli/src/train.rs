@@ -1,5 +1,7 @@
-//! `train`: learn a motion manifold. With no arguments it trains the 2016 autoencoder on the embedded
-//! synthetic locomotion set for a short run and writes `cae.safetensors` with its loss curve.
+//! `train`: learn a motion manifold (`cae`), the trajectory network that drives it (`regressor`)
+//! and the foot-contact network (`footstepper`). With no arguments it trains the 2016 autoencoder
+//! on the embedded synthetic locomotion set for a short run and writes `cae.safetensors` with its
+//! loss curve.
 
 #[path = "progress.rs"]
 mod progress;
@@ -12,8 +14,9 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use manifold_core::Gpu;
-use manifold_model::Checkpoint;
-use manifold_model::trainer::{EpochLog, TrainOptions, Trainer};
+use manifold_model::autoencoder::{Arch, AutoencoderConfig};
+use manifold_model::trainer::{EpochLog, Kind, Model, TrainOptions, Trainer};
+use manifold_model::{Autoencoder, Checkpoint};
 use manifold_motion::dataset::{self, Dataset, PrepareOptions};
 
 #[derive(Parser)]
@@ -27,10 +30,27 @@ struct Cli {
 enum Command {
     /// The convolutional autoencoder: the motion manifold itself.
     Cae(Args),
-    /// The trajectory network Υ through the frozen CAE decoder (not implemented yet).
+    /// The trajectory network Υ, trained through the frozen decoder of `--cae`.
     Regressor(Args),
-    /// The foot-contact network Γ (not implemented yet).
+    /// The foot-contact network Γ: root motion to a gait, labelled from the data's contacts.
     Footstepper(Args),
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Job {
+    Cae,
+    Regressor,
+    Footstepper,
+}
+
+impl Job {
+    fn name(self) -> &'static str {
+        match self {
+            Job::Cae => "cae",
+            Job::Regressor => "regressor",
+            Job::Footstepper => "footstepper",
+        }
+    }
 }
 
 #[derive(clap::Args, Clone)]
@@ -39,8 +59,12 @@ struct Args {
     #[arg(long)]
     data: Option<PathBuf>,
     /// The checkpoint to write after every epoch (atomically); the loss curve and log go beside it.
-    #[arg(long, default_value = "cae.safetensors")]
-    out: PathBuf,
+    /// Default: cae.safetensors, regressor.safetensors or footstepper.safetensors.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// regressor: the trained autoencoder whose decoder turns Υ's hidden units into motion.
+    #[arg(long)]
+    cae: Option<PathBuf>,
     #[arg(long, default_value_t = 25)]
     epochs: u64,
     #[arg(long, default_value_t = 16)]
@@ -49,9 +73,14 @@ struct Args {
     lr: f32,
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// 2016 (the SIGGRAPH 2016 CAE) or 2015 (the three-layer CAE; not implemented yet).
-    #[arg(long, default_value = "2016")]
-    arch: String,
+    /// cae: 2016 (the SIGGRAPH 2016 CAE) or 2015 (three tanh layers with the tied inverse
+    /// projection). regressor: must agree with the --cae model's. Not for the footstepper.
+    #[arg(long)]
+    arch: Option<String>,
+    /// cae --arch 2016: tie the decoder to the encoder (W̃ = the encoder's weights flipped in time
+    /// and transposed).
+    #[arg(long)]
+    tied: bool,
     /// Continue from this checkpoint: the loss sequence is the one an uninterrupted run gives.
     #[arg(long)]
     resume: Option<PathBuf>,
@@ -62,24 +91,22 @@ fn main() -> std::process::ExitCode {
         None => {
             let args = Args {
                 data: None,
-                out: "cae.safetensors".into(),
+                out: None,
+                cae: None,
                 epochs: 30,
                 batch: 8,
                 lr: 1e-3,
                 seed: 1,
-                arch: "2016".into(),
+                arch: None,
+                tied: false,
                 resume: None,
             };
             println!("train: no arguments, so the 2016 CAE on the embedded synthetic walks for {} epochs", args.epochs);
-            cae(&args)
+            train(Job::Cae, &args)
         }
-        Some(Command::Cae(args)) => cae(&args),
-        Some(Command::Regressor(_)) => {
-            Err(anyhow::anyhow!("train regressor is not implemented yet (issue 4); train cae is"))
-        }
-        Some(Command::Footstepper(_)) => {
-            Err(anyhow::anyhow!("train footstepper is not implemented yet (issue 4); train cae is"))
-        }
+        Some(Command::Cae(args)) => train(Job::Cae, &args),
+        Some(Command::Regressor(args)) => train(Job::Regressor, &args),
+        Some(Command::Footstepper(args)) => train(Job::Footstepper, &args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -95,12 +122,31 @@ fn beside(out: &Path, suffix: &str) -> PathBuf {
     out.with_file_name(format!("{stem}{suffix}"))
 }
 
-fn cae(args: &Args) -> anyhow::Result<()> {
-    if args.arch != "2016" {
-        bail!(
-            "--arch {}: only the 2016 autoencoder trains so far; the 2015 configuration is issue 4's next part",
-            args.arch
-        );
+/// The autoencoder architecture `--arch` and `--tied` ask for.
+fn arch(args: &Args) -> anyhow::Result<Arch> {
+    match (args.arch.as_deref().unwrap_or("2016"), args.tied) {
+        ("2016", false) => Ok(Arch::Cae2016),
+        ("2016", true) => Ok(Arch::Cae2016Tied),
+        ("2015", false) => Ok(Arch::Cae2015),
+        ("2015", true) => bail!("--tied: the 2015 model is always tied"),
+        (other, _) => bail!("--arch {other}: use 2016 or 2015"),
+    }
+}
+
+fn train(job: Job, args: &Args) -> anyhow::Result<()> {
+    let out = args.out.clone().unwrap_or_else(|| format!("{}.safetensors", job.name()).into());
+    let kind = match job {
+        Job::Cae => Kind::Autoencoder(AutoencoderConfig::of(arch(args)?)),
+        Job::Regressor => Kind::Regressor,
+        Job::Footstepper => {
+            if args.arch.is_some() || args.tied {
+                bail!("--arch and --tied choose an autoencoder; the foot-contact network has one architecture");
+            }
+            Kind::Footstepper
+        }
+    };
+    if job != Job::Regressor && args.cae.is_some() {
+        bail!("--cae is for `train regressor`, which trains through that model's decoder");
     }
     if args.batch == 0 || !(args.lr > 0.0 && args.lr.is_finite()) {
         bail!("--batch must be at least 1 and --lr a positive number");
@@ -117,11 +163,45 @@ fn cae(args: &Args) -> anyhow::Result<()> {
             if checkpoint.mean != data.mean || checkpoint.std != data.std {
                 bail!("{}: this checkpoint was trained on another dataset (its normalisation differs)", path.display());
             }
+            let fits = match job {
+                Job::Cae => Arch::parse(&checkpoint.arch).is_some(),
+                Job::Regressor | Job::Footstepper => checkpoint.arch == job.name(),
+            };
+            if !fits {
+                bail!("{}: a `{}` checkpoint does not resume `train {}`", path.display(), checkpoint.arch, job.name());
+            }
             Some((checkpoint, path.clone()))
         }
         None => None,
     };
-    let mut trainer = Trainer::new(&gpu, &data, options, resumed.as_ref().map(|(c, p)| (c, p.as_path())))?;
+    let cae = match (job, &args.cae, &resumed) {
+        (Job::Regressor, Some(path), None) => {
+            let checkpoint = Checkpoint::read(path)?;
+            let cae = Autoencoder::from_checkpoint(&gpu, &checkpoint, path)?;
+            if checkpoint.mean != data.mean || checkpoint.std != data.std {
+                bail!(
+                    "{}: this CAE was trained with another normalisation than {}; train the regressor on the \
+                     CAE's own dataset",
+                    path.display(),
+                    args.data.as_ref().map_or("the synthetic set".into(), |p| p.display().to_string())
+                );
+            }
+            if let Some(a) = &args.arch
+                && !cae.config.arch.name().contains(a.as_str())
+            {
+                bail!("--arch {a}: the CAE in {} is `{}`", path.display(), cae.config.arch.name());
+            }
+            Some(cae)
+        }
+        (Job::Regressor, None, None) => bail!("train regressor needs --cae CAE.safetensors, the model it drives"),
+        _ => None,
+    };
+    let mut trainer = Trainer::new(&gpu, &data, kind, cae, options, resumed.as_ref().map(|(c, p)| (c, p.as_path())))?;
+    let title = match &trainer.model {
+        Model::Autoencoder(m) => format!("{} CAE: reconstruction MSE (normalised)", m.config.arch.name()),
+        Model::Regressor { .. } => "trajectory network Υ: motion MSE through the frozen decoder".into(),
+        Model::Footstepper(_) => "foot-contact network Γ: gait MSE (normalised)".into(),
+    };
     let mut log: Vec<EpochLog> = resumed.as_ref().map(|(c, _)| EpochLog::history(c)).unwrap_or_default();
     let per_epoch = trainer.batches_per_epoch();
     let start = trainer.position;
@@ -160,14 +240,14 @@ fn cae(args: &Args) -> anyhow::Result<()> {
                     trainer.position.epoch + 1
                 ));
                 if stop.load(Ordering::SeqCst) {
-                    trainer.checkpoint(&gpu, &log)?.write(&args.out)?;
+                    trainer.checkpoint(&gpu, &log)?.write(&out)?;
                     bar.finish_and_clear();
                     println!(
                         "interrupted: wrote {} at epoch {} batch {}; continue with --resume {}",
-                        args.out.display(),
+                        out.display(),
                         trainer.position.epoch + 1,
                         trainer.position.batch,
-                        args.out.display()
+                        out.display()
                     );
                     return Ok(());
                 }
@@ -176,8 +256,8 @@ fn cae(args: &Args) -> anyhow::Result<()> {
                 let entry = trainer.finish_epoch(&gpu, epoch_start.elapsed().as_secs_f64())?;
                 last_val = entry.validation_loss;
                 log.push(entry);
-                trainer.checkpoint(&gpu, &log)?.write(&args.out)?;
-                write_log(&args.out, &log)?;
+                trainer.checkpoint(&gpu, &log)?.write(&out)?;
+                write_log(&out, &log, &title)?;
                 let line = format!(
                     "epoch {:>3}  loss {:.5}  validation {:.5}  {:.1} s",
                     entry.epoch, entry.train_loss, entry.validation_loss, entry.seconds
@@ -195,15 +275,15 @@ fn cae(args: &Args) -> anyhow::Result<()> {
     bar.finish_and_clear();
     println!(
         "wrote {}, {} and {}",
-        args.out.display(),
-        beside(&args.out, ".loss.png").display(),
-        beside(&args.out, ".log.csv").display()
+        out.display(),
+        beside(&out, ".loss.png").display(),
+        beside(&out, ".log.csv").display()
     );
     Ok(())
 }
 
 /// The per-epoch CSV log and the loss-curve PNG beside the checkpoint.
-fn write_log(out: &Path, log: &[EpochLog]) -> anyhow::Result<()> {
+fn write_log(out: &Path, log: &[EpochLog], title: &str) -> anyhow::Result<()> {
     let mut csv = format!("{}\n", EpochLog::CSV_HEADER);
     for entry in log {
         csv.push_str(&entry.csv());
@@ -220,7 +300,7 @@ fn write_log(out: &Path, log: &[EpochLog]) -> anyhow::Result<()> {
     ];
     let png = beside(out, ".loss.png");
     if log.iter().any(|l| l.train_loss > 0.0) {
-        manifold_view::plot::loss_curve(&png, "2016 CAE: reconstruction MSE (normalised)", &series)?;
+        manifold_view::plot::loss_curve(&png, title, &series)?;
     }
     Ok(())
 }

@@ -16,10 +16,11 @@ pub enum Shader {
     Gram,
     Pack,
     Fma,
+    Bias,
 }
 
 impl Shader {
-    pub const ALL: [Shader; 12] = [
+    pub const ALL: [Shader; 13] = [
         Shader::Conv1d,
         Shader::MaxPool,
         Shader::Depool,
@@ -32,6 +33,7 @@ impl Shader {
         Shader::Gram,
         Shader::Pack,
         Shader::Fma,
+        Shader::Bias,
     ];
 
     /// File name under `shaders/`.
@@ -49,6 +51,7 @@ impl Shader {
             Shader::Gram => "gram.wgsl",
             Shader::Pack => "pack.wgsl",
             Shader::Fma => "fma.wgsl",
+            Shader::Bias => "bias.wgsl",
         }
     }
 
@@ -66,6 +69,7 @@ impl Shader {
             Shader::Gram => include_str!("../../../shaders/gram.wgsl"),
             Shader::Pack => include_str!("../../../shaders/pack.wgsl"),
             Shader::Fma => include_str!("../../../shaders/fma.wgsl"),
+            Shader::Bias => include_str!("../../../shaders/bias.wgsl"),
         }
     }
 }
@@ -106,10 +110,12 @@ pub enum Kernel {
     PackBlocks,
     PackFrames,
     FmaPeak,
+    BiasForward,
+    BiasBackward,
 }
 
 impl Kernel {
-    pub const ALL: [Kernel; 23] = [
+    pub const ALL: [Kernel; 25] = [
         Kernel::Conv1dForward,
         Kernel::Conv1dBackwardInput,
         Kernel::Conv1dBackwardWeight,
@@ -133,6 +139,8 @@ impl Kernel {
         Kernel::PackBlocks,
         Kernel::PackFrames,
         Kernel::FmaPeak,
+        Kernel::BiasForward,
+        Kernel::BiasBackward,
     ];
 
     pub fn shader(self) -> Shader {
@@ -150,6 +158,7 @@ impl Kernel {
             GramForward | GramBackward => Shader::Gram,
             PackBlocks | PackFrames => Shader::Pack,
             FmaPeak => Shader::Fma,
+            BiasForward | BiasBackward => Shader::Bias,
         }
     }
 
@@ -158,12 +167,12 @@ impl Kernel {
         use Kernel::*;
         match self {
             Conv1dForward | MaxPoolForward | DepoolForward | ActivationForward | DropoutForward | MseForward
-            | L1Forward | GramForward => "forward",
+            | L1Forward | GramForward | BiasForward => "forward",
             Conv1dBackwardInput => "backward_input",
             Conv1dBackwardWeight => "backward_weight",
             Conv1dBackwardBias => "backward_bias",
             MaxPoolBackward | DepoolBackward | ActivationBackward | DropoutBackward | MseBackward | L1Backward
-            | GramBackward => "backward",
+            | GramBackward | BiasBackward => "backward",
             ReduceSum => "sum",
             AdamStep => "step",
             PackBlocks => "blocks",
@@ -215,6 +224,10 @@ impl Kernel {
             PackBlocks | PackFrames => &[(0, Uniform), (1, Read), (2, ReadWrite)],
             // params, out
             FmaPeak => &[(0, Uniform), (1, ReadWrite)],
+            // params, x (added to in place), b
+            BiasForward => &[(0, Uniform), (1, ReadWrite), (2, Read)],
+            // params, dy, db
+            BiasBackward => &[(0, Uniform), (3, Read), (4, ReadWrite)],
         }
     }
 }

@@ -1,37 +1,100 @@
-//! The 2016 convolutional autoencoder (Holden, Saito, Komura 2016 §4; spec §1.5):
+//! The convolutional autoencoders: the 2016 model (Holden, Saito, Komura 2016 §4; spec §1.5), with
+//! untied or tied weights, and the 2015 three-layer model (Holden et al. 2015; slides chapter 02).
 //!
 //! ```text
-//! encoder Φ:  Dropout(0.25) → Conv(73→256, w25) → ReLU → MaxPool(2)           H: (batch, 256, frames/2)
-//! decoder Φ†: Depool(2) → Dropout(0.25) → Conv(256→73, w25)                   linear output
+//! 2016  Φ:  Dropout(0.25) → Conv(73→256, w25) → ReLU → MaxPool(2)               H: (batch, 256, frames/2)
+//!       Φ†: Depool(2) → Dropout(0.25) → Conv(256→73, w25)                         untied, linear
+//!       Φ† tied: Depool(2) → Dropout(0.25) → Conv(·, W̃_enc) + b_dec               W̃: time-flipped transpose
+//! 2015  Φ:  Dropout(0.25) → [Conv(w15) → tanh → MaxPool(2)] × 3, 64/128/256     H: (batch, 256, frames/8)
+//!       Φ†: [(Ψ†(tanh⁻¹(Y)) − b_k) ∗ W̃_k] for k = 3, 2, 1                        tied inverse projection
 //! ```
 //!
-//! Weights are untied. At inference dropout is off and the depool spreads `x/2` into both frames.
+//! At inference dropout is off and the depool spreads `x/2` into both frames, so results are
+//! deterministic. The 2015 decoder depools after the atanh, where it is linear, so the spread is
+//! still the expectation of the training-time random depool.
 
-use manifold_core::ops::activation::{self, Activation};
-use manifold_core::ops::conv1d::{self, Conv1d};
-use manifold_core::ops::depool::{self, Depool};
-use manifold_core::ops::maxpool;
-use manifold_core::{Gpu, Indices, ParamStore, Part, Result, Seed, Shape, Tensor};
+use manifold_core::ops::activation::Activation;
+use manifold_core::ops::adam::Adam;
+use manifold_core::ops::conv1d::Conv1d;
+use manifold_core::ops::l1::weight_scale;
+use manifold_core::{Gpu, ParamStore, Part, Result, Seed, Shape, Tensor};
 
 use std::path::Path;
 
-use crate::checkpoint::{Checkpoint, CheckpointError};
+use crate::checkpoint::{Checkpoint, CheckpointError, Named};
 use crate::init::glorot_uniform;
+use crate::net::{self, Layer, Objective, Store, Stores, Task, TrainGraph};
 
-/// Sizes and regularisation; the defaults are the released model's.
+/// Which autoencoder.
+#[derive(Clone, Copy, PartialEq, Eq, Debug, Default)]
+pub enum Arch {
+    /// The 2016 model, untied: 934,729 parameters at the released shape.
+    #[default]
+    Cae2016,
+    /// The 2016 model with the decoder's weight the encoder's, time-flipped and transposed.
+    Cae2016Tied,
+    /// The 2015 model: three tanh layers and the tied inverse projection.
+    Cae2015,
+}
+
+impl Arch {
+    pub const ALL: [Arch; 3] = [Arch::Cae2016, Arch::Cae2016Tied, Arch::Cae2015];
+
+    /// The name checkpoints record.
+    pub fn name(self) -> &'static str {
+        match self {
+            Arch::Cae2016 => "cae2016",
+            Arch::Cae2016Tied => "cae2016-tied",
+            Arch::Cae2015 => "cae2015",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Arch> {
+        Arch::ALL.into_iter().find(|a| a.name() == name)
+    }
+}
+
+/// Sizes and regularisation. The defaults are the released 2016 model's; [`AutoencoderConfig::cae2015`]
+/// gives the 2015 one.
 #[derive(Clone, Copy, PartialEq, Debug)]
 pub struct AutoencoderConfig {
+    pub arch: Arch,
     pub channels: usize,
+    /// Hidden units of the last (or only) layer; the 2015 model's first two have a quarter and a half.
     pub hidden: usize,
     pub width: usize,
     pub dropout: f32,
-    /// The original's per-layer L1 factor on mean |W| (spec §1.6); 0 turns the penalty off.
+    /// 2016: the original's per-layer L1 factor on mean |W| (spec §1.6). 2015: α on the mean |H| of
+    /// the hidden units of the corrupted input. 0 turns the penalty off.
     pub l1: f32,
 }
 
 impl Default for AutoencoderConfig {
     fn default() -> Self {
-        AutoencoderConfig { channels: 73, hidden: 256, width: 25, dropout: 0.25, l1: 0.01 }
+        AutoencoderConfig { arch: Arch::Cae2016, channels: 73, hidden: 256, width: 25, dropout: 0.25, l1: 0.01 }
+    }
+}
+
+impl AutoencoderConfig {
+    /// The 2015 model: filters 64, 128, 256 of width 15 (slides Fig. 2), α = 0.01.
+    pub fn cae2015() -> Self {
+        AutoencoderConfig { arch: Arch::Cae2015, width: 15, ..AutoencoderConfig::default() }
+    }
+
+    /// The default configuration of `arch`.
+    pub fn of(arch: Arch) -> Self {
+        match arch {
+            Arch::Cae2015 => AutoencoderConfig::cae2015(),
+            arch => AutoencoderConfig { arch, ..AutoencoderConfig::default() },
+        }
+    }
+
+    /// Window lengths must be a multiple of this (one halving per pooling layer).
+    pub fn frame_multiple(&self) -> usize {
+        match self.arch {
+            Arch::Cae2015 => 8,
+            _ => 2,
+        }
     }
 }
 
@@ -40,61 +103,126 @@ pub const ENCODER_BIAS: &str = "encoder.bias";
 pub const DECODER_WEIGHT: &str = "decoder.weight";
 pub const DECODER_BIAS: &str = "decoder.bias";
 
+/// Layer-list nesting that divides each layer's L1 term in the original (spec §1.6).
+pub const ENCODER_L1_LAYERS: f32 = 10.0;
+pub const DECODER_L1_LAYERS: f32 = 8.0;
+
+/// The seeds of step `t`: input dropout, depool, hidden dropout (the 2016 model's random layers).
+pub fn step_seeds(seed: Seed, t: u64) -> [Seed; 3] {
+    [net::step_seed(seed, t, 0), net::step_seed(seed, t, 1), net::step_seed(seed, t, 2)]
+}
+
 /// The layers and their parameters in one flat store.
 pub struct Autoencoder {
     pub config: AutoencoderConfig,
-    pub encoder: Conv1d,
-    pub decoder: Conv1d,
+    pub encoder: Vec<Layer>,
+    pub decoder: Vec<Layer>,
     pub store: ParamStore,
+}
+
+fn layers(config: AutoencoderConfig) -> (Vec<Layer>, Vec<Layer>) {
+    let AutoencoderConfig { channels, hidden, width, dropout, .. } = config;
+    let own = Store::Own;
+    match config.arch {
+        Arch::Cae2016 | Arch::Cae2016Tied => {
+            let enc = Conv1d { c_in: channels, c_out: hidden, width };
+            let encoder = vec![
+                Layer::Dropout(dropout),
+                Layer::conv(enc, "encoder", own),
+                Layer::Act(Activation::Relu),
+                Layer::Pool,
+            ];
+            let last = if config.arch == Arch::Cae2016 {
+                vec![Layer::conv(Conv1d { c_in: hidden, c_out: channels, width }, "decoder", own)]
+            } else {
+                vec![
+                    Layer::TiedConv { conv: enc, weight: ENCODER_WEIGHT.into(), store: own },
+                    Layer::Bias { name: DECODER_BIAS.into(), channels, scale: 1.0, store: own },
+                ]
+            };
+            let decoder = [vec![Layer::Depool, Layer::Dropout(dropout)], last].concat();
+            (encoder, decoder)
+        }
+        Arch::Cae2015 => {
+            let sizes = [channels, hidden / 4, hidden / 2, hidden];
+            let mut encoder = vec![Layer::Dropout(dropout)];
+            let mut decoder = Vec::new();
+            for k in 0..3 {
+                let conv = Conv1d { c_in: sizes[k], c_out: sizes[k + 1], width };
+                let name = format!("layer{}", k + 1);
+                encoder.extend([Layer::conv(conv, &name, own), Layer::Act(Activation::Tanh), Layer::Pool]);
+                let inverse = [
+                    Layer::Act(Activation::Atanh),
+                    Layer::Depool,
+                    Layer::Bias { name: format!("{name}.bias"), channels: conv.c_out, scale: -1.0, store: own },
+                    Layer::TiedConv { conv, weight: format!("{name}.weight"), store: own },
+                ];
+                decoder.splice(0..0, inverse);
+            }
+            (encoder, decoder)
+        }
+    }
 }
 
 impl Autoencoder {
     /// A fresh model: Glorot-uniform weights from `seed`, zero biases.
     pub fn new(gpu: &Gpu, config: AutoencoderConfig, seed: Seed) -> Result<Self> {
-        let encoder = Conv1d { c_in: config.channels, c_out: config.hidden, width: config.width };
-        let decoder = Conv1d { c_in: config.hidden, c_out: config.channels, width: config.width };
-        let store = ParamStore::new(
-            gpu,
-            &[
-                (ENCODER_WEIGHT, encoder.weight_len()),
-                (ENCODER_BIAS, encoder.c_out),
-                (DECODER_WEIGHT, decoder.weight_len()),
-                (DECODER_BIAS, decoder.c_out),
-            ],
-        )?;
-        store.upload(gpu, Part::Value, ENCODER_WEIGHT, &glorot_uniform(encoder, seed.derive(0)))?;
-        store.upload(gpu, Part::Value, DECODER_WEIGHT, &glorot_uniform(decoder, seed.derive(1)))?;
+        let (encoder, decoder) = layers(config);
+        let all = [encoder.as_slice(), decoder.as_slice()].concat();
+        let store = net::store_for(gpu, &all)?;
+        let mut k = 0;
+        for layer in &all {
+            if let Layer::Conv { conv, weight, .. } = layer {
+                store.upload(gpu, Part::Value, weight, &glorot_uniform(*conv, seed.derive(k)))?;
+                k += 1;
+            }
+        }
         Ok(Autoencoder { config, encoder, decoder, store })
     }
 
-    /// Φ(x) at inference: x `(batch, channels, frames)` to H `(batch, hidden, frames/2)`.
-    pub fn encode(&self, gpu: &Gpu, x: &Tensor) -> Result<Tensor> {
-        let wide = x.shape().with_channels(self.config.hidden);
-        let hidden = wide.with_frames(wide.frames / 2);
-        let (z, a) = (Tensor::zeros(gpu, wide)?, Tensor::zeros(gpu, wide)?);
-        let h = Tensor::zeros(gpu, hidden)?;
-        let argmax = Indices::zeros(gpu, hidden.len())?;
-        let weight = self.store.view(Part::Value, ENCODER_WEIGHT)?;
-        let bias = self.store.view(Part::Value, ENCODER_BIAS)?;
-        let conv = conv1d::forward(gpu, self.encoder, x, weight, bias, &z)?;
-        let relu = activation::forward(gpu, Activation::Relu, &z, &a)?;
-        let pool = maxpool::forward(gpu, &a, &h, &argmax)?;
-        gpu.run(conv.iter().chain([&relu, &pool]))?;
-        Ok(h)
+    /// The training path: encoder then decoder.
+    pub fn layers(&self) -> Vec<Layer> {
+        [self.encoder.as_slice(), self.decoder.as_slice()].concat()
     }
 
-    /// Φ†(H) at inference: H `(batch, hidden, frames/2)` to `(batch, channels, frames)`.
+    /// The loss beside the reconstruction MSE: the 2016 weight penalty or the 2015 sparsity.
+    pub fn objective(&self, shape: Shape) -> Objective {
+        let c = self.config;
+        let len = |name: &str| self.store.slot(name).map_or(1, |s| s.len);
+        match c.arch {
+            Arch::Cae2016 => Objective {
+                weight_l1: vec![
+                    (ENCODER_WEIGHT.into(), weight_scale(c.l1, ENCODER_L1_LAYERS, len(ENCODER_WEIGHT))),
+                    (DECODER_WEIGHT.into(), weight_scale(c.l1, DECODER_L1_LAYERS, len(DECODER_WEIGHT))),
+                ],
+                activation_l1: None,
+            },
+            Arch::Cae2016Tied => Objective {
+                weight_l1: vec![(ENCODER_WEIGHT.into(), weight_scale(c.l1, ENCODER_L1_LAYERS, len(ENCODER_WEIGHT)))],
+                activation_l1: None,
+            },
+            Arch::Cae2015 => {
+                let hidden = shape.batch * c.hidden * shape.frames / 8;
+                Objective { weight_l1: Vec::new(), activation_l1: Some((self.encoder.len() - 1, c.l1 / hidden as f32)) }
+            }
+        }
+    }
+
+    /// One reusable training step for batches of `shape`, trained to reproduce its input.
+    pub fn train_step(&self, gpu: &Gpu, shape: Shape, adam: Adam, seed: Seed) -> Result<TrainGraph> {
+        let (layers, objective) = (self.layers(), self.objective(shape));
+        let task = Task { layers: &layers, stores: Stores::own(&self.store), target: None, objective: &objective };
+        TrainGraph::new(gpu, task, shape, adam, seed)
+    }
+
+    /// Φ(x) at inference: x `(batch, channels, frames)` to H.
+    pub fn encode(&self, gpu: &Gpu, x: &Tensor) -> Result<Tensor> {
+        net::infer(gpu, &self.encoder, Stores::own(&self.store), x)
+    }
+
+    /// Φ†(H) at inference, back to `(batch, channels, frames)`.
     pub fn decode(&self, gpu: &Gpu, h: &Tensor) -> Result<Tensor> {
-        let s = h.shape();
-        let wide = Shape::new(s.batch, s.channels, s.frames * 2);
-        let u = Tensor::zeros(gpu, wide)?;
-        let y = Tensor::zeros(gpu, wide.with_channels(self.config.channels))?;
-        let weight = self.store.view(Part::Value, DECODER_WEIGHT)?;
-        let bias = self.store.view(Part::Value, DECODER_BIAS)?;
-        let depool = depool::forward(gpu, Depool::Spread, h, &u)?;
-        let conv = conv1d::forward(gpu, self.decoder, &u, weight, bias, &y)?;
-        gpu.run([&depool].into_iter().chain(&conv))?;
-        Ok(y)
+        net::infer(gpu, &self.decoder, Stores::own(&self.store), h)
     }
 
     /// Φ†(Φ(x)).
@@ -102,24 +230,34 @@ impl Autoencoder {
         self.decode(gpu, &self.encode(gpu, x)?)
     }
 
-    /// A model with a checkpoint's weights. The checkpoint must be a `cae2016` of the default shape.
+    /// The parameters with their shapes and values, for a checkpoint.
+    pub fn named_parameters(&self, gpu: &Gpu, part: Part) -> Result<Vec<Named>> {
+        net::parameters(&self.layers())
+            .into_iter()
+            .map(|(name, shape)| Ok(Named { data: self.store.download(gpu, part, &name)?, name, shape }))
+            .collect()
+    }
+
+    /// A model with a checkpoint's weights; its sizes come from the checkpoint's weight shapes.
     pub fn from_checkpoint(gpu: &Gpu, checkpoint: &Checkpoint, path: &Path) -> Result<Self, crate::Error> {
         let fail = |problem: String| CheckpointError { path: path.into(), problem };
-        if checkpoint.arch != "cae2016" {
-            return Err(
-                fail(format!("architecture `{}` is not the 2016 autoencoder (cae2016)", checkpoint.arch)).into()
-            );
-        }
-        let model = Autoencoder::new(gpu, AutoencoderConfig::default(), Seed(0))?;
-        for slot in model.store.slots() {
-            let p = checkpoint.param(&slot.name).ok_or_else(|| fail(format!("no parameter `{}`", slot.name)))?;
-            if p.data.len() != slot.len {
-                return Err(
-                    fail(format!("`{}` has {} values, the model needs {}", slot.name, p.data.len(), slot.len)).into()
-                );
-            }
-            model.store.upload(gpu, Part::Value, &slot.name, &p.data)?;
-        }
+        let arch = Arch::parse(&checkpoint.arch).ok_or_else(|| {
+            fail(format!(
+                "architecture `{}` is not an autoencoder ({})",
+                checkpoint.arch,
+                Arch::ALL.map(Arch::name).join(", ")
+            ))
+        })?;
+        let first = if arch == Arch::Cae2015 { "layer1.weight" } else { ENCODER_WEIGHT };
+        let shape = checkpoint
+            .param(first)
+            .map(|p| p.shape.clone())
+            .filter(|s| s.len() == 3)
+            .ok_or_else(|| fail(format!("no 3-d parameter `{first}`")))?;
+        let hidden = if arch == Arch::Cae2015 { shape[0] * 4 } else { shape[0] };
+        let config = AutoencoderConfig { hidden, channels: shape[1], width: shape[2], ..AutoencoderConfig::of(arch) };
+        let model = Autoencoder::new(gpu, config, Seed(0))?;
+        load_parameters(gpu, &model.store, checkpoint, path)?;
         Ok(model)
     }
 
@@ -127,4 +265,24 @@ impl Autoencoder {
     pub fn parameter_count(&self) -> usize {
         self.store.parameter_count()
     }
+}
+
+/// Uploads every slot of `store` from the checkpoint parameter of the same name.
+pub fn load_parameters(
+    gpu: &Gpu,
+    store: &ParamStore,
+    checkpoint: &Checkpoint,
+    path: &Path,
+) -> Result<(), crate::Error> {
+    let fail = |problem: String| CheckpointError { path: path.into(), problem };
+    for slot in store.slots() {
+        let p = checkpoint.param(&slot.name).ok_or_else(|| fail(format!("no parameter `{}`", slot.name)))?;
+        if p.data.len() != slot.len {
+            return Err(
+                fail(format!("`{}` has {} values, the model needs {}", slot.name, p.data.len(), slot.len)).into()
+            );
+        }
+        store.upload(gpu, Part::Value, &slot.name, &p.data)?;
+    }
+    Ok(())
 }

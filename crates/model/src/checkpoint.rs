@@ -31,7 +31,8 @@ pub struct Named {
     pub data: Vec<f32>,
 }
 
-/// Adam's first and second moments, one vector per parameter.
+/// Adam's first and second moments, one vector per parameter; empty for a parameter that is not
+/// trained (a frozen model carried along, such as the CAE inside a trajectory-network checkpoint).
 pub type Moments = (Vec<Vec<f32>>, Vec<Vec<f32>>);
 
 #[derive(Clone, Debug, PartialEq, Default)]
@@ -61,6 +62,9 @@ impl Checkpoint {
         }
         if let Some((m, v)) = &self.adam {
             for (p, (m, v)) in self.params.iter().zip(m.iter().zip(v)) {
+                if m.is_empty() {
+                    continue;
+                }
                 owned.push((format!("adam.m/{}", p.name), p.shape.clone(), bytes(m)));
                 owned.push((format!("adam.v/{}", p.name), p.shape.clone(), bytes(v)));
             }
@@ -111,8 +115,12 @@ impl Checkpoint {
             params.push(Named { name: name.clone(), shape, data });
         }
         let adam = if tensors.names().iter().any(|n| n.starts_with("adam.m/")) {
-            let m = names.iter().map(|n| get(&format!("adam.m/{n}")).map(|t| t.1)).collect::<Result<Vec<_>, _>>()?;
-            let v = names.iter().map(|n| get(&format!("adam.v/{n}")).map(|t| t.1)).collect::<Result<Vec<_>, _>>()?;
+            let moment = |kind: &str, n: &str| {
+                let key = format!("{kind}/{n}");
+                if tensors.names().iter().any(|t| **t == key) { get(&key).map(|t| t.1) } else { Ok(Vec::new()) }
+            };
+            let m = names.iter().map(|n| moment("adam.m", n)).collect::<Result<Vec<_>, _>>()?;
+            let v = names.iter().map(|n| moment("adam.v", n)).collect::<Result<Vec<_>, _>>()?;
             Some((m, v))
         } else {
             None

@@ -4,15 +4,19 @@
 pub mod autoencoder;
 pub mod checkpoint;
 pub mod error;
+pub mod footstepper;
 pub mod holden;
 pub mod init;
 pub mod manifold;
+pub mod net;
 pub mod npz;
 pub mod reference;
-pub mod train;
+pub mod regressor;
 pub mod trainer;
 
 pub use autoencoder::{Autoencoder, AutoencoderConfig};
 pub use checkpoint::Checkpoint;
 pub use error::Error;
-pub use train::TrainStep;
+pub use footstepper::Footstepper;
+pub use net::TrainGraph;
+pub use regressor::Regressor;

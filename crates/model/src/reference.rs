@@ -8,8 +8,7 @@ use manifold_core::ops::depool::Depool;
 use manifold_core::ops::l1::weight_scale;
 use manifold_core::reference::{activation, conv1d, depool, dropout, l1, maxpool, mse};
 
-use crate::autoencoder::AutoencoderConfig;
-use crate::train::{DECODER_L1_LAYERS, ENCODER_L1_LAYERS};
+use crate::autoencoder::{AutoencoderConfig, DECODER_L1_LAYERS, ENCODER_L1_LAYERS};
 
 /// Parameters or their gradients, by layer.
 #[derive(Clone, Debug, PartialEq)]

@@ -1,23 +1,31 @@
-//! Training the 2016 autoencoder on a dataset: seeded shuffles, dropout-corrupted steps, validation
-//! on the held-out files, and checkpoints that resume to the same loss sequence.
+//! Training any of Manifold's networks on a dataset: seeded shuffles, dropout-corrupted steps,
+//! validation on the held-out files, and checkpoints that resume to the same loss sequence.
 //!
 //! Everything random is a function of the seed and a counter: the epoch's shuffle of
 //! `(seed, epoch)`, each step's dropout and depool masks of `(seed, step)` (see
-//! [`crate::train::step_seeds`]). A checkpoint stores the parameters, Adam's moments, the epoch, the
+//! [`crate::net::step_seed`]). A checkpoint stores the parameters, Adam's moments, the epoch, the
 //! batch within it and the step, so a resumed run repeats an uninterrupted one bit for bit.
+//!
+//! | model | input | target |
+//! |---|---|---|
+//! | autoencoder | the normalised window | itself |
+//! | trajectory network Υ (+ frozen decoder) | root motion and contacts (7 channels) | the window |
+//! | foot-contact network Γ | root motion (3 channels) | the gait labels of its contacts (spec §1.8) |
 
+use std::ops::Range;
 use std::path::Path;
 
 use manifold_core::ops::adam::Adam;
-use manifold_core::{Gpu, Part, Seed, Shape, Tensor};
+use manifold_core::{Gpu, ParamStore, Part, Seed, Shape, Tensor};
 use manifold_motion::dataset::Dataset;
-use manifold_motion::layout::CHANNELS;
+use manifold_motion::layout::{self, CHANNELS};
 
-use crate::autoencoder::{Autoencoder, AutoencoderConfig};
-use crate::checkpoint::{Checkpoint, CheckpointError, Named};
+use crate::autoencoder::{Autoencoder, AutoencoderConfig, load_parameters};
+use crate::checkpoint::{Checkpoint, CheckpointError, Moments, Named};
 use crate::error::Error;
-use crate::train::TrainStep;
-
+use crate::footstepper::{self, Footstepper};
+use crate::net::{self, Layer, Stores, Task, TrainGraph};
+use crate::regressor::{self, Regressor};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrainOptions {
     pub epochs: u64,
@@ -52,15 +60,174 @@ pub struct EpochLog {
     pub seconds: f64,
 }
 
+/// What is being trained.
+pub enum Model {
+    Autoencoder(Autoencoder),
+    /// Υ, trained through the CAE's decoder, which stays as it is.
+    Regressor {
+        regressor: Regressor,
+        cae: Autoencoder,
+    },
+    Footstepper(Footstepper),
+}
+
+/// The prefix of the frozen CAE's parameters inside a trajectory-network checkpoint.
+pub const CAE_PREFIX: &str = "cae/";
+
+impl Model {
+    /// The architecture name checkpoints record.
+    pub fn arch(&self) -> &'static str {
+        match self {
+            Model::Autoencoder(m) => m.config.arch.name(),
+            Model::Regressor { .. } => "regressor",
+            Model::Footstepper(_) => "footstepper",
+        }
+    }
+
+    /// The training path, which is also the inference path with dropout off.
+    pub fn layers(&self) -> Vec<Layer> {
+        match self {
+            Model::Autoencoder(m) => m.layers(),
+            Model::Regressor { regressor, cae } => regressor.training_layers(cae),
+            Model::Footstepper(f) => f.layers.clone(),
+        }
+    }
+
+    /// The parameters being trained.
+    pub fn store(&self) -> &ParamStore {
+        match self {
+            Model::Autoencoder(m) => &m.store,
+            Model::Regressor { regressor, .. } => &regressor.store,
+            Model::Footstepper(f) => &f.store,
+        }
+    }
+
+    pub fn stores(&self) -> Stores<'_> {
+        match self {
+            Model::Regressor { regressor, cae } => Stores { own: &regressor.store, frozen: Some(&cae.store) },
+            other => Stores::own(other.store()),
+        }
+    }
+
+    fn objective(&self, shape: Shape) -> net::Objective {
+        match self {
+            Model::Autoencoder(m) => m.objective(shape),
+            Model::Regressor { regressor, .. } => regressor.objective(),
+            Model::Footstepper(f) => f.objective(),
+        }
+    }
+
+    /// The feature channels the network reads.
+    fn inputs(&self) -> Range<usize> {
+        match self {
+            Model::Autoencoder(_) => 0..CHANNELS,
+            Model::Regressor { .. } => regressor::INPUTS,
+            Model::Footstepper(_) => footstepper::INPUTS,
+        }
+    }
+
+    /// Window lengths must be a multiple of this.
+    pub fn frame_multiple(&self) -> usize {
+        match self {
+            Model::Autoencoder(m) => m.config.frame_multiple(),
+            Model::Regressor { cae, .. } => cae.config.frame_multiple(),
+            Model::Footstepper(_) => 1,
+        }
+    }
+
+    /// A model from a checkpoint `train` or `manifold import-holden` wrote.
+    pub fn from_checkpoint(gpu: &Gpu, checkpoint: &Checkpoint, path: &Path) -> Result<Model, Error> {
+        let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
+        let shape_of = |name: &str| {
+            checkpoint
+                .param(name)
+                .map(|p| p.shape.clone())
+                .filter(|s| s.len() == 3)
+                .ok_or_else(|| fail(format!("no 3-d parameter `{name}`")))
+        };
+        match checkpoint.arch.as_str() {
+            "regressor" => {
+                let inner = Checkpoint {
+                    arch: checkpoint.meta.get("cae_arch").cloned().unwrap_or_default(),
+                    params: checkpoint
+                        .params
+                        .iter()
+                        .filter_map(|p| {
+                            let name = p.name.strip_prefix(CAE_PREFIX)?;
+                            Some(Named { name: name.into(), ..p.clone() })
+                        })
+                        .collect(),
+                    ..Checkpoint::default()
+                };
+                let cae = Autoencoder::from_checkpoint(gpu, &inner, path)?;
+                let hidden = shape_of("layer3.weight")?[0];
+                if hidden != cae.config.hidden {
+                    return Err(fail(format!("Υ has {hidden} outputs, its CAE {} hidden units", cae.config.hidden)));
+                }
+                let regressor = Regressor::new(gpu, hidden, Seed(0))?;
+                load_parameters(gpu, &regressor.store, checkpoint, path)?;
+                Ok(Model::Regressor { regressor, cae })
+            }
+            "footstepper" => {
+                let mut f = Footstepper::new(gpu, Seed(0))?;
+                load_parameters(gpu, &f.store, checkpoint, path)?;
+                let stats = |key: &str| -> Result<[f32; footstepper::OUTPUTS], Error> {
+                    let values: Vec<f32> = checkpoint
+                        .meta
+                        .get(key)
+                        .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
+                        .unwrap_or_default();
+                    values.try_into().map_err(|_| fail(format!("no {} numbers in `{key}`", footstepper::OUTPUTS)))
+                };
+                f.output_mean = stats("output_mean")?;
+                f.output_std = stats("output_std")?;
+                Ok(Model::Footstepper(f))
+            }
+            _ => Ok(Model::Autoencoder(Autoencoder::from_checkpoint(gpu, checkpoint, path)?)),
+        }
+    }
+
+    /// Every parameter as a checkpoint carries it (a trajectory network's CAE under [`CAE_PREFIX`]),
+    /// with Adam's moments for the trained ones.
+    fn named(&self, gpu: &Gpu) -> Result<(Vec<Named>, Moments), Error> {
+        let store = self.store();
+        let (mut params, mut m, mut v) = (Vec::new(), Vec::new(), Vec::new());
+        for (name, shape) in net::parameters(&self.layers()) {
+            params.push(Named { data: store.download(gpu, Part::Value, &name)?, name: name.clone(), shape });
+            m.push(store.download(gpu, Part::FirstMoment, &name)?);
+            v.push(store.download(gpu, Part::SecondMoment, &name)?);
+        }
+        if let Model::Regressor { cae, .. } = self {
+            for p in cae.named_parameters(gpu, Part::Value)? {
+                params.push(Named { name: format!("{CAE_PREFIX}{}", p.name), ..p });
+                m.push(Vec::new());
+                v.push(Vec::new());
+            }
+        }
+        Ok((params, (m, v)))
+    }
+}
+
+/// Which network `train` makes, and how.
+#[derive(Clone, Copy, PartialEq, Debug)]
+pub enum Kind {
+    Autoencoder(AutoencoderConfig),
+    Regressor,
+    Footstepper,
+}
+
 pub struct Trainer {
-    pub model: Autoencoder,
-    step: TrainStep,
+    pub model: Model,
+    step: TrainGraph,
     pub options: TrainOptions,
     pub position: Position,
-    /// Normalised training and validation windows, (N, CHANNELS, frames).
-    train: Vec<f32>,
-    validation: Vec<f32>,
+    /// Network inputs and targets of the training and validation windows, (N, channels, frames);
+    /// no targets for an autoencoder, whose target is its input.
+    train: (Vec<f32>, Option<Vec<f32>>),
+    validation: (Vec<f32>, Option<Vec<f32>>),
     frames: usize,
+    input_channels: usize,
+    target_channels: usize,
     mean: Vec<f32>,
     std: Vec<f32>,
     meta: Vec<(String, String)>,
@@ -72,11 +239,13 @@ pub struct Trainer {
 }
 
 impl Trainer {
-    /// A fresh model for `data`, or the one in `resume` (whose options then win over `options`'
-    /// epochs only).
+    /// A fresh `kind` of network for `data` (a trajectory network needs its trained `cae`), or
+    /// the one in `resume` (whose batch, lr and seed then win over `options`'; its epochs do not).
     pub fn new(
         gpu: &Gpu,
         data: &Dataset,
+        kind: Kind,
+        cae: Option<Autoencoder>,
         options: TrainOptions,
         resume: Option<(&Checkpoint, &Path)>,
     ) -> Result<Trainer, Error> {
@@ -101,7 +270,17 @@ impl Trainer {
         let mut options = options;
         let mut position = Position::default();
         let model = match resume {
-            None => Autoencoder::new(gpu, AutoencoderConfig::default(), Seed(options.seed))?,
+            None => match kind {
+                Kind::Autoencoder(config) => Model::Autoencoder(Autoencoder::new(gpu, config, Seed(options.seed))?),
+                Kind::Regressor => {
+                    let cae = cae.ok_or_else(|| {
+                        Error::Train("the trajectory network trains through a CAE: give --cae".into())
+                    })?;
+                    let regressor = Regressor::new(gpu, cae.config.hidden, Seed(options.seed))?;
+                    Model::Regressor { regressor, cae }
+                }
+                Kind::Footstepper => Model::Footstepper(Footstepper::new(gpu, Seed(options.seed))?),
+            },
             Some((checkpoint, path)) => {
                 let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
                 let number = |key: &str| {
@@ -122,36 +301,93 @@ impl Trainer {
                     batch: number("epoch_batch")? as usize,
                     step: number("step")? as u64,
                 };
-                let model = Autoencoder::from_checkpoint(gpu, checkpoint, path)?;
+                let model = Model::from_checkpoint(gpu, checkpoint, path)?;
                 let (m, v) = checkpoint
                     .adam
                     .as_ref()
                     .ok_or_else(|| fail("no Adam state: only training checkpoints resume".into()))?;
-                for (k, slot) in model.store.slots().iter().enumerate() {
-                    model.store.upload(gpu, Part::FirstMoment, &slot.name, &m[k])?;
-                    model.store.upload(gpu, Part::SecondMoment, &slot.name, &v[k])?;
+                let store = model.store();
+                for slot in store.slots() {
+                    let k = checkpoint.params.iter().position(|p| p.name == slot.name);
+                    let (m, v) = match k {
+                        Some(k) if m[k].len() == slot.len && v[k].len() == slot.len => (&m[k], &v[k]),
+                        _ => return Err(fail(format!("no Adam state for `{}`", slot.name))),
+                    };
+                    store.upload(gpu, Part::FirstMoment, &slot.name, m)?;
+                    store.upload(gpu, Part::SecondMoment, &slot.name, v)?;
                 }
                 model
             }
         };
-        let shape = Shape::new(options.batch, CHANNELS, frames);
+        if frames % model.frame_multiple() != 0 {
+            return Err(Error::Train(format!(
+                "the dataset's {frames}-frame windows do not halve {} times; prepare it with a --window that \
+                 is a multiple of {}",
+                model.frame_multiple().trailing_zeros(),
+                model.frame_multiple()
+            )));
+        }
+        let mut model = model;
+        let inputs = model.inputs();
+        let pick = |windows: &[f32]| -> Vec<f32> {
+            windows.chunks(size).flat_map(|w| w[inputs.start * frames..inputs.end * frames].iter().copied()).collect()
+        };
+        let (train_in, val_in) = (pick(&train), pick(&validation));
+        let (train_target, val_target, target_channels) = match &mut model {
+            Model::Autoencoder(_) => (None, None, CHANNELS),
+            Model::Regressor { .. } => (Some(train), Some(validation), CHANNELS),
+            Model::Footstepper(f) => {
+                let (train_labels, val_labels) = footstep_labels(data, frames);
+                if resume.is_none() {
+                    let (mean, std) = label_statistics(&train_labels, frames);
+                    f.output_mean = mean;
+                    f.output_std = std;
+                }
+                let norm = |labels: Vec<f32>| -> Vec<f32> {
+                    labels
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &v)| {
+                            let c = (i / frames) % footstepper::OUTPUTS;
+                            (v - f.output_mean[c]) / f.output_std[c]
+                        })
+                        .collect()
+                };
+                (Some(norm(train_labels)), Some(norm(val_labels)), footstepper::OUTPUTS)
+            }
+        };
+        let shape = Shape::new(options.batch, inputs.len(), frames);
         let adam = Adam { lr: options.lr, ..Adam::default() };
-        let mut step = TrainStep::new(gpu, &model, shape, adam, Seed(options.seed))?;
+        let target = if matches!(model, Model::Autoencoder(_)) { None } else { Some(target_channels) };
+        let (layers, objective) = (model.layers(), model.objective(shape));
+        let task = Task { layers: &layers, stores: model.stores(), target, objective: &objective };
+        let mut step = TrainGraph::new(gpu, task, shape, adam, Seed(options.seed))?;
         step.set_steps(position.step);
-        let meta = vec![
+        let mut meta = vec![
             ("quirks".to_string(), data.quirks.clone()),
             ("frame_rate".to_string(), data.frame_rate.to_string()),
             ("window".to_string(), frames.to_string()),
             ("joint_map".to_string(), joint_maps(data)),
         ];
+        match &model {
+            Model::Regressor { cae, .. } => meta.push(("cae_arch".into(), cae.config.arch.name().into())),
+            Model::Footstepper(f) => {
+                let list = |v: &[f32]| v.iter().map(f32::to_string).collect::<Vec<_>>().join(",");
+                meta.push(("output_mean".into(), list(&f.output_mean)));
+                meta.push(("output_std".into(), list(&f.output_std)));
+            }
+            Model::Autoencoder(_) => {}
+        }
         Ok(Trainer {
             model,
             step,
             options,
             position,
-            train,
-            validation,
+            train: (train_in, train_target),
+            validation: (val_in, val_target),
             frames,
+            input_channels: inputs.len(),
+            target_channels,
             mean: data.mean.clone(),
             std: data.std.clone(),
             meta,
@@ -162,11 +398,11 @@ impl Trainer {
     }
 
     pub fn train_windows(&self) -> usize {
-        self.train.len() / (CHANNELS * self.frames)
+        self.train.0.len() / (self.input_channels * self.frames)
     }
 
     pub fn validation_windows(&self) -> usize {
-        self.validation.len() / (CHANNELS * self.frames)
+        self.validation.0.len() / (self.input_channels * self.frames)
     }
 
     pub fn batches_per_epoch(&self) -> usize {
@@ -198,13 +434,16 @@ impl Trainer {
             self.order = self.order(self.position.epoch);
             self.order_epoch = Some(self.position.epoch);
         }
-        let size = CHANNELS * self.frames;
+        let (size, target_size) = (self.input_channels * self.frames, self.target_channels * self.frames);
         let b = self.options.batch;
-        let mut batch = Vec::with_capacity(b * size);
-        for &w in &self.order[self.position.batch * b..(self.position.batch + 1) * b] {
-            batch.extend_from_slice(&self.train[w * size..(w + 1) * size]);
+        let windows = &self.order[self.position.batch * b..(self.position.batch + 1) * b];
+        let gather = |data: &[f32], size: usize| -> Vec<f32> {
+            windows.iter().flat_map(|&w| data[w * size..(w + 1) * size].iter().copied()).collect()
+        };
+        self.step.input().upload(gpu, &gather(&self.train.0, size))?;
+        if let (Some(targets), Some(tensor)) = (&self.train.1, self.step.target()) {
+            tensor.upload(gpu, &gather(targets, target_size))?;
         }
-        self.step.input().upload(gpu, &batch)?;
         let loss = match self.step.step(gpu, true) {
             Ok(terms) => terms.map_or(f32::NAN, |t| t[0]),
             Err(manifold_core::Error::NonFiniteLoss { step, value }) => {
@@ -236,40 +475,33 @@ impl Trainer {
         Ok(log)
     }
 
-    /// Reconstruction MSE at inference over the validation windows (NaN when there are none).
+    /// The MSE against the targets at inference over the validation windows (NaN when there are
+    /// none).
     pub fn validation_loss(&self, gpu: &Gpu) -> Result<f64, Error> {
-        let size = CHANNELS * self.frames;
+        let (size, target_size) = (self.input_channels * self.frames, self.target_channels * self.frames);
         let n = self.validation_windows();
         if n == 0 {
             return Ok(f64::NAN);
         }
+        let layers = self.model.layers();
         let (mut sum, chunk) = (0.0f64, 16);
         for start in (0..n).step_by(chunk) {
             let count = chunk.min(n - start);
-            let x = &self.validation[start * size..(start + count) * size];
-            let input = Tensor::from_slice(gpu, Shape::new(count, CHANNELS, self.frames), x)?;
-            let y = self.model.reconstruct(gpu, &input)?.download(gpu)?;
-            sum += x.iter().zip(&y).map(|(a, b)| f64::from(a - b).powi(2)).sum::<f64>();
+            let x = &self.validation.0[start * size..(start + count) * size];
+            let target = match &self.validation.1 {
+                Some(t) => &t[start * target_size..(start + count) * target_size],
+                None => x,
+            };
+            let input = Tensor::from_slice(gpu, Shape::new(count, self.input_channels, self.frames), x)?;
+            let y = net::infer(gpu, &layers, self.model.stores(), &input)?.download(gpu)?;
+            sum += target.iter().zip(&y).map(|(a, b)| f64::from(a - b).powi(2)).sum::<f64>();
         }
-        Ok(sum / (n * size) as f64)
+        Ok(sum / (n * target_size) as f64)
     }
 
     /// A checkpoint of everything needed to resume: parameters, Adam's moments, position, options.
     pub fn checkpoint(&self, gpu: &Gpu, log: &[EpochLog]) -> Result<Checkpoint, Error> {
-        let store = &self.model.store;
-        let mut params = Vec::new();
-        let (mut m, mut v) = (Vec::new(), Vec::new());
-        for slot in store.slots() {
-            let (enc, dec) = (self.model.encoder, self.model.decoder);
-            let shape = match slot.name.as_str() {
-                crate::autoencoder::ENCODER_WEIGHT => vec![enc.c_out, enc.c_in, enc.width],
-                crate::autoencoder::DECODER_WEIGHT => vec![dec.c_out, dec.c_in, dec.width],
-                _ => vec![slot.len],
-            };
-            params.push(Named { name: slot.name.clone(), shape, data: store.download(gpu, Part::Value, &slot.name)? });
-            m.push(store.download(gpu, Part::FirstMoment, &slot.name)?);
-            v.push(store.download(gpu, Part::SecondMoment, &slot.name)?);
-        }
+        let (params, moments) = self.model.named(gpu)?;
         let mut meta: std::collections::BTreeMap<String, String> = self.meta.iter().cloned().collect();
         let p = self.position;
         for (k, value) in [
@@ -279,15 +511,15 @@ impl Trainer {
             ("batch", self.options.batch.to_string()),
             ("lr", self.options.lr.to_string()),
             ("seed", self.options.seed.to_string()),
-            ("source", "manifold train cae".to_string()),
+            ("source", format!("manifold train {}", self.model.arch())),
         ] {
             meta.insert(k.into(), value);
         }
         meta.insert("log".into(), log.iter().map(EpochLog::csv).collect::<Vec<_>>().join("\n"));
         Ok(Checkpoint {
-            arch: "cae2016".into(),
+            arch: self.model.arch().into(),
             params,
-            adam: Some((m, v)),
+            adam: Some(moments),
             mean: self.mean.clone(),
             std: self.std.clone(),
             meta,
@@ -325,4 +557,37 @@ fn joint_maps(data: &Dataset) -> String {
     maps.sort_unstable();
     maps.dedup();
     maps.join(",")
+}
+
+/// Γ's targets (spec §1.8) for the training and validation windows, `(N, 5, frames)` each, from each
+/// window's contact channels.
+fn footstep_labels(data: &Dataset, frames: usize) -> (Vec<f32>, Vec<f32>) {
+    let (mut train, mut validation) = (Vec::new(), Vec::new());
+    for n in 0..data.len() {
+        let w = data.window(n);
+        let contacts = &w[layout::CONTACTS.start * frames..layout::CONTACTS.end * frames];
+        let labels = footstepper::labels(contacts, footstepper::FALLBACK_STEP);
+        if data.window_split[n] == 0 { &mut train } else { &mut validation }.extend(labels);
+    }
+    (train, validation)
+}
+
+/// The original's target statistics: the mean over time and windows, and the std over time
+/// averaged over windows (not a pooled std; spec §1.8). A constant label gets std 1.
+fn label_statistics(labels: &[f32], frames: usize) -> ([f32; footstepper::OUTPUTS], [f32; footstepper::OUTPUTS]) {
+    let (mut mean, mut std) = ([0.0f32; footstepper::OUTPUTS], [0.0f32; footstepper::OUTPUTS]);
+    let windows = labels.len() / (footstepper::OUTPUTS * frames);
+    for c in 0..footstepper::OUTPUTS {
+        let (mut total, mut spread) = (0.0f64, 0.0f64);
+        for w in 0..windows {
+            let row = &labels[(w * footstepper::OUTPUTS + c) * frames..][..frames];
+            let m = row.iter().map(|&v| f64::from(v)).sum::<f64>() / frames as f64;
+            total += m;
+            spread += (row.iter().map(|&v| (f64::from(v) - m).powi(2)).sum::<f64>() / frames as f64).sqrt();
+        }
+        mean[c] = (total / windows.max(1) as f64) as f32;
+        let s = (spread / windows.max(1) as f64) as f32;
+        std[c] = if s > 1e-6 { s } else { 1.0 };
+    }
+    (mean, std)
 }

@@ -13,9 +13,13 @@ use crate::tensor::Tensor;
 pub enum Activation {
     Relu = 0,
     Tanh = 1,
-    /// The 2015 model's inverse projection; defined on (-1, 1).
+    /// The 2015 model's inverse projection, of the input clamped to ±[`ATANH_LIMIT`] (gradient 0
+    /// beyond), so an unbounded reconstruction fed to it stays finite.
     Atanh = 2,
 }
+
+/// Where atanh's input is clamped: atanh(0.999) = 3.8.
+pub const ATANH_LIMIT: f32 = 0.999;
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]

@@ -3,6 +3,7 @@
 
 pub mod activation;
 pub mod adam;
+pub mod bias;
 pub mod conv1d;
 pub mod depool;
 pub mod dropout;

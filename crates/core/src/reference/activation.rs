@@ -1,6 +1,6 @@
-//! `relu(x) = max(x, 0)`, `tanh(x)`, `atanh(x)`, and `dx = dy * f'(x)`.
+//! `relu(x) = max(x, 0)`, `tanh(x)`, `atanh(clamp(x, ±ATANH_LIMIT))`, and `dx = dy * f'(x)`.
 
-use crate::ops::activation::Activation;
+use crate::ops::activation::{ATANH_LIMIT, Activation};
 
 pub fn forward(
     kind: Activation,
@@ -10,7 +10,7 @@ pub fn forward(
         .map(|&v| match kind {
             Activation::Relu => v.max(0.0),
             Activation::Tanh => v.tanh(),
-            Activation::Atanh => v.atanh(),
+            Activation::Atanh => v.clamp(-ATANH_LIMIT, ATANH_LIMIT).atanh(),
         })
         .collect()
 }
@@ -31,7 +31,13 @@ pub fn backward(
                 }
             }
             Activation::Tanh => g * (1.0 - v.tanh() * v.tanh()),
-            Activation::Atanh => g / (1.0 - v * v),
+            Activation::Atanh => {
+                if v.abs() < ATANH_LIMIT {
+                    g / (1.0 - v * v)
+                } else {
+                    0.0
+                }
+            }
         })
         .collect()
 }
