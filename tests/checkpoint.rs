@@ -6,6 +6,8 @@ mod common;
 use common::{assert_close, gpu, shared_file};
 use manifold_core::{Shape, Tensor};
 use manifold_model::checkpoint::{Checkpoint, Named};
+use manifold_model::footstepper::{self, Stepping};
+use manifold_model::trainer::Model;
 use manifold_model::{Autoencoder, holden, npz};
 
 fn scratch(name: &str) -> std::path::PathBuf {
@@ -31,6 +33,41 @@ fn imported_release_reproduces_the_golden_vectors_through_the_model() {
     let x = Tensor::from_slice(gpu, Shape::new(1, 73, 240), &golden["X"].data).unwrap();
     let y = model.reconstruct(gpu, &x).unwrap().download(gpu).unwrap();
     assert_close("golden Y through the checkpoint", &y, &golden["Y"].data, 1e-4, 0.0);
+}
+
+#[test]
+fn imported_footstepper_reproduces_the_golden_gait_and_contacts() {
+    let test = "checkpoint::imported_footstepper_reproduces_the_golden_gait_and_contacts";
+    let Some(network) = shared_file(test, "data/holden-release/network_footstepper.npz") else { return };
+    let own = shared_file(test, "data/holden-release/preprocess_footstepper.npz").unwrap();
+    let core = shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
+    let golden = npz::read(&shared_file(test, "data/holden-release/golden_footstepper_curve30.npz").unwrap()).unwrap();
+    let path = scratch("holden-footstepper.safetensors");
+    holden::import_footstepper(&network, &own, &core).unwrap().write(&path).unwrap();
+    let checkpoint = Checkpoint::read(&path).unwrap();
+    let gpu = gpu();
+    let Model::Footstepper(footstepper) = Model::from_checkpoint(gpu, &checkpoint, &path).unwrap() else {
+        panic!("a footstepper checkpoint loads as another model");
+    };
+    assert_eq!(footstepper.parameter_count(), 26_949);
+    // The released trajectory from frame 30, normalised with the CAE's root-motion statistics.
+    let (trajectory, frames) = (&golden["T"], 7200);
+    assert_eq!(trajectory.shape, [3, frames]);
+    let normalised: Vec<f32> = trajectory
+        .data
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let c = 66 + i / frames;
+            (v - checkpoint.mean[c]) / checkpoint.std[c]
+        })
+        .collect();
+    let gait = footstepper.gait(gpu, &normalised).unwrap();
+    assert_close("golden gait W", &gait, &golden["W"].data, 1e-4, 0.0);
+    let contacts = footstepper::contacts(&gait, Stepping::default());
+    let differ = contacts.iter().zip(&golden["contacts"].data).filter(|(a, b)| a != b).count();
+    println!("contacts differ from the golden ones on {differ} of {} labels", contacts.len());
+    assert!(differ * 1000 <= contacts.len(), "{differ} of {} contact labels differ (over 0.1 %)", contacts.len());
 }
 
 #[test]

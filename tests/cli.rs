@@ -451,7 +451,22 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     let log = std::fs::read_to_string(dir.join("cae.log.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + epochs.parse::<usize>().unwrap(), "one log line per epoch:\n{log}");
 
-    // The trained model evaluates (and the unimplemented networks say so).
+    // Υ trains through this CAE and Γ beside it; Υ without a CAE is an error that says what to give.
+    let run = Command::new(env!("CARGO_BIN_EXE_train")).args(["regressor"]).output().unwrap();
+    assert!(!run.status.success() && text(&run.stderr).contains("--cae"), "{}", text(&run.stderr));
+    for (job, extra) in [("regressor", vec!["--cae", out.to_str().unwrap()]), ("footstepper", vec![])] {
+        let path = dir.join(format!("{job}.safetensors"));
+        let run = Command::new(env!("CARGO_BIN_EXE_train"))
+            .args([job, "--epochs", "1", "--batch", "8", "--out", path.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "train {job}: {}", text(&run.stderr));
+        assert_eq!(manifold_model::Checkpoint::read(&path).unwrap().arch, job);
+        assert!(dir.join(format!("{job}.loss.png")).is_file(), "train {job} wrote no loss curve");
+    }
+
+    // The trained model evaluates.
     let Some(clip) = shared::shared_file(
         "cli::train_writes_checkpoints_stops_on_ctrl_c_and_resumes",
         &format!("{BANDAI}/dataset-2_walk_normal_001.bvh"),
@@ -460,6 +475,23 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     };
     let run = manifold(&["eval", "--model", out.to_str().unwrap(), clip.to_str().unwrap(), "--json"]);
     assert!(run.status.success(), "{}", text(&run.stderr));
-    let run = Command::new(env!("CARGO_BIN_EXE_train")).args(["regressor"]).output().unwrap();
-    assert!(!run.status.success() && text(&run.stderr).contains("not implemented yet"));
+}
+
+/// `import-holden` takes the released foot-contact network with both normalisation files, in any
+/// order, and names the one missing.
+#[test]
+fn import_holden_takes_the_footstepper() {
+    let test = "cli::import_holden_takes_the_footstepper";
+    let Some(network) = shared::shared_file(test, "data/holden-release/network_footstepper.npz") else { return };
+    let own = shared::shared_file(test, "data/holden-release/preprocess_footstepper.npz").unwrap();
+    let core = shared::shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
+    let out = scratch("import").join("footstepper.safetensors");
+    let (network, own, core, path) =
+        (network.to_str().unwrap(), own.to_str().unwrap(), core.to_str().unwrap(), out.to_str().unwrap());
+    let run = manifold(&["import-holden", network, core, own, "--out", path]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    assert!(text(&run.stdout).contains("26949 parameters"), "{}", text(&run.stdout));
+    assert_eq!(manifold_model::Checkpoint::read(&out).unwrap().arch, "footstepper");
+    let run = manifold(&["import-holden", network, own, "--out", path]);
+    assert!(!run.status.success() && text(&run.stderr).contains("preprocess_core.npz"), "{}", text(&run.stderr));
 }

@@ -1,4 +1,4 @@
-//! Using a trained or imported autoencoder: `import-holden`, `reconstruct` and `eval`.
+//! Using a trained or imported model: `import-holden`, `reconstruct` and `eval`.
 
 use std::path::{Path, PathBuf};
 
@@ -13,30 +13,37 @@ use manifold_motion::{bvh, dataset};
 
 #[derive(clap::Args)]
 pub struct ImportArgs {
-    /// The released network_core.npz.
+    /// The released network_core.npz or network_footstepper.npz.
     network: PathBuf,
-    /// The released preprocess_core.npz.
-    preprocess: PathBuf,
+    /// Its normalisation: preprocess_core.npz for the CAE; preprocess_footstepper.npz and
+    /// preprocess_core.npz (the footstepper reads root motion normalised as the CAE does) for Γ.
+    #[arg(required = true, num_args = 1..=2)]
+    preprocess: Vec<PathBuf>,
     /// The checkpoint to write.
     #[arg(long)]
     out: PathBuf,
 }
 
 pub fn import_holden(args: &ImportArgs) -> anyhow::Result<()> {
-    let name = args.network.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    if name.contains("footstepper") {
-        bail!(
-            "{}: the foot-contact network is not implemented yet (issue 4); only network_core.npz imports",
-            args.network.display()
-        );
-    }
-    let checkpoint = holden::import_core(&args.network, &args.preprocess)?;
+    let arrays = manifold_model::npz::read(&args.network).map_err(|e| anyhow::anyhow!("{}: {}", e.path.display(), e.problem))?;
+    let has = |path: &Path, key: &str| manifold_model::npz::read(path).is_ok_and(|a| a.contains_key(key));
+    let (checkpoint, what) = if arrays.contains_key("L001_W") {
+        let find = |key: &str, file: &str| {
+            args.preprocess.iter().find(|p| has(p, key)).with_context(|| {
+                format!("the footstepper needs {file} (the file with `{key}`) among the normalisation files")
+            })
+        };
+        let (own, core) = (find("Wmean", "preprocess_footstepper.npz")?, find("Xmean", "preprocess_core.npz")?);
+        (holden::import_footstepper(&args.network, own, core)?, "the released foot-contact network Γ")
+    } else {
+        if args.preprocess.len() != 1 {
+            bail!("the CAE takes one normalisation file, preprocess_core.npz");
+        }
+        (holden::import_core(&args.network, &args.preprocess[0])?, "the released 2016 CAE")
+    };
     checkpoint.write(&args.out)?;
     let count: usize = checkpoint.params.iter().map(|p| p.data.len()).sum();
-    println!(
-        "wrote {}: the released 2016 CAE, {count} parameters, kernels reversed in time, original quirks",
-        args.out.display()
-    );
+    println!("wrote {}: {what}, {count} parameters, kernels reversed in time, original quirks", args.out.display());
     Ok(())
 }
 

@@ -102,11 +102,12 @@ impl Manifold {
             .collect()
     }
 
-    /// Φ†(Φ(x)) of `features` (frames, CHANNELS), normalised in and out. An odd frame count is padded
-    /// by repeating the last frame, which is dropped again.
+    /// Φ†(Φ(x)) of `features` (frames, CHANNELS), normalised in and out. A frame count the model's
+    /// pooling does not divide (odd; for the 2015 model, not a multiple of 8) is padded by repeating
+    /// the last frame, and the padding dropped again.
     pub fn reconstruct(&self, gpu: &Gpu, features: &[f32]) -> Result<Vec<f32>, Error> {
         let frames = features.len() / CHANNELS;
-        let padded = frames + frames % 2;
+        let padded = frames.next_multiple_of(self.model.config.frame_multiple());
         let (mean, std) = (&self.checkpoint.mean, &self.checkpoint.std);
         let mut x = vec![0.0f32; CHANNELS * padded];
         for t in 0..padded {
