@@ -144,11 +144,12 @@ fn training_on_real_captures_lowers_the_validation_loss() {
     let manifold_model::trainer::Model::Autoencoder(cae) = trainer.model else { unreachable!() };
     let cae2015 = Kind::Autoencoder(AutoencoderConfig::cae2015());
     for (kind, name, cae, epochs, factor) in [
-        (cae2015, "cae2015", None, 4, 0.7),
+        (cae2015, "cae2015", None, 4, 0.9),
         (Kind::Regressor, "regressor", Some(cae), 4, 0.9),
-        (Kind::Footstepper, "footstepper", None, 4, 0.9),
+        (Kind::Footstepper, "footstepper", None, 30, 0.9),
     ] {
-        let mut trainer = Trainer::new(gpu, &data, kind, cae, TrainOptions { epochs, ..options }, None).unwrap();
+        let options = TrainOptions { epochs, lr: kind.default_lr(), ..options };
+        let mut trainer = Trainer::new(gpu, &data, kind, cae, options, None).unwrap();
         let before = trainer.validation_loss(gpu).unwrap();
         run(&mut trainer, epochs, None);
         let after = trainer.validation_loss(gpu).unwrap();

@@ -69,8 +69,9 @@ struct Args {
     epochs: u64,
     #[arg(long, default_value_t = 16)]
     batch: usize,
-    #[arg(long, default_value_t = 1e-3)]
-    lr: f32,
+    /// Adam's learning rate; default 1e-3, or 1e-4 for the 2015 CAE.
+    #[arg(long)]
+    lr: Option<f32>,
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// cae: 2016 (the SIGGRAPH 2016 CAE) or 2015 (three tanh layers with the tied inverse
@@ -95,7 +96,7 @@ fn main() -> std::process::ExitCode {
                 cae: None,
                 epochs: 30,
                 batch: 8,
-                lr: 1e-3,
+                lr: None,
                 seed: 1,
                 arch: None,
                 tied: false,
@@ -148,7 +149,8 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
     if job != Job::Regressor && args.cae.is_some() {
         bail!("--cae is for `train regressor`, which trains through that model's decoder");
     }
-    if args.batch == 0 || !(args.lr > 0.0 && args.lr.is_finite()) {
+    let lr = args.lr.unwrap_or(kind.default_lr());
+    if args.batch == 0 || !(lr > 0.0 && lr.is_finite()) {
         bail!("--batch must be at least 1 and --lr a positive number");
     }
     let data: Dataset = match &args.data {
@@ -156,7 +158,7 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
         None => dataset::synthetic(&PrepareOptions::default()),
     };
     let gpu = Gpu::new()?;
-    let options = TrainOptions { epochs: args.epochs, batch: args.batch, lr: args.lr, seed: args.seed };
+    let options = TrainOptions { epochs: args.epochs, batch: args.batch, lr, seed: args.seed };
     let resumed = match &args.resume {
         Some(path) => {
             let checkpoint = Checkpoint::read(path)?;

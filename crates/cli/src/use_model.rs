@@ -25,7 +25,8 @@ pub struct ImportArgs {
 }
 
 pub fn import_holden(args: &ImportArgs) -> anyhow::Result<()> {
-    let arrays = manifold_model::npz::read(&args.network).map_err(|e| anyhow::anyhow!("{}: {}", e.path.display(), e.problem))?;
+    let arrays =
+        manifold_model::npz::read(&args.network).map_err(|e| anyhow::anyhow!("{}: {}", e.path.display(), e.problem))?;
     let has = |path: &Path, key: &str| manifold_model::npz::read(path).is_ok_and(|a| a.contains_key(key));
     let (checkpoint, what) = if arrays.contains_key("L001_W") {
         let find = |key: &str, file: &str| {

@@ -10,8 +10,8 @@
 //! ```
 //!
 //! At inference dropout is off and the depool spreads `x/2` into both frames, so results are
-//! deterministic. The 2015 decoder depools after the atanh, where it is linear, so the spread is
-//! still the expectation of the training-time random depool.
+//! deterministic. The 2015 decoder spreads in training too: what follows its depool is not linear
+//! (the next layer's atanh), so a random depool's expectation would not be what inference computes.
 
 use manifold_core::ops::activation::Activation;
 use manifold_core::ops::adam::Adam;
@@ -153,7 +153,7 @@ fn layers(config: AutoencoderConfig) -> (Vec<Layer>, Vec<Layer>) {
                 encoder.extend([Layer::conv(conv, &name, own), Layer::Act(Activation::Tanh), Layer::Pool]);
                 let inverse = [
                     Layer::Act(Activation::Atanh),
-                    Layer::Depool,
+                    Layer::Spread,
                     Layer::Bias { name: format!("{name}.bias"), channels: conv.c_out, scale: -1.0, store: own },
                     Layer::TiedConv { conv, weight: format!("{name}.weight"), store: own },
                 ];

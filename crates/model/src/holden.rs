@@ -51,7 +51,11 @@ fn released_meta(source: &str) -> std::collections::BTreeMap<String, String> {
 
 /// The released foot-contact network Γ, its output normalisation (`Wmean`, `Wstd`) and the CAE's
 /// input normalisation it reads its root motion with.
-pub fn import_footstepper(network: &Path, preprocess: &Path, core_preprocess: &Path) -> Result<Checkpoint, CheckpointError> {
+pub fn import_footstepper(
+    network: &Path,
+    preprocess: &Path,
+    core_preprocess: &Path,
+) -> Result<Checkpoint, CheckpointError> {
     let (weights, stats, core) = (read(network)?, read(preprocess)?, read(core_preprocess)?);
     let w1 = take(network, &weights, "L001_W", &[64, 3, 65])?;
     let b1 = take(network, &weights, "L002_b", &[64, 1])?;

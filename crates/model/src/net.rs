@@ -52,6 +52,8 @@ pub enum Layer {
     Pool,
     /// Random one-slot depool in training, `x/2` spread at inference.
     Depool,
+    /// `x/2` into both frames in training and at inference alike (the 2015 inverse pooling).
+    Spread,
 }
 
 impl Layer {
@@ -65,7 +67,7 @@ impl Layer {
             Layer::Conv { conv, .. } => s.with_channels(conv.c_out),
             Layer::TiedConv { conv, .. } => s.with_channels(conv.c_in),
             Layer::Pool => s.with_frames(s.frames / 2),
-            Layer::Depool => s.with_frames(s.frames * 2),
+            Layer::Depool | Layer::Spread => s.with_frames(s.frames * 2),
             Layer::Dropout(_) | Layer::Bias { .. } | Layer::Act(_) => s,
         }
     }
@@ -182,7 +184,7 @@ pub fn infer(gpu: &Gpu, layers: &[Layer], stores: Stores<'_>, x: &Tensor) -> Res
                 keep.push(argmax);
                 y
             }
-            Layer::Depool => {
+            Layer::Depool | Layer::Spread => {
                 let y = fresh()?;
                 dispatches.push(depool::forward(gpu, Depool::Spread, input, &y)?);
                 y
@@ -312,6 +314,7 @@ impl TrainGraph {
                     randoms.push((d.len(), Random::Depool { pairs: xt.len(), k }));
                     d.push(depool::forward(gpu, Depool::Random(step_seed(seed, 1, k)), xt, yt)?);
                 }
+                Layer::Spread => d.push(depool::forward(gpu, Depool::Spread, xt, yt)?),
             }
             switches.push(switch);
             if layer.random() {
@@ -435,6 +438,7 @@ impl TrainGraph {
                     randoms.push((d.len(), Random::Depool { pairs: dx.len(), k }));
                     d.push(depool::backward(gpu, Depool::Random(step_seed(seed, 1, k)), &dy, &dx)?);
                 }
+                Layer::Spread => d.push(depool::backward(gpu, Depool::Spread, &dy, &dx)?),
                 Layer::Bias { .. } => unreachable!("handled above"),
             }
             kept.push(dy);

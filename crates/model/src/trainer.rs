@@ -20,7 +20,7 @@ use manifold_core::{Gpu, ParamStore, Part, Seed, Shape, Tensor};
 use manifold_motion::dataset::Dataset;
 use manifold_motion::layout::{self, CHANNELS};
 
-use crate::autoencoder::{Autoencoder, AutoencoderConfig, load_parameters};
+use crate::autoencoder::{Arch, Autoencoder, AutoencoderConfig, load_parameters};
 use crate::checkpoint::{Checkpoint, CheckpointError, Moments, Named};
 use crate::error::Error;
 use crate::footstepper::{self, Footstepper};
@@ -214,6 +214,18 @@ pub enum Kind {
     Autoencoder(AutoencoderConfig),
     Regressor,
     Footstepper,
+}
+
+impl Kind {
+    /// Adam's rate at batch 16: 1e-3 (Adam's own default, and the original's for this optimiser)
+    /// trains the ReLU networks in a few epochs where the original's 1e-5 at batch 1 took 100. The
+    /// 2015 model's stacked tanh and atanh diverge at 1e-3 and train at 1e-4.
+    pub fn default_lr(self) -> f32 {
+        match self {
+            Kind::Autoencoder(AutoencoderConfig { arch: Arch::Cae2015, .. }) => 1e-4,
+            _ => 1e-3,
+        }
+    }
 }
 
 pub struct Trainer {
@@ -572,21 +584,18 @@ fn footstep_labels(data: &Dataset, frames: usize) -> (Vec<f32>, Vec<f32>) {
     (train, validation)
 }
 
-/// The original's target statistics: the mean over time and windows, and the std over time
-/// averaged over windows (not a pooled std; spec §1.8). A constant label gets std 1.
+/// Γ's target statistics: the mean and the std over time and windows, per output. The original
+/// averaged per-clip stds over time instead (spec §1.8); over 240-frame windows, whose τ barely
+/// moves within ±100 frames, that std is tiny and blows the targets up, so the std here is pooled.
+/// A constant label gets std 1.
 fn label_statistics(labels: &[f32], frames: usize) -> ([f32; footstepper::OUTPUTS], [f32; footstepper::OUTPUTS]) {
     let (mut mean, mut std) = ([0.0f32; footstepper::OUTPUTS], [0.0f32; footstepper::OUTPUTS]);
-    let windows = labels.len() / (footstepper::OUTPUTS * frames);
     for c in 0..footstepper::OUTPUTS {
-        let (mut total, mut spread) = (0.0f64, 0.0f64);
-        for w in 0..windows {
-            let row = &labels[(w * footstepper::OUTPUTS + c) * frames..][..frames];
-            let m = row.iter().map(|&v| f64::from(v)).sum::<f64>() / frames as f64;
-            total += m;
-            spread += (row.iter().map(|&v| (f64::from(v) - m).powi(2)).sum::<f64>() / frames as f64).sqrt();
-        }
-        mean[c] = (total / windows.max(1) as f64) as f32;
-        let s = (spread / windows.max(1) as f64) as f32;
+        let values = || labels.chunks(frames).skip(c).step_by(footstepper::OUTPUTS).flatten().map(|&v| f64::from(v));
+        let n = values().count().max(1) as f64;
+        let m = values().sum::<f64>() / n;
+        let s = (values().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt() as f32;
+        mean[c] = m as f32;
         std[c] = if s > 1e-6 { s } else { 1.0 };
     }
     (mean, std)
