@@ -200,7 +200,14 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
     };
     let mut trainer = Trainer::new(&gpu, &data, kind, cae, options, resumed.as_ref().map(|(c, p)| (c, p.as_path())))?;
     let title = match &trainer.model {
-        Model::Autoencoder(m) => format!("{} CAE: reconstruction MSE (normalised)", m.config.arch.name()),
+        Model::Autoencoder(m) => {
+            let name = match m.config.arch {
+                Arch::Cae2016 => "2016 CAE",
+                Arch::Cae2016Tied => "2016 CAE, tied",
+                Arch::Cae2015 => "2015 CAE",
+            };
+            format!("{name}: reconstruction MSE (normalised)")
+        }
         Model::Regressor { .. } => "trajectory network Υ: motion MSE through the frozen decoder".into(),
         Model::Footstepper(_) => "foot-contact network Γ: gait MSE (normalised)".into(),
     };

@@ -22,7 +22,6 @@ use manifold_core::{Gpu, ParamStore, Part, Result, Seed, Shape, Tensor};
 use std::path::Path;
 
 use crate::checkpoint::{Checkpoint, CheckpointError, Named};
-use crate::init::glorot_uniform;
 use crate::net::{self, Layer, Objective, Store, Stores, Task, TrainGraph};
 
 /// Which autoencoder.
@@ -170,13 +169,7 @@ impl Autoencoder {
         let (encoder, decoder) = layers(config);
         let all = [encoder.as_slice(), decoder.as_slice()].concat();
         let store = net::store_for(gpu, &all)?;
-        let mut k = 0;
-        for layer in &all {
-            if let Layer::Conv { conv, weight, .. } = layer {
-                store.upload(gpu, Part::Value, weight, &glorot_uniform(*conv, seed.derive(k)))?;
-                k += 1;
-            }
-        }
+        crate::init::initialise(gpu, &store, &all, seed)?;
         Ok(Autoencoder { config, encoder, decoder, store })
     }
 

@@ -14,10 +14,9 @@ use std::f64::consts::PI;
 use manifold_core::ops::activation::Activation;
 use manifold_core::ops::conv1d::Conv1d;
 use manifold_core::ops::l1::weight_scale;
-use manifold_core::{Gpu, ParamStore, Part, Result, Seed, Shape, Tensor};
+use manifold_core::{Gpu, ParamStore, Result, Seed, Shape, Tensor};
 use manifold_motion::layout;
 
-use crate::init::glorot_uniform;
 use crate::net::{self, Layer, Objective, Store, Stores};
 
 /// The feature channels Γ reads.
@@ -61,13 +60,7 @@ impl Footstepper {
     pub fn new(gpu: &Gpu, seed: Seed) -> Result<Self> {
         let layers = layers(DROPOUT);
         let store = net::store_for(gpu, &layers)?;
-        let mut k = 0;
-        for layer in &layers {
-            if let Layer::Conv { conv, weight, .. } = layer {
-                store.upload(gpu, Part::Value, weight, &glorot_uniform(*conv, seed.derive(k)))?;
-                k += 1;
-            }
-        }
+        crate::init::initialise(gpu, &store, &layers, seed)?;
         Ok(Footstepper { layers, store, output_mean: [0.0; OUTPUTS], output_std: [1.0; OUTPUTS] })
     }
 

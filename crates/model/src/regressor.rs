@@ -16,7 +16,6 @@ use manifold_core::{Gpu, ParamStore, Result, Seed, Tensor};
 use manifold_motion::layout;
 
 use crate::autoencoder::Autoencoder;
-use crate::init::glorot_uniform;
 use crate::net::{self, Layer, Objective, Store, Stores};
 
 /// The feature channels Υ reads: root motion then contacts.
@@ -71,13 +70,7 @@ impl Regressor {
     pub fn new(gpu: &Gpu, hidden: usize, seed: Seed) -> Result<Self> {
         let layers = layers(hidden, 0.25);
         let store = net::store_for(gpu, &layers)?;
-        let mut k = 0;
-        for layer in &layers {
-            if let Layer::Conv { conv, weight, .. } = layer {
-                store.upload(gpu, manifold_core::Part::Value, weight, &glorot_uniform(*conv, seed.derive(k)))?;
-                k += 1;
-            }
-        }
+        crate::init::initialise(gpu, &store, &layers, seed)?;
         Ok(Regressor { layers, store })
     }
 
