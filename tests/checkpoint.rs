@@ -5,8 +5,10 @@ mod common;
 
 use common::{assert_close, gpu, shared_file};
 use manifold_core::{Shape, Tensor};
+use manifold_model::autoencoder::{Arch, AutoencoderConfig};
 use manifold_model::checkpoint::{Checkpoint, Named};
 use manifold_model::footstepper::{self, Stepping};
+use manifold_model::manifold::Manifold;
 use manifold_model::trainer::Model;
 use manifold_model::{Autoencoder, holden, npz};
 
@@ -68,6 +70,31 @@ fn imported_footstepper_reproduces_the_golden_gait_and_contacts() {
     let differ = contacts.iter().zip(&golden["contacts"].data).filter(|(a, b)| a != b).count();
     println!("contacts differ from the golden ones on {differ} of {} labels", contacts.len());
     assert!(differ * 1000 <= contacts.len(), "{differ} of {} contact labels differ (over 0.1 %)", contacts.len());
+}
+
+/// A 2015 model's checkpoint loads as a manifold and projects a clip whose length its three pooling
+/// layers do not divide: padded to a multiple of 8 and cut back.
+#[test]
+fn a_2015_checkpoint_projects_clips_of_any_length() {
+    let gpu = gpu();
+    let model = Autoencoder::new(gpu, AutoencoderConfig::cae2015(), manifold_core::Seed(3)).unwrap();
+    let checkpoint = Checkpoint {
+        arch: "cae2015".into(),
+        params: model.named_parameters(gpu, manifold_core::Part::Value).unwrap(),
+        mean: vec![0.0; 73],
+        std: vec![1.0; 73],
+        ..Checkpoint::default()
+    };
+    let path = scratch("cae2015.safetensors");
+    checkpoint.write(&path).unwrap();
+    let manifold = Manifold::load(gpu, &path).unwrap();
+    assert_eq!(manifold.model.config.arch, Arch::Cae2015);
+    assert_eq!(manifold.model.parameter_count(), model.parameter_count());
+    let frames = 101;
+    let features: Vec<f32> = (0..frames * 73).map(|i| ((i % 97) as f32 * 0.37).sin()).collect();
+    let out = manifold.reconstruct(gpu, &features).unwrap();
+    assert_eq!(out.len(), features.len());
+    assert!(out.iter().all(|v| v.is_finite()));
 }
 
 #[test]
