@@ -344,10 +344,10 @@ impl Trainer {
         let pick = |windows: &[f32]| -> Vec<f32> {
             windows.chunks(size).flat_map(|w| w[inputs.start * frames..inputs.end * frames].iter().copied()).collect()
         };
-        let (train_in, val_in) = (pick(&train), pick(&validation));
-        let (train_target, val_target, target_channels) = match &mut model {
-            Model::Autoencoder(_) => (None, None, CHANNELS),
-            Model::Regressor { .. } => (Some(train), Some(validation), CHANNELS),
+        // (inputs, targets) of each split; an autoencoder's inputs are the windows and its own targets.
+        let (train, validation, target_channels) = match &mut model {
+            Model::Autoencoder(_) => ((train, None), (validation, None), CHANNELS),
+            Model::Regressor { .. } => ((pick(&train), Some(train)), (pick(&validation), Some(validation)), CHANNELS),
             Model::Footstepper(f) => {
                 let (train_labels, val_labels) = footstep_labels(data, frames);
                 if resume.is_none() {
@@ -365,12 +365,14 @@ impl Trainer {
                         })
                         .collect()
                 };
-                (Some(norm(train_labels)), Some(norm(val_labels)), footstepper::OUTPUTS)
+                let (train, validation) =
+                    ((pick(&train), Some(norm(train_labels))), (pick(&validation), Some(norm(val_labels))));
+                (train, validation, footstepper::OUTPUTS)
             }
         };
         let shape = Shape::new(options.batch, inputs.len(), frames);
         let adam = Adam { lr: options.lr, ..Adam::default() };
-        let target = if matches!(model, Model::Autoencoder(_)) { None } else { Some(target_channels) };
+        let target = train.1.is_some().then_some(target_channels);
         let (layers, objective) = (model.layers(), model.objective(shape));
         let task = Task { layers: &layers, stores: model.stores(), target, objective: &objective };
         let mut step = TrainGraph::new(gpu, task, shape, adam, Seed(options.seed))?;
@@ -395,8 +397,8 @@ impl Trainer {
             step,
             options,
             position,
-            train: (train_in, train_target),
-            validation: (val_in, val_target),
+            train,
+            validation,
             frames,
             input_channels: inputs.len(),
             target_channels,
