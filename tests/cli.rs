@@ -466,6 +466,13 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
         assert!(dir.join(format!("{job}.loss.png")).is_file(), "train {job} wrote no loss curve");
     }
 
+    // A checkpoint resumes only its own kind of training.
+    let run = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["footstepper", "--epochs", "1", "--resume", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!run.status.success() && text(&run.stderr).contains("does not resume"), "{}", text(&run.stderr));
+
     // The trained model evaluates.
     let Some(clip) = shared::shared_file(
         "cli::train_writes_checkpoints_stops_on_ctrl_c_and_resumes",

@@ -165,12 +165,21 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
             if checkpoint.mean != data.mean || checkpoint.std != data.std {
                 bail!("{}: this checkpoint was trained on another dataset (its normalisation differs)", path.display());
             }
-            let fits = match job {
-                Job::Cae => Arch::parse(&checkpoint.arch).is_some(),
-                Job::Regressor | Job::Footstepper => checkpoint.arch == job.name(),
+            let fits = match (job, kind) {
+                (Job::Cae, Kind::Autoencoder(config)) if args.arch.is_some() || args.tied => {
+                    checkpoint.arch == config.arch.name()
+                }
+                (Job::Cae, _) => Arch::parse(&checkpoint.arch).is_some(),
+                (Job::Regressor | Job::Footstepper, _) => checkpoint.arch == job.name(),
             };
             if !fits {
-                bail!("{}: a `{}` checkpoint does not resume `train {}`", path.display(), checkpoint.arch, job.name());
+                let asked = match kind {
+                    Kind::Autoencoder(config) if args.arch.is_some() || args.tied => {
+                        format!("a {}", config.arch.name())
+                    }
+                    _ => format!("`train {}`", job.name()),
+                };
+                bail!("{}: a `{}` checkpoint does not resume {asked}", path.display(), checkpoint.arch);
             }
             Some((checkpoint, path.clone()))
         }
