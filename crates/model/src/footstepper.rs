@@ -13,7 +13,6 @@ use std::f64::consts::PI;
 
 use manifold_core::ops::activation::Activation;
 use manifold_core::ops::conv1d::Conv1d;
-use manifold_core::ops::l1::weight_scale;
 use manifold_core::{Gpu, ParamStore, Result, Seed, Shape, Tensor};
 use manifold_motion::layout;
 
@@ -65,12 +64,7 @@ impl Footstepper {
     }
 
     pub fn objective(&self) -> Objective {
-        let weight_l1 = net::parameters(&self.layers)
-            .into_iter()
-            .filter(|(_, shape)| shape.len() == 3)
-            .map(|(name, shape)| (name, weight_scale(L1, L1_LAYERS, shape.iter().product())))
-            .collect();
-        Objective { weight_l1, activation_l1: None }
+        Objective::weight_penalty(&self.layers, L1, L1_LAYERS)
     }
 
     /// Γ at inference on normalised root motion `(batch, 3, frames)`: the normalised output.
@@ -93,6 +87,21 @@ impl Footstepper {
     pub fn parameter_count(&self) -> usize {
         self.store.parameter_count()
     }
+}
+
+/// The checkpoint metadata keys of the output normalisation.
+pub const MEAN_KEY: &str = "output_mean";
+pub const STD_KEY: &str = "output_std";
+
+/// Output statistics as checkpoint metadata: comma-separated, each f32 in its shortest exact form.
+pub fn format_statistics(values: &[f32]) -> String {
+    values.iter().map(f32::to_string).collect::<Vec<_>>().join(",")
+}
+
+/// The inverse of [`format_statistics`]; None unless the text is exactly [`OUTPUTS`] numbers.
+pub fn parse_statistics(text: &str) -> Option<[f32; OUTPUTS]> {
+    let values: Vec<f32> = text.split(',').map(|v| v.trim().parse().ok()).collect::<Option<_>>()?;
+    values.try_into().ok()
 }
 
 /// The user's controls of the contact function (spec §1.9): `alpha` scales the step frequency

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use crate::autoencoder::{DECODER_BIAS, DECODER_WEIGHT, ENCODER_BIAS, ENCODER_WEIGHT};
 use crate::checkpoint::{Checkpoint, CheckpointError, Named};
-use crate::npz;
+use crate::{footstepper, npz};
 
 /// Reverses the last (time) axis of a (c_out, c_in, width) kernel.
 pub fn flip(data: &[f32], width: usize) -> Vec<f32> {
@@ -61,10 +61,10 @@ pub fn import_footstepper(
     let b1 = take(network, &weights, "L002_b", &[64, 1])?;
     let w2 = take(network, &weights, "L005_W", &[5, 64, 45])?;
     let b2 = take(network, &weights, "L006_b", &[5, 1])?;
-    let list = |v: Vec<f32>| v.iter().map(f32::to_string).collect::<Vec<_>>().join(",");
     let mut meta = released_meta("Holden et al. 2016, released network_footstepper.npz and preprocess_footstepper.npz");
-    meta.insert("output_mean".into(), list(take(preprocess, &stats, "Wmean", &[1, 5, 1])?));
-    meta.insert("output_std".into(), list(take(preprocess, &stats, "Wstd", &[1, 5, 1])?));
+    let (mean, std) = (take(preprocess, &stats, "Wmean", &[1, 5, 1])?, take(preprocess, &stats, "Wstd", &[1, 5, 1])?);
+    meta.insert(footstepper::MEAN_KEY.into(), footstepper::format_statistics(&mean));
+    meta.insert(footstepper::STD_KEY.into(), footstepper::format_statistics(&std));
     Ok(Checkpoint {
         arch: "footstepper".into(),
         params: vec![

@@ -222,6 +222,19 @@ pub struct Objective {
     pub activation_l1: Option<(usize, f32)>,
 }
 
+impl Objective {
+    /// The original's weight penalty `gamma * mean|W| / nesting` on every own kernel of `layers`
+    /// (spec §1.6), and nothing else.
+    pub fn weight_penalty(layers: &[Layer], gamma: f32, nesting: f32) -> Objective {
+        let weight_l1 = parameters(layers)
+            .into_iter()
+            .filter(|(_, shape)| shape.len() == 3)
+            .map(|(name, shape)| (name, l1::weight_scale(gamma, nesting, shape.iter().product())))
+            .collect();
+        Objective { weight_l1, activation_l1: None }
+    }
+}
+
 /// The seeds of step `t`'s random layers, in layer order (dropouts and depools alike).
 pub fn step_seed(seed: Seed, t: u64, k: usize) -> Seed {
     seed.derive(t).derive(k as u64)

@@ -11,7 +11,6 @@
 
 use manifold_core::ops::activation::Activation;
 use manifold_core::ops::conv1d::Conv1d;
-use manifold_core::ops::l1::weight_scale;
 use manifold_core::{Gpu, ParamStore, Result, Seed, Tensor};
 use manifold_motion::layout;
 
@@ -81,15 +80,7 @@ impl Regressor {
 
     /// The weight penalty on Υ's three kernels.
     pub fn objective(&self) -> Objective {
-        let weight_l1 = net::parameters(&self.layers)
-            .into_iter()
-            .filter(|(name, shape)| name.ends_with(".weight") && shape.len() == 3)
-            .map(|(name, shape)| {
-                let scale = weight_scale(L1, L1_LAYERS, shape.iter().product());
-                (name, scale)
-            })
-            .collect();
-        Objective { weight_l1, activation_l1: None }
+        Objective::weight_penalty(&self.layers, L1, L1_LAYERS)
     }
 
     /// Υ(x): normalised trajectory and contacts `(batch, 7, frames)` to hidden units.

@@ -171,16 +171,13 @@ impl Model {
             "footstepper" => {
                 let mut f = Footstepper::new(gpu, Seed(0))?;
                 load_parameters(gpu, &f.store, checkpoint, path)?;
-                let stats = |key: &str| -> Result<[f32; footstepper::OUTPUTS], Error> {
-                    let values: Vec<f32> = checkpoint
-                        .meta
-                        .get(key)
-                        .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
-                        .unwrap_or_default();
-                    values.try_into().map_err(|_| fail(format!("no {} numbers in `{key}`", footstepper::OUTPUTS)))
+                let stats = |key: &str| {
+                    let text = checkpoint.meta.get(key).map_or("", String::as_str);
+                    footstepper::parse_statistics(text)
+                        .ok_or_else(|| fail(format!("`{key}` is `{text}`, not {} numbers", footstepper::OUTPUTS)))
                 };
-                f.output_mean = stats("output_mean")?;
-                f.output_std = stats("output_std")?;
+                f.output_mean = stats(footstepper::MEAN_KEY)?;
+                f.output_std = stats(footstepper::STD_KEY)?;
                 Ok(Model::Footstepper(f))
             }
             _ => Ok(Model::Autoencoder(Autoencoder::from_checkpoint(gpu, checkpoint, path)?)),
@@ -386,9 +383,8 @@ impl Trainer {
         match &model {
             Model::Regressor { cae, .. } => meta.push(("cae_arch".into(), cae.config.arch.name().into())),
             Model::Footstepper(f) => {
-                let list = |v: &[f32]| v.iter().map(f32::to_string).collect::<Vec<_>>().join(",");
-                meta.push(("output_mean".into(), list(&f.output_mean)));
-                meta.push(("output_std".into(), list(&f.output_std)));
+                meta.push((footstepper::MEAN_KEY.into(), footstepper::format_statistics(&f.output_mean)));
+                meta.push((footstepper::STD_KEY.into(), footstepper::format_statistics(&f.output_std)));
             }
             Model::Autoencoder(_) => {}
         }
