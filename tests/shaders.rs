@@ -55,6 +55,12 @@ fn params_size(kernel: Kernel) -> usize {
         PackBlocks | PackFrames => size_of::<ops::pack::Params>(),
         FmaPeak => size_of::<ops::fma::Params>(),
         BiasForward | BiasBackward => size_of::<ops::bias::Params>(),
+        ChannelMseForward | ChannelMseBackward => size_of::<ops::channel_mse::Params>(),
+        InterleaveForward | InterleaveBackward => size_of::<ops::interleave::Params>(),
+        FootSlidingForward | FootSlidingBackward => size_of::<ops::foot_sliding::Params>(),
+        BoneLengthForward | BoneLengthBackward => size_of::<ops::bone_length::Params>(),
+        PinForward | PinBackward => size_of::<ops::pin::Params>(),
+        RootPathForward | RootPathBackward => size_of::<ops::root_path::Params>(),
     }
 }
 

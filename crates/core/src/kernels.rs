@@ -17,10 +17,16 @@ pub enum Shader {
     Pack,
     Fma,
     Bias,
+    ChannelMse,
+    Interleave,
+    FootSliding,
+    BoneLength,
+    Pin,
+    RootPath,
 }
 
 impl Shader {
-    pub const ALL: [Shader; 13] = [
+    pub const ALL: [Shader; 19] = [
         Shader::Conv1d,
         Shader::MaxPool,
         Shader::Depool,
@@ -34,6 +40,12 @@ impl Shader {
         Shader::Pack,
         Shader::Fma,
         Shader::Bias,
+        Shader::ChannelMse,
+        Shader::Interleave,
+        Shader::FootSliding,
+        Shader::BoneLength,
+        Shader::Pin,
+        Shader::RootPath,
     ];
 
     /// File name under `shaders/`.
@@ -52,6 +64,12 @@ impl Shader {
             Shader::Pack => "pack.wgsl",
             Shader::Fma => "fma.wgsl",
             Shader::Bias => "bias.wgsl",
+            Shader::ChannelMse => "channel_mse.wgsl",
+            Shader::Interleave => "interleave.wgsl",
+            Shader::FootSliding => "foot_sliding.wgsl",
+            Shader::BoneLength => "bone_length.wgsl",
+            Shader::Pin => "pin.wgsl",
+            Shader::RootPath => "root_path.wgsl",
         }
     }
 
@@ -70,6 +88,12 @@ impl Shader {
             Shader::Pack => include_str!("../../../shaders/pack.wgsl"),
             Shader::Fma => include_str!("../../../shaders/fma.wgsl"),
             Shader::Bias => include_str!("../../../shaders/bias.wgsl"),
+            Shader::ChannelMse => include_str!("../../../shaders/channel_mse.wgsl"),
+            Shader::Interleave => include_str!("../../../shaders/interleave.wgsl"),
+            Shader::FootSliding => include_str!("../../../shaders/foot_sliding.wgsl"),
+            Shader::BoneLength => include_str!("../../../shaders/bone_length.wgsl"),
+            Shader::Pin => include_str!("../../../shaders/pin.wgsl"),
+            Shader::RootPath => include_str!("../../../shaders/root_path.wgsl"),
         }
     }
 }
@@ -112,10 +136,22 @@ pub enum Kernel {
     FmaPeak,
     BiasForward,
     BiasBackward,
+    ChannelMseForward,
+    ChannelMseBackward,
+    InterleaveForward,
+    InterleaveBackward,
+    FootSlidingForward,
+    FootSlidingBackward,
+    BoneLengthForward,
+    BoneLengthBackward,
+    PinForward,
+    PinBackward,
+    RootPathForward,
+    RootPathBackward,
 }
 
 impl Kernel {
-    pub const ALL: [Kernel; 25] = [
+    pub const ALL: [Kernel; 37] = [
         Kernel::Conv1dForward,
         Kernel::Conv1dBackwardInput,
         Kernel::Conv1dBackwardWeight,
@@ -141,6 +177,18 @@ impl Kernel {
         Kernel::FmaPeak,
         Kernel::BiasForward,
         Kernel::BiasBackward,
+        Kernel::ChannelMseForward,
+        Kernel::ChannelMseBackward,
+        Kernel::InterleaveForward,
+        Kernel::InterleaveBackward,
+        Kernel::FootSlidingForward,
+        Kernel::FootSlidingBackward,
+        Kernel::BoneLengthForward,
+        Kernel::BoneLengthBackward,
+        Kernel::PinForward,
+        Kernel::PinBackward,
+        Kernel::RootPathForward,
+        Kernel::RootPathBackward,
     ];
 
     pub fn shader(self) -> Shader {
@@ -159,6 +207,12 @@ impl Kernel {
             PackBlocks | PackFrames => Shader::Pack,
             FmaPeak => Shader::Fma,
             BiasForward | BiasBackward => Shader::Bias,
+            ChannelMseForward | ChannelMseBackward => Shader::ChannelMse,
+            InterleaveForward | InterleaveBackward => Shader::Interleave,
+            FootSlidingForward | FootSlidingBackward => Shader::FootSliding,
+            BoneLengthForward | BoneLengthBackward => Shader::BoneLength,
+            PinForward | PinBackward => Shader::Pin,
+            RootPathForward | RootPathBackward => Shader::RootPath,
         }
     }
 
@@ -167,12 +221,14 @@ impl Kernel {
         use Kernel::*;
         match self {
             Conv1dForward | MaxPoolForward | DepoolForward | ActivationForward | DropoutForward | MseForward
-            | L1Forward | GramForward | BiasForward => "forward",
+            | L1Forward | GramForward | BiasForward | ChannelMseForward | InterleaveForward | FootSlidingForward
+            | BoneLengthForward | PinForward | RootPathForward => "forward",
             Conv1dBackwardInput => "backward_input",
             Conv1dBackwardWeight => "backward_weight",
             Conv1dBackwardBias => "backward_bias",
             MaxPoolBackward | DepoolBackward | ActivationBackward | DropoutBackward | MseBackward | L1Backward
-            | GramBackward | BiasBackward => "backward",
+            | GramBackward | BiasBackward | ChannelMseBackward | InterleaveBackward | FootSlidingBackward
+            | BoneLengthBackward | PinBackward | RootPathBackward => "backward",
             ReduceSum => "sum",
             AdamStep => "step",
             PackBlocks => "blocks",
@@ -228,6 +284,26 @@ impl Kernel {
             BiasForward => &[(0, Uniform), (1, ReadWrite), (2, Read)],
             // params, dy, db
             BiasBackward => &[(0, Uniform), (3, Read), (4, ReadWrite)],
+            // params, x, target, partials
+            ChannelMseForward => &[(0, Uniform), (1, Read), (2, Read), (3, ReadWrite)],
+            // params, x, target, dx
+            ChannelMseBackward => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
+            // params, y, scale, offset, v
+            InterleaveForward => &[(0, Uniform), (1, Read), (2, Read), (3, Read), (4, ReadWrite)],
+            // params, scale, dv, dy
+            InterleaveBackward => &[(0, Uniform), (2, Read), (5, Read), (6, ReadWrite)],
+            // params, v, contacts (or bones), partials
+            FootSlidingForward | BoneLengthForward => &[(0, Uniform), (1, Read), (2, Read), (3, ReadWrite)],
+            // params, v, contacts (or bones), dv
+            FootSlidingBackward | BoneLengthBackward => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
+            // params, v, pins, path, partials
+            PinForward => &[(0, Uniform), (1, Read), (2, Read), (3, Read), (4, ReadWrite)],
+            // params, v, pins, path, dv, dpath
+            PinBackward => &[(0, Uniform), (1, Read), (2, Read), (3, Read), (5, ReadWrite), (6, ReadWrite)],
+            // params, v, path
+            RootPathForward => &[(0, Uniform), (1, Read), (2, ReadWrite)],
+            // params, v, path, dpath, dv
+            RootPathBackward => &[(0, Uniform), (1, Read), (3, Read), (4, Read), (5, ReadWrite)],
         }
     }
 }

@@ -2,8 +2,8 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::error::Result;
-use crate::gpu::{Dispatch, Gpu};
+use crate::error::{Result, shape_error};
+use crate::gpu::{Dispatch, Gpu, View};
 use crate::kernels::Kernel;
 use crate::ops::groups_for;
 use crate::params::{ParamStore, Part};
@@ -64,12 +64,18 @@ impl Adam {
 /// One Adam step over every parameter in `store`, for step `t` (from 1). Advance `t` with
 /// [`Dispatch::set_params`] and [`Adam::params`].
 pub fn step(gpu: &Gpu, adam: Adam, store: &ParamStore, t: u64) -> Result<Dispatch> {
-    let p = adam.params(store.len(), t);
-    let groups = gpu.grid(groups_for(store.len()));
-    gpu.dispatch(
-        Kernel::AdamStep,
-        &p,
-        &[store.all(Part::Value), store.all(Part::Grad), store.all(Part::FirstMoment), store.all(Part::SecondMoment)],
-        groups,
-    )
+    let parts = [Part::Value, Part::Grad, Part::FirstMoment, Part::SecondMoment].map(|part| store.all(part));
+    step_views(gpu, adam, parts, t)
+}
+
+/// One Adam step over buffers of the same length outside a parameter store: `[value, grad, m, v]`
+/// (the editor's hidden units).
+pub fn step_views(gpu: &Gpu, adam: Adam, views: [View<'_>; 4], t: u64) -> Result<Dispatch> {
+    let count = (views[0].size / 4) as usize;
+    if let Some(other) = views.iter().find(|v| v.size != views[0].size) {
+        return Err(shape_error("adam buffers", count, other.size / 4));
+    }
+    let p = adam.params(count, t);
+    let groups = gpu.grid(groups_for(count));
+    gpu.dispatch(Kernel::AdamStep, &p, &views, groups)
 }

@@ -4,16 +4,22 @@
 pub mod activation;
 pub mod adam;
 pub mod bias;
+pub mod bone_length;
+pub mod channel_mse;
 pub mod conv1d;
 pub mod depool;
 pub mod dropout;
 pub mod fma;
+pub mod foot_sliding;
 pub mod gram;
+pub mod interleave;
 pub mod l1;
 pub mod maxpool;
 pub mod mse;
 pub mod pack;
+pub mod pin;
 pub mod reduce;
+pub mod root_path;
 
 /// Workgroup size of every element-wise kernel (`const WG` in the WGSL files).
 pub(crate) const WG: u32 = 64;

@@ -4,10 +4,16 @@
 pub mod activation;
 pub mod adam;
 pub mod bias;
+pub mod bone_length;
+pub mod channel_mse;
 pub mod conv1d;
 pub mod depool;
 pub mod dropout;
+pub mod foot_sliding;
 pub mod gram;
+pub mod interleave;
 pub mod l1;
 pub mod maxpool;
 pub mod mse;
+pub mod pin;
+pub mod root_path;

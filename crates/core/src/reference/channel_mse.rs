@@ -1,0 +1,40 @@
+//! `loss = weight * mean((x[:, range, :] - target)^2)` and its gradient with respect to x.
+
+use std::ops::Range;
+
+use crate::tensor::Shape;
+
+pub fn forward(
+    shape: Shape,
+    x: &[f32], // (batch, channels, frames)
+    range: Range<usize>,
+    target: &[f32], // (batch, range.len(), frames)
+    weight: f32,
+) -> f32 {
+    let mut sum = 0.0f64;
+    for n in 0..shape.batch {
+        for (k, c) in range.clone().enumerate() {
+            for t in 0..shape.frames {
+                let d =
+                    x[(n * shape.channels + c) * shape.frames + t] - target[(n * range.len() + k) * shape.frames + t];
+                sum += f64::from(d) * f64::from(d);
+            }
+        }
+    }
+    (f64::from(weight) * sum / (shape.batch * range.len() * shape.frames) as f64) as f32
+}
+
+/// Returns dx `(batch, channels, frames)`: zero outside the range.
+pub fn backward(shape: Shape, x: &[f32], range: Range<usize>, target: &[f32], weight: f32) -> Vec<f32> {
+    let scale = weight / (shape.batch * range.len() * shape.frames) as f32;
+    let mut dx = vec![0.0; shape.len()];
+    for n in 0..shape.batch {
+        for (k, c) in range.clone().enumerate() {
+            for t in 0..shape.frames {
+                let i = (n * shape.channels + c) * shape.frames + t;
+                dx[i] = 2.0 * scale * (x[i] - target[(n * range.len() + k) * shape.frames + t]);
+            }
+        }
+    }
+    dx
+}
