@@ -1,0 +1,336 @@
+//! The editing graph (spec §1.10): the folded decoder at inference, its backward to the hidden units
+//! only, the cost terms and their gradients, and Adam on H, built once for a model, a cost and a
+//! frame count, and recorded into as few submits as the device allows.
+//!
+//! One iteration is: H → conv (folded decoder) → interleave (× std + mean) = V; the terms' gradients
+//! with respect to V (the first clears dV); back through interleave and the conv to dH (plus the
+//! content term); one Adam step. The cost values are computed only when asked (a trace, or the end).
+
+use manifold_core::ops::adam::{self, Adam};
+use manifold_core::ops::bone_length::{self, Bones};
+use manifold_core::ops::pin::{self, Pins};
+use manifold_core::ops::reduce::Losses;
+use manifold_core::ops::{channel_mse, conv1d, foot_sliding, interleave, root_path};
+use manifold_core::{Dispatch, Gpu, Shape, Tensor};
+use manifold_motion::layout::{self, CHANNELS};
+
+use crate::cost::{self, Cost, TRAJECTORY_SCALE, Term};
+use crate::decoder::Folded;
+use crate::error::{Error, Result};
+
+/// Adam on the hidden units as the original edits (spec §1.10): lr 0.01, β (0.9, 0.999), ε 1e-5.
+pub const EDIT_ADAM: Adam = Adam { lr: 0.01, beta1: 0.9, beta2: 0.999, eps: 1e-5 };
+
+/// Iterations recorded into one submit at most, so one command buffer never runs for long.
+pub const ITERATIONS_PER_SUBMIT: usize = 50;
+
+/// The cost terms' values after some iterations.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TracePoint {
+    pub iteration: u64,
+    /// Each term's weighted value, in the cost's order.
+    pub terms: Vec<f32>,
+}
+
+pub struct EditGraph {
+    frames: usize,
+    hidden: Tensor,
+    motion: Tensor,
+    decode: Vec<Dispatch>,
+    gradient: Vec<Dispatch>,
+    evaluate: Vec<Dispatch>,
+    once: Vec<Dispatch>,
+    adam: Vec<Dispatch>,
+    settings: Adam,
+    /// H's gradient and Adam's moments, bound by every Adam dispatch.
+    moments: [Tensor; 3],
+    losses: Losses,
+    names: Vec<&'static str>,
+    steps: u64,
+    // Buffers the dispatches bind.
+    _keep: (Vec<Tensor>, Vec<Bones>, Vec<Pins>),
+}
+
+fn fail(what: &str, problem: String) -> Error {
+    Error::Input { what: what.to_string(), problem }
+}
+
+impl EditGraph {
+    /// A graph for a clip of `frames` frames (even) starting from hidden units `h0` `(hidden,
+    /// frames / 2)`, decoded by `decoder` with the normalisation `mean`, `std` (CHANNELS each).
+    pub fn new(
+        gpu: &Gpu,
+        decoder: &Folded,
+        mean: &[f32],
+        std: &[f32],
+        h0: &[f32],
+        frames: usize,
+        cost: &Cost,
+        settings: Adam,
+    ) -> Result<EditGraph> {
+        let channels = decoder.channels;
+        if channels != CHANNELS || mean.len() != CHANNELS || std.len() != CHANNELS {
+            return Err(fail(
+                "decoder",
+                format!("{channels} channels and {} statistics; expected {CHANNELS}", mean.len()),
+            ));
+        }
+        if frames == 0 || frames % 2 != 0 {
+            return Err(fail("clip", format!("{frames} frames; the editor needs a positive even count")));
+        }
+        let half = frames / 2;
+        let hidden_shape = Shape::new(1, decoder.conv.c_in, half);
+        if h0.len() != hidden_shape.len() {
+            return Err(fail("hidden units", format!("{} values, expected {}", h0.len(), hidden_shape.len())));
+        }
+        let v_shape = Shape::new(1, channels, frames);
+        let zeros = |s: Shape| Tensor::zeros(gpu, s);
+        let upload = |data: &[f32], s: Shape| Tensor::from_slice(gpu, s, data);
+        let check = |what: &str, data: &[f32], s: Shape| {
+            if data.len() == s.len() {
+                Ok(())
+            } else {
+                Err(fail(what, format!("{} values, expected {}", data.len(), s.len())))
+            }
+        };
+
+        let hidden = upload(h0, hidden_shape)?;
+        let moments = [zeros(hidden_shape)?, zeros(hidden_shape)?, zeros(hidden_shape)?];
+        let weight = upload(&decoder.weight, Shape::new(1, 1, decoder.weight.len()))?;
+        let bias = upload(&decoder.bias, Shape::new(1, 1, decoder.bias.len()))?;
+        let (std_t, mean_t) = (upload(std, Shape::new(1, channels, 1))?, upload(mean, Shape::new(1, channels, 1))?);
+        let phases = zeros(Shape::new(1, 2 * channels, half))?;
+        let motion = zeros(v_shape)?;
+        let dv = zeros(v_shape)?;
+        let dphases = zeros(Shape::new(1, 2 * channels, half))?;
+        let path = zeros(v_shape.with_channels(3))?;
+        let dpath = zeros(v_shape.with_channels(3))?;
+
+        // Decode: the weight blocking runs once; the padding and the conv every iteration.
+        let [pad, block, conv] = conv1d::forward(gpu, decoder.conv, &hidden, weight.view(), bias.view(), &phases)?;
+        let mut once = vec![block];
+        let mut decode = vec![pad, conv, interleave::forward(gpu, &phases, std_t.view(), mean_t.view(), &motion)?];
+
+        let mut keep = Vec::new();
+        let (mut bones_kept, mut pins_kept) = (Vec::new(), Vec::new());
+        let mut names = Vec::new();
+        let losses = Losses::new(gpu, cost.terms.len().max(1))?;
+        let mut evaluate = Vec::new();
+        let mut v_gradient = Vec::new();
+        let mut h_gradient = Vec::new();
+        let mut world = false;
+        for (slot, (w, term)) in cost.terms.iter().enumerate() {
+            names.push(term.name());
+            let clears = v_gradient.is_empty();
+            match term {
+                Term::Trajectory { target } => {
+                    check("trajectory target", target, v_shape.with_channels(3))?;
+                    let t = upload(target, v_shape.with_channels(3))?;
+                    let (range, weight) = (layout::ROOT_MOTION, w * TRAJECTORY_SCALE);
+                    evaluate.extend(channel_mse::forward(gpu, &motion, range.clone(), &t, weight, &losses, slot)?);
+                    v_gradient.push(channel_mse::backward(gpu, &motion, range, &t, weight, &dv, !clears)?);
+                    keep.push(t);
+                }
+                Term::FootSliding { contacts } => {
+                    check("contacts", contacts, v_shape.with_channels(4))?;
+                    let c = upload(contacts, v_shape.with_channels(4))?;
+                    if clears {
+                        v_gradient.push(clear(gpu, &motion, &dv, &mut keep)?);
+                    }
+                    evaluate.extend(foot_sliding::forward(gpu, cost::feet(), &motion, &c, *w, &losses, slot)?);
+                    v_gradient.push(foot_sliding::backward(gpu, cost::feet(), &motion, &c, *w, &dv)?);
+                    keep.push(c);
+                }
+                Term::BoneLengths { lengths } => {
+                    let b = Bones::new(gpu, &cost::bones(lengths))?;
+                    if clears {
+                        v_gradient.push(clear(gpu, &motion, &dv, &mut keep)?);
+                    }
+                    evaluate.extend(bone_length::forward(gpu, &b, &motion, *w, &losses, slot)?);
+                    v_gradient.push(bone_length::backward(gpu, &b, &motion, *w, &dv)?);
+                    bones_kept.push(b);
+                }
+                Term::Pins(list) => {
+                    let weighted: Vec<_> = list.iter().map(|p| pin::Pin { weight: p.weight * w, ..*p }).collect();
+                    if let Some(p) = weighted.iter().find(|p| p.last >= frames || p.first > p.last) {
+                        return Err(fail(
+                            "pin",
+                            format!("frames {}..={} outside the clip's 0..{frames}", p.first, p.last),
+                        ));
+                    }
+                    let p = Pins::new(gpu, &weighted)?;
+                    if clears {
+                        v_gradient.push(clear(gpu, &motion, &dv, &mut keep)?);
+                    }
+                    evaluate.extend(pin::forward(gpu, &p, &motion, &path, &losses, slot)?);
+                    v_gradient.push(pin::backward(gpu, &p, &motion, &path, &dv, &dpath)?);
+                    if p.world() {
+                        world = true;
+                        v_gradient.push(root_path::backward(gpu, cost::root(), &motion, &path, &dpath, &dv)?);
+                    }
+                    pins_kept.push(p);
+                }
+                Term::Content { hidden: target } => {
+                    check("content hidden units", target, hidden_shape)?;
+                    let t = upload(target, hidden_shape)?;
+                    let range = 0..hidden_shape.channels;
+                    evaluate.extend(channel_mse::forward(gpu, &hidden, range.clone(), &t, *w, &losses, slot)?);
+                    h_gradient.push((t, *w));
+                }
+            }
+        }
+        if world {
+            decode.push(root_path::forward(gpu, cost::root(), &motion, &path)?);
+        }
+        let mut gradient = v_gradient;
+        let dh = &moments[0];
+        let back_through_decoder = !gradient.is_empty();
+        if back_through_decoder {
+            gradient.push(interleave::backward(gpu, &dv, std_t.view(), &dphases)?);
+            let [pad, block, conv] = conv1d::backward_input(gpu, decoder.conv, &dphases, weight.view(), dh)?;
+            once.push(block);
+            gradient.extend([pad, conv]);
+        }
+        for (target, w) in &h_gradient {
+            let range = 0..hidden_shape.channels;
+            gradient.push(channel_mse::backward(gpu, &hidden, range, target, *w, dh, back_through_decoder)?);
+        }
+        if gradient.is_empty() {
+            return Err(fail("cost", "no terms to minimise".into()));
+        }
+        keep.extend(h_gradient.into_iter().map(|(t, _)| t));
+        keep.extend([weight, bias, std_t, mean_t, phases, dv, dphases, path, dpath]);
+        Ok(EditGraph {
+            frames,
+            hidden,
+            motion,
+            decode,
+            gradient,
+            evaluate,
+            once,
+            adam: Vec::new(),
+            settings,
+            moments,
+            losses,
+            names,
+            steps: 0,
+            _keep: (keep, bones_kept, pins_kept),
+        })
+    }
+
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// The terms' names, in the order [`TracePoint::terms`] lists them.
+    pub fn term_names(&self) -> &[&'static str] {
+        &self.names
+    }
+
+    pub fn iterations(&self) -> u64 {
+        self.steps
+    }
+
+    /// Dispatches recorded per iteration.
+    pub fn dispatches_per_iteration(&self) -> usize {
+        self.decode.len() + self.gradient.len() + 1
+    }
+
+    fn adam_for(&mut self, gpu: &Gpu, t: u64) -> Result<()> {
+        while self.adam.len() < t as usize {
+            let step = self.adam.len() as u64 + 1;
+            let [dh, m, v] = &self.moments;
+            let views = [self.hidden.view(), dh.view(), m.view(), v.view()];
+            self.adam.push(adam::step_views(gpu, self.settings, views, step)?);
+        }
+        Ok(())
+    }
+
+    /// Runs `iterations` more Adam steps on H, at most [`ITERATIONS_PER_SUBMIT`] to a submit. With
+    /// `trace_every` > 0 it also evaluates the cost after every that many iterations.
+    pub fn run(&mut self, gpu: &Gpu, iterations: usize, trace_every: usize) -> Result<Vec<TracePoint>> {
+        let mut trace = Vec::new();
+        let mut done = 0;
+        self.adam_for(gpu, self.steps + iterations as u64)?;
+        while done < iterations {
+            let mut chunk = ITERATIONS_PER_SUBMIT.min(iterations - done);
+            if trace_every > 0 {
+                chunk = chunk.min(trace_every - (self.steps as usize % trace_every));
+            }
+            let mut list: Vec<&Dispatch> = Vec::new();
+            if self.steps == 0 {
+                list.extend(&self.once);
+            }
+            for k in 0..chunk as u64 {
+                list.extend(self.decode.iter().chain(&self.gradient));
+                list.push(&self.adam[(self.steps + k) as usize]);
+            }
+            gpu.submit(list)?;
+            self.steps += chunk as u64;
+            done += chunk;
+            if trace_every > 0 && self.steps as usize % trace_every == 0 {
+                let terms = self.cost(gpu)?;
+                trace.push(TracePoint { iteration: self.steps, terms });
+            }
+        }
+        gpu.wait()?;
+        Ok(trace)
+    }
+
+    /// The cost terms' weighted values at the current H.
+    pub fn cost(&self, gpu: &Gpu) -> Result<Vec<f32>> {
+        let mut list: Vec<&Dispatch> = Vec::new();
+        if self.steps == 0 {
+            list.extend(&self.once);
+        }
+        list.extend(self.decode.iter().chain(&self.evaluate));
+        gpu.run(list)?;
+        let mut values = self.losses.read(gpu)?;
+        values.truncate(self.names.len());
+        Ok(values)
+    }
+
+    /// dCost/dH at the current H, without a step.
+    pub fn gradient(&self, gpu: &Gpu) -> Result<Vec<f32>> {
+        let mut list: Vec<&Dispatch> = Vec::new();
+        if self.steps == 0 {
+            list.extend(&self.once);
+        }
+        list.extend(self.decode.iter().chain(&self.gradient));
+        gpu.run(list)?;
+        Ok(self.moments[0].download(gpu)?)
+    }
+
+    /// V(H) at the current H, frame-major `(frames, CHANNELS)`, in feature units.
+    pub fn motion(&self, gpu: &Gpu) -> Result<Vec<f32>> {
+        let mut list: Vec<&Dispatch> = Vec::new();
+        if self.steps == 0 {
+            list.extend(&self.once);
+        }
+        list.extend(&self.decode);
+        gpu.run(list)?;
+        let v = self.motion.download(gpu)?;
+        let mut out = vec![0.0; v.len()];
+        for c in 0..CHANNELS {
+            for t in 0..self.frames {
+                out[t * CHANNELS + c] = v[c * self.frames + t];
+            }
+        }
+        Ok(out)
+    }
+
+    /// The current hidden units `(hidden, frames / 2)`.
+    pub fn hidden(&self, gpu: &Gpu) -> Result<Vec<f32>> {
+        Ok(self.hidden.download(gpu)?)
+    }
+}
+
+/// A dispatch that zeroes dV: the channel MSE's backward with weight 0 over the root's channels,
+/// which writes every element (0 outside its range).
+fn clear(gpu: &Gpu, motion: &Tensor, dv: &Tensor, keep: &mut Vec<Tensor>) -> Result<Dispatch> {
+    let range = layout::ROOT_MOTION;
+    let zero = Tensor::zeros(gpu, motion.shape().with_channels(range.len()))?;
+    let d = channel_mse::backward(gpu, motion, range, &zero, 0.0, dv, false)?;
+    keep.push(zero);
+    Ok(d)
+}

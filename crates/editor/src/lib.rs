@@ -1,0 +1,32 @@
+//! Editing motion in a manifold's hidden space (Holden, Saito, Komura 2016 §7; spec §1.10): start
+//! from hidden units H (a clip's encoding, or the trajectory network's output), and move H alone by
+//! Adam so that the decoded motion V(H) = Φ†(H)·std + mean satisfies a cost: feet that do not
+//! slide, bones that keep their length, a trajectory, joints pinned in place, hidden units near a
+//! content clip's.
+//!
+//! | piece | where |
+//! |---|---|
+//! | the decoder, its spread depool folded into the conv | [`decoder`] |
+//! | cost terms and the skeleton's channels | [`cost`] |
+//! | the GPU graph: decode, gradients, Adam on H, in few submits | [`graph`] |
+//! | the same cost and gradient from the engine's CPU references | [`reference`] |
+//! | clips longer than one pass: overlapping chunks, blended seams | [`chunks`] |
+//!
+//! Why a graph of its own rather than the model crate's `TrainGraph`: training and editing
+//! differentiate different things. A training step differentiates a loss with respect to weights
+//! and runs every layer; editing differentiates a cost of the decoder's output with respect to the
+//! decoder's *input*, through one frozen linear layer, and runs hundreds of times on one clip. The
+//! model crate owns the networks; the editor owns what is done with a decoder, and folds that
+//! decoder into the form that suits it (half the work, [`decoder`]).
+
+pub mod chunks;
+pub mod cost;
+pub mod decoder;
+pub mod error;
+pub mod graph;
+pub mod reference;
+
+pub use cost::{Cost, Term};
+pub use decoder::Decoder;
+pub use error::{Error, Result};
+pub use graph::{EDIT_ADAM, EditGraph};

@@ -1,0 +1,70 @@
+//! The editor's cost and its gradient with respect to H composed from the engine's CPU references,
+//! through the unfolded decoder (spread depool, then the conv): the specification the folded GPU
+//! graph is held to.
+
+use manifold_core::ops::depool::Depool;
+use manifold_core::reference as r;
+use manifold_core::{Shape, ops::pin};
+use manifold_motion::layout::{self, CHANNELS};
+
+use crate::cost::{self, Cost, TRAJECTORY_SCALE, Term};
+use crate::decoder::Decoder;
+
+/// V(H) `(1, CHANNELS, frames)`, channel-major.
+pub fn decode(decoder: &Decoder, mean: &[f32], std: &[f32], h: &[f32], frames: usize) -> Vec<f32> {
+    let up = r::depool::forward(Depool::Spread, h);
+    let y = r::conv1d::forward(decoder.conv, 1, frames, &up, &decoder.weight, &decoder.bias);
+    y.iter().enumerate().map(|(i, &v)| v * std[i / frames] + mean[i / frames]).collect()
+}
+
+/// Each term's weighted value, and dCost/dH, at `h` `(hidden, frames / 2)`.
+pub fn cost(
+    decoder: &Decoder,
+    mean: &[f32],
+    std: &[f32],
+    h: &[f32],
+    frames: usize,
+    cost: &Cost,
+) -> (Vec<f32>, Vec<f32>) {
+    let v = decode(decoder, mean, std, h, frames);
+    let shape = Shape::new(1, CHANNELS, frames);
+    let mut dv = vec![0.0f32; v.len()];
+    let mut dh = vec![0.0f32; h.len()];
+    let mut values = Vec::new();
+    let add = |sum: &mut [f32], more: &[f32]| sum.iter_mut().zip(more).for_each(|(a, b)| *a += b);
+    for (w, term) in &cost.terms {
+        match term {
+            Term::Trajectory { target } => {
+                let range = layout::ROOT_MOTION;
+                values.push(r::channel_mse::forward(shape, &v, range.clone(), target, w * TRAJECTORY_SCALE));
+                add(&mut dv, &r::channel_mse::backward(shape, &v, range, target, w * TRAJECTORY_SCALE));
+            }
+            Term::FootSliding { contacts } => {
+                values.push(r::foot_sliding::forward(cost::feet(), shape, &v, contacts, *w));
+                add(&mut dv, &r::foot_sliding::backward(cost::feet(), shape, &v, contacts, *w));
+            }
+            Term::BoneLengths { lengths } => {
+                let bones = cost::bones(lengths);
+                values.push(r::bone_length::forward(&bones, shape, &v, *w));
+                add(&mut dv, &r::bone_length::backward(&bones, shape, &v, *w));
+            }
+            Term::Pins(list) => {
+                let pins: Vec<_> = list.iter().map(|p| pin::Pin { weight: p.weight * w, ..*p }).collect();
+                let path = r::root_path::forward(cost::root(), shape, &v);
+                values.push(r::pin::forward(&pins, shape, &v, &path));
+                let (direct, dpath) = r::pin::backward(&pins, shape, &v, &path);
+                add(&mut dv, &direct);
+                add(&mut dv, &r::root_path::backward(cost::root(), shape, &v, &dpath));
+            }
+            Term::Content { hidden } => {
+                let hs = Shape::new(1, decoder.conv.c_in, frames / 2);
+                values.push(r::channel_mse::forward(hs, h, 0..hs.channels, hidden, *w));
+                add(&mut dh, &r::channel_mse::backward(hs, h, 0..hs.channels, hidden, *w));
+            }
+        }
+    }
+    let dy: Vec<f32> = dv.iter().enumerate().map(|(i, &g)| g * std[i / frames]).collect();
+    let dup = r::conv1d::backward_input(decoder.conv, 1, frames, &dy, &decoder.weight);
+    add(&mut dh, &r::depool::backward(Depool::Spread, &dup));
+    (values, dh)
+}

@@ -1,0 +1,137 @@
+//! The editing engine: the folded decoder against the unfolded one and against the model's own
+//! inference, the composed cost's gradient with respect to H against finite differences, the GPU
+//! graph against that reference, and an edit that puts sliding feet back on the ground.
+
+mod common;
+
+use common::{assert_close, assert_gradient, gpu, seeded, shared_file};
+use manifold_core::ops::pin::{Pin, Space};
+use manifold_core::{Seed, Shape, Tensor};
+use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Term, cost, reference};
+use manifold_model::autoencoder::{Arch, Autoencoder, AutoencoderConfig};
+use manifold_motion::features::{self, Quirks};
+use manifold_motion::layout::{self, CHANNELS};
+use manifold_motion::{canonical, metrics, synth};
+
+const HIDDEN: usize = 12;
+const FRAMES: usize = 38;
+
+fn small(arch: Arch) -> Autoencoder {
+    let config = AutoencoderConfig { arch, hidden: HIDDEN, ..AutoencoderConfig::of(arch) };
+    Autoencoder::new(gpu(), config, Seed(3)).unwrap()
+}
+
+fn statistics() -> (Vec<f32>, Vec<f32>) {
+    let mean = seeded(CHANNELS, 1).iter().map(|v| 5.0 * v).collect();
+    let std = seeded(CHANNELS, 2).iter().map(|v| 1.0 + 0.5 * v).collect();
+    (mean, std)
+}
+
+#[test]
+fn folded_decoder_matches_the_models_own_inference() {
+    let gpu = gpu();
+    for arch in [Arch::Cae2016, Arch::Cae2016Tied] {
+        let model = small(arch);
+        // Make the decoder bias count too.
+        let bias = seeded(CHANNELS, 9);
+        model.store.upload(gpu, manifold_core::Part::Value, manifold_model::autoencoder::DECODER_BIAS, &bias).unwrap();
+        let decoder = Decoder::of(gpu, &model).unwrap();
+        let h = seeded(HIDDEN * FRAMES / 2, 4);
+        let ht = Tensor::from_slice(gpu, Shape::new(1, HIDDEN, FRAMES / 2), &h).unwrap();
+        let want = model.decode(gpu, &ht).unwrap().download(gpu).unwrap();
+        let (mean, std) = (vec![0.0; CHANNELS], vec![1.0; CHANNELS]);
+        assert_close(
+            &format!("{arch:?} unfolded reference"),
+            &reference::decode(&decoder, &mean, &std, &h, FRAMES),
+            &want,
+            1e-4,
+            1e-3,
+        );
+        let cost = Cost::of(vec![Term::Trajectory { target: vec![0.0; 3 * FRAMES] }], Quirks::Corrected);
+        let graph = EditGraph::new(gpu, &decoder.fold(), &mean, &std, &h, FRAMES, &cost, EDIT_ADAM).unwrap();
+        let got = graph.motion(gpu).unwrap(); // frame-major
+        let got: Vec<f32> =
+            (0..CHANNELS).flat_map(|c| (0..FRAMES).map(move |t| (c, t))).map(|(c, t)| got[t * CHANNELS + c]).collect();
+        assert_close(&format!("{arch:?} folded on the GPU"), &got, &want, 1e-4, 1e-3);
+    }
+    let refused = Decoder::of(gpu, &small(Arch::Cae2015)).unwrap_err().to_string();
+    assert!(refused.contains("cae2015"), "{refused}");
+}
+
+fn every_term(v: &[f32], h: &[f32]) -> Cost {
+    // Targets near the decoded motion, so each term is neither zero nor huge.
+    let channel = |c: usize, t: usize| v[c * FRAMES + t];
+    let contacts: Vec<f32> = seeded(4 * FRAMES, 5).iter().map(|&x| if x > -0.3 { 1.0 } else { 0.0 }).collect();
+    let target: Vec<f32> =
+        layout::ROOT_MOTION.flat_map(|c| (0..FRAMES).map(move |t| (c, t))).map(|(c, t)| channel(c, t) + 0.3).collect();
+    let lengths: Vec<f32> = cost::canonical_lengths();
+    let hand = layout::joint(canonical::joint::RIGHT_HAND).start;
+    let pins = vec![
+        Pin { channel: hand, space: Space::World, first: 10, last: 20, target: [1.0, 2.0, 3.0], weight: 1.0 },
+        Pin {
+            channel: hand,
+            space: Space::Local { relative: Some(3) },
+            first: 0,
+            last: 5,
+            target: [0.5, 0.0, 0.5],
+            weight: 2.0,
+        },
+    ];
+    let content: Vec<f32> = h.iter().map(|x| x * 0.5).collect();
+    Cost {
+        terms: vec![
+            (1.0, Term::FootSliding { contacts }),
+            (0.5, Term::BoneLengths { lengths }),
+            (2.0, Term::Trajectory { target }),
+            (0.3, Term::Pins(pins)),
+            (1.5, Term::Content { hidden: content }),
+        ],
+    }
+}
+
+#[test]
+fn editor_gradient_matches_finite_differences_and_the_gpu() {
+    let gpu = gpu();
+    let model = small(Arch::Cae2016);
+    let decoder = Decoder::of(gpu, &model).unwrap();
+    let (mean, std) = statistics();
+    let h: Vec<f32> = seeded(HIDDEN * FRAMES / 2, 6).iter().map(|x| x.abs()).collect();
+    let v = reference::decode(&decoder, &mean, &std, &h, FRAMES);
+    let c = every_term(&v, &h);
+    let (values, dh) = reference::cost(&decoder, &mean, &std, &h, FRAMES, &c);
+    let total = |h: &[f32]| reference::cost(&decoder, &mean, &std, h, FRAMES, &c).0.iter().map(|&x| f64::from(x)).sum();
+    assert_gradient("dCost/dH through the decoder", total, &h, &dh, 228);
+
+    let graph = EditGraph::new(gpu, &decoder.fold(), &mean, &std, &h, FRAMES, &c, EDIT_ADAM).unwrap();
+    assert_eq!(graph.term_names(), ["foot_sliding", "bone_lengths", "trajectory", "pins", "content"]);
+    assert_close("cost terms on the GPU", &graph.cost(gpu).unwrap(), &values, 1e-4, 1e-3);
+    let scale = dh.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+    assert_close("dCost/dH on the GPU", &graph.gradient(gpu).unwrap(), &dh, 1e-4 * scale, 2e-3);
+}
+
+#[test]
+fn iterations_lower_the_cost_and_repeat_bit_for_bit() {
+    let gpu = gpu();
+    let model = small(Arch::Cae2016Tied);
+    let unfolded = Decoder::of(gpu, &model).unwrap();
+    let decoder = unfolded.fold();
+    let (mean, std) = statistics();
+    let h: Vec<f32> = seeded(HIDDEN * FRAMES / 2, 7).iter().map(|x| x.abs()).collect();
+    let c = every_term(&reference::decode(&unfolded, &mean, &std, &h, FRAMES), &h);
+    let sum = |v: &[f32]| v.iter().sum::<f32>();
+    let run = || {
+        let mut graph = EditGraph::new(gpu, &decoder, &mean, &std, &h, FRAMES, &c, EDIT_ADAM).unwrap();
+        let start = graph.cost(gpu).unwrap();
+        let trace = graph.run(gpu, 120, 40).unwrap();
+        (start, trace, graph.hidden(gpu).unwrap(), graph.cost(gpu).unwrap())
+    };
+    let (start, trace, h1, end) = run();
+    assert_eq!(trace.iter().map(|p| p.iteration).collect::<Vec<_>>(), [40, 80, 120]);
+    assert_eq!(trace[2].terms, end, "the last trace point is the final cost");
+    assert!(sum(&end) < 0.8 * sum(&start), "cost {} at the start, {} after 120 iterations", sum(&start), sum(&end));
+    let totals: Vec<f32> = trace.iter().map(|p| sum(&p.terms)).collect();
+    assert!(totals.windows(2).all(|w| w[1] < w[0]), "the cost falls at every trace point: {totals:?}");
+    let (_, trace2, h2, _) = run();
+    assert_eq!(trace, trace2, "the trace repeats");
+    assert_eq!(h1, h2, "the hidden units repeat bit for bit");
+}
