@@ -1,10 +1,12 @@
 //! `manifold`: Manifold's tool for everything but training.
 
 mod bench;
+mod edit;
 mod joint_map;
 mod prepare;
 mod progress;
 mod retarget;
+mod synth;
 mod use_model;
 mod view;
 
@@ -36,6 +38,10 @@ enum Command {
     Reconstruct(use_model::ReconstructArgs),
     /// Measure a model's reconstruction (and denoising) errors on BVH files.
     Eval(use_model::EvalArgs),
+    /// Synthesise full-body motion along a path on the ground (Γ, F(ω, τ), Υ, the decoder, editing).
+    Synth(synth::Args),
+    /// Edit a clip in the manifold's hidden space: no foot sliding, its bone lengths and trajectory, pinned joints.
+    Edit(edit::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -48,6 +54,8 @@ fn main() -> std::process::ExitCode {
         Command::ImportHolden(args) => use_model::import_holden(&args),
         Command::Reconstruct(args) => use_model::reconstruct(&args),
         Command::Eval(args) => use_model::eval(&args),
+        Command::Synth(args) => synth::run(&args),
+        Command::Edit(args) => edit::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

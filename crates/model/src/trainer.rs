@@ -379,6 +379,8 @@ impl Trainer {
             ("frame_rate".to_string(), data.frame_rate.to_string()),
             ("window".to_string(), frames.to_string()),
             ("joint_map".to_string(), joint_maps(data)),
+            ("cm_per_unit".to_string(), cm_per_unit(data).to_string()),
+            (SPEED_RANGE_KEY.to_string(), speed_range(data).map(|s| s.to_string()).join(",")),
         ];
         match &model {
             Model::Regressor { cae, .. } => meta.push(("cae_arch".into(), cae.config.arch.name().into())),
@@ -560,6 +562,36 @@ impl EpochLog {
             })
             .collect()
     }
+}
+
+/// The metadata key of the training windows' speed range: the 5th and 95th percentile of each
+/// window's mean ground speed, in canonical units per frame, comma-separated.
+pub const SPEED_RANGE_KEY: &str = "speed_range";
+
+fn speed_range(data: &Dataset) -> [f32; 2] {
+    let frames = data.window;
+    let mut speeds: Vec<f32> = (0..data.len())
+        .filter(|&n| data.window_split[n] == 0)
+        .map(|n| {
+            let w = data.window(n);
+            let (vx, vz) =
+                (&w[layout::ROOT_VELOCITY.start * frames..], &w[(layout::ROOT_VELOCITY.start + 1) * frames..]);
+            (0..frames).map(|t| vx[t].hypot(vz[t])).sum::<f32>() / frames as f32
+        })
+        .collect();
+    if speeds.is_empty() {
+        return [0.0, 0.0];
+    }
+    speeds.sort_by(f32::total_cmp);
+    let at = |q: f32| speeds[((speeds.len() - 1) as f32 * q).round() as usize];
+    [at(0.05), at(0.95)]
+}
+
+/// The training files' mean centimetres per canonical unit.
+fn cm_per_unit(data: &Dataset) -> f64 {
+    let files = data.files.iter().filter(|f| f.scale > 0.0);
+    let (sum, count) = files.fold((0.0, 0usize), |(s, n), f| (s + f.unit_cm / f64::from(f.scale), n + 1));
+    if count == 0 { 5.644 } else { sum / count as f64 }
 }
 
 fn joint_maps(data: &Dataset) -> String {

@@ -12,6 +12,7 @@ pub mod fsutil;
 pub mod ik;
 pub mod layout;
 pub mod metrics;
+pub mod path;
 pub mod resample;
 pub mod retarget;
 pub mod skeleton;

@@ -95,3 +95,38 @@ fn skating(reference: &[f32], world_test: &[Vec3], frames: usize) -> f64 {
     }
     skate / contacts.max(1) as f64
 }
+
+/// The skating ratio of Guided Motion Diffusion's `calculate_skating_ratio`, the published measure:
+/// the toes down-sampled to 20 fps; a foot is in contact when its height is under 5 cm on two
+/// consecutive frames, and skates when in contact with a horizontal speed over 0.5 m/s whose 5-frame
+/// mean (zeros past the ends) is also over 0.5 m/s; the ratio is the share of frame pairs in which
+/// either foot skates. `world` is `(frames, JOINTS)` at `fps` with y above the floor, in canonical
+/// units of `cm_per_unit`.
+pub fn skating_ratio(world: &[Vec3], fps: f64, cm_per_unit: f64) -> f64 {
+    let step = (fps / 20.0).round().max(1.0) as usize;
+    let frames = world.len() / JOINTS;
+    let samples: Vec<usize> = (0..frames).step_by(step).collect();
+    if samples.len() < 2 {
+        return 0.0;
+    }
+    let metres = cm_per_unit / 100.0;
+    let pairs = samples.len() - 1;
+    let mut skating = vec![false; pairs];
+    for toe in [canonical::joint::LEFT_TOE, canonical::joint::RIGHT_TOE] {
+        let at = |k: usize| world[samples[k] * JOINTS + toe];
+        let speed: Vec<f64> = (0..pairs)
+            .map(|k| {
+                let d = at(k + 1) - at(k);
+                f64::from(Vec3::new(d.x, 0.0, d.z).length()) * metres * 20.0
+            })
+            .collect();
+        for k in 0..pairs {
+            let window: f64 = (k.saturating_sub(2)..(k + 3).min(pairs)).map(|i| speed[i]).sum::<f64>() / 5.0;
+            let low = |i: usize| f64::from(at(i).y) * metres < 0.05;
+            if low(k) && low(k + 1) && speed[k] > 0.5 && window > 0.5 {
+                skating[k] = true;
+            }
+        }
+    }
+    skating.iter().filter(|&&s| s).count() as f64 / pairs as f64
+}

@@ -1,0 +1,290 @@
+//! `manifold edit`: a clip projected onto the manifold and edited in its hidden space (spec §1.10):
+//! its own contacts kept still, its bone lengths, its trajectory, and joints pinned where a
+//! constraints file says.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use glam::{Quat, Vec3};
+use manifold_core::Gpu;
+use manifold_core::ops::pin::{Pin, Space};
+use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Term, cost};
+use manifold_model::manifold::Manifold;
+use manifold_motion::clip::{self, Clip, MODEL_FPS, Target};
+use manifold_motion::features::{self, Features, Placement};
+use manifold_motion::layout::{self, CHANNELS};
+use manifold_motion::retarget::SkeletonChoice;
+use manifold_motion::{bvh, canonical, metrics};
+
+#[derive(clap::Args)]
+pub struct Args {
+    input: PathBuf,
+    /// A 2016 CAE checkpoint (from `train cae` or `import-holden`).
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    /// Pins: a TOML file of [[pin]] tables (see the README).
+    #[arg(long)]
+    constraints: Option<PathBuf>,
+    #[arg(long, default_value_t = 250)]
+    iterations: usize,
+    /// Joint map of the input: auto, cmu, bandai or a TOML file.
+    #[arg(long, default_value = "auto")]
+    skeleton: String,
+    /// A filmstrip PNG: input, projection, edit.
+    #[arg(long)]
+    preview: Option<PathBuf>,
+    /// One JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Largest constraints file read, and most pins in one.
+const MAX_BYTES: u64 = 1 << 20;
+const MAX_PINS: usize = 10_000;
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Constraints {
+    #[serde(default)]
+    pin: Vec<PinSpec>,
+}
+
+#[derive(serde::Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+struct PinSpec {
+    joint: String,
+    frames: [usize; 2],
+    position: [f64; 3],
+    #[serde(default = "world")]
+    space: String,
+    #[serde(default = "one")]
+    weight: f64,
+}
+
+fn world() -> String {
+    "world".into()
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn read_constraints(path: &Path) -> anyhow::Result<Vec<PinSpec>> {
+    let size = std::fs::metadata(path).with_context(|| format!("reading {}", path.display()))?.len();
+    if size > MAX_BYTES {
+        bail!("{}: {size} bytes; a constraints file is at most {MAX_BYTES}", path.display());
+    }
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let parsed: Constraints = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    if parsed.pin.len() > MAX_PINS {
+        bail!("{}: {} pins; at most {MAX_PINS}", path.display(), parsed.pin.len());
+    }
+    Ok(parsed.pin)
+}
+
+/// A pin as the input file states it, resolved onto the features.
+struct Resolved {
+    spec: PinSpec,
+    joint: usize,
+    pin: Pin,
+}
+
+/// Checks each pin against the clip and turns it into feature channels, frames and units.
+fn resolve(specs: &[PinSpec], clip: &Clip, f: &Features, path: &Path) -> anyhow::Result<Vec<Resolved>> {
+    let skeleton = &clip.source.skeleton;
+    let mapped: Vec<(usize, &str)> = (1..canonical::JOINTS)
+        .filter_map(|j| clip.binding.indices[j].map(|i| (j, skeleton.joints[i].name.as_str())))
+        .collect();
+    let source_frames = clip.source.translations.len() / skeleton.len().max(1);
+    let ratio = MODEL_FPS * clip.source.frame_time;
+    let last = f.frames() - 1;
+    let scale = clip.binding.scale;
+    let mut out = Vec::new();
+    for (k, spec) in specs.iter().enumerate() {
+        let what = format!("{}: pin {} (joint `{}`)", path.display(), k + 1, spec.joint);
+        let Some(&(joint, _)) = mapped.iter().find(|(_, name)| *name == spec.joint) else {
+            let names: Vec<&str> = mapped.iter().map(|(_, n)| *n).collect();
+            let known = skeleton.joints.iter().any(|j| j.name == spec.joint);
+            let why = if known {
+                "is in the file but not one of the joints the manifold models"
+            } else {
+                "is not a joint of the input"
+            };
+            bail!("{what} {why}; the joints that can be pinned are {}", names.join(", "));
+        };
+        let [a, b] = spec.frames;
+        if a > b || b >= source_frames {
+            bail!("{what}: frames [{a}, {b}] are outside the input's 0..={}", source_frames.saturating_sub(1));
+        }
+        if !spec.position.iter().all(|v| v.is_finite()) || !(spec.weight.is_finite() && spec.weight >= 0.0) {
+            bail!("{what}: the position must be finite and the weight a number ≥ 0");
+        }
+        let frame = |s: usize| ((s as f64 * ratio).round() as usize).min(last);
+        let p = Vec3::new(spec.position[0] as f32, spec.position[1] as f32, spec.position[2] as f32) * scale;
+        let (space, target) = match spec.space.as_str() {
+            "world" => {
+                let placement = f.placement;
+                let flat = Quat::from_rotation_y(-placement.heading) * (Vec3::new(p.x, 0.0, p.z) - placement.origin);
+                (Space::World, [flat.x, p.y - placement.floor, flat.z])
+            }
+            "root" => (Space::Local { relative: Some(layout::joint(canonical::joint::HIPS).start) }, p.to_array()),
+            other => bail!("{what}: space `{other}`; use \"world\" or \"root\""),
+        };
+        let channel = layout::joint(joint).start;
+        let pin = Pin { channel, space, first: frame(a), last: frame(b), target, weight: spec.weight as f32 };
+        out.push(Resolved { spec: spec.clone(), joint, pin });
+    }
+    Ok(out)
+}
+
+/// Each pin's mean and largest distance from its target, in the input file's units.
+fn pin_distances(pins: &[Resolved], data: &[f32], scale: f32) -> Vec<(f64, f64)> {
+    let world = features::to_world(data, Placement::default(), false);
+    pins.iter()
+        .map(|r| {
+            let (mut sum, mut max, mut n) = (0.0f64, 0.0f64, 0usize);
+            for t in r.pin.first..=r.pin.last {
+                let q = match r.pin.space {
+                    Space::World => world[t * canonical::JOINTS + r.joint],
+                    Space::Local { .. } => {
+                        let at = |j: usize| Vec3::from_slice(&data[t * CHANNELS + layout::joint(j).start..][..3]);
+                        at(r.joint) - at(canonical::joint::HIPS)
+                    }
+                };
+                let d = f64::from((q - Vec3::from(r.pin.target)).length() / scale);
+                sum += d;
+                max = max.max(d);
+                n += 1;
+            }
+            (sum / n.max(1) as f64, max)
+        })
+        .collect()
+}
+
+/// Normalised, padded features `(CHANNELS, padded)` of a clip and their hidden units.
+pub fn encode(gpu: &Gpu, model: &Manifold, data: &[f32]) -> anyhow::Result<(Vec<f32>, usize)> {
+    let frames = data.len() / CHANNELS;
+    let padded = frames.next_multiple_of(model.model.config.frame_multiple());
+    let (mean, std) = (&model.checkpoint.mean, &model.checkpoint.std);
+    let mut x = vec![0.0f32; CHANNELS * padded];
+    for t in 0..padded {
+        for c in 0..CHANNELS {
+            x[c * padded + t] = (data[t.min(frames - 1) * CHANNELS + c] - mean[c]) / std[c];
+        }
+    }
+    let input = manifold_core::Tensor::from_slice(gpu, manifold_core::Shape::new(1, CHANNELS, padded), &x)?;
+    Ok((model.model.encode(gpu, &input)?.download(gpu)?, padded))
+}
+
+/// A channel range of frame-major features, channel-major and padded by repeating the last frame.
+pub fn channels(data: &[f32], range: std::ops::Range<usize>, padded: usize) -> Vec<f32> {
+    let frames = data.len() / CHANNELS;
+    range.flat_map(|c| (0..padded).map(move |t| data[t.min(frames - 1) * CHANNELS + c])).collect()
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let gpu = Gpu::new()?;
+    let model = Manifold::load(&gpu, &args.model)?;
+    let decoder = Decoder::of(&gpu, &model.model)?.fold();
+    let clip = Clip::load(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
+    let f = clip.features(model.quirks());
+    let frames = f.frames();
+    let specs = match &args.constraints {
+        Some(p) => read_constraints(p)?,
+        None => Vec::new(),
+    };
+    let pins = match &args.constraints {
+        Some(p) => resolve(&specs, &clip, &f, p)?,
+        None => Vec::new(),
+    };
+    let (hidden, padded) = encode(&gpu, &model, &f.data)?;
+    let mut terms = vec![
+        Term::FootSliding { contacts: channels(&f.data, layout::CONTACTS, padded) },
+        Term::BoneLengths { lengths: cost::measured_lengths(&f.data) },
+        Term::Trajectory { target: channels(&f.data, layout::ROOT_MOTION, padded) },
+    ];
+    if !pins.is_empty() {
+        terms.push(Term::Pins(pins.iter().map(|r| r.pin).collect()));
+    }
+    let (mean, std) = (&model.checkpoint.mean, &model.checkpoint.std);
+    let mut graph =
+        EditGraph::new(&gpu, &decoder, mean, std, &hidden, padded, &Cost::of(terms, model.quirks()), EDIT_ADAM)?;
+    let before_terms = graph.cost(&gpu)?;
+    let keep_labels = |mut data: Vec<f32>| {
+        data.truncate(frames * CHANNELS);
+        for t in 0..frames {
+            for c in layout::CONTACTS {
+                data[t * CHANNELS + c] = f.data[t * CHANNELS + c];
+            }
+        }
+        data
+    };
+    let projected = keep_labels(graph.motion(&gpu)?);
+    let clock = std::time::Instant::now();
+    graph.run(&gpu, args.iterations, 0)?;
+    let seconds = clock.elapsed().as_secs_f64();
+    let after_terms = graph.cost(&gpu)?;
+    let edited = keep_labels(graph.motion(&gpu)?);
+
+    let target = Target::of(&clip.source.skeleton, &clip.binding);
+    let motion = clip::to_motion(&edited, f.frame_time, f.placement, &target)?;
+    bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+
+    let cm = clip.binding.cm_per_unit();
+    let scale = clip.binding.scale;
+    let moved = metrics::errors(&projected, &edited);
+    let distances = pin_distances(&pins, &edited, scale);
+    let before_distances = pin_distances(&pins, &projected, scale);
+    let names = graph.term_names();
+    let json = serde_json::json!({
+        "out": args.out.display().to_string(),
+        "frames": frames,
+        "iterations": args.iterations,
+        "edit_seconds": seconds,
+        "terms": names.iter().zip(before_terms.iter().zip(&after_terms))
+            .map(|(n, (b, a))| (n.to_string(), serde_json::json!({"before": b, "after": a})))
+            .collect::<serde_json::Map<_, _>>(),
+        "foot_skate_input_cm": metrics::foot_skate(&f.data, &f.data) * cm,
+        "foot_skate_projected_cm": metrics::foot_skate(&f.data, &projected) * cm,
+        "foot_skate_cm": metrics::foot_skate(&f.data, &edited) * cm,
+        "mpjpe_from_projection_cm": moved.mpjpe * cm,
+        "mpjpe_from_input_cm": metrics::errors(&f.data, &edited).mpjpe * cm,
+        "pins": pins.iter().zip(distances.iter().zip(&before_distances)).map(|(r, ((mean, max), (was, _)))| serde_json::json!({
+            "joint": r.spec.joint, "frames": r.spec.frames, "space": r.spec.space,
+            "distance_before": was, "distance_mean": mean, "distance_max": max, "unit_cm": clip.binding.map.unit_cm,
+        })).collect::<Vec<_>>(),
+    });
+    if let Some(p) = &args.preview {
+        let views: Vec<_> = [("input", &f.data), ("projected", &projected), ("edited", &edited)]
+            .iter()
+            .map(|(name, data)| manifold_view::ViewClip::from_features(name, data, f.frame_time, f.placement))
+            .collect();
+        manifold_view::png::write(&views, manifold_view::png::Filmstrip::default(), p)?;
+    }
+    if args.json {
+        println!("{json}");
+        return Ok(());
+    }
+    println!(
+        "wrote {}: {frames} frames at 60 fps, {} iterations in {seconds:.2} s",
+        args.out.display(),
+        args.iterations
+    );
+    for (n, (b, a)) in names.iter().zip(before_terms.iter().zip(&after_terms)) {
+        println!("  {n:<13} {b:.5} → {a:.5}");
+    }
+    let number = |key: &str| json[key].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "  foot skate    input {:.3}, projected {:.3}, edited {:.3} cm per contact frame",
+        number("foot_skate_input_cm"),
+        number("foot_skate_projected_cm"),
+        number("foot_skate_cm")
+    );
+    println!("  moved         {:.2} cm mean joint distance from the unedited projection", moved.mpjpe * cm);
+    for (r, (mean, max)) in pins.iter().zip(&distances) {
+        println!("  pin {:<9} {:.3} mean, {:.3} max from its target (file units)", r.spec.joint, mean, max);
+    }
+    Ok(())
+}

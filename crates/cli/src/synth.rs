@@ -1,0 +1,328 @@
+//! `manifold synth`: full-body motion from a path on the ground (Holden 2016 §5–7; spec §1.9). The
+//! path gives the root trajectory; Γ and F(ω, τ) the foot contacts; Υ and the CAE's decoder the
+//! motion; the editor removes foot sliding, keeps the bone lengths and follows the trajectory; IK
+//! puts it onto a skeleton.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use manifold_core::{Gpu, Shape, Tensor};
+use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Term, cost};
+use manifold_model::Checkpoint;
+use manifold_model::footstepper::{self, Stepping};
+use manifold_model::trainer::{Model, SPEED_RANGE_KEY};
+use manifold_motion::clip::{self, MODEL_FPS, Target};
+use manifold_motion::features::{self, Placement, Quirks};
+use manifold_motion::layout::{self, CHANNELS};
+use manifold_motion::path::{self, GroundPath, Preset};
+use manifold_motion::retarget::SkeletonChoice;
+use manifold_motion::{bvh, canonical, metrics};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The trajectory network Υ from `train regressor` (it carries its CAE).
+    #[arg(long)]
+    regressor: PathBuf,
+    /// The foot-contact network Γ from `train footstepper` or `import-holden`.
+    #[arg(long)]
+    footstepper: PathBuf,
+    /// A path file: JSON points in centimetres (see the README).
+    #[arg(long, conflicts_with = "preset", required_unless_present = "preset")]
+    path: Option<PathBuf>,
+    /// A built-in path: straight, circle, figure8, zigzag or stop-go.
+    #[arg(long)]
+    preset: Option<String>,
+    /// Walking speed in m/s where the path gives none.
+    #[arg(long, default_value_t = 1.3)]
+    speed: f64,
+    /// Seconds of motion: a preset's length, or where a path file is cut short.
+    #[arg(long)]
+    seconds: Option<f64>,
+    /// Step frequency factor α of F(ω, τ): 1.25 takes a quarter more steps.
+    #[arg(long, default_value_t = 1.0)]
+    stride: f64,
+    /// Contact threshold shift β of F(ω, τ): 0.1–0.2 gives shorter contacts.
+    #[arg(long, default_value_t = 0.0)]
+    beta: f64,
+    /// Editing iterations (foot sliding, bone lengths, trajectory).
+    #[arg(long, default_value_t = 250)]
+    iterations: usize,
+    /// canonical, or a BVH file whose skeleton to put the motion on.
+    #[arg(long, default_value = "canonical")]
+    onto: String,
+    #[arg(long)]
+    out: PathBuf,
+    /// A filmstrip PNG of the result.
+    #[arg(long)]
+    preview: Option<PathBuf>,
+    /// A viewer page of the result.
+    #[arg(long)]
+    html: Option<PathBuf>,
+    /// One JSON object of timings and measurements instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Loads a checkpoint and checks it is of the kind a flag wants.
+pub fn load_kind(gpu: &Gpu, path: &Path, flag: &str, want: &str, train: &str) -> anyhow::Result<(Model, Checkpoint)> {
+    let checkpoint = Checkpoint::read(path)?;
+    let arch = checkpoint.arch.clone();
+    let model = Model::from_checkpoint(gpu, &checkpoint, path)?;
+    if model.arch() != want {
+        bail!("{}: {flag} needs a {want} checkpoint (from `{train}`); this one is `{arch}`", path.display());
+    }
+    Ok((model, checkpoint))
+}
+
+fn speed_range(checkpoint: &Checkpoint, cm: f64) -> Option<(f64, f64)> {
+    let text = checkpoint.meta.get(SPEED_RANGE_KEY)?;
+    let (lo, hi) = text.split_once(',')?;
+    let per_second = MODEL_FPS * cm / 100.0;
+    Some((lo.trim().parse::<f64>().ok()? * per_second, hi.trim().parse::<f64>().ok()? * per_second))
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    if !(args.stride > 0.0 && args.stride <= 4.0) || !(args.beta.is_finite() && args.beta.abs() <= 1.0) {
+        bail!("--stride must be in (0, 4] and --beta in [-1, 1]");
+    }
+    if !(args.speed > 0.0 && args.speed <= path::MAX_SPEED) {
+        bail!("--speed {} m/s must be in (0, {}]", args.speed, path::MAX_SPEED);
+    }
+    if let Some(s) = args.seconds.filter(|s| !(s.is_finite() && *s > 0.0 && *s <= 3600.0)) {
+        bail!("--seconds {s} must be in (0, 3600]");
+    }
+    let ground = match (&args.path, &args.preset) {
+        (Some(p), _) => GroundPath::read(p)?,
+        (None, Some(name)) => {
+            let preset = Preset::parse(name).with_context(|| {
+                let names: Vec<_> = Preset::ALL.iter().map(|p| p.name()).collect();
+                format!("--preset `{name}` is not one of {}", names.join(", "))
+            })?;
+            preset.path(args.speed, args.seconds.unwrap_or(10.0))
+        }
+        (None, None) => bail!("give --path or --preset"),
+    };
+    let gpu = Gpu::new()?;
+    let started = Instant::now();
+    let (regressor, checkpoint) = load_kind(&gpu, &args.regressor, "--regressor", "regressor", "train regressor")?;
+    let (stepper, _) = load_kind(&gpu, &args.footstepper, "--footstepper", "footstepper", "train footstepper")?;
+    let (Model::Regressor { regressor, cae }, Model::Footstepper(stepper)) = (regressor, stepper) else {
+        unreachable!("load_kind checked the kinds");
+    };
+    let loading = started.elapsed().as_secs_f64();
+    let cm: f64 = checkpoint.meta.get("cm_per_unit").and_then(|v| v.parse().ok()).unwrap_or(5.644);
+    let seconds = if args.path.is_some() { args.seconds } else { None };
+    let trajectory = path::trajectory(&ground, args.speed, seconds, MODEL_FPS, cm);
+    let moving: Vec<f32> = trajectory.speed.iter().copied().filter(|&s| s > 0.0).collect();
+    let requested = moving.iter().map(|&s| f64::from(s)).sum::<f64>() / moving.len().max(1) as f64;
+    let mut warnings = Vec::new();
+    if let Some((lo, hi)) = speed_range(&checkpoint, cm) {
+        if moving.iter().any(|&s| f64::from(s) < lo * 0.9 || f64::from(s) > hi * 1.1) {
+            warnings.push(format!(
+                "the path asks for {:.2}–{:.2} m/s; the training data covered {lo:.2}–{hi:.2} m/s (5th–95th percentile), so expect less natural motion outside it",
+                moving.iter().copied().fold(f32::INFINITY, f32::min),
+                moving.iter().copied().fold(0.0, f32::max)
+            ));
+        }
+    }
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+
+    let mean = checkpoint.mean.clone();
+    let std = checkpoint.std.clone();
+    let frames = trajectory.frames;
+    let padded = frames.next_multiple_of(2 * cae.config.frame_multiple() / 2);
+    let at = |t: usize| t.min(frames - 1);
+    // 1–3. Footsteps: Γ on the normalised trajectory, then F(ω, τ).
+    let clock = Instant::now();
+    let root = layout::ROOT_MOTION;
+    let mut normalised = vec![0.0f32; 3 * padded];
+    for (k, c) in root.clone().enumerate() {
+        for t in 0..padded {
+            normalised[k * padded + t] = (trajectory.root[k * frames + at(t)] - mean[c]) / std[c];
+        }
+    }
+    let gait = stepper.gait(&gpu, &normalised)?;
+    let signs = footstepper::contacts(&gait, Stepping { alpha: args.stride, beta: args.beta });
+    let footsteps = clock.elapsed().as_secs_f64();
+    // 4. Υ, then the decoder.
+    let clock = Instant::now();
+    let mut x = normalised.clone();
+    x.extend(&signs);
+    let input = Tensor::from_slice(&gpu, Shape::new(1, 7, padded), &x)?;
+    let hidden = regressor.hidden(&gpu, &input)?.download(&gpu)?;
+    let decoder = Decoder::of(&gpu, &cae)?;
+    let folded = decoder.fold();
+    let contacts: Vec<f32> = signs.iter().map(|&s| if s > 0.0 { 1.0 } else { 0.0 }).collect();
+    let mut target = vec![0.0f32; 3 * padded];
+    for k in 0..3 {
+        for t in 0..padded {
+            target[k * padded + t] = trajectory.root[k * frames + at(t)];
+        }
+    }
+    // The lengths the manifold's body has: measured on its own first decode.
+    let probe = Cost::of(vec![Term::Trajectory { target: target.clone() }], Quirks::Corrected);
+    let first = EditGraph::new(&gpu, &folded, &mean, &std, &hidden, padded, &probe, EDIT_ADAM)?.motion(&gpu)?;
+    let synthesis = clock.elapsed().as_secs_f64();
+    // 5. Editing.
+    let clock = Instant::now();
+    let quirks = if checkpoint.meta.get("quirks").is_some_and(|q| q == "original") {
+        Quirks::Original
+    } else {
+        Quirks::Corrected
+    };
+    let terms = vec![
+        Term::FootSliding { contacts: contacts.clone() },
+        Term::BoneLengths { lengths: cost::measured_lengths(&first) },
+        Term::Trajectory { target: target.clone() },
+    ];
+    let mut graph = EditGraph::new(&gpu, &folded, &mean, &std, &hidden, padded, &Cost::of(terms, quirks), EDIT_ADAM)?;
+    let before_terms = graph.cost(&gpu)?;
+    graph.run(&gpu, args.iterations, 0)?;
+    let after_terms = graph.cost(&gpu)?;
+    let edited = graph.motion(&gpu)?;
+    let constraints = clock.elapsed().as_secs_f64();
+    // 6. The last seven channels are the input's, as the original writes them.
+    let overwrite = |mut data: Vec<f32>| {
+        data.truncate(frames * CHANNELS);
+        for t in 0..frames {
+            for (k, c) in root.clone().enumerate() {
+                data[t * CHANNELS + c] = trajectory.root[k * frames + t];
+            }
+            for (k, c) in layout::CONTACTS.enumerate() {
+                data[t * CHANNELS + c] = contacts[k * padded + t];
+            }
+        }
+        data
+    };
+    let (before, after) = (overwrite(first), overwrite(edited));
+    // 7. World positions, IK, BVH.
+    let clock = Instant::now();
+    let target_skeleton = onto(&args.onto)?;
+    let motion = clip::to_motion(&after, 1.0 / MODEL_FPS, trajectory.placement, &target_skeleton)?;
+    bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    let output = clock.elapsed().as_secs_f64();
+
+    let report = measure(&before, &after, &trajectory, cm, requested);
+    let names = graph.term_names();
+    let terms: serde_json::Map<String, serde_json::Value> = names
+        .iter()
+        .zip(before_terms.iter().zip(&after_terms))
+        .map(|(n, (b, a))| (n.to_string(), serde_json::json!({ "before": b, "after": a })))
+        .collect();
+    let mut json = serde_json::json!({
+        "out": args.out.display().to_string(),
+        "frames": frames,
+        "seconds": frames as f64 / MODEL_FPS,
+        "iterations": args.iterations,
+        "stage_seconds": {
+            "load": loading, "footsteps": footsteps, "synthesis": synthesis,
+            "constraints": constraints, "output": output
+        },
+        "terms": terms,
+        "warnings": warnings,
+    });
+    if let (Some(a), Some(b)) = (json.as_object_mut(), report.as_object()) {
+        a.extend(b.clone());
+    }
+    if let Some(p) = &args.preview {
+        let clips = [
+            manifold_view::ViewClip::from_features("synthesised", &before, 1.0 / MODEL_FPS, trajectory.placement),
+            manifold_view::ViewClip::from_features("edited", &after, 1.0 / MODEL_FPS, trajectory.placement),
+        ];
+        manifold_view::png::write(&clips, manifold_view::png::Filmstrip::default(), p)?;
+    }
+    if let Some(p) = &args.html {
+        let clips =
+            [manifold_view::ViewClip::from_features("synthesised", &after, 1.0 / MODEL_FPS, trajectory.placement)];
+        let (page, _) = manifold_view::html::page(&clips, "manifold synth");
+        manifold_motion::fsutil::write_atomic(p, page.as_bytes())?;
+    }
+    if args.json {
+        println!("{json}");
+    } else {
+        let r = |key: &str| json[key].as_f64().unwrap_or(f64::NAN);
+        println!("wrote {}: {} frames ({:.1} s) at 60 fps", args.out.display(), frames, frames as f64 / MODEL_FPS);
+        println!(
+            "  stages      footsteps {:.2} s, synthesis {:.2} s, constraints {:.2} s ({} iterations), output {:.2} s",
+            footsteps, synthesis, constraints, args.iterations, output
+        );
+        println!(
+            "  foot skate  {:.3} → {:.3} cm per contact frame; skating ratio {:.3}",
+            r("foot_skate_before_cm"),
+            r("foot_skate_cm"),
+            r("skating_ratio")
+        );
+        println!("  bones       {:.2} % length error", r("bone_length_error_percent"));
+        println!(
+            "  path        root {:.1} cm from it on average, {:.1} cm at most",
+            r("path_error_mean_cm"),
+            r("path_error_max_cm")
+        );
+        println!(
+            "  speed       requested {:.2} m/s, achieved {:.2} m/s",
+            r("speed_requested_m_s"),
+            r("speed_achieved_m_s")
+        );
+    }
+    Ok(())
+}
+
+/// The skeleton the result goes onto.
+pub fn onto(onto: &str) -> anyhow::Result<Target> {
+    Ok(match onto {
+        "canonical" => Target::canonical(),
+        other => {
+            let path = Path::new(other);
+            let motion = bvh::read(path)?;
+            let binding = SkeletonChoice::Auto.bind(&motion.skeleton, path)?;
+            Target::of(&motion.skeleton, &binding)
+        }
+    })
+}
+
+/// Foot skating before and after, the skating ratio, bone lengths, distance from the path, speed.
+fn measure(before: &[f32], after: &[f32], trajectory: &path::Trajectory, cm: f64, requested: f64) -> serde_json::Value {
+    let world = features::to_world(after, trajectory.placement, false);
+    let frames = after.len() / CHANNELS;
+    let joints = canonical::JOINTS;
+    let (mut sum, mut max) = (0.0f64, 0.0f32);
+    for t in 0..frames {
+        let d = path::distance_to(&trajectory.polyline, world[t * joints]);
+        sum += f64::from(d);
+        max = max.max(d);
+    }
+    let hips: f64 = (0..frames)
+        .map(|t| f64::from(path::distance_to(&trajectory.polyline, world[t * joints + canonical::joint::HIPS])))
+        .sum::<f64>()
+        / frames.max(1) as f64;
+    let moving: Vec<usize> = (0..frames.saturating_sub(1)).filter(|&t| trajectory.speed[t] > 0.0).collect();
+    let travelled: f64 = moving
+        .iter()
+        .map(|&t| {
+            let d = world[(t + 1) * joints] - world[t * joints];
+            f64::from(glam::Vec3::new(d.x, 0.0, d.z).length())
+        })
+        .sum();
+    let achieved = travelled * cm / 100.0 * MODEL_FPS / moving.len().max(1) as f64;
+    let e = metrics::errors(after, after);
+    let lengths = cost::measured_lengths(after);
+    let mean_bone = lengths[2..].iter().map(|&l| f64::from(l)).sum::<f64>() / (lengths.len() - 2) as f64;
+    let local = features::to_world(after, Placement::default(), false);
+    serde_json::json!({
+        "foot_skate_before_cm": metrics::foot_skate(before, before) * cm,
+        "foot_skate_cm": metrics::foot_skate(after, after) * cm,
+        "skating_ratio": metrics::skating_ratio(&local, MODEL_FPS, cm),
+        "skating_ratio_before": metrics::skating_ratio(&features::to_world(before, Placement::default(), false), MODEL_FPS, cm),
+        "bone_length_error_cm": e.bone_length * cm,
+        "bone_length_error_percent": 100.0 * e.bone_length / mean_bone.max(1e-9),
+        "path_error_mean_cm": sum / frames.max(1) as f64 * cm,
+        "path_error_max_cm": f64::from(max) * cm,
+        "hips_path_error_mean_cm": hips * cm,
+        "speed_requested_m_s": requested,
+        "speed_achieved_m_s": achieved,
+        "cm_per_unit": cm,
+    })
+}

@@ -1,0 +1,322 @@
+//! Paths drawn on the ground, and the root trajectory a character follows along one: the input of
+//! synthesis (spec §1.9, step 1).
+//!
+//! A path file is JSON, points in centimetres on the ground plane (x to the side, z forward, y up),
+//! each with an optional walking speed in metres per second and an optional wait in seconds:
+//!
+//! ```json
+//! { "speed": 1.3,
+//!   "points": [ { "x": 0, "z": 0 }, { "x": 0, "z": 400, "speed": 1.6 }, { "x": 300, "z": 600, "wait": 1.5 } ] }
+//! ```
+//!
+//! The speed is interpolated along the path between the points that give one; points without one
+//! take the file's `speed`, then the caller's default. A point's `wait` stands the character still
+//! there for that long.
+
+use std::path::Path as FilePath;
+
+use glam::Vec3;
+
+use crate::error::{Error, Result};
+use crate::features::{Placement, gaussian_filter};
+use crate::layout;
+
+/// Largest path file read, and most points in one.
+pub const MAX_BYTES: u64 = 16 << 20;
+pub const MAX_POINTS: usize = 100_000;
+/// Fastest speed accepted, in m/s (a sprint).
+pub const MAX_SPEED: f64 = 12.0;
+
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Point {
+    pub x: f64,
+    pub z: f64,
+    /// m/s.
+    #[serde(default)]
+    pub speed: Option<f64>,
+    /// Seconds standing at this point.
+    #[serde(default)]
+    pub wait: Option<f64>,
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroundPath {
+    #[serde(default)]
+    pub speed: Option<f64>,
+    pub points: Vec<Point>,
+}
+
+/// The presets of `manifold synth --preset`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Preset {
+    Straight,
+    Circle,
+    Figure8,
+    Zigzag,
+    StopGo,
+}
+
+impl Preset {
+    pub const ALL: [Preset; 5] = [Preset::Straight, Preset::Circle, Preset::Figure8, Preset::Zigzag, Preset::StopGo];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Straight => "straight",
+            Preset::Circle => "circle",
+            Preset::Figure8 => "figure8",
+            Preset::Zigzag => "zigzag",
+            Preset::StopGo => "stop-go",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Preset> {
+        Preset::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// The preset as a path walked at `speed` m/s for about `seconds`.
+    pub fn path(self, speed: f64, seconds: f64) -> GroundPath {
+        let length = speed * seconds * 100.0; // cm
+        let point = |x: f64, z: f64| Point { x, z, speed: None, wait: None };
+        let points = match self {
+            Preset::Straight => vec![point(0.0, 0.0), point(0.0, length)],
+            Preset::Circle => {
+                let r = length / std::f64::consts::TAU;
+                (0..=96)
+                    .map(|k| k as f64 / 96.0 * std::f64::consts::TAU)
+                    .map(|a| point(r - r * a.cos(), r * a.sin()))
+                    .collect()
+            }
+            Preset::Figure8 => {
+                // Two circles, left then right, each half the length.
+                let r = length / (2.0 * std::f64::consts::TAU);
+                let mut p: Vec<Point> = (0..=64)
+                    .map(|k| k as f64 / 64.0 * std::f64::consts::TAU)
+                    .map(|a| point(r - r * a.cos(), r * a.sin()))
+                    .collect();
+                p.extend(
+                    (1..=64)
+                        .map(|k| k as f64 / 64.0 * std::f64::consts::TAU)
+                        .map(|a| point(-r + r * a.cos(), r * a.sin())),
+                );
+                p
+            }
+            Preset::Zigzag => {
+                // Legs of about 2 m at ±30° from straight ahead.
+                let legs = (length / 200.0).round().max(2.0) as usize;
+                let (dx, dz) = (200.0 * 0.5, 200.0 * 0.866);
+                (0..=legs).map(|k| point(if k % 2 == 1 { dx } else { 0.0 }, k as f64 * dz)).collect()
+            }
+            Preset::StopGo => {
+                // Walk a third, stand 1.5 s, walk a third, stand, walk the rest.
+                let wait = |z: f64| Point { x: 0.0, z, speed: None, wait: Some(1.5) };
+                let third = (length - 3.0 * speed * 100.0).max(length / 2.0) / 3.0;
+                vec![point(0.0, 0.0), wait(third), wait(2.0 * third), point(0.0, 3.0 * third)]
+            }
+        };
+        GroundPath { speed: None, points }
+    }
+}
+
+fn bad(path: &FilePath, problem: String) -> Error {
+    Error::Unusable { path: path.into(), problem }
+}
+
+impl GroundPath {
+    /// Reads and checks a path file.
+    pub fn read(path: &FilePath) -> Result<GroundPath> {
+        let io = |source| Error::Io { path: path.into(), source };
+        let size = std::fs::metadata(path).map_err(io)?.len();
+        if size > MAX_BYTES {
+            return Err(bad(path, format!("{size} bytes; a path file is at most {MAX_BYTES}")));
+        }
+        let text = std::fs::read_to_string(path).map_err(io)?;
+        let parsed: GroundPath = serde_json::from_str(&text).map_err(|e| {
+            bad(
+                path,
+                format!("{e}; expected {{\"points\": [{{\"x\": cm, \"z\": cm, \"speed\": m/s?, \"wait\": s?}}, …]}}"),
+            )
+        })?;
+        parsed.check().map_err(|problem| bad(path, problem))?;
+        Ok(parsed)
+    }
+
+    /// At least two points, finite coordinates, no point repeated after the one before it, speeds in
+    /// (0, MAX_SPEED], waits ≥ 0.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        let n = self.points.len();
+        if n < 2 {
+            return Err(format!("{n} point(s); a path needs at least 2"));
+        }
+        if n > MAX_POINTS {
+            return Err(format!("{n} points; at most {MAX_POINTS}"));
+        }
+        let speed_ok = |s: f64| s.is_finite() && s > 0.0 && s <= MAX_SPEED;
+        if let Some(s) = self.speed.filter(|&s| !speed_ok(s)) {
+            return Err(format!("speed {s} m/s; it must be in (0, {MAX_SPEED}]"));
+        }
+        for (i, p) in self.points.iter().enumerate() {
+            if !(p.x.is_finite() && p.z.is_finite()) || p.x.abs() > 1e8 || p.z.abs() > 1e8 {
+                return Err(format!("point {i} is ({}, {}); coordinates must be finite centimetres", p.x, p.z));
+            }
+            if let Some(s) = p.speed.filter(|&s| !speed_ok(s)) {
+                return Err(format!("point {i}: speed {s} m/s; it must be in (0, {MAX_SPEED}]"));
+            }
+            if let Some(w) = p.wait.filter(|w| !(w.is_finite() && (0.0..=3600.0).contains(w))) {
+                return Err(format!("point {i}: wait {w} s; it must be in [0, 3600]"));
+            }
+            if i > 0 {
+                let q = self.points[i - 1];
+                if (p.x - q.x).hypot(p.z - q.z) < 1e-6 {
+                    return Err(format!("point {i} repeats point {} at ({}, {})", i - 1, p.x, p.z));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    pub fn length_cm(&self) -> f64 {
+        self.points.windows(2).map(|w| (w[1].x - w[0].x).hypot(w[1].z - w[0].z)).sum()
+    }
+}
+
+/// The root motion along a path: feature channels (vx, vz, ω) per frame, where the character stands
+/// at the start, and the ground positions it passes.
+#[derive(Clone, Debug)]
+pub struct Trajectory {
+    /// `(3, frames)`: root velocity x, z (units/frame, root frame) and yaw velocity (rad/frame).
+    pub root: Vec<f32>,
+    pub placement: Placement,
+    /// Requested ground speed per frame, m/s.
+    pub speed: Vec<f32>,
+    /// The path's points in canonical units on the ground, for measuring how closely it was followed.
+    pub polyline: Vec<Vec3>,
+    pub frames: usize,
+}
+
+/// Walks `path` at `fps`: positions sampled along the polyline at the speed profile (`default_speed`
+/// m/s where the file gives none), standing through waits, for at most `seconds`; the heading is the
+/// direction of travel smoothed as the features smooth theirs (σ = 20 frames). Distances are
+/// converted to canonical units at `cm_per_unit`.
+pub fn trajectory(
+    path: &GroundPath,
+    default_speed: f64,
+    seconds: Option<f64>,
+    fps: f64,
+    cm_per_unit: f64,
+) -> Trajectory {
+    let pts = &path.points;
+    let fallback = path.speed.unwrap_or(default_speed);
+    // Arc length at each point, and the speed there (interpolated between points that state one).
+    let mut arc = vec![0.0f64];
+    for w in pts.windows(2) {
+        arc.push(arc[arc.len() - 1] + (w[1].x - w[0].x).hypot(w[1].z - w[0].z));
+    }
+    let stated: Vec<(f64, f64)> = pts.iter().zip(&arc).filter_map(|(p, &a)| p.speed.map(|s| (a, s))).collect();
+    let speed_at = |a: f64| -> f64 {
+        match stated.iter().position(|&(at, _)| at >= a) {
+            _ if stated.is_empty() => fallback,
+            Some(0) => stated[0].1,
+            None => stated[stated.len() - 1].1,
+            Some(k) => {
+                let ((a0, s0), (a1, s1)) = (stated[k - 1], stated[k]);
+                s0 + (s1 - s0) * (a - a0) / (a1 - a0).max(1e-9)
+            }
+        }
+    };
+    let at = |a: f64| -> (f64, f64) {
+        let k = arc.partition_point(|&x| x <= a).clamp(1, pts.len() - 1);
+        let u = ((a - arc[k - 1]) / (arc[k] - arc[k - 1]).max(1e-9)).clamp(0.0, 1.0);
+        (pts[k - 1].x + u * (pts[k].x - pts[k - 1].x), pts[k - 1].z + u * (pts[k].z - pts[k - 1].z))
+    };
+    let total = arc[arc.len() - 1];
+    let limit = seconds.map_or(usize::MAX, |s| (s * fps).round() as usize + 1);
+    let mut positions = Vec::new();
+    let mut speeds = Vec::new();
+    let mut a = 0.0f64;
+    let mut next_point = 1;
+    let mut waiting = pts[0].wait.map_or(0, |w| (w * fps).round() as usize);
+    while positions.len() < limit {
+        let (x, z) = at(a);
+        positions.push(Vec3::new((x / cm_per_unit) as f32, 0.0, (z / cm_per_unit) as f32));
+        if a >= total && waiting == 0 {
+            speeds.push(0.0);
+            break;
+        }
+        if waiting > 0 {
+            waiting -= 1;
+            speeds.push(0.0);
+            continue;
+        }
+        let s = speed_at(a);
+        speeds.push(s as f32);
+        let before = a;
+        a = (a + s * 100.0 / fps).min(total);
+        // Passing a point with a wait stops there.
+        while next_point < pts.len() && arc[next_point] <= a {
+            if let Some(w) = pts[next_point].wait.filter(|&w| w > 0.0 && arc[next_point] > before) {
+                a = arc[next_point];
+                waiting = (w * fps).round() as usize;
+                next_point += 1;
+                break;
+            }
+            next_point += 1;
+        }
+    }
+    let frames = positions.len();
+    // Heading: the direction of travel, held through stops, smoothed.
+    let mut direction = vec![Vec3::Z; frames];
+    let first = (1..frames).map(|t| positions[t] - positions[t - 1]).find(|d| d.length() > 1e-6).unwrap_or(Vec3::Z);
+    let mut last = first.normalize();
+    for t in 0..frames {
+        let d = if t + 1 < frames { positions[t + 1] - positions[t] } else { Vec3::ZERO };
+        if d.length() > 1e-6 {
+            last = d.normalize();
+        }
+        direction[t] = last;
+    }
+    let smooth = gaussian_filter(&direction, 20.0);
+    let heading: Vec<f32> = smooth.iter().map(|f| f.x.atan2(f.z)).collect();
+    let n = frames.saturating_sub(1).max(1);
+    let mut root = vec![0.0f32; 3 * n];
+    for t in 0..frames.saturating_sub(1) {
+        let v = positions[t + 1] - positions[t];
+        let local = glam::Quat::from_rotation_y(-heading[t + 1]) * v;
+        root[t] = local.x;
+        root[n + t] = local.z;
+        root[2 * n + t] = wrap(heading[t] - heading[t + 1]);
+    }
+    speeds.truncate(n);
+    speeds.resize(n, 0.0);
+    let polyline = pts.iter().map(|p| Vec3::new((p.x / cm_per_unit) as f32, 0.0, (p.z / cm_per_unit) as f32)).collect();
+    Trajectory {
+        root,
+        placement: Placement { floor: 0.0, heading: heading[0], origin: positions[0] },
+        speed: speeds,
+        polyline,
+        frames: n,
+    }
+}
+
+fn wrap(a: f32) -> f32 {
+    let two_pi = std::f32::consts::TAU;
+    a - two_pi * ((a + std::f32::consts::PI) / two_pi).floor()
+}
+
+/// Distance from `p` to the polyline on the ground plane.
+pub fn distance_to(polyline: &[Vec3], p: Vec3) -> f32 {
+    let p = Vec3::new(p.x, 0.0, p.z);
+    polyline
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let ab = b - a;
+            let u = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+            (a + ab * u - p).length()
+        })
+        .fold(f32::INFINITY, f32::min)
+}
+
+/// The channels of the trajectory within a frame, for callers that lay it into features.
+pub const CHANNELS: std::ops::Range<usize> = layout::ROOT_MOTION;
