@@ -9,6 +9,9 @@ use manifold_motion::{bvh, dataset};
 #[path = "support/shared.rs"]
 mod shared;
 
+#[path = "support/blender.rs"]
+mod blender;
+
 fn manifold(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_manifold")).args(args).output().expect("the manifold binary runs")
 }
@@ -175,32 +178,9 @@ fn blender_imports_exported_clips_with_our_joint_positions() {
     };
     let Some(bandai) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_run_feminine_002.bvh")) else { return };
     let Some(cmu) = shared::shared_file(test, "data/cmu-xia-sample/neutral_01_000.bvh") else { return };
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/blender-check.py");
     for (name, source, onto) in [("blender-source", &bandai, "source"), ("blender-canonical", &cmu, "canonical")] {
         let (out, _) = retarget(name, source, onto, "60");
-        let motion = bvh::read(&out).unwrap();
-        let positions = motion.global_positions();
-        let joints: Vec<&str> = motion.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
-        let frames: Vec<Vec<[f32; 3]>> =
-            positions.chunks(joints.len()).map(|f| f.iter().map(|p| p.to_array()).collect()).collect();
-        // Blender works in f32: allow a few ulps of the largest coordinate.
-        let extent = positions.iter().map(|p| p.abs().max_element()).fold(0.0f32, f32::max);
-        let tolerance = format!("{}", 1e-4 + 1e-5 * f64::from(extent));
-        let ours = out.with_extension("json");
-        std::fs::write(&ours, serde_json::json!({ "joints": joints, "positions": frames }).to_string()).unwrap();
-        let run = Command::new(&blender)
-            .args(["-b", "--factory-startup", "--python"])
-            .arg(&script)
-            .args(["--", out.to_str().unwrap(), ours.to_str().unwrap(), &tolerance])
-            .output()
-            .expect("blender runs");
-        let stdout = text(&run.stdout);
-        let report = stdout
-            .lines()
-            .find(|l| l.starts_with("BLENDER-CHECK"))
-            .unwrap_or_else(|| panic!("{name}: no report\n{stdout}\n{}", text(&run.stderr)));
-        eprintln!("{name}: {report}");
-        assert!(run.status.success(), "{name}: Blender's joints differ from ours: {report}");
+        eprintln!("{name}: {}", blender::check(&blender, name, &out));
     }
 }
 

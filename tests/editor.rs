@@ -135,3 +135,79 @@ fn iterations_lower_the_cost_and_repeat_bit_for_bit() {
     assert_eq!(trace, trace2, "the trace repeats");
     assert_eq!(h1, h2, "the hidden units repeat bit for bit");
 }
+
+#[test]
+fn editing_puts_sliding_feet_back_on_the_ground() {
+    let test = "editor::editing_puts_sliding_feet_back_on_the_ground";
+    let Some(network) = shared_file(test, "data/holden-release/network_core.npz") else { return };
+    let preprocess = shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
+    let gpu = gpu();
+    let checkpoint = manifold_model::holden::import_core(&network, &preprocess).unwrap();
+    let model = Autoencoder::from_checkpoint(gpu, &checkpoint, &network).unwrap();
+    let (mean, std) = (&checkpoint.mean, &checkpoint.std);
+    // A synthetic walk whose planted feet are known, then the feet dragged along on every frame.
+    let walk = synth::walk(synth::Gait { seconds: 4.0, ..synth::Gait::walk(20.0, 0.2) });
+    let clean = features::extract(&walk.motion, Quirks::Original).data;
+    let frames = clean.len() / CHANNELS & !1;
+    let clean = clean[..frames * CHANNELS].to_vec();
+    let mut slid = clean.clone();
+    for t in 0..frames {
+        for &j in &layout::CONTACT_JOINTS {
+            let c = layout::joint(j).start;
+            slid[t * CHANNELS + c] += 0.8 * (t as f32 * 0.21).sin();
+            slid[t * CHANNELS + c + 2] += 0.8 * (t as f32 * 0.13).cos();
+        }
+    }
+    let planted: Vec<f32> = (0..4)
+        .flat_map(|k| (0..frames).map(move |t| (k, t)))
+        .map(|(k, t)| f32::from(u8::from(walk.contacts[t][k])))
+        .collect();
+    // Known contacts into the reference the skating is measured on.
+    let mut labelled = clean.clone();
+    for t in 0..frames {
+        for k in 0..4 {
+            labelled[t * CHANNELS + layout::CONTACTS.start + k] = planted[k * frames + t];
+        }
+    }
+    let skate = |data: &[f32]| metrics::foot_skate(&labelled, data);
+    assert!(skate(&clean) < 0.05, "the synthetic walk's planted feet stay put: {}", skate(&clean));
+
+    let mut x = vec![0.0f32; CHANNELS * frames];
+    for t in 0..frames {
+        for c in 0..CHANNELS {
+            x[c * frames + t] = (slid[t * CHANNELS + c] - mean[c]) / std[c];
+        }
+    }
+    let h0 = model
+        .encode(gpu, &Tensor::from_slice(gpu, Shape::new(1, CHANNELS, frames), &x).unwrap())
+        .unwrap()
+        .download(gpu)
+        .unwrap();
+    let trajectory: Vec<f32> = layout::ROOT_MOTION
+        .flat_map(|c| (0..frames).map(move |t| (c, t)))
+        .map(|(c, t)| clean[t * CHANNELS + c])
+        .collect();
+    let terms = vec![
+        Term::FootSliding { contacts: planted },
+        Term::BoneLengths { lengths: cost::canonical_lengths() },
+        Term::Trajectory { target: trajectory },
+    ];
+    let decoder = Decoder::of(gpu, &model).unwrap().fold();
+    let mut graph =
+        EditGraph::new(gpu, &decoder, mean, std, &h0, frames, &Cost::of(terms, Quirks::Original), EDIT_ADAM).unwrap();
+    let projected = graph.motion(gpu).unwrap();
+    let before = graph.cost(gpu).unwrap();
+    graph.run(gpu, 250, 0).unwrap();
+    let after = graph.cost(gpu).unwrap();
+    let edited = graph.motion(gpu).unwrap();
+    for ((name, b), a) in graph.term_names().iter().zip(&before).zip(&after) {
+        assert!(a < b, "{name}: {b} before, {a} after editing");
+    }
+    let (was, now) = (skate(&projected), skate(&edited));
+    assert!(skate(&slid) > 5.0 * skate(&clean) && was > 0.05, "the injected sliding shows: {}, {was}", skate(&slid));
+    assert!(
+        now < 0.25 * was && now < 2.0 * skate(&clean).max(0.005),
+        "planted feet restored: skating {} injected, {was} projected, {now} edited",
+        skate(&slid)
+    );
+}

@@ -37,6 +37,7 @@ impl Args {
 enum Rate {
     Gflops(f64),
     WindowsPerSecond(f64),
+    IterationsPerSecond(f64),
 }
 
 struct Record {
@@ -64,6 +65,7 @@ fn emit(gpu: &Gpu, args: &Args, r: &Record) {
         match r.rate {
             Some(Rate::Gflops(g)) => line["gflops"] = json!(g),
             Some(Rate::WindowsPerSecond(w)) => line["windows_per_s"] = json!(w),
+            Some(Rate::IterationsPerSecond(i)) => line["iterations_per_s"] = json!(i),
             None => {}
         }
         println!("{line}");
@@ -71,6 +73,7 @@ fn emit(gpu: &Gpu, args: &Args, r: &Record) {
         let rate = match r.rate {
             Some(Rate::Gflops(g)) => format!("{g:8.2} GFLOP/s"),
             Some(Rate::WindowsPerSecond(w)) => format!("{w:8.2} windows/s"),
+            Some(Rate::IterationsPerSecond(i)) => format!("{i:8.2} it/s"),
             None => String::new(),
         };
         println!("{:<24} {:<34} {:>10.4} s {rate:>18}   max error {:.1e}", r.name, r.shape, r.seconds, r.max_error);
@@ -133,6 +136,111 @@ pub fn run(args: &Args) -> Result<()> {
     }
     if args.wants("regressor/") || args.wants("footstepper/") {
         other_steps(&gpu, args)?;
+    }
+    if args.wants("editor/iterations") {
+        editor_iterations(&gpu, args)?;
+    }
+    if args.wants("synth/60s") {
+        synth_60s(&gpu, args)?;
+    }
+    Ok(())
+}
+
+/// 250 editing iterations (50 with --quick, reported per 250) at batch 1 and 240 frames with the
+/// three synthesis terms, on a 2016 CAE of the released shape; the gradient is first held to the
+/// composed CPU reference.
+fn editor_iterations(gpu: &Gpu, args: &Args) -> Result<()> {
+    use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Term, cost, reference};
+    use manifold_motion::features::Quirks;
+    let (frames, channels) = (240, manifold_motion::layout::CHANNELS);
+    let model = Autoencoder::new(gpu, AutoencoderConfig::default(), Seed(1))?;
+    let decoder = Decoder::of(gpu, &model)?;
+    let folded = decoder.fold();
+    let mean: Vec<f32> = seeded(channels, 2).iter().map(|v| 4.0 * v).collect();
+    let std = vec![1.0f32; channels];
+    let h: Vec<f32> = seeded(256 * frames / 2, 3).iter().map(|v| v.abs()).collect();
+    let contacts: Vec<f32> = seeded(4 * frames, 4).iter().map(|&v| f32::from(u8::from(v > 0.0))).collect();
+    let target: Vec<f32> = seeded(3 * frames, 5).iter().map(|v| 0.1 * v).collect();
+    let terms = vec![
+        Term::FootSliding { contacts },
+        Term::BoneLengths { lengths: cost::canonical_lengths() },
+        Term::Trajectory { target },
+    ];
+    let c = Cost::of(terms, Quirks::Corrected);
+    let mut graph = EditGraph::new(gpu, &folded, &mean, &std, &h, frames, &c, EDIT_ADAM)?;
+    let (_, want) = reference::cost(&decoder, &mean, &std, &h, frames, &c);
+    let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    let error = validate("editor gradient dCost/dH", &graph.gradient(gpu)?, &want, 1e-4 * scale, 2e-3)?;
+    let iterations = if args.quick { 50 } else { 250 };
+    let reps = if args.quick { 1 } else { 3 };
+    graph.reserve(gpu, iterations * (reps as usize + 1))?;
+    graph.run(gpu, iterations, 0)?; // warm
+    let seconds = median_of(reps, || graph.run(gpu, iterations, 0).map(|_| ()).map_err(Into::into))?;
+    let per_250 = seconds * 250.0 / iterations as f64;
+    emit(
+        gpu,
+        args,
+        &Record {
+            name: "editor/iterations",
+            shape: format!("250 it, 1×{frames} frames, 3 terms ({} dispatches/it)", graph.dispatches_per_iteration()),
+            seconds: per_250,
+            rate: Some(Rate::IterationsPerSecond(250.0 / per_250)),
+            reps,
+            max_error: error / f64::from(scale.max(1e-30)),
+        },
+    );
+    Ok(())
+}
+
+/// A 60-second straight path end to end through randomly initialised networks of the released
+/// shapes (timing does not depend on the weights): footsteps, synthesis, constraints, IK.
+fn synth_60s(gpu: &Gpu, args: &Args) -> Result<()> {
+    use manifold_motion::path::{self, Preset};
+    let cae = Autoencoder::new(gpu, AutoencoderConfig::default(), Seed(1))?;
+    let channels = manifold_motion::layout::CHANNELS;
+    let mut mean = vec![0.0f32; channels];
+    mean[manifold_motion::layout::joint(1).start + 1] = 17.0;
+    let models = crate::synth::Models {
+        regressor: Regressor::new(gpu, 256, Seed(2))?,
+        cae,
+        stepper: Footstepper::new(gpu, Seed(3))?,
+        mean,
+        std: vec![1.0; channels],
+        cm: 5.644,
+        quirks: manifold_motion::features::Quirks::Corrected,
+        speed_range: None,
+    };
+    let trajectory = path::trajectory(&Preset::Straight.path(1.3, 60.0), 1.3, None, 60.0, models.cm);
+    let iterations = if args.quick { 50 } else { 250 };
+    let start = Instant::now();
+    let out = crate::synth::synthesise(gpu, &models, &trajectory, Default::default(), iterations)?;
+    let clock = Instant::now();
+    let target = manifold_motion::clip::Target::canonical();
+    manifold_motion::clip::to_motion(&out.after, 1.0 / 60.0, trajectory.placement, &target)?;
+    let ik = clock.elapsed().as_secs_f64();
+    let total = start.elapsed().as_secs_f64();
+    let s = out.stages;
+    if args.json {
+        println!(
+            "{}",
+            json!({
+                "name": "synth/60s", "shape": format!("{} frames, {iterations} iterations", trajectory.frames),
+                "seconds": total, "reps": 1, "footsteps_s": s.footsteps, "synthesis_s": s.synthesis,
+                "constraints_s": s.constraints, "ik_s": ik,
+                "adapter": gpu.adapter_name(), "driver": gpu.driver(),
+            })
+        );
+    } else {
+        println!(
+            "{:<24} {:<34} {:>10.4} s   footsteps {:.2} s, synthesis {:.2} s, constraints {:.2} s, IK {:.2} s",
+            "synth/60s",
+            format!("{} frames, {iterations} iterations", trajectory.frames),
+            total,
+            s.footsteps,
+            s.synthesis,
+            s.constraints,
+            ik
+        );
     }
     Ok(())
 }

@@ -215,6 +215,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let keep_labels = |mut data: Vec<f32>| {
         data.truncate(frames * CHANNELS);
         for t in 0..frames {
+            data[t * CHANNELS..][layout::REFERENCE].fill(0.0);
             for c in layout::CONTACTS {
                 data[t * CHANNELS + c] = f.data[t * CHANNELS + c];
             }

@@ -9,9 +9,9 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use manifold_core::{Gpu, Shape, Tensor};
 use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Term, cost};
-use manifold_model::Checkpoint;
 use manifold_model::footstepper::{self, Stepping};
 use manifold_model::trainer::{Model, SPEED_RANGE_KEY};
+use manifold_model::{Autoencoder, Checkpoint, Footstepper, Regressor};
 use manifold_motion::clip::{self, MODEL_FPS, Target};
 use manifold_motion::features::{self, Placement, Quirks};
 use manifold_motion::layout::{self, CHANNELS};
@@ -105,19 +105,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let gpu = Gpu::new()?;
     let started = Instant::now();
-    let (regressor, checkpoint) = load_kind(&gpu, &args.regressor, "--regressor", "regressor", "train regressor")?;
-    let (stepper, _) = load_kind(&gpu, &args.footstepper, "--footstepper", "footstepper", "train footstepper")?;
-    let (Model::Regressor { regressor, cae }, Model::Footstepper(stepper)) = (regressor, stepper) else {
-        unreachable!("load_kind checked the kinds");
-    };
+    let models = Models::load(&gpu, &args.regressor, &args.footstepper)?;
     let loading = started.elapsed().as_secs_f64();
-    let cm: f64 = checkpoint.meta.get("cm_per_unit").and_then(|v| v.parse().ok()).unwrap_or(5.644);
     let seconds = if args.path.is_some() { args.seconds } else { None };
-    let trajectory = path::trajectory(&ground, args.speed, seconds, MODEL_FPS, cm);
+    let trajectory = path::trajectory(&ground, args.speed, seconds, MODEL_FPS, models.cm);
     let moving: Vec<f32> = trajectory.speed.iter().copied().filter(|&s| s > 0.0).collect();
     let requested = moving.iter().map(|&s| f64::from(s)).sum::<f64>() / moving.len().max(1) as f64;
     let mut warnings = Vec::new();
-    if let Some((lo, hi)) = speed_range(&checkpoint, cm) {
+    if let Some((lo, hi)) = models.speed_range {
         if moving.iter().any(|&s| f64::from(s) < lo * 0.9 || f64::from(s) > hi * 1.1) {
             warnings.push(format!(
                 "the path asks for {:.2}–{:.2} m/s; the training data covered {lo:.2}–{hi:.2} m/s (5th–95th percentile), so expect less natural motion outside it",
@@ -129,87 +124,23 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     for w in &warnings {
         eprintln!("warning: {w}");
     }
-
-    let mean = checkpoint.mean.clone();
-    let std = checkpoint.std.clone();
-    let frames = trajectory.frames;
-    let padded = frames.next_multiple_of(2 * cae.config.frame_multiple() / 2);
-    let at = |t: usize| t.min(frames - 1);
-    // 1–3. Footsteps: Γ on the normalised trajectory, then F(ω, τ).
-    let clock = Instant::now();
-    let root = layout::ROOT_MOTION;
-    let mut normalised = vec![0.0f32; 3 * padded];
-    for (k, c) in root.clone().enumerate() {
-        for t in 0..padded {
-            normalised[k * padded + t] = (trajectory.root[k * frames + at(t)] - mean[c]) / std[c];
-        }
-    }
-    let gait = stepper.gait(&gpu, &normalised)?;
-    let signs = footstepper::contacts(&gait, Stepping { alpha: args.stride, beta: args.beta });
-    let footsteps = clock.elapsed().as_secs_f64();
-    // 4. Υ, then the decoder.
-    let clock = Instant::now();
-    let mut x = normalised.clone();
-    x.extend(&signs);
-    let input = Tensor::from_slice(&gpu, Shape::new(1, 7, padded), &x)?;
-    let hidden = regressor.hidden(&gpu, &input)?.download(&gpu)?;
-    let decoder = Decoder::of(&gpu, &cae)?;
-    let folded = decoder.fold();
-    let contacts: Vec<f32> = signs.iter().map(|&s| if s > 0.0 { 1.0 } else { 0.0 }).collect();
-    let mut target = vec![0.0f32; 3 * padded];
-    for k in 0..3 {
-        for t in 0..padded {
-            target[k * padded + t] = trajectory.root[k * frames + at(t)];
-        }
-    }
-    // The lengths the manifold's body has: measured on its own first decode.
-    let probe = Cost::of(vec![Term::Trajectory { target: target.clone() }], Quirks::Corrected);
-    let first = EditGraph::new(&gpu, &folded, &mean, &std, &hidden, padded, &probe, EDIT_ADAM)?.motion(&gpu)?;
-    let synthesis = clock.elapsed().as_secs_f64();
-    // 5. Editing.
-    let clock = Instant::now();
-    let quirks = if checkpoint.meta.get("quirks").is_some_and(|q| q == "original") {
-        Quirks::Original
-    } else {
-        Quirks::Corrected
-    };
-    let terms = vec![
-        Term::FootSliding { contacts: contacts.clone() },
-        Term::BoneLengths { lengths: cost::measured_lengths(&first) },
-        Term::Trajectory { target: target.clone() },
-    ];
-    let mut graph = EditGraph::new(&gpu, &folded, &mean, &std, &hidden, padded, &Cost::of(terms, quirks), EDIT_ADAM)?;
-    let before_terms = graph.cost(&gpu)?;
-    graph.run(&gpu, args.iterations, 0)?;
-    let after_terms = graph.cost(&gpu)?;
-    let edited = graph.motion(&gpu)?;
-    let constraints = clock.elapsed().as_secs_f64();
-    // 6. The last seven channels are the input's, as the original writes them.
-    let overwrite = |mut data: Vec<f32>| {
-        data.truncate(frames * CHANNELS);
-        for t in 0..frames {
-            for (k, c) in root.clone().enumerate() {
-                data[t * CHANNELS + c] = trajectory.root[k * frames + t];
-            }
-            for (k, c) in layout::CONTACTS.enumerate() {
-                data[t * CHANNELS + c] = contacts[k * padded + t];
-            }
-        }
-        data
-    };
-    let (before, after) = (overwrite(first), overwrite(edited));
-    // 7. World positions, IK, BVH.
+    let stepping = Stepping { alpha: args.stride, beta: args.beta };
+    let out = synthesise(&gpu, &models, &trajectory, stepping, args.iterations)?;
+    let (before, after) = (&out.before, &out.after);
+    // World positions, IK, BVH.
     let clock = Instant::now();
     let target_skeleton = onto(&args.onto)?;
-    let motion = clip::to_motion(&after, 1.0 / MODEL_FPS, trajectory.placement, &target_skeleton)?;
+    let motion = clip::to_motion(after, 1.0 / MODEL_FPS, trajectory.placement, &target_skeleton)?;
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     let output = clock.elapsed().as_secs_f64();
-
-    let report = measure(&before, &after, &trajectory, cm, requested);
-    let names = graph.term_names();
+    let frames = trajectory.frames;
+    let Stages { footsteps, synthesis, constraints } = out.stages;
+    let (before_terms, after_terms) = (&out.terms_before, &out.terms_after);
+    let report = measure(before, after, &trajectory, models.cm, requested);
+    let names = &out.names;
     let terms: serde_json::Map<String, serde_json::Value> = names
         .iter()
-        .zip(before_terms.iter().zip(&after_terms))
+        .zip(before_terms.iter().zip(after_terms))
         .map(|(n, (b, a))| (n.to_string(), serde_json::json!({ "before": b, "after": a })))
         .collect();
     let mut json = serde_json::json!({
@@ -229,8 +160,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     if let Some(p) = &args.preview {
         let clips = [
-            manifold_view::ViewClip::from_features("synthesised", &before, 1.0 / MODEL_FPS, trajectory.placement),
-            manifold_view::ViewClip::from_features("edited", &after, 1.0 / MODEL_FPS, trajectory.placement),
+            manifold_view::ViewClip::from_features("synthesised", before, 1.0 / MODEL_FPS, trajectory.placement),
+            manifold_view::ViewClip::from_features("edited", after, 1.0 / MODEL_FPS, trajectory.placement),
         ];
         manifold_view::png::write(&clips, manifold_view::png::Filmstrip::default(), p)?;
     }
@@ -268,6 +199,139 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The three networks synthesis runs, and what their checkpoints say about the data.
+pub struct Models {
+    pub regressor: Regressor,
+    pub cae: Autoencoder,
+    pub stepper: Footstepper,
+    /// The CAE's normalisation, which Υ's and Γ's inputs use too.
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+    pub cm: f64,
+    pub quirks: Quirks,
+    /// The training data's speeds (5th–95th percentile), m/s.
+    pub speed_range: Option<(f64, f64)>,
+}
+
+impl Models {
+    pub fn load(gpu: &Gpu, regressor: &Path, footstepper: &Path) -> anyhow::Result<Models> {
+        let (r, checkpoint) = load_kind(gpu, regressor, "--regressor", "regressor", "train regressor")?;
+        let (f, _) = load_kind(gpu, footstepper, "--footstepper", "footstepper", "train footstepper")?;
+        let (Model::Regressor { regressor, cae }, Model::Footstepper(stepper)) = (r, f) else {
+            unreachable!("load_kind checked the kinds");
+        };
+        let cm: f64 = checkpoint.meta.get("cm_per_unit").and_then(|v| v.parse().ok()).unwrap_or(5.644);
+        let original = checkpoint.meta.get("quirks").is_some_and(|q| q == "original");
+        Ok(Models {
+            regressor,
+            cae,
+            stepper,
+            mean: checkpoint.mean.clone(),
+            std: checkpoint.std.clone(),
+            cm,
+            quirks: if original { Quirks::Original } else { Quirks::Corrected },
+            speed_range: speed_range(&checkpoint, cm),
+        })
+    }
+}
+
+/// Seconds per stage, as the paper reports them.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Stages {
+    pub footsteps: f64,
+    pub synthesis: f64,
+    pub constraints: f64,
+}
+
+/// Synthesised features before and after editing (`(frames, CHANNELS)`, the last seven channels
+/// the input's), the cost terms, and the stages' seconds.
+pub struct Synthesised {
+    pub before: Vec<f32>,
+    pub after: Vec<f32>,
+    pub names: Vec<&'static str>,
+    pub terms_before: Vec<f32>,
+    pub terms_after: Vec<f32>,
+    pub stages: Stages,
+}
+
+/// Steps 2–6 of spec §1.9 along a trajectory.
+pub fn synthesise(
+    gpu: &Gpu,
+    models: &Models,
+    trajectory: &path::Trajectory,
+    stepping: Stepping,
+    iterations: usize,
+) -> anyhow::Result<Synthesised> {
+    let (mean, std) = (&models.mean, &models.std);
+    let frames = trajectory.frames;
+    let padded = frames.next_multiple_of(models.cae.config.frame_multiple());
+    let at = |t: usize| t.min(frames - 1);
+    // Footsteps: Γ on the normalised trajectory, then F(ω, τ).
+    let clock = Instant::now();
+    let root = layout::ROOT_MOTION;
+    let mut normalised = vec![0.0f32; 3 * padded];
+    for (k, c) in root.clone().enumerate() {
+        for t in 0..padded {
+            normalised[k * padded + t] = (trajectory.root[k * frames + at(t)] - mean[c]) / std[c];
+        }
+    }
+    let gait = models.stepper.gait(gpu, &normalised)?;
+    let signs = footstepper::contacts(&gait, stepping);
+    let footsteps = clock.elapsed().as_secs_f64();
+    // Υ, then the decoder.
+    let clock = Instant::now();
+    let mut x = normalised;
+    x.extend(&signs);
+    let input = Tensor::from_slice(gpu, Shape::new(1, 7, padded), &x)?;
+    let hidden = models.regressor.hidden(gpu, &input)?.download(gpu)?;
+    let folded = Decoder::of(gpu, &models.cae)?.fold();
+    let contacts: Vec<f32> = signs.iter().map(|&s| if s > 0.0 { 1.0 } else { 0.0 }).collect();
+    let target: Vec<f32> = (0..3)
+        .flat_map(|k| (0..padded).map(move |t| (k, t)))
+        .map(|(k, t)| trajectory.root[k * frames + at(t)])
+        .collect();
+    let probe = Cost::of(vec![Term::Trajectory { target: target.clone() }], Quirks::Corrected);
+    let first = EditGraph::new(gpu, &folded, mean, std, &hidden, padded, &probe, EDIT_ADAM)?.motion(gpu)?;
+    let synthesis = clock.elapsed().as_secs_f64();
+    // Editing, with the bone lengths the manifold's body has on its own first decode.
+    let clock = Instant::now();
+    let terms = vec![
+        Term::FootSliding { contacts: contacts.clone() },
+        Term::BoneLengths { lengths: cost::measured_lengths(&first) },
+        Term::Trajectory { target },
+    ];
+    let mut graph =
+        EditGraph::new(gpu, &folded, mean, std, &hidden, padded, &Cost::of(terms, models.quirks), EDIT_ADAM)?;
+    let terms_before = graph.cost(gpu)?;
+    graph.run(gpu, iterations, 0)?;
+    let terms_after = graph.cost(gpu)?;
+    let edited = graph.motion(gpu)?;
+    let constraints = clock.elapsed().as_secs_f64();
+    // The last seven channels are the input's, as the original writes them; the reference joint is
+    // zero by definition.
+    let overwrite = |mut data: Vec<f32>| {
+        data.truncate(frames * CHANNELS);
+        for t in 0..frames {
+            data[t * CHANNELS..][layout::REFERENCE].fill(0.0);
+            for (k, c) in root.clone().enumerate() {
+                data[t * CHANNELS + c] = trajectory.root[k * frames + t];
+            }
+            for (k, c) in layout::CONTACTS.enumerate() {
+                data[t * CHANNELS + c] = contacts[k * padded + t];
+            }
+        }
+        data
+    };
+    Ok(Synthesised {
+        before: overwrite(first),
+        after: overwrite(edited),
+        names: graph.term_names().to_vec(),
+        terms_before,
+        terms_after,
+        stages: Stages { footsteps, synthesis, constraints },
+    })
 }
 
 /// The skeleton the result goes onto.

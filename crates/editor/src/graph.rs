@@ -236,6 +236,12 @@ impl EditGraph {
         self.decode.len() + self.gradient.len() + 1
     }
 
+    /// Builds the Adam dispatches of the next `iterations` steps ahead of [`EditGraph::run`], which
+    /// otherwise builds them as it first needs them.
+    pub fn reserve(&mut self, gpu: &Gpu, iterations: usize) -> Result<()> {
+        self.adam_for(gpu, self.steps + iterations as u64)
+    }
+
     fn adam_for(&mut self, gpu: &Gpu, t: u64) -> Result<()> {
         while self.adam.len() < t as usize {
             let step = self.adam.len() as u64 + 1;
