@@ -7,7 +7,7 @@ mod common;
 use common::{assert_close, assert_gradient, gpu, seeded, shared_file};
 use manifold_core::ops::pin::{Pin, Space};
 use manifold_core::{Seed, Shape, Tensor};
-use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Term, cost, reference};
+use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, cost, reference};
 use manifold_model::autoencoder::{Arch, Autoencoder, AutoencoderConfig};
 use manifold_motion::features::{self, Quirks};
 use manifold_motion::layout::{self, CHANNELS};
@@ -48,7 +48,9 @@ fn folded_decoder_matches_the_models_own_inference() {
             1e-3,
         );
         let cost = Cost::of(vec![Term::Trajectory { target: vec![0.0; 3 * FRAMES] }], Quirks::Corrected);
-        let graph = EditGraph::new(gpu, &decoder.fold(), &mean, &std, &h, FRAMES, &cost, EDIT_ADAM).unwrap();
+        let graph =
+            EditGraph::new(gpu, &decoder.fold(), Statistics { mean: &mean, std: &std }, &h, FRAMES, &cost, EDIT_ADAM)
+                .unwrap();
         let got = graph.motion(gpu).unwrap(); // frame-major
         let got: Vec<f32> =
             (0..CHANNELS).flat_map(|c| (0..FRAMES).map(move |t| (c, t))).map(|(c, t)| got[t * CHANNELS + c]).collect();
@@ -102,7 +104,8 @@ fn editor_gradient_matches_finite_differences_and_the_gpu() {
     let total = |h: &[f32]| reference::cost(&decoder, &mean, &std, h, FRAMES, &c).0.iter().map(|&x| f64::from(x)).sum();
     assert_gradient("dCost/dH through the decoder", total, &h, &dh, 228);
 
-    let graph = EditGraph::new(gpu, &decoder.fold(), &mean, &std, &h, FRAMES, &c, EDIT_ADAM).unwrap();
+    let graph =
+        EditGraph::new(gpu, &decoder.fold(), Statistics { mean: &mean, std: &std }, &h, FRAMES, &c, EDIT_ADAM).unwrap();
     assert_eq!(graph.term_names(), ["foot_sliding", "bone_lengths", "trajectory", "pins", "content"]);
     assert_close("cost terms on the GPU", &graph.cost(gpu).unwrap(), &values, 1e-4, 1e-3);
     let scale = dh.iter().fold(0.0f32, |m, x| m.max(x.abs()));
@@ -120,7 +123,8 @@ fn iterations_lower_the_cost_and_repeat_bit_for_bit() {
     let c = every_term(&reference::decode(&unfolded, &mean, &std, &h, FRAMES), &h);
     let sum = |v: &[f32]| v.iter().sum::<f32>();
     let run = || {
-        let mut graph = EditGraph::new(gpu, &decoder, &mean, &std, &h, FRAMES, &c, EDIT_ADAM).unwrap();
+        let mut graph =
+            EditGraph::new(gpu, &decoder, Statistics { mean: &mean, std: &std }, &h, FRAMES, &c, EDIT_ADAM).unwrap();
         let start = graph.cost(gpu).unwrap();
         let trace = graph.run(gpu, 120, 40).unwrap();
         (start, trace, graph.hidden(gpu).unwrap(), graph.cost(gpu).unwrap())
@@ -148,7 +152,7 @@ fn editing_puts_sliding_feet_back_on_the_ground() {
     // A synthetic walk whose planted feet are known, then the feet dragged along on every frame.
     let walk = synth::walk(synth::Gait { seconds: 4.0, ..synth::Gait::walk(20.0, 0.2) });
     let clean = features::extract(&walk.motion, Quirks::Original).data;
-    let frames = clean.len() / CHANNELS & !1;
+    let frames = (clean.len() / CHANNELS) & !1;
     let clean = clean[..frames * CHANNELS].to_vec();
     let mut slid = clean.clone();
     for t in 0..frames {
@@ -193,8 +197,16 @@ fn editing_puts_sliding_feet_back_on_the_ground() {
         Term::Trajectory { target: trajectory },
     ];
     let decoder = Decoder::of(gpu, &model).unwrap().fold();
-    let mut graph =
-        EditGraph::new(gpu, &decoder, mean, std, &h0, frames, &Cost::of(terms, Quirks::Original), EDIT_ADAM).unwrap();
+    let mut graph = EditGraph::new(
+        gpu,
+        &decoder,
+        Statistics { mean, std },
+        &h0,
+        frames,
+        &Cost::of(terms, Quirks::Original),
+        EDIT_ADAM,
+    )
+    .unwrap();
     let projected = graph.motion(gpu).unwrap();
     let before = graph.cost(gpu).unwrap();
     graph.run(gpu, 250, 0).unwrap();

@@ -265,3 +265,74 @@ fn edit_pins_a_joint_lowers_skating_and_repeats_bit_for_bit() {
     }
     assert!(!dir.join("never.bvh").exists());
 }
+
+/// Mean root-local joint distance per frame between two clips' features.
+fn per_frame_error(a: &Path, b: &Path) -> Vec<f32> {
+    use manifold_motion::layout::{self, CHANNELS};
+    let load = |p: &Path| {
+        let auto = manifold_motion::retarget::SkeletonChoice::Auto;
+        clip::Clip::load(p, &auto, 60.0).unwrap().features(Quirks::Corrected).data
+    };
+    let (fa, fb) = (load(a), load(b));
+    fa.chunks(CHANNELS)
+        .zip(fb.chunks(CHANNELS))
+        .map(|(x, y)| {
+            let joints = 1..manifold_motion::canonical::JOINTS;
+            let d = |j: usize| {
+                let r = layout::joint(j);
+                ((x[r.start] - y[r.start]).powi(2)
+                    + (x[r.start + 1] - y[r.start + 1]).powi(2)
+                    + (x[r.start + 2] - y[r.start + 2]).powi(2))
+                .sqrt()
+            };
+            joints.clone().map(d).sum::<f32>() / joints.len() as f32
+        })
+        .collect()
+}
+
+#[test]
+fn a_long_clip_is_edited_in_chunks_whose_seams_are_no_worse() {
+    let dir = scratch("chunks");
+    let m = models();
+    let long = dir.join("long.bvh");
+    let w = synth::walk(synth::Gait { seconds: 12.0, ..synth::Gait::walk(15.0, 0.2) });
+    let f = manifold_motion::features::extract(&w.motion, Quirks::Corrected);
+    bvh::write(&clip::to_motion(&f.data, f.frame_time, f.placement, &Target::canonical()).unwrap(), &long).unwrap();
+    let edit = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "edit",
+            long.to_str().unwrap(),
+            "--model",
+            m.cae.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+            "--iterations",
+            "40",
+        ];
+        args.extend(extra);
+        json(&manifold(&args))
+    };
+    let (whole, chunked) = (dir.join("whole.bvh"), dir.join("chunked.bvh"));
+    assert_eq!(edit(&whole, &[])["chunks"], 1);
+    let r = edit(&chunked, &["--chunk-frames", "240"]);
+    let chunks = r["chunks"].as_u64().unwrap() as usize;
+    assert!(chunks >= 4, "{r}");
+    let error = per_frame_error(&long, &chunked);
+    let plan = manifold_editor::chunks::plan(error.len(), 240, 60).unwrap();
+    assert_eq!(plan.len(), chunks);
+    let seam = |t: usize| plan.windows(2).any(|w| (w[1].start..w[0].end).contains(&t));
+    let mean = |pick: &dyn Fn(usize) -> bool| {
+        let v: Vec<f32> = (0..error.len()).filter(|&t| pick(t)).map(|t| error[t]).collect();
+        v.iter().sum::<f32>() / v.len() as f32
+    };
+    let (at_seams, elsewhere) = (mean(&seam), mean(&|t| !seam(t)));
+    assert!(at_seams <= 1.1 * elsewhere, "error {at_seams} at the seams, {elsewhere} elsewhere");
+    let apart = per_frame_error(&whole, &chunked);
+    let whole_error = per_frame_error(&long, &whole);
+    let (apart, whole_error) =
+        (apart.iter().sum::<f32>() / apart.len() as f32, whole_error.iter().sum::<f32>() / whole_error.len() as f32);
+    eprintln!(
+        "chunks: error {at_seams:.3} at seams, {elsewhere:.3} elsewhere, {whole_error:.3} unchunked; chunked-to-whole {apart:.3}"
+    );
+}

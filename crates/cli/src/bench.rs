@@ -150,7 +150,7 @@ pub fn run(args: &Args) -> Result<()> {
 /// three synthesis terms, on a 2016 CAE of the released shape; the gradient is first held to the
 /// composed CPU reference.
 fn editor_iterations(gpu: &Gpu, args: &Args) -> Result<()> {
-    use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Term, cost, reference};
+    use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, cost, reference};
     use manifold_motion::features::Quirks;
     let (frames, channels) = (240, manifold_motion::layout::CHANNELS);
     let model = Autoencoder::new(gpu, AutoencoderConfig::default(), Seed(1))?;
@@ -167,7 +167,7 @@ fn editor_iterations(gpu: &Gpu, args: &Args) -> Result<()> {
         Term::Trajectory { target },
     ];
     let c = Cost::of(terms, Quirks::Corrected);
-    let mut graph = EditGraph::new(gpu, &folded, &mean, &std, &h, frames, &c, EDIT_ADAM)?;
+    let mut graph = EditGraph::new(gpu, &folded, Statistics { mean: &mean, std: &std }, &h, frames, &c, EDIT_ADAM)?;
     let (_, want) = reference::cost(&decoder, &mean, &std, &h, frames, &c);
     let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
     let error = validate("editor gradient dCost/dH", &graph.gradient(gpu)?, &want, 1e-4 * scale, 2e-3)?;

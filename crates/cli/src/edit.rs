@@ -8,7 +8,7 @@ use anyhow::{Context, bail};
 use glam::{Quat, Vec3};
 use manifold_core::Gpu;
 use manifold_core::ops::pin::{Pin, Space};
-use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Term, cost};
+use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, chunks, cost};
 use manifold_model::manifold::Manifold;
 use manifold_motion::clip::{self, Clip, MODEL_FPS, Target};
 use manifold_motion::features::{self, Features, Placement};
@@ -29,6 +29,10 @@ pub struct Args {
     constraints: Option<PathBuf>,
     #[arg(long, default_value_t = 250)]
     iterations: usize,
+    /// Frames edited in one pass; a longer clip is edited in chunks overlapping by 120 frames and
+    /// blended. Default: as many as the device's largest buffer holds.
+    #[arg(long)]
+    chunk_frames: Option<usize>,
     /// Joint map of the input: auto, cmu, bandai or a TOML file.
     #[arg(long, default_value = "auto")]
     skeleton: String,
@@ -118,7 +122,7 @@ fn resolve(specs: &[PinSpec], clip: &Clip, f: &Features, path: &Path) -> anyhow:
         if a > b || b >= source_frames {
             bail!("{what}: frames [{a}, {b}] are outside the input's 0..={}", source_frames.saturating_sub(1));
         }
-        if !spec.position.iter().all(|v| v.is_finite()) || !(spec.weight.is_finite() && spec.weight >= 0.0) {
+        if !(spec.position.iter().all(|v| v.is_finite()) && spec.weight.is_finite() && spec.weight >= 0.0) {
             bail!("{what}: the position must be finite and the weight a number ≥ 0");
         }
         let frame = |s: usize| ((s as f64 * ratio).round() as usize).min(last);
@@ -163,6 +167,38 @@ fn pin_distances(pins: &[Resolved], data: &[f32], scale: f32) -> Vec<(f64, f64)>
         .collect()
 }
 
+/// Frames two chunks of a long clip share.
+const OVERLAP: usize = 120;
+
+/// The root's world path (θ, tx, tz per frame) of features, as the editor's world pins see it.
+fn root_path(data: &[f32]) -> Vec<(f32, Vec3)> {
+    let world = features::to_world(data, Placement::default(), false);
+    let mut heading = 0.0f32;
+    (0..data.len() / CHANNELS)
+        .map(|t| {
+            let here = (heading, world[t * canonical::JOINTS]);
+            heading -= data[t * CHANNELS + layout::ROOT_YAW];
+            here
+        })
+        .collect()
+}
+
+/// A pin as a chunk starting at `range.start` sees it: its frames shifted, clipped to the chunk, and
+/// a world target moved into the chunk's own world (which starts at the chunk's first frame).
+fn within(pin: &Pin, range: &std::ops::Range<usize>, path: &[(f32, Vec3)]) -> Option<Pin> {
+    let (first, last) = (pin.first.max(range.start), pin.last.min(range.end - 1));
+    if first > last {
+        return None;
+    }
+    let mut target = pin.target;
+    if pin.space == Space::World {
+        let (heading, origin) = path[range.start];
+        let flat = Quat::from_rotation_y(-heading) * (Vec3::new(target[0], 0.0, target[2]) - origin);
+        target = [flat.x, target[1], flat.z];
+    }
+    Some(Pin { first: first - range.start, last: last - range.start, target, ..*pin })
+}
+
 /// Normalised, padded features `(CHANNELS, padded)` of a clip and their hidden units.
 pub fn encode(gpu: &Gpu, model: &Manifold, data: &[f32]) -> anyhow::Result<(Vec<f32>, usize)> {
     let frames = data.len() / CHANNELS;
@@ -199,21 +235,46 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Some(p) => resolve(&specs, &clip, &f, p)?,
         None => Vec::new(),
     };
-    let (hidden, padded) = encode(&gpu, &model, &f.data)?;
-    let mut terms = vec![
-        Term::FootSliding { contacts: channels(&f.data, layout::CONTACTS, padded) },
-        Term::BoneLengths { lengths: cost::measured_lengths(&f.data) },
-        Term::Trajectory { target: channels(&f.data, layout::ROOT_MOTION, padded) },
-    ];
-    if !pins.is_empty() {
-        terms.push(Term::Pins(pins.iter().map(|r| r.pin).collect()));
-    }
-    let (mean, std) = (&model.checkpoint.mean, &model.checkpoint.std);
-    let mut graph =
-        EditGraph::new(&gpu, &decoder, mean, std, &hidden, padded, &Cost::of(terms, model.quirks()), EDIT_ADAM)?;
-    let before_terms = graph.cost(&gpu)?;
+    let max = args.chunk_frames.unwrap_or_else(|| EditGraph::max_frames(&gpu, model.model.config.hidden));
+    let chunks = chunks::plan(frames, max, OVERLAP.min(max / 4))?;
+    let path = root_path(&f.data);
+    let names = ["foot_sliding", "bone_lengths", "trajectory", "pins"];
+    let mut before_terms = vec![0.0f32; names.len()];
+    let mut after_terms = vec![0.0f32; names.len()];
+    let mut projected_chunks = Vec::new();
+    let clock = std::time::Instant::now();
+    let lengths = cost::measured_lengths(&f.data);
+    let edited = chunks::blend(frames, CHANNELS, &chunks, |range| {
+        let part = &f.data[range.start * CHANNELS..range.end * CHANNELS];
+        let (hidden, padded) = encode(&gpu, &model, part)
+            .map_err(|e| manifold_editor::Error::Input { what: "chunk".into(), problem: format!("{e:#}") })?;
+        let mut terms = vec![
+            Term::FootSliding { contacts: channels(part, layout::CONTACTS, padded) },
+            Term::BoneLengths { lengths: lengths.clone() },
+            Term::Trajectory { target: channels(part, layout::ROOT_MOTION, padded) },
+        ];
+        let local: Vec<Pin> = pins.iter().filter_map(|r| within(&r.pin, &range, &path)).collect();
+        if !local.is_empty() {
+            terms.push(Term::Pins(local));
+        }
+        let (mean, std) = (&model.checkpoint.mean, &model.checkpoint.std);
+        let cost = Cost::of(terms, model.quirks());
+        let mut graph = EditGraph::new(&gpu, &decoder, Statistics { mean, std }, &hidden, padded, &cost, EDIT_ADAM)?;
+        let share = range.len() as f32 / frames as f32;
+        graph.cost(&gpu)?.iter().enumerate().for_each(|(k, v)| before_terms[k] += share * v);
+        let mut projected = graph.motion(&gpu)?;
+        projected.truncate(range.len() * CHANNELS);
+        projected_chunks.push(projected);
+        graph.run(&gpu, args.iterations, 0)?;
+        graph.cost(&gpu)?.iter().enumerate().for_each(|(k, v)| after_terms[k] += share * v);
+        let mut edited = graph.motion(&gpu)?;
+        edited.truncate(range.len() * CHANNELS);
+        Ok(edited)
+    })?;
+    let seconds = clock.elapsed().as_secs_f64();
+    let mut given = projected_chunks.into_iter();
+    let projected = chunks::blend(frames, CHANNELS, &chunks, |_| Ok(given.next().unwrap_or_default()))?;
     let keep_labels = |mut data: Vec<f32>| {
-        data.truncate(frames * CHANNELS);
         for t in 0..frames {
             data[t * CHANNELS..][layout::REFERENCE].fill(0.0);
             for c in layout::CONTACTS {
@@ -222,12 +283,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         data
     };
-    let projected = keep_labels(graph.motion(&gpu)?);
-    let clock = std::time::Instant::now();
-    graph.run(&gpu, args.iterations, 0)?;
-    let seconds = clock.elapsed().as_secs_f64();
-    let after_terms = graph.cost(&gpu)?;
-    let edited = keep_labels(graph.motion(&gpu)?);
+    let (projected, edited) = (keep_labels(projected), keep_labels(edited));
+    let names = &names[..if pins.is_empty() { 3 } else { 4 }];
 
     let target = Target::of(&clip.source.skeleton, &clip.binding);
     let motion = clip::to_motion(&edited, f.frame_time, f.placement, &target)?;
@@ -238,12 +295,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let moved = metrics::errors(&projected, &edited);
     let distances = pin_distances(&pins, &edited, scale);
     let before_distances = pin_distances(&pins, &projected, scale);
-    let names = graph.term_names();
     let json = serde_json::json!({
         "out": args.out.display().to_string(),
         "frames": frames,
         "iterations": args.iterations,
         "edit_seconds": seconds,
+        "chunks": chunks.len(),
         "terms": names.iter().zip(before_terms.iter().zip(&after_terms))
             .map(|(n, (b, a))| (n.to_string(), serde_json::json!({"before": b, "after": a})))
             .collect::<serde_json::Map<_, _>>(),

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use manifold_core::{Gpu, Shape, Tensor};
-use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Term, cost};
+use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, cost};
 use manifold_model::footstepper::{self, Stepping};
 use manifold_model::trainer::{Model, SPEED_RANGE_KEY};
 use manifold_model::{Autoencoder, Checkpoint, Footstepper, Regressor};
@@ -83,7 +83,7 @@ fn speed_range(checkpoint: &Checkpoint, cm: f64) -> Option<(f64, f64)> {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    if !(args.stride > 0.0 && args.stride <= 4.0) || !(args.beta.is_finite() && args.beta.abs() <= 1.0) {
+    if !(args.stride > 0.0 && args.stride <= 4.0 && args.beta.is_finite() && args.beta.abs() <= 1.0) {
         bail!("--stride must be in (0, 4] and --beta in [-1, 1]");
     }
     if !(args.speed > 0.0 && args.speed <= path::MAX_SPEED) {
@@ -167,7 +167,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     if let Some(p) = &args.html {
         let clips =
-            [manifold_view::ViewClip::from_features("synthesised", &after, 1.0 / MODEL_FPS, trajectory.placement)];
+            [manifold_view::ViewClip::from_features("synthesised", after, 1.0 / MODEL_FPS, trajectory.placement)];
         let (page, _) = manifold_view::html::page(&clips, "manifold synth");
         manifold_motion::fsutil::write_atomic(p, page.as_bytes())?;
     }
@@ -293,7 +293,8 @@ pub fn synthesise(
         .map(|(k, t)| trajectory.root[k * frames + at(t)])
         .collect();
     let probe = Cost::of(vec![Term::Trajectory { target: target.clone() }], Quirks::Corrected);
-    let first = EditGraph::new(gpu, &folded, mean, std, &hidden, padded, &probe, EDIT_ADAM)?.motion(gpu)?;
+    let first =
+        EditGraph::new(gpu, &folded, Statistics { mean, std }, &hidden, padded, &probe, EDIT_ADAM)?.motion(gpu)?;
     let synthesis = clock.elapsed().as_secs_f64();
     // Editing, with the bone lengths the manifold's body has on its own first decode.
     let clock = Instant::now();
@@ -302,8 +303,15 @@ pub fn synthesise(
         Term::BoneLengths { lengths: cost::measured_lengths(&first) },
         Term::Trajectory { target },
     ];
-    let mut graph =
-        EditGraph::new(gpu, &folded, mean, std, &hidden, padded, &Cost::of(terms, models.quirks), EDIT_ADAM)?;
+    let mut graph = EditGraph::new(
+        gpu,
+        &folded,
+        Statistics { mean, std },
+        &hidden,
+        padded,
+        &Cost::of(terms, models.quirks),
+        EDIT_ADAM,
+    )?;
     let terms_before = graph.cost(gpu)?;
     graph.run(gpu, iterations, 0)?;
     let terms_after = graph.cost(gpu)?;

@@ -32,6 +32,13 @@ pub struct TracePoint {
     pub terms: Vec<f32>,
 }
 
+/// The normalisation the decoder's output is mapped out of: `V = dec(H) · std + mean`.
+#[derive(Clone, Copy, Debug)]
+pub struct Statistics<'a> {
+    pub mean: &'a [f32],
+    pub std: &'a [f32],
+}
+
 pub struct EditGraph {
     frames: usize,
     hidden: Tensor,
@@ -57,12 +64,11 @@ fn fail(what: &str, problem: String) -> Error {
 
 impl EditGraph {
     /// A graph for a clip of `frames` frames (even) starting from hidden units `h0` `(hidden,
-    /// frames / 2)`, decoded by `decoder` with the normalisation `mean`, `std` (CHANNELS each).
+    /// frames / 2)`, decoded by `decoder` and mapped out of normalised space by `statistics`.
     pub fn new(
         gpu: &Gpu,
         decoder: &Folded,
-        mean: &[f32],
-        std: &[f32],
+        Statistics { mean, std }: Statistics<'_>,
         h0: &[f32],
         frames: usize,
         cost: &Cost,
@@ -216,6 +222,14 @@ impl EditGraph {
             steps: 0,
             _keep: (keep, bones_kept, pins_kept),
         })
+    }
+
+    /// The longest clip one graph takes on this device: its largest buffer, the decoder's padded
+    /// hidden units, holds `hidden` channels at half rate; a margin covers the convolution's padding.
+    pub fn max_frames(gpu: &Gpu, hidden: usize) -> usize {
+        let per_frame = (hidden * 4 / 2).max(CHANNELS * 4 * 2) as u64;
+        let frames = gpu.max_binding_bytes() / per_frame;
+        (frames.saturating_sub(64) as usize) & !1
     }
 
     pub fn frames(&self) -> usize {

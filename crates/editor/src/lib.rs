@@ -29,4 +29,4 @@ pub mod reference;
 pub use cost::{Cost, Term};
 pub use decoder::Decoder;
 pub use error::{Error, Result};
-pub use graph::{EDIT_ADAM, EditGraph};
+pub use graph::{EDIT_ADAM, EditGraph, Statistics};
