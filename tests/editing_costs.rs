@@ -119,8 +119,8 @@ fn root_path_integrates_as_the_features_do() {
     }
     let path = reference::root_path::forward(root, shape, &v);
     let step = |t: usize| (path[200 + t + 1] - path[200 + t], path[400 + t + 1] - path[400 + t]);
-    for t in 0..198 {
-        assert!((path[t] + turn * t as f32).abs() < 1e-4, "frame {t}: heading {}", path[t]);
+    for (t, heading) in path[..198].iter().enumerate() {
+        assert!((heading + turn * t as f32).abs() < 1e-4, "frame {t}: heading {heading}");
         // Each step is the speed long, and the next one turns by the yaw velocity.
         let ((x0, z0), (x1, z1)) = (step(t), step(t + 1));
         assert!(((x0 * x0 + z0 * z0).sqrt() - speed).abs() < 1e-4, "frame {t}: step ({x0}, {z0})");
