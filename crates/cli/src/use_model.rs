@@ -9,6 +9,7 @@ use manifold_model::manifold::{Corruption, Manifold};
 use manifold_motion::clip::{self, Clip, MODEL_FPS, Target};
 use manifold_motion::metrics::{self, Errors};
 use manifold_motion::retarget::SkeletonChoice;
+use manifold_motion::features::{self, Placement};
 use manifold_motion::{bvh, dataset};
 
 #[derive(clap::Args)]
@@ -150,6 +151,9 @@ struct Sum {
     frames: f64,
     errors: Errors,
     input_skate: f64,
+    /// The published skating ratio (GMD), input and output, frame-weighted.
+    ratio_input: f64,
+    ratio: f64,
 }
 
 impl Sum {
@@ -196,7 +200,11 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let cm = clip.binding.cm_per_unit();
         let n = f.frames();
         let input_skate = metrics::foot_skate(&f.data, &f.data);
-        clean.add(metrics::errors(&f.data, &model.reconstruct(&gpu, &f.data)?), input_skate, n, cm);
+        let output = model.reconstruct(&gpu, &f.data)?;
+        clean.add(metrics::errors(&f.data, &output), input_skate, n, cm);
+        let ratio = |data: &[f32]| metrics::skating_ratio(&features::to_world(data, Placement::default(), false), MODEL_FPS, cm);
+        clean.ratio_input += ratio(&f.data) * n as f64;
+        clean.ratio += ratio(&output) * n as f64;
         if let Some(c) = corruption {
             let bad = model.corrupt(&f.data, c, args.using.seed.wrapping_add(i as u64));
             corrupted.add(metrics::errors(&f.data, &bad), input_skate, n, cm);
@@ -217,6 +225,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         "foot_skate_cm_per_frame": e.foot_skate,
         "foot_skate_input_cm_per_frame": skate_in,
         "bone_length_error_cm": e.bone_length,
+        "skating_ratio": clean.ratio / frames.max(1) as f64,
+        "skating_ratio_input": clean.ratio_input / frames.max(1) as f64,
     });
     if corruption.is_some() {
         let (c, _) = corrupted.mean();
@@ -240,6 +250,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         println!("  reconstruction  {:.2} cm root-local, {:.2} cm world", e.mpjpe, e.mpjpe_world);
         println!("  foot skating    {:.3} cm/frame on contact frames (input {:.3})", e.foot_skate, skate_in);
         println!("  bone lengths    {:.2} cm off", e.bone_length);
+        let (r, ri) = (clean.ratio / frames.max(1) as f64, clean.ratio_input / frames.max(1) as f64);
+        println!("  skating ratio   {r:.3} (input {ri:.3}; Guided Motion Diffusion's measure on the toes)");
         if corruption.is_some() {
             let (c, _) = corrupted.mean();
             let (p, _) = projected.mean();
