@@ -211,7 +211,7 @@ fn synth_60s(gpu: &Gpu, args: &Args) -> Result<()> {
         speed_range: None,
     };
     let trajectory = path::trajectory(&Preset::Straight.path(1.3, 60.0), 1.3, None, 60.0, models.cm);
-    let iterations = if args.quick { 50 } else { 250 };
+    let iterations = if args.quick { 10 } else { 250 };
     let start = Instant::now();
     let out = crate::synth::synthesise(gpu, &models, &trajectory, Default::default(), iterations)?;
     let clock = Instant::now();
