@@ -1,12 +1,16 @@
 // Gram matrix per batch item (Gatys et al. 2016; Holden 2016 style transfer, spec §1.11):
 //   g[n,a,b]  = scale * sum_t h[n,a,t] * h[n,b,t]            scale = 1 (Holden) or 1/frames
-//   dh[n,a,t] = scale * sum_b (dg[n,a,b] + dg[n,b,a]) * h[n,b,t]
+//   dh[n,a,t] (+)= scale * sum_b (dg[n,a,b] + dg[n,b,a]) * h[n,b,t]     (overwrites unless accumulate)
 
 struct Params {
     batch: u32,
     channels: u32,
     frames: u32,
     scale: f32,
+    accumulate: u32,
+    _p0: u32,
+    _p1: u32,
+    _p2: u32,
 }
 
 const WG: u32 = 64u;
@@ -52,5 +56,6 @@ fn backward(@builtin(global_invocation_id) id: vec3<u32>) {
         let sym = dg[gn + a * c + b] + dg[gn + b * c + a];
         sum += sym * h[(n * c + b) * params.frames + t];
     }
-    dh[(n * c + a) * params.frames + t] = params.scale * sum;
+    let i = (n * c + a) * params.frames + t;
+    dh[i] = params.scale * sum + select(0.0, dh[i], params.accumulate != 0u);
 }

@@ -5,6 +5,7 @@
 mod common;
 
 use common::{assert_close, assert_gradient, gpu, seeded, shared_file};
+use manifold_core::ops::gram::GramScale;
 use manifold_core::ops::pin::{Pin, Space};
 use manifold_core::{Seed, Shape, Tensor};
 use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, cost, reference};
@@ -80,6 +81,9 @@ fn every_term(v: &[f32], h: &[f32]) -> Cost {
         },
     ];
     let content: Vec<f32> = h.iter().map(|x| x * 0.5).collect();
+    let half = FRAMES / 2;
+    let style =
+        manifold_core::reference::gram::forward(GramScale::PerFrame, 1, HIDDEN, half, &seeded(HIDDEN * half, 8));
     Cost {
         terms: vec![
             (1.0, Term::FootSliding { contacts }),
@@ -87,6 +91,7 @@ fn every_term(v: &[f32], h: &[f32]) -> Cost {
             (2.0, Term::Trajectory { target }),
             (0.3, Term::Pins(pins)),
             (1.5, Term::Content { hidden: content }),
+            (0.2, Term::Style { gram: style, scale: GramScale::PerFrame }),
         ],
     }
 }
@@ -106,7 +111,7 @@ fn editor_gradient_matches_finite_differences_and_the_gpu() {
 
     let graph =
         EditGraph::new(gpu, &decoder.fold(), Statistics { mean: &mean, std: &std }, &h, FRAMES, &c, EDIT_ADAM).unwrap();
-    assert_eq!(graph.term_names(), ["foot_sliding", "bone_lengths", "trajectory", "pins", "content"]);
+    assert_eq!(graph.term_names(), ["foot_sliding", "bone_lengths", "trajectory", "pins", "content", "style"]);
     assert_close("cost terms on the GPU", &graph.cost(gpu).unwrap(), &values, 1e-4, 1e-3);
     let scale = dh.iter().fold(0.0f32, |m, x| m.max(x.abs()));
     assert_close("dCost/dH on the GPU", &graph.gradient(gpu).unwrap(), &dh, 1e-4 * scale, 2e-3);

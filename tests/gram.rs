@@ -30,12 +30,17 @@ fn gpu_matches_reference() {
         let g = Tensor::zeros(gpu, gshape).unwrap();
         let dgt = Tensor::from_slice(gpu, gshape, &dg).unwrap();
         let dh = Tensor::zeros(gpu, shape).unwrap();
-        let ops = [gram::forward(gpu, scale, &ht, &g).unwrap(), gram::backward(gpu, scale, &ht, &dgt, &dh).unwrap()];
+        let ops =
+            [gram::forward(gpu, scale, &ht, &g).unwrap(), gram::backward(gpu, scale, &ht, &dgt, &dh, false).unwrap()];
         gpu.run(&ops).unwrap();
         let (b, c, f) = (shape.batch, shape.channels, shape.frames);
         let want = reference::gram::forward(scale, b, c, f, &h);
         assert_close(&format!("gram {scale:?} forward"), &g.download(gpu).unwrap(), &want, 1e-4, 1e-4);
         let want = reference::gram::backward(scale, b, c, f, &h, &dg);
         assert_close(&format!("gram {scale:?} backward"), &dh.download(gpu).unwrap(), &want, 1e-4, 1e-4);
+        // Accumulating adds the same gradient again.
+        gpu.run(&[gram::backward(gpu, scale, &ht, &dgt, &dh, true).unwrap()]).unwrap();
+        let twice: Vec<f32> = want.iter().map(|v| 2.0 * v).collect();
+        assert_close(&format!("gram {scale:?} backward, accumulated"), &dh.download(gpu).unwrap(), &twice, 2e-4, 1e-4);
     }
 }

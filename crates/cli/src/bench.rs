@@ -209,6 +209,7 @@ fn synth_60s(gpu: &Gpu, args: &Args) -> Result<()> {
         cm: 5.644,
         quirks: manifold_motion::features::Quirks::Corrected,
         speed_range: None,
+        captures_skating_ratio: None,
     };
     let trajectory = path::trajectory(&Preset::Straight.path(1.3, 60.0), 1.3, None, 60.0, models.cm);
     let iterations = if args.quick { 10 } else { 250 };

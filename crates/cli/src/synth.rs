@@ -10,7 +10,7 @@ use anyhow::{Context, bail};
 use manifold_core::{Gpu, Shape, Tensor};
 use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, cost};
 use manifold_model::footstepper::{self, Stepping};
-use manifold_model::trainer::{Model, SPEED_RANGE_KEY};
+use manifold_model::trainer::{Model, SKATING_RATIO_KEY, SPEED_RANGE_KEY};
 use manifold_model::{Autoencoder, Checkpoint, Footstepper, Regressor};
 use manifold_motion::clip::{self, MODEL_FPS, Target};
 use manifold_motion::features::{self, Placement, Quirks};
@@ -154,6 +154,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         },
         "terms": terms,
         "warnings": warnings,
+        "skating_ratio_captures": models.captures_skating_ratio,
     });
     if let (Some(a), Some(b)) = (json.as_object_mut(), report.as_object()) {
         a.extend(b.clone());
@@ -181,10 +182,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             footsteps, synthesis, constraints, args.iterations, output
         );
         println!(
-            "  foot skate  {:.3} → {:.3} cm per contact frame; skating ratio {:.3}",
+            "  foot skate  {:.3} → {:.3} cm per contact frame; skating ratio {:.3} (training captures {:.3})",
             r("foot_skate_before_cm"),
             r("foot_skate_cm"),
-            r("skating_ratio")
+            r("skating_ratio"),
+            r("skating_ratio_captures")
         );
         println!("  bones       {:.2} % length error", r("bone_length_error_percent"));
         println!(
@@ -213,6 +215,8 @@ pub struct Models {
     pub quirks: Quirks,
     /// The training data's speeds (5th–95th percentile), m/s.
     pub speed_range: Option<(f64, f64)>,
+    /// The training captures' skating ratio, when the checkpoint records it.
+    pub captures_skating_ratio: Option<f64>,
 }
 
 impl Models {
@@ -233,6 +237,7 @@ impl Models {
             cm,
             quirks: if original { Quirks::Original } else { Quirks::Corrected },
             speed_range: speed_range(&checkpoint, cm),
+            captures_skating_ratio: checkpoint.meta.get(SKATING_RATIO_KEY).and_then(|v| v.parse().ok()),
         })
     }
 }

@@ -7,9 +7,9 @@ use manifold_core::Gpu;
 use manifold_model::holden;
 use manifold_model::manifold::{Corruption, Manifold};
 use manifold_motion::clip::{self, Clip, MODEL_FPS, Target};
+use manifold_motion::features::{self, Placement};
 use manifold_motion::metrics::{self, Errors};
 use manifold_motion::retarget::SkeletonChoice;
-use manifold_motion::features::{self, Placement};
 use manifold_motion::{bvh, dataset};
 
 #[derive(clap::Args)]
@@ -202,7 +202,9 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let input_skate = metrics::foot_skate(&f.data, &f.data);
         let output = model.reconstruct(&gpu, &f.data)?;
         clean.add(metrics::errors(&f.data, &output), input_skate, n, cm);
-        let ratio = |data: &[f32]| metrics::skating_ratio(&features::to_world(data, Placement::default(), false), MODEL_FPS, cm);
+        let ratio = |data: &[f32]| {
+            metrics::skating_ratio(&features::to_world(data, Placement::default(), false), MODEL_FPS, cm)
+        };
         clean.ratio_input += ratio(&f.data) * n as f64;
         clean.ratio += ratio(&output) * n as f64;
         if let Some(c) = corruption {

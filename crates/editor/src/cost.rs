@@ -3,6 +3,7 @@
 
 use manifold_core::ops::bone_length::Bone;
 use manifold_core::ops::foot_sliding::Feet;
+use manifold_core::ops::gram::GramScale;
 use manifold_core::ops::pin::Pin;
 use manifold_core::ops::root_path::Root;
 use manifold_motion::canonical::{self, JOINTS};
@@ -24,6 +25,9 @@ pub enum Term {
     Pins(Vec<Pin>),
     /// The hidden units against given ones, `mean((H − H_c)²)` (§1.11).
     Content { hidden: Vec<f32> },
+    /// The hidden units' Gram matrix against a style's, `mean((G(H) − G_s)²)` (§1.11); `gram` is
+    /// `(hidden, hidden)`, computed with the same `scale` (per frame, or the original's sum).
+    Style { gram: Vec<f32>, scale: GramScale },
 }
 
 impl Term {
@@ -34,6 +38,7 @@ impl Term {
             Term::Trajectory { .. } => "trajectory",
             Term::Pins(_) => "pins",
             Term::Content { .. } => "content",
+            Term::Style { .. } => "style",
         }
     }
 }

@@ -8,6 +8,7 @@
 
 use manifold_core::ops::adam::{self, Adam};
 use manifold_core::ops::bone_length::{self, Bones};
+use manifold_core::ops::gram::{self, GramScale};
 use manifold_core::ops::pin::{self, Pins};
 use manifold_core::ops::reduce::Losses;
 use manifold_core::ops::{channel_mse, conv1d, foot_sliding, interleave, root_path};
@@ -56,6 +57,12 @@ pub struct EditGraph {
     steps: u64,
     // Buffers the dispatches bind.
     _keep: (Vec<Tensor>, Vec<Bones>, Vec<Pins>),
+}
+
+/// A term on H itself, whose gradient is added after the decoder's.
+enum HTerm {
+    Content { target: Tensor, weight: f32 },
+    Style { target: Tensor, gram: Tensor, dgram: Tensor, scale: GramScale, weight: f32 },
 }
 
 fn fail(what: &str, problem: String) -> Error {
@@ -181,7 +188,16 @@ impl EditGraph {
                     let t = upload(target, hidden_shape)?;
                     let range = 0..hidden_shape.channels;
                     evaluate.extend(channel_mse::forward(gpu, &hidden, range.clone(), &t, *w, &losses, slot)?);
-                    h_gradient.push((t, *w));
+                    h_gradient.push(HTerm::Content { target: t, weight: *w });
+                }
+                Term::Style { gram: target, scale } => {
+                    let c = hidden_shape.channels;
+                    let gs = Shape::new(1, c, c);
+                    check("style Gram matrix", target, gs)?;
+                    let (t, g, dg) = (upload(target, gs)?, zeros(gs)?, zeros(gs)?);
+                    evaluate.push(gram::forward(gpu, *scale, &hidden, &g)?);
+                    evaluate.extend(channel_mse::forward(gpu, &g, 0..c, &t, *w, &losses, slot)?);
+                    h_gradient.push(HTerm::Style { target: t, gram: g, dgram: dg, scale: *scale, weight: *w });
                 }
             }
         }
@@ -197,14 +213,29 @@ impl EditGraph {
             once.push(block);
             gradient.extend([pad, conv]);
         }
-        for (target, w) in &h_gradient {
+        for (k, term) in h_gradient.iter().enumerate() {
+            let accumulate = back_through_decoder || k > 0;
             let range = 0..hidden_shape.channels;
-            gradient.push(channel_mse::backward(gpu, &hidden, range, target, *w, dh, back_through_decoder)?);
+            match term {
+                HTerm::Content { target, weight } => {
+                    gradient.push(channel_mse::backward(gpu, &hidden, range, target, *weight, dh, accumulate)?)
+                }
+                HTerm::Style { target, gram: g, dgram, scale, weight } => {
+                    gradient.push(gram::forward(gpu, *scale, &hidden, g)?);
+                    gradient.push(channel_mse::backward(gpu, g, range, target, *weight, dgram, false)?);
+                    gradient.push(gram::backward(gpu, *scale, &hidden, dgram, dh, accumulate)?);
+                }
+            }
         }
         if gradient.is_empty() {
             return Err(fail("cost", "no terms to minimise".into()));
         }
-        keep.extend(h_gradient.into_iter().map(|(t, _)| t));
+        for term in h_gradient {
+            match term {
+                HTerm::Content { target, .. } => keep.push(target),
+                HTerm::Style { target, gram, dgram, .. } => keep.extend([target, gram, dgram]),
+            }
+        }
         keep.extend([weight, bias, std_t, mean_t, phases, dv, dphases, path, dpath]);
         Ok(EditGraph {
             frames,

@@ -61,6 +61,14 @@ pub fn cost(
                 values.push(r::channel_mse::forward(hs, h, 0..hs.channels, hidden, *w));
                 add(&mut dh, &r::channel_mse::backward(hs, h, 0..hs.channels, hidden, *w));
             }
+            Term::Style { gram, scale } => {
+                let (c, half) = (decoder.conv.c_in, frames / 2);
+                let g = r::gram::forward(*scale, 1, c, half, h);
+                let gs = Shape::new(1, c, c);
+                values.push(r::channel_mse::forward(gs, &g, 0..c, gram, *w));
+                let dg = r::channel_mse::backward(gs, &g, 0..c, gram, *w);
+                add(&mut dh, &r::gram::backward(*scale, 1, c, half, h, &dg));
+            }
         }
     }
     let dy: Vec<f32> = dv.iter().enumerate().map(|(i, &g)| g * std[i / frames]).collect();

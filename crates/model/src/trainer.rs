@@ -381,6 +381,7 @@ impl Trainer {
             ("joint_map".to_string(), joint_maps(data)),
             ("cm_per_unit".to_string(), cm_per_unit(data).to_string()),
             (SPEED_RANGE_KEY.to_string(), speed_range(data).map(|s| s.to_string()).join(",")),
+            (SKATING_RATIO_KEY.to_string(), skating_ratio(data).to_string()),
         ];
         match &model {
             Model::Regressor { cae, .. } => meta.push(("cae_arch".into(), cae.config.arch.name().into())),
@@ -585,6 +586,26 @@ fn speed_range(data: &Dataset) -> [f32; 2] {
     speeds.sort_by(f32::total_cmp);
     let at = |q: f32| speeds[((speeds.len() - 1) as f32 * q).round() as usize];
     [at(0.05), at(0.95)]
+}
+
+/// The metadata key of the training windows' mean skating ratio (Guided Motion Diffusion's measure),
+/// the figure of the captures a synthesis is compared with.
+pub const SKATING_RATIO_KEY: &str = "skating_ratio";
+
+fn skating_ratio(data: &Dataset) -> f64 {
+    let (frames, cm) = (data.window, cm_per_unit(data));
+    let windows: Vec<usize> = (0..data.len()).filter(|&n| data.window_split[n] == 0).collect();
+    let sum: f64 = windows
+        .iter()
+        .map(|&n| {
+            let w = data.window(n);
+            let frame_major: Vec<f32> =
+                (0..frames * CHANNELS).map(|i| w[(i % CHANNELS) * frames + i / CHANNELS]).collect();
+            let world = manifold_motion::features::to_world(&frame_major, Default::default(), false);
+            manifold_motion::metrics::skating_ratio(&world, data.frame_rate, cm)
+        })
+        .sum();
+    sum / windows.len().max(1) as f64
 }
 
 /// The training files' mean centimetres per canonical unit.

@@ -23,9 +23,13 @@ pub struct Params {
     pub channels: u32,
     pub frames: u32,
     pub scale: f32,
+    pub accumulate: u32,
+    pub _p0: u32,
+    pub _p1: u32,
+    pub _p2: u32,
 }
 
-fn params(h: Shape, g: &Tensor, scale: GramScale) -> Result<Params> {
+fn params(h: Shape, g: &Tensor, scale: GramScale, accumulate: bool) -> Result<Params> {
     let expected = Shape::new(h.batch, h.channels, h.channels);
     if g.shape() != expected {
         return Err(shape_error("gram", expected, g.shape()));
@@ -38,19 +42,31 @@ fn params(h: Shape, g: &Tensor, scale: GramScale) -> Result<Params> {
             GramScale::Sum => 1.0,
             GramScale::PerFrame => 1.0 / h.frames as f32,
         },
+        accumulate: u32::from(accumulate),
+        _p0: 0,
+        _p1: 0,
+        _p2: 0,
     })
 }
 
 /// h `(batch, channels, frames)` to g `(batch, channels, channels)`.
 pub fn forward(gpu: &Gpu, scale: GramScale, h: &Tensor, g: &Tensor) -> Result<Dispatch> {
-    let p = params(h.shape(), g, scale)?;
+    let p = params(h.shape(), g, scale, false)?;
     let groups = [p.channels.div_ceil(WG), p.channels, p.batch];
     gpu.dispatch(Kernel::GramForward, &p, &[h.view(), g.view()], groups)
 }
 
-/// dg `(batch, channels, channels)` to dh `(batch, channels, frames)`, overwriting dh.
-pub fn backward(gpu: &Gpu, scale: GramScale, h: &Tensor, dg: &Tensor, dh: &Tensor) -> Result<Dispatch> {
-    let p = params(h.shape(), dg, scale)?;
+/// dg `(batch, channels, channels)` to dh `(batch, channels, frames)`; overwrites dh, or adds to it
+/// when `accumulate` (the editor's style term adds to the decoder's gradient).
+pub fn backward(
+    gpu: &Gpu,
+    scale: GramScale,
+    h: &Tensor,
+    dg: &Tensor,
+    dh: &Tensor,
+    accumulate: bool,
+) -> Result<Dispatch> {
+    let p = params(h.shape(), dg, scale, accumulate)?;
     if dh.shape() != h.shape() {
         return Err(shape_error("gram gradient", h.shape(), dh.shape()));
     }
