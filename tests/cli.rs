@@ -2,7 +2,7 @@
 //! and Blender (opt-in) as the real client of what they write.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 use manifold_motion::{bvh, dataset};
 
@@ -12,20 +12,9 @@ mod shared;
 #[path = "support/blender.rs"]
 mod blender;
 
-fn manifold(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_manifold")).args(args).output().expect("the manifold binary runs")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("manifold-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+#[path = "support/cli.rs"]
+mod cli;
+use cli::{manifold, scratch, text};
 
 const BANDAI: &str = "data/bandai-namco-2";
 

@@ -15,8 +15,8 @@ use manifold_core::reference;
 use manifold_core::{Shape, Tensor};
 
 const SHAPE: Shape = Shape::new(2, 17, 37);
-const FEET: Feet = Feet { feet: [0, 3, 7, 10], vx: 14, vz: 15, yaw: 16 };
 const ROOT: Root = Root { vx: 14, vz: 15, yaw: 16 };
+const FEET: Feet = Feet { feet: [0, 3, 7, 10], root: ROOT };
 
 fn motion(seed: u64) -> Vec<f32> {
     // Yaw velocities small, as real ones are, so the path turns a few radians at most.

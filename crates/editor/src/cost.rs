@@ -66,12 +66,7 @@ pub const TRAJECTORY_SCALE: f32 = 10.0;
 
 /// The feature channels the foot-sliding kernel reads.
 pub fn feet() -> Feet {
-    Feet {
-        feet: layout::CONTACT_JOINTS.map(|j| layout::joint(j).start),
-        vx: layout::ROOT_VELOCITY.start,
-        vz: layout::ROOT_VELOCITY.start + 1,
-        yaw: layout::ROOT_YAW,
-    }
+    Feet { feet: layout::CONTACT_JOINTS.map(|j| layout::joint(j).start), root: root() }
 }
 
 /// The root's motion channels.

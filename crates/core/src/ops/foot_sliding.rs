@@ -9,6 +9,7 @@ use crate::gpu::{Dispatch, Gpu};
 use crate::kernels::Kernel;
 use crate::ops::groups_for;
 use crate::ops::reduce::{self, Losses, chunking};
+use crate::ops::root_path::Root;
 use crate::tensor::{Shape, Tensor};
 
 /// Where the feet and the root's motion are in a frame's channels.
@@ -16,10 +17,7 @@ use crate::tensor::{Shape, Tensor};
 pub struct Feet {
     /// The x channel of each foot joint (y and z follow), in contact-channel order.
     pub feet: [usize; 4],
-    /// Root velocity x and z, and yaw velocity.
-    pub vx: usize,
-    pub vz: usize,
-    pub yaw: usize,
+    pub root: Root,
 }
 
 #[repr(C)]
@@ -51,7 +49,8 @@ fn params(feet: Feet, v: Shape, contacts: &Tensor, weight: f32) -> Result<Params
     if contacts.shape() != expected {
         return Err(shape_error("foot_sliding contacts", expected, contacts.shape()));
     }
-    let highest = feet.feet.iter().map(|f| f + 2).chain([feet.vx, feet.vz, feet.yaw]).max().unwrap_or(0);
+    let Root { vx, vz, yaw } = feet.root;
+    let highest = feet.feet.iter().map(|f| f + 2).chain([vx, vz, yaw]).max().unwrap_or(0);
     if highest >= v.channels {
         return Err(shape_error("foot_sliding channels", format!("below {}", v.channels), highest));
     }
@@ -61,9 +60,9 @@ fn params(feet: Feet, v: Shape, contacts: &Tensor, weight: f32) -> Result<Params
         channels: v.channels as u32,
         frames: v.frames as u32,
         chunk: chunking(v.batch * v.frames).0 as u32,
-        vx: feet.vx as u32,
-        vz: feet.vz as u32,
-        yaw: feet.yaw as u32,
+        vx: vx as u32,
+        vz: vz as u32,
+        yaw: yaw as u32,
         _p0: 0,
         feet: feet.feet.map(|f| f as u32),
         k_step,

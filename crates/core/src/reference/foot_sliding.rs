@@ -17,12 +17,12 @@ impl At<'_> {
     }
 
     fn slide(&self, feet: Feet, n: usize, f: usize, t: usize) -> [f32; 3] {
-        let w = self.get(n, feet.yaw, t);
+        let w = self.get(n, feet.root.yaw, t);
         let (x, y, z) = (self.get(n, f, t), self.get(n, f + 1, t), self.get(n, f + 2, t));
         [
-            self.get(n, f, t + 1) - x + self.get(n, feet.vx, t) - w * z,
+            self.get(n, f, t + 1) - x + self.get(n, feet.root.vx, t) - w * z,
             self.get(n, f + 1, t + 1) - y,
-            self.get(n, f + 2, t + 1) - z + self.get(n, feet.vz, t) + w * x,
+            self.get(n, f + 2, t + 1) - z + self.get(n, feet.root.vz, t) + w * x,
         ]
     }
 }
@@ -67,7 +67,7 @@ pub fn backward(feet: Feet, shape: Shape, v: &[f32], contacts: &[f32], weight: f
             for t in 0..shape.frames {
                 if t + 1 < shape.frames {
                     let e = at.slide(feet, n, f, t).map(|x| 2.0 * k_step * down(contacts, shape, n, j, t) * x);
-                    let (w, x, z) = (at.get(n, feet.yaw, t), at.get(n, f, t), at.get(n, f + 2, t));
+                    let (w, x, z) = (at.get(n, feet.root.yaw, t), at.get(n, f, t), at.get(n, f + 2, t));
                     // e depends on p(t) (with the rotational term), p(t + 1) and the root at t.
                     dv[index(n, f, t)] += -e[0] + w * e[2];
                     dv[index(n, f + 1, t)] += -e[1];
@@ -75,9 +75,9 @@ pub fn backward(feet: Feet, shape: Shape, v: &[f32], contacts: &[f32], weight: f
                     for k in 0..3 {
                         dv[index(n, f + k, t + 1)] += e[k];
                     }
-                    dv[index(n, feet.vx, t)] += e[0];
-                    dv[index(n, feet.vz, t)] += e[2];
-                    dv[index(n, feet.yaw, t)] += -z * e[0] + x * e[2];
+                    dv[index(n, feet.root.vx, t)] += e[0];
+                    dv[index(n, feet.root.vz, t)] += e[2];
+                    dv[index(n, feet.root.yaw, t)] += -z * e[0] + x * e[2];
                 }
                 dv[index(n, f + 1, t)] += 2.0 * k_floor * at.get(n, f + 1, t).min(0.0);
             }
