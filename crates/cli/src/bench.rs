@@ -204,6 +204,8 @@ fn synth_60s(gpu: &Gpu, args: &Args) -> Result<()> {
         regressor: Regressor::new(gpu, 256, Seed(2))?,
         cae,
         stepper: Footstepper::new(gpu, Seed(3))?,
+        stepper_mean: mean.clone(),
+        stepper_std: vec![1.0; channels],
         mean,
         std: vec![1.0; channels],
         cm: 5.644,

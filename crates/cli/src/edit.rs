@@ -22,6 +22,7 @@ pub struct Args {
     /// A 2016 CAE checkpoint (from `train cae` or `import-holden`).
     #[arg(long)]
     model: PathBuf,
+    /// The edited clip, on the input's own skeleton.
     #[arg(long)]
     out: PathBuf,
     /// Pins: a TOML file of [[pin]] tables (see the README).

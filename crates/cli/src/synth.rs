@@ -51,6 +51,7 @@ pub struct Args {
     /// canonical, or a BVH file whose skeleton to put the motion on.
     #[arg(long, default_value = "canonical")]
     onto: String,
+    /// The BVH to write.
     #[arg(long)]
     out: PathBuf,
     /// A filmstrip PNG of the result.
@@ -181,12 +182,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "  stages      footsteps {:.2} s, synthesis {:.2} s, constraints {:.2} s ({} iterations), output {:.2} s",
             footsteps, synthesis, constraints, args.iterations, output
         );
+        let captures = match models.captures_skating_ratio {
+            Some(c) => format!("{c:.3}"),
+            None => "not recorded in this checkpoint".into(),
+        };
         println!(
-            "  foot skate  {:.3} → {:.3} cm per contact frame; skating ratio {:.3} (training captures {:.3})",
+            "  foot skate  {:.3} → {:.3} cm per contact frame; skating ratio {:.3} (training captures {captures})",
             r("foot_skate_before_cm"),
             r("foot_skate_cm"),
             r("skating_ratio"),
-            r("skating_ratio_captures")
         );
         println!("  bones       {:.2} % length error", r("bone_length_error_percent"));
         println!(
@@ -208,9 +212,12 @@ pub struct Models {
     pub regressor: Regressor,
     pub cae: Autoencoder,
     pub stepper: Footstepper,
-    /// The CAE's normalisation, which Υ's and Γ's inputs use too.
+    /// The CAE's normalisation, which Υ's inputs use too.
     pub mean: Vec<f32>,
     pub std: Vec<f32>,
+    /// Γ's own normalisation of its root-motion inputs (the released Γ's is the released CAE's).
+    pub stepper_mean: Vec<f32>,
+    pub stepper_std: Vec<f32>,
     pub cm: f64,
     pub quirks: Quirks,
     /// The training data's speeds (5th–95th percentile), m/s.
@@ -222,7 +229,17 @@ pub struct Models {
 impl Models {
     pub fn load(gpu: &Gpu, regressor: &Path, footstepper: &Path) -> anyhow::Result<Models> {
         let (r, checkpoint) = load_kind(gpu, regressor, "--regressor", "regressor", "train regressor")?;
-        let (f, _) = load_kind(gpu, footstepper, "--footstepper", "footstepper", "train footstepper")?;
+        let (f, own) = load_kind(gpu, footstepper, "--footstepper", "footstepper", "train footstepper")?;
+        for (path, c) in [(regressor, &checkpoint), (footstepper, &own)] {
+            if c.mean.len() != CHANNELS || c.std.len() != CHANNELS {
+                bail!(
+                    "{}: its normalisation has {} / {} channels, not {CHANNELS}",
+                    path.display(),
+                    c.mean.len(),
+                    c.std.len()
+                );
+            }
+        }
         let (Model::Regressor { regressor, cae }, Model::Footstepper(stepper)) = (r, f) else {
             unreachable!("load_kind checked the kinds");
         };
@@ -232,6 +249,8 @@ impl Models {
             regressor,
             cae,
             stepper,
+            stepper_mean: own.mean.clone(),
+            stepper_std: own.std.clone(),
             mean: checkpoint.mean.clone(),
             std: checkpoint.std.clone(),
             cm,
@@ -276,18 +295,21 @@ pub fn synthesise(
     // Footsteps: Γ on the normalised trajectory, then F(ω, τ).
     let clock = Instant::now();
     let root = layout::ROOT_MOTION;
-    let mut normalised = vec![0.0f32; 3 * padded];
-    for (k, c) in root.clone().enumerate() {
-        for t in 0..padded {
-            normalised[k * padded + t] = (trajectory.root[k * frames + at(t)] - mean[c]) / std[c];
+    let normalise = |mean: &[f32], std: &[f32]| {
+        let mut out = vec![0.0f32; 3 * padded];
+        for (k, c) in root.clone().enumerate() {
+            for t in 0..padded {
+                out[k * padded + t] = (trajectory.root[k * frames + at(t)] - mean[c]) / std[c];
+            }
         }
-    }
-    let gait = models.stepper.gait(gpu, &normalised)?;
+        out
+    };
+    let gait = models.stepper.gait(gpu, &normalise(&models.stepper_mean, &models.stepper_std))?;
     let signs = footstepper::contacts(&gait, stepping);
     let footsteps = clock.elapsed().as_secs_f64();
     // Υ, then the decoder.
     let clock = Instant::now();
-    let mut x = normalised;
+    let mut x = normalise(mean, std);
     x.extend(&signs);
     let input = Tensor::from_slice(gpu, Shape::new(1, 7, padded), &x)?;
     let hidden = models.regressor.hidden(gpu, &input)?.download(gpu)?;
