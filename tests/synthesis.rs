@@ -325,3 +325,38 @@ fn a_long_clip_is_edited_in_chunks_whose_seams_are_no_worse() {
         "chunks: error {at_seams:.3} at seams, {elsewhere:.3} elsewhere, {whole_error:.3} unchunked; chunked-to-whole {apart:.3}"
     );
 }
+
+/// The released Γ (`import-holden`) drives a Υ of ours: it reads root motion normalised with its own
+/// statistics, not Υ's.
+#[test]
+fn synth_takes_the_released_footstepper() {
+    let test = "synthesis::synth_takes_the_released_footstepper";
+    let Some(network) = shared::shared_file(test, "data/holden-release/network_footstepper.npz") else { return };
+    let own = shared::shared_file(test, "data/holden-release/preprocess_footstepper.npz").unwrap();
+    let core = shared::shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
+    let dir = scratch("released");
+    let released = dir.join("released-footstepper.safetensors");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let run = manifold(&["import-holden", &s(&network), &s(&own), &s(&core), "--out", &s(&released)]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let out = dir.join("walk.bvh");
+    let run = manifold(&[
+        "synth",
+        "--regressor",
+        &s(&models().regressor),
+        "--footstepper",
+        &s(&released),
+        "--preset",
+        "circle",
+        "--seconds",
+        "2",
+        "--iterations",
+        "10",
+        "--json",
+        "--out",
+        &s(&out),
+    ]);
+    let r = json(&run);
+    assert!(r["foot_skate_cm"].as_f64().is_some_and(f64::is_finite), "{r}");
+    assert_eq!(bvh::read(&out).unwrap().frames(), r["frames"].as_u64().unwrap() as usize + 1);
+}
