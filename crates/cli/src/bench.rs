@@ -200,7 +200,7 @@ fn synth_60s(gpu: &Gpu, args: &Args) -> Result<()> {
     let channels = manifold_motion::layout::CHANNELS;
     let mut mean = vec![0.0f32; channels];
     mean[manifold_motion::layout::joint(1).start + 1] = 17.0;
-    let models = crate::synth::Models {
+    let models = manifold_editor::synthesis::Models {
         regressor: Regressor::new(gpu, 256, Seed(2))?,
         cae,
         stepper: Footstepper::new(gpu, Seed(3))?,
@@ -216,7 +216,7 @@ fn synth_60s(gpu: &Gpu, args: &Args) -> Result<()> {
     let trajectory = path::trajectory(&Preset::Straight.path(1.3, 60.0), 1.3, None, 60.0, models.cm);
     let iterations = if args.quick { 10 } else { 250 };
     let start = Instant::now();
-    let out = crate::synth::synthesise(gpu, &models, &trajectory, Default::default(), iterations)?;
+    let out = manifold_editor::synthesis::synthesise(gpu, &models, &trajectory, Default::default(), iterations)?;
     let clock = Instant::now();
     let target = manifold_motion::clip::Target::canonical();
     manifold_motion::clip::to_motion(&out.after, 1.0 / 60.0, trajectory.placement, &target)?;

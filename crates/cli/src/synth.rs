@@ -7,14 +7,15 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use manifold_core::{Gpu, Shape, Tensor};
-use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, cost};
-use manifold_model::footstepper::{self, Stepping};
+use manifold_core::Gpu;
+use manifold_editor::cost;
+use manifold_editor::synthesis::{Models, Stages, synthesise};
+use manifold_model::Checkpoint;
+use manifold_model::footstepper::Stepping;
 use manifold_model::trainer::{Model, SKATING_RATIO_KEY, SPEED_RANGE_KEY};
-use manifold_model::{Autoencoder, Checkpoint, Footstepper, Regressor};
 use manifold_motion::clip::{self, MODEL_FPS, Target};
 use manifold_motion::features::{self, Placement, Quirks};
-use manifold_motion::layout::{self, CHANNELS};
+use manifold_motion::layout::CHANNELS;
 use manifold_motion::path::{self, GroundPath, Preset};
 use manifold_motion::retarget::SkeletonChoice;
 use manifold_motion::{bvh, canonical, metrics};
@@ -106,7 +107,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let gpu = Gpu::new()?;
     let started = Instant::now();
-    let models = Models::load(&gpu, &args.regressor, &args.footstepper)?;
+    let models = load_models(&gpu, &args.regressor, &args.footstepper)?;
     let loading = started.elapsed().as_secs_f64();
     let seconds = if args.path.is_some() { args.seconds } else { None };
     let trajectory = path::trajectory(&ground, args.speed, seconds, MODEL_FPS, models.cm);
@@ -207,165 +208,37 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The three networks synthesis runs, and what their checkpoints say about the data.
-pub struct Models {
-    pub regressor: Regressor,
-    pub cae: Autoencoder,
-    pub stepper: Footstepper,
-    /// The CAE's normalisation, which Υ's inputs use too.
-    pub mean: Vec<f32>,
-    pub std: Vec<f32>,
-    /// Γ's own normalisation of its root-motion inputs (the released Γ's is the released CAE's).
-    pub stepper_mean: Vec<f32>,
-    pub stepper_std: Vec<f32>,
-    pub cm: f64,
-    pub quirks: Quirks,
-    /// The training data's speeds (5th–95th percentile), m/s.
-    pub speed_range: Option<(f64, f64)>,
-    /// The training captures' skating ratio, when the checkpoint records it.
-    pub captures_skating_ratio: Option<f64>,
-}
-
-impl Models {
-    pub fn load(gpu: &Gpu, regressor: &Path, footstepper: &Path) -> anyhow::Result<Models> {
-        let (r, checkpoint) = load_kind(gpu, regressor, "--regressor", "regressor", "train regressor")?;
-        let (f, own) = load_kind(gpu, footstepper, "--footstepper", "footstepper", "train footstepper")?;
-        for (path, c) in [(regressor, &checkpoint), (footstepper, &own)] {
-            if c.mean.len() != CHANNELS || c.std.len() != CHANNELS {
-                bail!(
-                    "{}: its normalisation has {} / {} channels, not {CHANNELS}",
-                    path.display(),
-                    c.mean.len(),
-                    c.std.len()
-                );
-            }
+/// The networks of two checkpoints, each checked to be of its kind.
+pub fn load_models(gpu: &Gpu, regressor: &Path, footstepper: &Path) -> anyhow::Result<Models> {
+    let (r, checkpoint) = load_kind(gpu, regressor, "--regressor", "regressor", "train regressor")?;
+    let (f, own) = load_kind(gpu, footstepper, "--footstepper", "footstepper", "train footstepper")?;
+    for (path, c) in [(regressor, &checkpoint), (footstepper, &own)] {
+        if c.mean.len() != CHANNELS || c.std.len() != CHANNELS {
+            bail!(
+                "{}: its normalisation has {} / {} channels, not {CHANNELS}",
+                path.display(),
+                c.mean.len(),
+                c.std.len()
+            );
         }
-        let (Model::Regressor { regressor, cae }, Model::Footstepper(stepper)) = (r, f) else {
-            unreachable!("load_kind checked the kinds");
-        };
-        let cm: f64 = checkpoint.meta.get("cm_per_unit").and_then(|v| v.parse().ok()).unwrap_or(5.644);
-        let original = checkpoint.meta.get("quirks").is_some_and(|q| q == "original");
-        Ok(Models {
-            regressor,
-            cae,
-            stepper,
-            stepper_mean: own.mean.clone(),
-            stepper_std: own.std.clone(),
-            mean: checkpoint.mean.clone(),
-            std: checkpoint.std.clone(),
-            cm,
-            quirks: if original { Quirks::Original } else { Quirks::Corrected },
-            speed_range: speed_range(&checkpoint, cm),
-            captures_skating_ratio: checkpoint.meta.get(SKATING_RATIO_KEY).and_then(|v| v.parse().ok()),
-        })
     }
-}
-
-/// Seconds per stage, as the paper reports them.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct Stages {
-    pub footsteps: f64,
-    pub synthesis: f64,
-    pub constraints: f64,
-}
-
-/// Synthesised features before and after editing (`(frames, CHANNELS)`, the last seven channels
-/// the input's), the cost terms, and the stages' seconds.
-pub struct Synthesised {
-    pub before: Vec<f32>,
-    pub after: Vec<f32>,
-    pub names: Vec<&'static str>,
-    pub terms_before: Vec<f32>,
-    pub terms_after: Vec<f32>,
-    pub stages: Stages,
-}
-
-/// Steps 2–6 of spec §1.9 along a trajectory.
-pub fn synthesise(
-    gpu: &Gpu,
-    models: &Models,
-    trajectory: &path::Trajectory,
-    stepping: Stepping,
-    iterations: usize,
-) -> anyhow::Result<Synthesised> {
-    let (mean, std) = (&models.mean, &models.std);
-    let frames = trajectory.frames;
-    let padded = frames.next_multiple_of(models.cae.config.frame_multiple());
-    let at = |t: usize| t.min(frames - 1);
-    // Footsteps: Γ on the normalised trajectory, then F(ω, τ).
-    let clock = Instant::now();
-    let root = layout::ROOT_MOTION;
-    let normalise = |mean: &[f32], std: &[f32]| {
-        let mut out = vec![0.0f32; 3 * padded];
-        for (k, c) in root.clone().enumerate() {
-            for t in 0..padded {
-                out[k * padded + t] = (trajectory.root[k * frames + at(t)] - mean[c]) / std[c];
-            }
-        }
-        out
+    let (Model::Regressor { regressor, cae }, Model::Footstepper(stepper)) = (r, f) else {
+        unreachable!("load_kind checked the kinds");
     };
-    let gait = models.stepper.gait(gpu, &normalise(&models.stepper_mean, &models.stepper_std))?;
-    let signs = footstepper::contacts(&gait, stepping);
-    let footsteps = clock.elapsed().as_secs_f64();
-    // Υ, then the decoder.
-    let clock = Instant::now();
-    let mut x = normalise(mean, std);
-    x.extend(&signs);
-    let input = Tensor::from_slice(gpu, Shape::new(1, 7, padded), &x)?;
-    let hidden = models.regressor.hidden(gpu, &input)?.download(gpu)?;
-    let folded = Decoder::of(gpu, &models.cae)?.fold();
-    let contacts: Vec<f32> = signs.iter().map(|&s| if s > 0.0 { 1.0 } else { 0.0 }).collect();
-    let target: Vec<f32> = (0..3)
-        .flat_map(|k| (0..padded).map(move |t| (k, t)))
-        .map(|(k, t)| trajectory.root[k * frames + at(t)])
-        .collect();
-    let probe = Cost::of(vec![Term::Trajectory { target: target.clone() }], Quirks::Corrected);
-    let first =
-        EditGraph::new(gpu, &folded, Statistics { mean, std }, &hidden, padded, &probe, EDIT_ADAM)?.motion(gpu)?;
-    let synthesis = clock.elapsed().as_secs_f64();
-    // Editing, with the bone lengths the manifold's body has on its own first decode.
-    let clock = Instant::now();
-    let terms = vec![
-        Term::FootSliding { contacts: contacts.clone() },
-        Term::BoneLengths { lengths: cost::measured_lengths(&first) },
-        Term::Trajectory { target },
-    ];
-    let mut graph = EditGraph::new(
-        gpu,
-        &folded,
-        Statistics { mean, std },
-        &hidden,
-        padded,
-        &Cost::of(terms, models.quirks),
-        EDIT_ADAM,
-    )?;
-    let terms_before = graph.cost(gpu)?;
-    graph.run(gpu, iterations, 0)?;
-    let terms_after = graph.cost(gpu)?;
-    let edited = graph.motion(gpu)?;
-    let constraints = clock.elapsed().as_secs_f64();
-    // The last seven channels are the input's, as the original writes them; the reference joint is
-    // zero by definition.
-    let overwrite = |mut data: Vec<f32>| {
-        data.truncate(frames * CHANNELS);
-        for t in 0..frames {
-            data[t * CHANNELS..][layout::REFERENCE].fill(0.0);
-            for (k, c) in root.clone().enumerate() {
-                data[t * CHANNELS + c] = trajectory.root[k * frames + t];
-            }
-            for (k, c) in layout::CONTACTS.enumerate() {
-                data[t * CHANNELS + c] = contacts[k * padded + t];
-            }
-        }
-        data
-    };
-    Ok(Synthesised {
-        before: overwrite(first),
-        after: overwrite(edited),
-        names: graph.term_names().to_vec(),
-        terms_before,
-        terms_after,
-        stages: Stages { footsteps, synthesis, constraints },
+    let cm: f64 = checkpoint.meta.get("cm_per_unit").and_then(|v| v.parse().ok()).unwrap_or(5.644);
+    let original = checkpoint.meta.get("quirks").is_some_and(|q| q == "original");
+    Ok(Models {
+        regressor,
+        cae,
+        stepper,
+        stepper_mean: own.mean.clone(),
+        stepper_std: own.std.clone(),
+        mean: checkpoint.mean.clone(),
+        std: checkpoint.std.clone(),
+        cm,
+        quirks: if original { Quirks::Original } else { Quirks::Corrected },
+        speed_range: speed_range(&checkpoint, cm),
+        captures_skating_ratio: checkpoint.meta.get(SKATING_RATIO_KEY).and_then(|v| v.parse().ok()),
     })
 }
 

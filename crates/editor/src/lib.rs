@@ -11,6 +11,7 @@
 //! | the GPU graph: decode, gradients, Adam on H, in few submits | [`graph`] |
 //! | the same cost and gradient from the engine's CPU references | [`reference`] |
 //! | clips longer than one pass: overlapping chunks, blended seams | [`chunks`] |
+//! | synthesis from a trajectory: Γ, F(ω, τ), Υ, the decoder, the edit | [`synthesis`] |
 //!
 //! Why a graph of its own rather than the model crate's `TrainGraph`: training and editing
 //! differentiate different things. A training step differentiates a loss with respect to weights
@@ -25,6 +26,7 @@ pub mod decoder;
 pub mod error;
 pub mod graph;
 pub mod reference;
+pub mod synthesis;
 
 pub use cost::{Cost, Term};
 pub use decoder::Decoder;

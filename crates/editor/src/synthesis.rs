@@ -1,0 +1,144 @@
+//! Synthesis from a trajectory (Holden 2016 §5–7; spec §1.9, steps 2–6): Γ and F(ω, τ) give the
+//! foot contacts, Υ and the CAE's decoder the motion, and the editor removes foot sliding, keeps the
+//! bone lengths and follows the trajectory.
+
+use std::time::Instant;
+
+use manifold_core::{Gpu, Shape, Tensor};
+use manifold_model::footstepper::{self, Stepping};
+use manifold_model::{Autoencoder, Footstepper, Regressor};
+use manifold_motion::features::Quirks;
+use manifold_motion::layout::{self, CHANNELS};
+use manifold_motion::path;
+
+use crate::cost::{self, Cost, Term};
+use crate::decoder::Decoder;
+use crate::error::Result;
+use crate::graph::{EDIT_ADAM, EditGraph, Statistics};
+
+/// The three networks synthesis runs, and what their checkpoints say about the data.
+pub struct Models {
+    pub regressor: Regressor,
+    pub cae: Autoencoder,
+    pub stepper: Footstepper,
+    /// The CAE's normalisation, which Υ's inputs use too.
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+    /// Γ's own normalisation of its root-motion inputs (the released Γ's is the released CAE's).
+    pub stepper_mean: Vec<f32>,
+    pub stepper_std: Vec<f32>,
+    pub cm: f64,
+    pub quirks: Quirks,
+    /// The training data's speeds (5th–95th percentile), m/s.
+    pub speed_range: Option<(f64, f64)>,
+    /// The training captures' skating ratio, when the checkpoint records it.
+    pub captures_skating_ratio: Option<f64>,
+}
+
+/// Seconds per stage, as the paper reports them.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Stages {
+    pub footsteps: f64,
+    pub synthesis: f64,
+    pub constraints: f64,
+}
+
+/// Synthesised features before and after editing (`(frames, CHANNELS)`, the last seven channels
+/// the input's), the cost terms, and the stages' seconds.
+pub struct Synthesised {
+    pub before: Vec<f32>,
+    pub after: Vec<f32>,
+    pub names: Vec<&'static str>,
+    pub terms_before: Vec<f32>,
+    pub terms_after: Vec<f32>,
+    pub stages: Stages,
+}
+
+/// Steps 2–6 of spec §1.9 along a trajectory.
+pub fn synthesise(
+    gpu: &Gpu,
+    models: &Models,
+    trajectory: &path::Trajectory,
+    stepping: Stepping,
+    iterations: usize,
+) -> Result<Synthesised> {
+    let (mean, std) = (&models.mean, &models.std);
+    let frames = trajectory.frames;
+    let padded = frames.next_multiple_of(models.cae.config.frame_multiple());
+    let at = |t: usize| t.min(frames - 1);
+    // Footsteps: Γ on the normalised trajectory, then F(ω, τ).
+    let clock = Instant::now();
+    let root = layout::ROOT_MOTION;
+    let normalise = |mean: &[f32], std: &[f32]| {
+        let mut out = vec![0.0f32; 3 * padded];
+        for (k, c) in root.clone().enumerate() {
+            for t in 0..padded {
+                out[k * padded + t] = (trajectory.root[k * frames + at(t)] - mean[c]) / std[c];
+            }
+        }
+        out
+    };
+    let gait = models.stepper.gait(gpu, &normalise(&models.stepper_mean, &models.stepper_std))?;
+    let signs = footstepper::contacts(&gait, stepping);
+    let footsteps = clock.elapsed().as_secs_f64();
+    // Υ, then the decoder.
+    let clock = Instant::now();
+    let mut x = normalise(mean, std);
+    x.extend(&signs);
+    let input = Tensor::from_slice(gpu, Shape::new(1, 7, padded), &x)?;
+    let hidden = models.regressor.hidden(gpu, &input)?.download(gpu)?;
+    let folded = Decoder::of(gpu, &models.cae)?.fold();
+    let contacts: Vec<f32> = signs.iter().map(|&s| if s > 0.0 { 1.0 } else { 0.0 }).collect();
+    let target: Vec<f32> = (0..3)
+        .flat_map(|k| (0..padded).map(move |t| (k, t)))
+        .map(|(k, t)| trajectory.root[k * frames + at(t)])
+        .collect();
+    let probe = Cost::of(vec![Term::Trajectory { target: target.clone() }], Quirks::Corrected);
+    let first =
+        EditGraph::new(gpu, &folded, Statistics { mean, std }, &hidden, padded, &probe, EDIT_ADAM)?.motion(gpu)?;
+    let synthesis = clock.elapsed().as_secs_f64();
+    // Editing, with the bone lengths the manifold's body has on its own first decode.
+    let clock = Instant::now();
+    let terms = vec![
+        Term::FootSliding { contacts: contacts.clone() },
+        Term::BoneLengths { lengths: cost::measured_lengths(&first) },
+        Term::Trajectory { target },
+    ];
+    let mut graph = EditGraph::new(
+        gpu,
+        &folded,
+        Statistics { mean, std },
+        &hidden,
+        padded,
+        &Cost::of(terms, models.quirks),
+        EDIT_ADAM,
+    )?;
+    let terms_before = graph.cost(gpu)?;
+    graph.run(gpu, iterations, 0)?;
+    let terms_after = graph.cost(gpu)?;
+    let edited = graph.motion(gpu)?;
+    let constraints = clock.elapsed().as_secs_f64();
+    // The last seven channels are the input's, as the original writes them; the reference joint is
+    // zero by definition.
+    let overwrite = |mut data: Vec<f32>| {
+        data.truncate(frames * CHANNELS);
+        for t in 0..frames {
+            data[t * CHANNELS..][layout::REFERENCE].fill(0.0);
+            for (k, c) in root.clone().enumerate() {
+                data[t * CHANNELS + c] = trajectory.root[k * frames + t];
+            }
+            for (k, c) in layout::CONTACTS.enumerate() {
+                data[t * CHANNELS + c] = contacts[k * padded + t];
+            }
+        }
+        data
+    };
+    Ok(Synthesised {
+        before: overwrite(first),
+        after: overwrite(edited),
+        names: graph.term_names().to_vec(),
+        terms_before,
+        terms_after,
+        stages: Stages { footsteps, synthesis, constraints },
+    })
+}
