@@ -99,13 +99,6 @@ impl EditGraph {
         let v_shape = Shape::new(1, channels, frames);
         let zeros = |s: Shape| Tensor::zeros(gpu, s);
         let upload = |data: &[f32], s: Shape| Tensor::from_slice(gpu, s, data);
-        let check = |what: &str, data: &[f32], s: Shape| {
-            if data.len() == s.len() {
-                Ok(())
-            } else {
-                Err(fail(what, format!("{} values, expected {}", data.len(), s.len())))
-            }
-        };
 
         let hidden = upload(h0, hidden_shape)?;
         let moments = [zeros(hidden_shape)?, zeros(hidden_shape)?, zeros(hidden_shape)?];
@@ -124,83 +117,38 @@ impl EditGraph {
         let mut once = vec![block];
         let mut decode = vec![pad, conv, interleave::forward(gpu, &phases, std_t.view(), mean_t.view(), &motion)?];
 
-        let mut keep = Vec::new();
-        let (mut bones_kept, mut pins_kept) = (Vec::new(), Vec::new());
-        let mut names = Vec::new();
         let losses = Losses::new(gpu, cost.terms.len().max(1))?;
-        let mut evaluate = Vec::new();
-        let mut v_gradient = Vec::new();
-        let mut h_gradient = Vec::new();
-        let mut world = false;
+        let mut r = Recorder {
+            gpu,
+            hidden: &hidden,
+            motion: &motion,
+            dv: &dv,
+            path: &path,
+            dpath: &dpath,
+            losses: &losses,
+            frames,
+            evaluate: Vec::new(),
+            v_gradient: Vec::new(),
+            h_terms: Vec::new(),
+            keep: Vec::new(),
+            bones: Vec::new(),
+            pins: Vec::new(),
+            world: false,
+        };
         for (slot, (w, term)) in cost.terms.iter().enumerate() {
-            names.push(term.name());
-            let clears = v_gradient.is_empty();
-            match term {
-                Term::Trajectory { target } => {
-                    check("trajectory target", target, v_shape.with_channels(3))?;
-                    let t = upload(target, v_shape.with_channels(3))?;
-                    let (range, weight) = (layout::ROOT_MOTION, w * TRAJECTORY_SCALE);
-                    evaluate.extend(channel_mse::forward(gpu, &motion, range.clone(), &t, weight, &losses, slot)?);
-                    v_gradient.push(channel_mse::backward(gpu, &motion, range, &t, weight, &dv, !clears)?);
-                    keep.push(t);
-                }
-                Term::FootSliding { contacts } => {
-                    check("contacts", contacts, v_shape.with_channels(4))?;
-                    let c = upload(contacts, v_shape.with_channels(4))?;
-                    if clears {
-                        v_gradient.push(clear(gpu, &motion, &dv, &mut keep)?);
-                    }
-                    evaluate.extend(foot_sliding::forward(gpu, cost::feet(), &motion, &c, *w, &losses, slot)?);
-                    v_gradient.push(foot_sliding::backward(gpu, cost::feet(), &motion, &c, *w, &dv)?);
-                    keep.push(c);
-                }
-                Term::BoneLengths { lengths } => {
-                    let b = Bones::new(gpu, &cost::bones(lengths))?;
-                    if clears {
-                        v_gradient.push(clear(gpu, &motion, &dv, &mut keep)?);
-                    }
-                    evaluate.extend(bone_length::forward(gpu, &b, &motion, *w, &losses, slot)?);
-                    v_gradient.push(bone_length::backward(gpu, &b, &motion, *w, &dv)?);
-                    bones_kept.push(b);
-                }
-                Term::Pins(list) => {
-                    let weighted: Vec<_> = list.iter().map(|p| pin::Pin { weight: p.weight * w, ..*p }).collect();
-                    if let Some(p) = weighted.iter().find(|p| p.last >= frames || p.first > p.last) {
-                        return Err(fail(
-                            "pin",
-                            format!("frames {}..={} outside the clip's 0..{frames}", p.first, p.last),
-                        ));
-                    }
-                    let p = Pins::new(gpu, &weighted)?;
-                    if clears {
-                        v_gradient.push(clear(gpu, &motion, &dv, &mut keep)?);
-                    }
-                    evaluate.extend(pin::forward(gpu, &p, &motion, &path, &losses, slot)?);
-                    v_gradient.push(pin::backward(gpu, &p, &motion, &path, &dv, &dpath)?);
-                    if p.world() {
-                        world = true;
-                        v_gradient.push(root_path::backward(gpu, cost::root(), &motion, &path, &dpath, &dv)?);
-                    }
-                    pins_kept.push(p);
-                }
-                Term::Content { hidden: target } => {
-                    check("content hidden units", target, hidden_shape)?;
-                    let t = upload(target, hidden_shape)?;
-                    let range = 0..hidden_shape.channels;
-                    evaluate.extend(channel_mse::forward(gpu, &hidden, range.clone(), &t, *w, &losses, slot)?);
-                    h_gradient.push(HTerm::Content { target: t, weight: *w });
-                }
-                Term::Style { gram: target, scale } => {
-                    let c = hidden_shape.channels;
-                    let gs = Shape::new(1, c, c);
-                    check("style Gram matrix", target, gs)?;
-                    let (t, g, dg) = (upload(target, gs)?, zeros(gs)?, zeros(gs)?);
-                    evaluate.push(gram::forward(gpu, *scale, &hidden, &g)?);
-                    evaluate.extend(channel_mse::forward(gpu, &g, 0..c, &t, *w, &losses, slot)?);
-                    h_gradient.push(HTerm::Style { target: t, gram: g, dgram: dg, scale: *scale, weight: *w });
-                }
-            }
+            r.add(slot, *w, term)?;
         }
+        let names = cost.terms.iter().map(|(_, t)| t.name()).collect();
+        let Recorder {
+            evaluate,
+            v_gradient,
+            h_terms: h_gradient,
+            mut keep,
+            bones: bones_kept,
+            pins: pins_kept,
+            world,
+            ..
+        } = r;
         if world {
             decode.push(root_path::forward(gpu, cost::root(), &motion, &path)?);
         }
@@ -373,6 +321,108 @@ impl EditGraph {
     /// The current hidden units `(hidden, frames / 2)`.
     pub fn hidden(&self, gpu: &Gpu) -> Result<Vec<f32>> {
         Ok(self.hidden.download(gpu)?)
+    }
+}
+
+/// What the cost terms record, term by term: their values' dispatches, their gradients with respect
+/// to V (the first clears dV) and the terms on H, and the buffers those bind.
+struct Recorder<'a> {
+    gpu: &'a Gpu,
+    hidden: &'a Tensor,
+    motion: &'a Tensor,
+    dv: &'a Tensor,
+    path: &'a Tensor,
+    dpath: &'a Tensor,
+    losses: &'a Losses,
+    frames: usize,
+    evaluate: Vec<Dispatch>,
+    v_gradient: Vec<Dispatch>,
+    h_terms: Vec<HTerm>,
+    keep: Vec<Tensor>,
+    bones: Vec<Bones>,
+    pins: Vec<Pins>,
+    world: bool,
+}
+
+impl Recorder<'_> {
+    fn upload(&self, what: &str, data: &[f32], shape: Shape) -> Result<Tensor> {
+        if data.len() != shape.len() {
+            return Err(fail(what, format!("{} values, expected {}", data.len(), shape.len())));
+        }
+        Ok(Tensor::from_slice(self.gpu, shape, data)?)
+    }
+
+    /// A term whose gradient adds into dV clears it first when it is the first.
+    fn clear_first(&mut self) -> Result<()> {
+        if self.v_gradient.is_empty() {
+            let d = clear(self.gpu, self.motion, self.dv, &mut self.keep)?;
+            self.v_gradient.push(d);
+        }
+        Ok(())
+    }
+
+    fn add(&mut self, slot: usize, w: f32, term: &Term) -> Result<()> {
+        let (gpu, motion, dv, losses) = (self.gpu, self.motion, self.dv, self.losses);
+        let v_shape = motion.shape();
+        let hidden_shape = self.hidden.shape();
+        match term {
+            Term::Trajectory { target } => {
+                let t = self.upload("trajectory target", target, v_shape.with_channels(3))?;
+                let (range, weight) = (layout::ROOT_MOTION, w * TRAJECTORY_SCALE);
+                let first = self.v_gradient.is_empty();
+                self.evaluate.extend(channel_mse::forward(gpu, motion, range.clone(), &t, weight, losses, slot)?);
+                self.v_gradient.push(channel_mse::backward(gpu, motion, range, &t, weight, dv, !first)?);
+                self.keep.push(t);
+            }
+            Term::FootSliding { contacts } => {
+                let c = self.upload("contacts", contacts, v_shape.with_channels(4))?;
+                self.clear_first()?;
+                self.evaluate.extend(foot_sliding::forward(gpu, cost::feet(), motion, &c, w, losses, slot)?);
+                self.v_gradient.push(foot_sliding::backward(gpu, cost::feet(), motion, &c, w, dv)?);
+                self.keep.push(c);
+            }
+            Term::BoneLengths { lengths } => {
+                let b = Bones::new(gpu, &cost::bones(lengths))?;
+                self.clear_first()?;
+                self.evaluate.extend(bone_length::forward(gpu, &b, motion, w, losses, slot)?);
+                self.v_gradient.push(bone_length::backward(gpu, &b, motion, w, dv)?);
+                self.bones.push(b);
+            }
+            Term::Pins(list) => {
+                let frames = self.frames;
+                let weighted: Vec<_> = list.iter().map(|p| pin::Pin { weight: p.weight * w, ..*p }).collect();
+                if let Some(p) = weighted.iter().find(|p| p.last >= frames || p.first > p.last) {
+                    let problem = format!("frames {}..={} outside the clip's 0..{frames}", p.first, p.last);
+                    return Err(fail("pin", problem));
+                }
+                let p = Pins::new(gpu, &weighted)?;
+                self.clear_first()?;
+                let (path, dpath) = (self.path, self.dpath);
+                self.evaluate.extend(pin::forward(gpu, &p, motion, path, losses, slot)?);
+                self.v_gradient.push(pin::backward(gpu, &p, motion, path, dv, dpath)?);
+                if p.world() {
+                    self.world = true;
+                    self.v_gradient.push(root_path::backward(gpu, cost::root(), motion, path, dpath, dv)?);
+                }
+                self.pins.push(p);
+            }
+            Term::Content { hidden: target } => {
+                let t = self.upload("content hidden units", target, hidden_shape)?;
+                let range = 0..hidden_shape.channels;
+                self.evaluate.extend(channel_mse::forward(gpu, self.hidden, range, &t, w, losses, slot)?);
+                self.h_terms.push(HTerm::Content { target: t, weight: w });
+            }
+            Term::Style { gram: target, scale } => {
+                let c = hidden_shape.channels;
+                let gs = Shape::new(1, c, c);
+                let t = self.upload("style Gram matrix", target, gs)?;
+                let (g, dg) = (Tensor::zeros(gpu, gs)?, Tensor::zeros(gpu, gs)?);
+                self.evaluate.push(gram::forward(gpu, *scale, self.hidden, &g)?);
+                self.evaluate.extend(channel_mse::forward(gpu, &g, 0..c, &t, w, losses, slot)?);
+                self.h_terms.push(HTerm::Style { target: t, gram: g, dgram: dg, scale: *scale, weight: w });
+            }
+        }
+        Ok(())
     }
 }
 
