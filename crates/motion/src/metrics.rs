@@ -130,3 +130,34 @@ pub fn skating_ratio(world: &[Vec3], fps: f64, cm_per_unit: f64) -> f64 {
     }
     skating.iter().filter(|&&s| s).count() as f64 / pairs as f64
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 60 fps toes moving on the ground at `speed` m/s, `height` cm up, in units of 1 cm.
+    fn toes(frames: usize, speed: f32, height: f32) -> Vec<Vec3> {
+        let mut world = vec![Vec3::ZERO; frames * JOINTS];
+        for t in 0..frames {
+            for toe in [canonical::joint::LEFT_TOE, canonical::joint::RIGHT_TOE] {
+                world[t * JOINTS + toe] = Vec3::new(0.0, height, speed * 100.0 * t as f32 / 60.0);
+            }
+        }
+        world
+    }
+
+    #[test]
+    fn the_skating_ratio_counts_low_fast_toes_only() {
+        // Sliding along the floor: at 1 m/s every one of the 199 pairs at 20 fps skates; at 0.7 m/s
+        // all but the first and the last, whose 5-frame means the zeros past the ends pull under 0.5 m/s.
+        assert_eq!(skating_ratio(&toes(600, 1.0, 1.0), 60.0, 1.0), 1.0);
+        let slower = skating_ratio(&toes(600, 0.7, 1.0), 60.0, 1.0);
+        assert!((slower - 197.0 / 199.0).abs() < 1e-9, "{slower}");
+        // Planted, lifted above 5 cm, or too slow: none.
+        assert_eq!(skating_ratio(&toes(600, 0.0, 1.0), 60.0, 1.0), 0.0);
+        assert_eq!(skating_ratio(&toes(600, 1.0, 6.0), 60.0, 1.0), 0.0);
+        assert_eq!(skating_ratio(&toes(600, 0.4, 1.0), 60.0, 1.0), 0.0);
+        // Units: the same toes at 2 cm per unit are twice as fast.
+        assert!(skating_ratio(&toes(600, 0.4, 1.0), 60.0, 2.0) > 0.9);
+    }
+}

@@ -19,7 +19,6 @@ use glam::Vec3;
 
 use crate::error::{Error, Result};
 use crate::features::{Placement, gaussian_filter};
-use crate::layout;
 
 /// Largest path file read, and most points in one.
 pub const MAX_BYTES: u64 = 16 << 20;
@@ -318,5 +317,46 @@ pub fn distance_to(polyline: &[Vec3], p: Vec3) -> f32 {
         .fold(f32::INFINITY, f32::min)
 }
 
-/// The channels of the trajectory within a frame, for callers that lay it into features.
-pub const CHANNELS: std::ops::Range<usize> = layout::ROOT_MOTION;
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::layout::{self, CHANNELS};
+
+    #[test]
+    fn integrating_the_trajectory_retraces_the_path_at_its_speed() {
+        for preset in Preset::ALL {
+            let path = preset.path(1.3, 8.0);
+            let t = trajectory(&path, 1.3, None, 60.0, 5.0);
+            // Features with only the root's channels: to_world integrates them.
+            let mut data = vec![0.0f32; t.frames * CHANNELS];
+            for f in 0..t.frames {
+                for (k, c) in layout::ROOT_MOTION.enumerate() {
+                    data[f * CHANNELS + c] = t.root[k * t.frames + f];
+                }
+            }
+            let world = crate::features::to_world(&data, t.placement, false);
+            let joints = crate::canonical::JOINTS;
+            for f in 0..t.frames {
+                let d = distance_to(&t.polyline, world[f * joints]);
+                assert!(d < 1e-2, "{}: frame {f} is {d} units off the path", preset.name());
+            }
+            let moving: Vec<usize> = (0..t.frames - 1).filter(|&f| t.speed[f] > 0.0).collect();
+            let travelled: f32 = moving.iter().map(|&f| (world[(f + 1) * joints] - world[f * joints]).length()).sum();
+            let speed = travelled * 5.0 / 100.0 * 60.0 / moving.len() as f32;
+            assert!((speed - 1.3).abs() < 0.01, "{}: {speed} m/s", preset.name());
+        }
+    }
+
+    #[test]
+    fn bad_paths_say_what_is_wrong() {
+        let p = |x: f64, z: f64| Point { x, z, speed: None, wait: None };
+        let one = GroundPath { speed: None, points: vec![p(0.0, 0.0)] };
+        assert!(one.check().unwrap_err().contains("at least 2"));
+        let repeated = GroundPath { speed: None, points: vec![p(0.0, 0.0), p(0.0, 0.0)] };
+        assert!(repeated.check().unwrap_err().contains("repeats point 0"));
+        let nan = GroundPath { speed: None, points: vec![p(0.0, 0.0), p(f64::NAN, 1.0)] };
+        assert!(nan.check().unwrap_err().contains("finite"));
+        let fast = GroundPath { speed: Some(40.0), points: vec![p(0.0, 0.0), p(0.0, 1.0)] };
+        assert!(fast.check().unwrap_err().contains("speed 40"));
+    }
+}
