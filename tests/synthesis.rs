@@ -144,6 +144,7 @@ fn synth_names_what_is_wrong() {
         ("infinite", r#"{"points": [{"x": 0, "z": 0}, {"x": 1e999, "z": 0}]}"#, "infinite.json"),
         ("speed", r#"{"points": [{"x": 0, "z": 0}, {"x": 0, "z": 100, "speed": -1}]}"#, "speed -1"),
         ("unknown", r#"{"points": [{"x": 0, "z": 0}, {"x": 0, "z": 100}], "colour": 3}"#, "unknown field"),
+        ("far", r#"{"points": [{"x": 0, "z": 0}, {"x": 0, "z": 1e8}]}"#, "walking it takes up to"),
     ];
     for (name, body, says) in bad {
         let path = dir.join(format!("{name}.json"));

@@ -92,7 +92,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         bail!("--speed {} m/s must be in (0, {}]", args.speed, path::MAX_SPEED);
     }
     if let Some(s) = args.seconds.filter(|s| !(s.is_finite() && *s > 0.0 && *s <= 3600.0)) {
-        bail!("--seconds {s} must be in (0, 3600]");
+        bail!("--seconds {s} must be in (0, {}]", path::MAX_SECONDS);
     }
     let ground = match (&args.path, &args.preset) {
         (Some(p), _) => GroundPath::read(p)?,
@@ -105,11 +105,20 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         (None, None) => bail!("give --path or --preset"),
     };
+    // Checked before a frame is allocated: a small file can describe a very long walk.
+    let seconds = if args.path.is_some() { args.seconds } else { None };
+    let needs = ground.seconds_at_most(args.speed);
+    if seconds.is_none() && needs > path::MAX_SECONDS {
+        let source = args.path.as_ref().map_or("the preset".into(), |p| p.display().to_string());
+        bail!(
+            "{source}: walking it takes up to {needs:.0} s; at most {} s, or cut it short with --seconds",
+            path::MAX_SECONDS
+        );
+    }
     let gpu = Gpu::new()?;
     let started = Instant::now();
     let models = load_models(&gpu, &args.regressor, &args.footstepper)?;
     let loading = started.elapsed().as_secs_f64();
-    let seconds = if args.path.is_some() { args.seconds } else { None };
     let trajectory = path::trajectory(&ground, args.speed, seconds, MODEL_FPS, models.cm);
     let moving: Vec<f32> = trajectory.speed.iter().copied().filter(|&s| s > 0.0).collect();
     let requested = moving.iter().map(|&s| f64::from(s)).sum::<f64>() / moving.len().max(1) as f64;
@@ -209,10 +218,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 }
 
 /// The networks of two checkpoints, each checked to be of its kind.
-pub fn load_models(gpu: &Gpu, regressor: &Path, footstepper: &Path) -> anyhow::Result<Models> {
-    let (r, checkpoint) = load_kind(gpu, regressor, "--regressor", "regressor", "train regressor")?;
-    let (f, own) = load_kind(gpu, footstepper, "--footstepper", "footstepper", "train footstepper")?;
-    for (path, c) in [(regressor, &checkpoint), (footstepper, &own)] {
+pub fn load_models(gpu: &Gpu, regressor_path: &Path, footstepper_path: &Path) -> anyhow::Result<Models> {
+    let (r, checkpoint) = load_kind(gpu, regressor_path, "--regressor", "regressor", "train regressor")?;
+    let (f, own) = load_kind(gpu, footstepper_path, "--footstepper", "footstepper", "train footstepper")?;
+    for (path, c) in [(regressor_path, &checkpoint), (footstepper_path, &own)] {
         if c.mean.len() != CHANNELS || c.std.len() != CHANNELS {
             bail!(
                 "{}: its normalisation has {} / {} channels, not {CHANNELS}",
@@ -225,7 +234,13 @@ pub fn load_models(gpu: &Gpu, regressor: &Path, footstepper: &Path) -> anyhow::R
     let (Model::Regressor { regressor, cae }, Model::Footstepper(stepper)) = (r, f) else {
         unreachable!("load_kind checked the kinds");
     };
-    let cm: f64 = checkpoint.meta.get("cm_per_unit").and_then(|v| v.parse().ok()).unwrap_or(5.644);
+    let cm: f64 = match checkpoint.meta.get("cm_per_unit") {
+        None => 5.644,
+        Some(text) => match text.parse::<f64>() {
+            Ok(cm) if cm.is_finite() && (0.01..=1000.0).contains(&cm) => cm,
+            _ => bail!("{}: `cm_per_unit` is `{text}`, not a length in (0.01, 1000] cm", regressor_path.display()),
+        },
+    };
     let original = checkpoint.meta.get("quirks").is_some_and(|q| q == "original");
     Ok(Models {
         regressor,

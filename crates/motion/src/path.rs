@@ -25,6 +25,8 @@ pub const MAX_BYTES: u64 = 16 << 20;
 pub const MAX_POINTS: usize = 100_000;
 /// Fastest speed accepted, in m/s (a sprint).
 pub const MAX_SPEED: f64 = 12.0;
+/// Longest motion a path may ask for, in seconds; checked before any frame is allocated.
+pub const MAX_SECONDS: f64 = 3600.0;
 
 #[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -175,6 +177,19 @@ impl GroundPath {
         Ok(())
     }
 
+    /// An upper bound on the seconds walking the path takes at its speeds (`default_speed` m/s where
+    /// it states none), waits included.
+    pub fn seconds_at_most(&self, default_speed: f64) -> f64 {
+        let slowest = self
+            .points
+            .iter()
+            .filter_map(|p| p.speed)
+            .chain([self.speed.unwrap_or(default_speed)])
+            .fold(f64::INFINITY, f64::min);
+        let waits: f64 = self.points.iter().filter_map(|p| p.wait).sum();
+        self.length_cm() / 100.0 / slowest.max(1e-9) + waits
+    }
+
     pub fn length_cm(&self) -> f64 {
         self.points.windows(2).map(|w| (w[1].x - w[0].x).hypot(w[1].z - w[0].z)).sum()
     }
@@ -195,7 +210,8 @@ pub struct Trajectory {
 }
 
 /// Walks `path` at `fps`: positions sampled along the polyline at the speed profile (`default_speed`
-/// m/s where the file gives none), standing through waits, for at most `seconds`; the heading is the
+/// m/s where the file gives none), standing through waits, for at most `seconds` (and never past
+/// [`MAX_SECONDS`]; check [`GroundPath::seconds_at_most`] first to refuse a longer path); the heading is the
 /// direction of travel smoothed as the features smooth theirs (σ = 20 frames). Distances are
 /// converted to canonical units at `cm_per_unit`.
 pub fn trajectory(
@@ -230,7 +246,8 @@ pub fn trajectory(
         (pts[k - 1].x + u * (pts[k].x - pts[k - 1].x), pts[k - 1].z + u * (pts[k].z - pts[k - 1].z))
     };
     let total = arc[arc.len() - 1];
-    let limit = seconds.map_or(usize::MAX, |s| (s * fps).round() as usize + 1);
+    let seconds = seconds.unwrap_or(MAX_SECONDS).min(MAX_SECONDS);
+    let limit = (seconds * fps).round() as usize + 1;
     let mut positions = Vec::new();
     let mut speeds = Vec::new();
     let mut a = 0.0f64;
@@ -358,5 +375,13 @@ mod tests {
         assert!(nan.check().unwrap_err().contains("finite"));
         let fast = GroundPath { speed: Some(40.0), points: vec![p(0.0, 0.0), p(0.0, 1.0)] };
         assert!(fast.check().unwrap_err().contains("speed 40"));
+        // 1000 km at 1 m/s: checkable before any frame exists.
+        let far = GroundPath { speed: Some(1.0), points: vec![p(0.0, 0.0), p(0.0, 1e8)] };
+        assert!(far.check().is_ok() && far.seconds_at_most(1.0) > MAX_SECONDS);
+        let waits = GroundPath {
+            speed: None,
+            points: vec![Point { wait: Some(3000.0), ..p(0.0, 0.0) }, Point { wait: Some(3000.0), ..p(0.0, 1.0) }],
+        };
+        assert!(waits.seconds_at_most(1.3) > MAX_SECONDS);
     }
 }
