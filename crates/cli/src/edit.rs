@@ -200,21 +200,6 @@ fn within(pin: &Pin, range: &std::ops::Range<usize>, path: &[(f32, Vec3)]) -> Op
     Some(Pin { first: first - range.start, last: last - range.start, target, ..*pin })
 }
 
-/// Normalised, padded features `(CHANNELS, padded)` of a clip and their hidden units.
-pub fn encode(gpu: &Gpu, model: &Manifold, data: &[f32]) -> anyhow::Result<(Vec<f32>, usize)> {
-    let frames = data.len() / CHANNELS;
-    let padded = frames.next_multiple_of(model.model.config.frame_multiple());
-    let (mean, std) = (&model.checkpoint.mean, &model.checkpoint.std);
-    let mut x = vec![0.0f32; CHANNELS * padded];
-    for t in 0..padded {
-        for c in 0..CHANNELS {
-            x[c * padded + t] = (data[t.min(frames - 1) * CHANNELS + c] - mean[c]) / std[c];
-        }
-    }
-    let input = manifold_core::Tensor::from_slice(gpu, manifold_core::Shape::new(1, CHANNELS, padded), &x)?;
-    Ok((model.model.encode(gpu, &input)?.download(gpu)?, padded))
-}
-
 /// A channel range of frame-major features, channel-major and padded by repeating the last frame.
 pub fn channels(data: &[f32], range: std::ops::Range<usize>, padded: usize) -> Vec<f32> {
     let frames = data.len() / CHANNELS;
@@ -228,53 +213,53 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let clip = Clip::load(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
     let f = clip.features(model.quirks());
     let frames = f.frames();
-    let specs = match &args.constraints {
-        Some(p) => read_constraints(p)?,
-        None => Vec::new(),
-    };
     let pins = match &args.constraints {
-        Some(p) => resolve(&specs, &clip, &f, p)?,
+        Some(p) => resolve(&read_constraints(p)?, &clip, &f, p)?,
         None => Vec::new(),
     };
     let max = args.chunk_frames.unwrap_or_else(|| EditGraph::max_frames(&gpu, model.model.config.hidden));
     let chunks = chunks::plan(frames, max, OVERLAP.min(max / 4))?;
     let path = root_path(&f.data);
-    let names = ["foot_sliding", "bone_lengths", "trajectory", "pins"];
-    let mut before_terms = vec![0.0f32; names.len()];
-    let mut after_terms = vec![0.0f32; names.len()];
-    let mut projected_chunks = Vec::new();
-    let clock = std::time::Instant::now();
     let lengths = cost::measured_lengths(&f.data);
-    let edited = chunks::blend(frames, CHANNELS, &chunks, |range| {
+    // Each term's value before and after, weighted by its chunk's share of the clip; the chunks that
+    // hold pins have one term more.
+    let (mut names, mut before_terms, mut after_terms): (Vec<&str>, Vec<f32>, Vec<f32>) = Default::default();
+    let (mut projected, mut edited) = (Vec::new(), Vec::new());
+    let clock = std::time::Instant::now();
+    for range in &chunks {
         let part = &f.data[range.start * CHANNELS..range.end * CHANNELS];
-        let (hidden, padded) = encode(&gpu, &model, part)
-            .map_err(|e| manifold_editor::Error::Input { what: "chunk".into(), problem: format!("{e:#}") })?;
+        let (hidden, padded) = model.encode(&gpu, part)?;
         let mut terms = vec![
             Term::FootSliding { contacts: channels(part, layout::CONTACTS, padded) },
             Term::BoneLengths { lengths: lengths.clone() },
             Term::Trajectory { target: channels(part, layout::ROOT_MOTION, padded) },
         ];
-        let local: Vec<Pin> = pins.iter().filter_map(|r| within(&r.pin, &range, &path)).collect();
+        let local: Vec<Pin> = pins.iter().filter_map(|r| within(&r.pin, range, &path)).collect();
         if !local.is_empty() {
             terms.push(Term::Pins(local));
         }
         let (mean, std) = (&model.checkpoint.mean, &model.checkpoint.std);
         let cost = Cost::of(terms, model.quirks());
         let mut graph = EditGraph::new(&gpu, &decoder, Statistics { mean, std }, &hidden, padded, &cost, EDIT_ADAM)?;
+        if graph.term_names().len() > names.len() {
+            names = graph.term_names().to_vec();
+            before_terms.resize(names.len(), 0.0);
+            after_terms.resize(names.len(), 0.0);
+        }
         let share = range.len() as f32 / frames as f32;
-        graph.cost(&gpu)?.iter().enumerate().for_each(|(k, v)| before_terms[k] += share * v);
-        let mut projected = graph.motion(&gpu)?;
-        projected.truncate(range.len() * CHANNELS);
-        projected_chunks.push(projected);
+        graph.cost(&gpu)?.iter().zip(&mut before_terms).for_each(|(v, sum)| *sum += share * v);
+        let mut motion = graph.motion(&gpu)?;
+        motion.truncate(range.len() * CHANNELS);
+        projected.push(motion);
         graph.run(&gpu, args.iterations, 0)?;
-        graph.cost(&gpu)?.iter().enumerate().for_each(|(k, v)| after_terms[k] += share * v);
-        let mut edited = graph.motion(&gpu)?;
-        edited.truncate(range.len() * CHANNELS);
-        Ok(edited)
-    })?;
+        graph.cost(&gpu)?.iter().zip(&mut after_terms).for_each(|(v, sum)| *sum += share * v);
+        let mut motion = graph.motion(&gpu)?;
+        motion.truncate(range.len() * CHANNELS);
+        edited.push(motion);
+    }
     let seconds = clock.elapsed().as_secs_f64();
-    let mut given = projected_chunks.into_iter();
-    let projected = chunks::blend(frames, CHANNELS, &chunks, |_| Ok(given.next().unwrap_or_default()))?;
+    let projected = chunks::blend(frames, CHANNELS, &chunks, &projected)?;
+    let edited = chunks::blend(frames, CHANNELS, &chunks, &edited)?;
     let keep_labels = |mut data: Vec<f32>| {
         for t in 0..frames {
             data[t * CHANNELS..][layout::REFERENCE].fill(0.0);
@@ -285,7 +270,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         data
     };
     let (projected, edited) = (keep_labels(projected), keep_labels(edited));
-    let names = &names[..if pins.is_empty() { 3 } else { 4 }];
 
     let target = Target::of(&clip.source.skeleton, &clip.binding);
     let motion = clip::to_motion(&edited, f.frame_time, f.placement, &target)?;

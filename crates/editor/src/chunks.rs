@@ -39,18 +39,18 @@ pub fn plan(frames: usize, max: usize, overlap: usize) -> Result<Vec<Range<usize
     Ok(out)
 }
 
-/// Runs `edit` on each chunk of `plan` and blends the results, frame-major `(frames, channels)`.
-/// `edit` gets a chunk's frame range and returns that many frames.
-pub fn blend(
-    frames: usize,
-    channels: usize,
-    chunks: &[Range<usize>],
-    mut edit: impl FnMut(Range<usize>) -> Result<Vec<f32>>,
-) -> Result<Vec<f32>> {
+/// Blends each chunk's result (frame-major `(chunk frames, channels)`, in `chunks` order) into one
+/// clip of `frames` frames: linear cross-fades over the overlaps, each chunk alone elsewhere.
+pub fn blend(frames: usize, channels: usize, chunks: &[Range<usize>], results: &[Vec<f32>]) -> Result<Vec<f32>> {
+    if results.len() != chunks.len() {
+        return Err(Error::Input {
+            what: "chunks".into(),
+            problem: format!("{} results for {} chunks", results.len(), chunks.len()),
+        });
+    }
     let mut sum = vec![0.0f64; frames * channels];
     let mut weight = vec![0.0f64; frames];
-    for (k, chunk) in chunks.iter().enumerate() {
-        let data = edit(chunk.clone())?;
+    for (k, (chunk, data)) in chunks.iter().zip(results).enumerate() {
         if data.len() != chunk.len() * channels {
             return Err(Error::Input {
                 what: "chunk".into(),
@@ -100,7 +100,8 @@ mod tests {
         let frames = 700;
         let data: Vec<f32> = (0..frames * 3).map(|i| (i as f32 * 0.37).sin()).collect();
         let p = plan(frames, 200, 50).unwrap();
-        let out = blend(frames, 3, &p, |r| Ok(data[r.start * 3..r.end * 3].to_vec())).unwrap();
+        let results: Vec<Vec<f32>> = p.iter().map(|r| data[r.start * 3..r.end * 3].to_vec()).collect();
+        let out = blend(frames, 3, &p, &results).unwrap();
         for (a, b) in out.iter().zip(&data) {
             assert!((a - b).abs() < 1e-6);
         }

@@ -102,20 +102,37 @@ impl Manifold {
             .collect()
     }
 
-    /// Φ†(Φ(x)) of `features` (frames, CHANNELS), normalised in and out. A frame count the model's
-    /// pooling does not divide (odd; for the 2015 model, not a multiple of 8) is padded by repeating
-    /// the last frame, and the padding dropped again.
-    pub fn reconstruct(&self, gpu: &Gpu, features: &[f32]) -> Result<Vec<f32>, Error> {
+    /// `features` (frames, CHANNELS) normalised, channel-major `(CHANNELS, padded)`, with `padded` the
+    /// next frame count the model's pooling divides (even; for the 2015 model, a multiple of 8),
+    /// the last frame repeated into the padding.
+    pub fn normalise(&self, features: &[f32]) -> (Vec<f32>, usize) {
         let frames = features.len() / CHANNELS;
         let padded = frames.next_multiple_of(self.model.config.frame_multiple());
         let (mean, std) = (&self.checkpoint.mean, &self.checkpoint.std);
         let mut x = vec![0.0f32; CHANNELS * padded];
         for t in 0..padded {
-            let source = t.min(frames - 1);
+            let source = t.min(frames.saturating_sub(1));
             for c in 0..CHANNELS {
                 x[c * padded + t] = (features[source * CHANNELS + c] - mean[c]) / std[c];
             }
         }
+        (x, padded)
+    }
+
+    /// Φ(x) of `features` (frames, CHANNELS): the hidden units `(hidden, padded / 2)` and `padded`.
+    pub fn encode(&self, gpu: &Gpu, features: &[f32]) -> Result<(Vec<f32>, usize), Error> {
+        let (x, padded) = self.normalise(features);
+        let input = Tensor::from_slice(gpu, Shape::new(1, CHANNELS, padded), &x)?;
+        Ok((self.model.encode(gpu, &input)?.download(gpu)?, padded))
+    }
+
+    /// Φ†(Φ(x)) of `features` (frames, CHANNELS), normalised in and out. A frame count the model's
+    /// pooling does not divide is padded by repeating the last frame (see [`Manifold::normalise`]),
+    /// and the padding dropped again.
+    pub fn reconstruct(&self, gpu: &Gpu, features: &[f32]) -> Result<Vec<f32>, Error> {
+        let frames = features.len() / CHANNELS;
+        let (x, padded) = self.normalise(features);
+        let (mean, std) = (&self.checkpoint.mean, &self.checkpoint.std);
         let input = Tensor::from_slice(gpu, Shape::new(1, CHANNELS, padded), &x)?;
         let y = self.model.reconstruct(gpu, &input)?.download(gpu)?;
         let mut out = vec![0.0f32; frames * CHANNELS];
