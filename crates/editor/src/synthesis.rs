@@ -54,6 +54,13 @@ pub struct Synthesised {
     pub stages: Stages,
 }
 
+/// Normalised channel-major `(CHANNELS, frames)` to feature units, frame-major.
+fn frame_major(y: &[f32], mean: &[f32], std: &[f32], frames: usize) -> Vec<f32> {
+    (0..frames * CHANNELS)
+        .map(|i| y[(i % CHANNELS) * frames + i / CHANNELS] * std[i % CHANNELS] + mean[i % CHANNELS])
+        .collect()
+}
+
 /// Steps 2–6 of spec §1.9 along a trajectory.
 pub fn synthesise(
     gpu: &Gpu,
@@ -86,33 +93,28 @@ pub fn synthesise(
     let mut x = normalise(mean, std);
     x.extend(&signs);
     let input = Tensor::from_slice(gpu, Shape::new(1, 7, padded), &x)?;
-    let hidden = models.regressor.hidden(gpu, &input)?.download(gpu)?;
+    let hidden = models.regressor.hidden(gpu, &input)?;
+    // The bone lengths of the body the manifold makes: each bone's mean in the decoder's own output.
+    let decoded = models.cae.decode(gpu, &hidden)?.download(gpu)?;
+    let lengths = cost::measured_lengths(&frame_major(&decoded, mean, std, padded));
+    let hidden = hidden.download(gpu)?;
     let folded = Decoder::of(gpu, &models.cae)?.fold();
     let contacts: Vec<f32> = signs.iter().map(|&s| if s > 0.0 { 1.0 } else { 0.0 }).collect();
     let target: Vec<f32> = (0..3)
         .flat_map(|k| (0..padded).map(move |t| (k, t)))
         .map(|(k, t)| trajectory.root[k * frames + at(t)])
         .collect();
-    let probe = Cost::of(vec![Term::Trajectory { target: target.clone() }], Quirks::Corrected);
-    let first =
-        EditGraph::new(gpu, &folded, Statistics { mean, std }, &hidden, padded, &probe, EDIT_ADAM)?.motion(gpu)?;
-    let synthesis = clock.elapsed().as_secs_f64();
-    // Editing, with the bone lengths the manifold's body has on its own first decode.
-    let clock = Instant::now();
     let terms = vec![
         Term::FootSliding { contacts: contacts.clone() },
-        Term::BoneLengths { lengths: cost::measured_lengths(&first) },
+        Term::BoneLengths { lengths },
         Term::Trajectory { target },
     ];
-    let mut graph = EditGraph::new(
-        gpu,
-        &folded,
-        Statistics { mean, std },
-        &hidden,
-        padded,
-        &Cost::of(terms, models.quirks),
-        EDIT_ADAM,
-    )?;
+    let cost = Cost::of(terms, models.quirks);
+    let mut graph = EditGraph::new(gpu, &folded, Statistics { mean, std }, &hidden, padded, &cost, EDIT_ADAM)?;
+    let first = graph.motion(gpu)?;
+    let synthesis = clock.elapsed().as_secs_f64();
+    // Editing.
+    let clock = Instant::now();
     let terms_before = graph.cost(gpu)?;
     graph.run(gpu, iterations, 0)?;
     let terms_after = graph.cost(gpu)?;
