@@ -12,6 +12,10 @@
 // pack.wgsl `blocks` into two vec4s that every lane of the workgroup shares. Taps (and, for the
 // weight gradient, frames) are padded with zeros to a multiple of four. Every sum runs in a fixed
 // order.
+//
+// Kernels of at most 16 taps (the editor's folded decoder: 256 -> 146 channels, 13 taps) have
+// faster kernels for the forward pass and the input gradient on devices with subgroups:
+// conv1d_lanes.wgsl.
 
 struct Params {
     batch: u32,

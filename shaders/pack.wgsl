@@ -10,7 +10,10 @@
 //
 // frames: each (batch, channel) row is zero-padded by `pad` frames on the left and to `padded`
 // frames in all, so the correlation reads aligned vec4s with no bounds checks:
-//   out[n][c][f] = x[n][c][f - pad]   for 0 <= f - pad < frames, else 0
+//   mode 0:  out[n][c][f] = x[n][c][f - pad]              for 0 <= f - pad < frames, else 0
+//   mode 1:  out[c][n][f] = x[n][c][frames - 1 - f]       for f < frames, else 0 (pad is 0)
+// Mode 0 also lays a weight (c_out, c_in, width) out as rows of taps for conv1d's lanes kernels,
+// and mode 1 transposes and time-reverses it for their input gradient.
 
 struct Params {
     batch: u32,
@@ -18,7 +21,7 @@ struct Params {
     groups: u32,
     frames: u32,
     padded: u32, // frames after padding, a multiple of 4
-    mode: u32,   // blocks: 0 blocked, 1 transposed and reversed
+    mode: u32,   // 0 as is; 1 transposed and reversed (blocks and frames alike)
     pad: u32,    // frames: left padding
     _p0: u32,
 }
@@ -73,13 +76,19 @@ fn frames(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups)
     if (index >= params.batch * params.channels * quads) {
         return;
     }
-    let row = index / quads;
+    var row = index / quads;
+    let reversed = params.mode == 1u;
+    if (reversed) {
+        // Output row (c, n) reads input row (n, c).
+        row = (row % params.batch) * params.channels + row / params.batch;
+    }
     let f0 = (index % quads) * 4u;
     var v = vec4<f32>(0.0);
     for (var j = 0u; j < 4u; j++) {
         let t = i32(f0 + j) - i32(params.pad);
         if (t >= 0 && t < i32(params.frames)) {
-            v[j] = x[row * params.frames + u32(t)];
+            let source = select(u32(t), params.frames - 1u - u32(t), reversed);
+            v[j] = x[row * params.frames + source];
         }
     }
     out[index] = v;

@@ -12,7 +12,8 @@ fn flat(gpu: &manifold_core::Gpu, data: &[f32]) -> Tensor {
 }
 
 /// (batch, layer, frames): awkward shapes for every width, then every layer of the three networks,
-/// and batch 64.
+/// batch 64, and the editor's folded decoder. Widths up to 16 take the lanes kernels: widths 4q + 1
+/// and 4q + 3, odd channel counts, frames past a whole tile.
 fn cases() -> Vec<(usize, Conv1d, usize)> {
     let mut cases: Vec<_> =
         [1, 3, 25, 45, 65].into_iter().map(|width| (3, Conv1d { c_in: 5, c_out: 7, width }, 61)).collect();
@@ -25,8 +26,28 @@ fn cases() -> Vec<(usize, Conv1d, usize)> {
         (1, Conv1d { c_in: 64, c_out: 5, width: 45 }, 62),
         (1, Conv1d { c_in: 3, c_out: 64, width: 65 }, 30),
         (64, Conv1d { c_in: 7, c_out: 64, width: 45 }, 30),
+        (1, Conv1d { c_in: 256, c_out: 146, width: 13 }, 120),
+        (1, Conv1d { c_in: 3, c_out: 1, width: 7 }, 5),
     ]);
+    cases.extend([5, 11, 13, 15].into_iter().map(|width| (2, Conv1d { c_in: 9, c_out: 13, width }, 37)));
     cases
+}
+
+/// On a device with subgroups (lavapipe has them) both kernel families meet their own cases; on one
+/// without, every case takes the frame-quads kernels, which are then what the tests below check.
+#[test]
+fn cases_cover_both_kernel_families() {
+    let gpu = gpu();
+    let cases = cases();
+    let lanes = cases.iter().filter(|(_, layer, _)| conv1d::uses_lanes(gpu, *layer)).count();
+    let folded = conv1d::uses_lanes(gpu, Conv1d { c_in: 256, c_out: 146, width: 13 });
+    if gpu.subgroups() {
+        assert!(lanes >= 8, "the lanes kernels need their own cases: {lanes}");
+        assert!(folded, "the editor's decoder takes the lanes kernels");
+    } else {
+        assert_eq!(lanes, 0, "{}: no subgroups, so no lanes kernels", gpu.adapter_name());
+    }
+    assert!(cases.len() - lanes >= 8, "the frame-quads kernels need their own cases: {}", cases.len() - lanes);
 }
 
 #[test]

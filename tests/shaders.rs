@@ -15,7 +15,12 @@ fn shader_dir() -> &'static Path {
 fn parse(file: &str, source: &str) -> (naga::Module, naga::valid::ModuleInfo) {
     let module = naga::front::wgsl::parse_str(source)
         .unwrap_or_else(|e| panic!("{file} does not parse:\n{}", e.emit_to_string(source)));
-    let info = Validator::new(ValidationFlags::all(), Capabilities::default())
+    // conv1d_lanes.wgsl broadcasts within a subgroup; only it may, and the device runs it only
+    // where wgpu's SUBGROUP feature is present.
+    let capabilities = if file == "conv1d_lanes.wgsl" { Capabilities::SUBGROUP } else { Capabilities::default() };
+    let info = Validator::new(ValidationFlags::all(), capabilities)
+        .subgroup_stages(naga::valid::ShaderStages::COMPUTE)
+        .subgroup_operations(naga::valid::SubgroupOperationSet::all())
         .validate(&module)
         .unwrap_or_else(|e| panic!("{file} does not validate:\n{}", e.emit_to_string(source)));
     (module, info)
@@ -40,9 +45,12 @@ fn params_size(kernel: Kernel) -> usize {
     use Kernel::*;
     use std::mem::size_of;
     match kernel {
-        Conv1dForward | Conv1dBackwardInput | Conv1dBackwardWeight | Conv1dBackwardBias => {
-            size_of::<ops::conv1d::Params>()
-        }
+        Conv1dForward
+        | Conv1dBackwardInput
+        | Conv1dBackwardWeight
+        | Conv1dBackwardBias
+        | Conv1dForwardLanes
+        | Conv1dBackwardInputLanes => size_of::<ops::conv1d::Params>(),
         MaxPoolForward | MaxPoolBackward => size_of::<ops::maxpool::Params>(),
         DepoolForward | DepoolBackward => size_of::<ops::depool::Params>(),
         ActivationForward | ActivationBackward => size_of::<ops::activation::Params>(),

@@ -337,9 +337,53 @@ fn fma_peak(gpu: &Gpu, args: &Args) -> Result<()> {
     Ok(())
 }
 
+/// One convolution shape's kernels, each under its own benchmark name.
+struct ConvSuite {
+    layer: Conv1d,
+    batch: usize,
+    frames: usize,
+    /// forward, backward_input, backward_weight; `None` where the shape never needs it.
+    names: [Option<&'static str>; 3],
+}
+
+/// The CAE encoder's shape in training, and the editor's folded decoder (256 -> 146 at half rate,
+/// spec §1.9's 240 frames at batch 1), whose forward and input gradient each editing iteration runs.
+const CONV_SUITES: [ConvSuite; 2] = [
+    ConvSuite {
+        layer: Conv1d { c_in: 73, c_out: 256, width: 25 },
+        batch: 16,
+        frames: 240,
+        names: [Some("conv1d/forward"), Some("conv1d/backward_input"), Some("conv1d/backward_weight")],
+    },
+    ConvSuite {
+        layer: Conv1d { c_in: 256, c_out: 146, width: 13 },
+        batch: 1,
+        frames: 120,
+        names: [Some("conv1d/folded_forward"), Some("conv1d/folded_backward_input"), None],
+    },
+];
+
+/// One kernel of a suite: its dispatches, where it writes, and the reference it must match.
+struct ConvCase<'a> {
+    name: Option<&'static str>,
+    op: [Dispatch; 3],
+    result: &'a Tensor,
+    reference: Box<dyn Fn() -> Vec<f32> + 'a>,
+    atol: f32,
+}
+
 fn conv(gpu: &Gpu, args: &Args) -> Result<()> {
-    let layer = Conv1d { c_in: 73, c_out: 256, width: 25 };
-    let (batch, frames) = (16, 240);
+    for suite in &CONV_SUITES {
+        conv_suite(gpu, args, suite)?;
+    }
+    Ok(())
+}
+
+fn conv_suite(gpu: &Gpu, args: &Args, suite: &ConvSuite) -> Result<()> {
+    let &ConvSuite { layer, batch, frames, names } = suite;
+    if !names.iter().flatten().any(|name| args.wants(name)) {
+        return Ok(());
+    }
     let input = Shape::new(batch, layer.c_in, frames);
     let output = input.with_channels(layer.c_out);
     let flat = |data: &[f32]| Tensor::from_slice(gpu, Shape::new(1, 1, data.len()), data);
@@ -353,34 +397,35 @@ fn conv(gpu: &Gpu, args: &Args) -> Result<()> {
     let shape = format!("{}->{} w{} batch {batch} frames {frames}", layer.c_in, layer.c_out, layer.width);
     let flops = 2.0 * (batch * frames * layer.macs_per_frame()) as f64;
     let reps = if args.quick { 3 } else { 11 };
-    type Reference<'a> = Box<dyn Fn() -> Vec<f32> + 'a>;
-    let cases: [(&'static str, [Dispatch; 3], &Tensor, Reference, f32); 3] = [
-        (
-            "conv1d/forward",
-            conv1d::forward(gpu, layer, &xt, wt.view(), bt.view(), &yt)?,
-            &yt,
-            Box::new(|| reference::conv1d::forward(layer, batch, frames, &x, &w, &b)),
-            5e-4, // f32 sums of 73 * 25 products in another order
-        ),
-        (
-            "conv1d/backward_input",
-            conv1d::backward_input(gpu, layer, &dyt, wt.view(), &dxt)?,
-            &dxt,
-            Box::new(|| reference::conv1d::backward_input(layer, batch, frames, &dy, &w)),
-            1e-3, // 256 * 25 products
-        ),
-        (
-            "conv1d/backward_weight",
-            conv1d::backward_weight(gpu, layer, &xt, &dyt, dwt.view(), false)?,
-            &dwt,
-            Box::new(|| reference::conv1d::backward_weight(layer, batch, frames, &x, &dy)),
-            4e-3, // 16 * 240 products
-        ),
+    // f32 sums of products in another order: the tolerance grows with the number summed.
+    let atol = |products: usize| 3e-7 * products as f32;
+    let cases = [
+        ConvCase {
+            name: names[0],
+            op: conv1d::forward(gpu, layer, &xt, wt.view(), bt.view(), &yt)?,
+            result: &yt,
+            reference: Box::new(|| reference::conv1d::forward(layer, batch, frames, &x, &w, &b)),
+            atol: atol(layer.c_in * layer.width),
+        },
+        ConvCase {
+            name: names[1],
+            op: conv1d::backward_input(gpu, layer, &dyt, wt.view(), &dxt)?,
+            result: &dxt,
+            reference: Box::new(|| reference::conv1d::backward_input(layer, batch, frames, &dy, &w)),
+            atol: atol(layer.c_out * layer.width),
+        },
+        ConvCase {
+            name: names[2],
+            op: conv1d::backward_weight(gpu, layer, &xt, &dyt, dwt.view(), false)?,
+            result: &dwt,
+            reference: Box::new(|| reference::conv1d::backward_weight(layer, batch, frames, &x, &dy)),
+            atol: atol(batch * frames),
+        },
     ];
-    for (name, op, result, reference, atol) in cases {
-        if !args.wants(name) {
+    for ConvCase { name, op, result, reference, atol } in cases {
+        let Some(name) = name.filter(|name| args.wants(name)) else {
             continue;
-        }
+        };
         gpu.run(&op)?;
         let error = validate(name, &result.download(gpu)?, &reference(), atol, 1e-4)?;
         let seconds = time(gpu, &op, reps)?;

@@ -26,7 +26,6 @@ impl Selection {
                 "vulkan" => wgpu::Backends::VULKAN,
                 "metal" => wgpu::Backends::METAL,
                 "dx12" => wgpu::Backends::DX12,
-                "gl" | "gles" => wgpu::Backends::GL,
                 _ => return Err(Error::UnknownBackend(name)),
             }),
             _ => None,
@@ -84,6 +83,8 @@ pub struct Gpu {
     queue: wgpu::Queue,
     info: wgpu::AdapterInfo,
     limits: wgpu::Limits,
+    /// Subgroup operations over subgroups of at least 8 invocations (conv1d's lanes kernels).
+    subgroups: bool,
     modules: Mutex<HashMap<Shader, wgpu::ShaderModule>>,
     pipelines: Mutex<HashMap<Kernel, Arc<Pipeline>>>,
     uncaptured: Arc<Mutex<Vec<String>>>,
@@ -134,8 +135,11 @@ impl Gpu {
         };
         let info = adapter.get_info();
         let limits = adapter.limits();
+        // conv1d's lanes kernels share a row among the eight invocations of one subgroup.
+        let subgroups = adapter.features().contains(wgpu::Features::SUBGROUP) && info.subgroup_min_size >= 8;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("manifold"),
+            required_features: if subgroups { wgpu::Features::SUBGROUP } else { wgpu::Features::empty() },
             required_limits: limits.clone(),
             ..Default::default()
         }))
@@ -150,6 +154,7 @@ impl Gpu {
             queue,
             info,
             limits,
+            subgroups,
             modules: Mutex::new(HashMap::new()),
             pipelines: Mutex::new(HashMap::new()),
             uncaptured,
@@ -166,6 +171,12 @@ impl Gpu {
 
     pub fn limits(&self) -> &wgpu::Limits {
         &self.limits
+    }
+
+    /// Whether the device has subgroup operations over at least 8 invocations, which conv1d's
+    /// lanes kernels need (`shaders/conv1d_lanes.wgsl`).
+    pub fn subgroups(&self) -> bool {
+        self.subgroups
     }
 
     /// Adapter name, e.g. `llvmpipe (LLVM 15.0.6, 256 bits)`.

@@ -5,6 +5,7 @@
 #[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
 pub enum Shader {
     Conv1d,
+    Conv1dLanes,
     MaxPool,
     Depool,
     Activation,
@@ -26,8 +27,9 @@ pub enum Shader {
 }
 
 impl Shader {
-    pub const ALL: [Shader; 19] = [
+    pub const ALL: [Shader; 20] = [
         Shader::Conv1d,
+        Shader::Conv1dLanes,
         Shader::MaxPool,
         Shader::Depool,
         Shader::Activation,
@@ -52,6 +54,7 @@ impl Shader {
     pub fn file(self) -> &'static str {
         match self {
             Shader::Conv1d => "conv1d.wgsl",
+            Shader::Conv1dLanes => "conv1d_lanes.wgsl",
             Shader::MaxPool => "maxpool.wgsl",
             Shader::Depool => "depool.wgsl",
             Shader::Activation => "activation.wgsl",
@@ -76,6 +79,7 @@ impl Shader {
     pub fn source(self) -> &'static str {
         match self {
             Shader::Conv1d => include_str!("../../../shaders/conv1d.wgsl"),
+            Shader::Conv1dLanes => include_str!("../../../shaders/conv1d_lanes.wgsl"),
             Shader::MaxPool => include_str!("../../../shaders/maxpool.wgsl"),
             Shader::Depool => include_str!("../../../shaders/depool.wgsl"),
             Shader::Activation => include_str!("../../../shaders/activation.wgsl"),
@@ -115,6 +119,8 @@ pub enum Kernel {
     Conv1dBackwardInput,
     Conv1dBackwardWeight,
     Conv1dBackwardBias,
+    Conv1dForwardLanes,
+    Conv1dBackwardInputLanes,
     MaxPoolForward,
     MaxPoolBackward,
     DepoolForward,
@@ -151,11 +157,13 @@ pub enum Kernel {
 }
 
 impl Kernel {
-    pub const ALL: [Kernel; 37] = [
+    pub const ALL: [Kernel; 39] = [
         Kernel::Conv1dForward,
         Kernel::Conv1dBackwardInput,
         Kernel::Conv1dBackwardWeight,
         Kernel::Conv1dBackwardBias,
+        Kernel::Conv1dForwardLanes,
+        Kernel::Conv1dBackwardInputLanes,
         Kernel::MaxPoolForward,
         Kernel::MaxPoolBackward,
         Kernel::DepoolForward,
@@ -195,6 +203,7 @@ impl Kernel {
         use Kernel::*;
         match self {
             Conv1dForward | Conv1dBackwardInput | Conv1dBackwardWeight | Conv1dBackwardBias => Shader::Conv1d,
+            Conv1dForwardLanes | Conv1dBackwardInputLanes => Shader::Conv1dLanes,
             MaxPoolForward | MaxPoolBackward => Shader::MaxPool,
             DepoolForward | DepoolBackward => Shader::Depool,
             ActivationForward | ActivationBackward => Shader::Activation,
@@ -226,6 +235,8 @@ impl Kernel {
             Conv1dBackwardInput => "backward_input",
             Conv1dBackwardWeight => "backward_weight",
             Conv1dBackwardBias => "backward_bias",
+            Conv1dForwardLanes => "forward_lanes",
+            Conv1dBackwardInputLanes => "backward_input_lanes",
             MaxPoolBackward | DepoolBackward | ActivationBackward | DropoutBackward | MseBackward | L1Backward
             | GramBackward | BiasBackward | ChannelMseBackward | InterleaveBackward | FootSlidingBackward
             | BoneLengthBackward | PinBackward | RootPathBackward => "backward",
@@ -242,10 +253,10 @@ impl Kernel {
     pub fn bindings(self) -> &'static [(u32, Access)] {
         use Kernel::*;
         match self {
-            // params, padded src (x), blocked weight, bias, dst (y)
-            Conv1dForward => &[(0, Uniform), (1, Read), (2, Read), (3, Read), (4, ReadWrite)],
-            // params, padded src (dy), blocked transposed weight, dst (dx)
-            Conv1dBackwardInput => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
+            // params, padded src (x), blocked weight (rows of taps for lanes), bias, dst (y)
+            Conv1dForward | Conv1dForwardLanes => &[(0, Uniform), (1, Read), (2, Read), (3, Read), (4, ReadWrite)],
+            // params, padded src (dy), blocked transposed weight (rows of taps for lanes), dst (dx)
+            Conv1dBackwardInput | Conv1dBackwardInputLanes => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
             // params, padded src (x), blocked dy, grad_weight
             Conv1dBackwardWeight => &[(0, Uniform), (1, Read), (2, Read), (6, ReadWrite)],
             // params, grad_out (dy), grad_bias

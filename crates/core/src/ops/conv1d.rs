@@ -1,19 +1,28 @@
 //! Conv1d with zero "same" padding: `shaders/conv1d.wgsl`. Reference: [`crate::reference::conv1d`].
 //!
 //! Each op is three dispatches: pad the row the kernel slides along, block the eight-channel
-//! multipliers (weights, or the output gradient), then the register-blocked correlation.
+//! multipliers (weights, or the output gradient), then the register-blocked correlation. Kernels
+//! of at most 16 taps (the editor's folded decoder, the regressor's last layer) take the lanes
+//! kernels (`shaders/conv1d_lanes.wgsl`) for the forward pass and the input gradient instead on
+//! devices with subgroups, with the weights laid out as rows of taps rather than blocks:
+//! [`uses_lanes`].
 
 use bytemuck::{Pod, Zeroable};
 
 use crate::error::{Result, shape_error};
 use crate::gpu::{Dispatch, Gpu, View};
 use crate::kernels::Kernel;
-use crate::ops::pack::{self, Dims, Layout};
+use crate::ops::pack::{self, Dims, Layout, Rows};
 use crate::tensor::{Shape, Tensor};
 
 /// Channels an invocation owns (`BLOCK` in the WGSL).
 const BLOCK: u32 = pack::BLOCK as u32;
 const WG: u32 = 64;
+/// The lanes kernels' frames per workgroup and invocations (one channel each) per workgroup
+/// (`TILE` and `LANES` in conv1d_lanes.wgsl), and the widest kernel they take.
+const TILE: usize = 32;
+const LANES: u32 = 8;
+const LANE_TAPS: usize = 16;
 
 /// A conv layer's weight shape: weight `(c_out, c_in, width)`, bias `(c_out)`.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
@@ -54,8 +63,9 @@ pub struct Params {
 }
 
 impl Params {
-    /// Checks `x` `(batch, c_in, frames)` against the layer and derives every padded size.
-    pub fn new(layer: Conv1d, x: Shape, accumulate: bool) -> Result<Self> {
+    /// Checks `x` `(batch, c_in, frames)` against the layer and derives every padded size, for the
+    /// lanes kernels when `lanes`.
+    pub fn new(layer: Conv1d, x: Shape, accumulate: bool, lanes: bool) -> Result<Self> {
         if layer.width % 2 == 0 {
             return Err(shape_error("conv1d", "an odd kernel width", layer.width));
         }
@@ -64,6 +74,9 @@ impl Params {
         }
         let taps = layer.width.next_multiple_of(4);
         let frames4 = x.frames.next_multiple_of(4);
+        // The window of the last frame quad reaches taps past it, plus one vec4 of lookahead; the
+        // lanes kernels' last tile reads the tile and 16 taps past it.
+        let padded = if lanes { x.frames.next_multiple_of(TILE) + LANE_TAPS } else { frames4 + taps };
         Ok(Params {
             batch: x.batch as u32,
             c_in: layer.c_in as u32,
@@ -72,14 +85,21 @@ impl Params {
             width: layer.width as u32,
             pad: (layer.width / 2) as u32,
             accumulate: u32::from(accumulate),
-            // The window of the last frame quad reaches taps past it, plus one vec4 of lookahead.
-            padded: (frames4 + taps) as u32,
+            padded: padded as u32,
             taps: taps as u32,
             frames4: frames4 as u32,
             _p0: 0,
             _p1: 0,
         })
     }
+}
+
+/// Whether [`forward`] and [`backward_input`] take the lanes kernels: kernels of at most 16 taps on
+/// a device with subgroups of at least 8 ([`Gpu::subgroups`]). On lavapipe they ran the folded
+/// decoder's convolutions several times faster than the frame-quads kernels (the README's speed
+/// section). Decided by the layer and the device alone, so a layer always sums in the same order.
+pub fn uses_lanes(gpu: &Gpu, layer: Conv1d) -> bool {
+    gpu.subgroups() && layer.width <= LANE_TAPS
 }
 
 fn check_len(what: &'static str, view: View<'_>, len: usize) -> Result<()> {
@@ -105,11 +125,18 @@ pub fn forward(
     bias: View<'_>,
     y: &Tensor,
 ) -> Result<[Dispatch; 3]> {
-    let p = Params::new(layer, x.shape(), false)?;
+    let lanes = uses_lanes(gpu, layer);
+    let p = Params::new(layer, x.shape(), false, lanes)?;
     check_len("conv1d weight", weight, layer.weight_len())?;
     check_len("conv1d bias", bias, layer.c_out)?;
     check_shape("conv1d output", y, x.shape().with_channels(layer.c_out))?;
     let (padded, pad) = pack::frames(gpu, x, p.pad as usize, p.padded as usize)?;
+    if lanes {
+        let (rows, lay) = pack::taps(gpu, Rows::AsIs, weight, layer.c_out, layer.c_in, layer.width, LANE_TAPS)?;
+        let views = [padded.view(), rows.view(), bias, y.view()];
+        let dispatch = gpu.dispatch(Kernel::Conv1dForwardLanes, &p, &views, lane_groups(&p, p.c_out))?;
+        return Ok([pad, lay, dispatch]);
+    }
     let dims = Dims { batch: 1, channels: layer.c_out, groups: layer.c_in, frames: layer.width };
     let (blocked, block) = pack::blocks(gpu, Layout::Blocked, weight, dims, p.taps as usize)?;
     let groups = [p.frames.div_ceil(4 * WG), p.c_out.div_ceil(BLOCK), p.batch];
@@ -117,12 +144,25 @@ pub fn forward(
     Ok([pad, block, gpu.dispatch(Kernel::Conv1dForward, &p, &views, groups)?])
 }
 
+/// The lanes kernels' grid: eight channels of `c_dst` by frame tiles by batch.
+fn lane_groups(p: &Params, c_dst: u32) -> [u32; 3] {
+    [c_dst.div_ceil(LANES), p.frames.div_ceil(TILE as u32), p.batch]
+}
+
 /// `dx = dL/dx` from `dy`; dy `(batch, c_out, frames)`, dx `(batch, c_in, frames)`. Overwrites dx.
 pub fn backward_input(gpu: &Gpu, layer: Conv1d, dy: &Tensor, weight: View<'_>, dx: &Tensor) -> Result<[Dispatch; 3]> {
-    let p = Params::new(layer, dx.shape(), false)?;
+    let lanes = uses_lanes(gpu, layer);
+    let p = Params::new(layer, dx.shape(), false, lanes)?;
     check_len("conv1d weight", weight, layer.weight_len())?;
     check_shape("conv1d output gradient", dy, dx.shape().with_channels(layer.c_out))?;
     let (padded, pad) = pack::frames(gpu, dy, p.pad as usize, p.padded as usize)?;
+    if lanes {
+        let (rows, lay) =
+            pack::taps(gpu, Rows::TransposedReversed, weight, layer.c_out, layer.c_in, layer.width, LANE_TAPS)?;
+        let views = [padded.view(), rows.view(), dx.view()];
+        let dispatch = gpu.dispatch(Kernel::Conv1dBackwardInputLanes, &p, &views, lane_groups(&p, p.c_in))?;
+        return Ok([pad, lay, dispatch]);
+    }
     let dims = Dims { batch: layer.c_out, channels: layer.c_in, groups: 1, frames: layer.width };
     let (blocked, block) = pack::blocks(gpu, Layout::TransposedReversed, weight, dims, p.taps as usize)?;
     let groups = [p.frames.div_ceil(4 * WG), p.c_in.div_ceil(BLOCK), p.batch];
@@ -139,7 +179,7 @@ pub fn backward_weight(
     grad_weight: View<'_>,
     accumulate: bool,
 ) -> Result<[Dispatch; 3]> {
-    let p = Params::new(layer, x.shape(), accumulate)?;
+    let p = Params::new(layer, x.shape(), accumulate, false)?;
     check_len("conv1d weight gradient", grad_weight, layer.weight_len())?;
     check_shape("conv1d output gradient", dy, x.shape().with_channels(layer.c_out))?;
     let (padded, pad) = pack::frames(gpu, x, p.pad as usize, p.padded as usize)?;
@@ -154,7 +194,7 @@ pub fn backward_weight(
 
 /// `db = dL/db`, summed over batch and frames; overwrites, or adds when `accumulate`.
 pub fn backward_bias(gpu: &Gpu, layer: Conv1d, dy: &Tensor, grad_bias: View<'_>, accumulate: bool) -> Result<Dispatch> {
-    let p = Params::new(layer, dy.shape().with_channels(layer.c_in), accumulate)?;
+    let p = Params::new(layer, dy.shape().with_channels(layer.c_in), accumulate, false)?;
     check_len("conv1d bias gradient", grad_bias, layer.c_out)?;
     if dy.shape().channels != layer.c_out {
         return Err(shape_error("conv1d output gradient", layer.c_out, dy.shape()));

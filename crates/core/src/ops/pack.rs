@@ -65,18 +65,52 @@ pub fn blocks(gpu: &Gpu, layout: Layout, x: View<'_>, dims: Dims, padded: usize)
 /// of 4), and the dispatch that fills it.
 pub fn frames(gpu: &Gpu, x: &Tensor, pad: usize, padded: usize) -> Result<(Tensor, Dispatch)> {
     let s = x.shape();
-    let out = Tensor::zeros(gpu, Shape::new(s.batch, s.channels, padded))?;
+    let dims = Dims { batch: s.batch, channels: s.channels, groups: 1, frames: s.frames };
+    rows(gpu, Rows::AsIs, x.view(), dims, pad, padded)
+}
+
+/// How [`taps`] lays a conv weight out.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub enum Rows {
+    /// `out[n][c][f] = x[n][c][f - pad]`.
+    AsIs = 0,
+    /// `out[c][n][f] = x[n][c][frames-1-f]`: a weight `(c_out, c_in, width)` as `(c_in, c_out,
+    /// taps)`, time-reversed, ready for the input gradient.
+    TransposedReversed = 1,
+}
+
+/// A conv weight `(c_out, c_in, width)` as rows of `taps` (a multiple of 4), zero past the width,
+/// for conv1d's lanes kernels.
+pub fn taps(
+    gpu: &Gpu,
+    rows_as: Rows,
+    weight: View<'_>,
+    c_out: usize,
+    c_in: usize,
+    width: usize,
+    taps: usize,
+) -> Result<(Tensor, Dispatch)> {
+    let dims = Dims { batch: c_out, channels: c_in, groups: 1, frames: width };
+    rows(gpu, rows_as, weight, dims, 0, taps)
+}
+
+fn rows(gpu: &Gpu, rows_as: Rows, x: View<'_>, dims: Dims, pad: usize, padded: usize) -> Result<(Tensor, Dispatch)> {
+    let shape = match rows_as {
+        Rows::AsIs => Shape::new(dims.batch, dims.channels, padded),
+        Rows::TransposedReversed => Shape::new(dims.channels, dims.batch, padded),
+    };
+    let out = Tensor::zeros(gpu, shape)?;
     let p = Params {
-        batch: s.batch as u32,
-        channels: s.channels as u32,
+        batch: dims.batch as u32,
+        channels: dims.channels as u32,
         groups: 1,
-        frames: s.frames as u32,
+        frames: dims.frames as u32,
         padded: padded as u32,
-        mode: 0,
+        mode: rows_as as u32,
         pad: pad as u32,
         _p0: 0,
     };
     let groups = gpu.grid(groups_for(out.len() / 4));
-    let dispatch = gpu.dispatch(Kernel::PackFrames, &p, &[x.view(), out.view()], groups)?;
+    let dispatch = gpu.dispatch(Kernel::PackFrames, &p, &[x, out.view()], groups)?;
     Ok((out, dispatch))
 }
