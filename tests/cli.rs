@@ -244,30 +244,9 @@ fn view_pages_play_in_headless_chromium() {
         shared::not_run(&format!("{test} (browser part)"), "MANIFOLD_CHROMIUM is unset (Debian's chromium binary)");
         return;
     };
-    let browser = |extra: &[&str], fragment: &str| {
-        let profile = dir.join(format!("profile-{}", fragment.len()));
-        Command::new(&chromium)
-            .args([
-                "--headless",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-background-networking",
-                "--disable-component-update",
-            ])
-            .args(["--no-first-run", "--disable-sync", "--disable-quic", "--virtual-time-budget=5000"])
-            .arg(format!("--user-data-dir={}", profile.display()))
-            .args(extra)
-            .arg(format!("file://{}#{fragment}", page.display()))
-            .output()
-            .expect("chromium runs")
-    };
+    let browser = |extra: &[&str], fragment: &str| open_in_chromium(&chromium, &dir, &page, extra, fragment);
     let dom = text(&browser(&["--dump-dom"], "selftest").stdout);
-    let report = dom
-        .split("<pre id=\"selftest\">")
-        .nth(1)
-        .and_then(|s| s.split("</pre>").next())
-        .unwrap_or_else(|| panic!("no self-test report in the page:\n{dom}"));
-    let report: serde_json::Value = serde_json::from_str(report).unwrap();
+    let report = selftest_report(&dom);
     assert_eq!(report["errors"], serde_json::json!([]), "{report}");
     assert_eq!(report["clips"], 2, "{report}");
     assert_eq!(report["moved"], true, "the skeletons did not move between frames 0 and 10: {report}");
@@ -293,6 +272,85 @@ fn view_pages_play_in_headless_chromium() {
         coloured(palette[0]),
         coloured(palette[1])
     );
+}
+
+/// Opens a viewer page from disk in headless Chromium at `#fragment`, with its own profile.
+fn open_in_chromium(chromium: &str, dir: &Path, page: &Path, extra: &[&str], fragment: &str) -> std::process::Output {
+    let profile = dir.join(format!("profile-{}", fragment.len()));
+    Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+        ])
+        .args(["--no-first-run", "--disable-sync", "--disable-quic", "--virtual-time-budget=5000"])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .args(extra)
+        .arg(format!("file://{}#{fragment}", page.display()))
+        .output()
+        .expect("chromium runs")
+}
+
+/// The viewer's `#selftest` report from a dumped DOM.
+fn selftest_report(dom: &str) -> serde_json::Value {
+    let report = dom
+        .split("<pre id=\"selftest\">")
+        .nth(1)
+        .and_then(|s| s.split("</pre>").next())
+        .unwrap_or_else(|| panic!("no self-test report in the page:\n{dom}"));
+    serde_json::from_str(report).unwrap()
+}
+
+/// Names from files reach viewer pages as text. A BVH file named as markup, in a folder whose path
+/// holds `</script>`, is shown directly and through a prepared dataset's file list; in headless
+/// Chromium neither page runs the names' handlers, the player still works, and the names read as
+/// written. Joint names never reach the page.
+#[test]
+fn hostile_names_show_as_text_in_viewer_pages() {
+    let test = "cli::hostile_names_show_as_text_in_viewer_pages";
+    let Some(clip) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_walk_normal_001.bvh")) else { return };
+    let other = shared::shared_file(test, &format!("{BANDAI}/dataset-2_run_active_001.bvh")).unwrap();
+    let dir = scratch("hostile-names");
+    let mark = |n: u32| format!("<img src=x onerror=\"document.body.setAttribute('data-injected','{n}')\">");
+    // The folder `a<` holds `script>...`: the dataset records the path `a</script>.../clip.bvh`.
+    let folder = dir.join("clips").join("a<").join(format!("script>{}", mark(1)));
+    std::fs::create_dir_all(&folder).unwrap();
+    let stem = format!("walk{}", mark(2));
+    let hostile = folder.join(format!("{stem}.bvh"));
+    std::fs::copy(&clip, &hostile).unwrap();
+    std::fs::copy(&other, dir.join("clips").join("run.bvh")).unwrap();
+    let direct = dir.join("direct.html");
+    let run = manifold(&["view", hostile.to_str().unwrap(), "--out", direct.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let data = dir.join("data.safetensors");
+    let run = manifold(&["prepare", dir.join("clips").to_str().unwrap(), "--out", data.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    assert!(
+        dataset::read(&data).unwrap().files.iter().any(|f| f.path.contains("</script>")),
+        "the dataset's file list holds the hostile path"
+    );
+    let listed = dir.join("listed.html");
+    let windows = ["view", data.to_str().unwrap(), "--windows", "0..2", "--out", listed.to_str().unwrap()];
+    let run = manifold(&windows);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+
+    let Ok(chromium) = std::env::var("MANIFOLD_CHROMIUM") else {
+        shared::not_run(&format!("{test} (browser part)"), "MANIFOLD_CHROMIUM is unset (Debian's chromium binary)");
+        return;
+    };
+    for page in [&direct, &listed] {
+        let dom = text(&open_in_chromium(&chromium, &dir, page, &["--dump-dom"], "selftest").stdout);
+        // A handler that ran would have set the attribute: `data-injected="1"` on the body.
+        assert!(!dom.contains("data-injected=\""), "a name's handler ran in {}:\n{dom}", page.display());
+        let report = selftest_report(&dom);
+        assert_eq!(report["errors"], serde_json::json!([]), "{report}");
+        assert_eq!(report["moved"], true, "{report}");
+        // Text nodes come back from --dump-dom with `<` escaped: the name is there as text.
+        let shown = stem.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
+        assert!(dom.contains(&shown), "the name {stem:?} is not shown as text in {}", page.display());
+    }
 }
 
 /// The released CAE, imported and evaluated through our features, lands on the independent numpy

@@ -22,9 +22,22 @@ pub fn page(clips: &[ViewClip], title: &str) -> (String, usize) {
     let every = total.div_ceil(MAX_FRAMES).max(1);
     let data: Vec<serde_json::Value> = clips.iter().map(|c| clip_json(c, every)).collect();
     let json = serde_json::json!({ "title": title, "clips": data, "palette": crate::png::PALETTE });
-    // `</` cannot close the script element from inside a JSON string.
-    let inline = json.to_string().replace("</", "<\\/");
-    (TEMPLATE.replacen(SLOT, &inline, 1), every)
+    (TEMPLATE.replacen(SLOT, &script_safe(&json.to_string()), 1), every)
+}
+
+/// JSON that can sit inside a `<script>` element whatever its strings hold (names come from files):
+/// `<`, `>` and `&` become `\u` escapes, so no `</script>` or `<!--` can end or bend the element,
+/// and so do U+2028 and U+2029. These characters only occur inside JSON strings, where the escapes
+/// mean the same characters.
+fn script_safe(json: &str) -> String {
+    let mut out = String::with_capacity(json.len());
+    for c in json.chars() {
+        match c {
+            '<' | '>' | '&' | '\u{2028}' | '\u{2029}' => out.push_str(&format!("\\u{:04x}", u32::from(c))),
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 fn clip_json(clip: &ViewClip, every: usize) -> serde_json::Value {
@@ -70,4 +83,19 @@ fn clip_json(clip: &ViewClip, every: usize) -> serde_json::Value {
         "track": b64(&track),
         "contacts": clip.contacts.as_ref().map(|_| b64(&contacts)),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::script_safe;
+
+    #[test]
+    fn script_safe_json_means_the_same_and_holds_no_markup() {
+        let hostile = "c</script><img src=x onerror=\"alert(1)\"><!-- & \u{2028}";
+        let json = serde_json::json!({ "name": hostile }).to_string();
+        let safe = script_safe(&json);
+        assert!(!safe.contains(['<', '>', '&', '\u{2028}']), "{safe}");
+        let back: serde_json::Value = serde_json::from_str(&safe).unwrap();
+        assert_eq!(back["name"], hostile);
+    }
 }
