@@ -274,6 +274,22 @@ fn view_pages_play_in_headless_chromium() {
     );
 }
 
+/// A new user's first command on a headless machine, with no `XDG_RUNTIME_DIR`: no Wayland error
+/// on stderr, which reads as a failure though nothing failed.
+#[test]
+fn a_headless_machine_without_xdg_runtime_dir_starts_quietly() {
+    let run = Command::new(env!("CARGO_BIN_EXE_manifold"))
+        .args(["bench", "--filter", "no-such-benchmark"])
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("NODEVICE_SELECT")
+        .output()
+        .unwrap();
+    let stderr = text(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(!stderr.contains("XDG_RUNTIME_DIR") && !stderr.contains("error"), "stderr:\n{stderr}");
+    assert!(stderr.contains("benchmarking on"), "it opened the device: {stderr}");
+}
+
 /// Opens a viewer page from disk in headless Chromium at `#fragment`, with its own profile.
 fn open_in_chromium(chromium: &str, dir: &Path, page: &Path, extra: &[&str], fragment: &str) -> std::process::Output {
     let profile = dir.join(format!("profile-{}", fragment.len()));

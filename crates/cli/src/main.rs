@@ -45,6 +45,8 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    // SAFETY: first thing in main, before any thread exists.
+    unsafe { manifold_core::gpu::quiet_headless_vulkan() };
     let result = match Cli::parse().command {
         Command::Bench(args) => bench::run(&args),
         Command::Prepare(args) => prepare::run(&args),

@@ -77,6 +77,24 @@ impl Dispatch {
     }
 }
 
+/// Keeps a headless machine's Vulkan start-up quiet. Mesa's device-select layer asks Wayland for the
+/// default GPU, and without a usable `XDG_RUNTIME_DIR` libwayland prints "error: XDG_RUNTIME_DIR is
+/// invalid or not set in the environment." for every instance, which reads as a failure though
+/// nothing failed. With no such directory there is no Wayland session to ask, so this sets
+/// `NODEVICE_SELECT=1`, which turns the layer off; the layer only reorders devices, and
+/// [`Gpu::with_selection`] ranks them itself. A `NODEVICE_SELECT` the user set is kept.
+///
+/// # Safety
+/// It changes the process environment: call it first thing in `main`, before any thread exists.
+pub unsafe fn quiet_headless_vulkan() {
+    let runtime_dir = std::env::var_os("XDG_RUNTIME_DIR");
+    let usable = runtime_dir.is_some_and(|dir| std::path::Path::new(&dir).is_absolute());
+    if !usable && std::env::var_os("NODEVICE_SELECT").is_none() {
+        // SAFETY: the caller runs this before any other thread exists.
+        unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    }
+}
+
 /// Device, queue, adapter facts and the pipeline cache. Cheap to share behind a reference.
 pub struct Gpu {
     device: wgpu::Device,
