@@ -509,6 +509,15 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
         assert!(dir.join(format!("{job}.loss.png")).is_file(), "train {job} wrote no loss curve");
     }
 
+    // --arch names an architecture exactly: `6` is not one, and the CAE's own must match.
+    for (arch, complaint) in [("6", "invalid value '6'"), ("2015", "but the CAE in")] {
+        let run = Command::new(env!("CARGO_BIN_EXE_train"))
+            .args(["regressor", "--epochs", "1", "--arch", arch, "--cae", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(!run.status.success() && text(&run.stderr).contains(complaint), "--arch {arch}: {}", text(&run.stderr));
+    }
+
     // A checkpoint resumes only its own kind of training.
     let run = Command::new(env!("CARGO_BIN_EXE_train"))
         .args(["footstepper", "--epochs", "1", "--resume", out.to_str().unwrap()])

@@ -7,7 +7,7 @@ mod common;
 use common::{gpu, shared_file};
 use manifold_core::Seed;
 use manifold_model::autoencoder::{Arch, AutoencoderConfig};
-use manifold_model::trainer::{Kind, TrainOptions, Trainer};
+use manifold_model::trainer::{EpochLog, Kind, TrainOptions, Trainer};
 use manifold_model::{Autoencoder, Checkpoint};
 
 const CAE: Kind = Kind::Autoencoder(AutoencoderConfig {
@@ -70,9 +70,9 @@ fn run(trainer: &mut Trainer, until_epoch: u64, stop_at: Option<(u64, usize)>) -
 
 /// Trains `kind` on `data` for `epochs`, stops at `stop` (epoch, batch), checkpoints to disk,
 /// resumes in a new trainer, and checks the loss sequence against an uninterrupted run.
-fn resume_repeats(kind: Kind, name: &str, data: &Dataset, epochs: u64, stop: (u64, usize)) {
+fn resume_repeats(kind: Kind, name: &str, data: &Dataset, epochs: u64, stop: (u64, usize), seed: u64) {
     let gpu = gpu();
-    let options = TrainOptions { epochs, batch: 4, lr: 1e-3, seed: 11 };
+    let options = TrainOptions { epochs, batch: 4, lr: 1e-3, seed };
     let mut whole = Trainer::new(gpu, data, kind, cae_for(kind), options, None).unwrap();
     let straight = run(&mut whole, epochs, None);
     assert_eq!(straight.len() as u64, epochs * whole.batches_per_epoch() as u64, "{name}");
@@ -86,28 +86,49 @@ fn resume_repeats(kind: Kind, name: &str, data: &Dataset, epochs: u64, stop: (u6
     let mut second = Trainer::new(gpu, data, kind, None, options, Some((&checkpoint, &path))).unwrap();
     std::fs::remove_file(&path).ok();
     assert_eq!(second.position, first.position, "{name}");
+    assert_eq!(second.options.seed, seed, "{name}: the seed comes back exactly");
     resumed.extend(run(&mut second, epochs, None));
     assert_eq!(resumed, straight, "{name}: the resumed loss sequence differs");
 
     // A different seed gives a different run.
-    let mut other = Trainer::new(gpu, data, kind, cae_for(kind), TrainOptions { seed: 12, ..options }, None).unwrap();
+    let mut other =
+        Trainer::new(gpu, data, kind, cae_for(kind), TrainOptions { seed: seed ^ 1, ..options }, None).unwrap();
     assert_ne!(run(&mut other, 1, None), straight[..whole.batches_per_epoch()].to_vec(), "{name}");
 }
 
+/// With a seed above 2^53, which a float would round to another seed.
 #[test]
 fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 12, 3);
-    resume_repeats(CAE, "cae2016", &data, 3, (1, 2));
+    resume_repeats(CAE, "cae2016", &data, 3, (1, 2), u64::MAX - 1);
+}
+
+#[test]
+fn a_checkpoint_with_a_malformed_epoch_log_or_resume_number_is_refused_by_name() {
+    let gpu = gpu();
+    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
+    let options = TrainOptions { epochs: 1, batch: 4, lr: 1e-3, seed: 3 };
+    let trainer = Trainer::new(gpu, &data, CAE, None, options, None).unwrap();
+    let path = std::path::Path::new("run.safetensors");
+    let mut checkpoint = trainer.checkpoint(gpu, &[]).unwrap();
+    checkpoint.meta.insert("log".into(), "1,4,0.5,0.25,1.000\n2,8,half,0.25,1.000".into());
+    let error = EpochLog::history(&checkpoint, path).unwrap_err().to_string();
+    assert!(error.contains("run.safetensors") && error.contains("line 2") && error.contains("half"), "{error}");
+    checkpoint.meta.insert("log".into(), "1,4,0.5,NaN,1.000".into());
+    assert!(EpochLog::history(&checkpoint, path).unwrap()[0].validation_loss.is_nan(), "no validation set: NaN");
+    checkpoint.meta.insert("seed".into(), "1.8446744073709552e19".into());
+    let error = Trainer::new(gpu, &data, CAE, None, options, Some((&checkpoint, path))).err().unwrap().to_string();
+    assert!(error.contains("run.safetensors") && error.contains("`seed`") && error.contains("u64"), "{error}");
 }
 
 #[test]
 fn every_other_network_resumes_bit_for_bit_too() {
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);
     let tied = Kind::Autoencoder(AutoencoderConfig::of(Arch::Cae2016Tied));
-    resume_repeats(tied, "cae2016-tied", &data, 2, (1, 1));
-    resume_repeats(Kind::Autoencoder(AutoencoderConfig::cae2015()), "cae2015", &data, 2, (1, 1));
-    resume_repeats(Kind::Regressor, "regressor", &data, 2, (1, 1));
-    resume_repeats(Kind::Footstepper, "footstepper", &data, 2, (1, 1));
+    resume_repeats(tied, "cae2016-tied", &data, 2, (1, 1), 11);
+    resume_repeats(Kind::Autoencoder(AutoencoderConfig::cae2015()), "cae2015", &data, 2, (1, 1), 11);
+    resume_repeats(Kind::Regressor, "regressor", &data, 2, (1, 1), 11);
+    resume_repeats(Kind::Footstepper, "footstepper", &data, 2, (1, 1), 11);
 }
 
 #[test]

@@ -76,8 +76,8 @@ struct Args {
     seed: u64,
     /// cae: 2016 (the SIGGRAPH 2016 CAE) or 2015 (three tanh layers with the tied inverse
     /// projection). regressor: must agree with the --cae model's. Not for the footstepper.
-    #[arg(long)]
-    arch: Option<String>,
+    #[arg(long, value_enum)]
+    arch: Option<ArchYear>,
     /// cae --arch 2016: tie the decoder to the encoder (W̃ = the encoder's weights flipped in time
     /// and transposed).
     #[arg(long)]
@@ -88,6 +88,8 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
+    // SAFETY: first thing in main, before any thread exists.
+    unsafe { manifold_core::gpu::quiet_headless_vulkan() };
     let result = match Cli::parse().command {
         None => {
             let args = Args {
@@ -123,14 +125,22 @@ fn beside(out: &Path, suffix: &str) -> PathBuf {
     out.with_file_name(format!("{stem}{suffix}"))
 }
 
-/// The autoencoder architecture `--arch` and `--tied` ask for.
+/// `--arch`: the paper the autoencoder comes from.
+#[derive(Clone, Copy, PartialEq, Eq, Debug, clap::ValueEnum)]
+enum ArchYear {
+    #[value(name = "2016")]
+    Siggraph2016,
+    #[value(name = "2015")]
+    Motion2015,
+}
+
+/// The autoencoder architecture `--arch` (default 2016) and `--tied` ask for.
 fn arch(args: &Args) -> anyhow::Result<Arch> {
-    match (args.arch.as_deref().unwrap_or("2016"), args.tied) {
-        ("2016", false) => Ok(Arch::Cae2016),
-        ("2016", true) => Ok(Arch::Cae2016Tied),
-        ("2015", false) => Ok(Arch::Cae2015),
-        ("2015", true) => bail!("--tied: the 2015 model is always tied"),
-        (other, _) => bail!("--arch {other}: use 2016 or 2015"),
+    match (args.arch.unwrap_or(ArchYear::Siggraph2016), args.tied) {
+        (ArchYear::Siggraph2016, false) => Ok(Arch::Cae2016),
+        (ArchYear::Siggraph2016, true) => Ok(Arch::Cae2016Tied),
+        (ArchYear::Motion2015, false) => Ok(Arch::Cae2015),
+        (ArchYear::Motion2015, true) => bail!("--tied: the 2015 model is always tied"),
     }
 }
 
@@ -197,10 +207,13 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
                     args.data.as_ref().map_or("the synthetic set".into(), |p| p.display().to_string())
                 );
             }
-            if let Some(a) = &args.arch
-                && !cae.config.arch.name().contains(a.as_str())
-            {
-                bail!("--arch {a}: the CAE in {} is `{}`", path.display(), cae.config.arch.name());
+            if (args.arch.is_some() || args.tied) && arch(args)? != cae.config.arch {
+                bail!(
+                    "--arch/--tied ask for `{}`, but the CAE in {} is `{}`; leave them out to take the CAE's",
+                    arch(args)?.name(),
+                    path.display(),
+                    cae.config.arch.name()
+                );
             }
             Some(cae)
         }
@@ -220,7 +233,10 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
         Model::Regressor { .. } => "trajectory network Υ: motion MSE through the frozen decoder".into(),
         Model::Footstepper(_) => "foot-contact network Γ: gait MSE (normalised)".into(),
     };
-    let mut log: Vec<EpochLog> = resumed.as_ref().map(|(c, _)| EpochLog::history(c)).unwrap_or_default();
+    let mut log: Vec<EpochLog> = match &resumed {
+        Some((c, path)) => EpochLog::history(c, path)?,
+        None => Vec::new(),
+    };
     let per_epoch = trainer.batches_per_epoch();
     let start = trainer.position;
     println!(

@@ -292,23 +292,16 @@ impl Trainer {
             },
             Some((checkpoint, path)) => {
                 let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
-                let number = |key: &str| {
-                    checkpoint
-                        .meta
-                        .get(key)
-                        .and_then(|v| v.parse::<f64>().ok())
-                        .ok_or_else(|| fail(format!("no `{key}` to resume from")))
-                };
                 options = TrainOptions {
                     epochs: options.epochs,
-                    batch: number("batch")? as usize,
-                    lr: number("lr")? as f32,
-                    seed: number("seed")? as u64,
+                    batch: exact(checkpoint, path, "batch")?,
+                    lr: exact(checkpoint, path, "lr")?,
+                    seed: exact(checkpoint, path, "seed")?,
                 };
                 position = Position {
-                    epoch: number("epoch")? as u64,
-                    batch: number("epoch_batch")? as usize,
-                    step: number("step")? as u64,
+                    epoch: exact(checkpoint, path, "epoch")?,
+                    batch: exact(checkpoint, path, "epoch_batch")?,
+                    step: exact(checkpoint, path, "step")?,
                 };
                 let model = Model::from_checkpoint(gpu, checkpoint, path)?;
                 let (m, v) = checkpoint
@@ -547,22 +540,48 @@ impl EpochLog {
         format!("{},{},{},{},{:.3}", self.epoch, self.step, self.train_loss, self.validation_loss, self.seconds)
     }
 
-    /// The epoch log a checkpoint carries (`log` metadata, one CSV line per epoch).
-    pub fn history(checkpoint: &Checkpoint) -> Vec<EpochLog> {
+    /// The epoch log a checkpoint carries (`log` metadata, one CSV line per epoch). A line that is
+    /// not five numbers is an error naming the checkpoint and the line: a resumed run's log and
+    /// loss curve must not quietly lose epochs.
+    pub fn history(checkpoint: &Checkpoint, path: &Path) -> Result<Vec<EpochLog>, Error> {
         let text = checkpoint.meta.get("log").map_or("", String::as_str);
+        let parse = |line: &str| {
+            let f: Vec<&str> = line.split(',').collect();
+            if f.len() != 5 {
+                return None;
+            }
+            Some(EpochLog {
+                epoch: f[0].parse().ok()?,
+                step: f[1].parse().ok()?,
+                train_loss: f[2].parse().ok()?,
+                validation_loss: f[3].parse().ok()?,
+                seconds: f[4].parse().ok()?,
+            })
+        };
         text.lines()
-            .filter_map(|line| {
-                let f: Vec<&str> = line.split(',').collect();
-                Some(EpochLog {
-                    epoch: f.first()?.parse().ok()?,
-                    step: f.get(1)?.parse().ok()?,
-                    train_loss: f.get(2)?.parse().ok()?,
-                    validation_loss: f.get(3)?.parse().unwrap_or(f64::NAN),
-                    seconds: f.get(4)?.parse().ok()?,
+            .enumerate()
+            .map(|(i, line)| {
+                parse(line).ok_or_else(|| {
+                    Error::from(CheckpointError {
+                        path: path.into(),
+                        problem: format!(
+                            "line {} of its epoch log, {line:?}, is not `{}`",
+                            i + 1,
+                            EpochLog::CSV_HEADER
+                        ),
+                    })
                 })
             })
             .collect()
     }
+}
+
+/// A resume number read with its own type: a seed above 2^53 or a step count comes back exactly,
+/// and anything that does not parse as that type is an error naming the key and the value.
+fn exact<T: std::str::FromStr>(checkpoint: &Checkpoint, path: &Path, key: &str) -> Result<T, Error> {
+    let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
+    let text = checkpoint.meta.get(key).ok_or_else(|| fail(format!("no `{key}` to resume from")))?;
+    text.parse().map_err(|_| fail(format!("`{key}` is {text:?}, not a {}", std::any::type_name::<T>())))
 }
 
 /// The metadata key of the training windows' speed range: the 5th and 95th percentile of each
