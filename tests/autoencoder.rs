@@ -53,10 +53,25 @@ fn train_step_matches_reference() {
     assert_close("encoder bias grad", &grads.encoder_bias, &want_grads.encoder_bias, 1e-5, 1e-3);
     assert_close("decoder weight grad", &grads.decoder_weight, &want_grads.decoder_weight, 1e-5, 1e-3);
     assert_close("decoder bias grad", &grads.decoder_bias, &want_grads.decoder_bias, 1e-5, 1e-3);
-    // Adam moved every weight that had a gradient by at most lr (first step: exactly lr * sign).
+    // Adam's first step moves each parameter by lr * g / (|g| + eps): lr * sign(g) wherever the
+    // gradient is well above eps, and not at all where it is zero.
     let after = weights(gpu, &model, Part::Value);
-    for (b, a) in before.decoder_weight.iter().zip(&after.decoder_weight) {
-        assert!((b - a).abs() <= 1.001e-3, "first Adam step moved a weight by {}", (b - a).abs());
+    let lr = Adam::default().lr;
+    let tensors = [
+        ("encoder weight", &before.encoder_weight, &after.encoder_weight, &grads.encoder_weight),
+        ("encoder bias", &before.encoder_bias, &after.encoder_bias, &grads.encoder_bias),
+        ("decoder weight", &before.decoder_weight, &after.decoder_weight, &grads.decoder_weight),
+        ("decoder bias", &before.decoder_bias, &after.decoder_bias, &grads.decoder_bias),
+    ];
+    for (name, before, after, grads) in tensors {
+        let mut moved = 0;
+        for (i, ((b, a), g)) in before.iter().zip(after).zip(grads).enumerate() {
+            let want = -lr * g / (g.abs() + Adam::default().eps);
+            let rounding = 4.0 * f32::EPSILON * b.abs().max(a.abs());
+            assert!(((a - b) - want).abs() <= 1e-4 * lr + rounding, "{name}[{i}]: moved {} for g = {g}", a - b);
+            moved += usize::from(g.abs() > 1e-6 && ((a - b).abs() - lr).abs() <= 1e-3 * lr + rounding);
+        }
+        assert!(moved * 10 >= before.len() * 9, "{name}: only {moved} of {} moved by lr", before.len());
     }
 }
 

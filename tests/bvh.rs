@@ -196,13 +196,11 @@ fn mutated_files_never_panic() {
 #[test]
 fn written_files_read_back_to_the_same_joint_positions() {
     let test = "bvh::written_files_read_back_to_the_same_joint_positions";
+    // The embedded file needs no shared data, so it runs on a fresh clone too.
     let mut sources = vec![file("valid-written.bvh", VALID)];
-    for relative in ["data/cmu-xia-sample/old_13_000.bvh", "data/bandai-namco-2/dataset-2_walk_normal_001.bvh"] {
-        match shared::shared_file(test, relative) {
-            Some(path) => sources.push(path),
-            None => return,
-        }
-    }
+    let shared_clips = ["data/cmu-xia-sample/old_13_000.bvh", "data/bandai-namco-2/dataset-2_walk_normal_001.bvh"];
+    let part = format!("{test} (the shared clips)");
+    sources.extend(shared_clips.iter().map_while(|relative| shared::shared_file(&part, relative)));
     for source in sources {
         let motion = bvh::read(&source).unwrap();
         let out = file("written.bvh", &bvh::to_string(&motion));
