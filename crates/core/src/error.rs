@@ -10,7 +10,7 @@ pub enum Error {
     #[error("no GPU adapter found ({looked_for}); {fix}", fix = NO_ADAPTER_FIX)]
     NoAdapter { looked_for: String },
 
-    #[error("MANIFOLD_BACKEND is `{0}`; use one of vulkan, metal, dx12, gl")]
+    #[error("MANIFOLD_BACKEND is `{0}`; use one of vulkan, metal, dx12 (this build has no OpenGL backend)")]
     UnknownBackend(String),
 
     #[error("could not open the device on adapter `{adapter}`: {message}")]
