@@ -333,8 +333,17 @@ fn write_log(out: &Path, log: &[EpochLog], title: &str) -> anyhow::Result<()> {
         manifold_view::plot::Series { name: "validation", values: &validation },
     ];
     let png = beside(out, ".loss.png");
-    if log.iter().any(|l| l.train_loss > 0.0) {
-        manifold_view::plot::loss_curve(&png, title, &series)?;
+    if log.iter().any(|l| l.train_loss > 0.0)
+        && manifold_view::plot::loss_curve(&png, title, &series)? == manifold_view::plot::Labels::Missing
+    {
+        static TOLD: std::sync::Once = std::sync::Once::new();
+        TOLD.call_once(|| {
+            eprintln!(
+                "note: {} is drawn without its title, axis labels and legend: no TrueType font was found; set \
+                 MANIFOLD_FONT to a .ttf file (e.g. DejaVuSans.ttf from fonts-dejavu-core) to have them",
+                png.display()
+            )
+        });
     }
     Ok(())
 }

@@ -50,6 +50,11 @@ pub enum Labels {
     Missing,
 }
 
+/// How many epoch ticks the x axis asks for: every epoch up to 12, then plotters' round steps.
+fn epoch_labels(epochs: usize) -> usize {
+    epochs.min(12)
+}
+
 /// Draws the series against epoch (1-based) on a log axis and writes a 900×500 PNG atomically.
 pub fn loss_curve(path: &Path, title: &str, series: &[Series<'_>]) -> Result<Labels> {
     let fail = |e: String| Error::Render(format!("{}: {e}", path.display()));
@@ -72,13 +77,15 @@ pub fn loss_curve(path: &Path, title: &str, series: &[Series<'_>]) -> Result<Lab
         if labels {
             builder.caption(title, ("sans-serif", 22)).x_label_area_size(40).y_label_area_size(70);
         }
+        // Whole epochs on an integer axis: ticks fall on epochs only, never between them.
         let mut chart =
-            builder.build_cartesian_2d(1f64..epochs as f64, (lo..hi).log_scale()).map_err(|e| fail(e.to_string()))?;
+            builder.build_cartesian_2d(1u32..epochs as u32, (lo..hi).log_scale()).map_err(|e| fail(e.to_string()))?;
         let mut mesh = chart.configure_mesh();
         if labels {
             mesh.x_desc("epoch")
                 .y_desc("loss")
-                .x_label_formatter(&|e| format!("{e:.0}"))
+                .x_labels(epoch_labels(epochs))
+                .x_label_formatter(&|e| e.to_string())
                 .y_label_formatter(&|v| format!("{v:.3}"));
         } else {
             mesh.disable_x_axis().disable_y_axis();
@@ -92,7 +99,7 @@ pub fn loss_curve(path: &Path, title: &str, series: &[Series<'_>]) -> Result<Lab
                 .iter()
                 .enumerate()
                 .filter(|(_, v)| v.is_finite() && **v > 0.0)
-                .map(|(e, v)| ((e + 1) as f64, *v));
+                .map(|(e, v)| ((e + 1) as u32, *v));
             let drawn =
                 chart.draw_series(LineSeries::new(points, colour.stroke_width(2))).map_err(|e| fail(e.to_string()))?;
             if labels {
@@ -118,4 +125,27 @@ pub fn loss_curve(path: &Path, title: &str, series: &[Series<'_>]) -> Result<Lab
     let png = pixmap.encode_png().map_err(|e| fail(e.to_string()))?;
     manifold_motion::fsutil::write_atomic(path, &png).map_err(|source| Error::Io { path: path.into(), source })?;
     Ok(if labels { Labels::Drawn } else { Labels::Missing })
+}
+
+#[cfg(test)]
+mod tests {
+    use plotters::coord::ranged1d::Ranged;
+    use plotters::coord::types::RangedCoordu32;
+
+    /// The x axis's ticks are whole epochs, each labelled once: a 3-epoch run reads `1 2 3`, not
+    /// `1 1 1 2 2 2 3`.
+    #[test]
+    fn epoch_ticks_are_whole_and_distinct() {
+        for epochs in [2usize, 3, 7, 12, 25, 400] {
+            let axis: RangedCoordu32 = (1u32..epochs as u32).into();
+            let ticks = axis.key_points(super::epoch_labels(epochs));
+            let mut labels: Vec<String> = ticks.iter().map(u32::to_string).collect();
+            assert!(ticks.iter().all(|&t| (1..=epochs as u32).contains(&t)), "{epochs}: {ticks:?}");
+            if epochs <= 12 {
+                assert_eq!(ticks.len(), epochs, "every epoch of a short run is ticked: {ticks:?}");
+            }
+            labels.dedup();
+            assert_eq!(labels.len(), ticks.len(), "{epochs} epochs: repeated labels {ticks:?}");
+        }
+    }
 }
