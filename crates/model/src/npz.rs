@@ -32,7 +32,9 @@ pub fn read(path: &Path) -> Result<HashMap<String, NpyArray>, NpzError> {
             return Err(fail(format!("{name}: {} bytes is too large", entry.size())));
         }
         let mut bytes = Vec::new();
-        entry.read_to_end(&mut bytes).map_err(|e| fail(format!("{name}: {e}")))?;
+        // The declared size was checked; read no more than it even if the data runs on.
+        let declared = entry.size();
+        (&mut entry).take(declared).read_to_end(&mut bytes).map_err(|e| fail(format!("{name}: {e}")))?;
         let array = parse_npy(&bytes).map_err(|problem| fail(format!("{name}: {problem}")))?;
         arrays.insert(name, array);
     }
@@ -43,28 +45,158 @@ fn parse_npy(bytes: &[u8]) -> Result<NpyArray, String> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err("not an npy array".into());
     }
-    let (header_len, start) = match bytes[6] {
+    let (header_len, start): (usize, usize) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        _ if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
-        _ => return Err("truncated header".into()),
+        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
+        2 | 3 => return Err("truncated header".into()),
+        version => return Err(format!("npy format version {version} is not one of 1, 2, 3")),
     };
-    let header = bytes.get(start..start + header_len).ok_or("truncated header")?;
+    let header = bytes.get(start..start.saturating_add(header_len)).ok_or("truncated header")?;
     let header = std::str::from_utf8(header).map_err(|_| "header is not text")?;
-    if !header.contains("'fortran_order': False") {
-        return Err("Fortran order is not supported".into());
-    }
-    let shape_text = header.split("'shape': (").nth(1).and_then(|s| s.split(')').next()).ok_or("no shape")?;
-    let shape: Vec<usize> = shape_text.split(',').filter_map(|d| d.trim().parse().ok()).collect();
+    let Header { little_f8, shape } = Header::parse(header).map_err(|e| format!("header {header:?}: {e}"))?;
+    let width = if little_f8 { 8 } else { 4 };
+    let count = shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d)).ok_or("the shape's size overflows")?;
     let body = &bytes[start + header_len..];
-    let data: Vec<f32> = if header.contains("'<f4'") {
-        body.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
-    } else if header.contains("'<f8'") {
+    if Some(body.len()) != count.checked_mul(width) {
+        return Err(format!(
+            "{} bytes of data for shape {shape:?}, expected {count} values of {width} bytes",
+            body.len()
+        ));
+    }
+    let data = if little_f8 {
         body.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])) as f32).collect()
     } else {
-        return Err(format!("unsupported dtype in {header}"));
+        body.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
     };
-    if data.len() != shape.iter().product::<usize>() {
-        return Err(format!("{} values for shape {shape:?}", data.len()));
-    }
     Ok(NpyArray { shape, data })
+}
+
+/// The npy header, a Python dict literal such as `{'descr': '<f4', 'fortran_order': False,
+/// 'shape': (256, 73, 25), }`, parsed strictly: exactly those three keys once each, a shape of
+/// whole numbers, little-endian f4 or f8 in C order. Anything else is an error that says what.
+struct Header {
+    little_f8: bool,
+    shape: Vec<usize>,
+}
+
+impl Header {
+    fn parse(text: &str) -> Result<Header, String> {
+        let mut rest = text.trim_end_matches([' ', '\n']).strip_prefix('{').ok_or("does not start with {")?;
+        rest = rest.strip_suffix('}').ok_or("does not end with }")?;
+        let (mut descr, mut fortran, mut shape) = (None, None, None);
+        loop {
+            rest = rest.trim_start();
+            if rest.is_empty() {
+                break;
+            }
+            let (key, after) = quoted(rest)?;
+            rest = after.trim_start().strip_prefix(':').ok_or_else(|| format!("no `:` after '{key}'"))?.trim_start();
+            match key {
+                "descr" if descr.is_none() => {
+                    let (value, after) = quoted(rest)?;
+                    descr = Some(value);
+                    rest = after;
+                }
+                "fortran_order" if fortran.is_none() => {
+                    let (value, after) = if let Some(after) = rest.strip_prefix("False") {
+                        (false, after)
+                    } else if let Some(after) = rest.strip_prefix("True") {
+                        (true, after)
+                    } else {
+                        return Err("fortran_order is neither True nor False".into());
+                    };
+                    fortran = Some(value);
+                    rest = after;
+                }
+                "shape" if shape.is_none() => {
+                    let inner = rest.strip_prefix('(').ok_or("shape is not a tuple")?;
+                    let close = inner.find(')').ok_or("shape's tuple is not closed")?;
+                    let tuple = inner[..close].trim();
+                    let mut dims: Vec<&str> = tuple.split(',').map(str::trim).collect();
+                    if dims.len() > 1 && dims.last() == Some(&"") {
+                        dims.pop(); // `(5,)`, `(2, 3, )`
+                    }
+                    let parse = |d: &&str| {
+                        d.parse::<usize>().map_err(|_| format!("shape dimension {d:?} is not a whole number"))
+                    };
+                    shape = Some(if tuple.is_empty() {
+                        Vec::new()
+                    } else {
+                        dims.iter().map(parse).collect::<Result<_, _>>()?
+                    });
+                    rest = &inner[close + 1..];
+                }
+                "descr" | "fortran_order" | "shape" => return Err(format!("'{key}' appears twice")),
+                other => return Err(format!("unknown key '{other}'")),
+            }
+            rest = rest.trim_start();
+            match rest.strip_prefix(',') {
+                Some(after) => rest = after,
+                None if rest.is_empty() => break,
+                None => return Err(format!("expected `,` or `}}` before {rest:?}")),
+            }
+        }
+        let little_f8 = match descr.ok_or("no 'descr'")? {
+            "<f4" => false,
+            "<f8" => true,
+            other => return Err(format!("dtype '{other}' is not little-endian f4 or f8")),
+        };
+        if fortran.ok_or("no 'fortran_order'")? {
+            return Err("Fortran order is not supported".into());
+        }
+        Ok(Header { little_f8, shape: shape.ok_or("no 'shape'")? })
+    }
+}
+
+/// A single-quoted Python string at the start of `text`, and what follows it.
+fn quoted(text: &str) -> Result<(&str, &str), String> {
+    let inner = text.strip_prefix('\'').ok_or_else(|| format!("expected a quoted string at {text:?}"))?;
+    let end = inner.find('\'').ok_or("a string is not closed")?;
+    Ok((&inner[..end], &inner[end + 1..]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Header, parse_npy};
+
+    fn npy(header: &str, body: &[u8]) -> Vec<u8> {
+        let mut out = b"\x93NUMPY\x01\x00".to_vec();
+        out.extend((header.len() as u16).to_le_bytes());
+        out.extend(header.as_bytes());
+        out.extend(body);
+        out
+    }
+
+    #[test]
+    fn numpy_headers_parse() {
+        let h =
+            Header::parse("{'descr': '<f4', 'fortran_order': False, 'shape': (256, 73, 25), }          \n").unwrap();
+        assert_eq!((h.little_f8, h.shape), (false, vec![256, 73, 25]));
+        assert_eq!(Header::parse("{'descr': '<f8', 'fortran_order': False, 'shape': (7,), }").unwrap().shape, [7]);
+        assert!(Header::parse("{'shape': (), 'descr': '<f4', 'fortran_order': False}").unwrap().shape.is_empty());
+        let bytes = npy("{'descr': '<f4', 'fortran_order': False, 'shape': (2,), }\n", &[0, 0, 128, 63, 0, 0, 0, 64]);
+        assert_eq!(parse_npy(&bytes).unwrap().data, [1.0, 2.0]);
+    }
+
+    #[test]
+    fn malformed_headers_are_errors_that_say_what() {
+        for (header, says) in [
+            ("{'descr': '<f4', 'fortran_order': False, 'shape': (3, x), }", "\"x\" is not a whole number"),
+            ("{'descr': '<f4', 'fortran_order': False, 'shape': (3, -1), }", "\"-1\""),
+            ("{'descr': '<f4', 'fortran_order': False, 'shape': (3,), 'extra': 1}", "unknown key 'extra'"),
+            ("{'descr': '<f4', 'fortran_order': False}", "no 'shape'"),
+            ("{'descr': '<f4', 'descr': '<f4', 'fortran_order': False, 'shape': (3,)}", "twice"),
+            ("{'descr': '>f4', 'fortran_order': False, 'shape': (3,)}", "'>f4'"),
+            ("{'descr': '<f4', 'fortran_order': True, 'shape': (3,)}", "Fortran"),
+            ("{'descr': '<f4' 'fortran_order': False, 'shape': (3,)}", "expected `,`"),
+            ("'descr': '<f4'", "does not start with {"),
+        ] {
+            let error = Header::parse(header).err().unwrap_or_else(|| panic!("{header} parsed"));
+            assert!(error.contains(says), "{header}: {error}");
+        }
+        let short = npy("{'descr': '<f4', 'fortran_order': False, 'shape': (3,), }\n", &[0; 8]);
+        assert!(parse_npy(&short).unwrap_err().contains("8 bytes of data"), "a short body is refused");
+        let huge = npy("{'descr': '<f4', 'fortran_order': False, 'shape': (4294967296, 4294967296, 16), }\n", &[]);
+        assert!(parse_npy(&huge).unwrap_err().contains("overflows"), "a size that overflows is refused");
+    }
 }
