@@ -415,16 +415,13 @@ impl Trainer {
         self.train_windows() / self.options.batch
     }
 
-    /// The window order of `epoch`: a Fisher–Yates shuffle driven by SplitMix64 of (seed, epoch).
+    /// The window order of `epoch`: a Fisher–Yates shuffle driven by SplitMix64 of (seed, epoch),
+    /// the stream [`Seed::derive`] gives (its k-th value is the k-th SplitMix64 output).
     pub fn order(&self, epoch: u64) -> Vec<usize> {
         let mut order: Vec<usize> = (0..self.train_windows()).collect();
-        let mut state = Seed(self.options.seed).derive(1 << 40 | epoch).0;
-        for i in (1..order.len()).rev() {
-            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = state;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^= z >> 31;
+        let stream = Seed(self.options.seed).derive(1 << 40 | epoch);
+        for (k, i) in (1..order.len()).rev().enumerate() {
+            let z = stream.derive(k as u64).0;
             order.swap(i, (z % (i as u64 + 1)) as usize);
         }
         order

@@ -136,7 +136,9 @@ pub fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
 fn validation_files(files: &[PathBuf], fraction: f64) -> Vec<bool> {
     let hash = |p: &PathBuf| {
         let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        // FNV-1a, then a SplitMix finaliser to spread the bits.
+        // FNV-1a, then two xor-shift-multiply rounds to spread the bits (a hash of a name, not a
+        // random stream: the engine's one SplitMix64 is manifold_core::rng, which this crate does
+        // not depend on).
         let mut h: u64 = 0xcbf29ce484222325;
         for b in name.bytes() {
             h = (h ^ u64::from(b)).wrapping_mul(0x100000001b3);
