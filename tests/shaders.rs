@@ -74,7 +74,7 @@ fn params_size(kernel: Kernel) -> usize {
 
 #[test]
 fn kernel_table_matches_the_shaders() {
-    for kernel in Kernel::ALL {
+    for &kernel in Kernel::ALL {
         let shader = kernel.shader();
         let (module, info) = parse(shader.file(), shader.source());
         let index = module
@@ -82,6 +82,12 @@ fn kernel_table_matches_the_shaders() {
             .iter()
             .position(|e| e.name == kernel.entry())
             .unwrap_or_else(|| panic!("{kernel:?}: no entry point `{}` in {}", kernel.entry(), shader.file()));
+        // The grid the ops compute assumes the table's workgroup size.
+        assert_eq!(
+            module.entry_points[index].workgroup_size,
+            [kernel.workgroup_size(), 1, 1],
+            "{kernel:?}: the WGSL workgroup size differs from the kernel table's"
+        );
         // Every binding the entry point uses is in the table, so the pipeline layout covers it.
         let uses = info.get_entry_point(index);
         for (handle, global) in module.global_variables.iter() {

@@ -1,55 +1,50 @@
 //! The kernel table: every compute entry point, the WGSL file it lives in, and its bindings.
 //! This is the only place bind-group layouts are described.
 
-/// One WGSL file in `shaders/`.
-#[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
-pub enum Shader {
-    Conv1d,
-    Conv1dLanes,
-    MaxPool,
-    Depool,
-    Activation,
-    Dropout,
-    Mse,
-    L1,
-    Reduce,
-    Adam,
-    Gram,
-    Pack,
-    Fma,
-    Bias,
-    ChannelMse,
-    Interleave,
-    FootSliding,
-    BoneLength,
-    Pin,
-    RootPath,
+/// An enum and its `ALL`, every variant in declaration order: the list is written by the macro,
+/// so a new variant cannot be left out of it (and out of the checks that walk it).
+macro_rules! table {
+    ($(#[$meta:meta])* $vis:vis enum $name:ident { $($variant:ident,)* }) => {
+        $(#[$meta])*
+        $vis enum $name {
+            $($variant,)*
+        }
+
+        impl $name {
+            /// Every variant, in declaration order.
+            pub const ALL: &'static [$name] = &[$($name::$variant,)*];
+        }
+    };
+}
+
+table! {
+    /// One WGSL file in `shaders/`.
+    #[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
+    pub enum Shader {
+        Conv1d,
+        Conv1dLanes,
+        MaxPool,
+        Depool,
+        Activation,
+        Dropout,
+        Mse,
+        L1,
+        Reduce,
+        Adam,
+        Gram,
+        Pack,
+        Fma,
+        Bias,
+        ChannelMse,
+        Interleave,
+        FootSliding,
+        BoneLength,
+        Pin,
+        RootPath,
+    }
 }
 
 impl Shader {
-    pub const ALL: [Shader; 20] = [
-        Shader::Conv1d,
-        Shader::Conv1dLanes,
-        Shader::MaxPool,
-        Shader::Depool,
-        Shader::Activation,
-        Shader::Dropout,
-        Shader::Mse,
-        Shader::L1,
-        Shader::Reduce,
-        Shader::Adam,
-        Shader::Gram,
-        Shader::Pack,
-        Shader::Fma,
-        Shader::Bias,
-        Shader::ChannelMse,
-        Shader::Interleave,
-        Shader::FootSliding,
-        Shader::BoneLength,
-        Shader::Pin,
-        Shader::RootPath,
-    ];
-
     /// File name under `shaders/`.
     pub fn file(self) -> &'static str {
         match self {
@@ -112,92 +107,62 @@ pub enum Access {
 
 use Access::{Read, ReadWrite, Uniform};
 
-/// One compute entry point.
-#[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
-pub enum Kernel {
-    Conv1dForward,
-    Conv1dBackwardInput,
-    Conv1dBackwardWeight,
-    Conv1dBackwardBias,
-    Conv1dForwardLanes,
-    Conv1dBackwardInputLanes,
-    MaxPoolForward,
-    MaxPoolBackward,
-    DepoolForward,
-    DepoolBackward,
-    ActivationForward,
-    ActivationBackward,
-    DropoutForward,
-    DropoutBackward,
-    MseForward,
-    MseBackward,
-    L1Forward,
-    L1Backward,
-    ReduceSum,
-    AdamStep,
-    GramForward,
-    GramBackward,
-    PackBlocks,
-    PackFrames,
-    FmaPeak,
-    BiasForward,
-    BiasBackward,
-    ChannelMseForward,
-    ChannelMseBackward,
-    InterleaveForward,
-    InterleaveBackward,
-    FootSlidingForward,
-    FootSlidingBackward,
-    BoneLengthForward,
-    BoneLengthBackward,
-    PinForward,
-    PinBackward,
-    RootPathForward,
-    RootPathBackward,
+table! {
+    /// One compute entry point.
+    #[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
+    pub enum Kernel {
+        Conv1dForward,
+        Conv1dBackwardInput,
+        Conv1dBackwardWeight,
+        Conv1dBackwardBias,
+        Conv1dForwardLanes,
+        Conv1dBackwardInputLanes,
+        MaxPoolForward,
+        MaxPoolBackward,
+        DepoolForward,
+        DepoolBackward,
+        ActivationForward,
+        ActivationBackward,
+        DropoutForward,
+        DropoutBackward,
+        MseForward,
+        MseBackward,
+        L1Forward,
+        L1Backward,
+        ReduceSum,
+        AdamStep,
+        GramForward,
+        GramBackward,
+        PackBlocks,
+        PackFrames,
+        FmaPeak,
+        BiasForward,
+        BiasBackward,
+        ChannelMseForward,
+        ChannelMseBackward,
+        InterleaveForward,
+        InterleaveBackward,
+        FootSlidingForward,
+        FootSlidingBackward,
+        BoneLengthForward,
+        BoneLengthBackward,
+        PinForward,
+        PinBackward,
+        RootPathForward,
+        RootPathBackward,
+    }
 }
 
 impl Kernel {
-    pub const ALL: [Kernel; 39] = [
-        Kernel::Conv1dForward,
-        Kernel::Conv1dBackwardInput,
-        Kernel::Conv1dBackwardWeight,
-        Kernel::Conv1dBackwardBias,
-        Kernel::Conv1dForwardLanes,
-        Kernel::Conv1dBackwardInputLanes,
-        Kernel::MaxPoolForward,
-        Kernel::MaxPoolBackward,
-        Kernel::DepoolForward,
-        Kernel::DepoolBackward,
-        Kernel::ActivationForward,
-        Kernel::ActivationBackward,
-        Kernel::DropoutForward,
-        Kernel::DropoutBackward,
-        Kernel::MseForward,
-        Kernel::MseBackward,
-        Kernel::L1Forward,
-        Kernel::L1Backward,
-        Kernel::ReduceSum,
-        Kernel::AdamStep,
-        Kernel::GramForward,
-        Kernel::GramBackward,
-        Kernel::PackBlocks,
-        Kernel::PackFrames,
-        Kernel::FmaPeak,
-        Kernel::BiasForward,
-        Kernel::BiasBackward,
-        Kernel::ChannelMseForward,
-        Kernel::ChannelMseBackward,
-        Kernel::InterleaveForward,
-        Kernel::InterleaveBackward,
-        Kernel::FootSlidingForward,
-        Kernel::FootSlidingBackward,
-        Kernel::BoneLengthForward,
-        Kernel::BoneLengthBackward,
-        Kernel::PinForward,
-        Kernel::PinBackward,
-        Kernel::RootPathForward,
-        Kernel::RootPathBackward,
-    ];
+    /// Invocations per workgroup, as the entry point's `@workgroup_size` declares (all along x);
+    /// the ops size their grids from it, and `tests/shaders.rs` holds the two together.
+    pub const fn workgroup_size(self) -> u32 {
+        match self {
+            Kernel::ReduceSum => 1,
+            Kernel::Conv1dForwardLanes | Kernel::Conv1dBackwardInputLanes => 8,
+            _ => 64,
+        }
+    }
 
     pub fn shader(self) -> Shader {
         use Kernel::*;

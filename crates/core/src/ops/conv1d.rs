@@ -17,11 +17,11 @@ use crate::tensor::{Shape, Tensor};
 
 /// Channels an invocation owns (`BLOCK` in the WGSL).
 const BLOCK: u32 = pack::BLOCK as u32;
-const WG: u32 = 64;
+const WG: u32 = Kernel::Conv1dForward.workgroup_size();
 /// The lanes kernels' frames per workgroup and invocations (one channel each) per workgroup
 /// (`TILE` and `LANES` in conv1d_lanes.wgsl), and the widest kernel they take.
 const TILE: usize = 32;
-const LANES: u32 = 8;
+const LANES: u32 = Kernel::Conv1dForwardLanes.workgroup_size();
 const LANE_TAPS: usize = 16;
 
 /// A conv layer's weight shape: weight `(c_out, c_in, width)`, bias `(c_out)`.

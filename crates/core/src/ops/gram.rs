@@ -7,7 +7,7 @@ use crate::gpu::{Dispatch, Gpu};
 use crate::kernels::Kernel;
 use crate::tensor::{Shape, Tensor};
 
-const WG: u32 = 64;
+const WG: u32 = Kernel::GramForward.workgroup_size();
 
 /// Whether G is divided by the number of frames. Holden's style transfer uses `Sum` (spec §1.11).
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]

@@ -22,7 +22,7 @@ pub mod reduce;
 pub mod root_path;
 
 /// Workgroup size of every element-wise kernel (`const WG` in the WGSL files).
-pub(crate) const WG: u32 = 64;
+pub(crate) const WG: u32 = crate::kernels::Kernel::ActivationForward.workgroup_size();
 
 /// Workgroups for one invocation per element.
 pub(crate) fn groups_for(count: usize) -> u32 {
