@@ -68,8 +68,8 @@ fn imported_footstepper_reproduces_the_golden_gait_and_contacts() {
     assert_close("golden gait W", &gait, &golden["W"].data, 1e-4, 0.0);
     let contacts = footstepper::contacts(&gait, Stepping::default());
     let differ = contacts.iter().zip(&golden["contacts"].data).filter(|(a, b)| a != b).count();
-    println!("contacts differ from the golden ones on {differ} of {} labels", contacts.len());
-    assert!(differ * 1000 <= contacts.len(), "{differ} of {} contact labels differ (over 0.1 %)", contacts.len());
+    // Every label, as the README says: the gait is within 1e-4 and no label sits on the threshold.
+    assert_eq!(differ, 0, "{differ} of {} contact labels differ from the golden ones", contacts.len());
 }
 
 /// A 2015 model's checkpoint loads as a manifold and projects a clip whose length its three pooling
