@@ -133,8 +133,9 @@ fn bandai_clips_round_trip_onto_their_own_skeleton() {
         assert!(mean < 0.5, "{}: mean joint error {mean} cm", path.display());
         assert!(max < 2.0, "{}: max joint error {max} cm", path.display());
 
-        // The features of the output match the input's, away from the last 81 frames, which the σ = 20
-        // heading filter lets the extrapolated frame reach.
+        // The features of the output match the input's, away from the last 81 frames: the heading is
+        // smoothed with a Gaussian of σ = 20 frames cut at 4σ, so the extrapolated last frame reaches
+        // the 80 frames before it.
         let back = Clip::from_motion(&path, motion, &SkeletonChoice::Auto, 30.0).unwrap().features(Quirks::Corrected);
         assert_eq!(back.frames(), f.frames());
         for t in 0..frames.saturating_sub(81) {
@@ -143,6 +144,14 @@ fn bandai_clips_round_trip_onto_their_own_skeleton() {
                 assert!(d < 0.02, "{}: frame {t} channel {c} differs by {d}", path.display());
             }
         }
+        // The contacts survive too, on every frame: they come from the feet alone, which no filter
+        // touches, and the written joints are within 2 cm of the input's (above).
+        let differ: Vec<(usize, usize)> = (0..frames)
+            .flat_map(|t| layout::CONTACTS.map(move |c| (t, c)))
+            .filter(|&(t, c)| f.frame(t)[c] != back.frame(t)[c])
+            .collect();
+        eprintln!("{}: {} of {} contact labels differ", path.display(), differ.len(), frames * layout::CONTACTS.len());
+        assert!(differ.is_empty(), "{}: contact labels differ at (frame, channel) {differ:?}", path.display());
     }
 }
 
