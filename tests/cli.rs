@@ -536,6 +536,102 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     assert!(run.status.success(), "{}", text(&run.stderr));
 }
 
+/// `train` killed with SIGKILL at 20 seeded moments, some inside a checkpoint write (held open by
+/// `MANIFOLD_WRITE_PAUSE_MS`), and resumed each time: after every kill the checkpoint loads and
+/// holds at least every epoch the killed process reported; the run then finishes with the
+/// uninterrupted run's losses, bit for bit. Γ trains here because it is small: the loop and the
+/// checkpoint code are every network's.
+#[test]
+fn train_survives_kill_9_at_any_moment() {
+    use std::io::{BufRead, BufReader};
+    use std::sync::{Arc, Mutex};
+    let dir = scratch("kill9");
+    let args = |out: &Path| {
+        let out = out.to_str().unwrap().to_string();
+        ["footstepper", "--epochs", "30", "--batch", "8", "--seed", "7", "--out"]
+            .map(String::from)
+            .to_vec()
+            .into_iter()
+            .chain([out])
+    };
+    let reference = dir.join("reference.safetensors");
+    let run = Command::new(env!("CARGO_BIN_EXE_train")).args(args(&reference)).output().unwrap();
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    // epoch, step, training and validation loss of every epoch; not the seconds.
+    let losses = |log: &Path| -> Vec<String> {
+        let text = std::fs::read_to_string(log).unwrap();
+        text.lines().skip(1).map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
+    };
+    let want = losses(&dir.join("reference.log.csv"));
+    assert_eq!(want.len(), 30);
+
+    let out = dir.join("run.safetensors");
+    // A process killed inside a write leaves its own temporary file, named with its pid.
+    let temp_of = |pid: u32| dir.join(format!(".run.safetensors.{pid}.tmp"));
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let (mut kills, mut inside_writes, mut last_step) = (0, 0, 0u64);
+    let finished = loop {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_train"));
+        command.args(args(&out)).env("MANIFOLD_WRITE_PAUSE_MS", "600");
+        if out.exists() {
+            command.args(["--resume", out.to_str().unwrap()]);
+        }
+        let mut child =
+            command.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::null()).spawn().unwrap();
+        let reported = Arc::new(Mutex::new(0u64));
+        let seen = reported.clone();
+        let stdout = child.stdout.take().unwrap();
+        let reader = std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if let Some(epoch) = line.strip_prefix("epoch").and_then(|r| r.split_whitespace().next()) {
+                    *seen.lock().unwrap() = epoch.parse().unwrap();
+                }
+            }
+        });
+        if kills == 20 {
+            let status = child.wait().unwrap();
+            reader.join().unwrap();
+            break status;
+        }
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        let deadline = std::time::Instant::now() + std::time::Duration::from_millis(300 + state % 2700);
+        while std::time::Instant::now() < deadline && child.try_wait().unwrap().is_none() {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            reader.join().unwrap();
+            break status;
+        }
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        reader.join().unwrap();
+        kills += 1;
+        if temp_of(child.id()).exists() {
+            inside_writes += 1;
+        }
+        if out.exists() {
+            let checkpoint = manifold_model::Checkpoint::read(&out)
+                .unwrap_or_else(|e| panic!("after kill {kills} the checkpoint does not load: {e}"));
+            let (epoch, step): (u64, u64) =
+                (checkpoint.meta["epoch"].parse().unwrap(), checkpoint.meta["step"].parse().unwrap());
+            let reported = *reported.lock().unwrap();
+            assert!(
+                epoch >= reported,
+                "kill {kills}: the process reported epoch {reported}, the checkpoint holds {epoch}"
+            );
+            assert!(step >= last_step, "kill {kills}: the checkpoint went back from step {last_step} to {step}");
+            last_step = step;
+        }
+    };
+    assert!(finished.success(), "the resumed run did not finish cleanly");
+    assert_eq!(kills, 20, "the run finished after {kills} kills; it needs more epochs to take 20");
+    assert!(inside_writes >= 1, "none of the 20 kills landed inside a checkpoint write");
+    eprintln!("kill -9: {kills} kills, {inside_writes} inside a checkpoint write");
+    assert_eq!(losses(&dir.join("run.log.csv")), want, "the killed and resumed run's losses differ");
+}
+
 /// `import-holden` takes the released foot-contact network with both normalisation files, in any
 /// order, and names the one missing.
 #[test]

@@ -14,9 +14,19 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 
 /// Runs `write` on a temporary path beside `path`, then renames the result over `path`. On any
 /// failure the temporary file is removed and `path` is left as it was.
+///
+/// `MANIFOLD_WRITE_PAUSE_MS`, for fault tests only, holds the finished temporary file that many
+/// milliseconds before the rename, so that a test's SIGKILL can land inside a write
+/// (`tests/cli.rs`, `train_survives_kill_9_at_any_moment`).
 pub fn replace_with(path: &Path, write: impl FnOnce(&Path) -> std::io::Result<()>) -> std::io::Result<()> {
     let tmp = temp_beside(path)?;
-    let result = write(&tmp).and_then(|()| std::fs::rename(&tmp, path));
+    let pause = || {
+        let ms = std::env::var("MANIFOLD_WRITE_PAUSE_MS").ok().and_then(|v| v.parse::<u64>().ok());
+        if let Some(ms) = ms {
+            std::thread::sleep(std::time::Duration::from_millis(ms.min(10_000)));
+        }
+    };
+    let result = write(&tmp).map(|()| pause()).and_then(|()| std::fs::rename(&tmp, path));
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
