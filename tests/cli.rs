@@ -632,6 +632,46 @@ fn train_survives_kill_9_at_any_moment() {
     assert_eq!(losses(&dir.join("run.log.csv")), want, "the killed and resumed run's losses differ");
 }
 
+/// A checkpoint that does not fit (a file-size limit stands in for a full disk) is a clear error
+/// that names the file and says how to go on, and the previous checkpoint is left as it was.
+#[test]
+fn a_checkpoint_that_does_not_fit_leaves_the_previous_one_intact() {
+    let dir = scratch("full-disk");
+    let out = dir.join("gamma.safetensors");
+    let train = |extra: &[&str], limit_blocks: Option<u32>| {
+        let mut args: Vec<String> =
+            ["footstepper", "--batch", "8", "--out", out.to_str().unwrap()].map(String::from).to_vec();
+        args.extend(extra.iter().map(|s| s.to_string()));
+        // The shell ignores SIGXFSZ, so the write fails with EFBIG instead of killing the process.
+        let script = match limit_blocks {
+            Some(blocks) => format!("trap '' XFSZ; ulimit -f {blocks}; exec \"$0\" \"$@\""),
+            None => "exec \"$0\" \"$@\"".into(),
+        };
+        Command::new("sh").args(["-c", &script, env!("CARGO_BIN_EXE_train")]).args(args).output().unwrap()
+    };
+    let run = train(&["--epochs", "1"], None);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let before = std::fs::read(&out).unwrap();
+    assert!(before.len() > 200 * 512, "the checkpoint must exceed the limit below: {} bytes", before.len());
+    let run = train(&["--epochs", "2", "--resume", out.to_str().unwrap()], Some(200));
+    let stderr = text(&run.stderr);
+    assert!(!run.status.success(), "a write past the limit must fail: {stderr}");
+    assert!(
+        stderr.contains(out.to_str().unwrap())
+            && stderr.contains("previous one there is intact")
+            && stderr.contains("--resume"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read(&out).unwrap(), before, "the previous checkpoint changed");
+    manifold_model::Checkpoint::read(&out).unwrap();
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "a failed write left its temporary file: {leftovers:?}");
+}
+
 /// `import-holden` takes the released foot-contact network with both normalisation files, in any
 /// order, and names the one missing.
 #[test]

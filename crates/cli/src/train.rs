@@ -274,7 +274,7 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
                     trainer.position.epoch + 1
                 ));
                 if stop.load(Ordering::SeqCst) {
-                    trainer.checkpoint(&gpu, &log)?.write(&out)?;
+                    save(&trainer, &gpu, &log, &out)?;
                     bar.finish_and_clear();
                     println!(
                         "interrupted: wrote {} at epoch {} batch {}; continue with --resume {}",
@@ -290,7 +290,7 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
                 let entry = trainer.finish_epoch(&gpu, epoch_start.elapsed().as_secs_f64())?;
                 last_val = entry.validation_loss;
                 log.push(entry);
-                trainer.checkpoint(&gpu, &log)?.write(&out)?;
+                save(&trainer, &gpu, &log, &out)?;
                 write_log(&out, &log, &title)?;
                 let line = format!(
                     "epoch {:>3}  loss {:.5}  validation {:.5}  {:.1} s",
@@ -314,6 +314,19 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
         beside(&out, ".log.csv").display()
     );
     Ok(())
+}
+
+/// Writes the checkpoint atomically; when that fails (a full disk, a file-size limit), the error
+/// says that the previous checkpoint is still there and how to go on from it.
+fn save(trainer: &Trainer, gpu: &Gpu, log: &[EpochLog], out: &Path) -> anyhow::Result<()> {
+    trainer.checkpoint(gpu, log)?.write(out).with_context(|| {
+        let path = out.display();
+        if out.exists() {
+            format!("could not write the checkpoint {path}; the previous one there is intact: make room and continue with --resume {path}")
+        } else {
+            format!("could not write the checkpoint {path}, and nothing was written there: make room and run again")
+        }
+    })
 }
 
 /// The per-epoch CSV log and the loss-curve PNG beside the checkpoint.
