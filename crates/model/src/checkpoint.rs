@@ -87,9 +87,15 @@ impl Checkpoint {
 
     /// Reads a checkpoint; a truncated, corrupted or foreign file is an error that says which.
     pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
+        let buffer = std::fs::read(path).map_err(|e| CheckpointError { path: path.into(), problem: e.to_string() })?;
+        Checkpoint::parse(&buffer, path)
+    }
+
+    /// A checkpoint from the bytes of a file; `path` names it in errors. Every size is checked
+    /// against the bytes present before anything is allocated from it.
+    pub fn parse(buffer: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> {
         let fail = |problem: String| CheckpointError { path: path.into(), problem };
-        let buffer = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
-        let (_, header) = SafeTensors::read_metadata(&buffer)
+        let (_, header) = SafeTensors::read_metadata(buffer)
             .map_err(|e| fail(format!("not a readable safetensors file (truncated or corrupted?): {e}")))?;
         let mut meta: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
         if meta.get("format").map(String::as_str) != Some(FORMAT) {
@@ -98,7 +104,7 @@ impl Checkpoint {
                 meta.get("format").map_or("none", |s| s)
             )));
         }
-        let tensors = SafeTensors::deserialize(&buffer).map_err(|e| fail(format!("corrupted tensors: {e}")))?;
+        let tensors = SafeTensors::deserialize(buffer).map_err(|e| fail(format!("corrupted tensors: {e}")))?;
         let get = |name: &str| -> Result<(Vec<usize>, Vec<f32>), CheckpointError> {
             let t = tensors.tensor(name).map_err(|e| fail(format!("tensor `{name}`: {e}")))?;
             if t.dtype() != Dtype::F32 {

@@ -21,9 +21,14 @@ pub struct NpzError {
 
 /// Every array of the archive, by name (without `.npy`).
 pub fn read(path: &Path) -> Result<HashMap<String, NpyArray>, NpzError> {
+    let file = std::fs::File::open(path).map_err(|e| NpzError { path: path.into(), problem: e.to_string() })?;
+    parse(file, path)
+}
+
+/// Every array of an archive read from `source`; `path` names it in errors.
+pub fn parse(source: impl Read + std::io::Seek, path: &Path) -> Result<HashMap<String, NpyArray>, NpzError> {
     let fail = |problem: String| NpzError { path: path.into(), problem };
-    let file = std::fs::File::open(path).map_err(|e| fail(e.to_string()))?;
-    let mut archive = zip::ZipArchive::new(file).map_err(|e| fail(format!("not an .npz (zip) archive: {e}")))?;
+    let mut archive = zip::ZipArchive::new(source).map_err(|e| fail(format!("not an .npz (zip) archive: {e}")))?;
     let mut arrays = HashMap::new();
     for i in 0..archive.len() {
         let mut entry = archive.by_index(i).map_err(|e| fail(e.to_string()))?;

@@ -317,9 +317,15 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
 
 /// Reads a dataset written by [`write`].
 pub fn read(path: &Path) -> Result<Dataset> {
-    let fail = |problem: String| Error::Dataset { path: path.into(), problem };
     let buffer = std::fs::read(path).map_err(|source| Error::Io { path: path.into(), source })?;
-    let (_, header) = SafeTensors::read_metadata(&buffer).map_err(|e| fail(format!("not a safetensors file: {e}")))?;
+    parse(&buffer, path)
+}
+
+/// A dataset from the bytes of a file; `path` names it in errors. Every size is checked against the
+/// bytes present before anything is allocated from it.
+pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
+    let fail = |problem: String| Error::Dataset { path: path.into(), problem };
+    let (_, header) = SafeTensors::read_metadata(buffer).map_err(|e| fail(format!("not a safetensors file: {e}")))?;
     let meta = header.metadata().clone().unwrap_or_default();
     if meta.get("format").map(String::as_str) != Some(FORMAT) {
         return Err(fail(format!(
@@ -327,7 +333,7 @@ pub fn read(path: &Path) -> Result<Dataset> {
             meta.get("format").map_or("none", |s| s)
         )));
     }
-    let tensors = SafeTensors::deserialize(&buffer).map_err(|e| fail(e.to_string()))?;
+    let tensors = SafeTensors::deserialize(buffer).map_err(|e| fail(e.to_string()))?;
     let get = |name: &str, dtype: Dtype| {
         let t = tensors.tensor(name).map_err(|e| fail(format!("tensor `{name}`: {e}")))?;
         if t.dtype() != dtype {

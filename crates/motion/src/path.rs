@@ -133,7 +133,15 @@ impl GroundPath {
             return Err(bad(path, format!("{size} bytes; a path file is at most {MAX_BYTES}")));
         }
         let text = std::fs::read_to_string(path).map_err(io)?;
-        let parsed: GroundPath = serde_json::from_str(&text).map_err(|e| {
+        GroundPath::parse(&text, path)
+    }
+
+    /// A path from the text of a path file (at most `MAX_BYTES`); `path` names it in errors.
+    pub fn parse(text: &str, path: &FilePath) -> Result<GroundPath> {
+        if text.len() as u64 > MAX_BYTES {
+            return Err(bad(path, format!("{} bytes; a path file is at most {MAX_BYTES}", text.len())));
+        }
+        let parsed: GroundPath = serde_json::from_str(text).map_err(|e| {
             bad(
                 path,
                 format!("{e}; expected {{\"points\": [{{\"x\": cm, \"z\": cm, \"speed\": m/s?, \"wait\": s?}}, …]}}"),

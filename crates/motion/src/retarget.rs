@@ -93,8 +93,14 @@ impl JointMap {
     /// # … every canonical joint; LeftHandIndex1 and RightHandIndex1 may be left out and are then derived
     /// ```
     pub fn from_toml(path: &Path) -> Result<JointMap> {
-        let fail = |problem: String| Error::JointMap { path: path.to_path_buf(), problem };
         let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.into(), source })?;
+        JointMap::parse_toml(&text, path)
+    }
+
+    /// A joint map from the text of a TOML file; `path` names it in errors (and its stem is the
+    /// map's default name).
+    pub fn parse_toml(text: &str, path: &Path) -> Result<JointMap> {
+        let fail = |problem: String| Error::JointMap { path: path.to_path_buf(), problem };
         #[derive(Deserialize)]
         #[serde(deny_unknown_fields)]
         struct File {
@@ -102,7 +108,7 @@ impl JointMap {
             unit_cm: f64,
             joints: BTreeMap<String, String>,
         }
-        let file: File = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
+        let file: File = toml::from_str(text).map_err(|e| fail(e.to_string()))?;
         if !(file.unit_cm.is_finite() && file.unit_cm > 0.0) {
             return Err(fail(format!("unit_cm = {} must be a positive number of centimetres", file.unit_cm)));
         }

@@ -1,0 +1,175 @@
+//! Every loader of a file format meets thousands of seeded mutations of a valid file (flipped,
+//! inserted and deleted bytes, truncations, and header numbers pushed to their limits) and answers
+//! each with a value or an error, never a panic and never an allocation the bytes do not back. The
+//! cheap, deterministic cousins of cargo-fuzz targets, run in CI: the checkpoint, the dataset, the
+//! npz archive, the joint map and the path file. (The BVH reader has its own in `tests/bvh.rs`.)
+
+use std::io::Write;
+use std::path::Path;
+
+use manifold_model::checkpoint::{Checkpoint, Named};
+use manifold_model::npz;
+use manifold_motion::dataset::{self, PrepareOptions};
+use manifold_motion::path::{GroundPath, Preset};
+use manifold_motion::retarget::JointMap;
+
+/// xorshift64: the same mutations on every run.
+struct Mutator(u64);
+
+impl Mutator {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+
+    /// One to four edits, most of them in the first `hot` bytes, where the headers are.
+    fn mutate(&mut self, valid: &[u8], hot: usize, alphabet: &[u8]) -> Vec<u8> {
+        let mut bytes = valid.to_vec();
+        for _ in 0..1 + self.below(4) {
+            if bytes.is_empty() {
+                break;
+            }
+            let span = if self.below(4) == 0 { bytes.len() } else { hot.min(bytes.len()) };
+            let at = self.below(span);
+            match self.below(6) {
+                0 => bytes[at] = alphabet[self.below(alphabet.len())],
+                1 => {
+                    bytes.remove(at);
+                }
+                2 => bytes.insert(at, alphabet[self.below(alphabet.len())]),
+                3 => bytes.truncate(at),
+                // A run of 0xff or of digits: the largest lengths and counts a header can state.
+                4 => bytes.splice(at..(at + 8).min(bytes.len()), [0xff; 8]).for_each(drop),
+                _ => bytes.splice(at..at, *b"99999999999").for_each(drop),
+            }
+        }
+        bytes
+    }
+}
+
+const TEXT: &[u8] = b" \t\n{}[]()=:,.'\"-+0123456789eEabcxyzTrueFalsenull_";
+
+fn every_byte() -> Vec<u8> {
+    (0..=255).collect()
+}
+
+#[test]
+fn checkpoints_never_panic() {
+    let checkpoint = Checkpoint {
+        arch: "footstepper".into(),
+        params: vec![
+            Named {
+                name: "layer1.weight".into(),
+                shape: vec![4, 3, 5],
+                data: (0..60).map(|i| i as f32 * 0.1).collect(),
+            },
+            Named { name: "layer1.bias".into(), shape: vec![4], data: vec![0.5; 4] },
+        ],
+        mean: vec![0.0; 73],
+        std: vec![1.0; 73],
+        meta: [("epoch".to_string(), "3".to_string()), ("log".to_string(), "1,4,0.5,0.25,1.000".to_string())].into(),
+        ..Checkpoint::default()
+    };
+    let path = std::env::temp_dir().join(format!("manifold-loaders-{}.safetensors", std::process::id()));
+    checkpoint.write(&path).unwrap();
+    let valid = std::fs::read(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    assert_eq!(Checkpoint::parse(&valid, &path).unwrap().params, checkpoint.params);
+    let mut m = Mutator(0x1234_5678_9abc_def1);
+    let mut refused = 0;
+    for _ in 0..3000 {
+        let bytes = m.mutate(&valid, 600, &every_byte());
+        refused += usize::from(Checkpoint::parse(&bytes, Path::new("mutated.safetensors")).is_err());
+    }
+    eprintln!("checkpoint: {refused} of 3000 mutations refused");
+    assert!(refused > 1500, "most mutations must be refused: {refused} of 3000");
+}
+
+#[test]
+fn datasets_never_panic() {
+    let mut data = dataset::synthetic(&PrepareOptions::default());
+    let keep = 2;
+    let size = data.window(0).len();
+    data.windows.truncate(keep * size);
+    data.window_file.truncate(keep);
+    data.window_start.truncate(keep);
+    data.window_mirrored.truncate(keep);
+    data.window_split.truncate(keep);
+    let path = std::env::temp_dir().join(format!("manifold-loaders-{}-data.safetensors", std::process::id()));
+    dataset::write(&data, &path).unwrap();
+    let valid = std::fs::read(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    assert_eq!(dataset::parse(&valid, &path).unwrap().len(), keep);
+    let mut m = Mutator(0x0bad_cafe_f00d_0001);
+    let mut refused = 0;
+    for _ in 0..1500 {
+        let bytes = m.mutate(&valid, 2000, &every_byte());
+        refused += usize::from(dataset::parse(&bytes, Path::new("mutated.safetensors")).is_err());
+    }
+    eprintln!("dataset: {refused} of 1500 mutations refused");
+    assert!(refused > 300, "most header mutations must be refused: {refused} of 1500");
+}
+
+#[test]
+fn npz_archives_never_panic() {
+    let mut archive = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let header = "{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3), }";
+    let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+    npy.extend((header.len() as u16).to_le_bytes());
+    npy.extend(header.as_bytes());
+    npy.extend((0..6).flat_map(|i| (i as f32).to_le_bytes()));
+    let stored = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    archive.start_file("W.npy", stored).unwrap();
+    archive.write_all(&npy).unwrap();
+    let valid = archive.finish().unwrap().into_inner();
+    let path = Path::new("valid.npz");
+    assert_eq!(npz::parse(std::io::Cursor::new(&valid), path).unwrap()["W"].shape, [2, 3]);
+    let mut m = Mutator(0x5eed_0000_0000_0007);
+    let mut refused = 0;
+    for _ in 0..3000 {
+        let bytes = m.mutate(&valid, valid.len(), &every_byte());
+        refused += usize::from(npz::parse(std::io::Cursor::new(bytes), Path::new("mutated.npz")).is_err());
+    }
+    assert!(refused > 1500, "most mutations must be refused: {refused} of 3000");
+}
+
+#[test]
+fn joint_maps_never_panic() {
+    let valid = JointMap::bandai().to_toml();
+    assert!(JointMap::parse_toml(&valid, Path::new("bandai.toml")).is_ok());
+    let mut m = Mutator(0xfeed_beef_0000_0003);
+    let mut refused = 0;
+    for _ in 0..3000 {
+        let bytes = m.mutate(valid.as_bytes(), valid.len(), TEXT);
+        refused +=
+            usize::from(JointMap::parse_toml(&String::from_utf8_lossy(&bytes), Path::new("mutated.toml")).is_err());
+    }
+    eprintln!("{refused} of 3000 mutations refused");
+    assert!(refused > 300, "mutations must often be refused: {refused} of 3000");
+}
+
+#[test]
+fn path_files_never_panic() {
+    let points: Vec<String> = Preset::StopGo
+        .path(1.3, 10.0)
+        .points
+        .iter()
+        .map(|p| format!("{{\"x\": {}, \"z\": {}, \"wait\": {}}}", p.x, p.z, p.wait.unwrap_or(0.0)))
+        .collect();
+    let valid = format!("{{\"speed\": 1.3, \"points\": [{}]}}", points.join(", "));
+    assert!(GroundPath::parse(&valid, Path::new("stop-go.json")).is_ok());
+    let mut m = Mutator(0xabad_1dea_0000_0005);
+    let mut refused = 0;
+    for _ in 0..3000 {
+        let bytes = m.mutate(valid.as_bytes(), valid.len(), TEXT);
+        refused += usize::from(GroundPath::parse(&String::from_utf8_lossy(&bytes), Path::new("mutated.json")).is_err());
+    }
+    eprintln!("{refused} of 3000 mutations refused");
+    assert!(refused > 300, "mutations must often be refused: {refused} of 3000");
+}
