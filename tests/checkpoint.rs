@@ -72,6 +72,63 @@ fn imported_footstepper_reproduces_the_golden_gait_and_contacts() {
     assert_eq!(differ, 0, "{differ} of {} contact labels differ from the golden ones", contacts.len());
 }
 
+/// A 2016 CAE projects a clip whose length its pooling does not divide (101 frames): padded by
+/// repeating the last frame, normalised, through the network, cut back to 101 frames and mapped out
+/// again, exactly as the composed CPU reference does it (conv, ReLU, max-pool, spread depool, conv).
+#[test]
+fn an_odd_length_clip_projects_as_the_cpu_reference_does() {
+    use manifold_core::ops::activation::Activation;
+    use manifold_core::ops::conv1d::Conv1d;
+    use manifold_core::ops::depool::Depool;
+    use manifold_core::reference as r;
+    let gpu = gpu();
+    let config = AutoencoderConfig::default();
+    let model = Autoencoder::new(gpu, config, manifold_core::Seed(4)).unwrap();
+    let params = model.named_parameters(gpu, manifold_core::Part::Value).unwrap();
+    let mean: Vec<f32> = (0..73).map(|c| (c as f32 * 0.7).sin()).collect();
+    let std: Vec<f32> = (0..73).map(|c| 0.5 + (c % 5) as f32 * 0.25).collect();
+    let checkpoint = Checkpoint {
+        arch: "cae2016".into(),
+        params: params.clone(),
+        mean: mean.clone(),
+        std: std.clone(),
+        ..Checkpoint::default()
+    };
+    let path = scratch("cae2016-odd.safetensors");
+    checkpoint.write(&path).unwrap();
+    let manifold = Manifold::load(gpu, &path).unwrap();
+    let frames = 101;
+    let features: Vec<f32> = (0..frames * 73).map(|i| ((i % 89) as f32 * 0.31).cos() * 2.0).collect();
+    let got = manifold.reconstruct(gpu, &features).unwrap();
+
+    let weight = |name: &str| &params.iter().find(|p| p.name == name).unwrap().data;
+    let padded = 102;
+    let mut x = vec![0.0f32; 73 * padded];
+    for t in 0..padded {
+        for c in 0..73 {
+            x[c * padded + t] = (features[t.min(frames - 1) * 73 + c] - mean[c]) / std[c];
+        }
+    }
+    let (encoder, decoder) = (Conv1d { c_in: 73, c_out: 256, width: 25 }, Conv1d { c_in: 256, c_out: 73, width: 25 });
+    let z = r::conv1d::forward(encoder, 1, padded, &x, weight("encoder.weight"), weight("encoder.bias"));
+    let (h, _) = r::maxpool::forward(&r::activation::forward(Activation::Relu, &z));
+    let y = r::conv1d::forward(
+        decoder,
+        1,
+        padded,
+        &r::depool::forward(Depool::Spread, &h),
+        weight("decoder.weight"),
+        weight("decoder.bias"),
+    );
+    let mut want = vec![0.0f32; frames * 73];
+    for t in 0..frames {
+        for c in 0..73 {
+            want[t * 73 + c] = y[c * padded + t] * std[c] + mean[c];
+        }
+    }
+    assert_close("a 101-frame clip through the CAE", &got, &want, 2e-4, 1e-4);
+}
+
 /// A 2015 model's checkpoint loads as a manifold and projects a clip whose length its three pooling
 /// layers do not divide: padded to a multiple of 8 and cut back.
 #[test]

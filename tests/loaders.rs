@@ -136,6 +136,7 @@ fn npz_archives_never_panic() {
         let bytes = m.mutate(&valid, valid.len(), &every_byte());
         refused += usize::from(npz::parse(std::io::Cursor::new(bytes), Path::new("mutated.npz")).is_err());
     }
+    eprintln!("npz: {refused} of 3000 mutations refused");
     assert!(refused > 1500, "most mutations must be refused: {refused} of 3000");
 }
 
@@ -150,7 +151,7 @@ fn joint_maps_never_panic() {
         refused +=
             usize::from(JointMap::parse_toml(&String::from_utf8_lossy(&bytes), Path::new("mutated.toml")).is_err());
     }
-    eprintln!("{refused} of 3000 mutations refused");
+    eprintln!("joint map: {refused} of 3000 mutations refused");
     assert!(refused > 300, "mutations must often be refused: {refused} of 3000");
 }
 
@@ -170,6 +171,6 @@ fn path_files_never_panic() {
         let bytes = m.mutate(valid.as_bytes(), valid.len(), TEXT);
         refused += usize::from(GroundPath::parse(&String::from_utf8_lossy(&bytes), Path::new("mutated.json")).is_err());
     }
-    eprintln!("{refused} of 3000 mutations refused");
+    eprintln!("path: {refused} of 3000 mutations refused");
     assert!(refused > 300, "mutations must often be refused: {refused} of 3000");
 }
