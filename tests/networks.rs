@@ -26,8 +26,10 @@ fn parameter_counts_match_the_spec() {
     assert_eq!(Footstepper::new(gpu, Seed(1)).unwrap().parameter_count(), 26_949, "Γ (spec §0 #7)");
 }
 
-/// For every trained parameter, the step's gradient along it against the central difference of
-/// the step's own loss (same masks: the step counter is rewound; Adam's rate is 0).
+/// For every trained parameter, the step's gradient against central differences of the step's own
+/// loss (same masks: the step counter is rewound; Adam's rate is 0): along the gradient itself, and
+/// coordinate by coordinate at the largest entry and at seven seeded ones, so that an error
+/// orthogonal to the gradient cannot pass.
 fn gradients_match_finite_differences(
     name: &str,
     layers: &[Layer],
@@ -71,6 +73,35 @@ fn gradients_match_finite_differences(
             "{name} `{}`: the gradient's length {norm} but the loss changes at {numeric} along it",
             slot.name
         );
+        let largest = (0..grad.len()).max_by(|&a, &b| grad[a].abs().total_cmp(&grad[b].abs())).unwrap();
+        let biggest = f64::from(grad[largest].abs());
+        let mut state = 0x2545_f491_4f6c_dd1du64 ^ slot.len as u64;
+        let mut coordinates = vec![largest];
+        for _ in 0..7 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            coordinates.push((state % grad.len() as u64) as usize);
+        }
+        let h = 2e-3;
+        for i in coordinates {
+            let (above, below) = (value[i] + h as f32, value[i] - h as f32);
+            let mut nudged = value.clone();
+            nudged[i] = above;
+            store.upload(gpu, Part::Value, &slot.name, &nudged).unwrap();
+            let up = loss(&mut step);
+            nudged[i] = below;
+            store.upload(gpu, Part::Value, &slot.name, &nudged).unwrap();
+            let down = loss(&mut step);
+            store.upload(gpu, Part::Value, &slot.name, &value).unwrap();
+            let numeric = (up - down) / (f64::from(above) - f64::from(below));
+            let g = f64::from(grad[i]);
+            assert!(
+                (numeric - g).abs() <= 0.05 * g.abs() + 0.01 * biggest + 1e-5,
+                "{name} `{}`[{i}]: the gradient says {g}, the loss changes at {numeric}",
+                slot.name
+            );
+        }
     }
 }
 
