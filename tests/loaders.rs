@@ -81,6 +81,12 @@ fn checkpoints_never_panic() {
     let valid = std::fs::read(&path).unwrap();
     std::fs::remove_file(&path).ok();
     assert_eq!(Checkpoint::parse(&valid, &path).unwrap().params, checkpoint.params);
+    // Found by cargo-fuzz: a checkpoint with no parameters wrote `params = ""`, which read back as
+    // one parameter with an empty name.
+    let empty = Checkpoint { params: Vec::new(), ..checkpoint.clone() };
+    empty.write(&path).unwrap();
+    assert_eq!(Checkpoint::read(&path).unwrap().params, []);
+    std::fs::remove_file(&path).ok();
     let mut m = Mutator(0x1234_5678_9abc_def1);
     let mut refused = 0;
     for _ in 0..3000 {

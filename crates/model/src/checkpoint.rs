@@ -113,8 +113,10 @@ impl Checkpoint {
             let data = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
             Ok((t.shape().to_vec(), data))
         };
-        let names: Vec<String> =
-            meta.get("params").map(|s| s.split(',').map(String::from).collect()).unwrap_or_default();
+        let names: Vec<String> = meta
+            .get("params")
+            .map(|s| s.split(',').filter(|n| !n.is_empty()).map(String::from).collect())
+            .unwrap_or_default();
         let mut params = Vec::with_capacity(names.len());
         for name in &names {
             let (shape, data) = get(&format!("param/{name}"))?;
