@@ -86,6 +86,12 @@ fn checkpoints_never_panic() {
     let empty = Checkpoint { params: Vec::new(), ..checkpoint.clone() };
     empty.write(&path).unwrap();
     assert_eq!(Checkpoint::read(&path).unwrap().params, []);
+    // Also from cargo-fuzz: a NaN weight loaded silently; it is refused, naming the tensor.
+    let mut damaged = checkpoint.clone();
+    damaged.params[0].data[3] = f32::NAN;
+    damaged.write(&path).unwrap();
+    let error = Checkpoint::read(&path).unwrap_err().to_string();
+    assert!(error.contains("param/layer1.weight") && error.contains("NaN at index 3"), "{error}");
     std::fs::remove_file(&path).ok();
     let mut m = Mutator(0x1234_5678_9abc_def1);
     let mut refused = 0;

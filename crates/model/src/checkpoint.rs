@@ -110,7 +110,13 @@ impl Checkpoint {
             if t.dtype() != Dtype::F32 {
                 return Err(fail(format!("tensor `{name}` is {:?}, expected F32", t.dtype())));
             }
-            let data = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            let data: Vec<f32> =
+                t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            // Training stops at a non-finite loss before it writes, so a NaN or an infinity here
+            // means a damaged file, and would only come out later as NaN motion.
+            if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+                return Err(fail(format!("tensor `{name}` holds {} at index {i}: the file is damaged", data[i])));
+            }
             Ok((t.shape().to_vec(), data))
         };
         let names: Vec<String> = meta
