@@ -53,6 +53,23 @@ impl Mutator {
     }
 }
 
+/// Puts `count` mutations of `valid` through `refuses` (true when the loader returns an error) and
+/// says how many it refused: a panic fails the test on the spot.
+fn refusals(
+    what: &str,
+    seed: u64,
+    count: usize,
+    valid: &[u8],
+    hot: usize,
+    alphabet: &[u8],
+    refuses: impl Fn(Vec<u8>) -> bool,
+) -> usize {
+    let mut m = Mutator(seed);
+    let refused = (0..count).filter(|_| refuses(m.mutate(valid, hot, alphabet))).count();
+    eprintln!("{what}: {refused} of {count} mutations refused");
+    refused
+}
+
 const TEXT: &[u8] = b" \t\n{}[]()=:,.'\"-+0123456789eEabcxyzTrueFalsenull_";
 
 fn every_byte() -> Vec<u8> {
@@ -93,13 +110,9 @@ fn checkpoints_never_panic() {
     let error = Checkpoint::read(&path).unwrap_err().to_string();
     assert!(error.contains("param/layer1.weight") && error.contains("NaN at index 3"), "{error}");
     std::fs::remove_file(&path).ok();
-    let mut m = Mutator(0x1234_5678_9abc_def1);
-    let mut refused = 0;
-    for _ in 0..3000 {
-        let bytes = m.mutate(&valid, 600, &every_byte());
-        refused += usize::from(Checkpoint::parse(&bytes, Path::new("mutated.safetensors")).is_err());
-    }
-    eprintln!("checkpoint: {refused} of 3000 mutations refused");
+    let refused = refusals("checkpoint", 0x1234_5678_9abc_def1, 3000, &valid, 600, &every_byte(), |bytes| {
+        Checkpoint::parse(&bytes, Path::new("mutated.safetensors")).is_err()
+    });
     assert!(refused > 1500, "most mutations must be refused: {refused} of 3000");
 }
 
@@ -118,13 +131,9 @@ fn datasets_never_panic() {
     let valid = std::fs::read(&path).unwrap();
     std::fs::remove_file(&path).ok();
     assert_eq!(dataset::parse(&valid, &path).unwrap().len(), keep);
-    let mut m = Mutator(0x0bad_cafe_f00d_0001);
-    let mut refused = 0;
-    for _ in 0..1500 {
-        let bytes = m.mutate(&valid, 2000, &every_byte());
-        refused += usize::from(dataset::parse(&bytes, Path::new("mutated.safetensors")).is_err());
-    }
-    eprintln!("dataset: {refused} of 1500 mutations refused");
+    let refused = refusals("dataset", 0x0bad_cafe_f00d_0001, 1500, &valid, 2000, &every_byte(), |bytes| {
+        dataset::parse(&bytes, Path::new("mutated.safetensors")).is_err()
+    });
     assert!(refused > 300, "most header mutations must be refused: {refused} of 1500");
 }
 
@@ -142,13 +151,9 @@ fn npz_archives_never_panic() {
     let valid = archive.finish().unwrap().into_inner();
     let path = Path::new("valid.npz");
     assert_eq!(npz::parse(std::io::Cursor::new(&valid), path).unwrap()["W"].shape, [2, 3]);
-    let mut m = Mutator(0x5eed_0000_0000_0007);
-    let mut refused = 0;
-    for _ in 0..3000 {
-        let bytes = m.mutate(&valid, valid.len(), &every_byte());
-        refused += usize::from(npz::parse(std::io::Cursor::new(bytes), Path::new("mutated.npz")).is_err());
-    }
-    eprintln!("npz: {refused} of 3000 mutations refused");
+    let refused = refusals("npz", 0x5eed_0000_0000_0007, 3000, &valid, valid.len(), &every_byte(), |bytes| {
+        npz::parse(std::io::Cursor::new(bytes), Path::new("mutated.npz")).is_err()
+    });
     assert!(refused > 1500, "most mutations must be refused: {refused} of 3000");
 }
 
@@ -156,14 +161,9 @@ fn npz_archives_never_panic() {
 fn joint_maps_never_panic() {
     let valid = JointMap::bandai().to_toml();
     assert!(JointMap::parse_toml(&valid, Path::new("bandai.toml")).is_ok());
-    let mut m = Mutator(0xfeed_beef_0000_0003);
-    let mut refused = 0;
-    for _ in 0..3000 {
-        let bytes = m.mutate(valid.as_bytes(), valid.len(), TEXT);
-        refused +=
-            usize::from(JointMap::parse_toml(&String::from_utf8_lossy(&bytes), Path::new("mutated.toml")).is_err());
-    }
-    eprintln!("joint map: {refused} of 3000 mutations refused");
+    let refused = refusals("joint map", 0xfeed_beef_0000_0003, 3000, valid.as_bytes(), valid.len(), TEXT, |bytes| {
+        JointMap::parse_toml(&String::from_utf8_lossy(&bytes), Path::new("mutated.toml")).is_err()
+    });
     assert!(refused > 300, "mutations must often be refused: {refused} of 3000");
 }
 
@@ -177,12 +177,8 @@ fn path_files_never_panic() {
         .collect();
     let valid = format!("{{\"speed\": 1.3, \"points\": [{}]}}", points.join(", "));
     assert!(GroundPath::parse(&valid, Path::new("stop-go.json")).is_ok());
-    let mut m = Mutator(0xabad_1dea_0000_0005);
-    let mut refused = 0;
-    for _ in 0..3000 {
-        let bytes = m.mutate(valid.as_bytes(), valid.len(), TEXT);
-        refused += usize::from(GroundPath::parse(&String::from_utf8_lossy(&bytes), Path::new("mutated.json")).is_err());
-    }
-    eprintln!("path: {refused} of 3000 mutations refused");
+    let refused = refusals("path", 0xabad_1dea_0000_0005, 3000, valid.as_bytes(), valid.len(), TEXT, |bytes| {
+        GroundPath::parse(&String::from_utf8_lossy(&bytes), Path::new("mutated.json")).is_err()
+    });
     assert!(refused > 300, "mutations must often be refused: {refused} of 3000");
 }
