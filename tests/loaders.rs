@@ -2,13 +2,14 @@
 //! inserted and deleted bytes, truncations, and header numbers pushed to their limits) and answers
 //! each with a value or an error, never a panic and never an allocation the bytes do not back. The
 //! cheap, deterministic cousins of cargo-fuzz targets, run in CI: the checkpoint, the dataset, the
-//! npz archive, the joint map and the path file. (The BVH reader has its own in `tests/bvh.rs`.)
+//! npz archive, the joint map, the path file and `edit`'s constraints file. (The BVH reader has its own in `tests/bvh.rs`.)
 
 use std::io::Write;
 use std::path::Path;
 
 use manifold_model::checkpoint::{Checkpoint, Named};
 use manifold_model::npz;
+use manifold_motion::constraints;
 use manifold_motion::dataset::{self, PrepareOptions};
 use manifold_motion::path::{GroundPath, Preset};
 use manifold_motion::retarget::JointMap;
@@ -179,6 +180,16 @@ fn path_files_never_panic() {
     assert!(GroundPath::parse(&valid, Path::new("stop-go.json")).is_ok());
     let refused = refusals("path", 0xabad_1dea_0000_0005, 3000, valid.as_bytes(), valid.len(), TEXT, |bytes| {
         GroundPath::parse(&String::from_utf8_lossy(&bytes), Path::new("mutated.json")).is_err()
+    });
+    assert!(refused > 300, "mutations must often be refused: {refused} of 3000");
+}
+
+#[test]
+fn constraint_files_never_panic() {
+    let valid = "[[pin]]\njoint = \"RightHand\"\nframes = [100, 120]\nposition = [10.5, 92.0, -3.25]\nspace = \"root\"\nweight = 2\n\n[[pin]]\njoint = \"LeftFoot\"\nframes = [0, 0]\nposition = [0, 0, 0]\n";
+    assert_eq!(constraints::parse(valid, Path::new("pins.toml")).unwrap().len(), 2);
+    let refused = refusals("constraints", 0xc0ff_ee00_0000_0009, 3000, valid.as_bytes(), valid.len(), TEXT, |bytes| {
+        constraints::parse(&String::from_utf8_lossy(&bytes), Path::new("mutated.toml")).is_err()
     });
     assert!(refused > 300, "mutations must often be refused: {refused} of 3000");
 }

@@ -11,6 +11,7 @@ use manifold_core::ops::pin::{Pin, Space};
 use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, chunks, cost};
 use manifold_model::manifold::Manifold;
 use manifold_motion::clip::{self, Clip, MODEL_FPS, Target};
+use manifold_motion::constraints::{self, PinSpec};
 use manifold_motion::features::{self, Features, Placement};
 use manifold_motion::layout::{self, CHANNELS};
 use manifold_motion::retarget::SkeletonChoice;
@@ -43,50 +44,6 @@ pub struct Args {
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
-}
-
-/// Largest constraints file read, and most pins in one.
-const MAX_BYTES: u64 = 1 << 20;
-const MAX_PINS: usize = 10_000;
-
-#[derive(serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Constraints {
-    #[serde(default)]
-    pin: Vec<PinSpec>,
-}
-
-#[derive(serde::Deserialize, Clone)]
-#[serde(deny_unknown_fields)]
-struct PinSpec {
-    joint: String,
-    frames: [usize; 2],
-    position: [f64; 3],
-    #[serde(default = "world")]
-    space: String,
-    #[serde(default = "one")]
-    weight: f64,
-}
-
-fn world() -> String {
-    "world".into()
-}
-
-fn one() -> f64 {
-    1.0
-}
-
-fn read_constraints(path: &Path) -> anyhow::Result<Vec<PinSpec>> {
-    let size = std::fs::metadata(path).with_context(|| format!("reading {}", path.display()))?.len();
-    if size > MAX_BYTES {
-        bail!("{}: {size} bytes; a constraints file is at most {MAX_BYTES}", path.display());
-    }
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let parsed: Constraints = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    if parsed.pin.len() > MAX_PINS {
-        bail!("{}: {} pins; at most {MAX_PINS}", path.display(), parsed.pin.len());
-    }
-    Ok(parsed.pin)
 }
 
 /// A pin as the input file states it, resolved onto the features.
@@ -214,7 +171,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let f = clip.features(model.quirks());
     let frames = f.frames();
     let pins = match &args.constraints {
-        Some(p) => resolve(&read_constraints(p)?, &clip, &f, p)?,
+        Some(p) => resolve(&constraints::read(p)?, &clip, &f, p)?,
         None => Vec::new(),
     };
     let max = args.chunk_frames.unwrap_or_else(|| EditGraph::max_frames(&gpu, model.model.config.hidden));

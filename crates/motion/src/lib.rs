@@ -5,6 +5,7 @@
 pub mod bvh;
 pub mod canonical;
 pub mod clip;
+pub mod constraints;
 pub mod dataset;
 pub mod error;
 pub mod features;
