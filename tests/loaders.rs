@@ -132,8 +132,38 @@ fn datasets_never_panic() {
     let valid = std::fs::read(&path).unwrap();
     std::fs::remove_file(&path).ok();
     assert_eq!(dataset::parse(&valid, &path).unwrap().len(), keep);
+    // A dataset that parses but disagrees with itself is refused, naming what disagrees, instead of
+    // panicking later in the trainer or the viewer.
+    type Break = fn(&mut dataset::Dataset);
+    let broken: [(&str, Break); 4] = [
+        ("names file 99", |d| d.window_file[1] = 99),
+        ("must be positive", |d| d.step = 0),
+        ("flags other than 0 and 1", |d| d.window_split[0] = 2),
+        ("deviation", |d| d.std[5] = 0.0),
+    ];
+    for (says, breaks) in broken {
+        let mut bad = data.clone();
+        breaks(&mut bad);
+        dataset::write(&bad, &path).unwrap();
+        let error = dataset::read(&path).err().unwrap_or_else(|| panic!("a dataset whose {says} was accepted"));
+        assert!(error.to_string().contains(says), "{error}");
+    }
+    std::fs::remove_file(&path).ok();
+    // The writer cannot disagree with itself about the window length; an edited header can.
+    let key = b"\"window\":\"240\"";
+    let at = valid.windows(key.len()).position(|w| w == key).expect("the window length in the metadata");
+    let mut edited = valid.clone();
+    edited[at + 10..at + 13].copy_from_slice(b"120");
+    let error = dataset::parse(&edited, &path).expect_err("a window length the tensors disagree with");
+    assert!(error.to_string().contains("window values for 2 windows"), "{error}");
+    // Whatever a mutation leaves that still parses is usable to the end: every window and its file.
     let refused = refusals("dataset", 0x0bad_cafe_f00d_0001, 1500, &valid, 2000, &every_byte(), |bytes| {
-        dataset::parse(&bytes, Path::new("mutated.safetensors")).is_err()
+        let Ok(data) = dataset::parse(&bytes, Path::new("mutated.safetensors")) else { return true };
+        for n in 0..data.len() {
+            assert_eq!(data.window(n).len(), 73 * data.window);
+            let _ = &data.files[data.window_file[n] as usize];
+        }
+        false
     });
     assert!(refused > 300, "most header mutations must be refused: {refused} of 1500");
 }

@@ -343,15 +343,20 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
     };
     let f32s = |b: Vec<u8>| b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>();
     let i32s = |b: Vec<u8>| b.chunks_exact(4).map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>();
-    let number = |key: &str| {
-        meta.get(key).and_then(|v| v.parse::<f64>().ok()).ok_or_else(|| fail(format!("metadata `{key}` missing")))
+    let text = |key: &str| meta.get(key).ok_or_else(|| fail(format!("metadata `{key}` missing")));
+    let count = |key: &str| {
+        let v = text(key)?;
+        v.parse::<usize>().map_err(|_| fail(format!("metadata `{key}` is {v:?}, not a whole number")))
     };
+    let frame_rate = text("frame_rate")?;
+    let frame_rate: f64 =
+        frame_rate.parse().map_err(|_| fail(format!("metadata `frame_rate` is {frame_rate:?}, not a number")))?;
     let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
         .map_err(|e| fail(format!("metadata `files`: {e}")))?;
-    Ok(Dataset {
-        frame_rate: number("frame_rate")?,
-        window: number("window")? as usize,
-        step: number("step")? as usize,
+    let data = Dataset {
+        frame_rate,
+        window: count("window")?,
+        step: count("step")?,
         quirks: meta.get("quirks").cloned().unwrap_or_default(),
         mirror: meta.get("mirror").is_some_and(|m| m == "true"),
         files,
@@ -363,5 +368,53 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         mean: f32s(get("mean", Dtype::F32)?),
         std: f32s(get("std", Dtype::F32)?),
         skipped: Vec::new(),
-    })
+    };
+    data.consistent().map_err(fail)?;
+    Ok(data)
+}
+
+impl Dataset {
+    /// Whether the parts agree, so that every window, file index and statistic a reader takes is
+    /// there: a file that parses but disagrees with itself is refused here rather than panicking in
+    /// the trainer or the viewer.
+    fn consistent(&self) -> std::result::Result<(), String> {
+        let n = self.len();
+        if self.window == 0 || self.step == 0 || !(self.frame_rate.is_finite() && self.frame_rate > 0.0) {
+            return Err(format!(
+                "window {}, step {} and frame rate {} must be positive",
+                self.window, self.step, self.frame_rate
+            ));
+        }
+        let values = n.checked_mul(CHANNELS * self.window);
+        if values != Some(self.windows.len()) {
+            return Err(format!(
+                "{} window values for {n} windows of {CHANNELS} × {} frames",
+                self.windows.len(),
+                self.window
+            ));
+        }
+        for (what, len) in [
+            ("window_start", self.window_start.len()),
+            ("window_mirrored", self.window_mirrored.len()),
+            ("window_split", self.window_split.len()),
+        ] {
+            if len != n {
+                return Err(format!("{what} has {len} entries for {n} windows"));
+            }
+        }
+        if let Some(k) = (0..n).find(|&k| usize::try_from(self.window_file[k]).map_or(true, |f| f >= self.files.len()))
+        {
+            return Err(format!("window {k} names file {} of {}", self.window_file[k], self.files.len()));
+        }
+        if self.window_mirrored.iter().chain(&self.window_split).any(|&flag| flag > 1) {
+            return Err("window_mirrored and window_split hold flags other than 0 and 1".into());
+        }
+        if self.mean.len() != CHANNELS || self.std.len() != CHANNELS {
+            return Err(format!("{} means and {} deviations, expected {CHANNELS}", self.mean.len(), self.std.len()));
+        }
+        if !self.mean.iter().all(|m| m.is_finite()) || !self.std.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return Err("the normalisation holds a non-finite mean or a deviation that is not positive".into());
+        }
+        Ok(())
+    }
 }
