@@ -6,14 +6,15 @@
 // eight invocations, one subgroup, sharing one frames tile. Per source row the subgroup needs the
 // same twelve vec4s of the row (TILE frames and 16 taps past them): each invocation loads one or
 // two and subgroupBroadcast hands them round, which on lavapipe is a register shuffle. Each
-// invocation then loads its own four vec4s of taps and does 32 x 16 multiply-adds: about 85 per
-// load, where conv1d.wgsl's kernels do about 4.
+// invocation then loads its own four vec4s of taps and does 32 x 16 multiply-adds: about 21 per
+// value it loads, where conv1d.wgsl's kernels do about 3.5.
 //
 // The weights come as rows of 16 taps zero-padded (pack.wgsl `frames`): (c_dst, c_src, 16),
 // transposed and time-reversed for backward_input. Taps past the width add zeros, except that a
-// width of 4q + 1 (13, 25) skips the last quad's three zero taps. Every invocation of a workgroup
-// runs to the end, so that all eight take part in every broadcast; those past the last channel
-// repeat its sums and store nothing. Sums run in a fixed order.
+// width of 4q + 1 takes tap 12 alone for the last quad, which saves a width of 13 its three zero
+// taps (1, 5 and 9 take the same path; their taps past the width are zero). Every invocation of a
+// workgroup runs to the end, so that all eight take part in every broadcast; those past the last
+// channel repeat its sums and store nothing. Sums run in a fixed order.
 // grid: (ceil(c_dst / LANES), ceil(frames / TILE), batch)
 
 struct Params {

@@ -129,3 +129,16 @@ fn kernel_table_matches_the_shaders() {
         }
     }
 }
+
+/// conv1d's Rust side sizes the lanes kernels' grid and padding from the same frames tile the WGSL
+/// loops over.
+#[test]
+fn the_lanes_tile_agrees_with_the_shader() {
+    let (module, _) = parse(Shader::Conv1dLanes.file(), Shader::Conv1dLanes.source());
+    let (_, tile) = module.constants.iter().find(|(_, c)| c.name.as_deref() == Some("TILE")).expect("a TILE constant");
+    let value = match module.global_expressions[tile.init] {
+        naga::Expression::Literal(naga::Literal::U32(v)) => v as usize,
+        ref other => panic!("TILE is {other:?}, not a u32 literal"),
+    };
+    assert_eq!(value, ops::conv1d::LANE_TILE, "conv1d_lanes.wgsl's TILE and conv1d::LANE_TILE differ");
+}

@@ -18,9 +18,10 @@ use crate::tensor::{Shape, Tensor};
 /// Channels an invocation owns (`BLOCK` in the WGSL).
 const BLOCK: u32 = pack::BLOCK as u32;
 const WG: u32 = Kernel::Conv1dForward.workgroup_size();
-/// The lanes kernels' frames per workgroup and invocations (one channel each) per workgroup
-/// (`TILE` and `LANES` in conv1d_lanes.wgsl), and the widest kernel they take.
-const TILE: usize = 32;
+/// The lanes kernels' frames per workgroup (`TILE` in conv1d_lanes.wgsl; `tests/shaders.rs` holds
+/// the two together).
+pub const LANE_TILE: usize = 32;
+/// Invocations (one channel each) per workgroup of the lanes kernels, and the widest kernel they take.
 const LANES: u32 = Kernel::Conv1dForwardLanes.workgroup_size();
 const LANE_TAPS: usize = 16;
 
@@ -76,7 +77,7 @@ impl Params {
         let frames4 = x.frames.next_multiple_of(4);
         // The window of the last frame quad reaches taps past it, plus one vec4 of lookahead; the
         // lanes kernels' last tile reads the tile and 16 taps past it.
-        let padded = if lanes { x.frames.next_multiple_of(TILE) + LANE_TAPS } else { frames4 + taps };
+        let padded = if lanes { x.frames.next_multiple_of(LANE_TILE) + LANE_TAPS } else { frames4 + taps };
         Ok(Params {
             batch: x.batch as u32,
             c_in: layer.c_in as u32,
@@ -146,7 +147,7 @@ pub fn forward(
 
 /// The lanes kernels' grid: eight channels of `c_dst` by frame tiles by batch.
 fn lane_groups(p: &Params, c_dst: u32) -> [u32; 3] {
-    [c_dst.div_ceil(LANES), p.frames.div_ceil(TILE as u32), p.batch]
+    [c_dst.div_ceil(LANES), p.frames.div_ceil(LANE_TILE as u32), p.batch]
 }
 
 /// `dx = dL/dx` from `dy`; dy `(batch, c_out, frames)`, dx `(batch, c_in, frames)`. Overwrites dx.
