@@ -207,10 +207,11 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
                     args.data.as_ref().map_or("the synthetic set".into(), |p| p.display().to_string())
                 );
             }
-            if (args.arch.is_some() || args.tied) && arch(args)? != cae.config.arch {
+            let asked = if args.arch.is_some() || args.tied { Some(arch(args)?) } else { None };
+            if let Some(asked) = asked.filter(|&a| a != cae.config.arch) {
                 bail!(
                     "--arch/--tied ask for `{}`, but the CAE in {} is `{}`; leave them out to take the CAE's",
-                    arch(args)?.name(),
+                    asked.name(),
                     path.display(),
                     cae.config.arch.name()
                 );
