@@ -9,8 +9,7 @@ use manifold_model::autoencoder::{Arch, AutoencoderConfig};
 use manifold_model::checkpoint::{Checkpoint, Named};
 use manifold_model::footstepper::{self, Stepping};
 use manifold_model::manifold::Manifold;
-use manifold_model::trainer::Model;
-use manifold_model::{Autoencoder, holden, npz};
+use manifold_model::{Autoencoder, Footstepper, Network, holden, npz};
 
 fn scratch(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("manifold-checkpoint-{}", std::process::id()));
@@ -48,9 +47,7 @@ fn imported_footstepper_reproduces_the_golden_gait_and_contacts() {
     holden::import_footstepper(&network, &own, &core).unwrap().write(&path).unwrap();
     let checkpoint = Checkpoint::read(&path).unwrap();
     let gpu = gpu();
-    let Model::Footstepper(footstepper) = Model::from_checkpoint(gpu, &checkpoint, &path).unwrap() else {
-        panic!("a footstepper checkpoint loads as another model");
-    };
+    let footstepper = Footstepper::from_checkpoint(gpu, &checkpoint, &path).unwrap();
     assert_eq!(footstepper.parameter_count(), 26_949);
     // The released trajectory from frame 30, normalised with the CAE's root-motion statistics.
     let (trajectory, frames) = (&golden["T"], 7200);
@@ -201,4 +198,67 @@ fn damaged_checkpoints_are_errors_that_name_the_file() {
     safetensors::tensor::serialize_to_file([("x", tensor)], None, &other).unwrap();
     let error = Checkpoint::read(&other).unwrap_err().to_string();
     assert!(error.contains("not a Manifold checkpoint"), "{error}");
+}
+
+/// A checkpoint of `network` as `train` writes one, without Adam's moments.
+fn checkpoint_of<N: Network>(network: &N) -> Checkpoint {
+    let (params, _) = network.named(gpu()).unwrap();
+    Checkpoint {
+        arch: network.arch().into(),
+        params,
+        adam: None,
+        mean: vec![0.0; 73],
+        std: vec![1.0; 73],
+        meta: network.metadata().into_iter().collect(),
+    }
+}
+
+/// Loads `checkpoint` as an `N`: Ok when it is one, otherwise the error, which must name the file,
+/// what the file holds and the command that makes an `N`.
+fn load_as<N: Network>(checkpoint: &Checkpoint) -> Result<N, String> {
+    let path = std::path::Path::new("given.safetensors");
+    N::from_checkpoint(gpu(), checkpoint, path).map_err(|e| {
+        let text = e.to_string();
+        let named = text.contains("given.safetensors") && text.contains(&format!("`{}`", checkpoint.arch));
+        assert!(named && text.contains(N::WHAT) && text.contains(N::TRAINED_BY), "{text}");
+        text
+    })
+}
+
+#[test]
+fn every_network_loads_from_its_own_checkpoints_and_refuses_the_others() {
+    use manifold_core::{Part, Seed};
+    use manifold_model::Regressor;
+    let gpu = gpu();
+    let small = |arch| AutoencoderConfig { hidden: 8, width: 5, ..AutoencoderConfig::of(arch) };
+    let caes: Vec<Autoencoder> =
+        Arch::ALL.into_iter().map(|arch| Autoencoder::new(gpu, small(arch), Seed(1)).unwrap()).collect();
+    let regressor =
+        Regressor::new(gpu, Autoencoder::new(gpu, small(Arch::Cae2016Tied), Seed(2)).unwrap(), Seed(3)).unwrap();
+    let mut stepper = Footstepper::new(gpu, Seed(4)).unwrap();
+    stepper.output_mean = [0.5, 1.0, 1.5, 2.0, 2.5];
+    stepper.output_std = [0.25, 0.5, 0.75, 1.0, 1.25];
+
+    let value = |store: &manifold_core::ParamStore, name: &str| store.download(gpu, Part::Value, name).unwrap();
+    for cae in &caes {
+        let checkpoint = checkpoint_of(cae);
+        let Ok(back) = load_as::<Autoencoder>(&checkpoint) else { panic!("{}", cae.arch()) };
+        assert_eq!(back.config, cae.config, "{}", cae.arch());
+        assert_eq!(checkpoint_of(&back), checkpoint, "{}: the weights come back", cae.arch());
+        assert!(load_as::<Regressor>(&checkpoint).is_err());
+        assert!(load_as::<Footstepper>(&checkpoint).is_err());
+    }
+    let checkpoint = checkpoint_of(&regressor);
+    let back = load_as::<Regressor>(&checkpoint).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(back.cae.config, regressor.cae.config, "Υ's CAE comes back as it was");
+    assert_eq!(value(&back.cae.store, "encoder.weight"), value(&regressor.cae.store, "encoder.weight"));
+    assert_eq!(checkpoint_of(&back), checkpoint, "Υ's weights come back");
+    assert!(load_as::<Autoencoder>(&checkpoint).is_err());
+    assert!(load_as::<Footstepper>(&checkpoint).is_err());
+    let checkpoint = checkpoint_of(&stepper);
+    let back = load_as::<Footstepper>(&checkpoint).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((back.output_mean, back.output_std), (stepper.output_mean, stepper.output_std));
+    assert_eq!(checkpoint_of(&back), checkpoint, "Γ's weights come back");
+    assert!(load_as::<Autoencoder>(&checkpoint).is_err());
+    assert!(load_as::<Regressor>(&checkpoint).is_err());
 }

@@ -9,6 +9,7 @@ use manifold_core::ops::gram::GramScale;
 use manifold_core::ops::pin::{Pin, Space};
 use manifold_core::{Seed, Shape, Tensor};
 use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, cost, reference};
+use manifold_model::Network;
 use manifold_model::autoencoder::{Arch, Autoencoder, AutoencoderConfig};
 use manifold_motion::features::{self, Quirks};
 use manifold_motion::layout::{self, CHANNELS};

@@ -22,7 +22,8 @@ fn parameter_counts_match_the_spec() {
     assert_eq!(count(Arch::Cae2016Tied), 256 * 73 * 25 + 256 + 73, "tied 2016 CAE");
     let cae2015 = (64 * 73 * 15 + 64) + (128 * 64 * 15 + 128) + (256 * 128 * 15 + 256);
     assert_eq!(count(Arch::Cae2015), cae2015, "2015 CAE, 64/128/256 filters of width 15");
-    assert_eq!(Regressor::new(gpu, 256, Seed(1)).unwrap().parameter_count(), 716_928, "Υ (spec §0 #6)");
+    let cae = Autoencoder::new(gpu, AutoencoderConfig::default(), Seed(1)).unwrap();
+    assert_eq!(Regressor::new(gpu, cae, Seed(1)).unwrap().parameter_count(), 716_928, "Υ (spec §0 #6)");
     assert_eq!(Footstepper::new(gpu, Seed(1)).unwrap().parameter_count(), 26_949, "Γ (spec §0 #7)");
 }
 
@@ -131,11 +132,12 @@ fn the_trajectory_network_learns_through_a_frozen_decoder() {
     let config =
         AutoencoderConfig { arch: Arch::Cae2016Tied, channels: 9, hidden: 8, width: 5, dropout: 0.25, l1: 0.01 };
     let cae = Autoencoder::new(gpu, config, Seed(4)).unwrap();
-    let regressor = Regressor::new(gpu, config.hidden, Seed(5)).unwrap();
+    let regressor = Regressor::new(gpu, cae, Seed(5)).unwrap();
+    let cae = &regressor.cae;
     let frozen_before = cae.store.download(gpu, Part::Value, "encoder.weight").unwrap();
     let shape = Shape::new(2, 7, 16);
-    let stores = Stores { own: &regressor.store, frozen: Some(&cae.store) };
-    let layers = regressor.training_layers(&cae);
+    let stores = regressor.stores();
+    let layers = regressor.training_layers();
     gradients_match_finite_differences("regressor", &layers, stores, shape, Some(9), &regressor.objective());
     // A real step (lr > 0) moves Υ and leaves the decoder as it was.
     let objective = regressor.objective();

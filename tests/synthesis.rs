@@ -167,7 +167,7 @@ fn synth_names_what_is_wrong() {
         out.to_str().unwrap(),
     ]);
     let err = text(&run.stderr);
-    assert!(!run.status.success() && err.contains("--regressor needs a regressor"), "{err}");
+    assert!(!run.status.success() && err.contains("--regressor") && err.contains("not a trajectory network"), "{err}");
     let run = synth_run(&["--preset", "nowhere"], &out);
     assert!(!run.status.success() && text(&run.stderr).contains("stop-go"), "{}", text(&run.stderr));
     // A speed the training data never reached: it runs, with a warning that gives the range.

@@ -7,21 +7,17 @@ mod common;
 use common::{gpu, shared_file};
 use manifold_core::Seed;
 use manifold_model::autoencoder::{Arch, AutoencoderConfig};
-use manifold_model::trainer::{EpochLog, Kind, TrainOptions, Trainer};
-use manifold_model::{Autoencoder, Checkpoint};
+use manifold_model::trainer::{EpochLog, TrainOptions, Trainer};
+use manifold_model::{Autoencoder, Checkpoint, Footstepper, Network, Regressor};
 
-const CAE: Kind = Kind::Autoencoder(AutoencoderConfig {
-    arch: Arch::Cae2016,
-    channels: 73,
-    hidden: 256,
-    width: 25,
-    dropout: 0.25,
-    l1: 0.01,
-});
+/// A fresh 2016 CAE from `seed`.
+fn cae(seed: Seed) -> Autoencoder {
+    Autoencoder::new(gpu(), AutoencoderConfig::default(), seed).unwrap()
+}
 
-/// A fresh (untrained) CAE for the trajectory network to train through.
-fn cae_for(kind: Kind) -> Option<Autoencoder> {
-    matches!(kind, Kind::Regressor).then(|| Autoencoder::new(gpu(), AutoencoderConfig::default(), Seed(5)).unwrap())
+/// A fresh Υ from `seed`, through a fresh (untrained) CAE.
+fn regressor(seed: Seed) -> Regressor {
+    Regressor::new(gpu(), cae(Seed(5)), seed).unwrap()
 }
 use manifold_motion::dataset::{self, Dataset, PrepareOptions};
 
@@ -51,7 +47,7 @@ fn subset(data: &Dataset, train: usize, validation: usize) -> Dataset {
     out
 }
 
-fn run(trainer: &mut Trainer, until_epoch: u64, stop_at: Option<(u64, usize)>) -> Vec<u32> {
+fn run<N: Network>(trainer: &mut Trainer<N>, until_epoch: u64, stop_at: Option<(u64, usize)>) -> Vec<u32> {
     let gpu = gpu();
     let mut losses = Vec::new();
     while trainer.position.epoch < until_epoch {
@@ -68,22 +64,30 @@ fn run(trainer: &mut Trainer, until_epoch: u64, stop_at: Option<(u64, usize)>) -
     losses
 }
 
-/// Trains `kind` on `data` for `epochs`, stops at `stop` (epoch, batch), checkpoints to disk,
-/// resumes in a new trainer, and checks the loss sequence against an uninterrupted run.
-fn resume_repeats(kind: Kind, name: &str, data: &Dataset, epochs: u64, stop: (u64, usize), seed: u64) {
+/// Trains the network `fresh` makes from the seed on `data` for `epochs`, stops at `stop` (epoch,
+/// batch), checkpoints to disk, resumes in a new trainer, and checks the loss sequence against an
+/// uninterrupted run.
+fn resume_repeats<N: Network>(
+    fresh: impl Fn(Seed) -> N,
+    name: &str,
+    data: &Dataset,
+    epochs: u64,
+    stop: (u64, usize),
+    seed: u64,
+) {
     let gpu = gpu();
     let options = TrainOptions { epochs, batch: 4, lr: 1e-3, seed };
-    let mut whole = Trainer::new(gpu, data, kind, cae_for(kind), options, None).unwrap();
+    let mut whole = Trainer::new(gpu, data, fresh(Seed(seed)), options).unwrap();
     let straight = run(&mut whole, epochs, None);
     assert_eq!(straight.len() as u64, epochs * whole.batches_per_epoch() as u64, "{name}");
 
-    let mut first = Trainer::new(gpu, data, kind, cae_for(kind), options, None).unwrap();
+    let mut first = Trainer::new(gpu, data, fresh(Seed(seed)), options).unwrap();
     let mut resumed = run(&mut first, epochs, Some(stop));
     let path = std::env::temp_dir().join(format!("manifold-resume-{name}-{}.safetensors", std::process::id()));
     first.checkpoint(gpu, &[]).unwrap().write(&path).unwrap();
     let checkpoint = Checkpoint::read(&path).unwrap();
-    assert_eq!(checkpoint.arch, first.model.arch());
-    let mut second = Trainer::new(gpu, data, kind, None, options, Some((&checkpoint, &path))).unwrap();
+    assert_eq!(checkpoint.arch, name);
+    let mut second = Trainer::<N>::resume(gpu, data, &checkpoint, &path, epochs).unwrap();
     std::fs::remove_file(&path).ok();
     assert_eq!(second.position, first.position, "{name}");
     assert_eq!(second.options.seed, seed, "{name}: the seed comes back exactly");
@@ -91,8 +95,7 @@ fn resume_repeats(kind: Kind, name: &str, data: &Dataset, epochs: u64, stop: (u6
     assert_eq!(resumed, straight, "{name}: the resumed loss sequence differs");
 
     // A different seed gives a different run.
-    let mut other =
-        Trainer::new(gpu, data, kind, cae_for(kind), TrainOptions { seed: seed ^ 1, ..options }, None).unwrap();
+    let mut other = Trainer::new(gpu, data, fresh(Seed(seed ^ 1)), TrainOptions { seed: seed ^ 1, ..options }).unwrap();
     assert_ne!(run(&mut other, 1, None), straight[..whole.batches_per_epoch()].to_vec(), "{name}");
 }
 
@@ -100,7 +103,7 @@ fn resume_repeats(kind: Kind, name: &str, data: &Dataset, epochs: u64, stop: (u6
 #[test]
 fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 12, 3);
-    resume_repeats(CAE, "cae2016", &data, 3, (1, 2), u64::MAX - 1);
+    resume_repeats(cae, "cae2016", &data, 3, (1, 2), u64::MAX - 1);
 }
 
 #[test]
@@ -108,7 +111,7 @@ fn a_checkpoint_with_a_malformed_epoch_log_or_resume_number_is_refused_by_name()
     let gpu = gpu();
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
     let options = TrainOptions { epochs: 1, batch: 4, lr: 1e-3, seed: 3 };
-    let trainer = Trainer::new(gpu, &data, CAE, None, options, None).unwrap();
+    let trainer = Trainer::new(gpu, &data, cae(Seed(3)), options).unwrap();
     let path = std::path::Path::new("run.safetensors");
     let mut checkpoint = trainer.checkpoint(gpu, &[]).unwrap();
     checkpoint.meta.insert("log".into(), "1,4,0.5,0.25,1.000\n2,8,half,0.25,1.000".into());
@@ -117,18 +120,18 @@ fn a_checkpoint_with_a_malformed_epoch_log_or_resume_number_is_refused_by_name()
     checkpoint.meta.insert("log".into(), "1,4,0.5,NaN,1.000".into());
     assert!(EpochLog::history(&checkpoint, path).unwrap()[0].validation_loss.is_nan(), "no validation set: NaN");
     checkpoint.meta.insert("seed".into(), "1.8446744073709552e19".into());
-    let error = Trainer::new(gpu, &data, CAE, None, options, Some((&checkpoint, path))).err().unwrap().to_string();
+    let error = Trainer::<Autoencoder>::resume(gpu, &data, &checkpoint, path, 1).err().unwrap().to_string();
     assert!(error.contains("run.safetensors") && error.contains("`seed`") && error.contains("u64"), "{error}");
 }
 
 #[test]
 fn every_other_network_resumes_bit_for_bit_too() {
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);
-    let tied = Kind::Autoencoder(AutoencoderConfig::of(Arch::Cae2016Tied));
-    resume_repeats(tied, "cae2016-tied", &data, 2, (1, 1), 11);
-    resume_repeats(Kind::Autoencoder(AutoencoderConfig::cae2015()), "cae2015", &data, 2, (1, 1), 11);
-    resume_repeats(Kind::Regressor, "regressor", &data, 2, (1, 1), 11);
-    resume_repeats(Kind::Footstepper, "footstepper", &data, 2, (1, 1), 11);
+    let autoencoder = |config: AutoencoderConfig| move |seed| Autoencoder::new(gpu(), config, seed).unwrap();
+    resume_repeats(autoencoder(AutoencoderConfig::of(Arch::Cae2016Tied)), "cae2016-tied", &data, 2, (1, 1), 11);
+    resume_repeats(autoencoder(AutoencoderConfig::cae2015()), "cae2015", &data, 2, (1, 1), 11);
+    resume_repeats(regressor, "regressor", &data, 2, (1, 1), 11);
+    resume_repeats(|seed| Footstepper::new(gpu(), seed).unwrap(), "footstepper", &data, 2, (1, 1), 11);
 }
 
 #[test]
@@ -153,7 +156,7 @@ fn training_on_real_captures_lowers_the_validation_loss() {
     assert!(data.skipped.is_empty(), "{:?}", data.skipped);
     let gpu = gpu();
     let options = TrainOptions { epochs: 4, batch: 4, lr: 1e-3, seed: 3 };
-    let mut trainer = Trainer::new(gpu, &data, CAE, None, options, None).unwrap();
+    let mut trainer = Trainer::new(gpu, &data, cae(Seed(3)), options).unwrap();
     assert!(trainer.validation_windows() > 0);
     let before = trainer.validation_loss(gpu).unwrap();
     run(&mut trainer, 4, None);
@@ -162,21 +165,23 @@ fn training_on_real_captures_lowers_the_validation_loss() {
     assert!(after < 0.7 * before, "validation loss {before} → {after}");
 
     // The 2015 model, then Υ through the CAE just trained, then Γ, on the same captures.
-    let manifold_model::trainer::Model::Autoencoder(cae) = trainer.model else { unreachable!() };
-    let cae2015 = Kind::Autoencoder(AutoencoderConfig::cae2015());
-    for (kind, name, cae, epochs, factor) in [
-        (cae2015, "cae2015", None, 4, 0.9),
-        (Kind::Regressor, "regressor", Some(cae), 4, 0.9),
-        (Kind::Footstepper, "footstepper", None, 30, 0.9),
-    ] {
-        let options = TrainOptions { epochs, lr: kind.default_lr(), ..options };
-        let mut trainer = Trainer::new(gpu, &data, kind, cae, options, None).unwrap();
-        let before = trainer.validation_loss(gpu).unwrap();
-        run(&mut trainer, epochs, None);
-        let after = trainer.validation_loss(gpu).unwrap();
-        eprintln!("{name}: validation loss {before:.4} → {after:.4}");
-        assert!(after < factor * before, "{name}: validation loss {before} → {after}");
-    }
+    let seed = Seed(options.seed);
+    lowers(Autoencoder::new(gpu, AutoencoderConfig::cae2015(), seed).unwrap(), &data, options, 4, 0.9);
+    lowers(Regressor::new(gpu, trainer.model, seed).unwrap(), &data, options, 4, 0.9);
+    lowers(Footstepper::new(gpu, seed).unwrap(), &data, options, 30, 0.9);
+}
+
+/// Trains `model` on `data` for `epochs` at its default rate and checks that the validation loss
+/// falls below `factor` times its start.
+fn lowers<N: Network>(model: N, data: &Dataset, options: TrainOptions, epochs: u64, factor: f64) {
+    let (gpu, name) = (gpu(), model.arch());
+    let options = TrainOptions { epochs, lr: model.default_lr(), ..options };
+    let mut trainer = Trainer::new(gpu, data, model, options).unwrap();
+    let before = trainer.validation_loss(gpu).unwrap();
+    run(&mut trainer, epochs, None);
+    let after = trainer.validation_loss(gpu).unwrap();
+    eprintln!("{name}: validation loss {before:.4} → {after:.4}");
+    assert!(after < factor * before, "{name}: validation loss {before} → {after}");
 }
 
 #[test]
@@ -184,7 +189,7 @@ fn a_diverging_run_stops_naming_the_step_and_the_fix() {
     let gpu = gpu();
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
     let options = TrainOptions { epochs: 50, batch: 4, lr: 1e9, seed: 1 };
-    let mut trainer = Trainer::new(gpu, &data, CAE, None, options, None).unwrap();
+    let mut trainer = Trainer::new(gpu, &data, cae(Seed(1)), options).unwrap();
     let error = loop {
         match trainer.next_batch(gpu) {
             Ok(Some(_)) => {}

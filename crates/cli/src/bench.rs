@@ -201,8 +201,7 @@ fn synth_60s(gpu: &Gpu, args: &Args) -> Result<()> {
     let mut mean = vec![0.0f32; channels];
     mean[manifold_motion::layout::joint(1).start + 1] = 17.0;
     let models = manifold_editor::synthesis::Models {
-        regressor: Regressor::new(gpu, 256, Seed(2))?,
-        cae,
+        regressor: Regressor::new(gpu, cae, Seed(2))?,
         stepper: Footstepper::new(gpu, Seed(3))?,
         stepper_mean: mean.clone(),
         stepper_std: vec![1.0; channels],
@@ -254,14 +253,14 @@ fn synth_60s(gpu: &Gpu, args: &Args) -> Result<()> {
 fn other_steps(gpu: &Gpu, args: &Args) -> Result<()> {
     let (batch, frames, seed) = (16, 240, Seed(7));
     let cae = Autoencoder::new(gpu, AutoencoderConfig::default(), seed)?;
-    let regressor = Regressor::new(gpu, 256, seed)?;
+    let regressor = Regressor::new(gpu, cae, seed)?;
     let footstepper = Footstepper::new(gpu, seed)?;
     let cases = [
         (
             "regressor/train_step",
             "7->64 w45->128 w25->256 w15 + frozen decoder 256->73 w25",
-            regressor.training_layers(&cae),
-            Stores { own: &regressor.store, frozen: Some(&cae.store) },
+            regressor.training_layers(),
+            regressor.stores(),
             regressor.objective(),
             (7, 73),
         ),

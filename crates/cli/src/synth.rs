@@ -10,9 +10,9 @@ use anyhow::{Context, bail};
 use manifold_core::Gpu;
 use manifold_editor::cost;
 use manifold_editor::synthesis::{Models, Stages, synthesise};
-use manifold_model::Checkpoint;
 use manifold_model::footstepper::Stepping;
-use manifold_model::trainer::{Model, SKATING_RATIO_KEY, SPEED_RANGE_KEY};
+use manifold_model::trainer::{SKATING_RATIO_KEY, SPEED_RANGE_KEY};
+use manifold_model::{Checkpoint, Footstepper, Network, Regressor};
 use manifold_motion::clip::{self, MODEL_FPS, Target};
 use manifold_motion::features::{self, Placement, Quirks};
 use manifold_motion::layout::CHANNELS;
@@ -64,17 +64,6 @@ pub struct Args {
     /// One JSON object of timings and measurements instead of text.
     #[arg(long)]
     json: bool,
-}
-
-/// Loads a checkpoint and checks it is of the kind a flag wants.
-pub fn load_kind(gpu: &Gpu, path: &Path, flag: &str, want: &str, train: &str) -> anyhow::Result<(Model, Checkpoint)> {
-    let checkpoint = Checkpoint::read(path)?;
-    let arch = checkpoint.arch.clone();
-    let model = Model::from_checkpoint(gpu, &checkpoint, path)?;
-    if model.arch() != want {
-        bail!("{}: {flag} needs a {want} checkpoint (from `{train}`); this one is `{arch}`", path.display());
-    }
-    Ok((model, checkpoint))
 }
 
 fn speed_range(checkpoint: &Checkpoint, cm: f64) -> Option<(f64, f64)> {
@@ -219,8 +208,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 
 /// The networks of two checkpoints, each checked to be of its kind.
 pub fn load_models(gpu: &Gpu, regressor_path: &Path, footstepper_path: &Path) -> anyhow::Result<Models> {
-    let (r, checkpoint) = load_kind(gpu, regressor_path, "--regressor", "regressor", "train regressor")?;
-    let (f, own) = load_kind(gpu, footstepper_path, "--footstepper", "footstepper", "train footstepper")?;
+    let (regressor, checkpoint) = Regressor::read(gpu, regressor_path).context("--regressor")?;
+    let (stepper, own) = Footstepper::read(gpu, footstepper_path).context("--footstepper")?;
     for (path, c) in [(regressor_path, &checkpoint), (footstepper_path, &own)] {
         if c.mean.len() != CHANNELS || c.std.len() != CHANNELS {
             bail!(
@@ -231,9 +220,6 @@ pub fn load_models(gpu: &Gpu, regressor_path: &Path, footstepper_path: &Path) ->
             );
         }
     }
-    let (Model::Regressor { regressor, cae }, Model::Footstepper(stepper)) = (r, f) else {
-        unreachable!("load_kind checked the kinds");
-    };
     let cm: f64 = match checkpoint.meta.get("cm_per_unit") {
         None => 5.644,
         Some(text) => match text.parse::<f64>() {
@@ -244,7 +230,6 @@ pub fn load_models(gpu: &Gpu, regressor_path: &Path, footstepper_path: &Path) ->
     let original = checkpoint.meta.get("quirks").is_some_and(|q| q == "original");
     Ok(Models {
         regressor,
-        cae,
         stepper,
         stepper_mean: own.mean.clone(),
         stepper_std: own.std.clone(),

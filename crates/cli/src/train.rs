@@ -13,10 +13,10 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
-use manifold_core::Gpu;
+use manifold_core::{Gpu, Seed};
 use manifold_model::autoencoder::{Arch, AutoencoderConfig};
-use manifold_model::trainer::{EpochLog, Kind, Model, TrainOptions, Trainer};
-use manifold_model::{Autoencoder, Checkpoint};
+use manifold_model::trainer::{EpochLog, TrainOptions, Trainer};
+use manifold_model::{Autoencoder, Checkpoint, Footstepper, Network, Regressor};
 use manifold_motion::dataset::{self, Dataset, PrepareOptions};
 
 #[derive(Parser)]
@@ -145,22 +145,16 @@ fn arch(args: &Args) -> anyhow::Result<Arch> {
 }
 
 fn train(job: Job, args: &Args) -> anyhow::Result<()> {
-    let out = args.out.clone().unwrap_or_else(|| format!("{}.safetensors", job.name()).into());
-    let kind = match job {
-        Job::Cae => Kind::Autoencoder(AutoencoderConfig::of(arch(args)?)),
-        Job::Regressor => Kind::Regressor,
-        Job::Footstepper => {
-            if args.arch.is_some() || args.tied {
-                bail!("--arch and --tied choose an autoencoder; the foot-contact network has one architecture");
-            }
-            Kind::Footstepper
-        }
-    };
+    if job != Job::Cae && args.tied {
+        bail!("--tied chooses an autoencoder: it is for `train cae`");
+    }
+    if job == Job::Footstepper && args.arch.is_some() {
+        bail!("--arch chooses an autoencoder; the foot-contact network has one architecture");
+    }
     if job != Job::Regressor && args.cae.is_some() {
         bail!("--cae is for `train regressor`, which trains through that model's decoder");
     }
-    let lr = args.lr.unwrap_or(kind.default_lr());
-    if args.batch == 0 || !(lr > 0.0 && lr.is_finite()) {
+    if args.batch == 0 || args.lr.is_some_and(|lr| !(lr > 0.0 && lr.is_finite())) {
         bail!("--batch must be at least 1 and --lr a positive number");
     }
     let data: Dataset = match &args.data {
@@ -168,72 +162,89 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
         None => dataset::synthetic(&PrepareOptions::default()),
     };
     let gpu = Gpu::new()?;
-    let options = TrainOptions { epochs: args.epochs, batch: args.batch, lr, seed: args.seed };
+    let asked = if args.arch.is_some() || args.tied { Some(arch(args)?) } else { None };
+    match job {
+        Job::Cae => {
+            let config = AutoencoderConfig::of(arch(args)?);
+            run::<Autoencoder>(&gpu, &data, job, args, asked, |gpu, seed| Autoencoder::fresh(gpu, config, seed))
+        }
+        Job::Regressor => run::<Regressor>(&gpu, &data, job, args, None, |gpu, seed| {
+            Regressor::fresh(gpu, driven_cae(gpu, &data, args, asked)?, seed)
+        }),
+        Job::Footstepper => {
+            run::<Footstepper>(&gpu, &data, job, args, None, |gpu, seed| Footstepper::fresh(gpu, (), seed))
+        }
+    }
+}
+
+/// The trained CAE of `--cae`, which `train regressor` trains Υ through: trained on this dataset,
+/// and of the architecture `--arch`/`--tied` ask for, if they ask.
+fn driven_cae(
+    gpu: &Gpu,
+    data: &Dataset,
+    args: &Args,
+    asked: Option<Arch>,
+) -> Result<Autoencoder, manifold_model::Error> {
+    let fail = |problem: String| manifold_model::Error::Train(problem);
+    let path = args
+        .cae
+        .as_ref()
+        .ok_or_else(|| fail("train regressor needs --cae CAE.safetensors, the model it drives".into()))?;
+    let (cae, checkpoint) = Autoencoder::read(gpu, path)?;
+    if checkpoint.mean != data.mean || checkpoint.std != data.std {
+        return Err(fail(format!(
+            "{}: this CAE was trained with another normalisation than {}; train the regressor on the CAE's own dataset",
+            path.display(),
+            args.data.as_ref().map_or("the synthetic set".into(), |p| p.display().to_string())
+        )));
+    }
+    if let Some(asked) = asked.filter(|&a| a != cae.config.arch) {
+        return Err(fail(format!(
+            "--arch/--tied ask for `{}`, but the CAE in {} is `{}`; leave them out to take the CAE's",
+            asked.name(),
+            path.display(),
+            cae.config.arch.name()
+        )));
+    }
+    Ok(cae)
+}
+
+/// Trains a network of kind `N`: a fresh one from `fresh`, or the run in `--resume` continued
+/// (an autoencoder's must be of the architecture `asked`, when that is given); then the loop, its checkpoints,
+/// log and loss curve.
+fn run<N: Network>(
+    gpu: &Gpu,
+    data: &Dataset,
+    job: Job,
+    args: &Args,
+    asked: Option<Arch>,
+    fresh: impl FnOnce(&Gpu, Seed) -> Result<N, manifold_model::Error>,
+) -> anyhow::Result<()> {
+    let out = args.out.clone().unwrap_or_else(|| format!("{}.safetensors", job.name()).into());
     let resumed = match &args.resume {
         Some(path) => {
             let checkpoint = Checkpoint::read(path)?;
             if checkpoint.mean != data.mean || checkpoint.std != data.std {
                 bail!("{}: this checkpoint was trained on another dataset (its normalisation differs)", path.display());
             }
-            let fits = match (job, kind) {
-                (Job::Cae, Kind::Autoencoder(config)) if args.arch.is_some() || args.tied => {
-                    checkpoint.arch == config.arch.name()
-                }
-                (Job::Cae, _) => Arch::parse(&checkpoint.arch).is_some(),
-                (Job::Regressor | Job::Footstepper, _) => checkpoint.arch == job.name(),
-            };
-            if !fits {
-                let asked = match kind {
-                    Kind::Autoencoder(config) if args.arch.is_some() || args.tied => {
-                        format!("a {}", config.arch.name())
-                    }
-                    _ => format!("`train {}`", job.name()),
-                };
-                bail!("{}: a `{}` checkpoint does not resume {asked}", path.display(), checkpoint.arch);
+            if let Some(asked) = asked.filter(|a| a.name() != checkpoint.arch) {
+                bail!("{}: a `{}` checkpoint does not resume a {}", path.display(), checkpoint.arch, asked.name());
             }
             Some((checkpoint, path.clone()))
         }
         None => None,
     };
-    let cae = match (job, &args.cae, &resumed) {
-        (Job::Regressor, Some(path), None) => {
-            let checkpoint = Checkpoint::read(path)?;
-            let cae = Autoencoder::from_checkpoint(&gpu, &checkpoint, path)?;
-            if checkpoint.mean != data.mean || checkpoint.std != data.std {
-                bail!(
-                    "{}: this CAE was trained with another normalisation than {}; train the regressor on the \
-                     CAE's own dataset",
-                    path.display(),
-                    args.data.as_ref().map_or("the synthetic set".into(), |p| p.display().to_string())
-                );
-            }
-            let asked = if args.arch.is_some() || args.tied { Some(arch(args)?) } else { None };
-            if let Some(asked) = asked.filter(|&a| a != cae.config.arch) {
-                bail!(
-                    "--arch/--tied ask for `{}`, but the CAE in {} is `{}`; leave them out to take the CAE's",
-                    asked.name(),
-                    path.display(),
-                    cae.config.arch.name()
-                );
-            }
-            Some(cae)
+    let mut trainer = match &resumed {
+        Some((checkpoint, path)) => Trainer::<N>::resume(gpu, data, checkpoint, path, args.epochs)
+            .with_context(|| format!("--resume: {} does not resume `train {}`", path.display(), job.name()))?,
+        None => {
+            let model = fresh(gpu, Seed(args.seed))?;
+            let lr = args.lr.unwrap_or(model.default_lr());
+            let options = TrainOptions { epochs: args.epochs, batch: args.batch, lr, seed: args.seed };
+            Trainer::new(gpu, data, model, options)?
         }
-        (Job::Regressor, None, None) => bail!("train regressor needs --cae CAE.safetensors, the model it drives"),
-        _ => None,
     };
-    let mut trainer = Trainer::new(&gpu, &data, kind, cae, options, resumed.as_ref().map(|(c, p)| (c, p.as_path())))?;
-    let title = match &trainer.model {
-        Model::Autoencoder(m) => {
-            let name = match m.config.arch {
-                Arch::Cae2016 => "2016 CAE",
-                Arch::Cae2016Tied => "2016 CAE, tied",
-                Arch::Cae2015 => "2015 CAE",
-            };
-            format!("{name}: reconstruction MSE (normalised)")
-        }
-        Model::Regressor { .. } => "trajectory network Υ: motion MSE through the frozen decoder".into(),
-        Model::Footstepper(_) => "foot-contact network Γ: gait MSE (normalised)".into(),
-    };
+    let title = trainer.model.title();
     let mut log: Vec<EpochLog> = match &resumed {
         Some((c, path)) => EpochLog::history(c, path)?,
         None => Vec::new(),
@@ -265,7 +276,7 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
     let mut epoch_start = Instant::now();
     let mut last_val = f64::NAN;
     while trainer.position.epoch < args.epochs {
-        match trainer.next_batch(&gpu)? {
+        match trainer.next_batch(gpu)? {
             Some(loss) => {
                 bar.inc(1);
                 let rate = (trainer.position.batch * trainer.options.batch) as f64
@@ -275,7 +286,7 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
                     trainer.position.epoch + 1
                 ));
                 if stop.load(Ordering::SeqCst) {
-                    save(&trainer, &gpu, &log, &out)?;
+                    save(&trainer, gpu, &log, &out)?;
                     bar.finish_and_clear();
                     println!(
                         "interrupted: wrote {} at epoch {} batch {}; continue with --resume {}",
@@ -288,10 +299,10 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
                 }
             }
             None => {
-                let entry = trainer.finish_epoch(&gpu, epoch_start.elapsed().as_secs_f64())?;
+                let entry = trainer.finish_epoch(gpu, epoch_start.elapsed().as_secs_f64())?;
                 last_val = entry.validation_loss;
                 log.push(entry);
-                save(&trainer, &gpu, &log, &out)?;
+                save(&trainer, gpu, &log, &out)?;
                 write_log(&out, &log, &title)?;
                 let line = format!(
                     "epoch {:>3}  loss {:.5}  validation {:.5}  {:.1} s",
@@ -319,7 +330,7 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
 
 /// Writes the checkpoint atomically; when that fails (a full disk, a file-size limit), the error
 /// says that the previous checkpoint is still there and how to go on from it.
-fn save(trainer: &Trainer, gpu: &Gpu, log: &[EpochLog], out: &Path) -> anyhow::Result<()> {
+fn save<N: Network>(trainer: &Trainer<N>, gpu: &Gpu, log: &[EpochLog], out: &Path) -> anyhow::Result<()> {
     trainer.checkpoint(gpu, log)?.write(out).with_context(|| {
         let path = out.display();
         if out.exists() {

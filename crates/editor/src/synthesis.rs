@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use manifold_core::{Gpu, Shape, Tensor};
 use manifold_model::footstepper::{self, Stepping};
-use manifold_model::{Autoencoder, Footstepper, Regressor};
+use manifold_model::{Footstepper, Regressor};
 use manifold_motion::features::Quirks;
 use manifold_motion::layout::{self, CHANNELS};
 use manifold_motion::path;
@@ -18,8 +18,8 @@ use crate::graph::{EDIT_ADAM, EditGraph, Statistics};
 
 /// The three networks synthesis runs, and what their checkpoints say about the data.
 pub struct Models {
+    /// Υ, with the CAE whose decoder it drives.
     pub regressor: Regressor,
-    pub cae: Autoencoder,
     pub stepper: Footstepper,
     /// The CAE's normalisation, which Υ's inputs use too.
     pub mean: Vec<f32>,
@@ -71,7 +71,7 @@ pub fn synthesise(
 ) -> Result<Synthesised> {
     let (mean, std) = (&models.mean, &models.std);
     let frames = trajectory.frames;
-    let padded = frames.next_multiple_of(models.cae.config.frame_multiple());
+    let padded = frames.next_multiple_of(models.regressor.cae.config.frame_multiple());
     let at = |t: usize| t.min(frames - 1);
     // Footsteps: Γ on the normalised trajectory, then F(ω, τ).
     let clock = Instant::now();
@@ -95,10 +95,10 @@ pub fn synthesise(
     let input = Tensor::from_slice(gpu, Shape::new(1, 7, padded), &x)?;
     let hidden = models.regressor.hidden(gpu, &input)?;
     // The bone lengths of the body the manifold makes: each bone's mean in the decoder's own output.
-    let decoded = models.cae.decode(gpu, &hidden)?.download(gpu)?;
+    let decoded = models.regressor.cae.decode(gpu, &hidden)?.download(gpu)?;
     let lengths = cost::measured_lengths(&frame_major(&decoded, mean, std, padded));
     let hidden = hidden.download(gpu)?;
-    let folded = Decoder::of(gpu, &models.cae)?.fold();
+    let folded = Decoder::of(gpu, &models.regressor.cae)?.fold();
     let contacts: Vec<f32> = signs.iter().map(|&s| if s > 0.0 { 1.0 } else { 0.0 }).collect();
     let target: Vec<f32> = (0..3)
         .flat_map(|k| (0..padded).map(move |t| (k, t)))

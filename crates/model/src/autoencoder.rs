@@ -23,6 +23,7 @@ use std::path::Path;
 
 use crate::checkpoint::{Checkpoint, CheckpointError, Named};
 use crate::net::{self, Layer, Objective, Store, Stores, Task, TrainGraph};
+use crate::network::{self, Network};
 
 /// Which autoencoder.
 #[derive(Clone, Copy, PartialEq, Eq, Debug, Default)]
@@ -38,14 +39,12 @@ pub enum Arch {
 
 impl Arch {
     pub const ALL: [Arch; 3] = [Arch::Cae2016, Arch::Cae2016Tied, Arch::Cae2015];
+    /// The names checkpoints record, in [`Arch::ALL`]'s order.
+    pub const NAMES: [&'static str; 3] = ["cae2016", "cae2016-tied", "cae2015"];
 
     /// The name checkpoints record.
     pub fn name(self) -> &'static str {
-        match self {
-            Arch::Cae2016 => "cae2016",
-            Arch::Cae2016Tied => "cae2016-tied",
-            Arch::Cae2015 => "cae2015",
-        }
+        Arch::NAMES[self as usize]
     }
 
     pub fn parse(name: &str) -> Option<Arch> {
@@ -231,51 +230,72 @@ impl Autoencoder {
             .collect()
     }
 
-    /// A model with a checkpoint's weights; its sizes come from the checkpoint's weight shapes.
-    pub fn from_checkpoint(gpu: &Gpu, checkpoint: &Checkpoint, path: &Path) -> Result<Self, crate::Error> {
-        let fail = |problem: String| CheckpointError { path: path.into(), problem };
-        let arch = Arch::parse(&checkpoint.arch).ok_or_else(|| {
-            fail(format!(
-                "architecture `{}` is not an autoencoder ({})",
-                checkpoint.arch,
-                Arch::ALL.map(Arch::name).join(", ")
-            ))
-        })?;
-        let first = if arch == Arch::Cae2015 { "layer1.weight" } else { ENCODER_WEIGHT };
-        let shape = checkpoint
-            .param(first)
-            .map(|p| p.shape.clone())
-            .filter(|s| s.len() == 3)
-            .ok_or_else(|| fail(format!("no 3-d parameter `{first}`")))?;
-        let hidden = if arch == Arch::Cae2015 { shape[0] * 4 } else { shape[0] };
-        let config = AutoencoderConfig { hidden, channels: shape[1], width: shape[2], ..AutoencoderConfig::of(arch) };
-        let model = Autoencoder::new(gpu, config, Seed(0))?;
-        load_parameters(gpu, &model.store, checkpoint, path)?;
-        Ok(model)
-    }
-
     /// Number of trainable parameters (934,729 for the released shape).
     pub fn parameter_count(&self) -> usize {
         self.store.parameter_count()
     }
 }
 
-/// Uploads every slot of `store` from the checkpoint parameter of the same name.
-pub fn load_parameters(
-    gpu: &Gpu,
-    store: &ParamStore,
-    checkpoint: &Checkpoint,
-    path: &Path,
-) -> Result<(), crate::Error> {
-    let fail = |problem: String| CheckpointError { path: path.into(), problem };
-    for slot in store.slots() {
-        let p = checkpoint.param(&slot.name).ok_or_else(|| fail(format!("no parameter `{}`", slot.name)))?;
-        if p.data.len() != slot.len {
-            return Err(
-                fail(format!("`{}` has {} values, the model needs {}", slot.name, p.data.len(), slot.len)).into()
-            );
-        }
-        store.upload(gpu, Part::Value, &slot.name, &p.data)?;
+impl Network for Autoencoder {
+    type Config = AutoencoderConfig;
+    const ARCHS: &'static [&'static str] = &Arch::NAMES;
+    const WHAT: &'static str = "an autoencoder";
+    const TRAINED_BY: &'static str = "train cae";
+
+    fn fresh(gpu: &Gpu, config: AutoencoderConfig, seed: Seed) -> Result<Self, crate::Error> {
+        Ok(Autoencoder::new(gpu, config, seed)?)
     }
-    Ok(())
+
+    /// Sizes from the first kernel's shape: hidden units, channels and width.
+    fn restore(gpu: &Gpu, checkpoint: &Checkpoint, path: &Path) -> Result<Self, crate::Error> {
+        let arch = Arch::parse(&checkpoint.arch).ok_or_else(|| CheckpointError {
+            path: path.into(),
+            problem: format!("architecture `{}` is not an autoencoder", checkpoint.arch),
+        })?;
+        let first = if arch == Arch::Cae2015 { "layer1.weight" } else { ENCODER_WEIGHT };
+        let shape = network::kernel_shape(checkpoint, path, first)?;
+        let hidden = if arch == Arch::Cae2015 { shape[0] * 4 } else { shape[0] };
+        let config = AutoencoderConfig { hidden, channels: shape[1], width: shape[2], ..AutoencoderConfig::of(arch) };
+        let model = Autoencoder::new(gpu, config, Seed(0))?;
+        network::load_parameters(gpu, &model.store, checkpoint, path)?;
+        Ok(model)
+    }
+
+    fn arch(&self) -> &'static str {
+        self.config.arch.name()
+    }
+
+    fn title(&self) -> String {
+        let name = match self.config.arch {
+            Arch::Cae2016 => "2016 CAE",
+            Arch::Cae2016Tied => "2016 CAE, tied",
+            Arch::Cae2015 => "2015 CAE",
+        };
+        format!("{name}: reconstruction MSE (normalised)")
+    }
+
+    /// The 2015 model's stacked tanh and atanh diverge at 1e-3 and train at 1e-4.
+    fn default_lr(&self) -> f32 {
+        if self.config.arch == Arch::Cae2015 { 1e-4 } else { 1e-3 }
+    }
+
+    fn layers(&self) -> Vec<Layer> {
+        Autoencoder::layers(self)
+    }
+
+    fn store(&self) -> &ParamStore {
+        &self.store
+    }
+
+    fn objective(&self, shape: Shape) -> Objective {
+        Autoencoder::objective(self, shape)
+    }
+
+    fn inputs(&self) -> std::ops::Range<usize> {
+        0..self.config.channels
+    }
+
+    fn frame_multiple(&self) -> usize {
+        self.config.frame_multiple()
+    }
 }

@@ -10,13 +10,17 @@
 //! 26,949 parameters.
 
 use std::f64::consts::PI;
+use std::path::Path;
 
 use manifold_core::ops::activation::Activation;
 use manifold_core::ops::conv1d::Conv1d;
 use manifold_core::{Gpu, ParamStore, Result, Seed, Shape, Tensor};
+use manifold_motion::dataset::Dataset;
 use manifold_motion::layout;
 
+use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::net::{self, Layer, Objective, Store, Stores};
+use crate::network::{self, Network, Targets};
 
 /// The feature channels Γ reads.
 pub const INPUTS: std::ops::Range<usize> = layout::ROOT_MOTION;
@@ -191,4 +195,104 @@ pub fn labels(contacts: &[f32], fallback: f32) -> Vec<f32> {
         }
     }
     out
+}
+
+impl Network for Footstepper {
+    type Config = ();
+    const ARCHS: &'static [&'static str] = &["footstepper"];
+    const WHAT: &'static str = "a foot-contact network";
+    const TRAINED_BY: &'static str = "train footstepper";
+
+    fn fresh(gpu: &Gpu, (): (), seed: Seed) -> std::result::Result<Self, crate::Error> {
+        Ok(Footstepper::new(gpu, seed)?)
+    }
+
+    /// The weights, and the output statistics from [`MEAN_KEY`] and [`STD_KEY`].
+    fn restore(gpu: &Gpu, checkpoint: &Checkpoint, path: &Path) -> std::result::Result<Self, crate::Error> {
+        let mut f = Footstepper::new(gpu, Seed(0))?;
+        network::load_parameters(gpu, &f.store, checkpoint, path)?;
+        let stats = |key: &str| {
+            let text = checkpoint.meta.get(key).map_or("", String::as_str);
+            parse_statistics(text).ok_or_else(|| CheckpointError {
+                path: path.into(),
+                problem: format!("`{key}` is `{text}`, not {OUTPUTS} numbers"),
+            })
+        };
+        f.output_mean = stats(MEAN_KEY)?;
+        f.output_std = stats(STD_KEY)?;
+        Ok(f)
+    }
+
+    fn arch(&self) -> &'static str {
+        Self::ARCHS[0]
+    }
+
+    fn title(&self) -> String {
+        "foot-contact network Γ: gait MSE (normalised)".into()
+    }
+
+    fn layers(&self) -> Vec<Layer> {
+        self.layers.clone()
+    }
+
+    fn store(&self) -> &ParamStore {
+        &self.store
+    }
+
+    fn objective(&self, _shape: Shape) -> Objective {
+        Footstepper::objective(self)
+    }
+
+    fn inputs(&self) -> std::ops::Range<usize> {
+        INPUTS
+    }
+
+    /// The gait labels of each window's contacts (spec §1.8), normalised by the training labels'
+    /// statistics, which a fresh network takes on here.
+    fn targets(&mut self, data: &Dataset, resumed: bool) -> Targets {
+        let frames = data.window;
+        let (mut train, mut validation) = (Vec::new(), Vec::new());
+        for n in 0..data.len() {
+            let w = data.window(n);
+            let contacts = &w[layout::CONTACTS.start * frames..layout::CONTACTS.end * frames];
+            if data.window_split[n] == 0 { &mut train } else { &mut validation }
+                .extend(labels(contacts, FALLBACK_STEP));
+        }
+        if !resumed {
+            (self.output_mean, self.output_std) = label_statistics(&train, frames);
+        }
+        let normalise = |labels: &mut [f32]| {
+            for (i, v) in labels.iter_mut().enumerate() {
+                let c = (i / frames) % OUTPUTS;
+                *v = (*v - self.output_mean[c]) / self.output_std[c];
+            }
+        };
+        normalise(&mut train);
+        normalise(&mut validation);
+        Targets::Own { channels: OUTPUTS, train, validation }
+    }
+
+    fn metadata(&self) -> Vec<(String, String)> {
+        vec![
+            (MEAN_KEY.into(), format_statistics(&self.output_mean)),
+            (STD_KEY.into(), format_statistics(&self.output_std)),
+        ]
+    }
+}
+
+/// Γ's target statistics: the mean and the std over time and windows, per output. The original
+/// averaged per-clip stds over time instead (spec §1.8); over 240-frame windows, whose τ barely
+/// moves within ±100 frames, that std is tiny and blows the targets up, so the std here is pooled.
+/// A constant label gets std 1.
+fn label_statistics(labels: &[f32], frames: usize) -> ([f32; OUTPUTS], [f32; OUTPUTS]) {
+    let (mut mean, mut std) = ([0.0f32; OUTPUTS], [0.0f32; OUTPUTS]);
+    for c in 0..OUTPUTS {
+        let values = || labels.chunks(frames).skip(c).step_by(OUTPUTS).flatten().map(|&v| f64::from(v));
+        let n = values().count().max(1) as f64;
+        let m = values().sum::<f64>() / n;
+        let s = (values().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt() as f32;
+        mean[c] = m as f32;
+        std[c] = if s > 1e-6 { s } else { 1.0 };
+    }
+    (mean, std)
 }

@@ -8,9 +8,11 @@
 
 use std::path::Path;
 
-use crate::autoencoder::{DECODER_BIAS, DECODER_WEIGHT, ENCODER_BIAS, ENCODER_WEIGHT};
+use crate::autoencoder::{Arch, DECODER_BIAS, DECODER_WEIGHT, ENCODER_BIAS, ENCODER_WEIGHT};
 use crate::checkpoint::{Checkpoint, CheckpointError, Named};
-use crate::{footstepper, npz};
+use crate::footstepper::{self, Footstepper};
+use crate::network::Network;
+use crate::npz;
 
 /// Reverses the last (time) axis of a (c_out, c_in, width) kernel.
 pub fn flip(data: &[f32], width: usize) -> Vec<f32> {
@@ -66,7 +68,7 @@ pub fn import_footstepper(
     meta.insert(footstepper::MEAN_KEY.into(), footstepper::format_statistics(&mean));
     meta.insert(footstepper::STD_KEY.into(), footstepper::format_statistics(&std));
     Ok(Checkpoint {
-        arch: "footstepper".into(),
+        arch: Footstepper::ARCHS[0].into(),
         params: vec![
             named("layer1.weight", &[64, 3, 65], flip(&w1, 65)),
             named("layer1.bias", &[64], b1),
@@ -90,7 +92,7 @@ pub fn import_core(network: &Path, preprocess: &Path) -> Result<Checkpoint, Chec
     let mean = take(preprocess, &stats, "Xmean", &[1, 73, 1])?;
     let std = take(preprocess, &stats, "Xstd", &[1, 73, 1])?;
     Ok(Checkpoint {
-        arch: "cae2016".into(),
+        arch: Arch::Cae2016.name().into(),
         params: vec![
             named(ENCODER_WEIGHT, &[256, 73, 25], flip(&w_enc, 25)),
             named(ENCODER_BIAS, &[256], b_enc),

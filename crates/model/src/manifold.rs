@@ -11,6 +11,7 @@ use manifold_motion::layout::{self, CHANNELS};
 use crate::autoencoder::Autoencoder;
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::error::Error;
+use crate::network::Network;
 
 /// A corruption applied in normalised space, as in the 2015 paper's Fig. 1 and the missing-joint demo.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -12,20 +12,17 @@
 //! | trajectory network Υ (+ frozen decoder) | root motion and contacts (7 channels) | the window |
 //! | foot-contact network Γ | root motion (3 channels) | the gait labels of its contacts (spec §1.8) |
 
-use std::ops::Range;
 use std::path::Path;
 
 use manifold_core::ops::adam::Adam;
-use manifold_core::{Gpu, ParamStore, Part, Seed, Shape, Tensor};
+use manifold_core::{Gpu, Part, Seed, Shape, Tensor};
 use manifold_motion::dataset::Dataset;
 use manifold_motion::layout::{self, CHANNELS};
 
-use crate::autoencoder::{Arch, Autoencoder, AutoencoderConfig, load_parameters};
-use crate::checkpoint::{Checkpoint, CheckpointError, Moments, Named};
+use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::error::Error;
-use crate::footstepper::{self, Footstepper};
-use crate::net::{self, Layer, Stores, Task, TrainGraph};
-use crate::regressor::{self, Regressor};
+use crate::net::{self, Task, TrainGraph};
+use crate::network::{Network, Targets};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrainOptions {
     pub epochs: u64,
@@ -60,173 +57,8 @@ pub struct EpochLog {
     pub seconds: f64,
 }
 
-/// What is being trained.
-pub enum Model {
-    Autoencoder(Autoencoder),
-    /// Υ, trained through the CAE's decoder, which stays as it is.
-    Regressor {
-        regressor: Regressor,
-        cae: Autoencoder,
-    },
-    Footstepper(Footstepper),
-}
-
-/// The prefix of the frozen CAE's parameters inside a trajectory-network checkpoint.
-pub const CAE_PREFIX: &str = "cae/";
-
-impl Model {
-    /// The architecture name checkpoints record.
-    pub fn arch(&self) -> &'static str {
-        match self {
-            Model::Autoencoder(m) => m.config.arch.name(),
-            Model::Regressor { .. } => "regressor",
-            Model::Footstepper(_) => "footstepper",
-        }
-    }
-
-    /// The training path, which is also the inference path with dropout off.
-    pub fn layers(&self) -> Vec<Layer> {
-        match self {
-            Model::Autoencoder(m) => m.layers(),
-            Model::Regressor { regressor, cae } => regressor.training_layers(cae),
-            Model::Footstepper(f) => f.layers.clone(),
-        }
-    }
-
-    /// The parameters being trained.
-    pub fn store(&self) -> &ParamStore {
-        match self {
-            Model::Autoencoder(m) => &m.store,
-            Model::Regressor { regressor, .. } => &regressor.store,
-            Model::Footstepper(f) => &f.store,
-        }
-    }
-
-    pub fn stores(&self) -> Stores<'_> {
-        match self {
-            Model::Regressor { regressor, cae } => Stores { own: &regressor.store, frozen: Some(&cae.store) },
-            other => Stores::own(other.store()),
-        }
-    }
-
-    fn objective(&self, shape: Shape) -> net::Objective {
-        match self {
-            Model::Autoencoder(m) => m.objective(shape),
-            Model::Regressor { regressor, .. } => regressor.objective(),
-            Model::Footstepper(f) => f.objective(),
-        }
-    }
-
-    /// The feature channels the network reads.
-    fn inputs(&self) -> Range<usize> {
-        match self {
-            Model::Autoencoder(_) => 0..CHANNELS,
-            Model::Regressor { .. } => regressor::INPUTS,
-            Model::Footstepper(_) => footstepper::INPUTS,
-        }
-    }
-
-    /// Window lengths must be a multiple of this.
-    pub fn frame_multiple(&self) -> usize {
-        match self {
-            Model::Autoencoder(m) => m.config.frame_multiple(),
-            Model::Regressor { cae, .. } => cae.config.frame_multiple(),
-            Model::Footstepper(_) => 1,
-        }
-    }
-
-    /// A model from a checkpoint `train` or `manifold import-holden` wrote.
-    pub fn from_checkpoint(gpu: &Gpu, checkpoint: &Checkpoint, path: &Path) -> Result<Model, Error> {
-        let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
-        let shape_of = |name: &str| {
-            checkpoint
-                .param(name)
-                .map(|p| p.shape.clone())
-                .filter(|s| s.len() == 3)
-                .ok_or_else(|| fail(format!("no 3-d parameter `{name}`")))
-        };
-        match checkpoint.arch.as_str() {
-            "regressor" => {
-                let inner = Checkpoint {
-                    arch: checkpoint.meta.get("cae_arch").cloned().unwrap_or_default(),
-                    params: checkpoint
-                        .params
-                        .iter()
-                        .filter_map(|p| {
-                            let name = p.name.strip_prefix(CAE_PREFIX)?;
-                            Some(Named { name: name.into(), ..p.clone() })
-                        })
-                        .collect(),
-                    ..Checkpoint::default()
-                };
-                let cae = Autoencoder::from_checkpoint(gpu, &inner, path)?;
-                let hidden = shape_of("layer3.weight")?[0];
-                if hidden != cae.config.hidden {
-                    return Err(fail(format!("Υ has {hidden} outputs, its CAE {} hidden units", cae.config.hidden)));
-                }
-                let regressor = Regressor::new(gpu, hidden, Seed(0))?;
-                load_parameters(gpu, &regressor.store, checkpoint, path)?;
-                Ok(Model::Regressor { regressor, cae })
-            }
-            "footstepper" => {
-                let mut f = Footstepper::new(gpu, Seed(0))?;
-                load_parameters(gpu, &f.store, checkpoint, path)?;
-                let stats = |key: &str| {
-                    let text = checkpoint.meta.get(key).map_or("", String::as_str);
-                    footstepper::parse_statistics(text)
-                        .ok_or_else(|| fail(format!("`{key}` is `{text}`, not {} numbers", footstepper::OUTPUTS)))
-                };
-                f.output_mean = stats(footstepper::MEAN_KEY)?;
-                f.output_std = stats(footstepper::STD_KEY)?;
-                Ok(Model::Footstepper(f))
-            }
-            _ => Ok(Model::Autoencoder(Autoencoder::from_checkpoint(gpu, checkpoint, path)?)),
-        }
-    }
-
-    /// Every parameter as a checkpoint carries it (a trajectory network's CAE under [`CAE_PREFIX`]),
-    /// with Adam's moments for the trained ones.
-    fn named(&self, gpu: &Gpu) -> Result<(Vec<Named>, Moments), Error> {
-        let store = self.store();
-        let (mut params, mut m, mut v) = (Vec::new(), Vec::new(), Vec::new());
-        for (name, shape) in net::parameters(&self.layers()) {
-            params.push(Named { data: store.download(gpu, Part::Value, &name)?, name: name.clone(), shape });
-            m.push(store.download(gpu, Part::FirstMoment, &name)?);
-            v.push(store.download(gpu, Part::SecondMoment, &name)?);
-        }
-        if let Model::Regressor { cae, .. } = self {
-            for p in cae.named_parameters(gpu, Part::Value)? {
-                params.push(Named { name: format!("{CAE_PREFIX}{}", p.name), ..p });
-                m.push(Vec::new());
-                v.push(Vec::new());
-            }
-        }
-        Ok((params, (m, v)))
-    }
-}
-
-/// Which network `train` makes, and how.
-#[derive(Clone, Copy, PartialEq, Debug)]
-pub enum Kind {
-    Autoencoder(AutoencoderConfig),
-    Regressor,
-    Footstepper,
-}
-
-impl Kind {
-    /// Adam's rate at batch 16: 1e-3 (Adam's own default, and the original's for this optimiser)
-    /// trains the ReLU networks in a few epochs where the original's 1e-5 at batch 1 took 100. The
-    /// 2015 model's stacked tanh and atanh diverge at 1e-3 and train at 1e-4.
-    pub fn default_lr(self) -> f32 {
-        match self {
-            Kind::Autoencoder(AutoencoderConfig { arch: Arch::Cae2015, .. }) => 1e-4,
-            _ => 1e-3,
-        }
-    }
-}
-
-pub struct Trainer {
-    pub model: Model,
+pub struct Trainer<N> {
+    pub model: N,
     step: TrainGraph,
     pub options: TrainOptions,
     pub position: Position,
@@ -247,17 +79,57 @@ pub struct Trainer {
     order_epoch: Option<u64>,
 }
 
-impl Trainer {
-    /// A fresh `kind` of network for `data` (a trajectory network needs its trained `cae`), or
-    /// the one in `resume` (whose batch, lr and seed then win over `options`'; its epochs do not).
-    pub fn new(
+impl<N: Network> Trainer<N> {
+    /// Trains `model`, a fresh network, on `data`.
+    pub fn new(gpu: &Gpu, data: &Dataset, model: N, options: TrainOptions) -> Result<Trainer<N>, Error> {
+        Trainer::build(gpu, data, model, options, Position::default(), false)
+    }
+
+    /// Continues the run `checkpoint` (read from `path`) stopped: its network, Adam's moments, its
+    /// position and its batch, lr and seed. `epochs` is where the run ends now.
+    pub fn resume(
         gpu: &Gpu,
         data: &Dataset,
-        kind: Kind,
-        cae: Option<Autoencoder>,
+        checkpoint: &Checkpoint,
+        path: &Path,
+        epochs: u64,
+    ) -> Result<Trainer<N>, Error> {
+        let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
+        let options = TrainOptions {
+            epochs,
+            batch: exact(checkpoint, path, "batch")?,
+            lr: exact(checkpoint, path, "lr")?,
+            seed: exact(checkpoint, path, "seed")?,
+        };
+        let position = Position {
+            epoch: exact(checkpoint, path, "epoch")?,
+            batch: exact(checkpoint, path, "epoch_batch")?,
+            step: exact(checkpoint, path, "step")?,
+        };
+        let model = N::from_checkpoint(gpu, checkpoint, path)?;
+        let (m, v) =
+            checkpoint.adam.as_ref().ok_or_else(|| fail("no Adam state: only training checkpoints resume".into()))?;
+        let store = model.store();
+        for slot in store.slots() {
+            let k = checkpoint.params.iter().position(|p| p.name == slot.name);
+            let (m, v) = match k {
+                Some(k) if m[k].len() == slot.len && v[k].len() == slot.len => (&m[k], &v[k]),
+                _ => return Err(fail(format!("no Adam state for `{}`", slot.name))),
+            };
+            store.upload(gpu, Part::FirstMoment, &slot.name, m)?;
+            store.upload(gpu, Part::SecondMoment, &slot.name, v)?;
+        }
+        Trainer::build(gpu, data, model, options, position, true)
+    }
+
+    fn build(
+        gpu: &Gpu,
+        data: &Dataset,
+        mut model: N,
         options: TrainOptions,
-        resume: Option<(&Checkpoint, &Path)>,
-    ) -> Result<Trainer, Error> {
+        position: Position,
+        resumed: bool,
+    ) -> Result<Trainer<N>, Error> {
         let frames = data.window;
         let size = CHANNELS * frames;
         let normalise = |split: u8| -> Vec<f32> {
@@ -276,51 +148,6 @@ impl Trainer {
                 options.batch
             )));
         }
-        let mut options = options;
-        let mut position = Position::default();
-        let model = match resume {
-            None => match kind {
-                Kind::Autoencoder(config) => Model::Autoencoder(Autoencoder::new(gpu, config, Seed(options.seed))?),
-                Kind::Regressor => {
-                    let cae = cae.ok_or_else(|| {
-                        Error::Train("the trajectory network trains through a CAE: give --cae".into())
-                    })?;
-                    let regressor = Regressor::new(gpu, cae.config.hidden, Seed(options.seed))?;
-                    Model::Regressor { regressor, cae }
-                }
-                Kind::Footstepper => Model::Footstepper(Footstepper::new(gpu, Seed(options.seed))?),
-            },
-            Some((checkpoint, path)) => {
-                let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
-                options = TrainOptions {
-                    epochs: options.epochs,
-                    batch: exact(checkpoint, path, "batch")?,
-                    lr: exact(checkpoint, path, "lr")?,
-                    seed: exact(checkpoint, path, "seed")?,
-                };
-                position = Position {
-                    epoch: exact(checkpoint, path, "epoch")?,
-                    batch: exact(checkpoint, path, "epoch_batch")?,
-                    step: exact(checkpoint, path, "step")?,
-                };
-                let model = Model::from_checkpoint(gpu, checkpoint, path)?;
-                let (m, v) = checkpoint
-                    .adam
-                    .as_ref()
-                    .ok_or_else(|| fail("no Adam state: only training checkpoints resume".into()))?;
-                let store = model.store();
-                for slot in store.slots() {
-                    let k = checkpoint.params.iter().position(|p| p.name == slot.name);
-                    let (m, v) = match k {
-                        Some(k) if m[k].len() == slot.len && v[k].len() == slot.len => (&m[k], &v[k]),
-                        _ => return Err(fail(format!("no Adam state for `{}`", slot.name))),
-                    };
-                    store.upload(gpu, Part::FirstMoment, &slot.name, m)?;
-                    store.upload(gpu, Part::SecondMoment, &slot.name, v)?;
-                }
-                model
-            }
-        };
         if frames % model.frame_multiple() != 0 {
             return Err(Error::Train(format!(
                 "the dataset's {frames}-frame windows do not halve {} times; prepare it with a --window that \
@@ -329,35 +156,17 @@ impl Trainer {
                 model.frame_multiple()
             )));
         }
-        let mut model = model;
         let inputs = model.inputs();
         let pick = |windows: &[f32]| -> Vec<f32> {
             windows.chunks(size).flat_map(|w| w[inputs.start * frames..inputs.end * frames].iter().copied()).collect()
         };
-        // (inputs, targets) of each split; an autoencoder's inputs are the windows and its own targets.
-        let (train, validation, target_channels) = match &mut model {
-            Model::Autoencoder(_) => ((train, None), (validation, None), CHANNELS),
-            Model::Regressor { .. } => ((pick(&train), Some(train)), (pick(&validation), Some(validation)), CHANNELS),
-            Model::Footstepper(f) => {
-                let (train_labels, val_labels) = footstep_labels(data, frames);
-                if resume.is_none() {
-                    let (mean, std) = label_statistics(&train_labels, frames);
-                    f.output_mean = mean;
-                    f.output_std = std;
-                }
-                let norm = |labels: Vec<f32>| -> Vec<f32> {
-                    labels
-                        .iter()
-                        .enumerate()
-                        .map(|(i, &v)| {
-                            let c = (i / frames) % footstepper::OUTPUTS;
-                            (v - f.output_mean[c]) / f.output_std[c]
-                        })
-                        .collect()
-                };
-                let (train, validation) =
-                    ((pick(&train), Some(norm(train_labels))), (pick(&validation), Some(norm(val_labels))));
-                (train, validation, footstepper::OUTPUTS)
+        // (inputs, targets) of each split; a network that reads the whole window and is trained to
+        // give it back (an autoencoder) has no targets beside its inputs.
+        let (train, validation, target_channels) = match model.targets(data, resumed) {
+            Targets::Window if inputs == (0..CHANNELS) => ((train, None), (validation, None), CHANNELS),
+            Targets::Window => ((pick(&train), Some(train)), (pick(&validation), Some(validation)), CHANNELS),
+            Targets::Own { channels, train: t, validation: v } => {
+                ((pick(&train), Some(t)), (pick(&validation), Some(v)), channels)
             }
         };
         let shape = Shape::new(options.batch, inputs.len(), frames);
@@ -376,14 +185,7 @@ impl Trainer {
             (SPEED_RANGE_KEY.to_string(), speed_range(data).map(|s| s.to_string()).join(",")),
             (SKATING_RATIO_KEY.to_string(), skating_ratio(data).to_string()),
         ];
-        match &model {
-            Model::Regressor { cae, .. } => meta.push(("cae_arch".into(), cae.config.arch.name().into())),
-            Model::Footstepper(f) => {
-                meta.push((footstepper::MEAN_KEY.into(), footstepper::format_statistics(&f.output_mean)));
-                meta.push((footstepper::STD_KEY.into(), footstepper::format_statistics(&f.output_std)));
-            }
-            Model::Autoencoder(_) => {}
-        }
+        meta.extend(model.metadata());
         Ok(Trainer {
             model,
             step,
@@ -636,34 +438,4 @@ fn joint_maps(data: &Dataset) -> String {
     maps.sort_unstable();
     maps.dedup();
     maps.join(",")
-}
-
-/// Γ's targets (spec §1.8) for the training and validation windows, `(N, 5, frames)` each, from each
-/// window's contact channels.
-fn footstep_labels(data: &Dataset, frames: usize) -> (Vec<f32>, Vec<f32>) {
-    let (mut train, mut validation) = (Vec::new(), Vec::new());
-    for n in 0..data.len() {
-        let w = data.window(n);
-        let contacts = &w[layout::CONTACTS.start * frames..layout::CONTACTS.end * frames];
-        let labels = footstepper::labels(contacts, footstepper::FALLBACK_STEP);
-        if data.window_split[n] == 0 { &mut train } else { &mut validation }.extend(labels);
-    }
-    (train, validation)
-}
-
-/// Γ's target statistics: the mean and the std over time and windows, per output. The original
-/// averaged per-clip stds over time instead (spec §1.8); over 240-frame windows, whose τ barely
-/// moves within ±100 frames, that std is tiny and blows the targets up, so the std here is pooled.
-/// A constant label gets std 1.
-fn label_statistics(labels: &[f32], frames: usize) -> ([f32; footstepper::OUTPUTS], [f32; footstepper::OUTPUTS]) {
-    let (mut mean, mut std) = ([0.0f32; footstepper::OUTPUTS], [0.0f32; footstepper::OUTPUTS]);
-    for c in 0..footstepper::OUTPUTS {
-        let values = || labels.chunks(frames).skip(c).step_by(footstepper::OUTPUTS).flatten().map(|&v| f64::from(v));
-        let n = values().count().max(1) as f64;
-        let m = values().sum::<f64>() / n;
-        let s = (values().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt() as f32;
-        mean[c] = m as f32;
-        std[c] = if s > 1e-6 { s } else { 1.0 };
-    }
-    (mean, std)
 }
