@@ -127,16 +127,28 @@ fn an_odd_length_clip_projects_as_the_cpu_reference_does() {
 }
 
 /// A 2015 model's checkpoint loads as a manifold and projects a clip whose length its three pooling
-/// layers do not divide: padded to a multiple of 8 and cut back.
+/// layers do not divide (101 frames) as the CPU reference ops composed by hand do: padded to 104
+/// frames by repeating the last, three conv–tanh–pool layers, the tied inverse projection back
+/// (atanh, spread, minus the bias, the transposed kernel), cut back to 101. The biases are not zero,
+/// so that their sign is checked too.
 #[test]
 fn a_2015_checkpoint_projects_clips_of_any_length() {
+    use manifold_core::ops::activation::Activation;
+    use manifold_core::ops::conv1d::Conv1d;
+    use manifold_core::ops::depool::Depool;
+    use manifold_core::reference as r;
     let gpu = gpu();
     let model = Autoencoder::new(gpu, AutoencoderConfig::cae2015(), manifold_core::Seed(3)).unwrap();
+    let mut params = model.named_parameters(gpu, manifold_core::Part::Value).unwrap();
+    for p in params.iter_mut().filter(|p| p.name.ends_with(".bias")) {
+        p.data.iter_mut().enumerate().for_each(|(i, v)| *v = 0.2 * (i as f32 * 0.9).sin());
+    }
+    let std: Vec<f32> = (0..73).map(|c| 0.75 + (c % 3) as f32 * 0.5).collect();
     let checkpoint = Checkpoint {
         arch: "cae2015".into(),
-        params: model.named_parameters(gpu, manifold_core::Part::Value).unwrap(),
-        mean: vec![0.0; 73],
-        std: vec![1.0; 73],
+        params: params.clone(),
+        mean: vec![0.1; 73],
+        std: std.clone(),
         ..Checkpoint::default()
     };
     let path = scratch("cae2015.safetensors");
@@ -146,9 +158,38 @@ fn a_2015_checkpoint_projects_clips_of_any_length() {
     assert_eq!(manifold.model.parameter_count(), model.parameter_count());
     let frames = 101;
     let features: Vec<f32> = (0..frames * 73).map(|i| ((i % 97) as f32 * 0.37).sin()).collect();
-    let out = manifold.reconstruct(gpu, &features).unwrap();
-    assert_eq!(out.len(), features.len());
-    assert!(out.iter().all(|v| v.is_finite()));
+    let got = manifold.reconstruct(gpu, &features).unwrap();
+
+    let weight = |name: String| params.iter().find(|p| p.name == name).unwrap().data.clone();
+    let padded = 104;
+    let mut x = vec![0.0f32; 73 * padded];
+    for t in 0..padded {
+        for c in 0..73 {
+            x[c * padded + t] = (features[t.min(frames - 1) * 73 + c] - 0.1) / std[c];
+        }
+    }
+    let sizes = [73, 64, 128, 256];
+    let conv = |k: usize| Conv1d { c_in: sizes[k], c_out: sizes[k + 1], width: 15 };
+    let mut h = x;
+    for k in 0..3 {
+        let (w, b) = (weight(format!("layer{}.weight", k + 1)), weight(format!("layer{}.bias", k + 1)));
+        let z = r::conv1d::forward(conv(k), 1, padded >> k, &h, &w, &b);
+        h = r::maxpool::forward(&r::activation::forward(Activation::Tanh, &z)).0;
+    }
+    for k in (0..3).rev() {
+        let (w, b) = (weight(format!("layer{}.weight", k + 1)), weight(format!("layer{}.bias", k + 1)));
+        let spread = r::depool::forward(Depool::Spread, &r::activation::forward(Activation::Atanh, &h));
+        let n = padded >> k;
+        let centred: Vec<f32> = spread.iter().enumerate().map(|(i, v)| v - b[i / n]).collect();
+        h = r::conv1d::backward_input(conv(k), 1, n, &centred, &w);
+    }
+    let mut want = vec![0.0f32; frames * 73];
+    for t in 0..frames {
+        for c in 0..73 {
+            want[t * 73 + c] = h[c * padded + t] * std[c] + 0.1;
+        }
+    }
+    assert_close("a 101-frame clip through the 2015 CAE", &got, &want, 2e-4, 1e-4);
 }
 
 #[test]
