@@ -630,6 +630,13 @@ fn train_survives_kill_9_at_any_moment() {
     assert!(inside_writes >= 1, "none of the 20 kills landed inside a checkpoint write");
     eprintln!("kill -9: {kills} kills, {inside_writes} inside a checkpoint write");
     assert_eq!(losses(&dir.join("run.log.csv")), want, "the killed and resumed run's losses differ");
+    // The temporary files the killed writers left are gone: the next successful write sweeps them.
+    let left: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|name| name.ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "temporary files left beside the checkpoint: {left:?}");
 }
 
 /// A checkpoint that does not fit (a file-size limit stands in for a full disk) is a clear error
