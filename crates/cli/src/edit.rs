@@ -157,12 +157,6 @@ fn within(pin: &Pin, range: &std::ops::Range<usize>, path: &[(f32, Vec3)]) -> Op
     Some(Pin { first: first - range.start, last: last - range.start, target, ..*pin })
 }
 
-/// A channel range of frame-major features, channel-major and padded by repeating the last frame.
-pub fn channels(data: &[f32], range: std::ops::Range<usize>, padded: usize) -> Vec<f32> {
-    let frames = data.len() / CHANNELS;
-    range.flat_map(|c| (0..padded).map(move |t| data[t.min(frames - 1) * CHANNELS + c])).collect()
-}
-
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let gpu = Gpu::new()?;
     let model = Manifold::load(&gpu, &args.model)?;
@@ -187,9 +181,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let part = &f.data[range.start * CHANNELS..range.end * CHANNELS];
         let (hidden, padded) = model.encode(&gpu, part)?;
         let mut terms = vec![
-            Term::FootSliding { contacts: channels(part, layout::CONTACTS, padded) },
+            Term::FootSliding { contacts: cost::channels(part, layout::CONTACTS, padded) },
             Term::BoneLengths { lengths: lengths.clone() },
-            Term::Trajectory { target: channels(part, layout::ROOT_MOTION, padded) },
+            Term::Trajectory { target: cost::channels(part, layout::ROOT_MOTION, padded) },
         ];
         let local: Vec<Pin> = pins.iter().filter_map(|r| within(&r.pin, range, &path)).collect();
         if !local.is_empty() {

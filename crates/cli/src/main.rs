@@ -6,6 +6,7 @@ mod joint_map;
 mod prepare;
 mod progress;
 mod retarget;
+mod style;
 mod synth;
 mod use_model;
 mod view;
@@ -42,6 +43,11 @@ enum Command {
     Synth(synth::Args),
     /// Edit a clip in the manifold's hidden space: no foot sliding, its bone lengths and trajectory, pinned joints.
     Edit(edit::Args),
+    /// One clip's motion in another clip's style: the Gram of the hidden units, then the constraints.
+    Style(style::Args),
+    /// The style classifier's accuracy on a dataset's validation captures, and the share of transfers
+    /// it assigns to their target style.
+    StyleEval(style::EvalArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -58,6 +64,8 @@ fn main() -> std::process::ExitCode {
         Command::Eval(args) => use_model::eval(&args),
         Command::Synth(args) => synth::run(&args),
         Command::Edit(args) => edit::run(&args),
+        Command::Style(args) => style::run(&args),
+        Command::StyleEval(args) => style::eval(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -110,3 +110,10 @@ pub fn measured_lengths(features: &[f32]) -> Vec<f32> {
         })
         .collect()
 }
+
+/// A channel range of frame-major features `(frames, CHANNELS)`, channel-major and padded to
+/// `padded` frames by repeating the last: a term's per-frame target from a clip.
+pub fn channels(data: &[f32], range: std::ops::Range<usize>, padded: usize) -> Vec<f32> {
+    let frames = data.len() / layout::CHANNELS;
+    range.flat_map(|c| (0..padded).map(move |t| data[t.min(frames - 1) * layout::CHANNELS + c])).collect()
+}

@@ -12,6 +12,7 @@
 //! | the same cost and gradient from the engine's CPU references | [`reference`] |
 //! | clips longer than one pass: overlapping chunks, blended seams | [`chunks`] |
 //! | synthesis from a trajectory: Γ, F(ω, τ), Υ, the decoder, the edit | [`synthesis`] |
+//! | style transfer (two passes) and the nearest-centroid style classifier | [`style`] |
 //!
 //! Why a graph of its own rather than the model crate's `TrainGraph`: training and editing
 //! differentiate different things. A training step differentiates a loss with respect to weights
@@ -26,6 +27,7 @@ pub mod decoder;
 pub mod error;
 pub mod graph;
 pub mod reference;
+pub mod style;
 pub mod synthesis;
 
 pub use cost::{Cost, Term};

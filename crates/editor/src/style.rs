@@ -1,0 +1,259 @@
+//! Style transfer in hidden space (Holden, Saito, Komura 2016 §7.3; spec §1.11), and the nearest
+//! centroid classifier that says which style a motion has.
+//!
+//! Two passes, each an [`EditGraph`] run:
+//! 1. H moves towards the style clip's Gram matrix of hidden units, `s · mean((G(H) − G_s)²)`, while
+//!    staying near the content's hidden units, `c · mean((H − H_c)²)`, with `s = w / (1 + w)` and
+//!    `c = 1 / (1 + w)` for a style weight w (the original's 0.1 gives its 0.1/1.1 and 1/1.1); a
+//!    per-frame Gram's term is scaled by [`REFERENCE_HIDDEN_FRAMES`]².
+//! 2. The content's root velocity is rescaled to the transfer's own speed, its turning and contacts
+//!    are kept, and foot sliding, bone lengths and that trajectory are enforced; the result carries
+//!    the rescaled trajectory and the content's contacts in its last seven channels.
+//!
+//! The Gram is divided by the hidden frames by default, so clips of different lengths compare; the
+//! original's sum (`GramScale::Sum`) keeps its 2× mismatch between a 480-frame content and a
+//! 240-frame style (spec §0, quirk 6).
+
+use std::time::Instant;
+
+use manifold_core::ops::gram::GramScale;
+use manifold_core::{Gpu, Seed, reference};
+use manifold_model::manifold::Manifold;
+use manifold_motion::features::Quirks;
+use manifold_motion::layout::{self, CHANNELS};
+
+use crate::cost::{self, Cost, Term};
+use crate::decoder::Folded;
+use crate::error::{Error, Result};
+use crate::graph::{EDIT_ADAM, EditGraph, Statistics};
+
+/// The hidden frames of the original's style clip (240 frames, pooled once). A per-frame Gram is the
+/// original's divided by this for such a clip, so the style term is scaled back by its square: at
+/// the same weight the two conventions pull alike on a 240-frame style clip, and the per-frame one
+/// also on clips of other lengths.
+pub const REFERENCE_HIDDEN_FRAMES: f32 = 120.0;
+
+/// Where the first pass starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Init {
+    /// The content's own hidden units.
+    Content,
+    /// The original's start: uniform noise in feature space, `U(±sqrt(6 / (73 + frames)))·std + mean`,
+    /// encoded; deterministic in the seed.
+    Noise(u64),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Options {
+    /// w: the style term weighs w / (1 + w), the content term 1 / (1 + w).
+    pub style_weight: f32,
+    pub iterations: usize,
+    /// The second pass's iterations (the original's 100).
+    pub constraint_iterations: usize,
+    pub init: Init,
+    pub scale: GramScale,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            style_weight: 0.1,
+            iterations: 250,
+            constraint_iterations: 100,
+            init: Init::Content,
+            scale: GramScale::PerFrame,
+        }
+    }
+}
+
+/// A transfer and what it measured. Distances are in normalised hidden units: the Gram distance is
+/// `mean((G − G_style)²)` with per-frame Grams, the content distance `mean((H − H_content)²)`.
+#[derive(Clone, Debug)]
+pub struct Transfer {
+    /// The result, frame-major `(frames, CHANNELS)` in feature units, the content's length.
+    pub motion: Vec<f32>,
+    /// After the first pass, before the constraints.
+    pub styled: Vec<f32>,
+    /// Gram distance to the style of the result's encoding, and of the content's.
+    pub gram_distance: f64,
+    pub content_gram_distance: f64,
+    /// Content distance of the result's encoding, and of the style clip's (over the frames the two
+    /// clips share).
+    pub content_distance: f64,
+    pub style_content_distance: f64,
+    /// Mean ground speed of the first pass's result over the content's.
+    pub speed_ratio: f64,
+    pub seconds: [f64; 2],
+}
+
+/// The Gram matrix `(hidden, hidden)` of hidden units `(hidden, frames)`.
+pub fn gram(h: &[f32], hidden: usize, scale: GramScale) -> Vec<f32> {
+    reference::gram::forward(scale, 1, hidden, h.len() / hidden.max(1), h)
+}
+
+/// `mean((a − b)²)`.
+pub fn distance(a: &[f32], b: &[f32]) -> f64 {
+    let n = a.len().min(b.len()).max(1);
+    a.iter().zip(b).map(|(x, y)| f64::from(x - y).powi(2)).sum::<f64>() / n as f64
+}
+
+/// The mean of `(hidden, frames)` hidden units' first `frames` frames against another's, over the
+/// frames both have.
+fn shared_distance(a: &[f32], b: &[f32], hidden: usize) -> f64 {
+    let (fa, fb) = (a.len() / hidden, b.len() / hidden);
+    let n = fa.min(fb);
+    let sum: f64 =
+        (0..hidden).map(|c| (0..n).map(|t| f64::from(a[c * fa + t] - b[c * fb + t]).powi(2)).sum::<f64>()).sum();
+    sum / (hidden * n).max(1) as f64
+}
+
+/// Mean ground speed (root velocity) of features `(frames, CHANNELS)`.
+pub fn mean_speed(features: &[f32]) -> f64 {
+    let frames = features.len() / CHANNELS;
+    let v = layout::ROOT_VELOCITY.start;
+    let sum: f64 = (0..frames)
+        .map(|t| f64::from(features[t * CHANNELS + v]).hypot(f64::from(features[t * CHANNELS + v + 1])))
+        .sum();
+    sum / frames.max(1) as f64
+}
+
+/// Transfers `style`'s style onto `content` (both frame-major `(frames, CHANNELS)` features of the
+/// manifold's conventions).
+pub fn transfer(
+    gpu: &Gpu,
+    manifold: &Manifold,
+    decoder: &Folded,
+    content: &[f32],
+    style: &[f32],
+    options: Options,
+) -> Result<Transfer> {
+    let w = options.style_weight;
+    if !(w.is_finite() && w >= 0.0) {
+        return Err(Error::Input { what: "style weight".into(), problem: format!("{w} is not a number ≥ 0") });
+    }
+    let frames = content.len() / CHANNELS;
+    if frames == 0 || style.len() < CHANNELS {
+        return Err(Error::Input {
+            what: "clips".into(),
+            problem: "the content and the style need a frame each".into(),
+        });
+    }
+    let hidden = manifold.model.config.hidden;
+    let (mean, std) = (&manifold.checkpoint.mean, &manifold.checkpoint.std);
+    let statistics = Statistics { mean, std };
+    let (h_content, padded) = manifold.encode(gpu, content)?;
+    let (h_style, _) = manifold.encode(gpu, style)?;
+    let style_gram = gram(&h_style, hidden, options.scale);
+    let h0 = match options.init {
+        Init::Content => h_content.clone(),
+        Init::Noise(seed) => {
+            let limit = (6.0 / (CHANNELS + frames) as f32).sqrt();
+            let noise: Vec<f32> = (0..frames * CHANNELS)
+                .map(|i| {
+                    let u = manifold_core::rng::uniform(i as u32, Seed(seed)) * 2.0 - 1.0;
+                    u * limit * std[i % CHANNELS] + mean[i % CHANNELS]
+                })
+                .collect();
+            manifold.encode(gpu, &noise)?.0
+        }
+    };
+
+    // Pass 1: style and content.
+    let clock = Instant::now();
+    let rescale = match options.scale {
+        GramScale::PerFrame => REFERENCE_HIDDEN_FRAMES * REFERENCE_HIDDEN_FRAMES,
+        GramScale::Sum => 1.0,
+    };
+    let terms = vec![
+        (w / (1.0 + w) * rescale, Term::Style { gram: style_gram.clone(), scale: options.scale }),
+        (1.0 / (1.0 + w), Term::Content { hidden: h_content.clone() }),
+    ];
+    let mut graph = EditGraph::new(gpu, decoder, statistics, &h0, padded, &Cost { terms }, EDIT_ADAM)?;
+    graph.run(gpu, options.iterations, 0)?;
+    let h1 = graph.hidden(gpu)?;
+    let mut styled = graph.motion(gpu)?;
+    styled.truncate(frames * CHANNELS);
+    let first = clock.elapsed().as_secs_f64();
+
+    // Pass 2: the content's trajectory at the transfer's speed, its contacts, the constraints.
+    let clock = Instant::now();
+    let content_speed = mean_speed(content);
+    let speed_ratio = if content_speed > 1e-6 { mean_speed(&styled) / content_speed } else { 1.0 };
+    let mut tail = content.to_vec();
+    for t in 0..frames {
+        for c in layout::ROOT_VELOCITY {
+            tail[t * CHANNELS + c] = (f64::from(content[t * CHANNELS + c]) * speed_ratio) as f32;
+        }
+    }
+    let terms = vec![
+        Term::FootSliding { contacts: cost::channels(&tail, layout::CONTACTS, padded) },
+        Term::BoneLengths { lengths: cost::measured_lengths(content) },
+        Term::Trajectory { target: cost::channels(&tail, layout::ROOT_MOTION, padded) },
+    ];
+    let quirks = if options.scale == GramScale::Sum { Quirks::Original } else { Quirks::Corrected };
+    let cost = Cost::of(terms, quirks);
+    let mut graph = EditGraph::new(gpu, decoder, statistics, &h1, padded, &cost, EDIT_ADAM)?;
+    graph.run(gpu, options.constraint_iterations, 0)?;
+    let mut motion = graph.motion(gpu)?;
+    motion.truncate(frames * CHANNELS);
+    for t in 0..frames {
+        motion[t * CHANNELS..][layout::REFERENCE].fill(0.0);
+        for c in layout::ROOT_MOTION.start..layout::CONTACTS.end {
+            motion[t * CHANNELS + c] = tail[t * CHANNELS + c];
+        }
+    }
+    let second = clock.elapsed().as_secs_f64();
+
+    let per_frame = |h: &[f32]| gram(h, hidden, GramScale::PerFrame);
+    let style_per_frame = per_frame(&h_style);
+    let (h_result, _) = manifold.encode(gpu, &motion)?;
+    Ok(Transfer {
+        gram_distance: distance(&per_frame(&h_result), &style_per_frame),
+        content_gram_distance: distance(&per_frame(&h_content), &style_per_frame),
+        content_distance: distance(&h_result, &h_content),
+        style_content_distance: shared_distance(&h_style, &h_content, hidden),
+        speed_ratio,
+        seconds: [first, second],
+        motion,
+        styled,
+    })
+}
+
+/// Nearest style centroid in Gram space: each style's mean per-frame Gram.
+#[derive(Clone, Debug, Default)]
+pub struct Centroids {
+    pub labels: Vec<String>,
+    pub grams: Vec<Vec<f32>>,
+}
+
+impl Centroids {
+    /// The centroids of labelled per-frame Grams.
+    pub fn fit<'a>(examples: impl IntoIterator<Item = (&'a str, &'a [f32])>) -> Centroids {
+        let mut out = Centroids::default();
+        let mut counts: Vec<usize> = Vec::new();
+        for (label, g) in examples {
+            let k = match out.labels.iter().position(|l| l == label) {
+                Some(k) => k,
+                None => {
+                    out.labels.push(label.to_string());
+                    out.grams.push(vec![0.0; g.len()]);
+                    counts.push(0);
+                    out.labels.len() - 1
+                }
+            };
+            out.grams[k].iter_mut().zip(g).for_each(|(sum, v)| *sum += v);
+            counts[k] += 1;
+        }
+        for (g, n) in out.grams.iter_mut().zip(counts) {
+            g.iter_mut().for_each(|v| *v /= n as f32);
+        }
+        out
+    }
+
+    /// The nearest centroid's label and each centroid's distance, in `labels` order.
+    pub fn classify(&self, gram: &[f32]) -> (&str, Vec<f64>) {
+        let distances: Vec<f64> = self.grams.iter().map(|g| distance(g, gram)).collect();
+        let best = (0..distances.len()).min_by(|&a, &b| distances[a].total_cmp(&distances[b])).unwrap_or(0);
+        (self.labels.get(best).map_or("", String::as_str), distances)
+    }
+}
