@@ -5,6 +5,8 @@
 //   dx[n, first + c, t] (+)= 2 * scale * (x - target)
 // backward writes every element of dx: outside the range it leaves dx as it is when accumulating,
 // and writes 0 otherwise, so the first cost of an editing step also clears the gradient.
+// With `weighted`, each squared difference is multiplied by weights[i] (the target's shape), and the
+// host divides by the weights' sum instead of the count: the mean over the values a fix keeps.
 
 struct Params {
     batch: u32,
@@ -14,7 +16,7 @@ struct Params {
     count: u32,
     chunk: u32, // elements per partial sum
     accumulate: u32,
-    _p0: u32,
+    weighted: u32,
     scale: f32,
     _p1: u32,
     _p2: u32,
@@ -28,6 +30,14 @@ const WG: u32 = 64u;
 @group(0) @binding(2) var<storage, read> target_: array<f32>;
 @group(0) @binding(3) var<storage, read_write> partials: array<f32>;
 @group(0) @binding(4) var<storage, read_write> dx: array<f32>;
+@group(0) @binding(5) var<storage, read> weights: array<f32>;
+
+fn weight_of(i: u32) -> f32 {
+    if (params.weighted != 0u) {
+        return weights[i];
+    }
+    return 1.0;
+}
 
 fn flat(id: vec3<u32>, groups: vec3<u32>) -> u32 {
     return id.x + id.y * groups.x * WG;
@@ -53,7 +63,7 @@ fn forward(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups
     var sum = 0.0;
     for (var i = start; i < end; i++) {
         let d = x[source(i)] - target_[i];
-        sum += d * d;
+        sum += weight_of(i) * d * d;
     }
     partials[p] = sum;
 }
@@ -70,7 +80,7 @@ fn backward(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroup
     var g = 0.0;
     if (c >= params.first && c < params.first + params.count) {
         let j = (n * params.count + c - params.first) * params.frames + t;
-        g = 2.0 * params.scale * (x[i] - target_[j]);
+        g = 2.0 * params.scale * weight_of(j) * (x[i] - target_[j]);
     }
     if (params.accumulate != 0u) {
         g += dx[i];

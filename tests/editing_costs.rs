@@ -235,3 +235,35 @@ fn channel_mse_accumulates_inside_its_range_only() {
     want.iter_mut().zip(&before).for_each(|(a, b)| *a += b);
     assert_close("accumulated", &dv.download(gpu).unwrap(), &want, 1e-6, 1e-5);
 }
+
+/// The weighted channel MSE (a fix's term on the values it keeps): the reference against finite
+/// differences, then the GPU's loss and gradient against the reference, with half the weights 0
+/// and the rest spread over (0, 2), and accumulating into a gradient already there.
+#[test]
+fn weighted_channel_mse_matches_its_reference_and_finite_differences() {
+    let gpu = gpu();
+    let v = motion(41);
+    let range = 3..12;
+    let inner = SHAPE.with_channels(range.len());
+    let target = seeded(inner.len(), 42);
+    let w: Vec<f32> = seeded(inner.len(), 43).iter().map(|&x| if x < 0.0 { 0.0 } else { 2.0 * x.min(1.0) }).collect();
+    let dx = reference::channel_mse::backward_weighted(SHAPE, &v, range.clone(), &target, &w, 10.0);
+    let f = |x: &[f32]| f64::from(reference::channel_mse::forward_weighted(SHAPE, x, range.clone(), &target, &w, 10.0));
+    assert_gradient("weighted channel_mse", f, &v, &dx, 300);
+
+    let (vt, tt, wt) = (upload(&v, SHAPE), upload(&target, inner), upload(&w, inner));
+    let weights = channel_mse::Weights { values: &wt, sum: w.iter().sum() };
+    let before = seeded(SHAPE.len(), 44);
+    let dv = upload(&before, SHAPE);
+    let losses = Losses::new(gpu, 1).unwrap();
+    let mut d = Vec::from(
+        channel_mse::forward_weighted(gpu, &vt, range.clone(), &tt, Some(weights), 10.0, &losses, 0).unwrap(),
+    );
+    d.push(channel_mse::backward_weighted(gpu, &vt, range.clone(), &tt, Some(weights), 10.0, &dv, true).unwrap());
+    gpu.run(&d).unwrap();
+    let want = reference::channel_mse::forward_weighted(SHAPE, &v, range, &target, &w, 10.0);
+    assert_close("weighted loss", &losses.read(gpu).unwrap(), &[want], 1e-5, 1e-4);
+    let mut want_dv = dx;
+    want_dv.iter_mut().zip(&before).for_each(|(a, b)| *a += b);
+    assert_close("weighted gradient", &dv.download(gpu).unwrap(), &want_dv, 1e-6, 1e-5);
+}

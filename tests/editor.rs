@@ -82,6 +82,9 @@ fn every_term(v: &[f32], h: &[f32]) -> Cost {
         },
     ];
     let content: Vec<f32> = h.iter().map(|x| x * 0.5).collect();
+    // Known values near the motion, a third of them lost (weight 0) and the rest weighted unevenly.
+    let known: Vec<f32> = v.iter().zip(seeded(v.len(), 9)).map(|(x, n)| x + 0.2 * n).collect();
+    let weights: Vec<f32> = seeded(v.len(), 10).iter().map(|&x| if x < -0.33 { 0.0 } else { 1.0 + x }).collect();
     let half = FRAMES / 2;
     let style =
         manifold_core::reference::gram::forward(GramScale::PerFrame, 1, HIDDEN, half, &seeded(HIDDEN * half, 8));
@@ -93,6 +96,7 @@ fn every_term(v: &[f32], h: &[f32]) -> Cost {
             (0.3, Term::Pins(pins)),
             (1.5, Term::Content { hidden: content }),
             (0.2, Term::Style { gram: style, scale: GramScale::PerFrame }),
+            (0.7, Term::Known { target: known, weights }),
         ],
     }
 }
@@ -112,7 +116,7 @@ fn editor_gradient_matches_finite_differences_and_the_gpu() {
 
     let graph =
         EditGraph::new(gpu, &decoder.fold(), Statistics { mean: &mean, std: &std }, &h, FRAMES, &c, EDIT_ADAM).unwrap();
-    assert_eq!(graph.term_names(), ["foot_sliding", "bone_lengths", "trajectory", "pins", "content", "style"]);
+    assert_eq!(graph.term_names(), ["foot_sliding", "bone_lengths", "trajectory", "pins", "content", "style", "known"]);
     assert_close("cost terms on the GPU", &graph.cost(gpu).unwrap(), &values, 1e-4, 1e-3);
     let scale = dh.iter().fold(0.0f32, |m, x| m.max(x.abs()));
     assert_close("dCost/dH on the GPU", &graph.gradient(gpu).unwrap(), &dh, 1e-4 * scale, 2e-3);

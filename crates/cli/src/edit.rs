@@ -157,6 +157,89 @@ fn within(pin: &Pin, range: &std::ops::Range<usize>, path: &[(f32, Vec3)]) -> Op
     Some(Pin { first: first - range.start, last: last - range.start, target, ..*pin })
 }
 
+/// A clip edited in chunks: its projection, the edit, and each term's value before and after
+/// (weighted by each chunk's share of the clip; the chunks that hold pins have one term more).
+pub struct Edited {
+    pub projected: Vec<f32>,
+    pub edited: Vec<f32>,
+    pub names: Vec<&'static str>,
+    pub before: Vec<f32>,
+    pub after: Vec<f32>,
+    pub seconds: f64,
+    pub chunks: usize,
+}
+
+/// Projects `data` (frame-major features) onto the manifold and edits it for `iterations`: its own
+/// contacts still, bones at `lengths`, its own trajectory, and `pins`; in chunks of at most `max`
+/// frames, blended where they overlap. The label channels come back as the input's.
+pub fn edit_features(
+    gpu: &Gpu,
+    model: &Manifold,
+    decoder: &manifold_editor::decoder::Folded,
+    data: &[f32],
+    pins: &[Pin],
+    lengths: &[f32],
+    iterations: usize,
+    max: usize,
+) -> anyhow::Result<Edited> {
+    let frames = data.len() / CHANNELS;
+    let chunks = chunks::plan(frames, max, OVERLAP.min(max / 4))?;
+    let path = root_path(data);
+    let (mut names, mut before, mut after): (Vec<&str>, Vec<f32>, Vec<f32>) = Default::default();
+    let (mut projected, mut edited) = (Vec::new(), Vec::new());
+    let clock = std::time::Instant::now();
+    for range in &chunks {
+        let part = &data[range.start * CHANNELS..range.end * CHANNELS];
+        let (hidden, padded) = model.encode(gpu, part)?;
+        let mut terms = vec![
+            Term::FootSliding { contacts: cost::channels(part, layout::CONTACTS, padded) },
+            Term::BoneLengths { lengths: lengths.to_vec() },
+            Term::Trajectory { target: cost::channels(part, layout::ROOT_MOTION, padded) },
+        ];
+        let local: Vec<Pin> = pins.iter().filter_map(|pin| within(pin, range, &path)).collect();
+        if !local.is_empty() {
+            terms.push(Term::Pins(local));
+        }
+        let (mean, std) = (&model.checkpoint.mean, &model.checkpoint.std);
+        let cost = Cost::of(terms, model.quirks());
+        let mut graph = EditGraph::new(gpu, decoder, Statistics { mean, std }, &hidden, padded, &cost, EDIT_ADAM)?;
+        if graph.term_names().len() > names.len() {
+            names = graph.term_names().to_vec();
+            before.resize(names.len(), 0.0);
+            after.resize(names.len(), 0.0);
+        }
+        let share = range.len() as f32 / frames as f32;
+        graph.cost(gpu)?.iter().zip(&mut before).for_each(|(v, sum)| *sum += share * v);
+        let mut motion = graph.motion(gpu)?;
+        motion.truncate(range.len() * CHANNELS);
+        projected.push(motion);
+        graph.run(gpu, iterations, 0)?;
+        graph.cost(gpu)?.iter().zip(&mut after).for_each(|(v, sum)| *sum += share * v);
+        let mut motion = graph.motion(gpu)?;
+        motion.truncate(range.len() * CHANNELS);
+        edited.push(motion);
+    }
+    let seconds = clock.elapsed().as_secs_f64();
+    let keep_labels = |mut out: Vec<f32>| {
+        for t in 0..frames {
+            out[t * CHANNELS..][layout::REFERENCE].fill(0.0);
+            for c in layout::CONTACTS {
+                out[t * CHANNELS + c] = data[t * CHANNELS + c];
+            }
+        }
+        out
+    };
+    Ok(Edited {
+        projected: keep_labels(chunks::blend(frames, CHANNELS, &chunks, &projected)?),
+        edited: keep_labels(chunks::blend(frames, CHANNELS, &chunks, &edited)?),
+        names,
+        before,
+        after,
+        seconds,
+        chunks: chunks.len(),
+    })
+}
+
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let gpu = Gpu::new()?;
     let model = Manifold::load(&gpu, &args.model)?;
@@ -169,58 +252,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         None => Vec::new(),
     };
     let max = args.chunk_frames.unwrap_or_else(|| EditGraph::max_frames(&gpu, model.model.config.hidden));
-    let chunks = chunks::plan(frames, max, OVERLAP.min(max / 4))?;
-    let path = root_path(&f.data);
     let lengths = cost::measured_lengths(&f.data);
-    // Each term's value before and after, weighted by its chunk's share of the clip; the chunks that
-    // hold pins have one term more.
-    let (mut names, mut before_terms, mut after_terms): (Vec<&str>, Vec<f32>, Vec<f32>) = Default::default();
-    let (mut projected, mut edited) = (Vec::new(), Vec::new());
-    let clock = std::time::Instant::now();
-    for range in &chunks {
-        let part = &f.data[range.start * CHANNELS..range.end * CHANNELS];
-        let (hidden, padded) = model.encode(&gpu, part)?;
-        let mut terms = vec![
-            Term::FootSliding { contacts: cost::channels(part, layout::CONTACTS, padded) },
-            Term::BoneLengths { lengths: lengths.clone() },
-            Term::Trajectory { target: cost::channels(part, layout::ROOT_MOTION, padded) },
-        ];
-        let local: Vec<Pin> = pins.iter().filter_map(|r| within(&r.pin, range, &path)).collect();
-        if !local.is_empty() {
-            terms.push(Term::Pins(local));
-        }
-        let (mean, std) = (&model.checkpoint.mean, &model.checkpoint.std);
-        let cost = Cost::of(terms, model.quirks());
-        let mut graph = EditGraph::new(&gpu, &decoder, Statistics { mean, std }, &hidden, padded, &cost, EDIT_ADAM)?;
-        if graph.term_names().len() > names.len() {
-            names = graph.term_names().to_vec();
-            before_terms.resize(names.len(), 0.0);
-            after_terms.resize(names.len(), 0.0);
-        }
-        let share = range.len() as f32 / frames as f32;
-        graph.cost(&gpu)?.iter().zip(&mut before_terms).for_each(|(v, sum)| *sum += share * v);
-        let mut motion = graph.motion(&gpu)?;
-        motion.truncate(range.len() * CHANNELS);
-        projected.push(motion);
-        graph.run(&gpu, args.iterations, 0)?;
-        graph.cost(&gpu)?.iter().zip(&mut after_terms).for_each(|(v, sum)| *sum += share * v);
-        let mut motion = graph.motion(&gpu)?;
-        motion.truncate(range.len() * CHANNELS);
-        edited.push(motion);
-    }
-    let seconds = clock.elapsed().as_secs_f64();
-    let projected = chunks::blend(frames, CHANNELS, &chunks, &projected)?;
-    let edited = chunks::blend(frames, CHANNELS, &chunks, &edited)?;
-    let keep_labels = |mut data: Vec<f32>| {
-        for t in 0..frames {
-            data[t * CHANNELS..][layout::REFERENCE].fill(0.0);
-            for c in layout::CONTACTS {
-                data[t * CHANNELS + c] = f.data[t * CHANNELS + c];
-            }
-        }
-        data
-    };
-    let (projected, edited) = (keep_labels(projected), keep_labels(edited));
+    let raw: Vec<Pin> = pins.iter().map(|r| r.pin).collect();
+    let Edited { projected, edited, names, before: before_terms, after: after_terms, seconds, chunks } =
+        edit_features(&gpu, &model, &decoder, &f.data, &raw, &lengths, args.iterations, max)?;
 
     let target = Target::of(&clip.source.skeleton, &clip.binding);
     let motion = clip::to_motion(&edited, f.frame_time, f.placement, &target)?;
@@ -236,7 +271,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "frames": frames,
         "iterations": args.iterations,
         "edit_seconds": seconds,
-        "chunks": chunks.len(),
+        "chunks": chunks,
         "terms": names.iter().zip(before_terms.iter().zip(&after_terms))
             .map(|(n, (b, a))| (n.to_string(), serde_json::json!({"before": b, "after": a})))
             .collect::<serde_json::Map<_, _>>(),
@@ -280,5 +315,104 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     for (r, (mean, max)) in pins.iter().zip(&distances) {
         println!("  pin {:<9} {:.3} mean, {:.3} max from its target (file units)", r.spec.joint, mean, max);
     }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct FixArgs {
+    /// A broken capture: noisy, a joint missing, or held frames (a low frame rate).
+    input: PathBuf,
+    /// A 2016 CAE checkpoint (from `train cae` or `import-holden`).
+    #[arg(long)]
+    model: PathBuf,
+    /// The fixed clip, on the input's own skeleton.
+    #[arg(long)]
+    out: PathBuf,
+    /// Iterations of the constraint pass after the projection.
+    #[arg(long, default_value_t = 50)]
+    iterations: usize,
+    /// Joint map of the input: auto, cmu, bandai or a TOML file.
+    #[arg(long, default_value = "auto")]
+    skeleton: String,
+    /// A filmstrip PNG: input, projection, fixed.
+    #[arg(long)]
+    preview: Option<PathBuf>,
+    /// One JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// A broken capture fixed (P15 Fig. 1): projected onto the manifold, then `iterations` of the
+/// constraint pass with the input's own contacts and trajectory, and bone lengths as the projection
+/// has them on average (the input's own are what is broken).
+pub fn fix_features(
+    gpu: &Gpu,
+    model: &Manifold,
+    decoder: &manifold_editor::decoder::Folded,
+    data: &[f32],
+    iterations: usize,
+    max: usize,
+) -> anyhow::Result<Edited> {
+    let lengths = cost::measured_lengths(&model.reconstruct(gpu, data)?);
+    edit_features(gpu, model, decoder, data, &[], &lengths, iterations, max)
+}
+
+pub fn fix(args: &FixArgs) -> anyhow::Result<()> {
+    let gpu = Gpu::new()?;
+    let model = Manifold::load(&gpu, &args.model)?;
+    let decoder = Decoder::of(&gpu, &model.model)?.fold();
+    let clip = Clip::load(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
+    let f = clip.features(model.quirks());
+    let max = EditGraph::max_frames(&gpu, model.model.config.hidden);
+    let fixed = fix_features(&gpu, &model, &decoder, &f.data, args.iterations, max)?;
+    let target = Target::of(&clip.source.skeleton, &clip.binding);
+    let motion = clip::to_motion(&fixed.edited, f.frame_time, f.placement, &target)?;
+    bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    if let Some(p) = &args.preview {
+        let views: Vec<_> = [("input", &f.data), ("projected", &fixed.projected), ("fixed", &fixed.edited)]
+            .iter()
+            .map(|(name, data)| manifold_view::ViewClip::from_features(name, data, f.frame_time, f.placement))
+            .collect();
+        manifold_view::png::write(&views, manifold_view::png::Filmstrip::default(), p)?;
+    }
+    let cm = clip.binding.cm_per_unit();
+    let measure = |data: &[f32]| {
+        let e = metrics::errors(data, data);
+        serde_json::json!({
+            "foot_skate_cm": metrics::foot_skate(&f.data, data) * cm,
+            "bone_length_jitter_cm": e.bone_length * cm,
+        })
+    };
+    let json = serde_json::json!({
+        "out": args.out.display().to_string(),
+        "frames": f.frames(),
+        "iterations": args.iterations,
+        "seconds": fixed.seconds,
+        "input": measure(&f.data),
+        "projected": measure(&fixed.projected),
+        "fixed": measure(&fixed.edited),
+        "moved_from_input_cm": metrics::errors(&f.data, &fixed.edited).mpjpe * cm,
+    });
+    if args.json {
+        println!("{json}");
+        return Ok(());
+    }
+    println!(
+        "wrote {}: {} frames, projection and {} iterations in {:.2} s",
+        args.out.display(),
+        f.frames(),
+        args.iterations,
+        fixed.seconds
+    );
+    for key in ["input", "projected", "fixed"] {
+        println!(
+            "  {key:<10} foot skate {:.3} cm per contact frame",
+            json[key]["foot_skate_cm"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    println!(
+        "  moved      {:.2} cm mean joint distance from the input",
+        json["moved_from_input_cm"].as_f64().unwrap_or(f64::NAN)
+    );
     Ok(())
 }

@@ -43,6 +43,9 @@ enum Command {
     Synth(synth::Args),
     /// Edit a clip in the manifold's hidden space: no foot sliding, its bone lengths and trajectory, pinned joints.
     Edit(edit::Args),
+    /// Fix a broken capture (noise, a missing joint, held frames): project it onto the manifold, then
+    /// keep its contacts, trajectory and bone lengths.
+    Fix(edit::FixArgs),
     /// One clip's motion in another clip's style: the Gram of the hidden units, then the constraints.
     Style(style::Args),
     /// The style classifier's accuracy on a dataset's validation captures, and the share of transfers
@@ -64,6 +67,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(args) => use_model::eval(&args),
         Command::Synth(args) => synth::run(&args),
         Command::Edit(args) => edit::run(&args),
+        Command::Fix(args) => edit::fix(&args),
         Command::Style(args) => style::run(&args),
         Command::StyleEval(args) => style::eval(&args),
     };

@@ -8,6 +8,7 @@ use manifold_model::holden;
 use manifold_model::manifold::{Corruption, Manifold};
 use manifold_motion::clip::{self, Clip, MODEL_FPS, Target};
 use manifold_motion::features::{self, Placement};
+use manifold_motion::layout::CHANNELS;
 use manifold_motion::metrics::{self, Errors};
 use manifold_motion::retarget::SkeletonChoice;
 use manifold_motion::{bvh, dataset};
@@ -141,16 +142,63 @@ pub struct EvalArgs {
     /// BVH files or folders.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
+    /// With --corrupt: also fix each corrupted clip as `manifold fix` does (the projection, then the
+    /// constraint pass), and measure it beside the projection alone and a plain baseline.
+    #[arg(long, requires = "corrupt")]
+    fix: bool,
+    /// The constraint pass's iterations for --fix.
+    #[arg(long, default_value_t = 50)]
+    iterations: usize,
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
 }
 
-#[derive(Default)]
+/// The plain answer to a corruption that knows no manifold: the kept frames linearly interpolated
+/// for held frames; the mean pose for a missing joint (which is what the corruption leaves); a
+/// centred 7-frame moving average for dropout noise (unbiased, since the kept values are rescaled).
+fn baseline(corrupted: &[f32], corruption: Corruption) -> Vec<f32> {
+    let frames = corrupted.len() / CHANNELS;
+    let at = |t: usize, c: usize| corrupted[t * CHANNELS + c];
+    match corruption {
+        Corruption::MissingJoint(_) => corrupted.to_vec(),
+        // Between kept frames a and a + n, linearly; after the last kept frame, held.
+        Corruption::Stepped(n) => (0..frames)
+            .flat_map(|t| {
+                let a = t / n * n;
+                let (b, w) = if a + n < frames { (a + n, (t - a) as f32 / n as f32) } else { (a, 0.0) };
+                (0..CHANNELS).map(move |c| at(a, c) * (1.0 - w) + at(b, c) * w)
+            })
+            .collect(),
+        Corruption::Dropout(_) => (0..frames)
+            .flat_map(|t| {
+                let (lo, hi) = (t.saturating_sub(3), (t + 4).min(frames));
+                (0..CHANNELS).map(move |c| (lo..hi).map(|u| at(u, c)).sum::<f32>() / (hi - lo) as f32)
+            })
+            .collect(),
+    }
+}
+
+/// The mean distance of one joint between two clips, root-local.
+fn joint_error(reference: &[f32], test: &[f32], joint: usize) -> f64 {
+    let frames = (reference.len() / CHANNELS).min(test.len() / CHANNELS);
+    let range = manifold_motion::layout::joint(joint);
+    let sum: f64 = (0..frames)
+        .map(|t| {
+            let (a, b) = (&reference[t * CHANNELS..][range.clone()], &test[t * CHANNELS..][range.clone()]);
+            a.iter().zip(b).map(|(x, y)| f64::from(x - y).powi(2)).sum::<f64>().sqrt()
+        })
+        .sum();
+    sum / frames.max(1) as f64
+}
+
+#[derive(Default, Clone)]
 struct Sum {
     frames: f64,
     errors: Errors,
     input_skate: f64,
+    /// The missing joint's own error, cm, frame-weighted.
+    joint: f64,
     /// The published skating ratio (GMD), input and output, frame-weighted.
     ratio_input: f64,
     ratio: f64,
@@ -182,10 +230,20 @@ impl Sum {
     }
 }
 
+/// The ways a corrupted clip is measured, in the order `eval` reports them.
+const METHODS: [&str; 4] = ["corrupted", "baseline", "projected", "fixed"];
+
 pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     let (gpu, model, corruption, choice) = args.using.open()?;
     let files = dataset::collect_inputs(&args.inputs)?;
+    let fixing = if args.fix {
+        let decoder = manifold_editor::Decoder::of(&gpu, &model.model)?.fold();
+        Some((decoder, manifold_editor::EditGraph::max_frames(&gpu, model.model.config.hidden)))
+    } else {
+        None
+    };
     let (mut clean, mut corrupted, mut projected) = (Sum::default(), Sum::default(), Sum::default());
+    let mut methods: Vec<Sum> = vec![Sum::default(); METHODS.len()];
     let mut frames = 0usize;
     let mut clips = 0usize;
     for (i, path) in files.iter().enumerate() {
@@ -209,8 +267,22 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         clean.ratio += ratio(&output) * n as f64;
         if let Some(c) = corruption {
             let bad = model.corrupt(&f.data, c, args.using.seed.wrapping_add(i as u64));
+            let back = model.reconstruct(&gpu, &bad)?;
             corrupted.add(metrics::errors(&f.data, &bad), input_skate, n, cm);
-            projected.add(metrics::errors(&f.data, &model.reconstruct(&gpu, &bad)?), input_skate, n, cm);
+            projected.add(metrics::errors(&f.data, &back), input_skate, n, cm);
+            let mut outputs = vec![Some(bad.clone()), Some(baseline(&bad, c)), Some(back), None];
+            if let Some((decoder, max)) = &fixing {
+                outputs[3] =
+                    Some(crate::edit::fix_features(&gpu, &model, decoder, &bad, args.iterations, *max)?.edited);
+            }
+            for (sum, out) in methods.iter_mut().zip(&outputs) {
+                if let Some(out) = out {
+                    sum.add(metrics::errors(&f.data, out), input_skate, n, cm);
+                    if let Corruption::MissingJoint(j) = c {
+                        sum.joint += joint_error(&f.data, out, j) * cm * n as f64;
+                    }
+                }
+            }
         }
         frames += n;
         clips += 1;
@@ -244,6 +316,23 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         if let (Some(a), Some(b)) = (json.as_object_mut(), extra.as_object()) {
             a.extend(b.clone());
         }
+        let table: serde_json::Map<String, serde_json::Value> = METHODS
+            .iter()
+            .zip(&methods)
+            .filter(|(_, sum)| sum.frames > 0.0)
+            .map(|(name, sum)| {
+                let (e, _) = sum.mean();
+                let mut row = serde_json::json!({
+                    "mpjpe_cm": e.mpjpe, "mpjpe_world_cm": e.mpjpe_world,
+                    "foot_skate_cm_per_frame": e.foot_skate, "bone_length_error_cm": e.bone_length,
+                });
+                if matches!(corruption, Some(Corruption::MissingJoint(_))) {
+                    row["joint_error_cm"] = (sum.joint / sum.frames).into();
+                }
+                (name.to_string(), row)
+            })
+            .collect();
+        json["methods"] = table.into();
     }
     if args.json {
         println!("{json}");
@@ -263,6 +352,25 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
                 p.mpjpe,
                 c.mpjpe / p.mpjpe.max(1e-9)
             );
+            println!(
+                "  {:<12} {:>10} {:>10} {:>12} {:>10} {:>10}",
+                "", "local cm", "world cm", "skate cm/f", "bones cm", "joint cm"
+            );
+            for name in METHODS {
+                let row = &json["methods"][name];
+                if row.is_null() {
+                    continue;
+                }
+                let v = |key: &str| row[key].as_f64().map_or("".into(), |v| format!("{v:.3}"));
+                println!(
+                    "  {name:<12} {:>10} {:>10} {:>12} {:>10} {:>10}",
+                    v("mpjpe_cm"),
+                    v("mpjpe_world_cm"),
+                    v("foot_skate_cm_per_frame"),
+                    v("bone_length_error_cm"),
+                    v("joint_error_cm")
+                );
+            }
         }
     }
     Ok(())

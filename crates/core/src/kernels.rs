@@ -260,10 +260,10 @@ impl Kernel {
             BiasForward => &[(0, Uniform), (1, ReadWrite), (2, Read)],
             // params, dy, db
             BiasBackward => &[(0, Uniform), (3, Read), (4, ReadWrite)],
-            // params, x, target, partials
-            ChannelMseForward => &[(0, Uniform), (1, Read), (2, Read), (3, ReadWrite)],
-            // params, x, target, dx
-            ChannelMseBackward => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
+            // params, x, target, partials, weights
+            ChannelMseForward => &[(0, Uniform), (1, Read), (2, Read), (3, ReadWrite), (5, Read)],
+            // params, x, target, dx, weights
+            ChannelMseBackward => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite), (5, Read)],
             // params, y, scale, offset, v
             InterleaveForward => &[(0, Uniform), (1, Read), (2, Read), (3, Read), (4, ReadWrite)],
             // params, scale, dv, dy

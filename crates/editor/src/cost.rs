@@ -25,6 +25,9 @@ pub enum Term {
     Pins(Vec<Pin>),
     /// The hidden units against given ones, `mean((H − H_c)²)` (§1.11).
     Content { hidden: Vec<f32> },
+    /// The values a fix keeps: `10 · Σ w (V − target)² / Σ w` over every channel, `target` and
+    /// `weights` `(CHANNELS, frames)`; a weight of 0 marks a value the capture lost.
+    Known { target: Vec<f32>, weights: Vec<f32> },
     /// The hidden units' Gram matrix against a style's, `mean((G(H) − G_s)²)` (§1.11); `gram` is
     /// `(hidden, hidden)`, computed with the same `scale` (per frame, or the original's sum).
     Style { gram: Vec<f32>, scale: GramScale },
@@ -37,6 +40,7 @@ impl Term {
             Term::BoneLengths { .. } => "bone_lengths",
             Term::Trajectory { .. } => "trajectory",
             Term::Pins(_) => "pins",
+            Term::Known { .. } => "known",
             Term::Content { .. } => "content",
             Term::Style { .. } => "style",
         }
@@ -61,7 +65,8 @@ impl Cost {
     }
 }
 
-/// The 10 of the original's trajectory term, `10 · mean((V[66:69] − traj)²)`.
+/// The 10 of the original's trajectory term, `10 · mean((V[66:69] − traj)²)`; the known-values term
+/// takes the same factor.
 pub const TRAJECTORY_SCALE: f32 = 10.0;
 
 /// The feature channels the foot-sliding kernel reads.

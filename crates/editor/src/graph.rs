@@ -374,6 +374,35 @@ impl Recorder<'_> {
                 self.v_gradient.push(channel_mse::backward(gpu, motion, range, &t, weight, dv, !first)?);
                 self.keep.push(t);
             }
+            Term::Known { target, weights } => {
+                let t = self.upload("known values", target, v_shape)?;
+                let k = self.upload("known values' weights", weights, v_shape)?;
+                let sum = weights.iter().map(|&x| f64::from(x)).sum::<f64>() as f32;
+                let known = channel_mse::Weights { values: &k, sum };
+                let (all, weight) = (0..CHANNELS, w * TRAJECTORY_SCALE);
+                let first = self.v_gradient.is_empty();
+                self.evaluate.extend(channel_mse::forward_weighted(
+                    gpu,
+                    motion,
+                    all.clone(),
+                    &t,
+                    Some(known),
+                    weight,
+                    losses,
+                    slot,
+                )?);
+                self.v_gradient.push(channel_mse::backward_weighted(
+                    gpu,
+                    motion,
+                    all,
+                    &t,
+                    Some(known),
+                    weight,
+                    dv,
+                    !first,
+                )?);
+                self.keep.extend([t, k]);
+            }
             Term::FootSliding { contacts } => {
                 let c = self.upload("contacts", contacts, v_shape.with_channels(4))?;
                 self.clear_first()?;

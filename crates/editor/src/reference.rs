@@ -39,6 +39,11 @@ pub fn cost(
                 values.push(r::channel_mse::forward(shape, &v, range.clone(), target, w * TRAJECTORY_SCALE));
                 add(&mut dv, &r::channel_mse::backward(shape, &v, range, target, w * TRAJECTORY_SCALE));
             }
+            Term::Known { target, weights } => {
+                let (all, scale) = (0..CHANNELS, w * TRAJECTORY_SCALE);
+                values.push(r::channel_mse::forward_weighted(shape, &v, all.clone(), target, weights, scale));
+                add(&mut dv, &r::channel_mse::backward_weighted(shape, &v, all, target, weights, scale));
+            }
             Term::FootSliding { contacts } => {
                 values.push(r::foot_sliding::forward(cost::feet(), shape, &v, contacts, *w));
                 add(&mut dv, &r::foot_sliding::backward(cost::feet(), shape, &v, contacts, *w));

@@ -20,12 +20,19 @@ pub enum Corruption {
     Dropout(f32),
     /// One canonical joint's three channels set to the mean (0 once normalised).
     MissingJoint(usize),
+    /// Every N-th frame held for N frames (every channel), as the original's demo_stepped does
+    /// with N = 24: a capture at a 1/N frame rate.
+    Stepped(usize),
 }
 
 impl Corruption {
-    /// `dropout:0.5` or `missing-joint:LeftHand`.
+    /// `dropout:0.5`, `missing-joint:LeftHand` or `stepped:24`.
     pub fn parse(text: &str) -> Result<Corruption, String> {
         match text.split_once(':') {
+            Some(("stepped", n)) => match n.parse::<usize>() {
+                Ok(n) if (2..=600).contains(&n) => Ok(Corruption::Stepped(n)),
+                _ => Err(format!("`{text}`: the step must be a whole number of frames in 2..=600")),
+            },
             Some(("dropout", rate)) => match rate.parse::<f32>() {
                 Ok(r) if (0.0..1.0).contains(&r) => Ok(Corruption::Dropout(r)),
                 _ => Err(format!("`{text}`: the dropout rate must be a number in [0, 1)")),
@@ -37,7 +44,7 @@ impl Corruption {
                 .ok_or_else(|| {
                     format!("`{name}` is not a canonical joint; they are {}", canonical::NAMES[1..].join(", "))
                 }),
-            _ => Err(format!("`{text}`: expected dropout:RATE or missing-joint:JOINT")),
+            _ => Err(format!("`{text}`: expected dropout:RATE, missing-joint:JOINT or stepped:FRAMES")),
         }
     }
 }
@@ -72,14 +79,16 @@ impl Manifold {
 
     /// `features` (frames, CHANNELS) corrupted in normalised space; deterministic in `seed`.
     pub fn corrupt(&self, features: &[f32], corruption: Corruption, seed: u64) -> Vec<f32> {
+        if let Corruption::Stepped(n) = corruption {
+            let frames = features.len() / CHANNELS;
+            return (0..frames).flat_map(|t| features[(t / n * n) * CHANNELS..][..CHANNELS].iter().copied()).collect();
+        }
         let (mean, std) = (&self.checkpoint.mean, &self.checkpoint.std);
-        let mut state = seed ^ 0x9E37_79B9_7F4A_7C15;
+        // The k-th draw is SplitMix64's k-th output from the state `seed ^ γ`.
+        let (stream, mut k) = (manifold_core::Seed(seed ^ 0x9E37_79B9_7F4A_7C15), 0u64);
         let mut uniform = move || {
-            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = state;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+            k += 1;
+            (stream.derive(k - 1).0 >> 40) as f32 / (1u64 << 24) as f32
         };
         features
             .iter()
@@ -96,7 +105,7 @@ impl Manifold {
                         }
                     }
                     Corruption::MissingJoint(j) if layout::joint(j).contains(&c) => 0.0,
-                    Corruption::MissingJoint(_) => n,
+                    Corruption::MissingJoint(_) | Corruption::Stepped(_) => n,
                 };
                 n * std[c] + mean[c]
             })
