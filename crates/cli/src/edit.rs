@@ -8,7 +8,7 @@ use anyhow::{Context, bail};
 use glam::{Quat, Vec3};
 use manifold_core::Gpu;
 use manifold_core::ops::pin::{Pin, Space};
-use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, chunks, cost};
+use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, chunks, cost, fill};
 use manifold_model::manifold::Manifold;
 use manifold_motion::clip::{self, Clip, MODEL_FPS, Target};
 use manifold_motion::constraints::{self, PinSpec};
@@ -169,28 +169,41 @@ pub struct Edited {
     pub chunks: usize,
 }
 
-/// Projects `data` (frame-major features) onto the manifold and edits it for `iterations`: its own
-/// contacts still, bones at `lengths`, its own trajectory, and `pins`; in chunks of at most `max`
-/// frames, blended where they overlap. The label channels come back as the input's.
+/// What a fix keeps of a broken capture: its values and their mask (see [`manifold_editor::fill`]),
+/// frame-major.
+#[derive(Clone, Copy)]
+pub struct Known<'a> {
+    pub values: &'a [f32],
+    pub mask: &'a [f32],
+}
+
+/// Projects `data` (frame-major features) onto the manifold and edits it for `iterations`: the
+/// contacts of `labels` still (`data` itself unless given), bones at `lengths`, the trajectory of
+/// `labels`, `pins`, and the `known` values; in chunks of at most `max` frames, blended where they
+/// overlap. The contacts come back as those of `labels`.
+#[allow(clippy::too_many_arguments)]
 pub fn edit_features(
     gpu: &Gpu,
     model: &Manifold,
     decoder: &manifold_editor::decoder::Folded,
     data: &[f32],
+    labels: Option<&[f32]>,
+    known: Option<Known<'_>>,
     pins: &[Pin],
     lengths: &[f32],
     iterations: usize,
     max: usize,
 ) -> anyhow::Result<Edited> {
     let frames = data.len() / CHANNELS;
+    let labels = labels.unwrap_or(data);
     let chunks = chunks::plan(frames, max, OVERLAP.min(max / 4))?;
-    let path = root_path(data);
+    let path = root_path(labels);
     let (mut names, mut before, mut after): (Vec<&str>, Vec<f32>, Vec<f32>) = Default::default();
     let (mut projected, mut edited) = (Vec::new(), Vec::new());
     let clock = std::time::Instant::now();
     for range in &chunks {
-        let part = &data[range.start * CHANNELS..range.end * CHANNELS];
-        let (hidden, padded) = model.encode(gpu, part)?;
+        let (hidden, padded) = model.encode(gpu, &data[range.start * CHANNELS..range.end * CHANNELS])?;
+        let part = &labels[range.start * CHANNELS..range.end * CHANNELS];
         let mut terms = vec![
             Term::FootSliding { contacts: cost::channels(part, layout::CONTACTS, padded) },
             Term::BoneLengths { lengths: lengths.to_vec() },
@@ -199,6 +212,16 @@ pub fn edit_features(
         let local: Vec<Pin> = pins.iter().filter_map(|pin| within(pin, range, &path)).collect();
         if !local.is_empty() {
             terms.push(Term::Pins(local));
+        }
+        if let Some(Known { values, mask }) = known {
+            let (values, mask) = (
+                &values[range.start * CHANNELS..range.end * CHANNELS],
+                &mask[range.start * CHANNELS..range.end * CHANNELS],
+            );
+            terms.push(Term::Known {
+                target: cost::channels(values, 0..CHANNELS, padded),
+                weights: cost::channels(mask, 0..CHANNELS, padded),
+            });
         }
         let (mean, std) = (&model.checkpoint.mean, &model.checkpoint.std);
         let cost = Cost::of(terms, model.quirks());
@@ -224,7 +247,7 @@ pub fn edit_features(
         for t in 0..frames {
             out[t * CHANNELS..][layout::REFERENCE].fill(0.0);
             for c in layout::CONTACTS {
-                out[t * CHANNELS + c] = data[t * CHANNELS + c];
+                out[t * CHANNELS + c] = labels[t * CHANNELS + c];
             }
         }
         out
@@ -255,7 +278,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let lengths = cost::measured_lengths(&f.data);
     let raw: Vec<Pin> = pins.iter().map(|r| r.pin).collect();
     let Edited { projected, edited, names, before: before_terms, after: after_terms, seconds, chunks } =
-        edit_features(&gpu, &model, &decoder, &f.data, &raw, &lengths, args.iterations, max)?;
+        edit_features(&gpu, &model, &decoder, &f.data, None, None, &raw, &lengths, args.iterations, max)?;
 
     let target = Target::of(&clip.source.skeleton, &clip.binding);
     let motion = clip::to_motion(&edited, f.frame_time, f.placement, &target)?;
@@ -331,6 +354,16 @@ pub struct FixArgs {
     /// Iterations of the constraint pass after the projection.
     #[arg(long, default_value_t = 50)]
     iterations: usize,
+    /// A joint the capture lost (a canonical joint name, e.g. LeftHand): filled in from the rest of
+    /// the body. Repeat for several.
+    #[arg(long)]
+    missing_joint: Vec<String>,
+    /// The capture holds frames (a low frame rate): frames equal to the one before are filled in.
+    #[arg(long)]
+    held: bool,
+    /// The capture is noisy throughout: its contacts and trajectory are taken from its projection.
+    #[arg(long, conflicts_with_all = ["held", "missing_joint"])]
+    noisy: bool,
     /// Joint map of the input: auto, cmu, bandai or a TOML file.
     #[arg(long, default_value = "auto")]
     skeleton: String,
@@ -342,19 +375,64 @@ pub struct FixArgs {
     json: bool,
 }
 
+/// What a broken capture lost, as far as its user knows.
+#[derive(Clone, Copy)]
+pub enum Lost<'a> {
+    /// Nothing known: every value is taken as measured.
+    Nothing,
+    /// The values whose mask (frame-major) is 0: a missing joint, held frames.
+    Values(&'a [f32]),
+    /// Noise everywhere (dropout): no value, contact or trajectory is trusted as it is.
+    Noise,
+}
+
 /// A broken capture fixed (P15 Fig. 1): projected onto the manifold, then `iterations` of the
-/// constraint pass with the input's own contacts and trajectory, and bone lengths as the projection
-/// has them on average (the input's own are what is broken).
+/// constraint pass (foot sliding, bone lengths as the projection has them on average, the
+/// trajectory), the result's root motion the input's, as the original's demos copy it back.
+/// - lost values are first interpolated over (that is what the contacts and trajectory come from),
+///   the kept values are a term of the constraint pass, and they come back exactly in the result;
+/// - for noise, the contacts are the projection's and the trajectory the input's smoothed over 7
+///   frames (the projection's drifts once integrated).
 pub fn fix_features(
     gpu: &Gpu,
     model: &Manifold,
     decoder: &manifold_editor::decoder::Folded,
     data: &[f32],
+    lost: Lost<'_>,
     iterations: usize,
     max: usize,
 ) -> anyhow::Result<Edited> {
-    let lengths = cost::measured_lengths(&model.reconstruct(gpu, data)?);
-    edit_features(gpu, model, decoder, data, &[], &lengths, iterations, max)
+    let (source, labels) = match lost {
+        Lost::Nothing => (data.to_vec(), data.to_vec()),
+        Lost::Values(mask) => {
+            let filled = fill::interpolate(data, mask);
+            (filled.clone(), filled)
+        }
+        Lost::Noise => {
+            let (mut labels, smooth) = (model.reconstruct(gpu, data)?, fill::smooth(data, 3));
+            for (t, frame) in labels.chunks_mut(CHANNELS).enumerate() {
+                frame[layout::ROOT_MOTION].copy_from_slice(&smooth[t * CHANNELS..][layout::ROOT_MOTION]);
+            }
+            (data.to_vec(), labels)
+        }
+    };
+    let lengths = cost::measured_lengths(&model.reconstruct(gpu, &source)?);
+    let known = match lost {
+        Lost::Values(mask) => Some(Known { values: data, mask }),
+        _ => None,
+    };
+    let mut fixed = edit_features(gpu, model, decoder, &source, Some(&labels), known, &[], &lengths, iterations, max)?;
+    for (t, frame) in fixed.edited.chunks_mut(CHANNELS).enumerate() {
+        frame[layout::ROOT_MOTION].copy_from_slice(&labels[t * CHANNELS..][layout::ROOT_MOTION]);
+        if let Lost::Values(mask) = lost {
+            for c in 0..CHANNELS {
+                if mask[t * CHANNELS + c] > 0.5 {
+                    frame[c] = data[t * CHANNELS + c];
+                }
+            }
+        }
+    }
+    Ok(fixed)
 }
 
 pub fn fix(args: &FixArgs) -> anyhow::Result<()> {
@@ -364,7 +442,25 @@ pub fn fix(args: &FixArgs) -> anyhow::Result<()> {
     let clip = Clip::load(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
     let f = clip.features(model.quirks());
     let max = EditGraph::max_frames(&gpu, model.model.config.hidden);
-    let fixed = fix_features(&gpu, &model, &decoder, &f.data, args.iterations, max)?;
+    let missing: Vec<usize> = args
+        .missing_joint
+        .iter()
+        .map(|name| match manifold_model::manifold::Corruption::parse(&format!("missing-joint:{name}")) {
+            Ok(manifold_model::manifold::Corruption::MissingJoint(j)) => Ok(j),
+            Ok(_) => unreachable!("a missing-joint corruption"),
+            Err(e) => Err(anyhow::anyhow!("--missing-joint: {e}")),
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let mask = (args.held || !missing.is_empty()).then(|| {
+        let held = if args.held { fill::held_frames(&f.data) } else { vec![1.0; f.data.len()] };
+        fill::without_joints(held, &missing)
+    });
+    let lost = match (&mask, args.noisy) {
+        (Some(mask), _) => Lost::Values(mask),
+        (None, true) => Lost::Noise,
+        (None, false) => Lost::Nothing,
+    };
+    let fixed = fix_features(&gpu, &model, &decoder, &f.data, lost, args.iterations, max)?;
     let target = Target::of(&clip.source.skeleton, &clip.binding);
     let motion = clip::to_motion(&fixed.edited, f.frame_time, f.placement, &target)?;
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;

@@ -142,8 +142,10 @@ pub struct EvalArgs {
     /// BVH files or folders.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// With --corrupt: also fix each corrupted clip as `manifold fix` does (the projection, then the
-    /// constraint pass), and measure it beside the projection alone and a plain baseline.
+    /// With --corrupt: also fix each corrupted clip as `manifold fix` does, told which values the
+    /// corruption lost (interpolation over them, the projection, then the constraint pass with the
+    /// kept values), and measure it beside the projection alone and a plain baseline: linear
+    /// interpolation over the lost values.
     #[arg(long, requires = "corrupt")]
     fix: bool,
     /// The constraint pass's iterations for --fix.
@@ -152,31 +154,6 @@ pub struct EvalArgs {
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
-}
-
-/// The plain answer to a corruption that knows no manifold: the kept frames linearly interpolated
-/// for held frames; the mean pose for a missing joint (which is what the corruption leaves); a
-/// centred 7-frame moving average for dropout noise (unbiased, since the kept values are rescaled).
-fn baseline(corrupted: &[f32], corruption: Corruption) -> Vec<f32> {
-    let frames = corrupted.len() / CHANNELS;
-    let at = |t: usize, c: usize| corrupted[t * CHANNELS + c];
-    match corruption {
-        Corruption::MissingJoint(_) => corrupted.to_vec(),
-        // Between kept frames a and a + n, linearly; after the last kept frame, held.
-        Corruption::Stepped(n) => (0..frames)
-            .flat_map(|t| {
-                let a = t / n * n;
-                let (b, w) = if a + n < frames { (a + n, (t - a) as f32 / n as f32) } else { (a, 0.0) };
-                (0..CHANNELS).map(move |c| at(a, c) * (1.0 - w) + at(b, c) * w)
-            })
-            .collect(),
-        Corruption::Dropout(_) => (0..frames)
-            .flat_map(|t| {
-                let (lo, hi) = (t.saturating_sub(3), (t + 4).min(frames));
-                (0..CHANNELS).map(move |c| (lo..hi).map(|u| at(u, c)).sum::<f32>() / (hi - lo) as f32)
-            })
-            .collect(),
-    }
 }
 
 /// The mean distance of one joint between two clips, root-local.
@@ -266,14 +243,21 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         clean.ratio_input += ratio(&f.data) * n as f64;
         clean.ratio += ratio(&output) * n as f64;
         if let Some(c) = corruption {
-            let bad = model.corrupt(&f.data, c, args.using.seed.wrapping_add(i as u64));
+            let (bad, mask) = model.corrupt_with_mask(&f.data, c, args.using.seed.wrapping_add(i as u64));
             let back = model.reconstruct(&gpu, &bad)?;
             corrupted.add(metrics::errors(&f.data, &bad), input_skate, n, cm);
             projected.add(metrics::errors(&f.data, &back), input_skate, n, cm);
-            let mut outputs = vec![Some(bad.clone()), Some(baseline(&bad, c)), Some(back), None];
+            // The plain baseline knows what the fix knows. Lost values: interpolated over (the kept
+            // frames for held ones, the mean pose for a missing joint). Dropout noise, whose kept
+            // values are rescaled too: a centred 7-frame moving average.
+            let (plain, lost) = match c {
+                Corruption::Dropout(_) => (manifold_editor::fill::smooth(&bad, 3), crate::edit::Lost::Noise),
+                _ => (manifold_editor::fill::interpolate(&bad, &mask), crate::edit::Lost::Values(&mask)),
+            };
+            let mut outputs = vec![Some(bad.clone()), Some(plain), Some(back), None];
             if let Some((decoder, max)) = &fixing {
-                outputs[3] =
-                    Some(crate::edit::fix_features(&gpu, &model, decoder, &bad, args.iterations, *max)?.edited);
+                let fixed = crate::edit::fix_features(&gpu, &model, decoder, &bad, lost, args.iterations, *max)?;
+                outputs[3] = Some(fixed.edited);
             }
             for (sum, out) in methods.iter_mut().zip(&outputs) {
                 if let Some(out) = out {

@@ -11,6 +11,7 @@
 //! | the GPU graph: decode, gradients, Adam on H, in few submits | [`graph`] |
 //! | the same cost and gradient from the engine's CPU references | [`reference`] |
 //! | clips longer than one pass: overlapping chunks, blended seams | [`chunks`] |
+//! | what a broken capture still knows, and plain interpolation over its gaps | [`fill`] |
 //! | synthesis from a trajectory: Γ, F(ω, τ), Υ, the decoder, the edit | [`synthesis`] |
 //! | style transfer (two passes) and the nearest-centroid style classifier | [`style`] |
 //!
@@ -25,6 +26,7 @@ pub mod chunks;
 pub mod cost;
 pub mod decoder;
 pub mod error;
+pub mod fill;
 pub mod graph;
 pub mod reference;
 pub mod style;

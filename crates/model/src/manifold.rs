@@ -79,10 +79,18 @@ impl Manifold {
 
     /// `features` (frames, CHANNELS) corrupted in normalised space; deterministic in `seed`.
     pub fn corrupt(&self, features: &[f32], corruption: Corruption, seed: u64) -> Vec<f32> {
+        self.corrupt_with_mask(features, corruption, seed).0
+    }
+
+    /// The corrupted features and the mask of the values that survived (1) or were lost (0).
+    pub fn corrupt_with_mask(&self, features: &[f32], corruption: Corruption, seed: u64) -> (Vec<f32>, Vec<f32>) {
+        let frames = features.len() / CHANNELS;
         if let Corruption::Stepped(n) = corruption {
-            let frames = features.len() / CHANNELS;
-            return (0..frames).flat_map(|t| features[(t / n * n) * CHANNELS..][..CHANNELS].iter().copied()).collect();
+            let held = (0..frames).flat_map(|t| features[(t / n * n) * CHANNELS..][..CHANNELS].iter().copied());
+            let mask = (0..frames).flat_map(|t| std::iter::repeat_n(if t % n == 0 { 1.0 } else { 0.0 }, CHANNELS));
+            return (held.collect(), mask.collect());
         }
+        let mut mask = vec![1.0f32; features.len()];
         let (mean, std) = (&self.checkpoint.mean, &self.checkpoint.std);
         // The k-th draw is SplitMix64's k-th output from the state `seed ^ γ`.
         let (stream, mut k) = (manifold_core::Seed(seed ^ 0x9E37_79B9_7F4A_7C15), 0u64);
@@ -90,26 +98,29 @@ impl Manifold {
             k += 1;
             (stream.derive(k - 1).0 >> 40) as f32 / (1u64 << 24) as f32
         };
-        features
+        let corrupted = features
             .iter()
             .enumerate()
             .map(|(i, &x)| {
                 let c = i % CHANNELS;
                 let n = (x - mean[c]) / std[c];
-                let n = match corruption {
-                    Corruption::Dropout(rate) => {
-                        if uniform() < rate {
-                            0.0
-                        } else {
-                            n / (1.0 - rate)
-                        }
-                    }
-                    Corruption::MissingJoint(j) if layout::joint(j).contains(&c) => 0.0,
-                    Corruption::MissingJoint(_) | Corruption::Stepped(_) => n,
+                let lost = match corruption {
+                    Corruption::Dropout(rate) => uniform() < rate,
+                    Corruption::MissingJoint(j) => layout::joint(j).contains(&c),
+                    Corruption::Stepped(_) => false,
                 };
+                let n = match corruption {
+                    _ if lost => 0.0,
+                    Corruption::Dropout(rate) => n / (1.0 - rate),
+                    _ => n,
+                };
+                if lost {
+                    mask[i] = 0.0;
+                }
                 n * std[c] + mean[c]
             })
-            .collect()
+            .collect();
+        (corrupted, mask)
     }
 
     /// `features` (frames, CHANNELS) normalised, channel-major `(CHANNELS, padded)`, with `padded` the
