@@ -41,7 +41,7 @@ pub struct Transferring {
     #[arg(long)]
     model: PathBuf,
     /// w: the style term weighs w / (1 + w) and the content term 1 / (1 + w).
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     style_weight: f32,
     /// Iterations of the style pass.
     #[arg(long, default_value_t = 250)]
@@ -308,13 +308,17 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         (chosen.iter().filter(|(want, got)| want == got).count(), chosen.len())
     };
 
-    // Transfers: each content type's first normal validation capture into every other style, the
-    // style taken from that content type's first validation capture of it.
+    // Transfers: each content type's first normal capture into every other style, the style taken
+    // from that content type's first capture of it; validation captures first, a training capture
+    // where the validation files have none (the JSON says which).
+    let labelled: Vec<usize> = (0..data.files.len()).filter(|&i| labels[i].is_some()).collect();
     let first = |content: &str, style: &str| {
-        validation.iter().copied().find(|&i| labels[i].as_ref().is_some_and(|(c, s)| c == content && s == style))
+        let of = |i: &usize| labels[*i].as_ref().is_some_and(|(c, s)| c == content && s == style);
+        let valid = validation.iter().copied().find(|i| of(i));
+        valid.or_else(|| labelled.iter().copied().find(|i| of(i)))
     };
     let mut contents: Vec<String> =
-        validation.iter().filter_map(|&i| labels[i].as_ref().map(|(c, _)| c.clone())).collect();
+        labelled.iter().filter_map(|&i| labels[i].as_ref().map(|(c, _)| c.clone())).collect();
     contents.sort();
     contents.dedup();
     let mut pairs = Vec::new();
@@ -322,6 +326,13 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         for target in centroids.labels.iter().filter(|s| *s != "normal") {
             if let (Some(c), Some(s)) = (first(content, "normal"), first(content, target)) {
                 pairs.push((content.clone(), target.clone(), c, s));
+            }
+        }
+    }
+    for &(_, _, c, s) in &pairs {
+        for i in [c, s] {
+            if let std::collections::btree_map::Entry::Vacant(e) = loaded.entry(i) {
+                e.insert(clip_features(i)?);
             }
         }
     }
@@ -336,6 +347,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let mut json = measured(&transfer, cf, clip.binding.cm_per_unit());
         json["content"] = data.files[*c].path.clone().into();
         json["style"] = data.files[*s].path.clone().into();
+        json["content_validation"] = data.files[*c].validation.into();
+        json["style_validation"] = data.files[*s].validation.into();
         json["target"] = target.clone().into();
         json["classified"] = got.clone().into();
         json["content_classified"] = classify(&cf.data)?.into();

@@ -1,0 +1,199 @@
+//! The manifold's other uses as a user runs them, on real captures through the released CAE:
+//! `manifold style` (both passes), `manifold fix` and `eval --corrupt … --fix` against a plain
+//! baseline, and what a broken capture still knows (`fill`).
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use manifold_editor::fill;
+use manifold_motion::layout::{self, CHANNELS};
+
+#[path = "support/shared.rs"]
+mod shared;
+
+#[path = "support/cli.rs"]
+mod cli;
+use cli::{manifold, scratch, text};
+
+/// The released CAE as a checkpoint, imported once per run; `None` without the shared data.
+fn released(test: &str) -> Option<&'static Path> {
+    static MODEL: OnceLock<Option<PathBuf>> = OnceLock::new();
+    let network = shared::shared_file(test, "data/holden-release/network_core.npz")?;
+    let model = MODEL.get_or_init(|| {
+        let preprocess = network.with_file_name("preprocess_core.npz");
+        let out = scratch("released").join("cae.safetensors");
+        let run = manifold(&["import-holden", s(&network), s(&preprocess), "--out", s(&out)]);
+        assert!(run.status.success(), "import-holden: {}", text(&run.stderr));
+        Some(out)
+    });
+    model.as_deref()
+}
+
+fn s(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+fn json(bytes: &[u8]) -> serde_json::Value {
+    serde_json::from_slice(bytes).unwrap_or_else(|e| panic!("not JSON ({e}): {}", text(bytes)))
+}
+
+#[test]
+fn interpolation_fills_only_what_was_lost() {
+    let frames = 9;
+    let data: Vec<f32> = (0..frames * CHANNELS).map(|i| (i / CHANNELS) as f32 * 2.0 + (i % CHANNELS) as f32).collect();
+    // Frames 1..=3 and 8 lost in channel 5; channel 6 lost everywhere; frame 0 lost in channel 7.
+    let mut mask = vec![1.0f32; data.len()];
+    for t in [1, 2, 3, 8] {
+        mask[t * CHANNELS + 5] = 0.0;
+    }
+    (0..frames).for_each(|t| mask[t * CHANNELS + 6] = 0.0);
+    mask[7] = 0.0;
+    let mut broken = data.clone();
+    for (v, m) in broken.iter_mut().zip(&mask) {
+        if *m == 0.0 {
+            *v = -100.0;
+        }
+    }
+    let out = fill::interpolate(&broken, &mask);
+    let at = |t: usize, c: usize| out[t * CHANNELS + c];
+    // Channel 5 is linear in t, so interpolation between frames 0 and 4 gives it back exactly.
+    for t in 1..=3 {
+        assert_eq!(at(t, 5), data[t * CHANNELS + 5], "frame {t}");
+    }
+    assert_eq!(at(8, 5), data[7 * CHANNELS + 5], "held from the last known frame");
+    assert_eq!(at(0, 7), data[CHANNELS + 7], "held from the first known frame");
+    assert!((0..frames).all(|t| at(t, 6) == -100.0), "a channel with nothing known keeps what it has");
+    let kept = (0..data.len()).filter(|&i| mask[i] == 1.0);
+    assert!(kept.clone().all(|i| out[i] == broken[i]), "a known value is never changed");
+
+    // Held frames: a frame equal to the one before is lost; the first never is.
+    let held: Vec<f32> = (0..frames).flat_map(|t| data[(t / 3 * 3) * CHANNELS..][..CHANNELS].to_vec()).collect();
+    let mask = fill::held_frames(&held);
+    let lost: Vec<usize> = (0..frames).filter(|&t| mask[t * CHANNELS] == 0.0).collect();
+    assert_eq!(lost, [1, 2, 4, 5, 7, 8]);
+    let joint = fill::without_joints(vec![1.0; data.len()], &[3]);
+    assert_eq!(joint.iter().filter(|&&m| m == 0.0).count(), 3 * frames);
+    assert!((0..frames).all(|t| joint[t * CHANNELS..][layout::joint(3)].iter().all(|&m| m == 0.0)));
+}
+
+/// `eval --corrupt … --fix` on two held-out captures: for held frames and a missing joint, the fix
+/// (told what was lost) beats the projection alone and the plain baseline (interpolation over the
+/// lost values) on joint error, and fills the missing joint far better than its mean position.
+#[test]
+fn fixing_beats_the_plain_baseline_on_held_frames_and_a_missing_joint() {
+    let test = "fixing::fixing_beats_the_plain_baseline_on_held_frames_and_a_missing_joint";
+    let Some(model) = released(test) else { return };
+    let folder = shared::shared_dir(test, "data/bandai-namco-2").unwrap();
+    let dir = scratch("fix-eval");
+    for name in ["dataset-2_walk_normal_001", "dataset-2_run_elderly_003"] {
+        std::os::unix::fs::symlink(folder.join(format!("{name}.bvh")), dir.join(format!("{name}.bvh"))).unwrap();
+    }
+    for corruption in ["stepped:12", "missing-joint:LeftHand"] {
+        let run = manifold(&["eval", "--model", s(model), "--corrupt", corruption, "--fix", "--json", s(&dir)]);
+        assert!(run.status.success(), "{corruption}: {}", text(&run.stderr));
+        let m = &json(&run.stdout)["methods"];
+        let e = |method: &str, key: &str| m[method][key].as_f64().unwrap_or_else(|| panic!("{method}.{key}: {m}"));
+        eprintln!("{corruption}: {m}");
+        for other in ["corrupted", "baseline", "projected"] {
+            assert!(e("fixed", "mpjpe_cm") < e(other, "mpjpe_cm"), "{corruption}: fixed against {other}: {m}");
+        }
+        if corruption.starts_with("missing") {
+            assert!(e("fixed", "joint_error_cm") < 0.5 * e("baseline", "joint_error_cm"), "{m}");
+        }
+    }
+}
+
+/// `manifold style` on two real captures: the result's Gram is nearer the style's than the
+/// content's own is, its hidden units nearer the content's than the style clip's are, its feet do
+/// not skate, and the same command writes the same bytes.
+#[test]
+fn style_moves_towards_the_style_keeps_the_content_and_repeats_bit_for_bit() {
+    let test = "fixing::style_moves_towards_the_style_keeps_the_content_and_repeats_bit_for_bit";
+    let Some(model) = released(test) else { return };
+    let folder = shared::shared_dir(test, "data/bandai-namco-2").unwrap();
+    let (content, style) =
+        (folder.join("dataset-2_walk_normal_001.bvh"), folder.join("dataset-2_walk_elderly_002.bvh"));
+    let dir = scratch("style");
+    let out = |k: usize| dir.join(format!("out{k}.bvh"));
+    let run = |k: usize| {
+        let out = out(k);
+        let args = [
+            "style",
+            "--content",
+            s(&content),
+            "--style",
+            s(&style),
+            "--model",
+            s(model),
+            "--out",
+            s(&out),
+            "--iterations",
+            "40",
+            "--constraint-iterations",
+            "30",
+            "--json",
+        ];
+        let run = manifold(&args);
+        assert!(run.status.success(), "style: {}", text(&run.stderr));
+        json(&run.stdout)
+    };
+    let j = run(0);
+    eprintln!("style: {j}");
+    let n = |key: &str| j[key].as_f64().unwrap_or_else(|| panic!("{key}: {j}"));
+    assert!(n("gram_distance_to_style") < 0.8 * n("content_gram_distance_to_style"), "{j}");
+    assert!(n("content_distance") < n("style_clip_content_distance"), "{j}");
+    assert!(n("foot_skate_cm") < 0.3, "{j}");
+    manifold_motion::bvh::read(&out(0)).expect("our reader reads what style wrote");
+    run(1);
+    assert_eq!(std::fs::read(out(0)).unwrap(), std::fs::read(out(1)).unwrap(), "the same command, other bytes");
+
+    // Errors name what is wrong.
+    let bad = manifold(&[
+        "style",
+        "--content",
+        s(&content),
+        "--style",
+        "nowhere.bvh",
+        "--model",
+        s(model),
+        "--out",
+        s(&out(2)),
+    ]);
+    assert!(!bad.status.success() && text(&bad.stderr).contains("nowhere.bvh"), "{}", text(&bad.stderr));
+    let bad = manifold(&[
+        "style",
+        "--content",
+        s(&content),
+        "--style",
+        s(&style),
+        "--model",
+        s(model),
+        "--out",
+        s(&out(2)),
+        "--style-weight",
+        "-1",
+    ]);
+    assert!(!bad.status.success() && text(&bad.stderr).contains("--style-weight"), "{}", text(&bad.stderr));
+}
+
+/// `manifold fix --missing-joint` writes a clip whose other joints are the input's and repeats.
+#[test]
+fn fix_fills_a_missing_joint_and_repeats_bit_for_bit() {
+    let test = "fixing::fix_fills_a_missing_joint_and_repeats_bit_for_bit";
+    let Some(model) = released(test) else { return };
+    let input = shared::shared_file(test, "data/bandai-namco-2/dataset-2_run_normal_002.bvh").unwrap();
+    let dir = scratch("fix");
+    let out = |k: usize| dir.join(format!("fixed{k}.bvh"));
+    for k in 0..2 {
+        let out = out(k);
+        let args = ["fix", s(&input), "--model", s(model), "--out", s(&out), "--missing-joint", "LeftHand", "--json"];
+        let run = manifold(&args);
+        assert!(run.status.success(), "fix: {}", text(&run.stderr));
+        let j = json(&run.stdout);
+        assert!(j["fixed"]["foot_skate_cm"].as_f64().unwrap() < 0.5, "{j}");
+    }
+    assert_eq!(std::fs::read(out(0)).unwrap(), std::fs::read(out(1)).unwrap());
+    manifold_motion::bvh::read(&out(0)).expect("our reader reads what fix wrote");
+    let bad = manifold(&["fix", s(&input), "--model", s(model), "--out", s(&out(2)), "--missing-joint", "Tail"]);
+    assert!(!bad.status.success() && text(&bad.stderr).contains("Tail"), "{}", text(&bad.stderr));
+}
