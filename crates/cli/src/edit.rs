@@ -387,8 +387,9 @@ pub enum Lost<'a> {
 }
 
 /// A broken capture fixed (P15 Fig. 1): projected onto the manifold, then `iterations` of the
-/// constraint pass (foot sliding, bone lengths as the projection has them on average, the
-/// trajectory), the result's root motion the input's, as the original's demos copy it back.
+/// constraint pass (foot sliding, bone lengths as the frames that know both ends of a bone measure
+/// it, else as the projection has it, the trajectory), the result's root motion the input's, as the
+/// original's demos copy it back.
 /// - lost values are first interpolated over (that is what the contacts and trajectory come from),
 ///   the kept values are a term of the constraint pass, and they come back exactly in the result;
 /// - for noise, the contacts are the projection's and the trajectory the input's smoothed over 7
@@ -416,7 +417,14 @@ pub fn fix_features(
             (data.to_vec(), labels)
         }
     };
-    let lengths = cost::measured_lengths(&model.reconstruct(gpu, &source)?);
+    // Each bone as the frames that know both its ends measure it; the projection's where none do.
+    let projected = cost::measured_lengths(&model.reconstruct(gpu, &source)?);
+    let measured = match lost {
+        Lost::Values(mask) => cost::known_lengths(data, Some(mask)),
+        Lost::Nothing => cost::known_lengths(data, None),
+        Lost::Noise => vec![None; projected.len()],
+    };
+    let lengths: Vec<f32> = measured.iter().zip(&projected).map(|(m, p)| m.unwrap_or(*p)).collect();
     let known = match lost {
         Lost::Values(mask) => Some(Known { values: data, mask }),
         _ => None,

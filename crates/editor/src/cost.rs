@@ -101,17 +101,27 @@ pub fn canonical_lengths() -> Vec<f32> {
 /// Each bone's mean length over a clip's features `(frames, CHANNELS)`, per joint: the body a clip
 /// already has, for edits that should keep it.
 pub fn measured_lengths(features: &[f32]) -> Vec<f32> {
+    known_lengths(features, None).into_iter().map(|l| l.unwrap_or(0.0)).collect()
+}
+
+/// Each bone's mean length over the frames where `mask` (frame-major, as the features; none: every
+/// value) marks both of its joints known, per joint; `None` for a bone never seen whole.
+pub fn known_lengths(features: &[f32], mask: Option<&[f32]>) -> Vec<Option<f32>> {
     let frames = features.len() / layout::CHANNELS;
     let at = |t: usize, j: usize| {
         let c = t * layout::CHANNELS + layout::joint(j).start;
         glam::Vec3::new(features[c], features[c + 1], features[c + 2])
     };
+    let known =
+        |t: usize, j: usize| mask.is_none_or(|m| m[t * layout::CHANNELS..][layout::joint(j)].iter().all(|&v| v > 0.5));
     (0..JOINTS)
         .map(|j| match canonical::PARENTS[j] {
-            Some(p) if j >= 2 && frames > 0 => {
-                (0..frames).map(|t| f64::from((at(t, j) - at(t, p)).length())).sum::<f64>() as f32 / frames as f32
+            Some(p) if j >= 2 => {
+                let seen: Vec<usize> = (0..frames).filter(|&t| known(t, j) && known(t, p)).collect();
+                let sum: f64 = seen.iter().map(|&t| f64::from((at(t, j) - at(t, p)).length())).sum();
+                (!seen.is_empty()).then(|| (sum / seen.len() as f64) as f32)
             }
-            _ => 0.0,
+            _ => Some(0.0),
         })
         .collect()
 }
