@@ -197,3 +197,57 @@ fn fix_fills_a_missing_joint_and_repeats_bit_for_bit() {
     let bad = manifold(&["fix", s(&input), "--model", s(model), "--out", s(&out(2)), "--missing-joint", "Tail"]);
     assert!(!bad.status.success() && text(&bad.stderr).contains("Tail"), "{}", text(&bad.stderr));
 }
+
+#[test]
+fn blend_plans_weigh_b_as_asked() {
+    use manifold_editor::blend::Plan;
+    let mix = Plan::mix(100, 80, 0.25).unwrap();
+    assert_eq!((mix.frames(), mix.offset, mix.mixed()), (80, 0, 0..80));
+    assert!(mix.weights.iter().all(|&w| w == 0.25));
+    let t = Plan::transition(100, 50, 41, 20).unwrap();
+    assert_eq!((t.offset, t.frames(), t.mixed()), (40, 90, 41..60), "B starts on an even frame");
+    assert!(t.weights[..41].iter().all(|&w| w == 0.0) && t.weights[60..].iter().all(|&w| w == 1.0));
+    assert!(t.weights.windows(2).all(|w| w[0] <= w[1]), "the weight only rises");
+    for bad in [Plan::transition(100, 50, 90, 20), Plan::transition(100, 10, 40, 20), Plan::mix(10, 10, 1.5)] {
+        assert!(bad.is_err());
+    }
+}
+
+/// `manifold blend` on real captures, a walk into a run: the hidden-space transition skates less
+/// than the naive one and stays nearer the manifold, and the same command writes the same bytes.
+#[test]
+fn a_hidden_space_transition_skates_less_than_the_naive_one_and_repeats() {
+    let test = "fixing::a_hidden_space_transition_skates_less_than_the_naive_one_and_repeats";
+    let Some(model) = released(test) else { return };
+    let folder = shared::shared_dir(test, "data/bandai-namco-2").unwrap();
+    let (a, b) = (folder.join("dataset-2_walk_normal_001.bvh"), folder.join("dataset-2_run_normal_002.bvh"));
+    let dir = scratch("blend");
+    let run = |k: usize| {
+        let out = dir.join(format!("blend{k}.bvh"));
+        let args = [
+            "blend",
+            s(&a),
+            s(&b),
+            "--model",
+            s(model),
+            "--transition-at",
+            "200",
+            "--over",
+            "30",
+            "--out",
+            s(&out),
+            "--json",
+        ];
+        let run = manifold(&args);
+        assert!(run.status.success(), "blend: {}", text(&run.stderr));
+        (json(&run.stdout), std::fs::read(&out).unwrap())
+    };
+    let (j, bytes) = run(0);
+    eprintln!("blend: {j}");
+    let v = |method: &str, key: &str| j[method][key].as_f64().unwrap_or_else(|| panic!("{method}.{key}: {j}"));
+    assert!(v("hidden", "foot_skate_cm") < v("naive", "foot_skate_cm"), "{j}");
+    assert!(v("hidden", "distance_from_manifold_cm") < v("naive", "distance_from_manifold_cm"), "{j}");
+    assert_eq!(run(1).1, bytes, "the same command, other bytes");
+    let bad = manifold(&["blend", s(&a), s(&b), "--model", s(model), "--out", s(&dir.join("x.bvh"))]);
+    assert!(!bad.status.success() && text(&bad.stderr).contains("--transition-at"), "{}", text(&bad.stderr));
+}

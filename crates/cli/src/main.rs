@@ -1,6 +1,7 @@
 //! `manifold`: Manifold's tool for everything but training.
 
 mod bench;
+mod blend;
 mod edit;
 mod joint_map;
 mod prepare;
@@ -51,6 +52,8 @@ enum Command {
     /// The style classifier's accuracy on a dataset's validation captures, and the share of transfers
     /// it assigns to their target style.
     StyleEval(style::EvalArgs),
+    /// Mix two clips, or go from one into the other, in hidden space (beside the naive blend).
+    Blend(blend::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -70,6 +73,7 @@ fn main() -> std::process::ExitCode {
         Command::Fix(args) => edit::fix(&args),
         Command::Style(args) => style::run(&args),
         Command::StyleEval(args) => style::eval(&args),
+        Command::Blend(args) => blend::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -11,6 +11,7 @@
 //! | the GPU graph: decode, gradients, Adam on H, in few submits | [`graph`] |
 //! | the same cost and gradient from the engine's CPU references | [`reference`] |
 //! | clips longer than one pass: overlapping chunks, blended seams | [`chunks`] |
+//! | blends and transitions in hidden space, and the naive blend beside them | [`blend`] |
 //! | what a broken capture still knows, and plain interpolation over its gaps | [`fill`] |
 //! | synthesis from a trajectory: Γ, F(ω, τ), Υ, the decoder, the edit | [`synthesis`] |
 //! | style transfer (two passes) and the nearest-centroid style classifier | [`style`] |
@@ -22,6 +23,7 @@
 //! model crate owns the networks; the editor owns what is done with a decoder, and folds that
 //! decoder into the form that suits it (half the work, [`decoder`]).
 
+pub mod blend;
 pub mod chunks;
 pub mod cost;
 pub mod decoder;

@@ -1,0 +1,153 @@
+//! `manifold blend`: two clips mixed, or one turning into the other, in the manifold's hidden space,
+//! measured beside the naive blend of their features.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use manifold_core::Gpu;
+use manifold_editor::blend::{self, Plan};
+use manifold_editor::{Decoder, EditGraph};
+use manifold_model::manifold::Manifold;
+use manifold_motion::canonical::JOINTS;
+use manifold_motion::clip::{self, Clip, MODEL_FPS, Target};
+use manifold_motion::features::{self, Placement};
+use manifold_motion::retarget::SkeletonChoice;
+use manifold_motion::{bvh, metrics};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The first clip (the result is on its skeleton).
+    a: PathBuf,
+    /// The second clip.
+    b: PathBuf,
+    /// A 2016 CAE checkpoint (from `train cae` or `import-holden`).
+    #[arg(long)]
+    model: PathBuf,
+    /// Mix the two: (1 − t)·A + t·B, over the shorter clip's length.
+    #[arg(long, conflicts_with = "transition_at")]
+    t: Option<f32>,
+    /// Go from A into B: B starts at this frame of A (60 fps; rounded down to even).
+    #[arg(long)]
+    transition_at: Option<usize>,
+    /// The transition's length in frames (60 fps).
+    #[arg(long, default_value_t = 30)]
+    over: usize,
+    #[arg(long)]
+    out: PathBuf,
+    /// Iterations of the constraint pass after the hidden-space mix.
+    #[arg(long, default_value_t = 50)]
+    iterations: usize,
+    /// Also write the naive blend (the features mixed) here, to compare.
+    #[arg(long)]
+    naive_out: Option<PathBuf>,
+    /// Joint map of the inputs: auto, cmu, bandai or a TOML file.
+    #[arg(long, default_value = "auto")]
+    skeleton: String,
+    /// A filmstrip PNG: naive blend, hidden-space blend.
+    #[arg(long)]
+    preview: Option<PathBuf>,
+    /// One JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let gpu = Gpu::new()?;
+    let manifold = Manifold::load(&gpu, &args.model)?;
+    let decoder = Decoder::of(&gpu, &manifold.model)?.fold();
+    let skeleton = SkeletonChoice::parse(&args.skeleton)?;
+    let clip_a = Clip::load(&args.a, &skeleton, MODEL_FPS)?;
+    let clip_b = Clip::load(&args.b, &skeleton, MODEL_FPS)?;
+    let (a, b) = (clip_a.features(manifold.quirks()), clip_b.features(manifold.quirks()));
+    let plan = match (args.t, args.transition_at) {
+        (Some(t), None) => Plan::mix(a.frames(), b.frames(), t)?,
+        (None, Some(at)) => Plan::transition(a.frames(), b.frames(), at, args.over)?,
+        _ => bail!("give --t T to mix the clips, or --transition-at FRAME [--over N] to go from A into B"),
+    };
+    let max = EditGraph::max_frames(&gpu, manifold.model.config.hidden);
+    if plan.frames() > max {
+        bail!("the blend has {} frames; one pass holds {max} on this device: use shorter clips", plan.frames());
+    }
+    let clock = std::time::Instant::now();
+    let result = blend::hidden(&gpu, &manifold, &decoder, &a.data, &b.data, &plan, args.iterations)?;
+    let seconds = clock.elapsed().as_secs_f64();
+    let naive = blend::naive(&a.data, &b.data, &plan);
+
+    let target = Target::of(&clip_a.source.skeleton, &clip_a.binding);
+    let write = |data: &[f32], path: &PathBuf| -> anyhow::Result<()> {
+        let motion = clip::to_motion(data, a.frame_time, a.placement, &target)?;
+        bvh::write(&motion, path).with_context(|| format!("writing {}", path.display()))
+    };
+    write(&result, &args.out)?;
+    if let Some(path) = &args.naive_out {
+        write(&naive, path)?;
+    }
+    if let Some(p) = &args.preview {
+        let views: Vec<_> = [("naive", &naive), ("hidden space", &result)]
+            .iter()
+            .map(|(name, data)| manifold_view::ViewClip::from_features(name, data, a.frame_time, a.placement))
+            .collect();
+        manifold_view::png::write(&views, manifold_view::png::Filmstrip::default(), p)?;
+    }
+
+    let cm = clip_a.binding.cm_per_unit();
+    let mixed = plan.mixed();
+    let window = mixed.start.saturating_sub(3)..mixed.end + 3;
+    let world = |data: &[f32]| features::to_world(data, Placement::default(), false);
+    let measure = |data: &[f32]| -> anyhow::Result<serde_json::Value> {
+        let projection = manifold.reconstruct(&gpu, data)?;
+        Ok(serde_json::json!({
+            "foot_skate_cm": metrics::foot_skate(&result, data) * cm,
+            "bone_length_jitter_cm": metrics::errors(data, data).bone_length * cm,
+            "jerk_cm_per_frame3": blend::jerk(&world(data), JOINTS, window.clone()) * cm,
+            "distance_from_manifold_cm": metrics::errors(data, &projection).mpjpe * cm,
+        }))
+    };
+    let own = |data: &[f32]| blend::jerk(&world(data), JOINTS, 0..usize::MAX) * cm;
+    let projected_a = manifold.reconstruct(&gpu, &a.data)?;
+    let json = serde_json::json!({
+        "out": args.out.display().to_string(),
+        "frames": plan.frames(),
+        "mixed_frames": [mixed.start, mixed.end],
+        "iterations": args.iterations,
+        "seconds": seconds,
+        "hidden": measure(&result)?,
+        "naive": measure(&naive)?,
+        "jerk_a_cm_per_frame3": own(&a.data),
+        "jerk_b_cm_per_frame3": own(&b.data),
+        "jerk_projection_a_cm_per_frame3": own(&projected_a),
+        "distance_from_manifold_a_cm": metrics::errors(&a.data, &projected_a).mpjpe * cm,
+    });
+    if args.json {
+        println!("{json}");
+        return Ok(());
+    }
+    println!(
+        "wrote {}: {} frames, B mixed in over frames {}..{}, {} iterations in {seconds:.2} s",
+        args.out.display(),
+        plan.frames(),
+        mixed.start,
+        mixed.end,
+        args.iterations
+    );
+    println!("  {:<14} {:>12} {:>12} {:>14} {:>16}", "", "skate cm/f", "bones cm", "jerk cm/f³", "off manifold cm");
+    for key in ["naive", "hidden"] {
+        let v = |k: &str| json[key][k].as_f64().unwrap_or(f64::NAN);
+        println!(
+            "  {key:<14} {:>12.3} {:>12.3} {:>14.4} {:>16.2}",
+            v("foot_skate_cm"),
+            v("bone_length_jitter_cm"),
+            v("jerk_cm_per_frame3"),
+            v("distance_from_manifold_cm")
+        );
+    }
+    let n = |k: &str| json[k].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "  the inputs' own jerk: A {:.4}, B {:.4}, A's projection {:.4} cm/f³; A's own distance from the manifold {:.2} cm",
+        n("jerk_a_cm_per_frame3"),
+        n("jerk_b_cm_per_frame3"),
+        n("jerk_projection_a_cm_per_frame3"),
+        n("distance_from_manifold_a_cm")
+    );
+    Ok(())
+}
