@@ -143,6 +143,110 @@ pub fn run(args: &Args) -> Result<()> {
     if args.wants("synth/60s") {
         synth_60s(&gpu, args)?;
     }
+    if args.wants("style/transfer") {
+        style_transfer(&gpu, args)?;
+    }
+    if args.wants("search/query") {
+        search_query(&gpu, args)?;
+    }
+    Ok(())
+}
+
+/// A style transfer between two synthetic walks of 240 frames (a brisk one in the style of a slow
+/// one), 250 + 100 iterations (25 + 10 with --quick) through a 2016 CAE of the released shape.
+fn style_transfer(gpu: &Gpu, args: &Args) -> Result<()> {
+    use manifold_motion::{features, synth};
+    let model = Autoencoder::new(gpu, AutoencoderConfig::default(), Seed(1))?;
+    let decoder = manifold_editor::Decoder::of(gpu, &model)?.fold();
+    let channels = manifold_motion::layout::CHANNELS;
+    let clip = |speed: f32, period: f32| {
+        let w = synth::walk(synth::Gait { seconds: 4.0, period, ..synth::Gait::walk(speed, 0.0) });
+        let mut f = features::extract(&w.motion, features::Quirks::Corrected).data;
+        f.truncate(240 * channels);
+        f
+    };
+    let (content, style) = (clip(20.0, 1.0), clip(10.0, 1.4));
+    // The two clips' own normalisation, as a dataset of them would have.
+    let both = [content.as_slice(), style.as_slice()].concat();
+    let frames = both.len() / channels;
+    let mean: Vec<f32> =
+        (0..channels).map(|c| (0..frames).map(|t| both[t * channels + c]).sum::<f32>() / frames as f32).collect();
+    let std: Vec<f32> = (0..channels)
+        .map(|c| {
+            let var = (0..frames).map(|t| (both[t * channels + c] - mean[c]).powi(2)).sum::<f32>() / frames as f32;
+            var.sqrt().max(0.1)
+        })
+        .collect();
+    let checkpoint = manifold_model::Checkpoint { mean, std, ..Default::default() };
+    let manifold = manifold_model::manifold::Manifold { model, checkpoint };
+    let (iterations, constraint_iterations) = if args.quick { (25, 10) } else { (250, 100) };
+    let options = manifold_editor::style::Options {
+        iterations,
+        constraint_iterations,
+        ..manifold_editor::style::Options::default()
+    };
+    let reps = if args.quick { 1 } else { 3 };
+    let mut transfer = None;
+    let seconds = median_of(reps, || {
+        transfer = Some(manifold_editor::style::transfer(gpu, &manifold, &decoder, &content, &style, options)?);
+        Ok(())
+    })?;
+    let t = transfer.context("no transfer ran")?;
+    if t.gram_distance.partial_cmp(&t.content_gram_distance) != Some(std::cmp::Ordering::Less) {
+        bail!(
+            "style/transfer: the result's Gram distance {} is not below the content's {}",
+            t.gram_distance,
+            t.content_gram_distance
+        );
+    }
+    emit(
+        gpu,
+        args,
+        &Record {
+            name: "style/transfer",
+            shape: format!("240 frames, {iterations} + {constraint_iterations} it"),
+            seconds,
+            rate: Some(Rate::IterationsPerSecond((iterations + constraint_iterations) as f64 / seconds)),
+            reps,
+            max_error: 0.0,
+        },
+    );
+    Ok(())
+}
+
+/// One query against 10⁵ windows of 512-value descriptors (10⁴ with --quick); checked against a
+/// plain scan of the same descriptors.
+fn search_query(gpu: &Gpu, args: &Args) -> Result<()> {
+    use manifold_model::search::Index;
+    let (windows, dim) = (if args.quick { 10_000 } else { 100_000 }, 512);
+    let raw = seeded(windows * dim, 11);
+    let index = Index::new(dim, raw, vec![0; windows], (0..windows as u32).collect(), vec!["bench".into()]);
+    let query = seeded(dim, 12);
+    let reps = if args.quick { 5 } else { 21 };
+    let mut best = Vec::new();
+    let seconds = median_of(reps, || {
+        best = index.nearest(&query, 5);
+        Ok(())
+    })?;
+    let z: Vec<f32> = query.iter().enumerate().map(|(d, &v)| (v - index.mean[d]) / index.std[d]).collect();
+    let plain = index
+        .descriptors
+        .chunks_exact(dim)
+        .map(|row| row.iter().zip(&z).map(|(a, b)| (a - b) * (a - b)).sum::<f32>().sqrt())
+        .fold(f32::INFINITY, f32::min);
+    let error = (f64::from(best.first().map_or(f32::NAN, |m| m.distance)) - f64::from(plain)).abs();
+    emit(
+        gpu,
+        args,
+        &Record {
+            name: "search/query",
+            shape: format!("k 5 over {windows} windows × {dim}"),
+            seconds,
+            rate: None,
+            reps,
+            max_error: error,
+        },
+    );
     Ok(())
 }
 

@@ -7,6 +7,7 @@ mod joint_map;
 mod prepare;
 mod progress;
 mod retarget;
+mod search;
 mod style;
 mod synth;
 mod use_model;
@@ -54,6 +55,10 @@ enum Command {
     StyleEval(style::EvalArgs),
     /// Mix two clips, or go from one into the other, in hidden space (beside the naive blend).
     Blend(blend::Args),
+    /// Describe every window of a dataset in hidden space, for `search`.
+    Index(search::IndexArgs),
+    /// The windows of an index nearest to query clips in hidden space.
+    Search(search::SearchArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -74,6 +79,8 @@ fn main() -> std::process::ExitCode {
         Command::Style(args) => style::run(&args),
         Command::StyleEval(args) => style::eval(&args),
         Command::Blend(args) => blend::run(&args),
+        Command::Index(args) => search::index(&args),
+        Command::Search(args) => search::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
+use manifold_core::Gpu;
 use manifold_core::ops::gram::GramScale;
-use manifold_core::{Gpu, Shape, Tensor};
 use manifold_editor::style::{self, Centroids, Init, Options, Transfer};
 use manifold_editor::{Decoder, EditGraph};
 use manifold_model::manifold::Manifold;
@@ -226,33 +226,22 @@ pub fn bandai_labels(path: &str) -> Option<(String, String)> {
 }
 
 /// The per-frame Gram of each unmirrored window of `data` whose file `keep` accepts, as
-/// `(file index, Gram)`, encoded in batches.
+/// `(file index, Gram)`.
 fn window_grams(
     gpu: &Gpu,
     manifold: &Manifold,
     data: &dataset::Dataset,
     keep: impl Fn(usize) -> bool,
 ) -> anyhow::Result<Vec<(usize, Vec<f32>)>> {
-    let (frames, hidden) = (data.window, manifold.model.config.hidden);
-    let (mean, std) = (&manifold.checkpoint.mean, &manifold.checkpoint.std);
+    let hidden = manifold.model.config.hidden;
     let chosen: Vec<usize> =
         (0..data.len()).filter(|&n| data.window_mirrored[n] == 0 && keep(data.window_file[n] as usize)).collect();
     let bar = progress::bar(chosen.len() as u64, "windows");
     let mut out = Vec::new();
-    for batch in chosen.chunks(16) {
-        let x: Vec<f32> = batch
-            .iter()
-            .flat_map(|&n| data.window(n).iter().enumerate().map(|(i, &v)| (v - mean[i / frames]) / std[i / frames]))
-            .collect();
-        let input = Tensor::from_slice(gpu, Shape::new(batch.len(), CHANNELS, frames), &x)?;
-        let h = manifold.model.encode(gpu, &input)?.download(gpu)?;
-        let size = h.len() / batch.len();
-        for (k, &n) in batch.iter().enumerate() {
-            let g = style::gram(&h[k * size..(k + 1) * size], hidden, GramScale::PerFrame);
-            out.push((data.window_file[n] as usize, g));
-        }
-        bar.inc(batch.len() as u64);
-    }
+    manifold.encode_windows(gpu, data, &chosen, |n, h| {
+        out.push((data.window_file[n] as usize, style::gram(h, hidden, GramScale::PerFrame)));
+        bar.inc(1);
+    })?;
     bar.finish_and_clear();
     Ok(out)
 }

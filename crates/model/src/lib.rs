@@ -13,6 +13,7 @@ pub mod network;
 pub mod npz;
 pub mod reference;
 pub mod regressor;
+pub mod search;
 pub mod trainer;
 
 pub use autoencoder::{Autoencoder, AutoencoderConfig};

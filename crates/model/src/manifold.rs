@@ -140,6 +140,35 @@ impl Manifold {
         (x, padded)
     }
 
+    /// Φ(x) of the dataset windows `chosen`, in batches of 16 (each window normalised with the
+    /// checkpoint's statistics); `each` gets the window's number and its hidden units `(hidden,
+    /// window / 2)` in `chosen`'s order.
+    pub fn encode_windows(
+        &self,
+        gpu: &Gpu,
+        data: &manifold_motion::dataset::Dataset,
+        chosen: &[usize],
+        mut each: impl FnMut(usize, &[f32]),
+    ) -> Result<(), Error> {
+        let frames = data.window;
+        let (mean, std) = (&self.checkpoint.mean, &self.checkpoint.std);
+        for batch in chosen.chunks(16) {
+            let x: Vec<f32> = batch
+                .iter()
+                .flat_map(|&n| {
+                    data.window(n).iter().enumerate().map(|(i, &v)| (v - mean[i / frames]) / std[i / frames])
+                })
+                .collect();
+            let input = Tensor::from_slice(gpu, Shape::new(batch.len(), CHANNELS, frames), &x)?;
+            let h = self.model.encode(gpu, &input)?.download(gpu)?;
+            let size = h.len() / batch.len();
+            for (k, &n) in batch.iter().enumerate() {
+                each(n, &h[k * size..(k + 1) * size]);
+            }
+        }
+        Ok(())
+    }
+
     /// Φ(x) of `features` (frames, CHANNELS): the hidden units `(hidden, padded / 2)` and `padded`.
     pub fn encode(&self, gpu: &Gpu, features: &[f32]) -> Result<(Vec<f32>, usize), Error> {
         let (x, padded) = self.normalise(features);
