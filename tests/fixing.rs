@@ -251,3 +251,55 @@ fn a_hidden_space_transition_skates_less_than_the_naive_one_and_repeats() {
     let bad = manifold(&["blend", s(&a), s(&b), "--model", s(model), "--out", s(&dir.join("x.bvh"))]);
     assert!(!bad.status.success() && text(&bad.stderr).contains("--transition-at"), "{}", text(&bad.stderr));
 }
+
+/// `manifold index` then `manifold search` on real captures: a query that is in the index finds
+/// its own windows first at distance 0; with `--others` it does not; labels give a precision; and
+/// a damaged or foreign index file is an error that names it.
+#[test]
+fn search_finds_a_clip_s_own_windows_first_and_refuses_damaged_indexes() {
+    let test = "fixing::search_finds_a_clip_s_own_windows_first_and_refuses_damaged_indexes";
+    let Some(model) = released(test) else { return };
+    let folder = shared::shared_dir(test, "data/bandai-namco-2").unwrap();
+    let dir = scratch("search");
+    let clips = dir.join("clips");
+    std::fs::create_dir_all(&clips).unwrap();
+    for name in ["walk_normal_001", "walk_elderly_002", "run_normal_002", "run_active_001", "walk_active_003"] {
+        let file = format!("dataset-2_{name}.bvh");
+        std::os::unix::fs::symlink(folder.join(&file), clips.join(&file)).unwrap();
+    }
+    let (data, index) = (dir.join("data.safetensors"), dir.join("index.safetensors"));
+    // The released model reads the original's features; a dataset of the corrected ones is refused.
+    let run = manifold(&["prepare", s(&clips), "--out", s(&data)]);
+    assert!(run.status.success(), "prepare: {}", text(&run.stderr));
+    let run = manifold(&["index", s(&data), "--model", s(model), "--out", s(&index)]);
+    assert!(!run.status.success() && text(&run.stderr).contains("--quirks original"), "{}", text(&run.stderr));
+    let run = manifold(&["prepare", s(&clips), "--out", s(&data), "--quirks", "original"]);
+    assert!(run.status.success(), "prepare: {}", text(&run.stderr));
+    let run = manifold(&["index", s(&data), "--model", s(model), "--out", s(&index)]);
+    assert!(run.status.success(), "index: {}", text(&run.stderr));
+    let query = clips.join("dataset-2_walk_elderly_002.bvh");
+    let search = |extra: &[&str]| {
+        let mut args = vec!["search", "--index", s(&index), "--query", s(&query), "--k", "3", "--json"];
+        args.extend(extra);
+        let run = manifold(&args);
+        assert!(run.status.success(), "search: {}", text(&run.stderr));
+        json(&run.stdout)
+    };
+    let j = search(&[]);
+    let top = &j["results"][0]["matches"][0];
+    assert!(top["file"].as_str().unwrap().ends_with("walk_elderly_002.bvh") && top["start"] == 0, "{j}");
+    assert!(top["distance"].as_f64().unwrap() < 1e-3, "{j}");
+    assert!(j["precision_content"].as_f64().is_some() && j["precision_style"].as_f64().is_some(), "{j}");
+    let j = search(&["--others"]);
+    let matches = j["results"][0]["matches"].as_array().unwrap();
+    assert_eq!(matches.len(), 3);
+    assert!(matches.iter().all(|m| !m["file"].as_str().unwrap().ends_with("walk_elderly_002.bvh")), "{j}");
+
+    let bytes = std::fs::read(&index).unwrap();
+    let broken = dir.join("broken.safetensors");
+    for damaged in [bytes[..bytes.len() / 2].to_vec(), std::fs::read(&data).unwrap()] {
+        std::fs::write(&broken, damaged).unwrap();
+        let run = manifold(&["search", "--index", s(&broken), "--query", s(&query)]);
+        assert!(!run.status.success() && text(&run.stderr).contains("broken.safetensors"), "{}", text(&run.stderr));
+    }
+}

@@ -42,6 +42,18 @@ pub fn index(args: &IndexArgs) -> anyhow::Result<()> {
     let data = dataset::read(&args.data)?;
     let gpu = Gpu::new()?;
     let manifold = Manifold::load(&gpu, &args.model)?;
+    // Queries are described with the model's feature conventions; the windows must be too.
+    if data.quirks != manifold.quirks().name() {
+        bail!(
+            "{}: prepared with --quirks {}, but {} reads `{}` features; prepare the dataset with --quirks {} so its \
+             windows and the queries are described alike",
+            args.data.display(),
+            data.quirks,
+            args.model.display(),
+            manifold.quirks().name(),
+            manifold.quirks().name()
+        );
+    }
     let keep = |n: usize| {
         let validation = data.window_split[n] == 1;
         data.window_mirrored[n] == 0

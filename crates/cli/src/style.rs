@@ -253,6 +253,16 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     let gpu = Gpu::new()?;
     let manifold = Manifold::load(&gpu, &t.model)?;
     let decoder = Decoder::of(&gpu, &manifold.model)?.fold();
+    if data.quirks != manifold.quirks().name() {
+        bail!(
+            "{}: prepared with --quirks {}, but {} reads `{}` features; prepare it with --quirks {}",
+            args.data.display(),
+            data.quirks,
+            t.model.display(),
+            manifold.quirks().name(),
+            manifold.quirks().name()
+        );
+    }
     let labels: Vec<Option<(String, String)>> = data.files.iter().map(|f| bandai_labels(&f.path)).collect();
     if labels.iter().all(Option::is_none) {
         bail!("{}: no file name is a Bandai-Namco capture's (dataset-2_CONTENT_STYLE_NNN.bvh)", args.data.display());
