@@ -223,3 +223,33 @@ fn constraint_files_never_panic() {
     });
     assert!(refused > 300, "mutations must often be refused: {refused} of 3000");
 }
+
+#[test]
+fn search_indexes_never_panic() {
+    use manifold_model::search::Index;
+    let raw: Vec<f32> = (0..5 * 6).map(|i| (i as f32 * 0.37).sin()).collect();
+    let mut index =
+        Index::new(6, raw, vec![0, 0, 1, 1, 1], vec![0, 120, 0, 120, 240], vec!["a \"q\".bvh".into(), "b.bvh".into()]);
+    index.window = 240;
+    index.model = "cae.safetensors".into();
+    let path = std::env::temp_dir().join(format!("manifold-loaders-index-{}.safetensors", std::process::id()));
+    index.write(&path).unwrap();
+    let valid = std::fs::read(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    assert_eq!(Index::parse(&valid, &path).unwrap(), index, "an index reads back as written");
+    let refused = refusals("search index", 0x5eed_1dea_0000_0001, 3000, &valid, 500, &every_byte(), |bytes| {
+        match Index::parse(&bytes, Path::new("mutated.safetensors")) {
+            Ok(read) => {
+                // Whatever is accepted is consistent: every window's file exists, a query runs.
+                assert!(read.window_file.iter().all(|&f| (f as usize) < read.files.len()));
+                read.nearest(&vec![0.0; read.dim], 3);
+                false
+            }
+            Err(e) => {
+                assert!(e.to_string().contains("mutated.safetensors"), "{e}");
+                true
+            }
+        }
+    });
+    assert!(refused > 1500, "most mutations must be refused: {refused} of 3000");
+}

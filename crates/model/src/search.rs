@@ -93,6 +93,9 @@ impl Index {
 
     /// The `k` nearest windows to a raw descriptor, nearest first (ties by window order).
     pub fn nearest(&self, query: &[f32], k: usize) -> Vec<Match> {
+        if self.dim == 0 || query.len() != self.dim {
+            return Vec::new();
+        }
         let q: Vec<f32> = query.iter().enumerate().map(|(d, &v)| (v - self.mean[d]) / self.std[d]).collect();
         let mut scored: Vec<(f32, usize)> = self
             .descriptors
@@ -192,6 +195,9 @@ impl Index {
         let (shape, descriptors) = floats("descriptors")?;
         let (scale_shape, scale) = floats("scale")?;
         let [n, dim] = shape[..] else { return Err(fail(format!("descriptors have shape {shape:?}, not (N, D)"))) };
+        if dim == 0 {
+            return Err(fail("descriptors of no values".into()));
+        }
         if scale_shape != [2, dim] || scale[dim..].iter().any(|&s| s <= 0.0) {
             return Err(fail(format!("scale has shape {scale_shape:?} (expected [2, {dim}]) or a std ≤ 0")));
         }
