@@ -36,6 +36,10 @@ pub struct IndexArgs {
     /// Which of the dataset's files to index (mirrored copies are left out).
     #[arg(long, value_enum, default_value = "all")]
     split: Split,
+    /// Repeat every window this many times: an index of a library's size from a small set, for
+    /// timing queries (`--replicate 58` makes 10⁵ windows of the locomotion's 1753).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    replicate: u32,
 }
 
 pub fn index(args: &IndexArgs) -> anyhow::Result<()> {
@@ -77,8 +81,10 @@ pub fn index(args: &IndexArgs) -> anyhow::Result<()> {
     })?;
     bar.finish_and_clear();
     let files = data.files.iter().map(|f| f.path.clone()).collect();
-    let window_file = chosen.iter().map(|&n| data.window_file[n] as u32).collect();
-    let window_start = chosen.iter().map(|&n| data.window_start[n].max(0) as u32).collect();
+    let copies = args.replicate as usize;
+    let raw = raw.repeat(copies);
+    let window_file = chosen.iter().map(|&n| data.window_file[n] as u32).collect::<Vec<_>>().repeat(copies);
+    let window_start = chosen.iter().map(|&n| data.window_start[n].max(0) as u32).collect::<Vec<_>>().repeat(copies);
     let mut index = Index::new(2 * hidden, raw, window_file, window_start, files);
     index.window = data.window;
     index.model = args.model.display().to_string();
