@@ -83,11 +83,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         write(&naive, path)?;
     }
     if let Some(p) = &args.preview {
-        let views: Vec<_> = [("naive", &naive), ("hidden space", &result)]
-            .iter()
-            .map(|(name, data)| manifold_view::ViewClip::from_features(name, data, a.frame_time, a.placement))
-            .collect();
-        manifold_view::png::write(&views, manifold_view::png::Filmstrip::default(), p)?;
+        let clips = [("naive", naive.as_slice()), ("hidden space", result.as_slice())];
+        manifold_view::png::write_features(p, &clips, a.frame_time, a.placement)?;
     }
 
     let cm = clip_a.binding.cm_per_unit();

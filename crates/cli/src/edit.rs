@@ -309,11 +309,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         })).collect::<Vec<_>>(),
     });
     if let Some(p) = &args.preview {
-        let views: Vec<_> = [("input", &f.data), ("projected", &projected), ("edited", &edited)]
-            .iter()
-            .map(|(name, data)| manifold_view::ViewClip::from_features(name, data, f.frame_time, f.placement))
-            .collect();
-        manifold_view::png::write(&views, manifold_view::png::Filmstrip::default(), p)?;
+        let clips = [("input", f.data.as_slice()), ("projected", &projected), ("edited", &edited)];
+        manifold_view::png::write_features(p, &clips, f.frame_time, f.placement)?;
     }
     if args.json {
         println!("{json}");
@@ -473,11 +470,8 @@ pub fn fix(args: &FixArgs) -> anyhow::Result<()> {
     let motion = clip::to_motion(&fixed.edited, f.frame_time, f.placement, &target)?;
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     if let Some(p) = &args.preview {
-        let views: Vec<_> = [("input", &f.data), ("projected", &fixed.projected), ("fixed", &fixed.edited)]
-            .iter()
-            .map(|(name, data)| manifold_view::ViewClip::from_features(name, data, f.frame_time, f.placement))
-            .collect();
-        manifold_view::png::write(&views, manifold_view::png::Filmstrip::default(), p)?;
+        let clips = [("input", f.data.as_slice()), ("projected", &fixed.projected), ("fixed", &fixed.edited)];
+        manifold_view::png::write_features(p, &clips, f.frame_time, f.placement)?;
     }
     let cm = clip.binding.cm_per_unit();
     let measure = |data: &[f32]| {

@@ -148,14 +148,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let motion = clip::to_motion(&transfer.motion, content.frame_time, content.placement, &target)?;
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     if let Some(p) = &args.preview {
-        let views: Vec<_> =
-            [("content", &content.data), ("style pass", &transfer.styled), ("result", &transfer.motion)]
-                .iter()
-                .map(|(name, data)| {
-                    manifold_view::ViewClip::from_features(name, data, content.frame_time, content.placement)
-                })
-                .collect();
-        manifold_view::png::write(&views, manifold_view::png::Filmstrip::default(), p)?;
+        let clips =
+            [("content", content.data.as_slice()), ("style pass", &transfer.styled), ("result", &transfer.motion)];
+        manifold_view::png::write_features(p, &clips, content.frame_time, content.placement)?;
     }
     let cm = clip.binding.cm_per_unit();
     let mut json = measured(&transfer, &content, cm);

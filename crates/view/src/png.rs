@@ -174,6 +174,19 @@ pub fn render(clips: &[ViewClip], strip: Filmstrip) -> Result<Pixmap> {
 }
 
 /// Writes the filmstrip as PNG.
+/// A default filmstrip of feature clips `(name, frame-major features)` that share a frame time and a
+/// placement: an input and what a command made of it.
+pub fn write_features(
+    path: &std::path::Path,
+    clips: &[(&str, &[f32])],
+    frame_time: f64,
+    placement: manifold_motion::features::Placement,
+) -> Result<()> {
+    let views: Vec<ViewClip> =
+        clips.iter().map(|(name, data)| ViewClip::from_features(name, data, frame_time, placement)).collect();
+    write(&views, Filmstrip::default(), path)
+}
+
 pub fn write(clips: &[ViewClip], strip: Filmstrip, path: &std::path::Path) -> Result<()> {
     let bytes = render(clips, strip)?.encode_png().map_err(|e| Error::Render(e.to_string()))?;
     manifold_motion::fsutil::write_atomic(path, &bytes).map_err(|source| Error::Io { path: path.into(), source })
