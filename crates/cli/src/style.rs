@@ -120,6 +120,7 @@ fn load(path: &Path, skeleton: &SkeletonChoice, manifold: &Manifold, max: usize)
 fn measured(transfer: &Transfer, content: &Features, cm: f64) -> serde_json::Value {
     serde_json::json!({
         "gram_distance_to_style": transfer.gram_distance,
+        "optimised_gram_distance_to_style": transfer.optimised_gram_distance,
         "content_gram_distance_to_style": transfer.content_gram_distance,
         "content_distance": transfer.content_distance,
         "style_clip_content_distance": transfer.style_content_distance,

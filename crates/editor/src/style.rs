@@ -76,6 +76,8 @@ pub struct Transfer {
     pub styled: Vec<f32>,
     /// Gram distance to the style of the result's encoding, and of the content's.
     pub gram_distance: f64,
+    /// Gram distance to the style of the hidden units the first pass left (before decoding).
+    pub optimised_gram_distance: f64,
     pub content_gram_distance: f64,
     /// Content distance of the result's encoding, and of the style clip's (over the frames the two
     /// clips share).
@@ -209,6 +211,7 @@ pub fn transfer(
     let (h_result, _) = manifold.encode(gpu, &motion)?;
     Ok(Transfer {
         gram_distance: distance(&per_frame(&h_result), &style_per_frame),
+        optimised_gram_distance: distance(&per_frame(&h1), &style_per_frame),
         content_gram_distance: distance(&per_frame(&h_content), &style_per_frame),
         content_distance: distance(&h_result, &h_content),
         style_content_distance: shared_distance(&h_style, &h_content, hidden),
