@@ -289,7 +289,8 @@ fn search_finds_a_clip_s_own_windows_first_and_refuses_damaged_indexes() {
     let top = &j["results"][0]["matches"][0];
     assert!(top["file"].as_str().unwrap().ends_with("walk_elderly_002.bvh") && top["start"] == 0, "{j}");
     assert!(top["distance"].as_f64().unwrap() < 1e-3, "{j}");
-    assert!(j["precision_content"].as_f64().is_some() && j["precision_style"].as_f64().is_some(), "{j}");
+    // The nearest three are the query's own windows, so both labels match on all of them.
+    assert!(j["precision_content"] == 1.0 && j["precision_style"] == 1.0, "{j}");
     let j = search(&["--others"]);
     let matches = j["results"][0]["matches"].as_array().unwrap();
     assert_eq!(matches.len(), 3);

@@ -115,7 +115,7 @@ pub struct SearchArgs {
     /// The model that built the index; default: the one it records.
     #[arg(long)]
     model: Option<PathBuf>,
-    /// Leave out the windows of the query's own file.
+    /// Leave out the windows of the query's own file (the index's file of the same name).
     #[arg(long)]
     others: bool,
     /// Joint map of the queries: auto, cmu, bandai or a TOML file.
@@ -165,13 +165,8 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
         let (h, _) = manifold.encode(&gpu, &f.data)?;
         let q = search::descriptor(&h, manifold.model.config.hidden);
         let clock = Instant::now();
-        let wanted = if args.others { args.k + index.len().min(4096) } else { args.k };
-        let matches: Vec<Match> = index
-            .nearest(&q, wanted)
-            .into_iter()
-            .filter(|m| !args.others || !same_file(path, &index.files[m.file]))
-            .take(args.k)
-            .collect();
+        let own: Vec<bool> = index.files.iter().map(|f| args.others && same_file(path, f)).collect();
+        let matches: Vec<Match> = index.nearest_where(&q, args.k, |file| !own[file]);
         seconds += clock.elapsed().as_secs_f64();
         let labels = path.to_str().and_then(bandai_labels);
         let mut hits = (0, 0);

@@ -93,6 +93,11 @@ impl Index {
 
     /// The `k` nearest windows to a raw descriptor, nearest first (ties by window order).
     pub fn nearest(&self, query: &[f32], k: usize) -> Vec<Match> {
+        self.nearest_where(query, k, |_| true)
+    }
+
+    /// The `k` nearest windows whose file index `keep` accepts.
+    pub fn nearest_where(&self, query: &[f32], k: usize, keep: impl Fn(usize) -> bool) -> Vec<Match> {
         if self.dim == 0 || query.len() != self.dim {
             return Vec::new();
         }
@@ -101,6 +106,7 @@ impl Index {
             .descriptors
             .chunks_exact(self.dim)
             .enumerate()
+            .filter(|&(i, _)| keep(self.window_file[i] as usize))
             .map(|(i, row)| (row.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum::<f32>(), i))
             .collect();
         let k = k.min(scored.len());
