@@ -400,22 +400,25 @@ pub fn fix_features(
     iterations: usize,
     max: usize,
 ) -> anyhow::Result<Edited> {
-    let (source, labels) = match lost {
-        Lost::Nothing => (data.to_vec(), data.to_vec()),
-        Lost::Values(mask) => {
-            let filled = fill::interpolate(data, mask);
-            (filled.clone(), filled)
-        }
+    // What is encoded: the input, with lost values interpolated over.
+    let source = match lost {
+        Lost::Values(mask) => fill::interpolate(data, mask),
+        Lost::Nothing | Lost::Noise => data.to_vec(),
+    };
+    let projection = model.reconstruct(gpu, &source)?;
+    // Where the contacts and the trajectory come from.
+    let labels = match lost {
+        Lost::Nothing | Lost::Values(_) => source.clone(),
         Lost::Noise => {
-            let (mut labels, smooth) = (model.reconstruct(gpu, data)?, fill::smooth(data, 3));
+            let (mut labels, smooth) = (projection.clone(), fill::smooth(data, 3));
             for (t, frame) in labels.chunks_mut(CHANNELS).enumerate() {
                 frame[layout::ROOT_MOTION].copy_from_slice(&smooth[t * CHANNELS..][layout::ROOT_MOTION]);
             }
-            (data.to_vec(), labels)
+            labels
         }
     };
     // Each bone as the frames that know both its ends measure it; the projection's where none do.
-    let projected = cost::measured_lengths(&model.reconstruct(gpu, &source)?);
+    let projected = cost::measured_lengths(&projection);
     let measured = match lost {
         Lost::Values(mask) => cost::known_lengths(data, Some(mask)),
         Lost::Nothing => cost::known_lengths(data, None),
@@ -450,11 +453,7 @@ pub fn fix(args: &FixArgs) -> anyhow::Result<()> {
     let missing: Vec<usize> = args
         .missing_joint
         .iter()
-        .map(|name| match manifold_model::manifold::Corruption::parse(&format!("missing-joint:{name}")) {
-            Ok(manifold_model::manifold::Corruption::MissingJoint(j)) => Ok(j),
-            Ok(_) => unreachable!("a missing-joint corruption"),
-            Err(e) => Err(anyhow::anyhow!("--missing-joint: {e}")),
-        })
+        .map(|name| canonical::joint_named(name).map_err(|e| anyhow::anyhow!("--missing-joint: {e}")))
         .collect::<anyhow::Result<_>>()?;
     let mask = (args.held || !missing.is_empty()).then(|| {
         let held = if args.held { fill::held_frames(&f.data) } else { vec![1.0; f.data.len()] };

@@ -47,17 +47,7 @@ pub fn index(args: &IndexArgs) -> anyhow::Result<()> {
     let gpu = Gpu::new()?;
     let manifold = Manifold::load(&gpu, &args.model)?;
     // Queries are described with the model's feature conventions; the windows must be too.
-    if data.quirks != manifold.quirks().name() {
-        bail!(
-            "{}: prepared with --quirks {}, but {} reads `{}` features; prepare the dataset with --quirks {} so its \
-             windows and the queries are described alike",
-            args.data.display(),
-            data.quirks,
-            args.model.display(),
-            manifold.quirks().name(),
-            manifold.quirks().name()
-        );
-    }
+    manifold.check_conventions(&data, &args.data)?;
     let keep = |n: usize| {
         let validation = data.window_split[n] == 1;
         data.window_mirrored[n] == 0

@@ -196,12 +196,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 pub struct EvalArgs {
     /// A dataset from `manifold prepare` of Bandai-Namco captures (its file names give the labels
     /// `dataset-2_CONTENT_STYLE_NNN.bvh`): centroids from its training files, accuracy on its
-    /// validation files, transfers between its validation files.
+    /// validation files, transfers between its validation files (a training file where the
+    /// validation files have none of a content and style).
     #[arg(long)]
     data: PathBuf,
     #[command(flatten)]
     transferring: Transferring,
-    /// Frames of each clip used for the transfers (from its start).
+    /// Frames of each clip classified and transferred (from its start).
     #[arg(long, default_value_t = 480)]
     frames: usize,
     /// One JSON object instead of text.
@@ -249,16 +250,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     let gpu = Gpu::new()?;
     let manifold = Manifold::load(&gpu, &t.model)?;
     let decoder = Decoder::of(&gpu, &manifold.model)?.fold();
-    if data.quirks != manifold.quirks().name() {
-        bail!(
-            "{}: prepared with --quirks {}, but {} reads `{}` features; prepare it with --quirks {}",
-            args.data.display(),
-            data.quirks,
-            t.model.display(),
-            manifold.quirks().name(),
-            manifold.quirks().name()
-        );
-    }
+    manifold.check_conventions(&data, &args.data)?;
     let labels: Vec<Option<(String, String)>> = data.files.iter().map(|f| bandai_labels(&f.path)).collect();
     if labels.iter().all(Option::is_none) {
         bail!("{}: no file name is a Bandai-Namco capture's (dataset-2_CONTENT_STYLE_NNN.bvh)", args.data.display());
@@ -276,25 +268,27 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     if validation.is_empty() {
         bail!("{}: no validation captures; prepare it with --validation above 0", args.data.display());
     }
-    let clip_features = |i: usize| -> anyhow::Result<(Clip, Features)> {
-        let path = Path::new(&data.files[i].path);
-        let clip = Clip::load(path, &skeleton, MODEL_FPS)?;
-        let mut f = clip.features(manifold.quirks());
-        f.data.truncate(max * CHANNELS);
-        Ok((clip, f))
-    };
     let classify = |features: &[f32]| -> anyhow::Result<String> {
         let (h, _) = manifold.encode(&gpu, features)?;
         let g = style::gram(&h, manifold.model.config.hidden, GramScale::PerFrame);
         Ok(centroids.classify(&g).0.to_string())
     };
+    // A capture's clip, its first `max` frames of features, and the style the classifier gives it.
+    let capture = |i: usize| -> anyhow::Result<(Clip, Features, String)> {
+        let path = Path::new(&data.files[i].path);
+        let clip = Clip::load(path, &skeleton, MODEL_FPS)?;
+        let mut f = clip.features(manifold.quirks());
+        f.data.truncate(max * CHANNELS);
+        let class = classify(&f.data)?;
+        Ok((clip, f, class))
+    };
     let bar = progress::bar(validation.len() as u64, "captures");
     let mut confusion: Vec<(String, String)> = Vec::new();
     let mut loaded = std::collections::BTreeMap::new();
     for &i in &validation {
-        let (clip, f) = clip_features(i)?;
-        confusion.push((style_of(i).to_string(), classify(&f.data)?));
-        loaded.insert(i, (clip, f));
+        let c = capture(i)?;
+        confusion.push((style_of(i).to_string(), c.2.clone()));
+        loaded.insert(i, c);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -327,7 +321,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     for &(_, _, c, s) in &pairs {
         for i in [c, s] {
             if let std::collections::btree_map::Entry::Vacant(e) = loaded.entry(i) {
-                e.insert(clip_features(i)?);
+                e.insert(capture(i)?);
             }
         }
     }
@@ -335,7 +329,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     let mut transfers = Vec::new();
     let mut landed: Vec<(String, String)> = Vec::new();
     for (content, target, c, s) in &pairs {
-        let (clip, cf) = &loaded[c];
+        let (clip, cf, content_class) = &loaded[c];
         let sf = &loaded[s].1;
         let transfer = style::transfer(&gpu, &manifold, &decoder, &cf.data, &sf.data, options)?;
         let got = classify(&transfer.motion)?;
@@ -346,7 +340,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         json["style_validation"] = data.files[*s].validation.into();
         json["target"] = target.clone().into();
         json["classified"] = got.clone().into();
-        json["content_classified"] = classify(&cf.data)?.into();
+        json["content_classified"] = content_class.clone().into();
         bar.set_message(format!("{content} → {target}: {got}"));
         bar.inc(1);
         landed.push((target.clone(), got));

@@ -37,13 +37,7 @@ impl Corruption {
                 Ok(r) if (0.0..1.0).contains(&r) => Ok(Corruption::Dropout(r)),
                 _ => Err(format!("`{text}`: the dropout rate must be a number in [0, 1)")),
             },
-            Some(("missing-joint", name)) => canonical::NAMES[1..]
-                .iter()
-                .position(|n| n.eq_ignore_ascii_case(name))
-                .map(|j| Corruption::MissingJoint(j + 1))
-                .ok_or_else(|| {
-                    format!("`{name}` is not a canonical joint; they are {}", canonical::NAMES[1..].join(", "))
-                }),
+            Some(("missing-joint", name)) => canonical::joint_named(name).map(Corruption::MissingJoint),
             _ => Err(format!("`{text}`: expected dropout:RATE, missing-joint:JOINT or stepped:FRAMES")),
         }
     }
@@ -67,6 +61,20 @@ impl Manifold {
         }
         let model = Autoencoder::from_checkpoint(gpu, &checkpoint, path)?;
         Ok(Manifold { model, checkpoint })
+    }
+
+    /// Whether `data` (read from `path`) was prepared with the feature conventions this model reads;
+    /// a dataset of others would be described unlike the clips the model is given directly.
+    pub fn check_conventions(&self, data: &manifold_motion::dataset::Dataset, path: &Path) -> Result<(), Error> {
+        let model = self.quirks().name();
+        if data.quirks == model {
+            return Ok(());
+        }
+        Err(Error::Train(format!(
+            "{}: prepared with --quirks {}, but the model reads `{model}` features; prepare it with --quirks {model}",
+            path.display(),
+            data.quirks
+        )))
     }
 
     /// The feature conventions the model was trained on.

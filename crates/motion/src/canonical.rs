@@ -103,6 +103,16 @@ pub const OFFSETS: [[f32; 3]; JOINTS] = [
 /// Left/right partner of each joint, for mirroring.
 pub const MIRROR: [usize; JOINTS] = [0, 1, 6, 7, 8, 9, 2, 3, 4, 5, 10, 11, 12, 13, 18, 19, 20, 21, 14, 15, 16, 17];
 
+/// The canonical joint called `name` (case ignored; the reference joint is not one a user names), or a
+/// message that lists the names.
+pub fn joint_named(name: &str) -> Result<usize, String> {
+    NAMES[1..]
+        .iter()
+        .position(|n| n.eq_ignore_ascii_case(name))
+        .map(|j| j + 1)
+        .ok_or_else(|| format!("`{name}` is not a canonical joint; they are {}", NAMES[1..].join(", ")))
+}
+
 /// Bone length of a canonical joint to its parent.
 pub fn bone_length(joint: usize) -> f32 {
     Vec3::from(OFFSETS[joint]).length()
