@@ -214,3 +214,48 @@ fn written_files_read_back_to_the_same_joint_positions() {
         assert!(worst <= 1e-5 * size.max(1.0), "{}: positions moved by {worst}", source.display());
     }
 }
+
+#[test]
+fn joint_names_with_spaces_read_whole_and_write_back() {
+    // 3ds Max Biped names its joints with spaces, the brace sometimes on the same line.
+    let text = VALID.replace("ROOT hips", "ROOT Bip01 Pelvis").replace("JOINT knee\n\t{", "JOINT Bip01 L  Calf {");
+    let motion = bvh::read(&file("spaces.bvh", &text)).unwrap();
+    let names: Vec<&str> = motion.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(names, ["Bip01 Pelvis", "Bip01 L Calf"]);
+    let again = bvh::read(&file("spaces-again.bvh", &bvh::to_string(&motion))).unwrap();
+    assert_eq!(again, motion);
+}
+
+#[test]
+fn a_skeleton_held_out_of_hierarchy_order_writes_as_a_hierarchy() {
+    // Joints whose parents precede them but not depth first: hips, spine, leg, head (under spine).
+    use glam::{Quat, Vec3};
+    use manifold_motion::{Channel, Joint, Motion, Skeleton};
+    let rotation = vec![Channel::RotationZ, Channel::RotationX, Channel::RotationY];
+    let joint = |name: &str, parent: Option<usize>, y: f32| Joint {
+        name: name.into(),
+        parent,
+        offset: Vec3::new(0.0, y, 0.0),
+        channels: rotation.clone(),
+        end_site: None,
+    };
+    let mut hips = joint("hips", None, 0.0);
+    hips.channels = [vec![Channel::PositionX, Channel::PositionY, Channel::PositionZ], rotation.clone()].concat();
+    let skeleton = Skeleton {
+        joints: vec![hips, joint("spine", Some(0), 2.0), joint("leg", Some(0), -3.0), joint("head", Some(1), 1.5)],
+    };
+    let mut motion = Motion::rest(skeleton, 2, 1.0 / 30.0);
+    motion.rotations[5] = Quat::from_rotation_z(0.5);
+    motion.rotations[7] = Quat::from_rotation_x(0.25);
+    let again = bvh::read(&file("order.bvh", &bvh::to_string(&motion))).unwrap();
+    let names: Vec<&str> = again.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(names, ["hips", "spine", "head", "leg"], "written depth first");
+    let (want, got) = (motion.global_positions(), again.global_positions());
+    for (k, name) in ["hips", "spine", "leg", "head"].iter().enumerate() {
+        let j = again.skeleton.find(name).unwrap();
+        for f in 0..2 {
+            let (a, b) = (want[f * 4 + k], got[f * 4 + j]);
+            assert!((a - b).length() < 1e-5, "{name} frame {f}: {a} against {b}");
+        }
+    }
+}

@@ -129,12 +129,12 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
         let mut joints: Vec<Joint> = Vec::new();
         // The open joints, innermost last; `None` marks an End Site block.
         let mut open: Vec<Option<usize>> = Vec::new();
-        let mut name = self.next_token("hierarchy")?;
+        let mut name = self.joint_name()?;
         let mut parent = None;
         loop {
             // A new joint `name` under `parent`.
             if joints.iter().any(|j| j.name == name) {
-                return Err(self.error(BvhErrorKind::DuplicateJoint(name.to_string())));
+                return Err(self.error(BvhErrorKind::DuplicateJoint(name)));
             }
             if joints.len() >= self.limits.max_joints {
                 return Err(self.error(BvhErrorKind::TooLarge {
@@ -144,7 +144,7 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                 }));
             }
             joints.push(Joint {
-                name: name.to_string(),
+                name: std::mem::take(&mut name),
                 parent,
                 offset: Vec3::ZERO,
                 channels: Vec::new(),
@@ -178,7 +178,7 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                         };
                         joints[j].channels = self.channels(&joints[j].name)?;
                     }
-                    "JOINT" if current.is_some() => break Some(self.next_token("hierarchy")?),
+                    "JOINT" if current.is_some() => break Some(self.joint_name()?),
                     "End" if current.is_some() => {
                         self.expect("Site", "hierarchy")?;
                         self.expect("{", "hierarchy")?;
@@ -208,6 +208,21 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
             }
         }
         Ok(Skeleton { joints })
+    }
+
+    /// A joint's name: the rest of its line up to a `{`, single-spaced, so that 3ds Max Biped's
+    /// `Bip01 L Thigh` is one name.
+    fn joint_name(&mut self) -> Result<String, BvhError> {
+        let mut name = self.next_token("hierarchy")?.to_string();
+        while let Some(&word) = self.pending.last() {
+            if word == "{" {
+                break;
+            }
+            name.push(' ');
+            name.push_str(word);
+            self.pending.pop();
+        }
+        Ok(name)
     }
 
     fn channels(&mut self, joint: &str) -> Result<Vec<Channel>, BvhError> {
@@ -373,7 +388,9 @@ fn build_motion(skeleton: Skeleton, frame_time: f64, values: &[f32]) -> Motion {
     motion
 }
 
-/// BVH text for `motion`, every number at full f32 precision (Rust's shortest round-trip form).
+/// BVH text for `motion`, every number at full f32 precision (Rust's shortest round-trip form). The
+/// joints are written depth first, children in index order, whatever order the skeleton holds them
+/// in, and each frame's values follow the hierarchy's order.
 pub fn to_string(motion: &Motion) -> String {
     use std::fmt::Write;
     let skeleton = &motion.skeleton;
@@ -386,8 +403,17 @@ pub fn to_string(motion: &Motion) -> String {
         }
         d
     };
+    let mut order: Vec<usize> = Vec::with_capacity(skeleton.len());
+    let mut stack: Vec<usize> = (0..skeleton.len()).rev().filter(|&j| skeleton.joints[j].parent.is_none()).collect();
+    while let Some(j) = stack.pop() {
+        order.push(j);
+        let mut children: Vec<usize> = skeleton.children(j).collect();
+        children.reverse();
+        stack.extend(children);
+    }
     let mut open: Vec<usize> = Vec::new();
-    for (j, joint) in skeleton.joints.iter().enumerate() {
+    for &j in &order {
+        let joint = &skeleton.joints[j];
         while let Some(&top) = open.last() {
             if Some(top) == joint.parent {
                 break;
@@ -411,7 +437,8 @@ pub fn to_string(motion: &Motion) -> String {
     for f in 0..motion.frames() {
         row.clear();
         let (t, r) = (motion.local_translations(f), motion.local_rotations(f));
-        for (j, joint) in skeleton.joints.iter().enumerate() {
+        for &j in &order {
+            let joint = &skeleton.joints[j];
             let order: Vec<Channel> = joint.rotation_order().collect();
             let angles = <[Channel; 3]>::try_from(order).map(|o| degrees_from_rotation(o, r[j])).ok();
             let mut next_angle = angles.into_iter().flatten();
