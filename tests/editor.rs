@@ -8,7 +8,7 @@ use common::{assert_close, assert_gradient, gpu, seeded, shared_file};
 use manifold_core::ops::gram::GramScale;
 use manifold_core::ops::pin::{Pin, Space};
 use manifold_core::{Seed, Shape, Tensor};
-use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Statistics, Term, cost, reference};
+use manifold_editor::{Cost, Decoder, EDIT_ADAM, EditGraph, Encoder, Statistics, Term, cost, reference};
 use manifold_model::Network;
 use manifold_model::autoencoder::{Arch, Autoencoder, AutoencoderConfig};
 use manifold_motion::features::{self, Quirks};
@@ -62,7 +62,29 @@ fn folded_decoder_matches_the_models_own_inference() {
     assert!(refused.contains("cae2015"), "{refused}");
 }
 
-fn every_term(v: &[f32], h: &[f32]) -> Cost {
+#[test]
+fn the_editors_encoder_matches_the_models_own_inference() {
+    let gpu = gpu();
+    for arch in [Arch::Cae2016, Arch::Cae2016Tied] {
+        let model = small(arch);
+        let bias = seeded(HIDDEN, 11);
+        model.store.upload(gpu, manifold_core::Part::Value, manifold_model::autoencoder::ENCODER_BIAS, &bias).unwrap();
+        let encoder = Encoder::of(gpu, &model).unwrap();
+        let (mean, std) = statistics();
+        let v: Vec<f32> =
+            seeded(CHANNELS * FRAMES, 12).iter().enumerate().map(|(i, x)| 3.0 * x + mean[i / FRAMES]).collect();
+        let x: Vec<f32> = v.iter().enumerate().map(|(i, &v)| (v - mean[i / FRAMES]) / std[i / FRAMES]).collect();
+        let xt = Tensor::from_slice(gpu, Shape::new(1, CHANNELS, FRAMES), &x).unwrap();
+        let want = model.encode(gpu, &xt).unwrap().download(gpu).unwrap();
+        let got = reference::encode(&encoder, &mean, &std, &v, FRAMES);
+        assert!(want.iter().any(|&h| h > 0.1) && want.contains(&0.0), "ReLU both ways");
+        assert_close(&format!("{arch:?} encoder"), &got, &want, 1e-4, 1e-3);
+    }
+    let refused = Encoder::of(gpu, &small(Arch::Cae2015)).unwrap_err().to_string();
+    assert!(refused.contains("cae2015"), "{refused}");
+}
+
+fn every_term(v: &[f32], h: &[f32], encoder: Encoder) -> Cost {
     // Targets near the decoded motion, so each term is neither zero nor huge.
     let channel = |c: usize, t: usize| v[c * FRAMES + t];
     let contacts: Vec<f32> = seeded(4 * FRAMES, 5).iter().map(|&x| if x > -0.3 { 1.0 } else { 0.0 }).collect();
@@ -95,8 +117,10 @@ fn every_term(v: &[f32], h: &[f32]) -> Cost {
             (2.0, Term::Trajectory { target }),
             (0.3, Term::Pins(pins)),
             (1.5, Term::Content { hidden: content }),
-            (0.2, Term::Style { gram: style, scale: GramScale::PerFrame }),
+            (0.2, Term::Style { gram: style.clone(), scale: GramScale::PerFrame }),
             (0.7, Term::Known { target: known, weights }),
+            // Recorded first on the GPU (its gradient overwrites dV), listed last here.
+            (0.4, Term::DecodedStyle { gram: style, scale: GramScale::PerFrame, encoder }),
         ],
     }
 }
@@ -109,17 +133,78 @@ fn editor_gradient_matches_finite_differences_and_the_gpu() {
     let (mean, std) = statistics();
     let h: Vec<f32> = seeded(HIDDEN * FRAMES / 2, 6).iter().map(|x| x.abs()).collect();
     let v = reference::decode(&decoder, &mean, &std, &h, FRAMES);
-    let c = every_term(&v, &h);
+    let encoder = Encoder::of(gpu, &model).unwrap();
+    let c = every_term(&v, &h, encoder);
     let (values, dh) = reference::cost(&decoder, &mean, &std, &h, FRAMES, &c);
     let total = |h: &[f32]| reference::cost(&decoder, &mean, &std, h, FRAMES, &c).0.iter().map(|&x| f64::from(x)).sum();
     assert_gradient("dCost/dH through the decoder", total, &h, &dh, 228);
 
     let graph =
         EditGraph::new(gpu, &decoder.fold(), Statistics { mean: &mean, std: &std }, &h, FRAMES, &c, EDIT_ADAM).unwrap();
-    assert_eq!(graph.term_names(), ["foot_sliding", "bone_lengths", "trajectory", "pins", "content", "style", "known"]);
+    assert_eq!(
+        graph.term_names(),
+        ["foot_sliding", "bone_lengths", "trajectory", "pins", "content", "style", "known", "decoded_style"]
+    );
     assert_close("cost terms on the GPU", &graph.cost(gpu).unwrap(), &values, 1e-4, 1e-3);
     let scale = dh.iter().fold(0.0f32, |m, x| m.max(x.abs()));
     assert_close("dCost/dH on the GPU", &graph.gradient(gpu).unwrap(), &dh, 1e-4 * scale, 2e-3);
+}
+
+/// The decoded style alone and beside a term recorded after it: its gradient runs back through the
+/// encoder (conv, ReLU, pool), the decoder's output and the decoder, and must not be overwritten.
+#[test]
+fn decoded_style_gradient_matches_finite_differences_and_the_gpu() {
+    let gpu = gpu();
+    let model = small(Arch::Cae2016);
+    let decoder = Decoder::of(gpu, &model).unwrap();
+    let encoder = Encoder::of(gpu, &model).unwrap();
+    let (mean, std) = statistics();
+    let h: Vec<f32> = seeded(HIDDEN * FRAMES / 2, 13).iter().map(|x| x.abs()).collect();
+    let v = reference::decode(&decoder, &mean, &std, &h, FRAMES);
+    let encoded = reference::encode(&encoder, &mean, &std, &v, FRAMES);
+    let half = FRAMES / 2;
+    let own = manifold_core::reference::gram::forward(GramScale::PerFrame, 1, HIDDEN, half, &encoded);
+    let style = own.iter().map(|g| 0.5 * g).collect::<Vec<f32>>();
+    let term = Term::DecodedStyle { gram: style, scale: GramScale::PerFrame, encoder };
+    let target: Vec<f32> =
+        layout::ROOT_MOTION.flat_map(|c| v[c * FRAMES..][..FRAMES].to_vec()).map(|x| x + 0.3).collect();
+    let alone = Cost { terms: vec![(100.0, term.clone())] };
+    let beside = Cost { terms: vec![(0.01, Term::Trajectory { target }), (100.0, term)] };
+    for (what, c) in [("alone", alone), ("after a trajectory", beside)] {
+        let (values, dh) = reference::cost(&decoder, &mean, &std, &h, FRAMES, &c);
+        assert!(values.iter().all(|&x| x > 1e-3), "{what}: every term counts: {values:?}");
+        let total =
+            |h: &[f32]| reference::cost(&decoder, &mean, &std, h, FRAMES, &c).0.iter().map(|&x| f64::from(x)).sum();
+        assert_gradient(&format!("decoded style {what}: dCost/dH"), total, &h, &dh, 228);
+        let graph =
+            EditGraph::new(gpu, &decoder.fold(), Statistics { mean: &mean, std: &std }, &h, FRAMES, &c, EDIT_ADAM)
+                .unwrap();
+        assert_close(&format!("decoded style {what}: cost on the GPU"), &graph.cost(gpu).unwrap(), &values, 1e-5, 1e-3);
+        let scale = dh.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+        assert_close(
+            &format!("decoded style {what}: dCost/dH on the GPU"),
+            &graph.gradient(gpu).unwrap(),
+            &dh,
+            1e-4 * scale,
+            2e-3,
+        );
+    }
+    let two = Cost {
+        terms: vec![
+            (
+                1.0,
+                Term::DecodedStyle {
+                    gram: own.clone(),
+                    scale: GramScale::PerFrame,
+                    encoder: Encoder::of(gpu, &model).unwrap()
+                }
+            );
+            2
+        ],
+    };
+    let refused =
+        EditGraph::new(gpu, &decoder.fold(), Statistics { mean: &mean, std: &std }, &h, FRAMES, &two, EDIT_ADAM);
+    assert!(refused.err().unwrap().to_string().contains("one decoded-style term"));
 }
 
 #[test]
@@ -130,7 +215,8 @@ fn iterations_lower_the_cost_and_repeat_bit_for_bit() {
     let decoder = unfolded.fold();
     let (mean, std) = statistics();
     let h: Vec<f32> = seeded(HIDDEN * FRAMES / 2, 7).iter().map(|x| x.abs()).collect();
-    let c = every_term(&reference::decode(&unfolded, &mean, &std, &h, FRAMES), &h);
+    let encoder = Encoder::of(gpu, &model).unwrap();
+    let c = every_term(&reference::decode(&unfolded, &mean, &std, &h, FRAMES), &h, encoder);
     let sum = |v: &[f32]| v.iter().sum::<f32>();
     let run = || {
         let mut graph =

@@ -10,6 +10,8 @@ use manifold_motion::canonical::{self, JOINTS};
 use manifold_motion::features::Quirks;
 use manifold_motion::layout;
 
+use crate::encoder::Encoder;
+
 /// One cost term.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Term {
@@ -31,6 +33,10 @@ pub enum Term {
     /// The hidden units' Gram matrix against a style's, `mean((G(H) − G_s)²)` (§1.11); `gram` is
     /// `(hidden, hidden)`, computed with the same `scale` (per frame, or the original's sum).
     Style { gram: Vec<f32>, scale: GramScale },
+    /// The same Gram distance of the decoded motion's own encoding, `mean((G(Φ(V(H))) − G_s)²)`:
+    /// the style of the motion an edit writes, where [`Term::Style`] measures the hidden units it
+    /// moves, which the decoder and encoder do not map back onto themselves. One such term a cost.
+    DecodedStyle { gram: Vec<f32>, scale: GramScale, encoder: Encoder },
 }
 
 impl Term {
@@ -43,6 +49,7 @@ impl Term {
             Term::Known { .. } => "known",
             Term::Content { .. } => "content",
             Term::Style { .. } => "style",
+            Term::DecodedStyle { .. } => "decoded_style",
         }
     }
 }

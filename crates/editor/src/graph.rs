@@ -6,17 +6,19 @@
 //! with respect to V (the first clears dV); back through interleave and the conv to dH (plus the
 //! content term); one Adam step. The cost values are computed only when asked (a trace, or the end).
 
+use manifold_core::ops::activation::{self, Activation};
 use manifold_core::ops::adam::{self, Adam};
 use manifold_core::ops::bone_length::{self, Bones};
 use manifold_core::ops::gram::{self, GramScale};
 use manifold_core::ops::pin::{self, Pins};
 use manifold_core::ops::reduce::Losses;
-use manifold_core::ops::{channel_mse, conv1d, foot_sliding, interleave, root_path};
-use manifold_core::{Dispatch, Gpu, Shape, Tensor};
+use manifold_core::ops::{channel_mse, conv1d, foot_sliding, interleave, maxpool, root_path};
+use manifold_core::{Dispatch, Gpu, Indices, Shape, Tensor};
 use manifold_motion::layout::{self, CHANNELS};
 
 use crate::cost::{self, Cost, TRAJECTORY_SCALE, Term};
 use crate::decoder::Folded;
+use crate::encoder::Encoder;
 use crate::error::{Error, Result};
 
 /// Adam on the hidden units as the original edits (spec §1.10): lr 0.01, β (0.9, 0.999), ε 1e-5.
@@ -56,7 +58,7 @@ pub struct EditGraph {
     names: Vec<&'static str>,
     steps: u64,
     // Buffers the dispatches bind.
-    _keep: (Vec<Tensor>, Vec<Bones>, Vec<Pins>),
+    _keep: (Vec<Tensor>, Vec<Bones>, Vec<Pins>, Vec<Indices>),
 }
 
 /// A term on H itself, whose gradient is added after the decoder's.
@@ -122,33 +124,44 @@ impl EditGraph {
             gpu,
             hidden: &hidden,
             motion: &motion,
+            phases: &phases,
+            std,
             dv: &dv,
             path: &path,
             dpath: &dpath,
             losses: &losses,
             frames,
+            once: Vec::new(),
             evaluate: Vec::new(),
             v_gradient: Vec::new(),
             h_terms: Vec::new(),
             keep: Vec::new(),
             bones: Vec::new(),
             pins: Vec::new(),
+            switches: Vec::new(),
             world: false,
         };
-        for (slot, (w, term)) in cost.terms.iter().enumerate() {
+        // A decoded style's gradient overwrites dV, so it is recorded before the terms that add to it.
+        let mut order: Vec<usize> = (0..cost.terms.len()).collect();
+        order.sort_by_key(|&slot| !matches!(cost.terms[slot].1, Term::DecodedStyle { .. }));
+        for slot in order {
+            let (w, term) = &cost.terms[slot];
             r.add(slot, *w, term)?;
         }
         let names = cost.terms.iter().map(|(_, t)| t.name()).collect();
         let Recorder {
+            once: recorded_once,
             evaluate,
             v_gradient,
             h_terms: h_gradient,
             mut keep,
             bones: bones_kept,
             pins: pins_kept,
+            switches,
             world,
             ..
         } = r;
+        once.extend(recorded_once);
         if world {
             decode.push(root_path::forward(gpu, cost::root(), &motion, &path)?);
         }
@@ -199,7 +212,7 @@ impl EditGraph {
             losses,
             names,
             steps: 0,
-            _keep: (keep, bones_kept, pins_kept),
+            _keep: (keep, bones_kept, pins_kept, switches),
         })
     }
 
@@ -330,17 +343,22 @@ struct Recorder<'a> {
     gpu: &'a Gpu,
     hidden: &'a Tensor,
     motion: &'a Tensor,
+    /// The decoder's normalised output, two phase planes `(2 CHANNELS, frames / 2)`.
+    phases: &'a Tensor,
+    std: &'a [f32],
     dv: &'a Tensor,
     path: &'a Tensor,
     dpath: &'a Tensor,
     losses: &'a Losses,
     frames: usize,
+    once: Vec<Dispatch>,
     evaluate: Vec<Dispatch>,
     v_gradient: Vec<Dispatch>,
     h_terms: Vec<HTerm>,
     keep: Vec<Tensor>,
     bones: Vec<Bones>,
     pins: Vec<Pins>,
+    switches: Vec<Indices>,
     world: bool,
 }
 
@@ -450,7 +468,76 @@ impl Recorder<'_> {
                 self.evaluate.extend(channel_mse::forward(gpu, &g, 0..c, &t, w, losses, slot)?);
                 self.h_terms.push(HTerm::Style { target: t, gram: g, dgram: dg, scale: *scale, weight: w });
             }
+            Term::DecodedStyle { gram: target, scale, encoder } => {
+                self.decoded_style(slot, w, target, *scale, encoder)?
+            }
         }
+        Ok(())
+    }
+
+    /// `w · mean((G(Φ(x)) − G_s)²)` with x the decoder's normalised output: x woven from the phase
+    /// planes, the encoder's conv, ReLU and pool, the Gram; back through them to dV, which it
+    /// overwrites (it is recorded first), the conv's kernel divided by std so that the gradient is
+    /// with respect to V = x · std + mean.
+    fn decoded_style(
+        &mut self,
+        slot: usize,
+        w: f32,
+        target: &[f32],
+        scale: GramScale,
+        encoder: &Encoder,
+    ) -> Result<()> {
+        let gpu = self.gpu;
+        if !self.v_gradient.is_empty() {
+            return Err(fail("cost", "one decoded-style term at most".into()));
+        }
+        let (channels, hidden) = (encoder.conv.c_in, encoder.conv.c_out);
+        if channels != CHANNELS || encoder.weight.len() != encoder.conv.weight_len() || encoder.bias.len() != hidden {
+            let problem =
+                format!("{channels} channels, {} weights, {} biases", encoder.weight.len(), encoder.bias.len());
+            return Err(fail("encoder", problem));
+        }
+        let x_shape = self.motion.shape();
+        let a_shape = x_shape.with_channels(hidden);
+        let p_shape = a_shape.with_frames(self.frames / 2);
+        let g_shape = Shape::new(1, hidden, hidden);
+        let flat = |v: &[f32]| Shape::new(1, 1, v.len());
+        let t = self.upload("style Gram matrix", target, g_shape)?;
+        let weight = self.upload("encoder weight", &encoder.weight, flat(&encoder.weight))?;
+        let back = encoder.unnormalised(self.std);
+        let back = self.upload("encoder weight", &back, flat(&back))?;
+        let bias = self.upload("encoder bias", &encoder.bias, flat(&encoder.bias))?;
+        let ones = self.upload("ones", &[1.0; CHANNELS], Shape::new(1, CHANNELS, 1))?;
+        let zeros = Tensor::zeros(gpu, Shape::new(1, CHANNELS, 1))?;
+        let [x, a, r, p, g, dg, dp, dr, da] =
+            [x_shape, a_shape, a_shape, p_shape, g_shape, g_shape, p_shape, a_shape, a_shape]
+                .map(|s| Tensor::zeros(gpu, s));
+        let [x, a, r, p, g, dg, dp, dr, da] = [x?, a?, r?, p?, g?, dg?, dp?, dr?, da?];
+        let argmax = Indices::zeros(gpu, p_shape.len())?;
+        let mut encode = |list: &mut Vec<Dispatch>| -> Result<()> {
+            list.push(interleave::forward(gpu, self.phases, ones.view(), zeros.view(), &x)?);
+            let [pad, block, conv] = conv1d::forward(gpu, encoder.conv, &x, weight.view(), bias.view(), &a)?;
+            self.once.push(block);
+            list.extend([pad, conv, activation::forward(gpu, Activation::Relu, &a, &r)?]);
+            list.push(maxpool::forward(gpu, &r, &p, &argmax)?);
+            list.push(gram::forward(gpu, scale, &p, &g)?);
+            Ok(())
+        };
+        let (mut evaluate, mut gradient) = (Vec::new(), Vec::new());
+        encode(&mut evaluate)?;
+        encode(&mut gradient)?;
+        evaluate.extend(channel_mse::forward(gpu, &g, 0..hidden, &t, w, self.losses, slot)?);
+        gradient.push(channel_mse::backward(gpu, &g, 0..hidden, &t, w, &dg, false)?);
+        gradient.push(gram::backward(gpu, scale, &p, &dg, &dp, false)?);
+        gradient.push(maxpool::backward(gpu, &dp, &argmax, &dr)?);
+        gradient.push(activation::backward(gpu, Activation::Relu, &a, &dr, &da)?);
+        let [pad, block, conv] = conv1d::backward_input(gpu, encoder.conv, &da, back.view(), self.dv)?;
+        self.once.push(block);
+        gradient.extend([pad, conv]);
+        self.evaluate.extend(evaluate);
+        self.v_gradient.extend(gradient);
+        self.keep.extend([t, weight, back, bias, ones, zeros, x, a, r, p, g, dg, dp, dr, da]);
+        self.switches.push(argmax);
         Ok(())
     }
 }

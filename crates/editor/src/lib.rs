@@ -7,6 +7,7 @@
 //! | piece | where |
 //! |---|---|
 //! | the decoder, its spread depool folded into the conv | [`decoder`] |
+//! | the encoder a style term can measure the decoded motion through | [`encoder`] |
 //! | cost terms and the skeleton's channels | [`cost`] |
 //! | the GPU graph: decode, gradients, Adam on H, in few submits | [`graph`] |
 //! | the same cost and gradient from the engine's CPU references | [`reference`] |
@@ -27,6 +28,7 @@ pub mod blend;
 pub mod chunks;
 pub mod cost;
 pub mod decoder;
+pub mod encoder;
 pub mod error;
 pub mod fill;
 pub mod graph;
@@ -36,5 +38,6 @@ pub mod synthesis;
 
 pub use cost::{Cost, Term};
 pub use decoder::Decoder;
+pub use encoder::Encoder;
 pub use error::{Error, Result};
 pub use graph::{EDIT_ADAM, EditGraph, Statistics};

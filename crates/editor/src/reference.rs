@@ -1,7 +1,8 @@
 //! The editor's cost and its gradient with respect to H composed from the engine's CPU references,
 //! through the unfolded decoder (spread depool, then the conv): the specification the folded GPU
-//! graph is held to.
+//! graph is held to; and the encoder a decoded style is measured through.
 
+use manifold_core::ops::activation::Activation;
 use manifold_core::ops::depool::Depool;
 use manifold_core::reference as r;
 use manifold_core::{Shape, ops::pin};
@@ -9,12 +10,32 @@ use manifold_motion::layout::{self, CHANNELS};
 
 use crate::cost::{self, Cost, TRAJECTORY_SCALE, Term};
 use crate::decoder::Decoder;
+use crate::encoder::Encoder;
 
 /// V(H) `(1, CHANNELS, frames)`, channel-major.
 pub fn decode(decoder: &Decoder, mean: &[f32], std: &[f32], h: &[f32], frames: usize) -> Vec<f32> {
     let up = r::depool::forward(Depool::Spread, h);
     let y = r::conv1d::forward(decoder.conv, 1, frames, &up, &decoder.weight, &decoder.bias);
     y.iter().enumerate().map(|(i, &v)| v * std[i / frames] + mean[i / frames]).collect()
+}
+
+/// Φ(V) `(hidden, frames / 2)` of V `(1, CHANNELS, frames)`, channel-major.
+pub fn encode(encoder: &Encoder, mean: &[f32], std: &[f32], v: &[f32], frames: usize) -> Vec<f32> {
+    encode_layers(encoder, mean, std, v, frames).1
+}
+
+/// The conv's output, the pooled hidden units and the pool's switches.
+fn encode_layers(
+    encoder: &Encoder,
+    mean: &[f32],
+    std: &[f32],
+    v: &[f32],
+    frames: usize,
+) -> (Vec<f32>, Vec<f32>, Vec<u32>) {
+    let x: Vec<f32> = v.iter().enumerate().map(|(i, &v)| (v - mean[i / frames]) / std[i / frames]).collect();
+    let a = r::conv1d::forward(encoder.conv, 1, frames, &x, &encoder.weight, &encoder.bias);
+    let (p, argmax) = r::maxpool::forward(&r::activation::forward(Activation::Relu, &a));
+    (a, p, argmax)
 }
 
 /// Each term's weighted value, and dCost/dH, at `h` `(hidden, frames / 2)`.
@@ -73,6 +94,19 @@ pub fn cost(
                 values.push(r::channel_mse::forward(gs, &g, 0..c, gram, *w));
                 let dg = r::channel_mse::backward(gs, &g, 0..c, gram, *w);
                 add(&mut dh, &r::gram::backward(*scale, 1, c, half, h, &dg));
+            }
+            Term::DecodedStyle { gram, scale, encoder } => {
+                let (c, half) = (encoder.conv.c_out, frames / 2);
+                let (a, p, argmax) = encode_layers(encoder, mean, std, &v, frames);
+                let g = r::gram::forward(*scale, 1, c, half, &p);
+                let gs = Shape::new(1, c, c);
+                values.push(r::channel_mse::forward(gs, &g, 0..c, gram, *w));
+                let dg = r::channel_mse::backward(gs, &g, 0..c, gram, *w);
+                let dr = r::maxpool::backward(&r::gram::backward(*scale, 1, c, half, &p, &dg), &argmax);
+                let da = r::activation::backward(Activation::Relu, &a, &dr);
+                let dx = r::conv1d::backward_input(encoder.conv, 1, frames, &da, &encoder.weight);
+                let dv_x: Vec<f32> = dx.iter().enumerate().map(|(i, &g)| g / std[i / frames]).collect();
+                add(&mut dv, &dv_x);
             }
         }
     }
