@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use manifold_core::Gpu;
 use manifold_core::ops::gram::GramScale;
-use manifold_editor::style::{self, Centroids, Init, Options, Transfer};
+use manifold_editor::style::{self, Centroids, GramOf, Init, Options, Transfer};
 use manifold_editor::{Decoder, EditGraph};
 use manifold_model::manifold::Manifold;
 use manifold_motion::clip::{self, Clip, MODEL_FPS, Target};
@@ -34,6 +34,22 @@ pub enum QuirksArg {
     Original,
 }
 
+#[derive(Clone, Copy, PartialEq, Eq, Debug, clap::ValueEnum)]
+pub enum GramOfArg {
+    /// The Gram of the written motion, encoded again: G(Φ(V(H))).
+    Motion,
+    /// The Gram of the optimised hidden units, G(H), as the original.
+    Hidden,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug, clap::ValueEnum)]
+pub enum SecondPassArg {
+    /// Foot sliding, bone lengths and the trajectory, with the style term held.
+    HoldStyle,
+    /// Foot sliding, bone lengths and the trajectory alone.
+    Plain,
+}
+
 /// The options both commands share.
 #[derive(clap::Args, Clone)]
 pub struct Transferring {
@@ -55,6 +71,14 @@ pub struct Transferring {
     seed: u64,
     #[arg(long, value_enum, default_value = "corrected")]
     quirks: QuirksArg,
+    /// What the style term takes the Gram of: the motion the pass writes (encoded again), or the
+    /// hidden units it moves (the original's; the default with --quirks original).
+    #[arg(long, value_enum)]
+    gram_of: Option<GramOfArg>,
+    /// The second pass: the constraints alone (the original's; the default with --quirks
+    /// original), or the constraints with the first pass's style term held.
+    #[arg(long, value_enum)]
+    second_pass: Option<SecondPassArg>,
     /// Joint map of the inputs: auto, cmu, bandai or a TOML file.
     #[arg(long, default_value = "auto")]
     skeleton: String,
@@ -76,6 +100,14 @@ impl Transferring {
             scale: match self.quirks {
                 QuirksArg::Corrected => GramScale::PerFrame,
                 QuirksArg::Original => GramScale::Sum,
+            },
+            gram_of: match (self.gram_of, self.quirks) {
+                (Some(GramOfArg::Motion), _) | (None, QuirksArg::Corrected) => GramOf::Motion,
+                (Some(GramOfArg::Hidden), _) | (None, QuirksArg::Original) => GramOf::Hidden,
+            },
+            hold_style: match (self.second_pass, self.quirks) {
+                (Some(SecondPassArg::HoldStyle), _) | (None, QuirksArg::Corrected) => true,
+                (Some(SecondPassArg::Plain), _) | (None, QuirksArg::Original) => false,
             },
         })
     }
@@ -121,6 +153,7 @@ fn measured(transfer: &Transfer, content: &Features, cm: f64) -> serde_json::Val
     serde_json::json!({
         "gram_distance_to_style": transfer.gram_distance,
         "optimised_gram_distance_to_style": transfer.optimised_gram_distance,
+        "style_pass_gram_distance_to_style": transfer.styled_gram_distance,
         "content_gram_distance_to_style": transfer.content_gram_distance,
         "content_distance": transfer.content_distance,
         "style_clip_content_distance": transfer.style_content_distance,
@@ -333,6 +366,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let sf = &loaded[s].1;
         let transfer = style::transfer(&gpu, &manifold, &decoder, &cf.data, &sf.data, options)?;
         let got = classify(&transfer.motion)?;
+        let got_styled = classify(&transfer.styled)?;
         let mut json = measured(&transfer, cf, clip.binding.cm_per_unit());
         json["content"] = data.files[*c].path.clone().into();
         json["style"] = data.files[*s].path.clone().into();
@@ -340,6 +374,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         json["style_validation"] = data.files[*s].validation.into();
         json["target"] = target.clone().into();
         json["classified"] = got.clone().into();
+        json["style_pass_classified"] = got_styled.into();
         json["content_classified"] = content_class.clone().into();
         bar.set_message(format!("{content} → {target}: {got}"));
         bar.inc(1);

@@ -24,6 +24,7 @@ use manifold_motion::layout::{self, CHANNELS};
 
 use crate::cost::{self, Cost, Term};
 use crate::decoder::Folded;
+use crate::encoder::Encoder;
 use crate::error::{Error, Result};
 use crate::graph::{EDIT_ADAM, EditGraph, Statistics};
 
@@ -43,6 +44,17 @@ pub enum Init {
     Noise(u64),
 }
 
+/// What the first pass's style term measures the Gram of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GramOf {
+    /// The hidden units it moves, as the original does: `G(H)`.
+    Hidden,
+    /// The motion it writes, encoded again: `G(Φ(V(H)))`. The decoder and the encoder are not
+    /// inverses, so a style reached in H is largely lost once the motion is decoded and encoded
+    /// again; measured through the encoder, the style is the written motion's own.
+    Motion,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Options {
     /// w: the style term weighs w / (1 + w), the content term 1 / (1 + w).
@@ -52,6 +64,12 @@ pub struct Options {
     pub constraint_iterations: usize,
     pub init: Init,
     pub scale: GramScale,
+    pub gram_of: GramOf,
+    /// The second pass keeps the first pass's style term beside the constraints. Without it, the
+    /// constraints' 100 Adam steps (each moving every hidden unit by about the learning rate, however
+    /// small its gradient) walk the motion off the style it reached: measured on Bandai-Namco, the
+    /// written motion's Gram distance to the style grows some 50×.
+    pub hold_style: bool,
 }
 
 impl Default for Options {
@@ -62,6 +80,8 @@ impl Default for Options {
             constraint_iterations: 100,
             init: Init::Content,
             scale: GramScale::PerFrame,
+            gram_of: GramOf::Motion,
+            hold_style: true,
         }
     }
 }
@@ -76,7 +96,10 @@ pub struct Transfer {
     pub styled: Vec<f32>,
     /// Gram distance to the style of the result's encoding, and of the content's.
     pub gram_distance: f64,
-    /// Gram distance to the style of the hidden units the first pass left (before decoding).
+    /// The same of the first pass's motion, before the constraints.
+    pub styled_gram_distance: f64,
+    /// Gram distance to the style of the hidden units the first pass left (before decoding; with
+    /// [`GramOf::Motion`] not what it optimised).
     pub optimised_gram_distance: f64,
     pub content_gram_distance: f64,
     /// Content distance of the result's encoding, and of the style clip's (over the frames the two
@@ -166,10 +189,14 @@ pub fn transfer(
         GramScale::PerFrame => REFERENCE_HIDDEN_FRAMES * REFERENCE_HIDDEN_FRAMES,
         GramScale::Sum => 1.0,
     };
-    let terms = vec![
-        (w / (1.0 + w) * rescale, Term::Style { gram: style_gram.clone(), scale: options.scale }),
-        (1.0 / (1.0 + w), Term::Content { hidden: h_content.clone() }),
-    ];
+    let (target, scale) = (style_gram.clone(), options.scale);
+    let style_term = match options.gram_of {
+        GramOf::Hidden => Term::Style { gram: target, scale },
+        GramOf::Motion => Term::DecodedStyle { gram: target, scale, encoder: Encoder::of(gpu, &manifold.model)? },
+    };
+    let style_weight = w / (1.0 + w) * rescale;
+    let terms =
+        vec![(style_weight, style_term.clone()), (1.0 / (1.0 + w), Term::Content { hidden: h_content.clone() })];
     let mut graph = EditGraph::new(gpu, decoder, statistics, &h0, padded, &Cost { terms }, EDIT_ADAM)?;
     graph.run(gpu, options.iterations, 0)?;
     let h1 = graph.hidden(gpu)?;
@@ -193,7 +220,10 @@ pub fn transfer(
         Term::Trajectory { target: cost::channels(&tail, layout::ROOT_MOTION, padded) },
     ];
     let quirks = if options.scale == GramScale::Sum { Quirks::Original } else { Quirks::Corrected };
-    let cost = Cost::of(terms, quirks);
+    let mut cost = Cost::of(terms, quirks);
+    if options.hold_style {
+        cost.terms.push((style_weight, style_term));
+    }
     let mut graph = EditGraph::new(gpu, decoder, statistics, &h1, padded, &cost, EDIT_ADAM)?;
     graph.run(gpu, options.constraint_iterations, 0)?;
     let mut motion = graph.motion(gpu)?;
@@ -209,7 +239,9 @@ pub fn transfer(
     let per_frame = |h: &[f32]| gram(h, hidden, GramScale::PerFrame);
     let style_per_frame = per_frame(&h_style);
     let (h_result, _) = manifold.encode(gpu, &motion)?;
+    let (h_styled, _) = manifold.encode(gpu, &styled)?;
     Ok(Transfer {
+        styled_gram_distance: distance(&per_frame(&h_styled), &style_per_frame),
         gram_distance: distance(&per_frame(&h_result), &style_per_frame),
         optimised_gram_distance: distance(&per_frame(&h1), &style_per_frame),
         content_gram_distance: distance(&per_frame(&h_content), &style_per_frame),
