@@ -14,7 +14,7 @@ mod blender;
 
 #[path = "support/cli.rs"]
 mod cli;
-use cli::{manifold, scratch, text};
+use cli::{manifold, manifold_in, scratch, text};
 
 const BANDAI: &str = "data/bandai-namco-2";
 
@@ -174,44 +174,58 @@ fn blender_imports_exported_clips_with_our_joint_positions() {
 }
 
 #[test]
-fn joint_map_writes_a_template_that_makes_an_unknown_skeleton_usable() {
-    let test = "cli::joint_map_writes_a_template_that_makes_an_unknown_skeleton_usable";
+fn unknown_rigs_map_themselves_or_leave_a_template_that_makes_them_usable() {
+    let test = "cli::unknown_rigs_map_themselves_or_leave_a_template_that_makes_them_usable";
     let Some(source) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_walk_active_002.bvh")) else { return };
     let dir = scratch("joint-map");
-    // The same capture with two joints renamed, so no built-in map matches.
+    let original = std::fs::read_to_string(&source).unwrap();
+    // The same capture with joints renamed, so no built-in map matches: it maps itself, and says how.
     let renamed = dir.join("renamed.bvh");
-    let edited = std::fs::read_to_string(&source)
-        .unwrap()
-        .replace("JOINT Hips", "JOINT pelvis")
-        .replace("UpperLeg_L", "thigh_l");
-    std::fs::write(&renamed, edited).unwrap();
+    std::fs::write(&renamed, original.replace("JOINT Hips", "JOINT pelvis").replace("UpperLeg_L", "thigh_l")).unwrap();
     let out = dir.join("out.bvh");
-    let run = manifold(&["retarget", renamed.to_str().unwrap(), "--out", out.to_str().unwrap()]);
-    let stderr = text(&run.stderr);
+    let run = manifold(&["retarget", renamed.to_str().unwrap(), "--out", out.to_str().unwrap(), "--onto", "source"]);
+    let (stdout, stderr) = (text(&run.stdout), text(&run.stderr));
+    assert!(run.status.success(), "{stderr}");
     assert!(
-        !run.status.success() && stderr.contains("not recognised") && stderr.contains("manifold joint-map"),
+        stderr.contains("mapped from the rig itself") && stderr.contains("LeftUpLeg        ← \"thigh_l\""),
         "{stderr}"
     );
+    assert!(stderr.contains("confidence 80 %"), "{stderr}");
+    let trip: f64 =
+        stdout.split("mean ").nth(1).and_then(|s| s.split(' ').next()).and_then(|s| s.parse().ok()).unwrap();
+    assert!(trip < 0.5, "round trip {trip} cm:\n{stdout}");
 
-    let map = dir.join("map.toml");
-    let run = manifold(&["joint-map", renamed.to_str().unwrap(), "--out", map.to_str().unwrap()]);
-    assert!(run.status.success(), "{}", text(&run.stderr));
+    // Without a head by name it cannot be settled: the error says why and leaves a template in the
+    // working directory with what was found filled in.
+    let headless = dir.join("headless.bvh");
+    std::fs::write(&headless, original.replace("JOINT Hips", "JOINT pelvis").replace("JOINT Head", "JOINT joint_12"))
+        .unwrap();
+    let run = manifold_in(&dir, &["retarget", "headless.bvh", "--out", "out.bvh"]);
+    let stderr = text(&run.stderr);
+    assert!(
+        !run.status.success() && stderr.contains("no head") && stderr.contains("headless.joint-map.toml"),
+        "{stderr}"
+    );
+    let map = dir.join("headless.joint-map.toml");
     let template = std::fs::read_to_string(&map).unwrap();
     let empty: Vec<&str> = template.lines().filter(|l| l.ends_with("= \"\"")).collect();
-    assert_eq!(empty, ["Hips = \"\"", "LeftUpLeg = \"\""], "the closest built-in map fills the rest:\n{template}");
-    let filled =
-        template.replace("Hips = \"\"", "Hips = \"pelvis\"").replace("LeftUpLeg = \"\"", "LeftUpLeg = \"thigh_l\"");
+    assert_eq!(empty, ["Hips = \"\"", "Spine = \"\"", "Spine1 = \"\"", "Neck1 = \"\"", "Head = \"\""], "{template}");
+    assert!(template.contains("LeftUpLeg = \"UpperLeg_L\""), "the limbs are filled in:\n{template}");
+    let filled = template
+        .replace("Hips = \"\"", "Hips = \"pelvis\"")
+        .replace("Spine = \"\"", "Spine = \"Spine\"")
+        .replace("Spine1 = \"\"", "Spine1 = \"Chest\"")
+        .replace("Neck1 = \"\"", "Neck1 = \"Neck\"")
+        .replace("Head = \"\"", "Head = \"joint_12\"");
     std::fs::write(&map, filled).unwrap();
-    let run = manifold(&[
-        "retarget",
-        renamed.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--skeleton",
-        map.to_str().unwrap(),
-    ]);
+    let run =
+        manifold_in(&dir, &["retarget", "headless.bvh", "--out", "out.bvh", "--skeleton", "headless.joint-map.toml"]);
     assert!(run.status.success(), "{}", text(&run.stderr));
     assert_eq!(bvh::read(&out).unwrap().skeleton.len(), 21);
+    // A second failure leaves the finished template alone.
+    let run = manifold_in(&dir, &["retarget", "headless.bvh", "--out", "out.bvh"]);
+    assert!(text(&run.stderr).contains("no template written"), "{}", text(&run.stderr));
+    assert!(std::fs::read_to_string(&map).unwrap().contains("Head = \"joint_12\""));
 }
 
 /// `manifold view` writes a page and a filmstrip; headless Chromium (Debian's, opt-in through

@@ -8,6 +8,11 @@ pub fn manifold(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_manifold")).args(args).output().expect("the manifold binary runs")
 }
 
+/// The binary run from `dir`, for commands that write beside themselves.
+pub fn manifold_in(dir: &std::path::Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_manifold")).current_dir(dir).args(args).output().expect("the manifold binary runs")
+}
+
 pub fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }

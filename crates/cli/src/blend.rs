@@ -9,7 +9,7 @@ use manifold_editor::blend::{self, Plan};
 use manifold_editor::{Decoder, EditGraph};
 use manifold_model::manifold::Manifold;
 use manifold_motion::canonical::JOINTS;
-use manifold_motion::clip::{self, Clip, MODEL_FPS, Target};
+use manifold_motion::clip::{self, MODEL_FPS, Target};
 use manifold_motion::features::{self, Placement};
 use manifold_motion::retarget::SkeletonChoice;
 use manifold_motion::{bvh, metrics};
@@ -56,8 +56,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let manifold = Manifold::load(&gpu, &args.model)?;
     let decoder = Decoder::of(&gpu, &manifold.model)?.fold();
     let skeleton = SkeletonChoice::parse(&args.skeleton)?;
-    let clip_a = Clip::load(&args.a, &skeleton, MODEL_FPS)?;
-    let clip_b = Clip::load(&args.b, &skeleton, MODEL_FPS)?;
+    let clip_a = crate::load_clip(&args.a, &skeleton, MODEL_FPS)?;
+    let clip_b = crate::load_clip(&args.b, &skeleton, MODEL_FPS)?;
     let (a, b) = (clip_a.features(manifold.quirks()), clip_b.features(manifold.quirks()));
     let plan = match (args.t, args.transition_at) {
         (Some(t), None) => Plan::mix(a.frames(), b.frames(), t)?,

@@ -267,7 +267,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let gpu = Gpu::new()?;
     let model = Manifold::load(&gpu, &args.model)?;
     let decoder = Decoder::of(&gpu, &model.model)?.fold();
-    let clip = Clip::load(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
+    let clip = crate::load_clip(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
     let f = clip.features(model.quirks());
     let frames = f.frames();
     let pins = match &args.constraints {
@@ -447,7 +447,7 @@ pub fn fix(args: &FixArgs) -> anyhow::Result<()> {
     let gpu = Gpu::new()?;
     let model = Manifold::load(&gpu, &args.model)?;
     let decoder = Decoder::of(&gpu, &model.model)?.fold();
-    let clip = Clip::load(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
+    let clip = crate::load_clip(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
     let f = clip.features(model.quirks());
     let max = EditGraph::max_frames(&gpu, model.model.config.hidden);
     let missing: Vec<usize> = args

@@ -87,7 +87,41 @@ fn main() -> std::process::ExitCode {
         // The message and its causes, without a backtrace: these are a user's errors, not crashes.
         Err(error) => {
             eprintln!("error: {error:#}");
+            if let Some(manifold_motion::Error::Unmapped { path, unmapped, .. }) = error.downcast_ref() {
+                write_template(path, unmapped);
+            }
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// A rig `--skeleton auto` could not map leaves a template beside the command, filled in as far as
+/// the mapping got: `STEM.joint-map.toml` in the working directory, never over an existing file.
+fn write_template(path: &std::path::Path, unmapped: &manifold_motion::automap::Unmapped) {
+    let stem = path.file_stem().map_or("skeleton".into(), |s| s.to_string_lossy().into_owned());
+    let stem: String = stem.chars().map(|c| if c.is_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect();
+    let out = std::path::PathBuf::from(format!("{stem}.joint-map.toml"));
+    let written =
+        std::fs::OpenOptions::new().write(true).create_new(true).open(&out).and_then(|mut f| {
+            std::io::Write::write_all(&mut f, unmapped.template(&path.display().to_string()).as_bytes())
+        });
+    match written {
+        Ok(()) => eprintln!("wrote {}: finish it and pass it as --skeleton {}", out.display(), out.display()),
+        Err(e) => eprintln!("(no template written to {}: {e})", out.display()),
+    }
+}
+
+/// A clip loaded for a command that works on it alone; when `--skeleton auto` found its map from
+/// the rig itself (no built-in map matched), the map and its confidence go to stderr, so that a user
+/// sees which joint plays which before trusting the result.
+pub fn load_clip(
+    path: &std::path::Path,
+    skeleton: &manifold_motion::retarget::SkeletonChoice,
+    fps: f64,
+) -> manifold_motion::Result<manifold_motion::clip::Clip> {
+    let clip = manifold_motion::clip::Clip::load(path, skeleton, fps)?;
+    if let Some(found) = &clip.binding.found {
+        eprintln!("{}: no built-in joint map fits; mapped from the rig itself:\n{}", path.display(), found.describe());
+    }
+    Ok(clip)
 }

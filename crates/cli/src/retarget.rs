@@ -38,7 +38,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         bail!("--fps {} must be between 0 and 1000", args.fps);
     }
     let choice = SkeletonChoice::parse(&args.skeleton)?;
-    let clip = Clip::load(&args.input, &choice, args.fps)?;
+    let clip = crate::load_clip(&args.input, &choice, args.fps)?;
     let features = clip.features(Quirks::Corrected);
     let (target, unit_cm) = match args.onto.as_str() {
         "canonical" => (Target::canonical(), clip.binding.cm_per_unit()),
@@ -46,7 +46,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         other => {
             let path = Path::new(other);
             let motion = bvh::read(path)?;
-            let binding = choice.bind(&motion.skeleton, path)?;
+            let binding = choice.bind(&motion, path)?;
             let unit = binding.map.unit_cm;
             (Target::of(&motion.skeleton, &binding), unit)
         }

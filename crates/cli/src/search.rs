@@ -149,7 +149,7 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
     let mut seconds = 0.0;
     let mut first_view = None;
     for path in &queries {
-        let clip = Clip::load(path, &skeleton, MODEL_FPS)?;
+        let clip = crate::load_clip(path, &skeleton, MODEL_FPS)?;
         let mut f = clip.features(manifold.quirks());
         f.data.truncate(index.window * CHANNELS);
         let (h, _) = manifold.encode(&gpu, &f.data)?;

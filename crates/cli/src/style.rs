@@ -136,7 +136,7 @@ pub struct Args {
 
 /// A clip's features at 60 fps, refused by name when one editing pass cannot hold it.
 fn load(path: &Path, skeleton: &SkeletonChoice, manifold: &Manifold, max: usize) -> anyhow::Result<(Clip, Features)> {
-    let clip = Clip::load(path, skeleton, MODEL_FPS)?;
+    let clip = crate::load_clip(path, skeleton, MODEL_FPS)?;
     let features = clip.features(manifold.quirks());
     if features.frames() > max {
         bail!(

@@ -249,7 +249,7 @@ pub fn onto(onto: &str) -> anyhow::Result<Target> {
         other => {
             let path = Path::new(other);
             let motion = bvh::read(path)?;
-            let binding = SkeletonChoice::Auto.bind(&motion.skeleton, path)?;
+            let binding = SkeletonChoice::Auto.bind(&motion, path)?;
             Target::of(&motion.skeleton, &binding)
         }
     })

@@ -92,7 +92,7 @@ pub struct ReconstructArgs {
 
 pub fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<()> {
     let (gpu, model, corruption, choice) = args.using.open()?;
-    let clip = Clip::load(&args.input, &choice, MODEL_FPS)?;
+    let clip = crate::load_clip(&args.input, &choice, MODEL_FPS)?;
     let features = clip.features(model.quirks());
     let cm = clip.binding.cm_per_unit();
     let input = match corruption {

@@ -32,7 +32,7 @@ impl Clip {
     }
 
     pub fn from_motion(path: &Path, source: Motion, skeleton: &SkeletonChoice, fps: f64) -> Result<Clip> {
-        let binding = skeleton.bind(&source.skeleton, path)?;
+        let binding = skeleton.bind(&source, path)?;
         let resampled = resample(&source, fps);
         if resampled.frames() < 2 {
             return Err(Error::Unusable {
@@ -73,7 +73,13 @@ impl Target {
         for (j, index) in indices.iter_mut().enumerate().skip(1) {
             *index = Some(j - 1);
         }
-        let binding = Binding { map: crate::retarget::JointMap::cmu(), indices, scale: 1.0 };
+        let binding = Binding {
+            map: crate::retarget::JointMap::cmu(),
+            indices,
+            end_sites: [None; JOINTS],
+            scale: 1.0,
+            found: None,
+        };
         Target { skeleton, binding }
     }
 

@@ -18,10 +18,10 @@ pub enum Error {
     JointMap { path: PathBuf, problem: String },
 
     #[error(
-        "{path}: skeleton not recognised (joints: {joints}); pass --skeleton cmu, --skeleton bandai or a \
-         joint-map TOML file (`manifold joint-map {path}` writes a template to fill in)"
+        "{path}: the skeleton could not be mapped automatically: {problem}. Write a joint map \
+         (`manifold joint-map {path} --out map.toml` fills in what was found) and pass it as --skeleton"
     )]
-    UnknownSkeleton { path: PathBuf, joints: String },
+    Unmapped { path: PathBuf, problem: String, unmapped: Box<crate::automap::Unmapped> },
 
     #[error("{path}: the joint map leaves required joints unmapped: {missing}")]
     UnmappedJoints { path: PathBuf, missing: String },

@@ -46,10 +46,13 @@ pub fn solve(
     let mut rotations = vec![Quat::IDENTITY; joints];
     let mut translations: Vec<Vec3> = skeleton.joints.iter().map(|j| j.offset).collect();
     let mut targets = vec![None; joints];
+    let down = binding.map.up.to_y_up().inverse();
+    let turned = binding.map.up != crate::retarget::Up::PosY;
     for f in 0..frames {
         for (c, index) in binding.indices.iter().enumerate() {
             if let Some(i) = *index {
-                targets[i] = Some(positions[f * JOINTS + c] / binding.scale);
+                let p = positions[f * JOINTS + c] / binding.scale;
+                targets[i] = Some(if turned { down * p } else { p });
             }
         }
         let count = if f == 0 { sweeps.first } else { sweeps.later };

@@ -2,6 +2,7 @@
 //! retargeting onto the canonical 22-joint skeleton, the original 73-channel features and back,
 //! windows, normalisation and datasets.
 
+pub mod automap;
 pub mod bvh;
 pub mod canonical;
 pub mod clip;

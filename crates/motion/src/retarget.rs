@@ -8,12 +8,13 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use glam::Vec3;
+use glam::{Quat, Vec3};
 use serde::Deserialize;
 
+use crate::automap::{self, Found};
 use crate::canonical::{self, JOINTS, NAMES, joint};
 use crate::error::{Error, Result};
-use crate::skeleton::{Motion, Skeleton};
+use crate::skeleton::{Motion, Pose, Skeleton, forward_kinematics};
 
 /// Where a canonical joint comes from.
 #[derive(Clone, Debug, PartialEq)]
@@ -23,6 +24,72 @@ pub enum Source {
     /// Extended from the parent along the grandparent→parent direction by the canonical bone length
     /// (the hand-index joints of skeletons without fingers: forearm→hand, extended).
     Extend,
+    /// The End Site of a joint of the source skeleton, by name (the toes of rigs without toe joints).
+    EndSite(String),
+}
+
+/// The axis a file's skeleton stands along, taken to +Y on the way in and back on the way out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Up {
+    #[default]
+    PosY,
+    NegY,
+    PosZ,
+    NegZ,
+    PosX,
+    NegX,
+}
+
+impl Up {
+    pub const ALL: [Up; 6] = [Up::PosY, Up::NegY, Up::PosZ, Up::NegZ, Up::PosX, Up::NegX];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Up::PosY => "+y",
+            Up::NegY => "-y",
+            Up::PosZ => "+z",
+            Up::NegZ => "-z",
+            Up::PosX => "+x",
+            Up::NegX => "-x",
+        }
+    }
+
+    /// `y`, `+y`, `-z`, … (case ignored).
+    pub fn parse(text: &str) -> Option<Up> {
+        let t = text.trim().to_ascii_lowercase();
+        let t = if t.len() == 1 { format!("+{t}") } else { t };
+        Up::ALL.into_iter().find(|u| u.name() == t)
+    }
+
+    pub fn axis(self) -> Vec3 {
+        match self {
+            Up::PosY => Vec3::Y,
+            Up::NegY => Vec3::NEG_Y,
+            Up::PosZ => Vec3::Z,
+            Up::NegZ => Vec3::NEG_Z,
+            Up::PosX => Vec3::X,
+            Up::NegX => Vec3::NEG_X,
+        }
+    }
+
+    /// The axis nearest a direction.
+    pub fn nearest(v: Vec3) -> Up {
+        Up::ALL.into_iter().max_by(|a, b| a.axis().dot(v).total_cmp(&b.axis().dot(v))).unwrap_or_default()
+    }
+
+    /// The rotation that takes this axis to +Y: a quarter turn about X for ±Z (so +Z up, −Y forward
+    /// becomes Y up, Z forward), about Z for ±X, a half turn about X for −Y.
+    pub fn to_y_up(self) -> Quat {
+        use std::f32::consts::{FRAC_PI_2, PI};
+        match self {
+            Up::PosY => Quat::IDENTITY,
+            Up::NegY => Quat::from_rotation_x(PI),
+            Up::PosZ => Quat::from_rotation_x(-FRAC_PI_2),
+            Up::NegZ => Quat::from_rotation_x(FRAC_PI_2),
+            Up::PosX => Quat::from_rotation_z(FRAC_PI_2),
+            Up::NegX => Quat::from_rotation_z(-FRAC_PI_2),
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -32,6 +99,8 @@ pub struct JointMap {
     pub unit_cm: f64,
     /// One entry per canonical joint after the reference joint (`NAMES[1..]`).
     pub sources: Vec<Source>,
+    /// The source's up axis.
+    pub up: Up,
 }
 
 /// Canonical joints a map may leave out; they are derived by [`Source::Extend`].
@@ -44,6 +113,7 @@ impl JointMap {
             name: "cmu".into(),
             unit_cm: 5.644,
             sources: NAMES[1..].iter().map(|n| Source::Joint(n.to_string())).collect(),
+            up: Up::PosY,
         }
     }
 
@@ -75,7 +145,7 @@ impl JointMap {
         ];
         let sources =
             names.iter().map(|n| if n.is_empty() { Source::Extend } else { Source::Joint(n.to_string()) }).collect();
-        JointMap { name: "bandai".into(), unit_cm: 1.0, sources }
+        JointMap { name: "bandai".into(), unit_cm: 1.0, sources, up: Up::PosY }
     }
 
     pub fn builtin() -> [JointMap; 2] {
@@ -87,10 +157,13 @@ impl JointMap {
     /// ```toml
     /// name = "my-rig"      # optional, defaults to the file name
     /// unit_cm = 1.0        # centimetres per length unit of the BVH files
+    /// up = "+y"            # optional: the axis the skeleton stands along (+y, +z, …)
     /// [joints]             # canonical name = source joint name
     /// Hips = "pelvis"
     /// LeftUpLeg = "thigh_l"
     /// # … every canonical joint; LeftHandIndex1 and RightHandIndex1 may be left out and are then derived
+    /// [end_sites]          # optional: canonical joints played by a joint's End Site
+    /// LeftToeBase = "foot_l"
     /// ```
     pub fn from_toml(path: &Path) -> Result<JointMap> {
         let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.into(), source })?;
@@ -106,71 +179,119 @@ impl JointMap {
         struct File {
             name: Option<String>,
             unit_cm: f64,
+            up: Option<String>,
             joints: BTreeMap<String, String>,
+            #[serde(default)]
+            end_sites: BTreeMap<String, String>,
         }
         let file: File = toml::from_str(text).map_err(|e| fail(e.to_string()))?;
         if !(file.unit_cm.is_finite() && file.unit_cm > 0.0) {
             return Err(fail(format!("unit_cm = {} must be a positive number of centimetres", file.unit_cm)));
         }
-        if let Some(unknown) = file.joints.keys().find(|k| !NAMES[1..].contains(&k.as_str())) {
-            return Err(fail(format!("`{unknown}` is not a canonical joint; they are: {}", NAMES[1..].join(", "))));
+        let up = match &file.up {
+            None => Up::PosY,
+            Some(text) => Up::parse(text)
+                .ok_or_else(|| fail(format!("up = {text:?} is not an axis; write one of +y, -y, +z, -z, +x, -x")))?,
+        };
+        for table in [&file.joints, &file.end_sites] {
+            if let Some(unknown) = table.keys().find(|k| !NAMES[1..].contains(&k.as_str())) {
+                return Err(fail(format!("`{unknown}` is not a canonical joint; they are: {}", NAMES[1..].join(", "))));
+            }
+        }
+        if let Some(both) = file.end_sites.keys().find(|k| file.joints.contains_key(*k)) {
+            return Err(fail(format!("`{both}` is in both [joints] and [end_sites]; keep one")));
         }
         let mut missing = Vec::new();
         let mut sources = Vec::with_capacity(JOINTS - 1);
         for (j, name) in NAMES.iter().enumerate().skip(1) {
-            match file.joints.get(*name) {
-                Some(source) => sources.push(Source::Joint(source.clone())),
-                None if DERIVABLE.contains(&j) => sources.push(Source::Extend),
-                None => missing.push(*name),
+            match (file.joints.get(*name), file.end_sites.get(*name)) {
+                (Some(source), _) => sources.push(Source::Joint(source.clone())),
+                (None, Some(owner)) => sources.push(Source::EndSite(owner.clone())),
+                (None, None) if DERIVABLE.contains(&j) => sources.push(Source::Extend),
+                (None, None) => missing.push(*name),
             }
         }
         if !missing.is_empty() {
             return Err(fail(format!("[joints] leaves required canonical joints unmapped: {}", missing.join(", "))));
         }
         let default_name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-        Ok(JointMap { name: file.name.unwrap_or(default_name), unit_cm: file.unit_cm, sources })
+        Ok(JointMap { name: file.name.unwrap_or(default_name), unit_cm: file.unit_cm, sources, up })
     }
 
     /// The map as TOML, the format [`JointMap::from_toml`] reads.
     pub fn to_toml(&self) -> String {
-        let mut out = format!("name = {:?}\nunit_cm = {}\n\n[joints]\n", self.name, self.unit_cm);
+        let mut out =
+            format!("name = {:?}\nunit_cm = {}\nup = {:?}\n\n[joints]\n", self.name, self.unit_cm, self.up.name());
+        let mut end_sites = String::new();
         for (name, source) in NAMES[1..].iter().zip(&self.sources) {
             match source {
-                Source::Joint(s) => out.push_str(&format!("{name} = {s:?}\n")),
+                Source::Joint(s) => out.push_str(&format!("{name} = {}\n", toml_string(s))),
                 Source::Extend => out.push_str(&format!("# {name}: derived (hand extended by the canonical bone)\n")),
+                Source::EndSite(s) => end_sites.push_str(&format!("{name} = {}\n", toml_string(s))),
             }
+        }
+        if !end_sites.is_empty() {
+            out.push_str(&format!("\n[end_sites]\n{end_sites}"));
         }
         out
     }
 
-    /// Resolves the map's names on `skeleton`; an error lists every source joint it lacks.
+    /// Resolves the map's names on `skeleton`; an error lists every source joint it lacks. The scale
+    /// comes from the rest pose's legs.
     pub fn bind(&self, skeleton: &Skeleton, path: &Path) -> Result<Binding> {
+        self.bind_measured(skeleton, &[], path)
+    }
+
+    /// [`JointMap::bind`] for a motion: where the rest pose's legs have no length (files whose
+    /// offsets are zero and whose position channels carry the bones), they are measured in the first
+    /// frame.
+    pub fn bind_motion(&self, motion: &Motion, path: &Path) -> Result<Binding> {
+        let first = if motion.frames() > 0 { motion.pose(0).positions } else { Vec::new() };
+        self.bind_measured(&motion.skeleton, &first, path)
+    }
+
+    fn bind_measured(&self, skeleton: &Skeleton, first: &[Vec3], path: &Path) -> Result<Binding> {
         let mut indices = [None; JOINTS];
+        let mut end_sites = [None; JOINTS];
         let mut missing = Vec::new();
         for (j, source) in self.sources.iter().enumerate() {
-            if let Source::Joint(name) = source {
-                match skeleton.find(name) {
+            match source {
+                Source::Joint(name) => match skeleton.find(name) {
                     Some(i) => indices[j + 1] = Some(i),
                     None => missing.push(format!("{} (as {name})", NAMES[j + 1])),
-                }
+                },
+                Source::EndSite(name) => match skeleton.find(name) {
+                    Some(i) if skeleton.joints[i].end_site.is_some() => end_sites[j + 1] = Some(i),
+                    Some(_) => missing.push(format!("{} (as the End Site of {name}, which has none)", NAMES[j + 1])),
+                    None => missing.push(format!("{} (as the End Site of {name})", NAMES[j + 1])),
+                },
+                Source::Extend => {}
             }
         }
         if !missing.is_empty() {
             return Err(Error::UnmappedJoints { path: path.into(), missing: missing.join(", ") });
         }
         let rest = skeleton.rest_positions();
-        let at = |j: usize| indices[j].map(|i| rest[i]);
-        let leg = |a, b, c| Some((at(b)? - at(a)?).length() + (at(c)? - at(b)?).length());
-        let left = leg(joint::LEFT_UP_LEG, joint::LEFT_LEG, joint::LEFT_FOOT);
-        let right = leg(joint::RIGHT_UP_LEG, joint::RIGHT_LEG, joint::RIGHT_FOOT);
-        let source_leg = 0.5 * (left.unwrap_or(0.0) + right.unwrap_or(0.0));
-        if !(source_leg.is_finite() && source_leg > 1e-6) {
+        let leg_of = |pose: &[Vec3]| {
+            let at = |j: usize| indices[j].and_then(|i| pose.get(i).copied());
+            let leg = |a, b, c| Some((at(b)? - at(a)?).length() + (at(c)? - at(b)?).length());
+            let left = leg(joint::LEFT_UP_LEG, joint::LEFT_LEG, joint::LEFT_FOOT);
+            let right = leg(joint::RIGHT_UP_LEG, joint::RIGHT_LEG, joint::RIGHT_FOOT);
+            0.5 * (left.unwrap_or(0.0) + right.unwrap_or(0.0))
+        };
+        let usable = |leg: f32| leg.is_finite() && leg > 1e-6;
+        let mut source_leg = leg_of(&rest);
+        if !usable(source_leg) {
+            source_leg = leg_of(first);
+        }
+        if !usable(source_leg) {
             return Err(Error::Unusable {
                 path: path.into(),
-                problem: "the rest pose has zero-length legs, so the skeleton cannot be scaled".into(),
+                problem: "the rest pose and the first frame have zero-length legs, so the skeleton cannot be scaled"
+                    .into(),
             });
         }
-        Ok(Binding { map: self.clone(), indices, scale: canonical::leg_length() / source_leg })
+        Ok(Binding { map: self.clone(), indices, end_sites, scale: canonical::leg_length() / source_leg, found: None })
     }
 }
 
@@ -178,7 +299,7 @@ impl JointMap {
 pub fn detect(skeleton: &Skeleton) -> Option<JointMap> {
     JointMap::builtin().into_iter().find(|map| {
         map.sources.iter().all(|s| match s {
-            Source::Joint(name) => skeleton.find(name).is_some(),
+            Source::Joint(name) | Source::EndSite(name) => skeleton.find(name).is_some(),
             Source::Extend => true,
         })
     })
@@ -202,18 +323,26 @@ impl SkeletonChoice {
         })
     }
 
-    pub fn bind(&self, skeleton: &Skeleton, path: &Path) -> Result<Binding> {
+    /// The binding of `motion`'s skeleton: a given map's, a built-in map whose names it has, or one
+    /// found from the rig itself ([`automap::find`]), which the binding carries in `found`.
+    pub fn bind(&self, motion: &Motion, path: &Path) -> Result<Binding> {
+        let skeleton = &motion.skeleton;
         match self {
-            SkeletonChoice::Map(map) => map.bind(skeleton, path),
+            SkeletonChoice::Map(map) => map.bind_motion(motion, path),
             SkeletonChoice::Auto => match detect(skeleton) {
-                Some(map) => map.bind(skeleton, path),
-                None => {
-                    let mut joints: Vec<&str> = skeleton.joints.iter().map(|j| j.name.as_str()).take(8).collect();
-                    if skeleton.len() > 8 {
-                        joints.push("…");
+                Some(map) => map.bind_motion(motion, path),
+                None => match automap::find(motion) {
+                    Ok(found) => {
+                        let mut binding = found.map.bind_motion(motion, path)?;
+                        binding.found = Some(Box::new(found));
+                        Ok(binding)
                     }
-                    Err(Error::UnknownSkeleton { path: path.into(), joints: joints.join(", ") })
-                }
+                    Err(unmapped) => Err(Error::Unmapped {
+                        path: path.into(),
+                        problem: unmapped.problem.clone(),
+                        unmapped: Box::new(unmapped),
+                    }),
+                },
             },
         }
     }
@@ -225,8 +354,12 @@ pub struct Binding {
     pub map: JointMap,
     /// Source joint index per canonical joint (`None` for the reference and derived joints).
     pub indices: [Option<usize>; JOINTS],
+    /// Per canonical joint played by an End Site, the source joint that has it.
+    pub end_sites: [Option<usize>; JOINTS],
     /// Canonical units per source unit.
     pub scale: f32,
+    /// How the map was found, when `--skeleton auto` found it from the rig itself.
+    pub found: Option<Box<Found>>,
 }
 
 impl Binding {
@@ -266,15 +399,22 @@ impl CanonicalMotion {
 
 /// The source motion's canonical joint positions.
 pub fn to_canonical(motion: &Motion, binding: &Binding) -> CanonicalMotion {
-    let global = motion.global_positions();
-    let joints = motion.skeleton.len();
+    let up = binding.map.up.to_y_up();
+    let mut pose = Pose::default();
     let mut positions = Vec::with_capacity(motion.frames() * JOINTS);
     for f in 0..motion.frames() {
-        let frame = &global[f * joints..(f + 1) * joints];
+        forward_kinematics(&motion.skeleton, motion.local_translations(f), motion.local_rotations(f), &mut pose);
         let start = positions.len();
         for j in 0..JOINTS {
-            let p = binding.indices[j].map_or(Vec3::ZERO, |i| frame[i] * binding.scale);
-            positions.push(p);
+            let at = match (binding.indices[j], binding.end_sites[j]) {
+                (Some(i), _) => pose.positions[i],
+                (None, Some(i)) => {
+                    let end = motion.skeleton.joints[i].end_site.unwrap_or(Vec3::ZERO);
+                    pose.positions[i] + pose.rotations[i] * end
+                }
+                (None, None) => Vec3::ZERO,
+            };
+            positions.push(if binding.map.up == Up::PosY { at * binding.scale } else { up * (at * binding.scale) });
         }
         derive_missing(&mut positions[start..], binding);
     }
@@ -291,4 +431,20 @@ fn derive_missing(frame: &mut [Vec3], binding: &Binding) {
             frame[j] = frame[parent] + direction * canonical::bone_length(j);
         }
     }
+}
+
+/// A TOML basic string of `text`: quotes, backslashes and control characters escaped, so that a joint
+/// name from a file stays one value.
+pub(crate) fn toml_string(text: &str) -> String {
+    let mut out = String::from("\"");
+    for c in text.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            c if c.is_control() => out.push_str(&format!("\\u{:04X}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
 }

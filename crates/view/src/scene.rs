@@ -124,7 +124,7 @@ pub fn load(path: &Path, skeleton: &SkeletonChoice, windows: std::ops::Range<usi
                 let f = clip.features(Quirks::Corrected);
                 ViewClip::from_features(&name, &f.data, f.frame_time, f.placement)
             }
-            Err(manifold_motion::Error::UnknownSkeleton { .. }) => ViewClip::from_motion(&name, &motion),
+            Err(manifold_motion::Error::Unmapped { .. }) => ViewClip::from_motion(&name, &motion),
             Err(e) => return Err(e.into()),
         }]);
     }

@@ -1,0 +1,636 @@
+//! Rigs mapped with no joint map written: real Bandai-Namco captures renamed and rebuilt into the
+//! conventions users bring (Mixamo, SMPL, the Unreal mannequin, 3ds Max Biped, iClone Character
+//! Creator, Xsens, HumanIK), in other units and Z up, with twist, share, roll and end joints, and
+//! without toes. Each must map by itself, and give the features of the capture as it was.
+
+use std::path::{Path, PathBuf};
+
+use glam::{Quat, Vec3};
+use manifold_motion::automap::{self, Basis, Name, Side};
+use manifold_motion::clip::{self, Clip, Target};
+use manifold_motion::features::Quirks;
+use manifold_motion::retarget::{SkeletonChoice, Source, Up};
+use manifold_motion::skeleton::Channel;
+use manifold_motion::{Joint, Motion, bvh};
+
+#[path = "support/shared.rs"]
+mod shared;
+
+#[test]
+fn names_come_apart_into_side_and_words() {
+    let cases: [(&str, Option<Side>, &[&str]); 15] = [
+        ("lfemur", Some(Side::Left), &["femur"]),
+        ("rhumerus", Some(Side::Right), &["humerus"]),
+        ("lowerback", None, &["lowerback"]),
+        ("mixamorig:LeftUpLeg", Some(Side::Left), &["up", "leg"]),
+        ("LHipJoint", Some(Side::Left), &["hip", "joint"]),
+        ("Bip01 R Thigh", Some(Side::Right), &["bip", "thigh"]),
+        ("thigh_twist_01_l", Some(Side::Left), &["thigh", "twist"]),
+        ("CC_Base_L_Calf", Some(Side::Left), &["cc", "base", "calf"]),
+        ("RightUpperLeg", Some(Side::Right), &["upper", "leg"]),
+        ("L5", None, &["l"]),
+        ("upperarm.R", Some(Side::Right), &["upperarm"]),
+        ("Character1_LeftForeArm", Some(Side::Left), &["character", "fore", "arm"]),
+        ("Toe0Nub", None, &["toe", "nub"]),
+        ("left_wrist", Some(Side::Left), &["wrist"]),
+        ("Spine01", None, &["spine"]),
+    ];
+    for (name, side, words) in cases {
+        let parsed = Name::parse(name);
+        assert_eq!(parsed.side, side, "{name}");
+        assert_eq!(parsed.words, words, "{name}");
+    }
+    for helper in ["thigh_twist_01_l", "CC_Base_L_KneeShareBone", "LeftUpLegRoll", "HeadTop_End", "Bip01 L Toe0Nub"] {
+        assert!(Name::parse(helper).is_helper(), "{helper} is a helper");
+    }
+    for joint in ["LeftUpLeg", "calf_l", "L5", "Bip01 Pelvis", "CC_Base_L_Upperarm"] {
+        assert!(!Name::parse(joint).is_helper(), "{joint} is no helper");
+    }
+}
+
+/// A capture rebuilt joint by joint: renamed, with joints added and removed, turned and scaled,
+/// keeping every joint's world position.
+struct Rebuild {
+    motion: Motion,
+}
+
+impl Rebuild {
+    fn index(&self, name: &str) -> usize {
+        self.motion.skeleton.find(name).unwrap_or_else(|| panic!("no joint {name}"))
+    }
+
+    fn rename(mut self, names: &[(&str, &str)]) -> Self {
+        for (from, to) in names {
+            let j = self.index(from);
+            self.motion.skeleton.joints[j].name = to.to_string();
+        }
+        self
+    }
+
+    /// Joint `new` inserted at `at` (an index), its values `value(frame)`; `moved` are reparented to it.
+    fn insert(mut self, at: usize, joint: Joint, value: impl Fn(usize) -> (Vec3, Quat), moved: &[usize]) -> Self {
+        let old = self.motion.skeleton.len();
+        let frames = self.motion.frames();
+        let shift = |j: usize| if j >= at { j + 1 } else { j };
+        let mut joints = self.motion.skeleton.joints.clone();
+        for j in &mut joints {
+            j.parent = j.parent.map(shift);
+        }
+        joints.insert(at, joint);
+        for &m in moved {
+            joints[m].parent = Some(at);
+        }
+        let (mut t, mut r) = (Vec::new(), Vec::new());
+        for f in 0..frames {
+            for j in 0..old {
+                if j == at {
+                    let (tv, rv) = value(f);
+                    t.push(tv);
+                    r.push(rv);
+                }
+                t.push(self.motion.translations[f * old + j]);
+                r.push(self.motion.rotations[f * old + j]);
+            }
+            if at == old {
+                let (tv, rv) = value(f);
+                t.push(tv);
+                r.push(rv);
+            }
+        }
+        self.motion.skeleton.joints = joints;
+        self.motion.translations = t;
+        self.motion.rotations = r;
+        self
+    }
+
+    /// A zero-length joint between `child` and its parent (as CMU's LHipJoint): nothing moves.
+    fn between(self, child: &str, name: &str) -> Self {
+        let c = self.index(child);
+        let parent = self.motion.skeleton.joints[c].parent;
+        let channels = vec![Channel::RotationZ, Channel::RotationX, Channel::RotationY];
+        let joint = Joint { name: name.into(), parent, offset: Vec3::ZERO, channels, end_site: None };
+        self.insert(c, joint, |_| (Vec3::ZERO, Quat::IDENTITY), &[c + 1])
+    }
+
+    /// A helper leaf under `parent` that turns on its own (a twist bone, an IK target, an end marker).
+    fn leaf(self, parent: &str, name: &str) -> Self {
+        let p = self.index(parent);
+        let at = self.motion.skeleton.len();
+        let offset = Vec3::new(1.5, -2.0, 0.5);
+        let channels = vec![Channel::RotationZ, Channel::RotationX, Channel::RotationY];
+        let joint = Joint { name: name.into(), parent: Some(p), offset, channels, end_site: Some(Vec3::Y) };
+        self.insert(at, joint, move |f| (offset, Quat::from_rotation_x(0.01 * f as f32)), &[])
+    }
+
+    /// The leaf joint `name` removed, its parent given an End Site where it was in the first frame.
+    fn without(mut self, name: &str) -> Self {
+        let j = self.index(name);
+        let old = self.motion.skeleton.len();
+        assert!(self.motion.skeleton.children(j).next().is_none(), "{name} is a leaf");
+        let parent = self.motion.skeleton.joints[j].parent.unwrap();
+        self.motion.skeleton.joints[parent].end_site = Some(self.motion.translations[j]);
+        self.motion.skeleton.joints.remove(j);
+        for joint in &mut self.motion.skeleton.joints {
+            joint.parent = joint.parent.map(|p| if p > j { p - 1 } else { p });
+        }
+        let keep = |i: usize| i % old != j;
+        self.motion.translations =
+            self.motion.translations.iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, v)| *v).collect();
+        self.motion.rotations =
+            self.motion.rotations.iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, v)| *v).collect();
+        self
+    }
+
+    /// Every length times `k`, as a file in another unit.
+    fn scaled(mut self, k: f32) -> Self {
+        for j in &mut self.motion.skeleton.joints {
+            j.offset *= k;
+            j.end_site = j.end_site.map(|e| e * k);
+        }
+        self.motion.translations.iter_mut().for_each(|t| *t *= k);
+        self
+    }
+
+    /// The whole capture turned by `q` (a Z-up file from a Y-up one): offsets and translations
+    /// turned, local rotations conjugated, so every world position is `q` times the old one.
+    fn turned(mut self, q: Quat) -> Self {
+        for j in &mut self.motion.skeleton.joints {
+            j.offset = q * j.offset;
+            j.end_site = j.end_site.map(|e| q * e);
+        }
+        self.motion.translations.iter_mut().for_each(|t| *t = q * *t);
+        self.motion.rotations.iter_mut().for_each(|r| *r = (q * *r * q.inverse()).normalize());
+        self
+    }
+
+    /// Every offset zero, as files whose position channels carry the bones: a rest pose that says
+    /// nothing. (The Bandai captures have position channels on every joint, so nothing moves.)
+    fn without_rest(mut self) -> Self {
+        for j in self.motion.skeleton.joints.iter_mut().filter(|j| j.has_position()) {
+            j.offset = Vec3::ZERO;
+        }
+        self
+    }
+
+    /// Written to disk as BVH, for the reader to take back.
+    fn write(&self, dir: &Path, name: &str) -> PathBuf {
+        let path = dir.join(format!("{name}.bvh"));
+        bvh::write(&self.motion, &path).unwrap();
+        path
+    }
+}
+
+const L: [&str; 9] =
+    ["UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L", "Shoulder_L", "UpperArm_L", "LowerArm_L", "Hand_L", ""];
+
+/// The Bandai joint names, left and right, renamed by a convention's pattern (`{s}` for its side word).
+fn sided(names: [&str; 8], left: &str, right: &str) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for (k, to) in names.iter().enumerate() {
+        for (side, word) in [("_L", left), ("_R", right)] {
+            out.push((L[k].replace("_L", side), to.replace("{s}", word)));
+        }
+    }
+    out
+}
+
+fn rename(r: Rebuild, sides: Vec<(String, String)>, middle: &[(&str, &str)]) -> Rebuild {
+    let mut all: Vec<(&str, &str)> = sides.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
+    all.extend_from_slice(middle);
+    r.rename(&all)
+}
+
+/// Each convention's rig, built from the capture.
+fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
+    let base = || Rebuild { motion: source.clone() };
+    let x_to_z_up = Quat::from_rotation_x(std::f32::consts::FRAC_PI_2);
+    let mixamo = rename(
+        base(),
+        sided(
+            [
+                "mixamorig:{s}UpLeg",
+                "mixamorig:{s}Leg",
+                "mixamorig:{s}Foot",
+                "mixamorig:{s}ToeBase",
+                "mixamorig:{s}Shoulder",
+                "mixamorig:{s}Arm",
+                "mixamorig:{s}ForeArm",
+                "mixamorig:{s}Hand",
+            ],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "Armature"),
+            ("Hips", "mixamorig:Hips"),
+            ("Spine", "mixamorig:Spine"),
+            ("Chest", "mixamorig:Spine1"),
+            ("Neck", "mixamorig:Neck"),
+            ("Head", "mixamorig:Head"),
+        ],
+    )
+    .between("mixamorig:Neck", "mixamorig:Spine2")
+    .leaf("mixamorig:Head", "mixamorig:HeadTop_End")
+    .leaf("mixamorig:LeftToeBase", "mixamorig:LeftToe_End")
+    .leaf("mixamorig:RightToeBase", "mixamorig:RightToe_End");
+    // SMPL, in metres, without its foot joints (the toes are the ankles' End Sites).
+    let smpl = rename(
+        base(),
+        sided(
+            ["{s}_Hip", "{s}_Knee", "{s}_Ankle", "{s}_Foot", "{s}_Collar", "{s}_Shoulder", "{s}_Elbow", "{s}_Wrist"],
+            "L",
+            "R",
+        ),
+        &[
+            ("joint_Root", "root"),
+            ("Hips", "Pelvis"),
+            ("Spine", "Spine1"),
+            ("Chest", "Spine3"),
+            ("Neck", "Neck"),
+            ("Head", "Head"),
+        ],
+    )
+    .between("Spine3", "Spine2")
+    .without("L_Foot")
+    .without("R_Foot")
+    .scaled(0.01);
+    // The Unreal mannequin, Z up.
+    let unreal = rename(
+        base(),
+        sided(
+            [
+                "thigh_{s}",
+                "calf_{s}",
+                "foot_{s}",
+                "ball_{s}",
+                "clavicle_{s}",
+                "upperarm_{s}",
+                "lowerarm_{s}",
+                "hand_{s}",
+            ],
+            "l",
+            "r",
+        ),
+        &[
+            ("joint_Root", "root"),
+            ("Hips", "pelvis"),
+            ("Spine", "spine_01"),
+            ("Chest", "spine_03"),
+            ("Neck", "neck_01"),
+            ("Head", "head"),
+        ],
+    )
+    .between("spine_03", "spine_02")
+    .leaf("thigh_l", "thigh_twist_01_l")
+    .leaf("thigh_r", "thigh_twist_01_r")
+    .leaf("calf_l", "calf_twist_01_l")
+    .leaf("upperarm_l", "upperarm_twist_01_l")
+    .leaf("lowerarm_r", "lowerarm_twist_01_r")
+    .leaf("root", "ik_foot_root")
+    .leaf("ik_foot_root", "ik_foot_l")
+    .leaf("root", "ik_hand_root")
+    .turned(x_to_z_up);
+    // 3ds Max Biped: names with spaces, in inches, Z up.
+    let biped = rename(
+        base(),
+        sided(
+            [
+                "Bip01 {s} Thigh",
+                "Bip01 {s} Calf",
+                "Bip01 {s} Foot",
+                "Bip01 {s} Toe0",
+                "Bip01 {s} Clavicle",
+                "Bip01 {s} UpperArm",
+                "Bip01 {s} Forearm",
+                "Bip01 {s} Hand",
+            ],
+            "L",
+            "R",
+        ),
+        &[
+            ("joint_Root", "Bip01"),
+            ("Hips", "Bip01 Pelvis"),
+            ("Spine", "Bip01 Spine"),
+            ("Chest", "Bip01 Spine1"),
+            ("Neck", "Bip01 Neck"),
+            ("Head", "Bip01 Head"),
+        ],
+    )
+    .leaf("Bip01 Head", "Bip01 HeadNub")
+    .leaf("Bip01 L Toe0", "Bip01 L Toe0Nub")
+    .leaf("Bip01", "Bip01 Footsteps")
+    .scaled(1.0 / 2.54)
+    .turned(x_to_z_up);
+    // iClone Character Creator: twist and share bones, the neck made of twist bones.
+    let mut cc = rename(
+        base(),
+        sided(
+            [
+                "CC_Base_{s}_Thigh",
+                "CC_Base_{s}_Calf",
+                "CC_Base_{s}_Foot",
+                "CC_Base_{s}_ToeBase",
+                "CC_Base_{s}_Clavicle",
+                "CC_Base_{s}_Upperarm",
+                "CC_Base_{s}_Forearm",
+                "CC_Base_{s}_Hand",
+            ],
+            "L",
+            "R",
+        ),
+        &[
+            ("joint_Root", "CC_Base_BoneRoot"),
+            ("Hips", "CC_Base_Hip"),
+            ("Spine", "CC_Base_Waist"),
+            ("Chest", "CC_Base_Spine02"),
+            ("Neck", "CC_Base_NeckTwist02"),
+            ("Head", "CC_Base_Head"),
+        ],
+    )
+    .between("CC_Base_NeckTwist02", "CC_Base_NeckTwist01")
+    .between("CC_Base_L_Thigh", "CC_Base_Pelvis");
+    // Both thighs under the pelvis, as iClone has them.
+    let pelvis = cc.index("CC_Base_Pelvis");
+    let right = cc.index("CC_Base_R_Thigh");
+    cc.motion.skeleton.joints[right].parent = Some(pelvis);
+    for (s, bone) in [("L", "Thigh"), ("R", "Thigh"), ("L", "Calf"), ("R", "Calf"), ("L", "Upperarm"), ("R", "Forearm")]
+    {
+        cc = cc.leaf(&format!("CC_Base_{s}_{bone}"), &format!("CC_Base_{s}_{bone}Twist01"));
+    }
+    for (s, bone) in [("L", "Knee"), ("R", "Knee"), ("L", "Elbow"), ("R", "Elbow")] {
+        let parent = if bone == "Knee" { format!("CC_Base_{s}_Calf") } else { format!("CC_Base_{s}_Forearm") };
+        cc = cc.leaf(&parent, &format!("CC_Base_{s}_{bone}ShareBone"));
+    }
+    cc = cc.leaf("CC_Base_L_ToeBase", "CC_Base_L_ToeBaseShareBone").leaf("CC_Base_Head", "CC_Base_FacialBone");
+    let xsens = rename(
+        base(),
+        sided(
+            ["{s}UpperLeg", "{s}LowerLeg", "{s}Foot", "{s}Toe", "{s}Shoulder", "{s}UpperArm", "{s}ForeArm", "{s}Hand"],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "Reference"),
+            ("Hips", "Pelvis"),
+            ("Spine", "L5"),
+            ("Chest", "T8"),
+            ("Neck", "Neck"),
+            ("Head", "Head"),
+        ],
+    )
+    .between("T8", "T12")
+    .between("T12", "L3");
+    let no_rest = Rebuild { motion: xsens.motion.clone() }.without_rest();
+    let humanik = rename(
+        base(),
+        sided(
+            [
+                "Character1_{s}UpLeg",
+                "Character1_{s}Leg",
+                "Character1_{s}Foot",
+                "Character1_{s}ToeBase",
+                "Character1_{s}Shoulder",
+                "Character1_{s}Arm",
+                "Character1_{s}ForeArm",
+                "Character1_{s}Hand",
+            ],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "Character1_Reference"),
+            ("Hips", "Character1_Hips"),
+            ("Spine", "Character1_Spine"),
+            ("Chest", "Character1_Spine1"),
+            ("Neck", "Character1_Neck"),
+            ("Head", "Character1_Head"),
+        ],
+    )
+    .leaf("Character1_LeftUpLeg", "Character1_LeftUpLegRoll")
+    .leaf("Character1_RightLeg", "Character1_RightLegRoll")
+    .leaf("Character1_LeftForeArm", "Character1_LeftForeArmRoll");
+    vec![
+        ("mixamo", mixamo),
+        ("smpl", smpl),
+        ("unreal", unreal),
+        ("biped", biped),
+        ("iclone-cc", cc),
+        ("xsens", xsens),
+        ("xsens-no-rest", no_rest),
+        ("humanik", humanik),
+    ]
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("manifold-automap-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn rigs_of_every_convention_map_themselves_and_keep_the_features() {
+    let test = "automap::rigs_of_every_convention_map_themselves_and_keep_the_features";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
+        return;
+    };
+    let dir = scratch("rigs");
+    let original = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+    assert_eq!(original.binding.map.name, "bandai");
+    let want = original.features(Quirks::Corrected);
+    let source = bvh::read(&path).unwrap();
+    for (name, rig) in rigs(&source) {
+        let written = rig.write(&dir, name);
+        let clip = Clip::load(&written, &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let found = clip.binding.found.as_ref().unwrap_or_else(|| panic!("{name}: mapped by a built-in map"));
+        eprintln!("{name}:\n{}", found.describe());
+        let (up, unit) = match name {
+            "smpl" => (Up::PosY, "metres"),
+            "unreal" => (Up::PosZ, "centimetres"),
+            "biped" => (Up::PosZ, "inches"),
+            _ => (Up::PosY, "centimetres"),
+        };
+        assert_eq!((found.map.up, found.unit), (up, unit), "{name}: up axis and unit");
+        assert!((60.0..110.0).contains(&found.leg_cm), "{name}: leg {} cm", found.leg_cm);
+        assert!(found.confidence >= 0.8, "{name}: confidence {}", found.confidence);
+        if name == "smpl" {
+            assert_eq!(
+                found.map.sources[4],
+                Source::EndSite("L_Ankle".into()),
+                "{name}: the toe is the ankle's End Site"
+            );
+            assert_eq!(found.bases[4], Basis::Derived);
+        }
+        let got = clip.features(Quirks::Corrected);
+        assert_eq!(got.frames(), want.frames(), "{name}: frames");
+        let worst = got.data.iter().zip(&want.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 2e-3, "{name}: features differ by up to {worst}");
+
+        if name == "xsens-no-rest" {
+            continue; // IK builds on the rest offsets, which this rig has not (see the README)
+        }
+        // Back onto the rig itself by IK, in the file's own axes and unit.
+        let motion = clip::to_motion(
+            &got.data,
+            got.frame_time,
+            got.placement,
+            &Target::of(&clip.source.skeleton, &clip.binding),
+        )
+        .unwrap();
+        let input = manifold_motion::resample::resample(&clip.source, 60.0);
+        let (pa, pb) = (input.global_positions(), motion.global_positions());
+        let n = clip.source.skeleton.len();
+        let mapped: Vec<usize> = clip.binding.indices.iter().flatten().copied().collect();
+        let frames = got.frames().min(input.frames());
+        let mut sum = 0.0f64;
+        for f in 0..frames {
+            for &j in &mapped {
+                sum += f64::from((pa[f * n + j] - pb[f * n + j]).length());
+            }
+        }
+        let mean_cm = sum / (frames * mapped.len()) as f64 * found.map.unit_cm;
+        eprintln!("{name}: round trip {mean_cm:.4} cm");
+        assert!(mean_cm < 0.5, "{name}: round trip {mean_cm} cm");
+    }
+}
+
+#[test]
+fn a_rig_that_cannot_be_settled_names_the_candidates() {
+    let test = "automap::a_rig_that_cannot_be_settled_names_the_candidates";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk_normal_001.bvh") else { return };
+    let source = bvh::read(&path).unwrap();
+    // Two left shins at the same depth.
+    let rig = Rebuild { motion: source.clone() }.rename(&[("Hips", "pelvis")]).leaf("UpperLeg_L", "LowerLeg2_L");
+    let e = automap::find(&rig.motion).unwrap_err();
+    assert!(e.problem.contains("`LowerLeg_L`") && e.problem.contains("`LowerLeg2_L`"), "{}", e.problem);
+    let template = e.template("rig.bvh");
+    assert!(template.contains("Hips = \"\"") || template.contains("LeftLeg = \"\""), "{template}");
+    // A rig with no head is refused by name.
+    let rig = Rebuild { motion: source }.rename(&[("Head", "joint_12"), ("Hips", "pelvis")]);
+    let e = automap::find(&rig.motion).unwrap_err();
+    assert!(e.problem.contains("no head"), "{}", e.problem);
+}
+
+/// A synthetic walk put onto the canonical skeleton, then renamed as Mixamo names it (no shared
+/// data, so it runs on a fresh clone), and the features of that rig under its canonical names.
+fn synthetic_mixamo() -> (Motion, manifold_motion::features::Features) {
+    use manifold_motion::{features, synth};
+    let walk = synth::walk(synth::Gait { seconds: 2.0, ..synth::Gait::walk(20.0, 0.3) });
+    let walked = features::extract(&walk.motion, Quirks::Corrected);
+    let mut motion = clip::to_motion(&walked.data, walked.frame_time, walked.placement, &Target::canonical()).unwrap();
+    // The features of the rig under its canonical names, which the built-in CMU map reads.
+    let path = Rebuild { motion: motion.clone() }.write(&scratch("synthetic-canonical"), "canonical");
+    let canonical = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+    assert_eq!(canonical.binding.map.name, "cmu");
+    let want = canonical.features(Quirks::Corrected);
+    for j in &mut motion.skeleton.joints {
+        let name = match j.name.as_str() {
+            "Neck1" => "Neck".to_string(),
+            other => other.to_string(),
+        };
+        j.name = format!("mixamorig:{name}");
+    }
+    (motion, want)
+}
+
+#[test]
+fn a_synthetic_rig_maps_itself_without_shared_data() {
+    let (motion, want) = synthetic_mixamo();
+    let dir = scratch("synthetic");
+    let path = Rebuild { motion: motion.clone() }.write(&dir, "mixamo");
+    let clip = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+    let found = clip.binding.found.as_ref().expect("no built-in map has these names");
+    assert_eq!(found.map.sources[0], Source::Joint("mixamorig:Hips".into()));
+    assert_eq!(found.map.sources[16], Source::Joint("mixamorig:LeftHandIndex1".into()));
+    // The map it found, given by hand, reads the same; and the features are the walk's own.
+    let given = Clip::load(&path, &SkeletonChoice::Map(found.map.clone()), 60.0).unwrap().features(Quirks::Corrected);
+    let got = clip.features(Quirks::Corrected);
+    assert!(given.data == got.data, "the found map read as a given map gives other features");
+    assert_eq!(got.frames(), want.frames());
+    assert!(got.data == want.data, "the features differ from those of the rig under its canonical names");
+    // Z up and in metres, it finds both.
+    let turned =
+        Rebuild { motion: clip.source.clone() }.scaled(0.01).turned(Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
+    let path = turned.write(&dir, "mixamo-z-up");
+    let again = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+    let found = again.binding.found.as_ref().unwrap();
+    assert_eq!((found.map.up, found.unit), (Up::PosZ, "metres"));
+    let (a, b) = (again.features(Quirks::Corrected), clip.features(Quirks::Corrected));
+    let worst = a.data.iter().zip(&b.data).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 2e-3, "features differ by up to {worst}");
+}
+
+#[test]
+fn mutated_rigs_never_panic_the_mapper() {
+    let (motion, _) = synthetic_mixamo();
+    let mut short = motion.clone();
+    short.translations.truncate(3 * short.skeleton.len());
+    short.rotations.truncate(3 * short.skeleton.len());
+    let text = bvh::to_string(&short);
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let alphabet = b" \t\n{}-.0123456789LRlr_:JOINTEndSiteHipsLegArmFootHandHeadNeckSpine";
+    let (mut parsed, mut mapped) = (0, 0);
+    for _ in 0..3000 {
+        let mut bytes = text.as_bytes().to_vec();
+        for _ in 0..1 + next() % 6 {
+            let at = (next() as usize) % bytes.len().max(1);
+            match next() % 3 {
+                0 => bytes[at] = alphabet[(next() as usize) % alphabet.len()],
+                1 => {
+                    bytes.remove(at);
+                }
+                _ => bytes.insert(at, alphabet[(next() as usize) % alphabet.len()]),
+            }
+        }
+        let Ok(m) = bvh::parse(&String::from_utf8_lossy(&bytes), Path::new("mutated.bvh")) else { continue };
+        parsed += 1;
+        if let Ok(found) = automap::find(&m) {
+            mapped += 1;
+            let _ = found.map.bind(&m.skeleton, Path::new("mutated.bvh"));
+        }
+    }
+    assert!(parsed > 200 && mapped > 100, "the mutations reach the mapper: {parsed} parsed, {mapped} mapped");
+}
+
+#[test]
+fn another_labs_captures_map_themselves_and_round_trip() {
+    let test = "automap::another_labs_captures_map_themselves_and_round_trip";
+    let Some(dir) = shared::shared_dir(test, "data/cmu-daz") else { return };
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "bvh"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 40, "{}", dir.display());
+    let mut worst = 0.0f64;
+    for path in &files {
+        let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{e}"));
+        let found = clip.binding.found.as_ref().unwrap_or_else(|| panic!("{}: a built-in map?", path.display()));
+        assert!(found.confidence >= 0.8, "{}: confidence {}\n{}", path.display(), found.confidence, found.describe());
+        assert!((70.0..100.0).contains(&found.leg_cm), "{}: {}", path.display(), found.describe());
+        let f = clip.features(Quirks::Corrected);
+        let back =
+            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source.skeleton, &clip.binding))
+                .unwrap();
+        let input = manifold_motion::resample::resample(&clip.source, 60.0);
+        let (pa, pb) = (input.global_positions(), back.global_positions());
+        let n = clip.source.skeleton.len();
+        let mapped: Vec<usize> = clip.binding.indices.iter().flatten().copied().collect();
+        let frames = f.frames().min(input.frames());
+        let sum: f64 = (0..frames)
+            .flat_map(|t| mapped.iter().map(move |&j| (t, j)))
+            .map(|(t, j)| f64::from((pa[t * n + j] - pb[t * n + j]).length()))
+            .sum();
+        worst = worst.max(sum / (frames * mapped.len()) as f64 * found.map.unit_cm);
+    }
+    eprintln!("cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm");
+    assert!(worst < 0.5, "round trip {worst} cm");
+}
