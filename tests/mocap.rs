@@ -235,3 +235,55 @@ fn unknown_skeletons_and_incomplete_maps_say_what_is_missing() {
     let clip = Clip::load(&files[0], &choice, 60.0).unwrap();
     assert!((clip.binding.scale - 0.1848).abs() < 0.002);
 }
+
+/// Every clip in one body: each bone at the canonical length along its own direction. The feet
+/// must keep their contacts, stay on the floor and not start sliding, on Bandai-Namco and on the
+/// other lab's CMU clips (DAZ-named, mapped automatically).
+#[test]
+fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
+    use manifold_motion::canonical::{self, JOINTS as J};
+    use manifold_motion::metrics;
+    use manifold_motion::retarget::Proportions;
+    let test = "mocap::canonical_proportions_keep_contacts_floor_and_planted_feet";
+    let Some(bandai) = bandai(test, |n| n.contains("_001.bvh") || n.contains("_014.bvh")) else { return };
+    let daz = shared::shared_dir(test, "data/cmu-daz").unwrap();
+    let mut files = bandai;
+    files.extend(["08_01", "09_01", "13_10", "16_01"].map(|n| daz.join(format!("{n}.bvh"))));
+    let (mut agree, mut labels, mut skate_source, mut skate_body, mut n) = (0usize, 0usize, 0.0f64, 0.0f64, 0.0);
+    for path in &files {
+        let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap();
+        let (a, b) = (clip.features(Quirks::Corrected), clip.features_in(Quirks::Corrected, Proportions::Canonical));
+        assert_eq!(a.frames(), b.frames());
+        let body = clip.canonical.in_proportions(Proportions::Canonical);
+        for j in 2..J {
+            let p = canonical::PARENTS[j].unwrap();
+            let worst = (0..body.frames())
+                .map(|t| ((body.frame(t)[j] - body.frame(t)[p]).length() - canonical::bone_length(j)).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst < 1e-4, "{}: bone {j} off its canonical length by {worst}", path.display());
+        }
+        for t in 0..a.frames() {
+            for c in layout::CONTACTS {
+                agree += usize::from(a.frame(t)[c] == b.frame(t)[c]);
+                labels += 1;
+            }
+            let floor =
+                layout::CONTACT_JOINTS.iter().map(|&j| b.frame(t)[layout::joint(j).start + 1]).fold(f32::MAX, f32::min);
+            assert!(floor > -0.05, "{} frame {t}: a foot below the floor at {floor}", path.display());
+        }
+        let cm = clip.binding.cm_per_unit();
+        skate_source += metrics::foot_skate(&a.data, &a.data) * cm;
+        skate_body += metrics::foot_skate(&b.data, &b.data) * cm;
+        n += 1.0;
+    }
+    let share = agree as f64 / labels as f64;
+    eprintln!(
+        "{} clips: contact labels agree on {:.1} %; skating {:.3} cm per contact frame as captured, {:.3} in one body",
+        files.len(),
+        100.0 * share,
+        skate_source / n,
+        skate_body / n
+    );
+    assert!(share > 0.95, "contact labels agree on {share}");
+    assert!(skate_body / n < 1.5 * skate_source / n + 0.02, "skating {} against {}", skate_body / n, skate_source / n);
+}

@@ -124,6 +124,34 @@ fn a_checkpoint_with_a_malformed_epoch_log_or_resume_number_is_refused_by_name()
     assert!(error.contains("run.safetensors") && error.contains("`seed`") && error.contains("u64"), "{error}");
 }
 
+/// A run resumes only on data in its own conventions: a dataset in other proportions (or quirks) is
+/// refused by name, and so is one from before proportions were recorded, whose data was the source's.
+#[test]
+fn a_run_refuses_to_resume_on_data_of_another_body() {
+    use manifold_motion::retarget::Proportions;
+    let gpu = gpu();
+    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
+    assert_eq!(data.proportions, "canonical");
+    let options = TrainOptions { epochs: 1, batch: 4, lr: 1e-3, seed: 3 };
+    let trainer = Trainer::new(gpu, &data, cae(Seed(3)), options).unwrap();
+    let path = std::path::Path::new("run.safetensors");
+    let checkpoint = trainer.checkpoint(gpu, &[]).unwrap();
+    assert_eq!(checkpoint.meta["proportions"], "canonical", "the checkpoint records the body");
+    assert!(Trainer::<Autoencoder>::resume(gpu, &data, &checkpoint, path, 2).is_ok());
+    let other =
+        subset(&dataset::synthetic(&PrepareOptions { proportions: Proportions::Source, ..Default::default() }), 4, 1);
+    let error = Trainer::<Autoencoder>::resume(gpu, &other, &checkpoint, path, 2).err().unwrap().to_string();
+    assert!(error.contains("run.safetensors") && error.contains("--proportions canonical"), "{error}");
+    let mut old = checkpoint.clone();
+    old.meta.remove("proportions");
+    let error = Trainer::<Autoencoder>::resume(gpu, &data, &old, path, 2).err().unwrap().to_string();
+    assert!(error.contains("--proportions source"), "{error}");
+    let mut quirks = checkpoint;
+    quirks.meta.insert("quirks".into(), "original".into());
+    let error = Trainer::<Autoencoder>::resume(gpu, &data, &quirks, path, 2).err().unwrap().to_string();
+    assert!(error.contains("--quirks original"), "{error}");
+}
+
 #[test]
 fn every_other_network_resumes_bit_for_bit_too() {
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);

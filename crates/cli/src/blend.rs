@@ -58,7 +58,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let skeleton = SkeletonChoice::parse(&args.skeleton)?;
     let clip_a = crate::load_clip(&args.a, &skeleton, MODEL_FPS)?;
     let clip_b = crate::load_clip(&args.b, &skeleton, MODEL_FPS)?;
-    let (a, b) = (clip_a.features(manifold.quirks()), clip_b.features(manifold.quirks()));
+    let (a, b) = (manifold.features(&clip_a), manifold.features(&clip_b));
     let plan = match (args.t, args.transition_at) {
         (Some(t), None) => Plan::mix(a.frames(), b.frames(), t)?,
         (None, Some(at)) => Plan::transition(a.frames(), b.frames(), at, args.over)?,

@@ -268,7 +268,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let model = Manifold::load(&gpu, &args.model)?;
     let decoder = Decoder::of(&gpu, &model.model)?.fold();
     let clip = crate::load_clip(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
-    let f = clip.features(model.quirks());
+    let f = model.features(&clip);
     let frames = f.frames();
     let pins = match &args.constraints {
         Some(p) => resolve(&constraints::read(p)?, &clip, &f, p)?,
@@ -448,7 +448,7 @@ pub fn fix(args: &FixArgs) -> anyhow::Result<()> {
     let model = Manifold::load(&gpu, &args.model)?;
     let decoder = Decoder::of(&gpu, &model.model)?.fold();
     let clip = crate::load_clip(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
-    let f = clip.features(model.quirks());
+    let f = model.features(&clip);
     let max = EditGraph::max_frames(&gpu, model.model.config.hidden);
     let missing: Vec<usize> = args
         .missing_joint

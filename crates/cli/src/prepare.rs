@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use manifold_motion::dataset::{self, PrepareOptions};
 use manifold_motion::features::Quirks;
-use manifold_motion::retarget::SkeletonChoice;
+use manifold_motion::retarget::{Proportions, SkeletonChoice};
 use manifold_motion::window::Windowing;
 
 #[derive(clap::Args)]
@@ -35,9 +35,28 @@ pub struct Args {
     /// which the released weights were trained on).
     #[arg(long, value_enum, default_value_t = QuirksArg::Corrected)]
     quirks: QuirksArg,
+    /// Whose body the features are in: `canonical` (every bone at the canonical length along its
+    /// own direction, so every clip is one body) or `source` (each performer's own proportions).
+    #[arg(long, value_enum, default_value_t = ProportionsArg::Canonical)]
+    proportions: ProportionsArg,
     /// Fraction of source files held out for validation.
     #[arg(long, default_value_t = 0.1)]
     validation: f64,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum ProportionsArg {
+    Canonical,
+    Source,
+}
+
+impl From<ProportionsArg> for Proportions {
+    fn from(p: ProportionsArg) -> Proportions {
+        match p {
+            ProportionsArg::Canonical => Proportions::Canonical,
+            ProportionsArg::Source => Proportions::Source,
+        }
+    }
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -70,6 +89,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         fps: args.fps,
         windowing: Windowing { window: args.window, step: args.step },
         quirks: args.quirks.into(),
+        proportions: args.proportions.into(),
         mirror: args.mirror,
         validation: args.validation,
     };
@@ -131,5 +151,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         println!("  skeleton  … and {} more scale factors", maps.len() - 5);
     }
     println!("  quirks    {}", options.quirks.name());
+    println!("  body      {} proportions", options.proportions.name());
     Ok(())
 }

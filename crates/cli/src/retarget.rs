@@ -7,7 +7,7 @@ use manifold_motion::bvh;
 use manifold_motion::clip::{self, Clip, Target};
 use manifold_motion::features::Quirks;
 use manifold_motion::resample::resample;
-use manifold_motion::retarget::SkeletonChoice;
+use manifold_motion::retarget::{Proportions, SkeletonChoice};
 use manifold_view::ViewClip;
 use manifold_view::png::{self, Filmstrip};
 
@@ -31,6 +31,11 @@ pub struct Args {
     /// Also write a filmstrip PNG of the input (top) and the result (bottom).
     #[arg(long)]
     preview: Option<PathBuf>,
+    /// The body the motion goes through: the input's own (`source`), or every bone at the canonical
+    /// length along its own direction (`canonical`, as `prepare` makes datasets). Written back onto
+    /// a skeleton of other proportions, the IK fit per joint is printed.
+    #[arg(long, value_enum, default_value_t = crate::prepare::ProportionsArg::Source)]
+    proportions: crate::prepare::ProportionsArg,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
@@ -39,7 +44,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     let choice = SkeletonChoice::parse(&args.skeleton)?;
     let clip = crate::load_clip(&args.input, &choice, args.fps)?;
-    let features = clip.features(Quirks::Corrected);
+    let proportions: Proportions = args.proportions.into();
+    let features = clip.features_in(Quirks::Corrected, proportions);
     let (target, unit_cm) = match args.onto.as_str() {
         "canonical" => (Target::canonical(), clip.binding.cm_per_unit()),
         "source" => (Target::of(&clip.source.skeleton, &clip.binding), clip.binding.map.unit_cm),
@@ -81,7 +87,20 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         png::write(&[input, output], Filmstrip::default(), path)?;
         println!("  preview   {}", path.display());
     }
-    if args.onto == "source" {
+    if proportions == Proportions::Canonical && args.onto != "canonical" {
+        let fit = clip::ik_fit(&features.data, features.placement, &target, &motion);
+        let cm: Vec<String> = manifold_motion::canonical::NAMES
+            .iter()
+            .zip(&fit)
+            .filter_map(|(name, d)| d.map(|d| format!("{name} {:.2}", d * unit_cm)))
+            .collect();
+        let mapped: Vec<f64> = fit.iter().flatten().copied().collect();
+        let mean = mapped.iter().sum::<f64>() / mapped.len().max(1) as f64 * unit_cm;
+        println!(
+            "  IK fit    mean {mean:.2} cm between the canonical body's joints and the pose reached; per joint (cm):"
+        );
+        println!("            {}", cm.join(", "));
+    } else if args.onto == "source" {
         let input = resample(&clip.source, args.fps);
         // The last frame is not in the features (they look one frame ahead); it is extrapolated.
         let carried = features.frames();

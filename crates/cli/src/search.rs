@@ -150,7 +150,7 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
     let mut first_view = None;
     for path in &queries {
         let clip = crate::load_clip(path, &skeleton, MODEL_FPS)?;
-        let mut f = clip.features(manifold.quirks());
+        let mut f = manifold.features(&clip);
         f.data.truncate(index.window * CHANNELS);
         let (h, _) = manifold.encode(&gpu, &f.data)?;
         let q = search::descriptor(&h, manifold.model.config.hidden);
@@ -198,7 +198,7 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
                 eprintln!("note: match {} ({}) could not be loaded for the page", k + 1, path.display());
                 continue;
             };
-            let f = clip.features(manifold.quirks());
+            let f = manifold.features(&clip);
             let (start, end) = (m.start.min(f.frames()), (m.start + index.window).min(f.frames()));
             let name =
                 format!("{}. {} from frame {} (distance {:.2})", k + 1, index.files[m.file], m.start, m.distance);

@@ -137,7 +137,7 @@ pub struct Args {
 /// A clip's features at 60 fps, refused by name when one editing pass cannot hold it.
 fn load(path: &Path, skeleton: &SkeletonChoice, manifold: &Manifold, max: usize) -> anyhow::Result<(Clip, Features)> {
     let clip = crate::load_clip(path, skeleton, MODEL_FPS)?;
-    let features = clip.features(manifold.quirks());
+    let features = manifold.features(&clip);
     if features.frames() > max {
         bail!(
             "{}: {} frames at 60 fps; one style pass holds {max} on this device: cut the clip shorter",
@@ -310,7 +310,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     let capture = |i: usize| -> anyhow::Result<(Clip, Features, String)> {
         let path = Path::new(&data.files[i].path);
         let clip = Clip::load(path, &skeleton, MODEL_FPS)?;
-        let mut f = clip.features(manifold.quirks());
+        let mut f = manifold.features(&clip);
         f.data.truncate(max * CHANNELS);
         let class = classify(&f.data)?;
         Ok((clip, f, class))

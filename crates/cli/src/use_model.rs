@@ -93,7 +93,7 @@ pub struct ReconstructArgs {
 pub fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<()> {
     let (gpu, model, corruption, choice) = args.using.open()?;
     let clip = crate::load_clip(&args.input, &choice, MODEL_FPS)?;
-    let features = clip.features(model.quirks());
+    let features = model.features(&clip);
     let cm = clip.binding.cm_per_unit();
     let input = match corruption {
         Some(c) => model.corrupt(&features.data, c, args.using.seed),
@@ -231,7 +231,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
                 continue;
             }
         };
-        let f = clip.features(model.quirks());
+        let f = model.features(&clip);
         let cm = clip.binding.cm_per_unit();
         let n = f.frames();
         let input_skate = metrics::foot_skate(&f.data, &f.data);

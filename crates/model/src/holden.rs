@@ -45,7 +45,9 @@ fn named(name: &str, shape: &[usize], data: Vec<f32>) -> Named {
 }
 
 fn released_meta(source: &str) -> std::collections::BTreeMap<String, String> {
-    [("quirks", "original"), ("joint_map", "cmu"), ("frame_rate", "60"), ("source", source)]
+    // The original pipeline reads each clip in its own proportions (the authors retargeted their
+    // databases onto CMU 01_01 beforehand, with separate scripts); so does the calibration it is held to.
+    [("quirks", "original"), ("proportions", "source"), ("joint_map", "cmu"), ("frame_rate", "60"), ("source", source)]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v.to_string()))
         .collect()

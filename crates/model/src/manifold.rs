@@ -7,6 +7,7 @@ use manifold_core::{Gpu, Shape, Tensor};
 use manifold_motion::canonical;
 use manifold_motion::features::Quirks;
 use manifold_motion::layout::{self, CHANNELS};
+use manifold_motion::retarget::Proportions;
 
 use crate::autoencoder::Autoencoder;
 use crate::checkpoint::{Checkpoint, CheckpointError};
@@ -67,14 +68,35 @@ impl Manifold {
     /// a dataset of others would be described unlike the clips the model is given directly.
     pub fn check_conventions(&self, data: &manifold_motion::dataset::Dataset, path: &Path) -> Result<(), Error> {
         let model = self.quirks().name();
-        if data.quirks == model {
-            return Ok(());
+        if data.quirks != model {
+            return Err(Error::Train(format!(
+                "{}: prepared with --quirks {}, but the model reads `{model}` features; prepare it with --quirks {model}",
+                path.display(),
+                data.quirks
+            )));
         }
-        Err(Error::Train(format!(
-            "{}: prepared with --quirks {}, but the model reads `{model}` features; prepare it with --quirks {model}",
-            path.display(),
-            data.quirks
-        )))
+        let body = self.proportions().name();
+        if data.proportions != body {
+            return Err(Error::Train(format!(
+                "{}: prepared in {} proportions, but the model reads motion in {body} proportions; prepare it with \
+                 --proportions {body}",
+                path.display(),
+                data.proportions
+            )));
+        }
+        Ok(())
+    }
+
+    /// Whose body the model reads motion in: as its training data was prepared; `source` for the
+    /// released weights (the original pipeline reads clips as they are, and the calibration holds it
+    /// to that) and for checkpoints from before proportions were recorded.
+    pub fn proportions(&self) -> Proportions {
+        self.checkpoint.meta.get("proportions").and_then(|p| Proportions::parse(p)).unwrap_or(Proportions::Source)
+    }
+
+    /// A clip's features in the model's conventions: its quirks and its proportions.
+    pub fn features(&self, clip: &manifold_motion::clip::Clip) -> manifold_motion::features::Features {
+        clip.features_in(self.quirks(), self.proportions())
     }
 
     /// The feature conventions the model was trained on.

@@ -106,6 +106,21 @@ impl<N: Network> Trainer<N> {
             batch: exact(checkpoint, path, "epoch_batch")?,
             step: exact(checkpoint, path, "step")?,
         };
+        // The data must be in the conventions the run started in (absent: a checkpoint from before
+        // proportions were recorded, whose data was in the source's).
+        for (key, data_has, absent) in
+            [("quirks", data.quirks.as_str(), None), ("proportions", data.proportions.as_str(), Some("source"))]
+        {
+            let run = checkpoint.meta.get(key).map(String::as_str).or(absent);
+            if let Some(run) = run
+                && run != data_has
+            {
+                return Err(fail(format!(
+                    "the run trained on data prepared with --{key} {run}, but this dataset has {data_has}; \
+                     prepare it with --{key} {run}"
+                )));
+            }
+        }
         let model = N::from_checkpoint(gpu, checkpoint, path)?;
         let (m, v) =
             checkpoint.adam.as_ref().ok_or_else(|| fail("no Adam state: only training checkpoints resume".into()))?;
@@ -178,6 +193,7 @@ impl<N: Network> Trainer<N> {
         step.set_steps(position.step);
         let mut meta = vec![
             ("quirks".to_string(), data.quirks.clone()),
+            ("proportions".to_string(), data.proportions.clone()),
             ("frame_rate".to_string(), data.frame_rate.to_string()),
             ("window".to_string(), frames.to_string()),
             ("joint_map".to_string(), joint_maps(data)),

@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::features::{self, Features, Placement, Quirks};
 use crate::ik::{self, Sweeps};
 use crate::resample::resample;
-use crate::retarget::{Binding, CanonicalMotion, SkeletonChoice, to_canonical};
+use crate::retarget::{Binding, CanonicalMotion, Proportions, SkeletonChoice, to_canonical};
 use crate::skeleton::{Motion, Skeleton};
 
 /// The model frame rate of the original (120 fps captures, every second frame).
@@ -53,8 +53,14 @@ impl Clip {
         Ok(Clip { path: path.into(), source, binding, canonical })
     }
 
+    /// The features in the source's own proportions.
     pub fn features(&self, quirks: Quirks) -> Features {
         features::extract(&self.canonical, quirks)
+    }
+
+    /// The features in `proportions`.
+    pub fn features_in(&self, quirks: Quirks, proportions: Proportions) -> Features {
+        features::extract(&self.canonical.in_proportions(proportions), quirks)
     }
 }
 
@@ -91,6 +97,32 @@ impl Target {
 /// World-space canonical joint positions of features, with `placement` put back.
 pub fn world_positions(features: &Features) -> Vec<Vec3> {
     features::to_world(&features.data, features.placement, false)
+}
+
+/// How closely a motion that [`to_motion`] solved reaches what it was asked: per canonical joint
+/// (`None` for those the target does not map), the mean distance between the joint's target and the
+/// pose achieved, in the target's units. Features in other proportions than the target's cannot be
+/// reached exactly; this is by how much they are not.
+pub fn ik_fit(data: &[f32], placement: Placement, target: &Target, motion: &Motion) -> Vec<Option<f64>> {
+    let world = features::to_world(data, placement, true);
+    let achieved = motion.global_positions();
+    let (joints, binding) = (motion.skeleton.len(), &target.binding);
+    let down = binding.map.up.to_y_up().inverse();
+    let frames = (world.len() / JOINTS).min(motion.frames());
+    binding
+        .indices
+        .iter()
+        .enumerate()
+        .map(|(c, index)| {
+            let i = (*index)?;
+            let sum: f64 = (0..frames)
+                .map(|f| {
+                    f64::from((down * (world[f * JOINTS + c] / binding.scale) - achieved[f * joints + i]).length())
+                })
+                .sum();
+            Some(sum / frames.max(1) as f64)
+        })
+        .collect()
 }
 
 /// Features back to a motion on `target`, by IK onto its skeleton. The motion has one frame more than

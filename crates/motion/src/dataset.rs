@@ -21,7 +21,7 @@ use crate::clip::Clip;
 use crate::error::{Error, Result};
 use crate::features::Quirks;
 use crate::layout::CHANNELS;
-use crate::retarget::{CanonicalMotion, SkeletonChoice};
+use crate::retarget::{CanonicalMotion, Proportions, SkeletonChoice};
 use crate::window::{Normalisation, Windowing, windows};
 
 pub const FORMAT: &str = "manifold-dataset-1";
@@ -32,6 +32,7 @@ pub struct PrepareOptions {
     pub fps: f64,
     pub windowing: Windowing,
     pub quirks: Quirks,
+    pub proportions: Proportions,
     pub mirror: bool,
     /// Fraction of source files held out for validation.
     pub validation: f64,
@@ -44,6 +45,7 @@ impl Default for PrepareOptions {
             fps: crate::clip::MODEL_FPS,
             windowing: Windowing::default(),
             quirks: Quirks::Corrected,
+            proportions: Proportions::Canonical,
             mirror: false,
             validation: 0.1,
         }
@@ -72,6 +74,8 @@ pub struct Dataset {
     pub window: usize,
     pub step: usize,
     pub quirks: String,
+    /// `canonical` or `source` ([`Proportions`]); `source` for datasets from before it was recorded.
+    pub proportions: String,
     pub mirror: bool,
     pub files: Vec<FileEntry>,
     /// (N, CHANNELS, window)
@@ -166,6 +170,7 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
         window: w,
         step: options.windowing.step,
         quirks: options.quirks.name().into(),
+        proportions: options.proportions.name().into(),
         mirror: options.mirror,
         ..Dataset::default()
     };
@@ -180,7 +185,8 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
             }
         };
         let index = data.files.len() as i32;
-        let (count, frames) = add_windows(&mut data, options, &clip.canonical, index, held_out);
+        let body = clip.canonical.in_proportions(options.proportions);
+        let (count, frames) = add_windows(&mut data, options, &body, index, held_out);
         if count == 0 {
             let why =
                 format!("{frames} feature frames give no {w}-frame window under the {} quirks", options.quirks.name());
@@ -254,13 +260,15 @@ pub fn synthetic(options: &PrepareOptions) -> Dataset {
         window: options.windowing.window,
         step: options.windowing.step,
         quirks: options.quirks.name().into(),
+        proportions: options.proportions.name().into(),
         mirror: options.mirror,
         ..Dataset::default()
     };
     for (i, (name, clip)) in crate::synth::locomotion_set().into_iter().enumerate() {
         let held_out = i % 5 == 2;
         let index = data.files.len() as i32;
-        let (count, frames) = add_windows(&mut data, options, &clip.motion, index, held_out);
+        let body = clip.motion.in_proportions(options.proportions);
+        let (count, frames) = add_windows(&mut data, options, &body, index, held_out);
         data.files.push(FileEntry {
             path: name,
             joint_map: "canonical".into(),
@@ -302,6 +310,7 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         ("window".into(), data.window.to_string()),
         ("step".into(), data.step.to_string()),
         ("quirks".into(), data.quirks.clone()),
+        ("proportions".into(), data.proportions.clone()),
         ("mirror".into(), data.mirror.to_string()),
         ("channels".into(), CHANNELS.to_string()),
         ("files".into(), files),
@@ -351,6 +360,13 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
     let frame_rate = text("frame_rate")?;
     let frame_rate: f64 =
         frame_rate.parse().map_err(|_| fail(format!("metadata `frame_rate` is {frame_rate:?}, not a number")))?;
+    if let Some(p) = meta.get("proportions")
+        && Proportions::parse(p).is_none()
+    {
+        return Err(fail(format!(
+            "metadata `proportions` is {p:?}; a dataset is in `canonical` or `source` proportions"
+        )));
+    }
     let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
         .map_err(|e| fail(format!("metadata `files`: {e}")))?;
     let data = Dataset {
@@ -358,6 +374,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         window: count("window")?,
         step: count("step")?,
         quirks: meta.get("quirks").cloned().unwrap_or_default(),
+        proportions: meta.get("proportions").cloned().unwrap_or_else(|| Proportions::Source.name().into()),
         mirror: meta.get("mirror").is_some_and(|m| m == "true"),
         files,
         windows: f32s(get("windows", Dtype::F32)?),

@@ -369,6 +369,30 @@ impl Binding {
     }
 }
 
+/// Whose body the features are in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Proportions {
+    /// Every bone at the canonical skeleton's length, along the capture's own direction: every clip
+    /// in one body, whoever performed it.
+    #[default]
+    Canonical,
+    /// The source's own bone lengths, scaled by its legs (before proportions were recorded).
+    Source,
+}
+
+impl Proportions {
+    pub fn name(self) -> &'static str {
+        match self {
+            Proportions::Canonical => "canonical",
+            Proportions::Source => "source",
+        }
+    }
+
+    pub fn parse(text: &str) -> Option<Proportions> {
+        [Proportions::Canonical, Proportions::Source].into_iter().find(|p| p.name() == text)
+    }
+}
+
 /// Motion on the canonical joints: global positions in canonical units, Y up.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CanonicalMotion {
@@ -384,6 +408,29 @@ impl CanonicalMotion {
 
     pub fn frame(&self, f: usize) -> &[Vec3] {
         &self.positions[f * JOINTS..(f + 1) * JOINTS]
+    }
+
+    /// The motion in `proportions`: with [`Proportions::Canonical`], each bone, from the hips out,
+    /// keeps its direction and takes the canonical length (a zero-length bone takes the canonical
+    /// rest direction); the hips stay where they are.
+    pub fn in_proportions(&self, proportions: Proportions) -> CanonicalMotion {
+        if proportions == Proportions::Source {
+            return self.clone();
+        }
+        let mut positions = Vec::with_capacity(self.positions.len());
+        for f in 0..self.frames() {
+            let frame = self.frame(f);
+            let start = positions.len();
+            positions.extend_from_slice(&frame[..2]);
+            for j in 2..JOINTS {
+                let p = canonical::PARENTS[j].unwrap_or(1);
+                let rest = Vec3::from(canonical::OFFSETS[j]).normalize_or(Vec3::Y);
+                let direction = (frame[j] - frame[p]).normalize_or(rest);
+                let base = positions[start + p];
+                positions.push(base + direction * canonical::bone_length(j));
+            }
+        }
+        CanonicalMotion { positions, frame_time: self.frame_time }
     }
 
     /// Left and right swapped and X negated: the motion seen in a mirror.
