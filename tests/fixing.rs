@@ -275,6 +275,11 @@ fn search_finds_a_clip_s_own_windows_first_and_refuses_damaged_indexes() {
     assert!(!run.status.success() && text(&run.stderr).contains("--quirks original"), "{}", text(&run.stderr));
     let run = manifold(&["prepare", s(&clips), "--out", s(&data), "--quirks", "original"]);
     assert!(run.status.success(), "prepare: {}", text(&run.stderr));
+    // … and it reads each clip in its own proportions: a dataset in the canonical body is refused.
+    let run = manifold(&["index", s(&data), "--model", s(model), "--out", s(&index)]);
+    assert!(!run.status.success() && text(&run.stderr).contains("--proportions source"), "{}", text(&run.stderr));
+    let run = manifold(&["prepare", s(&clips), "--out", s(&data), "--quirks", "original", "--proportions", "source"]);
+    assert!(run.status.success(), "prepare: {}", text(&run.stderr));
     let run = manifold(&["index", s(&data), "--model", s(model), "--out", s(&index)]);
     assert!(run.status.success(), "index: {}", text(&run.stderr));
     let query = clips.join("dataset-2_walk_elderly_002.bvh");
