@@ -463,6 +463,12 @@ fn rigs_of_every_convention_map_themselves_and_keep_the_features() {
         }
         let got = clip.features(Quirks::Corrected);
         assert_eq!(got.frames(), want.frames(), "{name}: frames");
+        // The map as `joint-map` writes it reads back, and a user who keeps it gets the same clip.
+        let kept =
+            manifold_motion::retarget::JointMap::parse_toml(&found.map.to_toml(), Path::new("kept.toml")).unwrap();
+        assert_eq!((&kept.sources, kept.up), (&found.map.sources, found.map.up), "{name}: the TOML round trip");
+        let again = Clip::load(&written, &SkeletonChoice::Map(kept), 60.0).unwrap().features(Quirks::Corrected);
+        assert!(again.data == got.data, "{name}: the kept map reads other features");
         let worst = got.data.iter().zip(&want.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         assert!(worst < 2e-3, "{name}: features differ by up to {worst}");
 
