@@ -509,8 +509,11 @@ fn a_rig_that_cannot_be_settled_names_the_candidates() {
     let rig = Rebuild { motion: source.clone() }.rename(&[("Hips", "pelvis")]).leaf("UpperLeg_L", "LowerLeg2_L");
     let e = automap::find(&rig.motion).unwrap_err();
     assert!(e.problem.contains("`LowerLeg_L`") && e.problem.contains("`LowerLeg2_L`"), "{}", e.problem);
-    let template = e.template("rig.bvh");
-    assert!(template.contains("Hips = \"\"") || template.contains("LeftLeg = \"\""), "{template}");
+    // Nothing was settled, so every joint is left to fill; a file name with a newline stays in its
+    // comment instead of adding a key.
+    let template = e.template("rig\nHips = \"pelvis\"\n.bvh");
+    assert!(template.contains("\nHips = \"\"\n") && template.contains("\nLeftLeg = \"\"\n"), "{template}");
+    assert_eq!(template.lines().filter(|l| l.starts_with("Hips")).count(), 1, "{template}");
     // A rig with no head is refused by name.
     let rig = Rebuild { motion: source }.rename(&[("Head", "joint_12"), ("Hips", "pelvis")]);
     let e = automap::find(&rig.motion).unwrap_err();

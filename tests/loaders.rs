@@ -198,6 +198,20 @@ fn joint_maps_never_panic() {
     assert!(refused > 300, "mutations must often be refused: {refused} of 3000");
 }
 
+/// Names from files (a map's name, joint names) with quotes, backslashes and control characters
+/// write as TOML strings that read back the same, never as anything else.
+#[test]
+fn joint_maps_write_hostile_names_as_strings() {
+    use manifold_motion::retarget::Source;
+    let mut map = JointMap::bandai();
+    map.name = "rig \"x\" \\ \u{1b}[31m\nup = \"-z\"".into();
+    map.sources[0] = Source::Joint("hips\"\n[end_sites]\tLeftToeBase = \"x\"".into());
+    map.sources[4] = Source::EndSite("foot\\l\u{7}".into());
+    let text = map.to_toml();
+    let again = JointMap::parse_toml(&text, Path::new("hostile.toml")).unwrap_or_else(|e| panic!("{e}\n{text}"));
+    assert_eq!(again, map, "{text}");
+}
+
 #[test]
 fn path_files_never_panic() {
     let points: Vec<String> = Preset::StopGo

@@ -164,8 +164,6 @@ impl Name {
             Role::Hips
         } else if has("head") && self.side.is_none() {
             Role::Head
-        } else if has("neck") {
-            Role::Neck
         } else {
             return None;
         })
@@ -199,7 +197,6 @@ enum Role {
     Calf,
     Foot,
     Toe,
-    Neck,
     Head,
     Forearm,
     Hand,
@@ -309,6 +306,7 @@ impl Unmapped {
     /// A joint map to finish by hand: what was found filled in, the rest empty, the problem and the
     /// file's joints as comments.
     pub fn template(&self, source: &str) -> String {
+        let source = comment_safe(source);
         let mut out = format!(
             "# Joint map for {source}, to finish by hand: {}.\n# Fill in the empty joints, check the \
              others, set unit_cm (centimetres per BVH unit) and up, and pass this file as --skeleton.\n\
@@ -549,6 +547,18 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         }
         Ok((Arm { upper, forearm, hand, index }, b))
     };
+    // The sources a leg and an arm give, from the thigh and the upper arm down.
+    let leg_sources = |l: &Leg| {
+        let toe = match l.toe {
+            Ok(t) => joint_source(t),
+            Err(foot) => Source::EndSite(rig.name(foot).to_string()),
+        };
+        [joint_source(l.thigh), joint_source(l.calf), joint_source(l.foot), toe]
+    };
+    let arm_sources = |a: &Arm| {
+        let index = a.index.map_or(Source::Extend, joint_source);
+        [joint_source(a.upper), joint_source(a.forearm), joint_source(a.hand), index]
+    };
     let (left_leg, lb) = attempt!(leg(calves[0].unwrap_or_default()));
     let (right_leg, rb) = attempt!(leg(calves[1].unwrap_or_default()));
     let (left_arm, la) = attempt!(arm(forearms[0].unwrap_or_default()));
@@ -557,17 +567,16 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         return Err(fail("the two legs or the two arms share a joint".into(), &partial));
     }
     // What is found so far goes into a template, should the rest fail.
-    let named = |j: usize| Some(joint_source(j));
-    for (first, l) in [(joint::LEFT_UP_LEG, &left_leg), (joint::RIGHT_UP_LEG, &right_leg)] {
-        let toe = match l.toe {
-            Ok(t) => joint_source(t),
-            Err(foot) => Source::EndSite(rig.name(foot).to_string()),
-        };
-        partial[first - 1..first + 3].clone_from_slice(&[named(l.thigh), named(l.calf), named(l.foot), Some(toe)]);
-    }
-    for (first, a) in [(joint::LEFT_ARM, &left_arm), (joint::RIGHT_ARM, &right_arm)] {
-        let index = Some(a.index.map_or(Source::Extend, joint_source));
-        partial[first - 1..first + 3].clone_from_slice(&[named(a.upper), named(a.forearm), named(a.hand), index]);
+    let limbs = [
+        (joint::LEFT_UP_LEG, leg_sources(&left_leg)),
+        (joint::RIGHT_UP_LEG, leg_sources(&right_leg)),
+        (joint::LEFT_ARM, arm_sources(&left_arm)),
+        (joint::RIGHT_ARM, arm_sources(&right_arm)),
+    ];
+    for (first, sources) in limbs {
+        for (k, source) in sources.into_iter().enumerate() {
+            partial[first - 1 + k] = Some(source);
+        }
     }
     let head = attempt!(rig.shallowest("the head", None, |j| role(j) == Some(Role::Head)));
     let Some(head) = head else {
@@ -660,29 +669,22 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
     }
 
     set(&mut partial, joint::HIPS, joint_source(hips), hips_basis);
-    for (k, (l, b)) in legs.iter().zip(&leg_b).enumerate() {
-        let first = if k == 0 { joint::LEFT_UP_LEG } else { joint::RIGHT_UP_LEG };
-        set(&mut partial, first, joint_source(l.thigh), b[0]);
-        set(&mut partial, first + 1, joint_source(l.calf), b[1]);
-        set(&mut partial, first + 2, joint_source(l.foot), b[2]);
-        let toe = match l.toe {
-            Ok(t) => joint_source(t),
-            Err(foot) => Source::EndSite(rig.name(foot).to_string()),
-        };
-        set(&mut partial, first + 3, toe, b[3]);
+    let limbs = [
+        (joint::LEFT_UP_LEG, leg_sources(&legs[0]), leg_b[0]),
+        (joint::RIGHT_UP_LEG, leg_sources(&legs[1]), leg_b[1]),
+        (joint::LEFT_ARM, arm_sources(&arms[0]), arm_b[0]),
+        (joint::RIGHT_ARM, arm_sources(&arms[1]), arm_b[1]),
+    ];
+    for (first, sources, b) in limbs {
+        for (k, source) in sources.into_iter().enumerate() {
+            set(&mut partial, first + k, source, b[k]);
+        }
     }
     let spine_basis = if spine == chest { Basis::Derived } else { Basis::Hierarchy };
     set(&mut partial, joint::SPINE, joint_source(chain[spine]), spine_basis);
     set(&mut partial, joint::SPINE + 1, joint_source(chain[chest]), Basis::Hierarchy);
     set(&mut partial, joint::NECK, joint_source(neck), neck_basis);
     set(&mut partial, joint::NECK + 1, joint_source(head), Basis::Name);
-    for (k, (a, b)) in arms.iter().zip(&arm_b).enumerate() {
-        let first = if k == 0 { joint::LEFT_ARM } else { joint::RIGHT_ARM };
-        set(&mut partial, first, joint_source(a.upper), b[0]);
-        set(&mut partial, first + 1, joint_source(a.forearm), b[1]);
-        set(&mut partial, first + 2, joint_source(a.hand), b[2]);
-        set(&mut partial, first + 3, a.index.map_or(Source::Extend, joint_source), b[3]);
-    }
 
     // The unit from the leg's length in the rest pose (the first frame's where the rest has none).
     let rest = skeleton.rest_positions();
@@ -710,6 +712,12 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
     }
     let map = JointMap { name: "auto".into(), unit_cm, sources, up };
     Ok(Found { map, bases, unit, leg_cm: length * unit_cm, confidence })
+}
+
+/// `text` for a `#` comment: control characters (a newline in a file name) become `?`, so that it
+/// cannot end the comment and add keys to the map.
+pub fn comment_safe(text: &str) -> String {
+    text.chars().map(|c| if c.is_control() { '?' } else { c }).collect()
 }
 
 fn side_word(side: Side) -> &'static str {

@@ -220,8 +220,12 @@ impl JointMap {
 
     /// The map as TOML, the format [`JointMap::from_toml`] reads.
     pub fn to_toml(&self) -> String {
-        let mut out =
-            format!("name = {:?}\nunit_cm = {}\nup = {:?}\n\n[joints]\n", self.name, self.unit_cm, self.up.name());
+        let mut out = format!(
+            "name = {}\nunit_cm = {}\nup = {:?}\n\n[joints]\n",
+            toml_string(&self.name),
+            self.unit_cm,
+            self.up.name()
+        );
         let mut end_sites = String::new();
         for (name, source) in NAMES[1..].iter().zip(&self.sources) {
             match source {
