@@ -507,6 +507,18 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     assert!(text(&run.stdout).contains("resuming at epoch"), "{}", text(&run.stdout));
     let log = std::fs::read_to_string(dir.join("cae.log.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + epochs.parse::<usize>().unwrap(), "one log line per epoch:\n{log}");
+    // Beside the last checkpoint, NAME.best.safetensors holds the epoch of lowest validation loss,
+    // through the interruption and the resume.
+    let rows: Vec<Vec<f64>> =
+        log.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let lowest = rows.iter().min_by(|a, b| a[3].total_cmp(&b[3])).unwrap();
+    let best = manifold_model::Checkpoint::read(&dir.join("cae.best.safetensors")).unwrap();
+    assert_eq!(best.meta["epoch"], format!("{}", lowest[0]), "the best checkpoint's epoch, of:\n{log}");
+    assert!(
+        text(&run.stdout).contains(&format!("at epoch {}: ", lowest[0])),
+        "train did not say where the best is: {}",
+        text(&run.stdout)
+    );
 
     // Υ trains through this CAE and Γ beside it; Υ without a CAE is an error that says what to give.
     let run = Command::new(env!("CARGO_BIN_EXE_train")).args(["regressor"]).output().unwrap();

@@ -58,8 +58,8 @@ struct Args {
     /// A dataset from `manifold prepare`; without it, the embedded synthetic locomotion set.
     #[arg(long)]
     data: Option<PathBuf>,
-    /// The checkpoint to write after every epoch (atomically); the loss curve and log go beside it.
-    /// Default: cae.safetensors, regressor.safetensors or footstepper.safetensors.
+    /// The checkpoint to write after every epoch (atomically); the loss curve and log go beside it,
+    /// and so does NAME.best.safetensors, the epoch of lowest validation loss so far. Default: cae.safetensors, regressor.safetensors or footstepper.safetensors.
     #[arg(long)]
     out: Option<PathBuf>,
     /// regressor: the trained autoencoder whose decoder turns Υ's hidden units into motion.
@@ -221,6 +221,7 @@ fn run<N: Network>(
     fresh: impl FnOnce(&Gpu, Seed) -> Result<N, manifold_model::Error>,
 ) -> anyhow::Result<()> {
     let out = args.out.clone().unwrap_or_else(|| format!("{}.safetensors", job.name()).into());
+    let best_path = beside(&out, ".best.safetensors");
     let resumed = match &args.resume {
         Some(path) => {
             let checkpoint = Checkpoint::read(path)?;
@@ -301,12 +302,20 @@ fn run<N: Network>(
             None => {
                 let entry = trainer.finish_epoch(gpu, epoch_start.elapsed().as_secs_f64())?;
                 last_val = entry.validation_loss;
+                let best = is_best(&log, &entry);
                 log.push(entry);
                 save(&trainer, gpu, &log, &out)?;
+                if best {
+                    save(&trainer, gpu, &log, &best_path)?;
+                }
                 write_log(&out, &log, &title)?;
                 let line = format!(
-                    "epoch {:>3}  loss {:.5}  validation {:.5}  {:.1} s",
-                    entry.epoch, entry.train_loss, entry.validation_loss, entry.seconds
+                    "epoch {:>3}  loss {:.5}  validation {:.5}  {:.1} s{}",
+                    entry.epoch,
+                    entry.train_loss,
+                    entry.validation_loss,
+                    entry.seconds,
+                    if best { "  (best so far)" } else { "" }
                 );
                 // A hidden bar (output not a terminal) drops its println.
                 if bar.is_hidden() {
@@ -325,7 +334,24 @@ fn run<N: Network>(
         beside(&out, ".loss.png").display(),
         beside(&out, ".log.csv").display()
     );
+    let best = log
+        .iter()
+        .filter(|l| l.validation_loss.is_finite())
+        .min_by(|a, b| a.validation_loss.total_cmp(&b.validation_loss));
+    match best {
+        Some(b) if best_path.is_file() => {
+            println!("best validation {:.5} at epoch {}: {}", b.validation_loss, b.epoch, best_path.display())
+        }
+        _ => println!("no validation windows, so no best checkpoint beside the last"),
+    }
     Ok(())
+}
+
+/// Whether `entry` is the lowest finite validation loss of the run so far (ties go to the earlier
+/// epoch), so that `NAME.best.safetensors` is the checkpoint to use when validation swings.
+fn is_best(log: &[EpochLog], entry: &EpochLog) -> bool {
+    entry.validation_loss.is_finite()
+        && log.iter().all(|l| !l.validation_loss.is_finite() || entry.validation_loss < l.validation_loss)
 }
 
 /// Writes the checkpoint atomically; when that fails (a full disk, a file-size limit), the error
@@ -371,4 +397,32 @@ fn write_log(out: &Path, log: &[EpochLog], title: &str) -> anyhow::Result<()> {
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(epoch: u64, validation_loss: f64) -> EpochLog {
+        EpochLog { epoch, step: epoch * 10, train_loss: 0.1, validation_loss, seconds: 1.0 }
+    }
+
+    /// The swinging run of the README (validation 0.0120, 0.0066, 0.0076, 0.0051, 0.0065, 0.0121):
+    /// the best checkpoint is written at epochs 1, 2 and 4 only; no validation is never best.
+    #[test]
+    fn the_best_epoch_is_the_lowest_finite_validation_so_far() {
+        let losses = [0.0120, 0.0066, 0.0076, 0.0051, 0.0065, 0.0121, 0.0051];
+        let mut log = Vec::new();
+        let mut written = Vec::new();
+        for (k, v) in losses.into_iter().enumerate() {
+            let e = entry(k as u64 + 1, v);
+            if is_best(&log, &e) {
+                written.push(e.epoch);
+            }
+            log.push(e);
+        }
+        assert_eq!(written, [1, 2, 4]);
+        assert!(!is_best(&[], &entry(1, f64::NAN)));
+        assert!(is_best(&[entry(1, f64::NAN)], &entry(2, 0.5)));
+    }
 }
