@@ -197,3 +197,57 @@ fn a_mirrored_walk_turns_the_other_way_on_swapped_feet() {
         }
     }
 }
+
+/// Length augmentation: each training clip in a body of its own, every bone within ±10 % of the
+/// canonical length and left and right alike, drawn from the clip's name (so a dataset prepares the
+/// same twice); validation windows stay in the canonical body, and the dataset says it was jittered.
+#[test]
+fn bone_jitter_gives_each_training_clip_a_symmetric_body_and_leaves_validation_alone() {
+    use manifold_motion::dataset::{self, PrepareOptions};
+    use manifold_motion::retarget::jittered_bone_lengths;
+
+    let (a, b) = (jittered_bone_lengths(0.1, 7), jittered_bone_lengths(0.1, 8));
+    assert_eq!(a, jittered_bone_lengths(0.1, 7), "the same seed gives the same body");
+    assert_ne!(a, b, "another seed gives another body");
+    for j in 2..JOINTS {
+        let rest = canonical::bone_length(j);
+        assert!((a[j] / rest - 1.0).abs() <= 0.1 + 1e-6, "{}: {} against {rest}", canonical::NAMES[j], a[j]);
+        let m = canonical::MIRROR[j];
+        let (factor, mirror) = (a[j] / rest, a[m] / canonical::bone_length(m));
+        assert!((factor - mirror).abs() < 1e-6, "{}: ×{factor}, its mirror ×{mirror}", canonical::NAMES[j]);
+    }
+    let factors: Vec<f32> = (2..JOINTS).map(|j| a[j] / canonical::bone_length(j)).collect();
+    let spread = factors.iter().cloned().fold(f32::MIN, f32::max) - factors.iter().cloned().fold(f32::MAX, f32::min);
+    assert!(spread > 0.05, "the bones share one factor: {factors:?}");
+
+    let walk = synth::walk(Gait::walk(11.0, 0.3));
+    let body = walk.motion.with_bone_lengths(&a);
+    for f in (0..body.frames()).step_by(37) {
+        for j in 2..JOINTS {
+            let length = (body.frame(f)[j] - body.frame(f)[canonical::PARENTS[j].unwrap()]).length();
+            assert!((length - a[j]).abs() < 1e-4, "frame {f} bone {j}: {length} against {}", a[j]);
+        }
+    }
+
+    let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
+    let jittered = dataset::synthetic(&PrepareOptions { mirror: true, bone_jitter: 0.1, ..PrepareOptions::default() });
+    assert_eq!(plain.len(), jittered.len());
+    let (mut same, mut changed) = (0, 0);
+    for n in 0..plain.len() {
+        if plain.window_split[n] == 1 {
+            assert_eq!(plain.window(n), jittered.window(n), "validation window {n} was jittered");
+            same += 1;
+        } else {
+            changed += usize::from(plain.window(n) != jittered.window(n));
+        }
+    }
+    let train = plain.len() - same;
+    assert!(same > 0 && changed == train, "{changed} of {train} training windows jittered");
+    assert_ne!(plain.mean, jittered.mean, "the normalisation is of the jittered training windows");
+
+    let path = std::env::temp_dir().join(format!("manifold-jitter-{}.safetensors", std::process::id()));
+    dataset::write(&jittered, &path).unwrap();
+    let read = dataset::read(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    assert_eq!((read.bone_jitter, read.windows == jittered.windows), (0.1, true));
+}

@@ -287,3 +287,32 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
     assert!(share > 0.95, "contact labels agree on {share}");
     assert!(skate_body / n < 1.5 * skate_source / n + 0.02, "skating {} against {}", skate_body / n, skate_source / n);
 }
+
+/// `hold_out` leaves every file whose name contains it out of training (a style left out), beside the
+/// hashed split; the other files keep their hashed split.
+#[test]
+fn a_held_out_style_goes_to_validation_whole() {
+    use manifold_motion::dataset::{self, PrepareOptions};
+    let test = "mocap::a_held_out_style_goes_to_validation_whole";
+    let Some(files) = bandai(test, |n| n.starts_with("dataset-2_walk_") && n.contains("_01")) else {
+        return;
+    };
+    let files: Vec<PathBuf> = files.into_iter().take(40).collect();
+    let hashed = dataset::prepare(&files, &PrepareOptions::default(), |_| {});
+    let options = PrepareOptions { hold_out: vec!["_elderly_".into()], ..PrepareOptions::default() };
+    let held = dataset::prepare(&files, &options, |_| {});
+    let mut elderly = 0;
+    for (a, b) in hashed.files.iter().zip(&held.files) {
+        if a.path.contains("_elderly_") {
+            assert!(b.validation, "{} trained", b.path);
+            elderly += 1;
+        } else {
+            assert_eq!(a.validation, b.validation, "{} changed side", b.path);
+        }
+    }
+    assert!(elderly >= 3 && elderly < files.len(), "{elderly} elderly files of {}", files.len());
+    for n in 0..held.len() {
+        let file = &held.files[held.window_file[n] as usize];
+        assert_eq!(held.window_split[n], u8::from(file.validation), "window {n} of {}", file.path);
+    }
+}

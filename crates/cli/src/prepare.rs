@@ -42,6 +42,15 @@ pub struct Args {
     /// Fraction of source files held out for validation.
     #[arg(long, default_value_t = 0.1)]
     validation: f64,
+    /// Also hold out every file whose name contains this text (repeatable): e.g. `--hold-out _elderly_`
+    /// leaves a style out of training, so that validation measures how the manifold carries to it.
+    #[arg(long, value_name = "TEXT")]
+    hold_out: Vec<String>,
+    /// Per-bone length augmentation: every training clip (and mirror image) in a body of its own,
+    /// each bone at the canonical length times a factor in [1 − A, 1 + A] drawn from the file name,
+    /// left and right alike. Validation windows stay in the canonical body. 0 is off.
+    #[arg(long, value_name = "A", default_value_t = 0.0)]
+    bone_jitter: f32,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -84,6 +93,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if !(0.0..1.0).contains(&args.validation) {
         bail!("--validation {} must be in [0, 1)", args.validation);
     }
+    if !(0.0..0.5).contains(&args.bone_jitter) {
+        bail!("--bone-jitter {} must be in [0, 0.5): it is a fraction of each bone's length", args.bone_jitter);
+    }
+    if args.bone_jitter > 0.0 && matches!(args.proportions, ProportionsArg::Source) {
+        bail!("--bone-jitter varies the canonical body's bone lengths; it needs --proportions canonical");
+    }
+    if let Some(empty) = args.hold_out.iter().find(|t| t.is_empty()) {
+        bail!("--hold-out {empty:?} would match every file; give part of a file name, such as _elderly_");
+    }
     let options = PrepareOptions {
         skeleton: SkeletonChoice::parse(&args.skeleton)?,
         fps: args.fps,
@@ -92,6 +110,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         proportions: args.proportions.into(),
         mirror: args.mirror,
         validation: args.validation,
+        hold_out: args.hold_out.clone(),
+        bone_jitter: args.bone_jitter,
     };
     let files = dataset::collect_inputs(&args.inputs)?;
     if files.is_empty() {
@@ -151,6 +171,21 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         println!("  skeleton  … and {} more scale factors", maps.len() - 5);
     }
     println!("  quirks    {}", options.quirks.name());
-    println!("  body      {} proportions", options.proportions.name());
+    if options.bone_jitter > 0.0 {
+        println!(
+            "  body      {} proportions, training bones jittered ±{:.0} %",
+            options.proportions.name(),
+            options.bone_jitter * 100.0
+        );
+    } else {
+        println!("  body      {} proportions", options.proportions.name());
+    }
+    if !options.hold_out.is_empty() {
+        let held = data.files.iter().filter(|f| {
+            let name = std::path::Path::new(&f.path).file_name().map(|n| n.to_string_lossy().into_owned());
+            name.is_some_and(|n| options.hold_out.iter().any(|t| n.contains(t.as_str())))
+        });
+        println!("  held out  {} files by name ({})", held.count(), options.hold_out.join(", "));
+    }
     Ok(())
 }

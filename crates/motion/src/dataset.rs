@@ -36,6 +36,14 @@ pub struct PrepareOptions {
     pub mirror: bool,
     /// Fraction of source files held out for validation.
     pub validation: f64,
+    /// Files whose name contains one of these also go to validation, whatever their hash: a style
+    /// or a motion left out of training to measure how the manifold carries to it.
+    pub hold_out: Vec<String>,
+    /// Per-bone length augmentation of the training windows: each training clip, and its mirror
+    /// image, gets every bone at its canonical length times a factor in [1 − a, 1 + a], drawn from
+    /// its file name ([`crate::retarget::jittered_bone_lengths`]). 0 is off; validation windows are
+    /// never jittered.
+    pub bone_jitter: f32,
 }
 
 impl Default for PrepareOptions {
@@ -48,6 +56,8 @@ impl Default for PrepareOptions {
             proportions: Proportions::Canonical,
             mirror: false,
             validation: 0.1,
+            hold_out: Vec::new(),
+            bone_jitter: 0.0,
         }
     }
 }
@@ -76,6 +86,8 @@ pub struct Dataset {
     pub quirks: String,
     /// `canonical` or `source` ([`Proportions`]); `source` for datasets from before it was recorded.
     pub proportions: String,
+    /// [`PrepareOptions::bone_jitter`]; 0 for datasets from before it was recorded.
+    pub bone_jitter: f32,
     pub mirror: bool,
     pub files: Vec<FileEntry>,
     /// (N, CHANNELS, window)
@@ -135,25 +147,35 @@ pub fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+fn file_name(path: &Path) -> String {
+    path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
+/// A stable 64-bit hash of a file name: FNV-1a, then two xor-shift-multiply rounds to spread the bits
+/// (a hash of a name, not a random stream: the engine's one SplitMix64 is manifold_core::rng, which
+/// this crate does not depend on).
+fn name_hash(name: &str) -> u64 {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for b in name.bytes() {
+        h = (h ^ u64::from(b)).wrapping_mul(0x100000001b3);
+    }
+    h ^= h >> 30;
+    h = h.wrapping_mul(0xbf58476d1ce4e5b9);
+    h ^= h >> 27;
+    h
+}
+
 /// Whether a file goes to validation: a stable hash of its file name, so splits do not change when
-/// files are added or folders move. At least one file is held out when there are two or more.
-fn validation_files(files: &[PathBuf], fraction: f64) -> Vec<bool> {
-    let hash = |p: &PathBuf| {
-        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        // FNV-1a, then two xor-shift-multiply rounds to spread the bits (a hash of a name, not a
-        // random stream: the engine's one SplitMix64 is manifold_core::rng, which this crate does
-        // not depend on).
-        let mut h: u64 = 0xcbf29ce484222325;
-        for b in name.bytes() {
-            h = (h ^ u64::from(b)).wrapping_mul(0x100000001b3);
-        }
-        h ^= h >> 30;
-        h = h.wrapping_mul(0xbf58476d1ce4e5b9);
-        h ^= h >> 27;
-        (h >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let hashes: Vec<f64> = files.iter().map(hash).collect();
+/// files are added or folders move, or a name that contains one of `hold_out`. At least one file is
+/// held out when there are two or more.
+fn validation_files(files: &[PathBuf], fraction: f64, hold_out: &[String]) -> Vec<bool> {
+    let hashes: Vec<f64> =
+        files.iter().map(|p| (name_hash(&file_name(p)) >> 11) as f64 / (1u64 << 53) as f64).collect();
     let mut split: Vec<bool> = hashes.iter().map(|&h| h < fraction).collect();
+    for (held, path) in split.iter_mut().zip(files) {
+        let name = file_name(path);
+        *held |= hold_out.iter().any(|pattern| name.contains(pattern.as_str()));
+    }
     if files.len() >= 2 && fraction > 0.0 && !split.contains(&true) {
         let lowest = hashes.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i);
         split[lowest] = true;
@@ -171,10 +193,11 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
         step: options.windowing.step,
         quirks: options.quirks.name().into(),
         proportions: options.proportions.name().into(),
+        bone_jitter: options.bone_jitter,
         mirror: options.mirror,
         ..Dataset::default()
     };
-    let validation = validation_files(files, options.validation);
+    let validation = validation_files(files, options.validation, &options.hold_out);
     for (path, &held_out) in files.iter().zip(&validation) {
         let clip = match Clip::load(path, &options.skeleton, options.fps) {
             Ok(clip) => clip,
@@ -186,7 +209,7 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
         };
         let index = data.files.len() as i32;
         let body = clip.canonical.in_proportions(options.proportions);
-        let (count, frames) = add_windows(&mut data, options, &body, index, held_out);
+        let (count, frames) = add_windows(&mut data, options, &body, index, held_out, &file_name(path));
         if count == 0 {
             let why =
                 format!("{frames} feature frames give no {w}-frame window under the {} quirks", options.quirks.name());
@@ -211,14 +234,16 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
     data
 }
 
-/// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`;
-/// returns the window count and the feature frames.
+/// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`,
+/// each in its own jittered body when `options.bone_jitter` is on and the file trains; `name` seeds
+/// the jitter. Returns the window count and the feature frames.
 fn add_windows(
     data: &mut Dataset,
     options: &PrepareOptions,
     motion: &CanonicalMotion,
     index: i32,
     held_out: bool,
+    name: &str,
 ) -> (usize, usize) {
     let mut versions = vec![(motion.clone(), 0u8)];
     if options.mirror {
@@ -226,6 +251,12 @@ fn add_windows(
     }
     let (mut count, mut frames) = (0, 0);
     for (motion, mirrored) in versions {
+        let motion = if options.bone_jitter > 0.0 && !held_out {
+            let seed = name_hash(name) ^ u64::from(mirrored);
+            motion.with_bone_lengths(&crate::retarget::jittered_bone_lengths(options.bone_jitter, seed))
+        } else {
+            motion
+        };
         let features = crate::features::extract(&motion, options.quirks);
         frames = features.frames();
         for window in windows(&features, options.windowing, options.quirks) {
@@ -261,6 +292,7 @@ pub fn synthetic(options: &PrepareOptions) -> Dataset {
         step: options.windowing.step,
         quirks: options.quirks.name().into(),
         proportions: options.proportions.name().into(),
+        bone_jitter: options.bone_jitter,
         mirror: options.mirror,
         ..Dataset::default()
     };
@@ -268,7 +300,7 @@ pub fn synthetic(options: &PrepareOptions) -> Dataset {
         let held_out = i % 5 == 2;
         let index = data.files.len() as i32;
         let body = clip.motion.in_proportions(options.proportions);
-        let (count, frames) = add_windows(&mut data, options, &body, index, held_out);
+        let (count, frames) = add_windows(&mut data, options, &body, index, held_out, &name);
         data.files.push(FileEntry {
             path: name,
             joint_map: "canonical".into(),
@@ -311,6 +343,7 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         ("step".into(), data.step.to_string()),
         ("quirks".into(), data.quirks.clone()),
         ("proportions".into(), data.proportions.clone()),
+        ("bone_jitter".into(), data.bone_jitter.to_string()),
         ("mirror".into(), data.mirror.to_string()),
         ("channels".into(), CHANNELS.to_string()),
         ("files".into(), files),
@@ -367,6 +400,13 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
             "metadata `proportions` is {p:?}; a dataset is in `canonical` or `source` proportions"
         )));
     }
+    let bone_jitter = match meta.get("bone_jitter") {
+        None => 0.0,
+        Some(text) => match text.parse::<f32>() {
+            Ok(a) if (0.0..1.0).contains(&a) => a,
+            _ => return Err(fail(format!("metadata `bone_jitter` is {text:?}, not a fraction in [0, 1)"))),
+        },
+    };
     let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
         .map_err(|e| fail(format!("metadata `files`: {e}")))?;
     let data = Dataset {
@@ -375,6 +415,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         step: count("step")?,
         quirks: meta.get("quirks").cloned().unwrap_or_default(),
         proportions: meta.get("proportions").cloned().unwrap_or_else(|| Proportions::Source.name().into()),
+        bone_jitter,
         mirror: meta.get("mirror").is_some_and(|m| m == "true"),
         files,
         windows: f32s(get("windows", Dtype::F32)?),

@@ -418,9 +418,16 @@ impl CanonicalMotion {
     /// keeps its direction and takes the canonical length (a zero-length bone takes the canonical
     /// rest direction); the hips stay where they are.
     pub fn in_proportions(&self, proportions: Proportions) -> CanonicalMotion {
-        if proportions == Proportions::Source {
-            return self.clone();
+        match proportions {
+            Proportions::Source => self.clone(),
+            Proportions::Canonical => self.with_bone_lengths(&std::array::from_fn(canonical::bone_length)),
         }
+    }
+
+    /// Each bone from the hips out along its own direction at `lengths[j]` (canonical units, indexed
+    /// by the bone's child joint; a zero-length bone takes the canonical rest direction). The hips
+    /// stay where they are.
+    pub fn with_bone_lengths(&self, lengths: &[f32; JOINTS]) -> CanonicalMotion {
         let mut positions = Vec::with_capacity(self.positions.len());
         for f in 0..self.frames() {
             let frame = self.frame(f);
@@ -431,7 +438,7 @@ impl CanonicalMotion {
                 let rest = Vec3::from(canonical::OFFSETS[j]).normalize_or(Vec3::Y);
                 let direction = (frame[j] - frame[p]).normalize_or(rest);
                 let base = positions[start + p];
-                positions.push(base + direction * canonical::bone_length(j));
+                positions.push(base + direction * lengths[j]);
             }
         }
         CanonicalMotion { positions, frame_time: self.frame_time }
@@ -446,6 +453,22 @@ impl CanonicalMotion {
         }
         CanonicalMotion { positions, frame_time: self.frame_time }
     }
+}
+
+/// Canonical bone lengths, each scaled by a factor drawn uniformly from [1 − amount, 1 + amount]
+/// by `seed`: a plausible other body for length augmentation. A left bone and its right mirror
+/// take the same factor, so the body stays symmetric (a limb is longer on both sides).
+pub fn jittered_bone_lengths(amount: f32, seed: u64) -> [f32; JOINTS] {
+    std::array::from_fn(|j| {
+        // The factor of the bone's left/right pair: the lower of the two joint indices keys it.
+        let key = j.min(canonical::MIRROR[j]) as u64;
+        let mut z = seed ^ key.wrapping_mul(0x9e3779b97f4a7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
+        z ^= z >> 31;
+        let unit = (z >> 40) as f32 / (1u64 << 24) as f32;
+        canonical::bone_length(j) * (1.0 + amount * (2.0 * unit - 1.0))
+    })
 }
 
 /// The source motion's canonical joint positions.
