@@ -18,7 +18,7 @@ mod shared;
 
 #[test]
 fn names_come_apart_into_side_and_words() {
-    let cases: [(&str, Option<Side>, &[&str]); 15] = [
+    let cases: [(&str, Option<Side>, &[&str]); 17] = [
         ("lfemur", Some(Side::Left), &["femur"]),
         ("rhumerus", Some(Side::Right), &["humerus"]),
         ("lowerback", None, &["lowerback"]),
@@ -34,6 +34,8 @@ fn names_come_apart_into_side_and_words() {
         ("Toe0Nub", None, &["toe", "nub"]),
         ("left_wrist", Some(Side::Left), &["wrist"]),
         ("Spine01", None, &["spine"]),
+        ("Skeleton1_LFArm", Some(Side::Left), &["skeleton", "farm"]),
+        ("RUArm", Some(Side::Right), &["uarm"]),
     ];
     for (name, side, words) in cases {
         let parsed = Name::parse(name);
@@ -409,7 +411,148 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .leaf("Character1_LeftUpLeg", "Character1_LeftUpLegRoll")
     .leaf("Character1_RightLeg", "Character1_RightLegRoll")
     .leaf("Character1_LeftForeArm", "Character1_LeftForeArmRoll");
+    // LAFAN1 (Ubisoft La Forge): the names `--skeleton auto` once knew none of.
+    let lafan = rename(
+        base(),
+        sided(
+            ["{s}UpLeg", "{s}Leg", "{s}Foot", "{s}Toe", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand"],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "Root"),
+            ("Hips", "Hips"),
+            ("Spine", "Spine"),
+            ("Chest", "Spine1"),
+            ("Neck", "Neck"),
+            ("Head", "Head"),
+        ],
+    )
+    .between("Neck", "Spine2");
+    // Unity's Humanoid avatar names.
+    let unity = rename(
+        base(),
+        sided(
+            [
+                "{s}UpperLeg",
+                "{s}LowerLeg",
+                "{s}Foot",
+                "{s}Toes",
+                "{s}Shoulder",
+                "{s}UpperArm",
+                "{s}LowerArm",
+                "{s}Hand",
+            ],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "Root"),
+            ("Hips", "Hips"),
+            ("Spine", "Spine"),
+            ("Chest", "Chest"),
+            ("Neck", "Neck"),
+            ("Head", "Head"),
+        ],
+    )
+    .between("Neck", "UpperChest");
+    // Rokoko Studio: thigh and shin, four spine joints.
+    let rokoko = rename(
+        base(),
+        sided(
+            ["{s}Thigh", "{s}Shin", "{s}Foot", "{s}Toe", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand"],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "Reference"),
+            ("Hips", "Hips"),
+            ("Spine", "Spine1"),
+            ("Chest", "Spine3"),
+            ("Neck", "Neck"),
+            ("Head", "Head"),
+        ],
+    )
+    .between("Spine3", "Spine2")
+    .between("Neck", "Spine4");
+    // Perception Neuron: no toes (the feet end in End Sites), four spine joints, a head end.
+    let neuron = rename(
+        base(),
+        sided(
+            ["{s}UpLeg", "{s}Leg", "{s}Foot", "{s}Toe", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand"],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "Robot"),
+            ("Hips", "Hips"),
+            ("Spine", "Spine"),
+            ("Chest", "Spine2"),
+            ("Neck", "Neck"),
+            ("Head", "Head"),
+        ],
+    )
+    .between("Spine2", "Spine1")
+    .between("Neck", "Spine3")
+    .without("LeftToe")
+    .without("RightToe")
+    .leaf("Head", "HeadEnd");
+    // OptiTrack Motive: the asset's name as a prefix, one-letter sides, `UArm` and `FArm`.
+    let motive = rename(
+        base(),
+        sided(
+            [
+                "Skeleton1_{s}Thigh",
+                "Skeleton1_{s}Shin",
+                "Skeleton1_{s}Foot",
+                "Skeleton1_{s}Toe",
+                "Skeleton1_{s}Shoulder",
+                "Skeleton1_{s}UArm",
+                "Skeleton1_{s}FArm",
+                "Skeleton1_{s}Hand",
+            ],
+            "L",
+            "R",
+        ),
+        &[
+            ("joint_Root", "Skeleton1"),
+            ("Hips", "Skeleton1_Hip"),
+            ("Spine", "Skeleton1_Ab"),
+            ("Chest", "Skeleton1_Chest"),
+            ("Neck", "Skeleton1_Neck"),
+            ("Head", "Skeleton1_Head"),
+        ],
+    );
+    // SMPL-X: lower-case words, `left_hip` the thigh and `left_shoulder` the upper arm, in metres,
+    // with a jaw and eyes.
+    let smplx = rename(
+        base(),
+        sided(
+            ["{s}_hip", "{s}_knee", "{s}_ankle", "{s}_foot", "{s}_collar", "{s}_shoulder", "{s}_elbow", "{s}_wrist"],
+            "left",
+            "right",
+        ),
+        &[
+            ("joint_Root", "root"),
+            ("Hips", "pelvis"),
+            ("Spine", "spine1"),
+            ("Chest", "spine3"),
+            ("Neck", "neck"),
+            ("Head", "head"),
+        ],
+    )
+    .between("spine3", "spine2")
+    .leaf("head", "jaw")
+    .leaf("head", "left_eye_smplhf")
+    .leaf("head", "right_eye_smplhf")
+    .scaled(0.01);
     vec![
+        ("lafan1", lafan),
+        ("unity-humanoid", unity),
+        ("rokoko", rokoko),
+        ("perception-neuron", neuron),
+        ("optitrack-motive", motive),
+        ("smpl-x", smplx),
         ("mixamo", mixamo),
         ("smpl", smpl),
         ("unreal", unreal),
@@ -445,7 +588,7 @@ fn rigs_of_every_convention_map_themselves_and_keep_the_features() {
         let found = clip.binding.found.as_ref().unwrap_or_else(|| panic!("{name}: mapped by a built-in map"));
         eprintln!("{name}:\n{}", found.describe());
         let (up, unit) = match name {
-            "smpl" => (Up::PosY, "metres"),
+            "smpl" | "smpl-x" => (Up::PosY, "metres"),
             "unreal" => (Up::PosZ, "centimetres"),
             "biped" => (Up::PosZ, "inches"),
             _ => (Up::PosY, "centimetres"),

@@ -71,6 +71,17 @@ impl Name {
         if !current.is_empty() {
             raw.push(current);
         }
+        // OptiTrack Motive's `LUArm` and `LFArm` split as `lu arm`, `lf arm`: a side and the
+        // letter that says upper or fore, glued before `Arm`.
+        for k in 1..raw.len() {
+            if raw[k] == "arm"
+                && let Some(letter @ ("u" | "f")) =
+                    raw[k - 1].strip_prefix('l').or_else(|| raw[k - 1].strip_prefix('r'))
+            {
+                raw[k] = format!("{letter}arm");
+                raw[k - 1].truncate(1);
+            }
+        }
         let mut side = None;
         let mut words = Vec::new();
         for word in raw {
@@ -140,7 +151,7 @@ impl Name {
         let has = |k: &str| joined.contains(k);
         Some(if self.is_finger() {
             Role::Finger
-        } else if has("forearm") || has("lowerarm") || has("elbow") || has("radius") || has("ulna") {
+        } else if has("forearm") || has("lowerarm") || has("farm") || has("elbow") || has("radius") || has("ulna") {
             Role::Forearm
         } else if has("hand") || has("wrist") {
             Role::Hand
