@@ -251,3 +251,25 @@ fn bone_jitter_gives_each_training_clip_a_symmetric_body_and_leaves_validation_a
     std::fs::remove_file(&path).ok();
     assert_eq!((read.bone_jitter, read.windows == jittered.windows), (0.1, true));
 }
+
+/// The root-motion errors `eval` reports beside the world error: a known offset in the root's
+/// velocity and in its turning is measured back exactly, and the world error grows from it while
+/// the root-local error stays zero.
+#[test]
+fn root_motion_errors_measure_the_velocity_and_turning_offsets() {
+    use manifold_motion::metrics;
+    let walk = features::extract(&synth::walk(Gait::walk(11.0, 0.3)).motion, Quirks::Corrected);
+    let same = metrics::errors(&walk.data, &walk.data);
+    assert_eq!((same.root_velocity, same.yaw_velocity, same.mpjpe_world), (0.0, 0.0, 0.0));
+    let mut off = walk.data.clone();
+    for t in 0..walk.frames() {
+        let frame = &mut off[t * CHANNELS..(t + 1) * CHANNELS];
+        frame[layout::ROOT_VELOCITY.start] += 0.03;
+        frame[layout::ROOT_VELOCITY.start + 1] -= 0.04;
+        frame[layout::ROOT_YAW] += 0.002;
+    }
+    let e = metrics::errors(&walk.data, &off);
+    assert!((e.root_velocity - 0.05).abs() < 1e-6, "root velocity error {}", e.root_velocity);
+    assert!((e.yaw_velocity - 0.002).abs() < 1e-6, "turning error {}", e.yaw_velocity);
+    assert!(e.mpjpe < 1e-6 && e.mpjpe_world > 1.0, "local {} world {}", e.mpjpe, e.mpjpe_world);
+}

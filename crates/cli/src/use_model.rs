@@ -189,6 +189,8 @@ impl Sum {
         self.errors.mpjpe_world += e.mpjpe_world * cm * w;
         self.errors.foot_skate += e.foot_skate * cm * w;
         self.errors.bone_length += e.bone_length * cm * w;
+        self.errors.root_velocity += e.root_velocity * cm * w;
+        self.errors.yaw_velocity += e.yaw_velocity.to_degrees() * w;
         self.input_skate += input_skate * cm * w;
     }
 
@@ -201,6 +203,8 @@ impl Sum {
                 mpjpe_world: e.mpjpe_world / n,
                 foot_skate: e.foot_skate / n,
                 bone_length: e.bone_length / n,
+                root_velocity: e.root_velocity / n,
+                yaw_velocity: e.yaw_velocity / n,
             },
             self.input_skate / n,
         )
@@ -283,6 +287,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         "foot_skate_cm_per_frame": e.foot_skate,
         "foot_skate_input_cm_per_frame": skate_in,
         "bone_length_error_cm": e.bone_length,
+        "root_velocity_error_cm_per_frame": e.root_velocity,
+        "yaw_velocity_error_deg_per_frame": e.yaw_velocity,
         "skating_ratio": clean.ratio / frames.max(1) as f64,
         "skating_ratio_input": clean.ratio_input / frames.max(1) as f64,
     });
@@ -323,6 +329,10 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     } else {
         println!("{clips} clips, {frames} frames at 60 fps");
         println!("  reconstruction  {:.2} cm root-local, {:.2} cm world", e.mpjpe, e.mpjpe_world);
+        println!(
+            "  root motion     {:.3} cm/frame off in velocity, {:.3}°/frame in turning",
+            e.root_velocity, e.yaw_velocity
+        );
         println!("  foot skating    {:.3} cm/frame on contact frames (input {:.3})", e.foot_skate, skate_in);
         println!("  bone lengths    {:.2} cm off", e.bone_length);
         let (r, ri) = (clean.ratio / frames.max(1) as f64, clean.ratio_input / frames.max(1) as f64);

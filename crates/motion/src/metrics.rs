@@ -19,6 +19,11 @@ pub struct Errors {
     pub foot_skate: f64,
     /// Mean |bone length − the reference's mean length of that bone|.
     pub bone_length: f64,
+    /// Mean distance per frame between the two root velocities (x, z, in the root's frame): with
+    /// `yaw_velocity`, what the world error is integrated from.
+    pub root_velocity: f64,
+    /// Mean |ω − the reference's ω|, radians per frame.
+    pub yaw_velocity: f64,
 }
 
 fn joints_local(frame: &[f32]) -> impl Iterator<Item = Vec3> + '_ {
@@ -66,11 +71,20 @@ pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
             length += f64::from((bone(&world_test, t, j) - rest[k]).abs());
         }
     }
+    let (mut velocity, mut yaw) = (0.0f64, 0.0f64);
+    for t in 0..frames {
+        let (a, b) = (&reference[t * CHANNELS..(t + 1) * CHANNELS], &test[t * CHANNELS..(t + 1) * CHANNELS]);
+        let (va, vb) = (&a[layout::ROOT_VELOCITY], &b[layout::ROOT_VELOCITY]);
+        velocity += f64::from((va[0] - vb[0]).hypot(va[1] - vb[1]));
+        yaw += f64::from((a[layout::ROOT_YAW] - b[layout::ROOT_YAW]).abs());
+    }
     Errors {
         mpjpe: local / count.max(1) as f64,
         mpjpe_world: world / (frames * (JOINTS - 1)) as f64,
         foot_skate: skate,
         bone_length: length / (frames * bones.len()) as f64,
+        root_velocity: velocity / frames as f64,
+        yaw_velocity: yaw / frames as f64,
     }
 }
 
