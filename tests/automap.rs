@@ -615,15 +615,13 @@ fn rigs_of_every_convention_map_themselves_and_keep_the_features() {
         let worst = got.data.iter().zip(&want.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         assert!(worst < 2e-3, "{name}: features differ by up to {worst}");
 
-        if name == "xsens-no-rest" {
-            continue; // IK builds on the rest offsets, which this rig has not (see the README)
-        }
-        // Back onto the rig itself by IK, in the file's own axes and unit.
+        // Back onto the rig itself by IK, in the file's own axes and unit (the rig without a rest
+        // pose takes its bones from its first frame's position channels).
         let motion = clip::to_motion(
             &got.data,
             got.frame_time,
             got.placement,
-            &Target::of(&clip.source.skeleton, &clip.binding),
+            &Target::of(&clip.source, &clip.binding),
         )
         .unwrap();
         let input = manifold_motion::resample::resample(&clip.source, 60.0);
@@ -770,7 +768,7 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         assert!((70.0..100.0).contains(&found.leg_cm), "{}: {}", path.display(), found.describe());
         let f = clip.features(Quirks::Corrected);
         let back =
-            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source.skeleton, &clip.binding))
+            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding))
                 .unwrap();
         let input = manifold_motion::resample::resample(&clip.source, 60.0);
         let (pa, pb) = (input.global_positions(), back.global_positions());

@@ -509,8 +509,7 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     assert_eq!(log.lines().count(), 1 + epochs.parse::<usize>().unwrap(), "one log line per epoch:\n{log}");
     // Beside the last checkpoint, NAME.best.safetensors holds the epoch of lowest validation loss,
     // through the interruption and the resume.
-    let rows: Vec<Vec<f64>> =
-        log.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let rows: Vec<Vec<f64>> = log.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
     let lowest = rows.iter().min_by(|a, b| a[3].total_cmp(&b[3])).unwrap();
     let best = manifold_model::Checkpoint::read(&dir.join("cae.best.safetensors")).unwrap();
     assert_eq!(best.meta["epoch"], format!("{}", lowest[0]), "the best checkpoint's epoch, of:\n{log}");

@@ -110,7 +110,7 @@ fn bandai_clips_round_trip_onto_their_own_skeleton() {
         let clip = Clip::load(&path, &SkeletonChoice::Auto, 30.0).unwrap();
         let f = clip.features(Quirks::Corrected);
         let motion =
-            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source.skeleton, &clip.binding))
+            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding))
                 .unwrap();
         assert_eq!(motion.frames(), clip.source.frames());
 

@@ -73,7 +73,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let seconds = clock.elapsed().as_secs_f64();
     let naive = blend::naive(&a.data, &b.data, &plan);
 
-    let target = Target::of(&clip_a.source.skeleton, &clip_a.binding);
+    let target = Target::of(&clip_a.source, &clip_a.binding);
     let write = |data: &[f32], path: &PathBuf| -> anyhow::Result<()> {
         let motion = clip::to_motion(data, a.frame_time, a.placement, &target)?;
         bvh::write(&motion, path).with_context(|| format!("writing {}", path.display()))

@@ -48,13 +48,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let features = clip.features_in(Quirks::Corrected, proportions);
     let (target, unit_cm) = match args.onto.as_str() {
         "canonical" => (Target::canonical(), clip.binding.cm_per_unit()),
-        "source" => (Target::of(&clip.source.skeleton, &clip.binding), clip.binding.map.unit_cm),
+        "source" => (Target::of(&clip.source, &clip.binding), clip.binding.map.unit_cm),
         other => {
             let path = Path::new(other);
             let motion = bvh::read(path)?;
             let binding = choice.bind(&motion, path)?;
             let unit = binding.map.unit_cm;
-            (Target::of(&motion.skeleton, &binding), unit)
+            (Target::of(&motion, &binding), unit)
         }
     };
     // The placement puts the result where the input stood and faced.

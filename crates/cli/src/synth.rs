@@ -250,7 +250,7 @@ pub fn onto(onto: &str) -> anyhow::Result<Target> {
             let path = Path::new(other);
             let motion = bvh::read(path)?;
             let binding = SkeletonChoice::Auto.bind(&motion, path)?;
-            Target::of(&motion.skeleton, &binding)
+            Target::of(&motion, &binding)
         }
     })
 }

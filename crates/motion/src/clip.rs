@@ -89,8 +89,21 @@ impl Target {
         Target { skeleton, binding }
     }
 
-    pub fn of(skeleton: &Skeleton, binding: &Binding) -> Target {
-        Target { skeleton: skeleton.clone(), binding: binding.clone() }
+    /// The skeleton `motion` was captured on, bound by `binding`: results go back onto it by IK. A
+    /// joint whose offset is zero but whose position channels carry its bone (a rig exported with a
+    /// rest pose that says nothing, as some Xsens and game exports are) takes its first frame's
+    /// translation as its rest offset, so that IK has a bone to turn.
+    pub fn of(motion: &Motion, binding: &Binding) -> Target {
+        let mut skeleton = motion.skeleton.clone();
+        if motion.frames() > 0 {
+            let first = motion.local_translations(0);
+            for (joint, &t) in skeleton.joints.iter_mut().zip(first) {
+                if joint.offset == Vec3::ZERO && joint.has_position() {
+                    joint.offset = t;
+                }
+            }
+        }
+        Target { skeleton, binding: binding.clone() }
     }
 }
 
