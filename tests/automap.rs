@@ -617,13 +617,9 @@ fn rigs_of_every_convention_map_themselves_and_keep_the_features() {
 
         // Back onto the rig itself by IK, in the file's own axes and unit (the rig without a rest
         // pose takes its bones from its first frame's position channels).
-        let motion = clip::to_motion(
-            &got.data,
-            got.frame_time,
-            got.placement,
-            &Target::of(&clip.source, &clip.binding),
-        )
-        .unwrap();
+        let motion =
+            clip::to_motion(&got.data, got.frame_time, got.placement, &Target::of(&clip.source, &clip.binding))
+                .unwrap();
         let input = manifold_motion::resample::resample(&clip.source, 60.0);
         let (pa, pb) = (input.global_positions(), motion.global_positions());
         let n = clip.source.skeleton.len();
@@ -768,8 +764,7 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         assert!((70.0..100.0).contains(&found.leg_cm), "{}: {}", path.display(), found.describe());
         let f = clip.features(Quirks::Corrected);
         let back =
-            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding))
-                .unwrap();
+            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
         let input = manifold_motion::resample::resample(&clip.source, 60.0);
         let (pa, pb) = (input.global_positions(), back.global_positions());
         let n = clip.source.skeleton.len();

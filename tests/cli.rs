@@ -73,6 +73,26 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
     assert_eq!(data.mean.len(), 73);
     assert!(data.std.iter().all(|s| s.is_finite() && *s > 0.0));
     assert!(data.files.iter().all(|f| f.joint_map == "bandai" && (f.scale - 0.1848).abs() < 0.002));
+    assert!(stdout.contains("peak memory") && stdout.contains(" MB"), "prepare says its time and memory:\n{stdout}");
+
+    // A style left out whole, and the training clips in jittered bodies; jitter needs the one body.
+    let held_out = dir.join("held.safetensors");
+    let (i, o) = (input.to_str().unwrap(), held_out.to_str().unwrap());
+    let run =
+        manifold(&["prepare", i, "--out", o, "--validation", "0.3", "--hold-out", "_elderly_", "--bone-jitter", "0.1"]);
+    let said = text(&run.stdout);
+    assert!(run.status.success(), "{said}\n{}", text(&run.stderr));
+    assert!(said.contains("held out  1 files by name (_elderly_)") && said.contains("jittered ±10 %"), "{said}");
+    let held = dataset::read(&held_out).unwrap();
+    assert_eq!(held.bone_jitter, 0.1);
+    for f in &held.files {
+        assert_eq!(
+            f.validation,
+            f.path.contains("_elderly_") || data.files.iter().any(|d| d.validation && d.path == f.path)
+        );
+    }
+    let run = manifold(&["prepare", i, "--out", o, "--bone-jitter", "0.1", "--proportions", "source"]);
+    assert!(!run.status.success() && text(&run.stderr).contains("--proportions canonical"), "{}", text(&run.stderr));
 
     // The viewer shows chosen windows of it, one clip each.
     let page = dir.join("windows.html");

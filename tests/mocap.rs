@@ -110,8 +110,7 @@ fn bandai_clips_round_trip_onto_their_own_skeleton() {
         let clip = Clip::load(&path, &SkeletonChoice::Auto, 30.0).unwrap();
         let f = clip.features(Quirks::Corrected);
         let motion =
-            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding))
-                .unwrap();
+            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
         assert_eq!(motion.frames(), clip.source.frames());
 
         // Joint positions, Bandai units are cm. The last frame is extrapolated (its pose is not in the

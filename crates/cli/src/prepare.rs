@@ -120,6 +120,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             args.inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
         );
     }
+    let started = std::time::Instant::now();
     let bar = crate::progress::bar(files.len() as u64, "files");
     let data = dataset::prepare(&files, &options, |path| {
         bar.set_message(path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
@@ -187,5 +188,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         });
         println!("  held out  {} files by name ({})", held.count(), options.hold_out.join(", "));
     }
+    let seconds = started.elapsed().as_secs_f64();
+    match peak_memory_bytes() {
+        Some(peak) => println!("  took      {seconds:.1} s, peak memory {:.0} MB", peak as f64 / 1e6),
+        None => println!("  took      {seconds:.1} s"),
+    }
     Ok(())
+}
+
+/// The process's peak resident memory (`VmHWM` in /proc/self/status), where the system says it.
+fn peak_memory_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.trim_start_matches("VmHWM:").trim().trim_end_matches("kB").trim().parse().ok()?;
+    Some(kb * 1024)
 }
