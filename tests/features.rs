@@ -223,9 +223,9 @@ fn bone_jitter_gives_each_training_clip_a_symmetric_body_and_leaves_validation_a
     let walk = synth::walk(Gait::walk(11.0, 0.3));
     let body = walk.motion.with_bone_lengths(&a);
     for f in (0..body.frames()).step_by(37) {
-        for j in 2..JOINTS {
+        for (j, &want) in a.iter().enumerate().skip(2) {
             let length = (body.frame(f)[j] - body.frame(f)[canonical::PARENTS[j].unwrap()]).length();
-            assert!((length - a[j]).abs() < 1e-4, "frame {f} bone {j}: {length} against {}", a[j]);
+            assert!((length - want).abs() < 1e-4, "frame {f} bone {j}: {length} against {want}");
         }
     }
 
