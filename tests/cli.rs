@@ -507,7 +507,7 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     assert!(stopped.meta["epoch"].parse::<u64>().unwrap() >= 1);
     assert!(dir.join("cae.loss.png").is_file() && dir.join("cae.log.csv").is_file());
 
-    // Resume to the end of the next epoch.
+    // Resume to the end of the next epoch, at a lower learning rate.
     let epochs = (stopped.meta["epoch"].parse::<u64>().unwrap() + 1).to_string();
     let run = Command::new(env!("CARGO_BIN_EXE_train"))
         .args([
@@ -520,11 +520,15 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
             out.to_str().unwrap(),
             "--resume",
             out.to_str().unwrap(),
+            "--lr",
+            "5e-4",
         ])
         .output()
         .unwrap();
     assert!(run.status.success(), "{}", text(&run.stderr));
-    assert!(text(&run.stdout).contains("resuming at epoch"), "{}", text(&run.stdout));
+    let said = text(&run.stdout);
+    assert!(said.contains("resuming at epoch") && said.contains("lr 1e-3 → 5e-4 from here on"), "{said}");
+    assert_eq!(manifold_model::Checkpoint::read(&out).unwrap().meta["lr"], "0.0005", "the new rate is recorded");
     let log = std::fs::read_to_string(dir.join("cae.log.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + epochs.parse::<usize>().unwrap(), "one log line per epoch:\n{log}");
     // Beside the last checkpoint, NAME.best.safetensors holds the epoch of lowest validation loss,

@@ -124,6 +124,38 @@ fn a_checkpoint_with_a_malformed_epoch_log_or_resume_number_is_refused_by_name()
     assert!(error.contains("run.safetensors") && error.contains("`seed`") && error.contains("u64"), "{error}");
 }
 
+/// A resumed run continues at another learning rate when asked (`train --resume … --lr`, the advice
+/// after a spike): at rate 0 Adam leaves every parameter where the checkpoint had it, at the run's own
+/// rate it moves them, and the checkpoint records the rate it ran at.
+#[test]
+fn a_resumed_run_takes_a_new_learning_rate() {
+    let gpu = gpu();
+    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);
+    let options = TrainOptions { epochs: 2, batch: 4, lr: 1e-3, seed: 5 };
+    let mut first = Trainer::new(gpu, &data, cae(Seed(5)), options).unwrap();
+    run(&mut first, 1, None);
+    let before = first.checkpoint(gpu, &[]).unwrap();
+    let path = std::env::temp_dir().join(format!("manifold-new-lr-{}.safetensors", std::process::id()));
+    before.write(&path).unwrap();
+    let read = Checkpoint::read(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    let continued = |lr: Option<f32>| {
+        let mut trainer = Trainer::<Autoencoder>::resume(gpu, &data, &read, &path, 2).unwrap();
+        if let Some(lr) = lr {
+            trainer.set_lr(lr);
+        }
+        run(&mut trainer, 2, None);
+        trainer.checkpoint(gpu, &[]).unwrap()
+    };
+    let (frozen, moving) = (continued(Some(0.0)), continued(None));
+    assert_eq!((frozen.meta["lr"].as_str(), moving.meta["lr"].as_str()), ("0", "0.001"));
+    assert_eq!(frozen.meta["epoch"], "2");
+    for ((b, f), m) in before.params.iter().zip(&frozen.params).zip(&moving.params) {
+        assert!(b.data == f.data, "{} moved at learning rate 0", b.name);
+        assert!(b.data != m.data, "{} did not move at the run's own rate", b.name);
+    }
+}
+
 /// A run resumes only on data in its own conventions: a dataset in other proportions (or quirks) is
 /// refused by name, and so is one from before proportions were recorded, whose data was the source's.
 #[test]

@@ -69,7 +69,8 @@ struct Args {
     epochs: u64,
     #[arg(long, default_value_t = 16)]
     batch: usize,
-    /// Adam's learning rate; default 1e-3, or 1e-4 for the 2015 CAE.
+    /// Adam's learning rate; default 1e-3, or 1e-4 for the 2015 CAE. With --resume, the checkpoint's
+    /// unless given: a run whose loss spiked continues from its best checkpoint at a lower rate.
     #[arg(long)]
     lr: Option<f32>,
     #[arg(long, default_value_t = 1)]
@@ -245,6 +246,13 @@ fn run<N: Network>(
             Trainer::new(gpu, data, model, options)?
         }
     };
+    let mut lr_changed = String::new();
+    if let (Some(_), Some(lr)) = (&resumed, args.lr)
+        && lr != trainer.options.lr
+    {
+        lr_changed = format!(", lr {:e} → {lr:e} from here on", trainer.options.lr);
+        trainer.set_lr(lr);
+    }
     let title = trainer.model.title();
     let mut log: Vec<EpochLog> = match &resumed {
         Some((c, path)) => EpochLog::history(c, path)?,
@@ -261,7 +269,7 @@ fn run<N: Network>(
         trainer.options.lr,
         trainer.options.seed,
         if args.resume.is_some() {
-            format!(", resuming at epoch {} batch {}", start.epoch + 1, start.batch)
+            format!(", resuming at epoch {} batch {}{lr_changed}", start.epoch + 1, start.batch)
         } else {
             String::new()
         }

@@ -508,6 +508,11 @@ impl TrainGraph {
         self.step = steps;
     }
 
+    /// Adam's learning rate from the next step on.
+    pub fn set_lr(&mut self, lr: f32) {
+        self.adam.lr = lr;
+    }
+
     pub fn dispatch_count(&self) -> usize {
         self.dispatches.len()
     }

@@ -245,6 +245,13 @@ impl<N: Network> Trainer<N> {
         order
     }
 
+    /// Another learning rate from the next step on (a resumed run that spiked, continued lower).
+    /// Checkpoints record it; the loss sequence is then no longer the uninterrupted run's.
+    pub fn set_lr(&mut self, lr: f32) {
+        self.options.lr = lr;
+        self.step.set_lr(lr);
+    }
+
     /// Trains the next batch and returns its reconstruction loss. Returns `None` at the end of the
     /// epoch without training; [`Trainer::finish_epoch`] then validates and moves on.
     pub fn next_batch(&mut self, gpu: &Gpu) -> Result<Option<f32>, Error> {
