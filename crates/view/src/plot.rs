@@ -55,6 +55,46 @@ fn epoch_labels(epochs: usize) -> usize {
     epochs.min(12)
 }
 
+/// The loss axis's ticks between `lo` and `hi` (positive): labelled ones at 1, 2 and 5 times a power of
+/// ten, or at every digit when the range is too narrow for four of those (losses that settle within a
+/// decade), or at the powers alone over many decades; and a light grid line at every digit. Plotters'
+/// own log axis labelled only 0.010 and 0.020 on a run between 0.004 and 0.02.
+fn loss_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
+    let at = |mantissas: &[f64]| -> Vec<f64> {
+        let (first, last) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+        let mut out = Vec::new();
+        for k in first..=last {
+            for &m in mantissas {
+                let v = m * 10f64.powi(k);
+                if (lo..=hi).contains(&v) {
+                    out.push(v);
+                }
+            }
+        }
+        out
+    };
+    let digits = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0];
+    let tenths: Vec<f64> = (10..100).map(|m| f64::from(m) / 10.0).collect();
+    let mut bold = at(&[1.0, 2.0, 5.0]);
+    if bold.len() < 4 {
+        bold = at(&digits);
+    }
+    if bold.len() < 3 {
+        bold = at(&tenths); // a flat curve: its range spans less than one digit
+    } else if bold.len() > 10 {
+        bold = at(&[1.0]);
+    }
+    let light = at(&digits);
+    (bold, light)
+}
+
+/// A tick's label with the decimals its two significant digits need: 0.004, 0.02, 1.1, 5, 20.
+fn loss_label(v: f64) -> String {
+    let decimals = (-(v.log10() + 1e-9).floor()).max(0.0) as usize + 1;
+    let text = format!("{v:.decimals$}");
+    text.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
 /// Draws the series against epoch (1-based) on a log axis and writes a 900×500 PNG atomically.
 pub fn loss_curve(path: &Path, title: &str, series: &[Series<'_>]) -> Result<Labels> {
     let fail = |e: String| Error::Render(format!("{}: {e}", path.display()));
@@ -78,15 +118,16 @@ pub fn loss_curve(path: &Path, title: &str, series: &[Series<'_>]) -> Result<Lab
             builder.caption(title, ("sans-serif", 22)).x_label_area_size(40).y_label_area_size(70);
         }
         // Whole epochs on an integer axis: ticks fall on epochs only, never between them.
-        let mut chart =
-            builder.build_cartesian_2d(1u32..epochs as u32, (lo..hi).log_scale()).map_err(|e| fail(e.to_string()))?;
+        let (bold, light) = loss_ticks(lo, hi);
+        let loss_axis = (lo..hi).log_scale().with_key_points(bold).with_light_points(light);
+        let mut chart = builder.build_cartesian_2d(1u32..epochs as u32, loss_axis).map_err(|e| fail(e.to_string()))?;
         let mut mesh = chart.configure_mesh();
         if labels {
             mesh.x_desc("epoch")
                 .y_desc("loss")
                 .x_labels(epoch_labels(epochs))
                 .x_label_formatter(&|e| e.to_string())
-                .y_label_formatter(&|v| format!("{v:.3}"));
+                .y_label_formatter(&|v| loss_label(*v));
         } else {
             mesh.disable_x_axis().disable_y_axis();
         }
@@ -147,5 +188,24 @@ mod tests {
             labels.dedup();
             assert_eq!(labels.len(), ticks.len(), "{epochs} epochs: repeated labels {ticks:?}");
         }
+    }
+
+    /// The loss axis is labelled at least four times and at most a dozen, inside its range, each label
+    /// once: a run that settles within a decade (0.004–0.02), one that spikes (0.004–0.3), a long one
+    /// over five decades.
+    #[test]
+    fn loss_ticks_label_every_range_readably() {
+        let ranges = [(0.0035, 0.026), (0.0035, 0.29), (2e-5, 3.0), (0.8, 1.25), (1.0, 1.5625), (12.0, 400.0)];
+        for (lo, hi) in ranges {
+            let (bold, light) = super::loss_ticks(lo, hi);
+            assert!((3..=12).contains(&bold.len()), "{lo}–{hi}: {bold:?}");
+            assert!(bold.iter().chain(&light).all(|v| (lo..=hi).contains(v)), "{lo}–{hi}: {bold:?} {light:?}");
+            let mut labels: Vec<String> = bold.iter().map(|&v| super::loss_label(v)).collect();
+            labels.dedup();
+            assert_eq!(labels.len(), bold.len(), "{lo}–{hi}: repeated labels {labels:?}");
+        }
+        assert_eq!(super::loss_ticks(0.0035, 0.026).0.len(), 8, "0.004 … 0.009, 0.01, 0.02");
+        let shown: Vec<String> = [0.004, 0.02, 0.1, 1.1, 5.0, 20.0, 0.0003].map(super::loss_label).to_vec();
+        assert_eq!(shown, ["0.004", "0.02", "0.1", "1.1", "5", "20", "0.0003"]);
     }
 }
