@@ -92,13 +92,15 @@ impl Target {
     /// The skeleton `motion` was captured on, bound by `binding`: results go back onto it by IK. A
     /// joint whose offset is zero but whose position channels carry its bone (a rig exported with a
     /// rest pose that says nothing, as some Xsens and game exports are) takes its first frame's
-    /// translation as its rest offset, so that IK has a bone to turn.
+    /// translation as its rest offset, so that IK has a bone to turn. Every other joint, and the
+    /// root, is written back as it was read.
     pub fn of(motion: &Motion, binding: &Binding) -> Target {
         let mut skeleton = motion.skeleton.clone();
         if motion.frames() > 0 {
             let first = motion.local_translations(0);
             for (joint, &t) in skeleton.joints.iter_mut().zip(first) {
-                if joint.offset == Vec3::ZERO && joint.has_position() {
+                // The root's offset is only where its translation starts from; it stays as written.
+                if joint.parent.is_some() && joint.offset == Vec3::ZERO && joint.has_position() {
                     joint.offset = t;
                 }
             }
