@@ -244,6 +244,8 @@ fn bone_jitter_gives_each_training_clip_a_symmetric_body_and_leaves_validation_a
     let train = plain.len() - same;
     assert!(same > 0 && changed == train, "{changed} of {train} training windows jittered");
     assert_ne!(plain.mean, jittered.mean, "the normalisation is of the jittered training windows");
+    let again = dataset::synthetic(&PrepareOptions { mirror: true, bone_jitter: 0.1, ..PrepareOptions::default() });
+    assert!(again.windows == jittered.windows, "the same clips prepare the same jittered windows twice");
 
     let path = std::env::temp_dir().join(format!("manifold-jitter-{}.safetensors", std::process::id()));
     dataset::write(&jittered, &path).unwrap();

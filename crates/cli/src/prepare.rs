@@ -182,10 +182,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         println!("  body      {} proportions", options.proportions.name());
     }
     if !options.hold_out.is_empty() {
-        let held = data.files.iter().filter(|f| {
-            let name = std::path::Path::new(&f.path).file_name().map(|n| n.to_string_lossy().into_owned());
-            name.is_some_and(|n| options.hold_out.iter().any(|t| n.contains(t.as_str())))
-        });
+        let held =
+            data.files.iter().filter(|f| dataset::held_out_by_name(std::path::Path::new(&f.path), &options.hold_out));
         println!("  held out  {} files by name ({})", held.count(), options.hold_out.join(", "));
     }
     let seconds = started.elapsed().as_secs_f64();

@@ -59,7 +59,8 @@ struct Args {
     #[arg(long)]
     data: Option<PathBuf>,
     /// The checkpoint to write after every epoch (atomically); the loss curve and log go beside it,
-    /// and so does NAME.best.safetensors, the epoch of lowest validation loss so far. Default: cae.safetensors, regressor.safetensors or footstepper.safetensors.
+    /// and so does NAME.best.safetensors, the epoch of lowest validation loss so far.
+    /// Default: cae.safetensors, regressor.safetensors or footstepper.safetensors.
     #[arg(long)]
     out: Option<PathBuf>,
     /// regressor: the trained autoencoder whose decoder turns Υ's hidden units into motion.
@@ -350,7 +351,14 @@ fn run<N: Network>(
         Some(b) if best_path.is_file() => {
             println!("best validation {:.5} at epoch {}: {}", b.validation_loss, b.epoch, best_path.display())
         }
-        _ => println!("no validation windows, so no best checkpoint beside the last"),
+        // A resumed run whose best epoch came before it, under another name, and was not beaten.
+        Some(b) => println!(
+            "best validation {:.5} at epoch {}, before this run resumed; no epoch since beat it, so {} was not written",
+            b.validation_loss,
+            b.epoch,
+            best_path.display()
+        ),
+        None => println!("no validation windows, so no best checkpoint beside the last"),
     }
     Ok(())
 }

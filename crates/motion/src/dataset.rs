@@ -165,6 +165,12 @@ fn name_hash(name: &str) -> u64 {
     h
 }
 
+/// Whether `path`'s file name contains one of `hold_out` (`PrepareOptions::hold_out`).
+pub fn held_out_by_name(path: &Path, hold_out: &[String]) -> bool {
+    let name = file_name(path);
+    hold_out.iter().any(|pattern| name.contains(pattern.as_str()))
+}
+
 /// Whether a file goes to validation: a stable hash of its file name, so splits do not change when
 /// files are added or folders move, or a name that contains one of `hold_out`. At least one file is
 /// held out when there are two or more.
@@ -173,8 +179,7 @@ fn validation_files(files: &[PathBuf], fraction: f64, hold_out: &[String]) -> Ve
         files.iter().map(|p| (name_hash(&file_name(p)) >> 11) as f64 / (1u64 << 53) as f64).collect();
     let mut split: Vec<bool> = hashes.iter().map(|&h| h < fraction).collect();
     for (held, path) in split.iter_mut().zip(files) {
-        let name = file_name(path);
-        *held |= hold_out.iter().any(|pattern| name.contains(pattern.as_str()));
+        *held |= held_out_by_name(path, hold_out);
     }
     if files.len() >= 2 && fraction > 0.0 && !split.contains(&true) {
         let lowest = hashes.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i);

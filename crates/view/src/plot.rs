@@ -190,9 +190,9 @@ mod tests {
         }
     }
 
-    /// The loss axis is labelled at least four times and at most a dozen, inside its range, each label
-    /// once: a run that settles within a decade (0.004–0.02), one that spikes (0.004–0.3), a long one
-    /// over five decades.
+    /// The loss axis is labelled three to twelve times, inside its range, each label once: a run that
+    /// settles within a decade (0.004–0.02), one that spikes (0.004–0.3), a long one over five decades,
+    /// flat ones.
     #[test]
     fn loss_ticks_label_every_range_readably() {
         let ranges = [(0.0035, 0.026), (0.0035, 0.29), (2e-5, 3.0), (0.8, 1.25), (1.0, 1.5625), (12.0, 400.0)];
