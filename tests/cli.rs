@@ -522,15 +522,25 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
             out.to_str().unwrap(),
             "--lr",
             "5e-4",
+            "--lr-decay",
+            "0.5",
         ])
         .output()
         .unwrap();
     assert!(run.status.success(), "{}", text(&run.stderr));
     let said = text(&run.stdout);
-    assert!(said.contains("resuming at epoch") && said.contains("lr 1e-3 → 5e-4 from here on"), "{said}");
-    assert_eq!(manifold_model::Checkpoint::read(&out).unwrap().meta["lr"], "0.0005", "the new rate is recorded");
+    assert!(
+        said.contains("resuming at epoch")
+            && said.contains("lr 1e-3 → 5e-4 from here on, decay 1 → 0.5 an epoch from here on"),
+        "{said}"
+    );
+    // The epoch trained at 5e-4, and the checkpoint holds the next epoch's rate, halved.
+    let resumed = manifold_model::Checkpoint::read(&out).unwrap();
+    assert_eq!((resumed.meta["lr"].as_str(), resumed.meta["lr_decay"].as_str()), ("0.00025", "0.5"));
     let log = std::fs::read_to_string(dir.join("cae.log.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + epochs.parse::<usize>().unwrap(), "one log line per epoch:\n{log}");
+    assert!(log.starts_with("epoch,step,train_loss,validation_loss,seconds,lr\n"), "{log}");
+    assert!(log.lines().last().unwrap().ends_with(",0.0005"), "the last epoch's rate is logged:\n{log}");
     // Beside the last checkpoint, NAME.best.safetensors holds the epoch of lowest validation loss,
     // through the interruption and the resume.
     let rows: Vec<Vec<f64>> = log.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
@@ -589,7 +599,8 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
 /// `MANIFOLD_WRITE_PAUSE_MS`), and resumed each time: after every kill the checkpoint loads and
 /// holds at least every epoch the killed process reported; the run then finishes with the
 /// uninterrupted run's losses, bit for bit. Γ trains here because it is small: the loop and the
-/// checkpoint code are every network's.
+/// checkpoint code are every network's. Its rate decays every epoch, so the resumes also keep the
+/// schedule.
 #[test]
 fn train_survives_kill_9_at_any_moment() {
     use std::io::{BufRead, BufReader};
@@ -597,7 +608,7 @@ fn train_survives_kill_9_at_any_moment() {
     let dir = scratch("kill9");
     let args = |out: &Path| {
         let out = out.to_str().unwrap().to_string();
-        ["footstepper", "--epochs", "30", "--batch", "8", "--seed", "7", "--out"]
+        ["footstepper", "--epochs", "30", "--batch", "8", "--seed", "7", "--lr-decay", "0.9", "--out"]
             .map(String::from)
             .to_vec()
             .into_iter()
@@ -606,10 +617,13 @@ fn train_survives_kill_9_at_any_moment() {
     let reference = dir.join("reference.safetensors");
     let run = Command::new(env!("CARGO_BIN_EXE_train")).args(args(&reference)).output().unwrap();
     assert!(run.status.success(), "{}", text(&run.stderr));
-    // epoch, step, training and validation loss of every epoch; not the seconds.
+    // epoch, step, training and validation loss and rate of every epoch; not the seconds.
     let losses = |log: &Path| -> Vec<String> {
         let text = std::fs::read_to_string(log).unwrap();
-        text.lines().skip(1).map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
+        let row = |l: &str| -> String {
+            l.split(',').enumerate().filter(|&(k, _)| k != 4).map(|(_, v)| v).collect::<Vec<_>>().join(",")
+        };
+        text.lines().skip(1).map(row).collect()
     };
     let want = losses(&dir.join("reference.log.csv"));
     assert_eq!(want.len(), 30);

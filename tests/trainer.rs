@@ -74,9 +74,10 @@ fn resume_repeats<N: Network>(
     epochs: u64,
     stop: (u64, usize),
     seed: u64,
+    lr_decay: f32,
 ) {
     let gpu = gpu();
-    let options = TrainOptions { epochs, batch: 4, lr: 1e-3, seed };
+    let options = TrainOptions { epochs, batch: 4, lr: 1e-3, lr_decay, seed };
     let mut whole = Trainer::new(gpu, data, fresh(Seed(seed)), options).unwrap();
     let straight = run(&mut whole, epochs, None);
     assert_eq!(straight.len() as u64, epochs * whole.batches_per_epoch() as u64, "{name}");
@@ -91,6 +92,8 @@ fn resume_repeats<N: Network>(
     std::fs::remove_file(&path).ok();
     assert_eq!(second.position, first.position, "{name}");
     assert_eq!(second.options.seed, seed, "{name}: the seed comes back exactly");
+    assert_eq!(second.options.lr, first.options.lr, "{name}: the rate comes back exactly");
+    assert_eq!(second.options.lr_decay, lr_decay, "{name}");
     resumed.extend(run(&mut second, epochs, None));
     assert_eq!(resumed, straight, "{name}: the resumed loss sequence differs");
 
@@ -99,18 +102,47 @@ fn resume_repeats<N: Network>(
     assert_ne!(run(&mut other, 1, None), straight[..whole.batches_per_epoch()].to_vec(), "{name}");
 }
 
-/// With a seed above 2^53, which a float would round to another seed.
+/// With a seed above 2^53, which a float would round to another seed, and a rate that halves
+/// every epoch: stopped within epoch 2, the run resumes at half its first rate and decays on.
 #[test]
 fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 12, 3);
-    resume_repeats(cae, "cae2016", &data, 3, (1, 2), u64::MAX - 1);
+    resume_repeats(cae, "cae2016", &data, 3, (1, 2), u64::MAX - 1, 0.5);
+}
+
+/// `lr_decay` multiplies the rate after every epoch: the log records each epoch's rate, the
+/// checkpoint the next one, and the decayed run leaves the constant one after its first epoch.
+#[test]
+fn a_decaying_rate_falls_every_epoch_and_changes_the_run_from_the_second() {
+    let gpu = gpu();
+    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);
+    let trained = |lr_decay: f32| {
+        let options = TrainOptions { epochs: 3, batch: 4, lr: 1e-3, lr_decay, seed: 7 };
+        let mut trainer = Trainer::new(gpu, &data, cae(Seed(7)), options).unwrap();
+        let (mut losses, mut rates) = (Vec::new(), Vec::new());
+        while trainer.position.epoch < 3 {
+            match trainer.next_batch(gpu).unwrap() {
+                Some(loss) => losses.push(loss.to_bits()),
+                None => rates.push(trainer.finish_epoch(gpu, 0.0).unwrap().lr.unwrap()),
+            }
+        }
+        (losses, rates, trainer.checkpoint(gpu, &[]).unwrap().meta)
+    };
+    let (constant, constant_rates, _) = trained(1.0);
+    let (decayed, rates, meta) = trained(0.5);
+    assert_eq!(constant_rates, [1e-3; 3]);
+    assert_eq!(rates, [1e-3, 5e-4, 2.5e-4]);
+    assert_eq!((meta["lr"].as_str(), meta["lr_decay"].as_str()), ("0.000125", "0.5"));
+    let per_epoch = constant.len() / 3;
+    assert_eq!(decayed[..per_epoch], constant[..per_epoch], "the first epoch trains at the first rate");
+    assert_ne!(decayed[per_epoch..], constant[per_epoch..], "later epochs train at the decayed rate");
 }
 
 #[test]
 fn a_checkpoint_with_a_malformed_epoch_log_or_resume_number_is_refused_by_name() {
     let gpu = gpu();
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
-    let options = TrainOptions { epochs: 1, batch: 4, lr: 1e-3, seed: 3 };
+    let options = TrainOptions { epochs: 1, batch: 4, lr: 1e-3, seed: 3, ..Default::default() };
     let trainer = Trainer::new(gpu, &data, cae(Seed(3)), options).unwrap();
     let path = std::path::Path::new("run.safetensors");
     let mut checkpoint = trainer.checkpoint(gpu, &[]).unwrap();
@@ -131,7 +163,7 @@ fn a_checkpoint_with_a_malformed_epoch_log_or_resume_number_is_refused_by_name()
 fn a_resumed_run_takes_a_new_learning_rate() {
     let gpu = gpu();
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);
-    let options = TrainOptions { epochs: 2, batch: 4, lr: 1e-3, seed: 5 };
+    let options = TrainOptions { epochs: 2, batch: 4, lr: 1e-3, seed: 5, ..Default::default() };
     let mut first = Trainer::new(gpu, &data, cae(Seed(5)), options).unwrap();
     run(&mut first, 1, None);
     let before = first.checkpoint(gpu, &[]).unwrap();
@@ -164,7 +196,7 @@ fn a_run_refuses_to_resume_on_data_of_another_body() {
     let gpu = gpu();
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
     assert_eq!(data.proportions, "canonical");
-    let options = TrainOptions { epochs: 1, batch: 4, lr: 1e-3, seed: 3 };
+    let options = TrainOptions { epochs: 1, batch: 4, lr: 1e-3, seed: 3, ..Default::default() };
     let trainer = Trainer::new(gpu, &data, cae(Seed(3)), options).unwrap();
     let path = std::path::Path::new("run.safetensors");
     let checkpoint = trainer.checkpoint(gpu, &[]).unwrap();
@@ -188,10 +220,10 @@ fn a_run_refuses_to_resume_on_data_of_another_body() {
 fn every_other_network_resumes_bit_for_bit_too() {
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);
     let autoencoder = |config: AutoencoderConfig| move |seed| Autoencoder::new(gpu(), config, seed).unwrap();
-    resume_repeats(autoencoder(AutoencoderConfig::of(Arch::Cae2016Tied)), "cae2016-tied", &data, 2, (1, 1), 11);
-    resume_repeats(autoencoder(AutoencoderConfig::cae2015()), "cae2015", &data, 2, (1, 1), 11);
-    resume_repeats(regressor, "regressor", &data, 2, (1, 1), 11);
-    resume_repeats(|seed| Footstepper::new(gpu(), seed).unwrap(), "footstepper", &data, 2, (1, 1), 11);
+    resume_repeats(autoencoder(AutoencoderConfig::of(Arch::Cae2016Tied)), "cae2016-tied", &data, 2, (1, 1), 11, 1.0);
+    resume_repeats(autoencoder(AutoencoderConfig::cae2015()), "cae2015", &data, 2, (1, 1), 11, 1.0);
+    resume_repeats(regressor, "regressor", &data, 2, (1, 1), 11, 1.0);
+    resume_repeats(|seed| Footstepper::new(gpu(), seed).unwrap(), "footstepper", &data, 2, (1, 1), 11, 1.0);
 }
 
 #[test]
@@ -215,7 +247,7 @@ fn training_on_real_captures_lowers_the_validation_loss() {
     let data = dataset::prepare(&files, &PrepareOptions { validation: 0.25, ..PrepareOptions::default() }, |_| {});
     assert!(data.skipped.is_empty(), "{:?}", data.skipped);
     let gpu = gpu();
-    let options = TrainOptions { epochs: 4, batch: 4, lr: 1e-3, seed: 3 };
+    let options = TrainOptions { epochs: 4, batch: 4, lr: 1e-3, seed: 3, ..Default::default() };
     let mut trainer = Trainer::new(gpu, &data, cae(Seed(3)), options).unwrap();
     assert!(trainer.validation_windows() > 0);
     let before = trainer.validation_loss(gpu).unwrap();
@@ -248,7 +280,7 @@ fn lowers<N: Network>(model: N, data: &Dataset, options: TrainOptions, epochs: u
 fn a_diverging_run_stops_naming_the_step_and_the_fix() {
     let gpu = gpu();
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
-    let options = TrainOptions { epochs: 50, batch: 4, lr: 1e9, seed: 1 };
+    let options = TrainOptions { epochs: 50, batch: 4, lr: 1e9, seed: 1, ..Default::default() };
     let mut trainer = Trainer::new(gpu, &data, cae(Seed(1)), options).unwrap();
     let error = loop {
         match trainer.next_batch(gpu) {

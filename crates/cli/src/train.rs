@@ -74,6 +74,10 @@ struct Args {
     /// unless given: a run whose loss spiked continues from its best checkpoint at a lower rate.
     #[arg(long)]
     lr: Option<f32>,
+    /// Multiply the learning rate by this at the end of every epoch (e.g. 0.75: 1e-3, 7.5e-4,
+    /// 5.6e-4, …); default 1, a constant rate. With --resume, the checkpoint's unless given.
+    #[arg(long)]
+    lr_decay: Option<f32>,
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// cae: 2016 (the SIGGRAPH 2016 CAE) or 2015 (three tanh layers with the tied inverse
@@ -101,6 +105,7 @@ fn main() -> std::process::ExitCode {
                 epochs: 30,
                 batch: 8,
                 lr: None,
+                lr_decay: None,
                 seed: 1,
                 arch: None,
                 tied: false,
@@ -158,6 +163,11 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
     }
     if args.batch == 0 || args.lr.is_some_and(|lr| !(lr > 0.0 && lr.is_finite())) {
         bail!("--batch must be at least 1 and --lr a positive number");
+    }
+    if let Some(decay) = args.lr_decay
+        && !(decay > 0.0 && decay <= 1.0)
+    {
+        bail!("--lr-decay {decay}: the factor the rate is multiplied by each epoch must be in (0, 1], e.g. 0.75");
     }
     let data: Dataset = match &args.data {
         Some(path) => dataset::read(path)?,
@@ -243,16 +253,25 @@ fn run<N: Network>(
         None => {
             let model = fresh(gpu, Seed(args.seed))?;
             let lr = args.lr.unwrap_or(model.default_lr());
-            let options = TrainOptions { epochs: args.epochs, batch: args.batch, lr, seed: args.seed };
+            let lr_decay = args.lr_decay.unwrap_or(1.0);
+            let options = TrainOptions { epochs: args.epochs, batch: args.batch, lr, lr_decay, seed: args.seed };
             Trainer::new(gpu, data, model, options)?
         }
     };
     let mut lr_changed = String::new();
-    if let (Some(_), Some(lr)) = (&resumed, args.lr)
-        && lr != trainer.options.lr
-    {
-        lr_changed = format!(", lr {:e} → {lr:e} from here on", trainer.options.lr);
-        trainer.set_lr(lr);
+    if resumed.is_some() {
+        if let Some(lr) = args.lr
+            && lr != trainer.options.lr
+        {
+            lr_changed = format!(", lr {:e} → {lr:e} from here on", trainer.options.lr);
+            trainer.set_lr(lr);
+        }
+        if let Some(decay) = args.lr_decay
+            && decay != trainer.options.lr_decay
+        {
+            lr_changed += &format!(", decay {} → {decay} an epoch from here on", trainer.options.lr_decay);
+            trainer.set_lr_decay(decay);
+        }
     }
     let title = trainer.model.title();
     let mut log: Vec<EpochLog> = match &resumed {
@@ -261,8 +280,10 @@ fn run<N: Network>(
     };
     let per_epoch = trainer.batches_per_epoch();
     let start = trainer.position;
+    let decay = trainer.options.lr_decay;
+    let decay = if decay == 1.0 { String::new() } else { format!(" × {decay} an epoch") };
     println!(
-        "{} training and {} validation windows, batch {}, {} steps per epoch, lr {:e}, seed {}{}",
+        "{} training and {} validation windows, batch {}, {} steps per epoch, lr {:e}{decay}, seed {}{}",
         trainer.train_windows(),
         trainer.validation_windows(),
         trainer.options.batch,
@@ -319,10 +340,11 @@ fn run<N: Network>(
                 }
                 write_log(&out, &log, &title)?;
                 let line = format!(
-                    "epoch {:>3}  loss {:.5}  validation {:.5}  {:.1} s{}",
+                    "epoch {:>3}  loss {:.5}  validation {:.5}  lr {:.2e}  {:.1} s{}",
                     entry.epoch,
                     entry.train_loss,
                     entry.validation_loss,
+                    entry.lr.unwrap_or(trainer.options.lr),
                     entry.seconds,
                     if best { "  (best so far)" } else { "" }
                 );
@@ -420,7 +442,7 @@ mod tests {
     use super::*;
 
     fn entry(epoch: u64, validation_loss: f64) -> EpochLog {
-        EpochLog { epoch, step: epoch * 10, train_loss: 0.1, validation_loss, seconds: 1.0 }
+        EpochLog { epoch, step: epoch * 10, train_loss: 0.1, validation_loss, seconds: 1.0, lr: Some(1e-3) }
     }
 
     /// The swinging run of the README (validation 0.0120, 0.0066, 0.0076, 0.0051, 0.0065, 0.0121):

@@ -27,13 +27,17 @@ use crate::network::{Network, Targets};
 pub struct TrainOptions {
     pub epochs: u64,
     pub batch: usize,
+    /// Adam's learning rate now: the run's first rate, times `lr_decay` for every epoch finished.
     pub lr: f32,
+    /// The factor the rate is multiplied by at the end of every epoch (1: a constant rate). The
+    /// rate lives in the checkpoint, so a resumed run decays exactly as an uninterrupted one.
+    pub lr_decay: f32,
     pub seed: u64,
 }
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        TrainOptions { epochs: 25, batch: 16, lr: 1e-3, seed: 1 }
+        TrainOptions { epochs: 25, batch: 16, lr: 1e-3, lr_decay: 1.0, seed: 1 }
     }
 }
 
@@ -55,6 +59,8 @@ pub struct EpochLog {
     /// Reconstruction MSE on the validation windows at inference (no dropout, spread depool).
     pub validation_loss: f64,
     pub seconds: f64,
+    /// The learning rate the epoch ended at (unknown in logs from before rates were logged).
+    pub lr: Option<f32>,
 }
 
 pub struct Trainer<N> {
@@ -86,7 +92,8 @@ impl<N: Network> Trainer<N> {
     }
 
     /// Continues the run `checkpoint` (read from `path`) stopped: its network, Adam's moments, its
-    /// position and its batch, lr and seed. `epochs` is where the run ends now.
+    /// position and its batch, rate, decay and seed. `epochs` is where the run ends now. A
+    /// checkpoint from before decay was recorded kept a constant rate.
     pub fn resume(
         gpu: &Gpu,
         data: &Dataset,
@@ -99,6 +106,7 @@ impl<N: Network> Trainer<N> {
             epochs,
             batch: exact(checkpoint, path, "batch")?,
             lr: exact(checkpoint, path, "lr")?,
+            lr_decay: if checkpoint.meta.contains_key("lr_decay") { exact(checkpoint, path, "lr_decay")? } else { 1.0 },
             seed: exact(checkpoint, path, "seed")?,
         };
         let position = Position {
@@ -246,10 +254,16 @@ impl<N: Network> Trainer<N> {
     }
 
     /// Another learning rate from the next step on (a resumed run that spiked, continued lower).
-    /// Checkpoints record it; the loss sequence is then no longer the uninterrupted run's.
+    /// Checkpoints record it; the loss sequence is then no longer the uninterrupted run's. A
+    /// decaying run decays from this rate.
     pub fn set_lr(&mut self, lr: f32) {
         self.options.lr = lr;
         self.step.set_lr(lr);
+    }
+
+    /// Another per-epoch decay from the end of this epoch on.
+    pub fn set_lr_decay(&mut self, decay: f32) {
+        self.options.lr_decay = decay;
     }
 
     /// Trains the next batch and returns its reconstruction loss. Returns `None` at the end of the
@@ -290,16 +304,25 @@ impl<N: Network> Trainer<N> {
         Ok(Some(loss))
     }
 
-    /// Validates and starts the next epoch.
+    /// Validates, decays the rate and starts the next epoch.
     pub fn finish_epoch(&mut self, gpu: &Gpu, seconds: f64) -> Result<EpochLog, Error> {
         let train_loss =
             self.epoch_losses.iter().map(|&l| f64::from(l)).sum::<f64>() / self.epoch_losses.len().max(1) as f64;
         let validation_loss = self.validation_loss(gpu)?;
-        let log =
-            EpochLog { epoch: self.position.epoch + 1, step: self.position.step, train_loss, validation_loss, seconds };
+        let log = EpochLog {
+            epoch: self.position.epoch + 1,
+            step: self.position.step,
+            train_loss,
+            validation_loss,
+            seconds,
+            lr: Some(self.options.lr),
+        };
         self.position.epoch += 1;
         self.position.batch = 0;
         self.epoch_losses.clear();
+        if self.options.lr_decay != 1.0 {
+            self.set_lr(self.options.lr * self.options.lr_decay);
+        }
         Ok(log)
     }
 
@@ -338,6 +361,7 @@ impl<N: Network> Trainer<N> {
             ("step", p.step.to_string()),
             ("batch", self.options.batch.to_string()),
             ("lr", self.options.lr.to_string()),
+            ("lr_decay", self.options.lr_decay.to_string()),
             ("seed", self.options.seed.to_string()),
             ("source", format!("manifold train {}", self.model.arch())),
         ] {
@@ -356,28 +380,34 @@ impl<N: Network> Trainer<N> {
 }
 
 impl EpochLog {
-    pub const CSV_HEADER: &'static str = "epoch,step,train_loss,validation_loss,seconds";
+    pub const CSV_HEADER: &'static str = "epoch,step,train_loss,validation_loss,seconds,lr";
 
     pub fn csv(&self) -> String {
-        format!("{},{},{},{},{:.3}", self.epoch, self.step, self.train_loss, self.validation_loss, self.seconds)
+        let lr = self.lr.map_or(String::new(), |lr| lr.to_string());
+        format!("{},{},{},{},{:.3},{lr}", self.epoch, self.step, self.train_loss, self.validation_loss, self.seconds)
     }
 
     /// The epoch log a checkpoint carries (`log` metadata, one CSV line per epoch). A line that is
-    /// not five numbers is an error naming the checkpoint and the line: a resumed run's log and
-    /// loss curve must not quietly lose epochs.
+    /// not six fields (or five, from before rates were logged) is an error naming the checkpoint
+    /// and the line: a resumed run's log and loss curve must not quietly lose epochs.
     pub fn history(checkpoint: &Checkpoint, path: &Path) -> Result<Vec<EpochLog>, Error> {
         let text = checkpoint.meta.get("log").map_or("", String::as_str);
         let parse = |line: &str| {
             let f: Vec<&str> = line.split(',').collect();
-            if f.len() != 5 {
+            if !(5..=6).contains(&f.len()) {
                 return None;
             }
+            let lr = match f.get(5) {
+                None | Some(&"") => None,
+                Some(lr) => Some(lr.parse().ok()?),
+            };
             Some(EpochLog {
                 epoch: f[0].parse().ok()?,
                 step: f[1].parse().ok()?,
                 train_loss: f[2].parse().ok()?,
                 validation_loss: f[3].parse().ok()?,
                 seconds: f[4].parse().ok()?,
+                lr,
             })
         };
         text.lines()
