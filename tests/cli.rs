@@ -422,21 +422,20 @@ fn eval_of_the_imported_release_matches_the_calibration() {
     ]);
     assert!(run.status.success(), "{}", text(&run.stderr));
     // (clip, root-local, world, skating in, skating out, corrupted) in cm
+    let eval = |clips: &[&Path]| -> serde_json::Value {
+        let mut args = vec!["eval", "--model", model.to_str().unwrap(), "--corrupt", "dropout:0.5", "--json"];
+        args.extend(clips.iter().map(|c| c.to_str().unwrap()));
+        let run = manifold(&args);
+        assert!(run.status.success(), "{}", text(&run.stderr));
+        serde_json::from_str(text(&run.stdout).trim()).unwrap()
+    };
+    let mut alone = Vec::new();
     for (name, clean, world, skate_in, skate_out, corrupted) in
         [("neutral_01_000", 1.64, 25.6, 0.13, 0.54, 14.0), ("old_13_000", 2.46, 17.6, 0.20, 0.65, 15.1)]
     {
         let clip = shared::shared_file(test, &format!("data/cmu-xia-sample/{name}.bvh")).unwrap();
-        let run = manifold(&[
-            "eval",
-            "--model",
-            model.to_str().unwrap(),
-            clip.to_str().unwrap(),
-            "--corrupt",
-            "dropout:0.5",
-            "--json",
-        ]);
-        assert!(run.status.success(), "{}", text(&run.stderr));
-        let json: serde_json::Value = serde_json::from_str(text(&run.stdout).trim()).unwrap();
+        let json = eval(&[&clip]);
+        alone.push((clip, json.clone()));
         let get = |key: &str| json[key].as_f64().unwrap_or_else(|| panic!("no {key} in {json}"));
         eprintln!("{name}: {json}");
         assert!((get("mpjpe_cm") - clean).abs() < 0.1, "{name}: {json}");
@@ -446,6 +445,25 @@ fn eval_of_the_imported_release_matches_the_calibration() {
         assert!((get("corrupted_input_mpjpe_cm") - corrupted).abs() < 0.2, "{name}: {json}");
         assert!(get("corrupted_mpjpe_cm") < corrupted / 3.0, "{name}: projection cuts the corruption 3×: {json}");
     }
+    // Both clips in one call: each clip's row under "files" is its own evaluation's figures, and
+    // the totals are their frame-weighted means.
+    let both = eval(&[&alone[0].0, &alone[1].0]);
+    let rows = both["files"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{both}");
+    for key in ["mpjpe_cm", "mpjpe_world_cm", "bone_length_error_cm", "yaw_velocity_error_deg_per_frame"] {
+        let mut weighted = 0.0;
+        for ((clip, json), row) in alone.iter().zip(rows) {
+            assert_eq!(row["path"].as_str().unwrap(), clip.to_str().unwrap());
+            assert_eq!(row["frames"], json["frames"]);
+            assert!((row[key].as_f64().unwrap() - json[key].as_f64().unwrap()).abs() < 1e-9, "{key}: {row} {json}");
+            weighted += row[key].as_f64().unwrap() * row["frames"].as_f64().unwrap();
+        }
+        let mean = weighted / both["frames"].as_f64().unwrap();
+        assert!((both[key].as_f64().unwrap() - mean).abs() < 1e-9, "{key}: {both}");
+    }
+    // The first clip's corruption is drawn from the same seed either way (the i-th from seed + i).
+    let (row, json) = (&rows[0], &alone[0].1);
+    assert!((row["corrupted_mpjpe_cm"].as_f64().unwrap() - json["corrupted_mpjpe_cm"].as_f64().unwrap()).abs() < 1e-9);
 
     // reconstruct writes the projection and, with a corruption, the corrupted clip.
     let clip = shared::shared_file(test, "data/cmu-xia-sample/old_13_000.bvh").unwrap();

@@ -211,6 +211,18 @@ impl Sum {
     }
 }
 
+/// The `count` clips of highest root-local error, as `name 12.3 cm, …`.
+fn worst_clips(rows: &[serde_json::Value], count: usize) -> String {
+    let error = |row: &serde_json::Value| row["mpjpe_cm"].as_f64().unwrap_or(f64::NAN);
+    let mut order: Vec<&serde_json::Value> = rows.iter().collect();
+    order.sort_by(|a, b| error(b).total_cmp(&error(a)));
+    let name = |row: &serde_json::Value| {
+        let path = Path::new(row["path"].as_str().unwrap_or_default());
+        path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())
+    };
+    order.iter().take(count).map(|row| format!("{} {:.2} cm", name(row), error(row))).collect::<Vec<_>>().join(", ")
+}
+
 /// The ways a corrupted clip is measured, in the order `eval` reports them.
 const METHODS: [&str; 4] = ["corrupted", "baseline", "projected", "fixed"];
 
@@ -227,6 +239,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     let mut methods: Vec<Sum> = vec![Sum::default(); METHODS.len()];
     let mut frames = 0usize;
     let mut clips = 0usize;
+    // Each clip's own figures, for finding the clips a model fails on.
+    let mut rows = Vec::new();
     for (i, path) in files.iter().enumerate() {
         let clip = match Clip::load(path, &choice, MODEL_FPS) {
             Ok(clip) => clip,
@@ -240,7 +254,17 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let n = f.frames();
         let input_skate = metrics::foot_skate(&f.data, &f.data);
         let output = model.reconstruct(&gpu, &f.data)?;
-        clean.add(metrics::errors(&f.data, &output), input_skate, n, cm);
+        let own = metrics::errors(&f.data, &output);
+        clean.add(own, input_skate, n, cm);
+        let mut row = serde_json::json!({
+            "path": path.display().to_string(),
+            "frames": n,
+            "mpjpe_cm": own.mpjpe * cm,
+            "mpjpe_world_cm": own.mpjpe_world * cm,
+            "bone_length_error_cm": own.bone_length * cm,
+            "root_velocity_error_cm_per_frame": own.root_velocity * cm,
+            "yaw_velocity_error_deg_per_frame": own.yaw_velocity.to_degrees(),
+        });
         let ratio = |data: &[f32]| {
             metrics::skating_ratio(&features::to_world(data, Placement::default(), false), MODEL_FPS, cm)
         };
@@ -250,7 +274,10 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             let (bad, mask) = model.corrupt_with_mask(&f.data, c, args.using.seed.wrapping_add(i as u64));
             let back = model.reconstruct(&gpu, &bad)?;
             corrupted.add(metrics::errors(&f.data, &bad), input_skate, n, cm);
-            projected.add(metrics::errors(&f.data, &back), input_skate, n, cm);
+            let (noisy, denoised) = (metrics::errors(&f.data, &bad), metrics::errors(&f.data, &back));
+            projected.add(denoised, input_skate, n, cm);
+            row["corrupted_input_mpjpe_cm"] = (noisy.mpjpe * cm).into();
+            row["corrupted_mpjpe_cm"] = (denoised.mpjpe * cm).into();
             // The plain baseline knows what the fix knows. Lost values: interpolated over (the kept
             // frames for held ones, the mean pose for a missing joint). Dropout noise, whose kept
             // values are rescaled too: a centred 7-frame moving average.
@@ -272,6 +299,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
                 }
             }
         }
+        rows.push(row);
         frames += n;
         clips += 1;
     }
@@ -324,6 +352,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             .collect();
         json["methods"] = table.into();
     }
+    json["files"] = rows.into();
     if args.json {
         println!("{json}");
     } else {
@@ -337,6 +366,12 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         println!("  bone lengths    {:.2} cm off", e.bone_length);
         let (r, ri) = (clean.ratio / frames.max(1) as f64, clean.ratio_input / frames.max(1) as f64);
         println!("  skating ratio   {r:.3} (input {ri:.3}; Guided Motion Diffusion's measure on the toes)");
+        if let Some(rows) = json["files"].as_array()
+            && rows.len() > 1
+        {
+            let worst = worst_clips(rows, 3);
+            println!("  worst clips     {worst} (--json lists every clip under \"files\")");
+        }
         if corruption.is_some() {
             let (c, _) = corrupted.mean();
             let (p, _) = projected.mean();
