@@ -273,8 +273,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         if let Some(c) = corruption {
             let (bad, mask) = model.corrupt_with_mask(&f.data, c, args.using.seed.wrapping_add(i as u64));
             let back = model.reconstruct(&gpu, &bad)?;
-            corrupted.add(metrics::errors(&f.data, &bad), input_skate, n, cm);
             let (noisy, denoised) = (metrics::errors(&f.data, &bad), metrics::errors(&f.data, &back));
+            corrupted.add(noisy, input_skate, n, cm);
             projected.add(denoised, input_skate, n, cm);
             row["corrupted_input_mpjpe_cm"] = (noisy.mpjpe * cm).into();
             row["corrupted_mpjpe_cm"] = (denoised.mpjpe * cm).into();
