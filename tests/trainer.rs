@@ -151,6 +151,12 @@ fn a_checkpoint_with_a_malformed_epoch_log_or_resume_number_is_refused_by_name()
     assert!(error.contains("run.safetensors") && error.contains("line 2") && error.contains("half"), "{error}");
     checkpoint.meta.insert("log".into(), "1,4,0.5,NaN,1.000".into());
     assert!(EpochLog::history(&checkpoint, path).unwrap()[0].validation_loss.is_nan(), "no validation set: NaN");
+    for (key, value) in [("lr_decay", "1.5"), ("lr_decay", "NaN"), ("lr", "-0.001")] {
+        let mut bad = checkpoint.clone();
+        bad.meta.insert(key.into(), value.into());
+        let error = Trainer::<Autoencoder>::resume(gpu, &data, &bad, path, 1).err().unwrap().to_string();
+        assert!(error.contains("run.safetensors") && error.contains(&format!("`{key}` is {value}")), "{error}");
+    }
     checkpoint.meta.insert("seed".into(), "1.8446744073709552e19".into());
     let error = Trainer::<Autoencoder>::resume(gpu, &data, &checkpoint, path, 1).err().unwrap().to_string();
     assert!(error.contains("run.safetensors") && error.contains("`seed`") && error.contains("u64"), "{error}");

@@ -339,12 +339,12 @@ fn run<N: Network>(
                     save(&trainer, gpu, &log, &best_path)?;
                 }
                 write_log(&out, &log, &title)?;
+                let lr = entry.lr.map_or(String::new(), |lr| format!("  lr {lr:.2e}"));
                 let line = format!(
-                    "epoch {:>3}  loss {:.5}  validation {:.5}  lr {:.2e}  {:.1} s{}",
+                    "epoch {:>3}  loss {:.5}  validation {:.5}{lr}  {:.1} s{}",
                     entry.epoch,
                     entry.train_loss,
                     entry.validation_loss,
-                    entry.lr.unwrap_or(trainer.options.lr),
                     entry.seconds,
                     if best { "  (best so far)" } else { "" }
                 );

@@ -183,14 +183,14 @@ struct Sum {
 
 impl Sum {
     fn add(&mut self, e: Errors, input_skate: f64, frames: usize, cm: f64) {
-        let w = frames as f64;
+        let (w, e) = (frames as f64, reported(e, cm));
         self.frames += w;
-        self.errors.mpjpe += e.mpjpe * cm * w;
-        self.errors.mpjpe_world += e.mpjpe_world * cm * w;
-        self.errors.foot_skate += e.foot_skate * cm * w;
-        self.errors.bone_length += e.bone_length * cm * w;
-        self.errors.root_velocity += e.root_velocity * cm * w;
-        self.errors.yaw_velocity += e.yaw_velocity.to_degrees() * w;
+        self.errors.mpjpe += e.mpjpe * w;
+        self.errors.mpjpe_world += e.mpjpe_world * w;
+        self.errors.foot_skate += e.foot_skate * w;
+        self.errors.bone_length += e.bone_length * w;
+        self.errors.root_velocity += e.root_velocity * w;
+        self.errors.yaw_velocity += e.yaw_velocity * w;
         self.input_skate += input_skate * cm * w;
     }
 
@@ -208,6 +208,18 @@ impl Sum {
             },
             self.input_skate / n,
         )
+    }
+}
+
+/// Errors in the units `eval` reports: centimetres (`cm` per canonical unit) and degrees.
+fn reported(e: Errors, cm: f64) -> Errors {
+    Errors {
+        mpjpe: e.mpjpe * cm,
+        mpjpe_world: e.mpjpe_world * cm,
+        foot_skate: e.foot_skate * cm,
+        bone_length: e.bone_length * cm,
+        root_velocity: e.root_velocity * cm,
+        yaw_velocity: e.yaw_velocity.to_degrees(),
     }
 }
 
@@ -256,14 +268,15 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let output = model.reconstruct(&gpu, &f.data)?;
         let own = metrics::errors(&f.data, &output);
         clean.add(own, input_skate, n, cm);
+        let own = reported(own, cm);
         let mut row = serde_json::json!({
             "path": path.display().to_string(),
             "frames": n,
-            "mpjpe_cm": own.mpjpe * cm,
-            "mpjpe_world_cm": own.mpjpe_world * cm,
-            "bone_length_error_cm": own.bone_length * cm,
-            "root_velocity_error_cm_per_frame": own.root_velocity * cm,
-            "yaw_velocity_error_deg_per_frame": own.yaw_velocity.to_degrees(),
+            "mpjpe_cm": own.mpjpe,
+            "mpjpe_world_cm": own.mpjpe_world,
+            "bone_length_error_cm": own.bone_length,
+            "root_velocity_error_cm_per_frame": own.root_velocity,
+            "yaw_velocity_error_deg_per_frame": own.yaw_velocity,
         });
         let ratio = |data: &[f32]| {
             metrics::skating_ratio(&features::to_world(data, Placement::default(), false), MODEL_FPS, cm)
@@ -276,8 +289,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             let (noisy, denoised) = (metrics::errors(&f.data, &bad), metrics::errors(&f.data, &back));
             corrupted.add(noisy, input_skate, n, cm);
             projected.add(denoised, input_skate, n, cm);
-            row["corrupted_input_mpjpe_cm"] = (noisy.mpjpe * cm).into();
-            row["corrupted_mpjpe_cm"] = (denoised.mpjpe * cm).into();
+            row["corrupted_input_mpjpe_cm"] = reported(noisy, cm).mpjpe.into();
+            row["corrupted_mpjpe_cm"] = reported(denoised, cm).mpjpe.into();
             // The plain baseline knows what the fix knows. Lost values: interpolated over (the kept
             // frames for held ones, the mean pose for a missing joint). Dropout noise, whose kept
             // values are rescaled too: a centred 7-frame moving average.

@@ -27,7 +27,7 @@ use crate::network::{Network, Targets};
 pub struct TrainOptions {
     pub epochs: u64,
     pub batch: usize,
-    /// Adam's learning rate now: the run's first rate, times `lr_decay` for every epoch finished.
+    /// Adam's learning rate for the epoch being trained: each epoch's end multiplies it by `lr_decay`.
     pub lr: f32,
     /// The factor the rate is multiplied by at the end of every epoch (1: a constant rate). The
     /// rate lives in the checkpoint, so a resumed run decays exactly as an uninterrupted one.
@@ -109,6 +109,13 @@ impl<N: Network> Trainer<N> {
             lr_decay: if checkpoint.meta.contains_key("lr_decay") { exact(checkpoint, path, "lr_decay")? } else { 1.0 },
             seed: exact(checkpoint, path, "seed")?,
         };
+        // Read from a file: a rate or factor that no run could have written is refused, not trained at.
+        if !(options.lr > 0.0 && options.lr.is_finite()) {
+            return Err(fail(format!("`lr` is {}, not a positive rate", options.lr)));
+        }
+        if !(options.lr_decay > 0.0 && options.lr_decay <= 1.0) {
+            return Err(fail(format!("`lr_decay` is {}, not a factor in (0, 1]", options.lr_decay)));
+        }
         let position = Position {
             epoch: exact(checkpoint, path, "epoch")?,
             batch: exact(checkpoint, path, "epoch_batch")?,
