@@ -78,13 +78,26 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
     // A style left out whole, and the training clips in jittered bodies; jitter needs the one body.
     let held_out = dir.join("held.safetensors");
     let (i, o) = (input.to_str().unwrap(), held_out.to_str().unwrap());
-    let run =
-        manifold(&["prepare", i, "--out", o, "--validation", "0.3", "--hold-out", "_elderly_", "--bone-jitter", "0.1"]);
+    let run = manifold(&[
+        "prepare",
+        i,
+        "--out",
+        o,
+        "--validation",
+        "0.3",
+        "--hold-out",
+        "_elderly_",
+        "--bone-jitter",
+        "0.1",
+        "--turning",
+        "90",
+    ]);
     let said = text(&run.stdout);
     assert!(run.status.success(), "{said}\n{}", text(&run.stderr));
     assert!(said.contains("held out  1 files by name (_elderly_)") && said.contains("jittered ±10 %"), "{said}");
+    assert!(said.contains("turned by up to 90 °/s"), "{said}");
     let held = dataset::read(&held_out).unwrap();
-    assert_eq!(held.bone_jitter, 0.1);
+    assert_eq!((held.bone_jitter, held.turning), (0.1, 90.0));
     for f in &held.files {
         assert_eq!(
             f.validation,
@@ -93,6 +106,12 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
     }
     let run = manifold(&["prepare", i, "--out", o, "--bone-jitter", "0.1", "--proportions", "source"]);
     assert!(!run.status.success() && text(&run.stderr).contains("--proportions canonical"), "{}", text(&run.stderr));
+    let run = manifold(&["prepare", i, "--out", o, "--turning", "1000"]);
+    assert!(
+        !run.status.success() && text(&run.stderr).contains("--turning 1000 must be in [0, 720]"),
+        "{}",
+        text(&run.stderr)
+    );
 
     // The viewer shows chosen windows of it, one clip each.
     let page = dir.join("windows.html");

@@ -254,6 +254,74 @@ fn bone_jitter_gives_each_training_clip_a_symmetric_body_and_leaves_validation_a
     assert_eq!((read.bone_jitter, read.windows == jittered.windows), (0.1, true));
 }
 
+/// Turning augmentation: a walk and a stand turned at a steady 0.01 rad a frame differ from the
+/// originals in the turning channel alone, by that rate, away from the heading filter's edges; the
+/// drawn rates swing both ways within their peak; `prepare` turns training windows only, the same
+/// twice, and the dataset says so.
+#[test]
+fn turning_changes_the_turning_channel_alone_and_only_training_windows() {
+    use manifold_motion::dataset::{self, PrepareOptions};
+    use manifold_motion::retarget::turning_rates;
+
+    for speed in [11.0, 0.0] {
+        let motion = synth::walk(Gait::walk(speed, 0.2)).motion;
+        let turned = motion.turned(&vec![0.01; motion.frames()]);
+        let (a, b) = (features::extract(&motion, Quirks::Corrected), features::extract(&turned, Quirks::Corrected));
+        assert_eq!(a.frames(), b.frames());
+        let (mut worst_pose, mut worst_step, mut contacts) = (0.0f32, 0.0f32, 0);
+        for t in interior(a.frames()) {
+            let (fa, fb) = (a.frame(t), b.frame(t));
+            let extra = fb[layout::ROOT_YAW] - fa[layout::ROOT_YAW];
+            assert!((extra.abs() - 0.01).abs() < 2e-4, "speed {speed} frame {t}: turning {extra} more, not ±0.01");
+            for c in layout::POSITIONS.chain(layout::ROOT_VELOCITY) {
+                let d = (fa[c] - fb[c]).abs();
+                if layout::POSITIONS.contains(&c) {
+                    worst_pose = worst_pose.max(d)
+                } else {
+                    worst_step = worst_step.max(d)
+                }
+            }
+            contacts += layout::CONTACTS.filter(|&c| fa[c] != fb[c]).count();
+        }
+        // The heading filter sees the turned facing a little differently: 0.02 units is about 1 mm.
+        assert!(
+            worst_pose < 0.02 && worst_step < 1e-3,
+            "speed {speed}: pose off by {worst_pose}, step by {worst_step}"
+        );
+        assert!(contacts * 50 < 4 * interior(a.frames()).len(), "speed {speed}: {contacts} contact labels changed");
+        let first = motion.frame(0);
+        assert!(turned.frame(0).iter().zip(first).all(|(p, q)| (*p - *q).length() < 1e-6), "frame 0 moved");
+    }
+
+    let rates = turning_rates(90f32.to_radians(), 5, 600, 1.0 / 60.0);
+    let peak = 90f32.to_radians() / 60.0;
+    assert!(rates.iter().all(|r| r.abs() <= peak + 1e-7), "a rate above the peak");
+    assert!(rates.iter().any(|&r| r > 0.0) && rates.iter().any(|&r| r < 0.0), "10 s of rates turn one way only");
+    assert_eq!(rates, turning_rates(90f32.to_radians(), 5, 600, 1.0 / 60.0), "the same seed turns the same");
+    assert_ne!(rates, turning_rates(90f32.to_radians(), 6, 600, 1.0 / 60.0), "another seed turns otherwise");
+
+    let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
+    let turning = PrepareOptions { mirror: true, turning: 90.0, ..PrepareOptions::default() };
+    let turned = dataset::synthetic(&turning);
+    assert_eq!(plain.len(), turned.len());
+    let (mut held, mut changed) = (0, 0);
+    for n in 0..plain.len() {
+        if plain.window_split[n] == 1 {
+            assert_eq!(plain.window(n), turned.window(n), "validation window {n} was turned");
+            held += 1;
+        } else {
+            changed += usize::from(plain.window(n) != turned.window(n));
+        }
+    }
+    assert!(held > 0 && changed == plain.len() - held, "{changed} of {} training windows turned", plain.len() - held);
+    assert!(dataset::synthetic(&turning).windows == turned.windows, "the same clips turn the same twice");
+    let path = std::env::temp_dir().join(format!("manifold-turning-{}.safetensors", std::process::id()));
+    dataset::write(&turned, &path).unwrap();
+    let read = dataset::read(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    assert_eq!((read.turning, read.windows == turned.windows), (90.0, true));
+}
+
 /// The root-motion errors `eval` reports beside the world error: a known offset in the root's
 /// velocity and in its turning is measured back exactly, and the world error grows from it while
 /// the root-local error stays zero.

@@ -51,6 +51,12 @@ pub struct Args {
     /// left and right alike. Validation windows stay in the canonical body. 0 is off.
     #[arg(long, value_name = "A", default_value_t = 0.0)]
     bone_jitter: f32,
+    /// Turning augmentation: every training clip (and mirror image) turned by extra turning that
+    /// swings left and right, 2 to 6 s a swing, at up to this many degrees a second (each clip its
+    /// own peak, drawn from the file name). A walk comes out curved, standing turns on the spot;
+    /// the pose relative to the facing is untouched. Validation windows do not turn. 0 is off.
+    #[arg(long, value_name = "DEG_PER_S", default_value_t = 0.0)]
+    turning: f32,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -99,6 +105,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.bone_jitter > 0.0 && matches!(args.proportions, ProportionsArg::Source) {
         bail!("--bone-jitter varies the canonical body's bone lengths; it needs --proportions canonical");
     }
+    if !(0.0..=720.0).contains(&args.turning) {
+        bail!("--turning {} must be in [0, 720] degrees a second (a person turns at up to about 360)", args.turning);
+    }
     if let Some(empty) = args.hold_out.iter().find(|t| t.is_empty()) {
         bail!("--hold-out {empty:?} would match every file; give part of a file name, such as _elderly_");
     }
@@ -112,6 +121,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         validation: args.validation,
         hold_out: args.hold_out.clone(),
         bone_jitter: args.bone_jitter,
+        turning: args.turning,
     };
     let files = dataset::collect_inputs(&args.inputs)?;
     if files.is_empty() {
@@ -180,6 +190,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
     } else {
         println!("  body      {} proportions", options.proportions.name());
+    }
+    if options.turning > 0.0 {
+        println!("  turning   training clips turned by up to {} °/s more, left and right by turns", options.turning);
     }
     if !options.hold_out.is_empty() {
         let held =

@@ -44,6 +44,11 @@ pub struct PrepareOptions {
     /// its file name ([`crate::retarget::jittered_bone_lengths`]). 0 is off; validation windows are
     /// never jittered.
     pub bone_jitter: f32,
+    /// Turning augmentation: each training clip, and its mirror image, turned by extra turning
+    /// that swings left and right at up to this many degrees per second
+    /// ([`crate::retarget::turning_rates`], drawn from its file name), so that the manifold sees
+    /// every pose turning, standing as well as walking. 0 is off; validation windows never turn.
+    pub turning: f32,
 }
 
 impl Default for PrepareOptions {
@@ -58,6 +63,7 @@ impl Default for PrepareOptions {
             validation: 0.1,
             hold_out: Vec::new(),
             bone_jitter: 0.0,
+            turning: 0.0,
         }
     }
 }
@@ -88,6 +94,8 @@ pub struct Dataset {
     pub proportions: String,
     /// [`PrepareOptions::bone_jitter`]; 0 for datasets from before it was recorded.
     pub bone_jitter: f32,
+    /// [`PrepareOptions::turning`]; 0 for datasets from before it was recorded.
+    pub turning: f32,
     pub mirror: bool,
     pub files: Vec<FileEntry>,
     /// (N, CHANNELS, window)
@@ -199,6 +207,7 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
         quirks: options.quirks.name().into(),
         proportions: options.proportions.name().into(),
         bone_jitter: options.bone_jitter,
+        turning: options.turning,
         mirror: options.mirror,
         ..Dataset::default()
     };
@@ -240,8 +249,8 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
 }
 
 /// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`,
-/// each in its own jittered body when `options.bone_jitter` is on and the file trains; `name` seeds
-/// the jitter. Returns the window count and the feature frames.
+/// each in its own jittered body when `options.bone_jitter` is on and the file trains, and turned
+/// when `options.turning` is; `name` seeds both. Returns the window count and the feature frames.
 fn add_windows(
     data: &mut Dataset,
     options: &PrepareOptions,
@@ -259,6 +268,14 @@ fn add_windows(
         let motion = if options.bone_jitter > 0.0 && !held_out {
             let seed = name_hash(name) ^ u64::from(mirrored);
             motion.with_bone_lengths(&crate::retarget::jittered_bone_lengths(options.bone_jitter, seed))
+        } else {
+            motion
+        };
+        let motion = if options.turning > 0.0 && !held_out {
+            let seed = name_hash(name) ^ u64::from(mirrored) ^ 0x7475_726e;
+            let rates =
+                crate::retarget::turning_rates(options.turning.to_radians(), seed, motion.frames(), motion.frame_time);
+            motion.turned(&rates)
         } else {
             motion
         };
@@ -298,6 +315,7 @@ pub fn synthetic(options: &PrepareOptions) -> Dataset {
         quirks: options.quirks.name().into(),
         proportions: options.proportions.name().into(),
         bone_jitter: options.bone_jitter,
+        turning: options.turning,
         mirror: options.mirror,
         ..Dataset::default()
     };
@@ -349,6 +367,7 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         ("quirks".into(), data.quirks.clone()),
         ("proportions".into(), data.proportions.clone()),
         ("bone_jitter".into(), data.bone_jitter.to_string()),
+        ("turning".into(), data.turning.to_string()),
         ("mirror".into(), data.mirror.to_string()),
         ("channels".into(), CHANNELS.to_string()),
         ("files".into(), files),
@@ -412,6 +431,13 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
             _ => return Err(fail(format!("metadata `bone_jitter` is {text:?}, not a fraction in [0, 1)"))),
         },
     };
+    let turning = match meta.get("turning") {
+        None => 0.0,
+        Some(text) => match text.parse::<f32>() {
+            Ok(a) if a.is_finite() && a >= 0.0 => a,
+            _ => return Err(fail(format!("metadata `turning` is {text:?}, not a rate of 0 or more degrees a second"))),
+        },
+    };
     let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
         .map_err(|e| fail(format!("metadata `files`: {e}")))?;
     let data = Dataset {
@@ -421,6 +447,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         quirks: meta.get("quirks").cloned().unwrap_or_default(),
         proportions: meta.get("proportions").cloned().unwrap_or_else(|| Proportions::Source.name().into()),
         bone_jitter,
+        turning,
         mirror: meta.get("mirror").is_some_and(|m| m == "true"),
         files,
         windows: f32s(get("windows", Dtype::F32)?),

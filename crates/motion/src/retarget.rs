@@ -444,6 +444,32 @@ impl CanonicalMotion {
         CanonicalMotion { positions, frame_time: self.frame_time }
     }
 
+    /// The motion with `rates[f]` radians more turning about +Y between frames f and f + 1, and
+    /// none before frame 0: each frame's pose turns about the vertical through its own hips, and
+    /// each step of the hips turns with the frame it reaches. So every pose and every step stays
+    /// what it was relative to the facing, and the features change in the turning channel alone
+    /// (up to the heading filter, and to foot contacts the extra turning makes slide). A walk
+    /// comes out walked along a curve; standing, turned on the spot. Frames past `rates` take no
+    /// more turning.
+    pub fn turned(&self, rates: &[f32]) -> CanonicalMotion {
+        let flat = |v: Vec3| Vec3::new(v.x, 0.0, v.z);
+        if self.frames() == 0 {
+            return self.clone();
+        }
+        let mut positions = Vec::with_capacity(self.positions.len());
+        let (mut yaw, mut root) = (0.0f32, flat(self.frame(0)[joint::HIPS]));
+        for f in 0..self.frames() {
+            let hips = flat(self.frame(f)[joint::HIPS]);
+            if f > 0 {
+                yaw += rates.get(f - 1).copied().unwrap_or(0.0);
+                root += Quat::from_rotation_y(yaw) * (hips - flat(self.frame(f - 1)[joint::HIPS]));
+            }
+            let turn = Quat::from_rotation_y(yaw);
+            positions.extend(self.frame(f).iter().map(|&p| root + turn * (p - hips)));
+        }
+        CanonicalMotion { positions, frame_time: self.frame_time }
+    }
+
     /// Left and right swapped and X negated: the motion seen in a mirror.
     pub fn mirrored(&self) -> CanonicalMotion {
         let mut positions = Vec::with_capacity(self.positions.len());
@@ -462,13 +488,31 @@ pub fn jittered_bone_lengths(amount: f32, seed: u64) -> [f32; JOINTS] {
     std::array::from_fn(|j| {
         // The factor of the bone's left/right pair: the lower of the two joint indices keys it.
         let key = j.min(canonical::MIRROR[j]) as u64;
-        let mut z = seed ^ key.wrapping_mul(0x9e3779b97f4a7c15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
-        z ^= z >> 31;
-        let unit = (z >> 40) as f32 / (1u64 << 24) as f32;
-        canonical::bone_length(j) * (1.0 + amount * (2.0 * unit - 1.0))
+        canonical::bone_length(j) * (1.0 + amount * (2.0 * unit(seed, key) - 1.0))
     })
+}
+
+/// Extra turning for turning augmentation ([`CanonicalMotion::turned`]), radians per frame for
+/// `frames` frames `frame_time` seconds apart: a sine wave in time whose period is 2 to 6 s, whose
+/// phase is anything and whose peak is `peak` radians per second times a factor in [0, 1], all
+/// drawn from `seed`. So one clip turns left and right by turns, at up to `peak`, and clips
+/// differ in how fast.
+pub fn turning_rates(peak: f32, seed: u64, frames: usize, frame_time: f64) -> Vec<f32> {
+    let height = peak * unit(seed, 1) * frame_time as f32;
+    let period = 2.0 + 4.0 * f64::from(unit(seed, 2));
+    let phase = std::f64::consts::TAU * f64::from(unit(seed, 3));
+    (0..frames)
+        .map(|f| height * (std::f64::consts::TAU * f as f64 * frame_time / period + phase).sin() as f32)
+        .collect()
+}
+
+/// A number in [0, 1) from `seed` and `key` (SplitMix64's finaliser).
+fn unit(seed: u64, key: u64) -> f32 {
+    let mut z = seed ^ key.wrapping_mul(0x9e3779b97f4a7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
+    z ^= z >> 31;
+    (z >> 40) as f32 / (1u64 << 24) as f32
 }
 
 /// The source motion's canonical joint positions.
