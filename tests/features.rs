@@ -1,6 +1,7 @@
 //! The 73-channel features on synthetic walks whose answers are known, and their way back.
 
 use manifold_motion::canonical::{self, JOINTS, joint};
+use manifold_motion::dataset::Dataset;
 use manifold_motion::features::{self, Quirks};
 use manifold_motion::layout::{self, CHANNELS};
 use manifold_motion::synth::{self, Gait};
@@ -198,6 +199,23 @@ fn a_mirrored_walk_turns_the_other_way_on_swapped_feet() {
     }
 }
 
+/// An augmented dataset against the plain one: every validation window as it was, every training
+/// window changed.
+fn assert_only_training_windows_changed(plain: &Dataset, augmented: &Dataset, what: &str) {
+    assert_eq!(plain.len(), augmented.len());
+    let (mut held, mut changed) = (0, 0);
+    for n in 0..plain.len() {
+        if plain.window_split[n] == 1 {
+            assert_eq!(plain.window(n), augmented.window(n), "validation window {n} was {what}");
+            held += 1;
+        } else {
+            changed += usize::from(plain.window(n) != augmented.window(n));
+        }
+    }
+    let train = plain.len() - held;
+    assert!(held > 0 && changed == train, "{changed} of {train} training windows {what}");
+}
+
 /// Length augmentation: each training clip in a body of its own, every bone within ±10 % of the
 /// canonical length and left and right alike, drawn from the clip's name (so a dataset prepares the
 /// same twice); validation windows stay in the canonical body, and the dataset says it was jittered.
@@ -231,18 +249,7 @@ fn bone_jitter_gives_each_training_clip_a_symmetric_body_and_leaves_validation_a
 
     let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
     let jittered = dataset::synthetic(&PrepareOptions { mirror: true, bone_jitter: 0.1, ..PrepareOptions::default() });
-    assert_eq!(plain.len(), jittered.len());
-    let (mut same, mut changed) = (0, 0);
-    for n in 0..plain.len() {
-        if plain.window_split[n] == 1 {
-            assert_eq!(plain.window(n), jittered.window(n), "validation window {n} was jittered");
-            same += 1;
-        } else {
-            changed += usize::from(plain.window(n) != jittered.window(n));
-        }
-    }
-    let train = plain.len() - same;
-    assert!(same > 0 && changed == train, "{changed} of {train} training windows jittered");
+    assert_only_training_windows_changed(&plain, &jittered, "jittered");
     assert_ne!(plain.mean, jittered.mean, "the normalisation is of the jittered training windows");
     let again = dataset::synthetic(&PrepareOptions { mirror: true, bone_jitter: 0.1, ..PrepareOptions::default() });
     assert!(again.windows == jittered.windows, "the same clips prepare the same jittered windows twice");
@@ -303,17 +310,7 @@ fn turning_changes_the_turning_channel_alone_and_only_training_windows() {
     let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
     let turning = PrepareOptions { mirror: true, turning: 90.0, ..PrepareOptions::default() };
     let turned = dataset::synthetic(&turning);
-    assert_eq!(plain.len(), turned.len());
-    let (mut held, mut changed) = (0, 0);
-    for n in 0..plain.len() {
-        if plain.window_split[n] == 1 {
-            assert_eq!(plain.window(n), turned.window(n), "validation window {n} was turned");
-            held += 1;
-        } else {
-            changed += usize::from(plain.window(n) != turned.window(n));
-        }
-    }
-    assert!(held > 0 && changed == plain.len() - held, "{changed} of {} training windows turned", plain.len() - held);
+    assert_only_training_windows_changed(&plain, &turned, "turned");
     assert!(dataset::synthetic(&turning).windows == turned.windows, "the same clips turn the same twice");
     let path = std::env::temp_dir().join(format!("manifold-turning-{}.safetensors", std::process::id()));
     dataset::write(&turned, &path).unwrap();
