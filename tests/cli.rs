@@ -106,6 +106,12 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
     }
     let run = manifold(&["prepare", i, "--out", o, "--bone-jitter", "0.1", "--proportions", "source"]);
     assert!(!run.status.success() && text(&run.stderr).contains("--proportions canonical"), "{}", text(&run.stderr));
+    let run = manifold(&["prepare", i, "--out", o, "--root-weight", "0"]);
+    assert!(
+        !run.status.success() && text(&run.stderr).contains("--root-weight 0 must be above 0"),
+        "{}",
+        text(&run.stderr)
+    );
     let run = manifold(&["prepare", i, "--out", o, "--turning", "1000"]);
     assert!(
         !run.status.success() && text(&run.stderr).contains("--turning 1000 must be in [0, 720]"),

@@ -319,6 +319,27 @@ fn turning_changes_the_turning_channel_alone_and_only_training_windows() {
     assert_eq!((read.turning, read.windows == turned.windows), (90.0, true));
 }
 
+/// Root-motion weighting: the same windows, and at weight 4 the velocity and turning deviations
+/// halved while every other channel's stays; the dataset records the weight.
+#[test]
+fn root_weight_divides_the_root_motion_deviations_alone() {
+    use manifold_motion::dataset::{self, PrepareOptions};
+    let plain = dataset::synthetic(&PrepareOptions::default());
+    let weighted = dataset::synthetic(&PrepareOptions { root_weight: 4.0, ..PrepareOptions::default() });
+    assert!(plain.windows == weighted.windows, "weighting changed the windows");
+    assert_eq!(plain.mean, weighted.mean);
+    for c in 0..CHANNELS {
+        let want = if layout::ROOT_MOTION.contains(&c) { plain.std[c] / 2.0 } else { plain.std[c] };
+        assert!((weighted.std[c] - want).abs() <= 1e-6 * want, "channel {c}: {} against {want}", weighted.std[c]);
+    }
+    let path = std::env::temp_dir().join(format!("manifold-root-weight-{}.safetensors", std::process::id()));
+    dataset::write(&weighted, &path).unwrap();
+    let read = dataset::read(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    assert_eq!((read.root_weight, read.std == weighted.std), (4.0, true));
+    assert_eq!(plain.root_weight, 1.0);
+}
+
 /// The root-motion errors `eval` reports beside the world error: a known offset in the root's
 /// velocity and in its turning is measured back exactly, and the world error grows from it while
 /// the root-local error stays zero.

@@ -57,6 +57,10 @@ pub struct Args {
     /// the pose relative to the facing is untouched. Validation windows do not turn. 0 is off.
     #[arg(long, value_name = "DEG_PER_S", default_value_t = 0.0)]
     turning: f32,
+    /// Weight of the root motion (velocity and turning) in the training loss, against the
+    /// original normalisation: their deviations are divided by √W. 1 keeps spec §1.4.
+    #[arg(long, value_name = "W", default_value_t = 1.0)]
+    root_weight: f32,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -108,6 +112,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if !(0.0..=720.0).contains(&args.turning) {
         bail!("--turning {} must be in [0, 720] degrees a second (a person turns at up to about 360)", args.turning);
     }
+    if !(args.root_weight > 0.0 && args.root_weight <= 100.0) {
+        bail!("--root-weight {} must be above 0 and at most 100", args.root_weight);
+    }
     if let Some(empty) = args.hold_out.iter().find(|t| t.is_empty()) {
         bail!("--hold-out {empty:?} would match every file; give part of a file name, such as _elderly_");
     }
@@ -122,6 +129,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         hold_out: args.hold_out.clone(),
         bone_jitter: args.bone_jitter,
         turning: args.turning,
+        root_weight: args.root_weight,
     };
     let files = dataset::collect_inputs(&args.inputs)?;
     if files.is_empty() {
@@ -193,6 +201,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     if options.turning > 0.0 {
         println!("  turning   training clips turned by up to {} °/s more, left and right by turns", options.turning);
+    }
+    if options.root_weight != 1.0 {
+        println!(
+            "  loss      root motion weighted ×{} (its deviations ÷{:.3})",
+            options.root_weight,
+            options.root_weight.sqrt()
+        );
     }
     if !options.hold_out.is_empty() {
         let held =

@@ -49,6 +49,10 @@ pub struct PrepareOptions {
     /// ([`crate::retarget::turning_rates`], drawn from its file name), so that the manifold sees
     /// every pose turning, standing as well as walking. 0 is off; validation windows never turn.
     pub turning: f32,
+    /// The weight of the root-motion channels (velocity and turning) in the training loss,
+    /// against the original system's normalisation: their deviations are divided by its square
+    /// root. 1 keeps the spec §1.4 deviations; the windows themselves do not change.
+    pub root_weight: f32,
 }
 
 impl Default for PrepareOptions {
@@ -64,6 +68,7 @@ impl Default for PrepareOptions {
             hold_out: Vec::new(),
             bone_jitter: 0.0,
             turning: 0.0,
+            root_weight: 1.0,
         }
     }
 }
@@ -96,6 +101,8 @@ pub struct Dataset {
     pub bone_jitter: f32,
     /// [`PrepareOptions::turning`]; 0 for datasets from before it was recorded.
     pub turning: f32,
+    /// [`PrepareOptions::root_weight`]; 1 for datasets from before it was recorded.
+    pub root_weight: f32,
     pub mirror: bool,
     pub files: Vec<FileEntry>,
     /// (N, CHANNELS, window)
@@ -208,6 +215,7 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
         proportions: options.proportions.name().into(),
         bone_jitter: options.bone_jitter,
         turning: options.turning,
+        root_weight: options.root_weight,
         mirror: options.mirror,
         ..Dataset::default()
     };
@@ -293,7 +301,8 @@ fn add_windows(
     (count, frames)
 }
 
-/// The normalisation of the training windows (of all windows, when none are held for training).
+/// The normalisation of the training windows (of all windows, when none are held for training), the
+/// root motion weighted by `data.root_weight`.
 fn finish(data: &mut Dataset) {
     let mut train: Vec<&[f32]> =
         (0..data.len()).filter(|&n| data.window_split[n] == 0).map(|n| data.window(n)).collect();
@@ -303,6 +312,9 @@ fn finish(data: &mut Dataset) {
     let stats = Normalisation::of_windows(&train, data.window);
     data.mean = stats.mean;
     data.std = stats.std;
+    for c in crate::layout::ROOT_MOTION {
+        data.std[c] /= data.root_weight.sqrt();
+    }
 }
 
 /// The embedded synthetic locomotion set ([`crate::synth::locomotion_set`]) as a dataset, every fifth
@@ -316,6 +328,7 @@ pub fn synthetic(options: &PrepareOptions) -> Dataset {
         proportions: options.proportions.name().into(),
         bone_jitter: options.bone_jitter,
         turning: options.turning,
+        root_weight: options.root_weight,
         mirror: options.mirror,
         ..Dataset::default()
     };
@@ -368,6 +381,7 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         ("proportions".into(), data.proportions.clone()),
         ("bone_jitter".into(), data.bone_jitter.to_string()),
         ("turning".into(), data.turning.to_string()),
+        ("root_weight".into(), data.root_weight.to_string()),
         ("mirror".into(), data.mirror.to_string()),
         ("channels".into(), CHANNELS.to_string()),
         ("files".into(), files),
@@ -438,6 +452,13 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
             _ => return Err(fail(format!("metadata `turning` is {text:?}, not a rate of 0 or more degrees a second"))),
         },
     };
+    let root_weight = match meta.get("root_weight") {
+        None => 1.0,
+        Some(text) => match text.parse::<f32>() {
+            Ok(w) if w.is_finite() && w > 0.0 => w,
+            _ => return Err(fail(format!("metadata `root_weight` is {text:?}, not a positive weight"))),
+        },
+    };
     let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
         .map_err(|e| fail(format!("metadata `files`: {e}")))?;
     let data = Dataset {
@@ -448,6 +469,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         proportions: meta.get("proportions").cloned().unwrap_or_else(|| Proportions::Source.name().into()),
         bone_jitter,
         turning,
+        root_weight,
         mirror: meta.get("mirror").is_some_and(|m| m == "true"),
         files,
         windows: f32s(get("windows", Dtype::F32)?),
