@@ -252,7 +252,7 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
         });
         progress(path);
     }
-    finish(&mut data);
+    finish(&mut data, options.root_weight);
     data
 }
 
@@ -280,6 +280,7 @@ fn add_windows(
             motion
         };
         let motion = if options.turning > 0.0 && !held_out {
+            // Another stream than the jitter's: "turn" in ASCII.
             let seed = name_hash(name) ^ u64::from(mirrored) ^ 0x7475_726e;
             let rates =
                 crate::retarget::turning_rates(options.turning.to_radians(), seed, motion.frames(), motion.frame_time);
@@ -302,8 +303,8 @@ fn add_windows(
 }
 
 /// The normalisation of the training windows (of all windows, when none are held for training), the
-/// root motion weighted by `data.root_weight`.
-fn finish(data: &mut Dataset) {
+/// root motion weighted by `root_weight` ([`PrepareOptions::root_weight`]).
+fn finish(data: &mut Dataset, root_weight: f32) {
     let mut train: Vec<&[f32]> =
         (0..data.len()).filter(|&n| data.window_split[n] == 0).map(|n| data.window(n)).collect();
     if train.is_empty() {
@@ -313,7 +314,7 @@ fn finish(data: &mut Dataset) {
     data.mean = stats.mean;
     data.std = stats.std;
     for c in crate::layout::ROOT_MOTION {
-        data.std[c] /= data.root_weight.sqrt();
+        data.std[c] /= root_weight.sqrt();
     }
 }
 
@@ -349,7 +350,7 @@ pub fn synthetic(options: &PrepareOptions) -> Dataset {
             validation: held_out,
         });
     }
-    finish(&mut data);
+    finish(&mut data, options.root_weight);
     data
 }
 
