@@ -199,6 +199,15 @@ fn a_mirrored_walk_turns_the_other_way_on_swapped_feet() {
     }
 }
 
+/// `data` written to a file of its own and read back.
+fn written_and_read(data: &Dataset, name: &str) -> Dataset {
+    let path = std::env::temp_dir().join(format!("manifold-{name}-{}.safetensors", std::process::id()));
+    manifold_motion::dataset::write(data, &path).unwrap();
+    let read = manifold_motion::dataset::read(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    read
+}
+
 /// An augmented dataset against the plain one: every validation window as it was, every training
 /// window changed.
 fn assert_only_training_windows_changed(plain: &Dataset, augmented: &Dataset, what: &str) {
@@ -254,10 +263,7 @@ fn bone_jitter_gives_each_training_clip_a_symmetric_body_and_leaves_validation_a
     let again = dataset::synthetic(&PrepareOptions { mirror: true, bone_jitter: 0.1, ..PrepareOptions::default() });
     assert!(again.windows == jittered.windows, "the same clips prepare the same jittered windows twice");
 
-    let path = std::env::temp_dir().join(format!("manifold-jitter-{}.safetensors", std::process::id()));
-    dataset::write(&jittered, &path).unwrap();
-    let read = dataset::read(&path).unwrap();
-    std::fs::remove_file(&path).ok();
+    let read = written_and_read(&jittered, "jitter");
     assert_eq!((read.bone_jitter, read.windows == jittered.windows), (0.1, true));
 }
 
@@ -312,10 +318,7 @@ fn turning_changes_the_turning_channel_alone_and_only_training_windows() {
     let turned = dataset::synthetic(&turning);
     assert_only_training_windows_changed(&plain, &turned, "turned");
     assert!(dataset::synthetic(&turning).windows == turned.windows, "the same clips turn the same twice");
-    let path = std::env::temp_dir().join(format!("manifold-turning-{}.safetensors", std::process::id()));
-    dataset::write(&turned, &path).unwrap();
-    let read = dataset::read(&path).unwrap();
-    std::fs::remove_file(&path).ok();
+    let read = written_and_read(&turned, "turning");
     assert_eq!((read.turning, read.windows == turned.windows), (90.0, true));
 }
 
@@ -332,10 +335,7 @@ fn root_weight_divides_the_root_motion_deviations_alone() {
         let want = if layout::ROOT_MOTION.contains(&c) { plain.std[c] / 2.0 } else { plain.std[c] };
         assert!((weighted.std[c] - want).abs() <= 1e-6 * want, "channel {c}: {} against {want}", weighted.std[c]);
     }
-    let path = std::env::temp_dir().join(format!("manifold-root-weight-{}.safetensors", std::process::id()));
-    dataset::write(&weighted, &path).unwrap();
-    let read = dataset::read(&path).unwrap();
-    std::fs::remove_file(&path).ok();
+    let read = written_and_read(&weighted, "root-weight");
     assert_eq!((read.root_weight, read.std == weighted.std), (4.0, true));
     assert_eq!(plain.root_weight, 1.0);
 }
