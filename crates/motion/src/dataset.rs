@@ -439,27 +439,17 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
             "metadata `proportions` is {p:?}; a dataset is in `canonical` or `source` proportions"
         )));
     }
-    let bone_jitter = match meta.get("bone_jitter") {
-        None => 0.0,
+    // A number that datasets from before it was recorded lack: `default` when absent.
+    let optional = |key: &str, default: f32, valid: fn(f32) -> bool, what: &str| match meta.get(key) {
+        None => Ok(default),
         Some(text) => match text.parse::<f32>() {
-            Ok(a) if (0.0..1.0).contains(&a) => a,
-            _ => return Err(fail(format!("metadata `bone_jitter` is {text:?}, not a fraction in [0, 1)"))),
+            Ok(x) if valid(x) => Ok(x),
+            _ => Err(fail(format!("metadata `{key}` is {text:?}, not {what}"))),
         },
     };
-    let turning = match meta.get("turning") {
-        None => 0.0,
-        Some(text) => match text.parse::<f32>() {
-            Ok(a) if a.is_finite() && a >= 0.0 => a,
-            _ => return Err(fail(format!("metadata `turning` is {text:?}, not a rate of 0 or more degrees a second"))),
-        },
-    };
-    let root_weight = match meta.get("root_weight") {
-        None => 1.0,
-        Some(text) => match text.parse::<f32>() {
-            Ok(w) if w.is_finite() && w > 0.0 => w,
-            _ => return Err(fail(format!("metadata `root_weight` is {text:?}, not a positive weight"))),
-        },
-    };
+    let bone_jitter = optional("bone_jitter", 0.0, |a| (0.0..1.0).contains(&a), "a fraction in [0, 1)")?;
+    let turning = optional("turning", 0.0, |a| a.is_finite() && a >= 0.0, "a rate of 0 or more degrees a second")?;
+    let root_weight = optional("root_weight", 1.0, |w| w.is_finite() && w > 0.0, "a positive weight")?;
     let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
         .map_err(|e| fail(format!("metadata `files`: {e}")))?;
     let data = Dataset {
