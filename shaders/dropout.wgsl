@@ -1,15 +1,21 @@
 // Inverted dropout (Srivastava et al. 2014; Holden 2016 §1.5, before every convolution):
 //   keep[i] = uniform(hash(i, seed)) >= rate,   y[i] = keep[i] ? x[i] * scale : 0,   scale = 1/(1-rate)
 //   dx[i] = keep[i] ? dy[i] * scale : 0
+// except in the spared channels [spared_from, spared_to) of a (…, channels, frames) tensor, where
+// y[i] = x[i] and dx[i] = dy[i]: an input dropout can leave some channels always seen.
 // The mask is recomputed from the seed, never stored, so a step can be replayed exactly.
 
 struct Params {
     count: u32,
     rate: f32,
     scale: f32,
-    _p0: u32,
+    frames: u32,
     seed_lo: u32,
     seed_hi: u32,
+    channels: u32,
+    spared_from: u32,
+    spared_to: u32,
+    _p0: u32,
     _p1: u32,
     _p2: u32,
 }
@@ -35,6 +41,10 @@ fn hash(counter: u32) -> u32 {
 
 // 24 random bits as a float in [0, 1), exact in f32.
 fn keep_scale(i: u32) -> f32 {
+    let c = i / params.frames % params.channels;
+    if (c >= params.spared_from && c < params.spared_to) {
+        return 1.0;
+    }
     let u = f32(hash(i) >> 8u) * (1.0 / 16777216.0);
     return select(0.0, params.scale, u >= params.rate);
 }

@@ -10,6 +10,7 @@ use manifold_model::autoencoder::step_seeds;
 use manifold_model::autoencoder::{DECODER_BIAS, DECODER_WEIGHT, ENCODER_BIAS, ENCODER_WEIGHT};
 use manifold_model::reference::{self, Weights};
 use manifold_model::{Autoencoder, AutoencoderConfig};
+use manifold_motion::layout;
 
 fn weights(gpu: &Gpu, model: &Autoencoder, part: Part) -> Weights {
     let get = |name| model.store.download(gpu, part, name).unwrap();
@@ -29,7 +30,6 @@ fn released_shape_has_the_released_parameter_count() {
 
 #[test]
 fn train_step_matches_reference() {
-    let gpu = gpu();
     let config = AutoencoderConfig {
         channels: 5,
         hidden: 11,
@@ -38,7 +38,39 @@ fn train_step_matches_reference() {
         l1: 0.01,
         ..AutoencoderConfig::default()
     };
-    let shape = Shape::new(3, 5, 16);
+    train_step_matches_reference_for(config);
+}
+
+/// The same with the input dropout sparing the root-motion channels of the 73-channel layout.
+#[test]
+fn train_step_sparing_the_root_motion_matches_reference() {
+    let config = AutoencoderConfig { hidden: 11, width: 5, spare_root_motion: true, ..AutoencoderConfig::default() };
+    train_step_matches_reference_for(config);
+    // And the reference does spare them: the root's motion reaches the encoder as it is, every
+    // other channel loses about a quarter of its values.
+    let model = Autoencoder::new(gpu(), config, Seed(1)).unwrap();
+    let x = seeded(3 * 73 * 16, 8);
+    let dropped =
+        reference::forward(config, &weights(gpu(), &model, Part::Value), 3, 16, &x, step_seeds(Seed(1), 1)).dropped;
+    let (mut root, mut lost) = (0, 0);
+    for (i, (a, b)) in dropped.iter().zip(&x).enumerate() {
+        if layout::ROOT_MOTION.contains(&(i / 16 % 73)) {
+            assert_eq!(a.to_bits(), b.to_bits(), "element {i}: a root-motion channel, spared");
+            root += 1;
+        } else {
+            lost += usize::from(*a == 0.0);
+        }
+    }
+    assert_eq!(root, 3 * 3 * 16);
+    let rate = lost as f32 / (x.len() - root) as f32;
+    assert!((0.2..0.3).contains(&rate), "the other channels lost {rate} of their values");
+}
+
+/// One GPU step of `config` on a batch of 3 × 16 frames against [`reference::step`]: the loss terms,
+/// every gradient and Adam's first move.
+fn train_step_matches_reference_for(config: AutoencoderConfig) {
+    let gpu = gpu();
+    let shape = Shape::new(3, config.channels, 16);
     let seed = Seed(42);
     let model = Autoencoder::new(gpu, config, seed).unwrap();
     let mut step = model.train_step(gpu, shape, Adam::default(), seed).unwrap();

@@ -5,7 +5,7 @@ mod common;
 
 use common::{assert_close, gpu, shared_file};
 use manifold_core::{Shape, Tensor};
-use manifold_model::autoencoder::{Arch, AutoencoderConfig};
+use manifold_model::autoencoder::{self, Arch, AutoencoderConfig};
 use manifold_model::checkpoint::{Checkpoint, Named};
 use manifold_model::footstepper::{self, Stepping};
 use manifold_model::manifold::Manifold;
@@ -272,8 +272,10 @@ fn every_network_loads_from_its_own_checkpoints_and_refuses_the_others() {
     use manifold_model::Regressor;
     let gpu = gpu();
     let small = |arch| AutoencoderConfig { hidden: 8, width: 5, ..AutoencoderConfig::of(arch) };
-    let caes: Vec<Autoencoder> =
+    let mut caes: Vec<Autoencoder> =
         Arch::ALL.into_iter().map(|arch| Autoencoder::new(gpu, small(arch), Seed(1)).unwrap()).collect();
+    let spared = AutoencoderConfig { spare_root_motion: true, ..small(Arch::Cae2016) };
+    caes.push(Autoencoder::new(gpu, spared, Seed(5)).unwrap());
     let regressor =
         Regressor::new(gpu, Autoencoder::new(gpu, small(Arch::Cae2016Tied), Seed(2)).unwrap(), Seed(3)).unwrap();
     let mut stepper = Footstepper::new(gpu, Seed(4)).unwrap();
@@ -289,6 +291,17 @@ fn every_network_loads_from_its_own_checkpoints_and_refuses_the_others() {
         assert!(load_as::<Regressor>(&checkpoint).is_err());
         assert!(load_as::<Footstepper>(&checkpoint).is_err());
     }
+    // A checkpoint from before the input dropout could spare channels spares none; a value this
+    // version does not know is refused by name.
+    let mut older = checkpoint_of(&caes[caes.len() - 1]);
+    older.meta.remove(autoencoder::SPARED_KEY);
+    assert!(!load_as::<Autoencoder>(&older).unwrap().config.spare_root_motion);
+    older.meta.insert(autoencoder::SPARED_KEY.into(), "<all>".into());
+    let error = Autoencoder::from_checkpoint(gpu, &older, std::path::Path::new("given.safetensors")).err().unwrap();
+    let error = error.to_string();
+    assert!(error.contains("given.safetensors") && error.contains("`input_dropout_spares` is `<all>`"), "{error}");
+    assert!(error.contains("`none` and `root_motion`"), "{error}");
+
     let checkpoint = checkpoint_of(&regressor);
     let back = load_as::<Regressor>(&checkpoint).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(back.cae.config, regressor.cae.config, "Υ's CAE comes back as it was");

@@ -627,6 +627,31 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
         .unwrap();
     assert!(!run.status.success() && text(&run.stderr).contains("does not resume"), "{}", text(&run.stderr));
 
+    // --spare-root-motion keeps the root-motion channels out of the input dropout: the checkpoint
+    // records it and a resume keeps it; it is refused for another network and for a run without it.
+    let spared = dir.join("spared.safetensors");
+    for epochs in ["1", "2"] {
+        let mut args = vec!["cae", "--epochs", epochs, "--batch", "8", "--out", spared.to_str().unwrap()];
+        args.extend(if epochs == "1" { ["--spare-root-motion"] } else { ["--resume"] });
+        if epochs == "2" {
+            args.push(spared.to_str().unwrap());
+        }
+        let run = Command::new(env!("CARGO_BIN_EXE_train")).args(&args).output().unwrap();
+        assert!(run.status.success(), "{args:?}: {}", text(&run.stderr));
+        assert!(text(&run.stdout).contains("the input dropout spares the root motion"), "{}", text(&run.stdout));
+        let meta = manifold_model::Checkpoint::read(&spared).unwrap().meta;
+        assert_eq!((meta["epoch"].as_str(), meta["input_dropout_spares"].as_str()), (epochs, "root_motion"));
+    }
+    assert_eq!(manifold_model::Checkpoint::read(&out).unwrap().meta["input_dropout_spares"], "none");
+    for (args, complaint) in [
+        (vec!["footstepper", "--spare-root-motion"], "it is for `train cae`"),
+        (vec!["cae", "--spare-root-motion", "--resume", out.to_str().unwrap()], "cannot join it"),
+    ] {
+        let run = Command::new(env!("CARGO_BIN_EXE_train")).args(&args).args(["--epochs", "9"]).output().unwrap();
+        let said = text(&run.stderr);
+        assert!(!run.status.success() && said.contains(complaint), "{args:?}: {said}");
+    }
+
     // The trained model evaluates.
     let Some(clip) = shared::shared_file(
         "cli::train_writes_checkpoints_stops_on_ctrl_c_and_resumes",

@@ -6,6 +6,7 @@ mod common;
 use common::{assert_close, assert_gradient, dot, gpu, seeded};
 use manifold_core::ops::activation::{self, Activation};
 use manifold_core::ops::depool::{self, Depool};
+use manifold_core::ops::dropout::Dropout;
 use manifold_core::ops::{bias, dropout, maxpool};
 use manifold_core::reference;
 use manifold_core::{Indices, Seed, Shape, Tensor};
@@ -44,8 +45,11 @@ fn reference_backward_matches_finite_differences() {
         assert_gradient(&format!("{kind:?}"), f, &x, &dx, 100);
     }
 
-    let dx = reference::dropout::backward(0.25, Seed(5), &r);
-    assert_gradient("dropout", |x| dot(&reference::dropout::forward(0.25, Seed(5), x), &r), &x, &dx, 100);
+    for layer in [Dropout::new(0.25), Dropout::new(0.25).sparing(1..3)] {
+        let dx = reference::dropout::backward(&layer, Seed(5), SHAPE, &r);
+        let f = |x: &[f32]| dot(&reference::dropout::forward(&layer, Seed(5), SHAPE, x), &r);
+        assert_gradient(&format!("{layer:?}"), f, &x, &dx, 100);
+    }
 }
 
 #[test]
@@ -125,33 +129,62 @@ fn gpu_matches_reference_activations() {
     }
 }
 
+/// The dropout `layer` on the GPU, forward of `x` and backward of `dy`, with masks from `seed`.
+fn gpu_dropout(layer: &Dropout, seed: Seed, x: &[f32], dy: &[f32]) -> (Vec<f32>, Vec<f32>) {
+    let gpu = gpu();
+    let xt = Tensor::from_slice(gpu, SHAPE, x).unwrap();
+    let y = Tensor::zeros(gpu, SHAPE).unwrap();
+    let dyt = Tensor::from_slice(gpu, SHAPE, dy).unwrap();
+    let dx = Tensor::zeros(gpu, SHAPE).unwrap();
+    let ops =
+        [dropout::forward(gpu, layer, seed, &xt, &y).unwrap(), dropout::backward(gpu, layer, seed, &dyt, &dx).unwrap()];
+    gpu.run(&ops).unwrap();
+    (y.download(gpu).unwrap(), dx.download(gpu).unwrap())
+}
+
 #[test]
 fn gpu_matches_reference_dropout_and_replays_exactly() {
-    let gpu = gpu();
+    let layer = Dropout::new(0.25);
     let x = seeded(SHAPE.len(), 41);
     let dy = seeded(SHAPE.len(), 42);
-    let run = |seed: Seed| {
-        let xt = Tensor::from_slice(gpu, SHAPE, &x).unwrap();
-        let y = Tensor::zeros(gpu, SHAPE).unwrap();
-        let dyt = Tensor::from_slice(gpu, SHAPE, &dy).unwrap();
-        let dx = Tensor::zeros(gpu, SHAPE).unwrap();
-        let ops = [
-            dropout::forward(gpu, 0.25, seed, &xt, &y).unwrap(),
-            dropout::backward(gpu, 0.25, seed, &dyt, &dx).unwrap(),
-        ];
-        gpu.run(&ops).unwrap();
-        (y.download(gpu).unwrap(), dx.download(gpu).unwrap())
-    };
+    let run = |seed: Seed| gpu_dropout(&layer, seed, &x, &dy);
     let seed = Seed(0x1234_5678_9ABC);
     let (y, dx) = run(seed);
-    assert_close("dropout forward", &y, &reference::dropout::forward(0.25, seed, &x), 0.0, 1e-7);
-    assert_close("dropout backward", &dx, &reference::dropout::backward(0.25, seed, &dy), 0.0, 1e-7);
+    assert_close("dropout forward", &y, &reference::dropout::forward(&layer, seed, SHAPE, &x), 0.0, 1e-7);
+    assert_close("dropout backward", &dx, &reference::dropout::backward(&layer, seed, SHAPE, &dy), 0.0, 1e-7);
     let dropped = y.iter().filter(|&&v| v == 0.0).count() as f32 / y.len() as f32;
     assert!((0.2..0.3).contains(&dropped), "dropout 0.25 dropped {dropped}");
     let (again, _) = run(seed);
     assert_eq!(bits(&y), bits(&again), "the same seed must replay the same mask");
     let (other, _) = run(seed.derive(1));
     assert_ne!(bits(&y), bits(&other), "another seed must give another mask");
+}
+
+#[test]
+fn spared_channels_pass_unchanged_and_the_rest_keep_their_mask() {
+    let gpu = gpu();
+    let (plain, spared) = (Dropout::new(0.5), Dropout::new(0.5).sparing(1..3));
+    let x = seeded(SHAPE.len(), 43);
+    let dy = seeded(SHAPE.len(), 44);
+    let seed = Seed(77);
+    let (y, dx) = gpu_dropout(&spared, seed, &x, &dy);
+    assert_close("spared forward", &y, &reference::dropout::forward(&spared, seed, SHAPE, &x), 0.0, 1e-7);
+    assert_close("spared backward", &dx, &reference::dropout::backward(&spared, seed, SHAPE, &dy), 0.0, 1e-7);
+    let (y_plain, _) = gpu_dropout(&plain, seed, &x, &dy);
+    let channel = |i: usize| i / SHAPE.frames % SHAPE.channels;
+    for i in 0..SHAPE.len() {
+        if (1..3).contains(&channel(i)) {
+            assert_eq!(y[i].to_bits(), x[i].to_bits(), "element {i}, channel {}: spared, must pass as is", channel(i));
+            assert_eq!(dx[i].to_bits(), dy[i].to_bits(), "element {i}: its gradient must pass as is");
+        } else {
+            assert_eq!(y[i].to_bits(), y_plain[i].to_bits(), "element {i}, channel {}: not spared", channel(i));
+        }
+    }
+    // Channels beyond the tensor's are refused, naming them.
+    let xt = Tensor::from_slice(gpu, SHAPE, &x).unwrap();
+    let beyond = Dropout::new(0.5).sparing(4..6);
+    let error = dropout::forward(gpu, &beyond, seed, &xt, &xt).map(|_| ()).unwrap_err().to_string();
+    assert!(error.contains("4..6") && error.contains("within the 5"), "{error}");
 }
 
 fn bits(values: &[f32]) -> Vec<u32> {

@@ -109,8 +109,24 @@ fn gradients_match_finite_differences(
 #[test]
 fn tied_and_2015_autoencoders_have_true_gradients() {
     let gpu = gpu();
-    let tied = AutoencoderConfig { arch: Arch::Cae2016Tied, channels: 5, hidden: 7, width: 5, dropout: 0.25, l1: 0.01 };
-    let cae2015 = AutoencoderConfig { arch: Arch::Cae2015, channels: 4, hidden: 16, width: 3, dropout: 0.25, l1: 0.05 };
+    let tied = AutoencoderConfig {
+        arch: Arch::Cae2016Tied,
+        channels: 5,
+        hidden: 7,
+        width: 5,
+        dropout: 0.25,
+        l1: 0.01,
+        ..AutoencoderConfig::default()
+    };
+    let cae2015 = AutoencoderConfig {
+        arch: Arch::Cae2015,
+        channels: 4,
+        hidden: 16,
+        width: 3,
+        dropout: 0.25,
+        l1: 0.05,
+        ..AutoencoderConfig::default()
+    };
     for (config, frames) in [(tied, 16), (cae2015, 32)] {
         let model = Autoencoder::new(gpu, config, Seed(2)).unwrap();
         let shape = Shape::new(2, config.channels, frames);
@@ -129,8 +145,15 @@ fn tied_and_2015_autoencoders_have_true_gradients() {
 #[test]
 fn the_trajectory_network_learns_through_a_frozen_decoder() {
     let gpu = gpu();
-    let config =
-        AutoencoderConfig { arch: Arch::Cae2016Tied, channels: 9, hidden: 8, width: 5, dropout: 0.25, l1: 0.01 };
+    let config = AutoencoderConfig {
+        arch: Arch::Cae2016Tied,
+        channels: 9,
+        hidden: 8,
+        width: 5,
+        dropout: 0.25,
+        l1: 0.01,
+        ..AutoencoderConfig::default()
+    };
     let cae = Autoencoder::new(gpu, config, Seed(4)).unwrap();
     let regressor = Regressor::new(gpu, cae, Seed(5)).unwrap();
     let cae = &regressor.cae;

@@ -14,7 +14,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use manifold_core::{Gpu, Seed};
-use manifold_model::autoencoder::{Arch, AutoencoderConfig};
+use manifold_model::autoencoder::{self, Arch, AutoencoderConfig};
 use manifold_model::trainer::{EpochLog, TrainOptions, Trainer};
 use manifold_model::{Autoencoder, Checkpoint, Footstepper, Network, Regressor};
 use manifold_motion::dataset::{self, Dataset, PrepareOptions};
@@ -88,6 +88,11 @@ struct Args {
     /// and transposed).
     #[arg(long)]
     tied: bool,
+    /// cae: the input dropout never drops the root-motion channels (vx, vz, ω), so the root's
+    /// motion is always shown rather than guessed from the pose. Recorded in the checkpoint, which
+    /// --resume keeps.
+    #[arg(long)]
+    spare_root_motion: bool,
     /// Continue from this checkpoint: the loss sequence is the one an uninterrupted run gives.
     #[arg(long)]
     resume: Option<PathBuf>,
@@ -109,6 +114,7 @@ fn main() -> std::process::ExitCode {
                 seed: 1,
                 arch: None,
                 tied: false,
+                spare_root_motion: false,
                 resume: None,
             };
             println!("train: no arguments, so the 2016 CAE on the embedded synthetic walks for {} epochs", args.epochs);
@@ -158,6 +164,9 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
     if job == Job::Footstepper && args.arch.is_some() {
         bail!("--arch chooses an autoencoder; the foot-contact network has one architecture");
     }
+    if job != Job::Cae && args.spare_root_motion {
+        bail!("--spare-root-motion sets the autoencoder's input dropout: it is for `train cae`");
+    }
     if job != Job::Regressor && args.cae.is_some() {
         bail!("--cae is for `train regressor`, which trains through that model's decoder");
     }
@@ -177,7 +186,8 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
     let asked = if args.arch.is_some() || args.tied { Some(arch(args)?) } else { None };
     match job {
         Job::Cae => {
-            let config = AutoencoderConfig::of(arch(args)?);
+            let config =
+                AutoencoderConfig { spare_root_motion: args.spare_root_motion, ..AutoencoderConfig::of(arch(args)?) };
             run::<Autoencoder>(&gpu, &data, job, args, asked, |gpu, seed| Autoencoder::fresh(gpu, config, seed))
         }
         Job::Regressor => run::<Regressor>(&gpu, &data, job, args, None, |gpu, seed| {
@@ -240,6 +250,13 @@ fn run<N: Network>(
             if checkpoint.mean != data.mean || checkpoint.std != data.std {
                 bail!("{}: this checkpoint was trained on another dataset (its normalisation differs)", path.display());
             }
+            let spared = checkpoint.meta.get(autoencoder::SPARED_KEY).map(String::as_str);
+            if args.spare_root_motion && spared != Some(autoencoder::SPARED_ROOT_MOTION) {
+                bail!(
+                    "{}: this run's input dropout drops every channel, so --spare-root-motion cannot join it; leave the flag out to resume it",
+                    path.display()
+                );
+            }
             if let Some(asked) = asked.filter(|a| a.name() != checkpoint.arch) {
                 bail!("{}: a `{}` checkpoint does not resume a {}", path.display(), checkpoint.arch, asked.name());
             }
@@ -296,6 +313,10 @@ fn run<N: Network>(
             String::new()
         }
     );
+    let spared = (autoencoder::SPARED_KEY.to_string(), autoencoder::SPARED_ROOT_MOTION.to_string());
+    if trainer.model.metadata().contains(&spared) {
+        println!("the input dropout spares the root motion (vx, vz, ω): it is always seen");
+    }
 
     let stop = Arc::new(AtomicBool::new(false));
     {

@@ -16,10 +16,13 @@
 use manifold_core::ops::activation::Activation;
 use manifold_core::ops::adam::Adam;
 use manifold_core::ops::conv1d::Conv1d;
+use manifold_core::ops::dropout::Dropout;
 use manifold_core::ops::l1::weight_scale;
 use manifold_core::{Gpu, ParamStore, Part, Result, Seed, Shape, Tensor};
 
 use std::path::Path;
+
+use manifold_motion::layout;
 
 use crate::checkpoint::{Checkpoint, CheckpointError, Named};
 use crate::net::{self, Layer, Objective, Store, Stores, Task, TrainGraph};
@@ -62,6 +65,9 @@ pub struct AutoencoderConfig {
     pub hidden: usize,
     pub width: usize,
     pub dropout: f32,
+    /// The input dropout never drops the root-motion channels (vx, vz, ω), so the network is
+    /// always shown the root's own motion rather than left to guess it from the pose.
+    pub spare_root_motion: bool,
     /// 2016: the original's per-layer L1 factor on mean |W| (spec §1.6). 2015: α on the mean |H| of
     /// the hidden units of the corrupted input. 0 turns the penalty off.
     pub l1: f32,
@@ -69,7 +75,15 @@ pub struct AutoencoderConfig {
 
 impl Default for AutoencoderConfig {
     fn default() -> Self {
-        AutoencoderConfig { arch: Arch::Cae2016, channels: 73, hidden: 256, width: 25, dropout: 0.25, l1: 0.01 }
+        AutoencoderConfig {
+            arch: Arch::Cae2016,
+            channels: 73,
+            hidden: 256,
+            width: 25,
+            dropout: 0.25,
+            spare_root_motion: false,
+            l1: 0.01,
+        }
     }
 }
 
@@ -87,6 +101,12 @@ impl AutoencoderConfig {
         }
     }
 
+    /// The dropout on the input, before the first convolution.
+    pub fn input_dropout(&self) -> Dropout {
+        let dropout = Dropout::new(self.dropout);
+        if self.spare_root_motion { dropout.sparing(layout::ROOT_MOTION) } else { dropout }
+    }
+
     /// Window lengths must be a multiple of this (one halving per pooling layer).
     pub fn frame_multiple(&self) -> usize {
         match self.arch {
@@ -100,6 +120,11 @@ pub const ENCODER_WEIGHT: &str = "encoder.weight";
 pub const ENCODER_BIAS: &str = "encoder.bias";
 pub const DECODER_WEIGHT: &str = "decoder.weight";
 pub const DECODER_BIAS: &str = "decoder.bias";
+
+/// The checkpoint metadata naming the channels the input dropout spares, and its two values.
+pub const SPARED_KEY: &str = "input_dropout_spares";
+pub const SPARED_NONE: &str = "none";
+pub const SPARED_ROOT_MOTION: &str = "root_motion";
 
 /// Layer-list nesting that divides each layer's L1 term in the original (spec §1.6).
 pub const ENCODER_L1_LAYERS: f32 = 10.0;
@@ -120,16 +145,12 @@ pub struct Autoencoder {
 
 fn layers(config: AutoencoderConfig) -> (Vec<Layer>, Vec<Layer>) {
     let AutoencoderConfig { channels, hidden, width, dropout, .. } = config;
+    let (input, dropout) = (Layer::Dropout(config.input_dropout()), Dropout::new(dropout));
     let own = Store::Own;
     match config.arch {
         Arch::Cae2016 | Arch::Cae2016Tied => {
             let enc = Conv1d { c_in: channels, c_out: hidden, width };
-            let encoder = vec![
-                Layer::Dropout(dropout),
-                Layer::conv(enc, "encoder", own),
-                Layer::Act(Activation::Relu),
-                Layer::Pool,
-            ];
+            let encoder = vec![input, Layer::conv(enc, "encoder", own), Layer::Act(Activation::Relu), Layer::Pool];
             let last = if config.arch == Arch::Cae2016 {
                 vec![Layer::conv(Conv1d { c_in: hidden, c_out: channels, width }, "decoder", own)]
             } else {
@@ -143,7 +164,7 @@ fn layers(config: AutoencoderConfig) -> (Vec<Layer>, Vec<Layer>) {
         }
         Arch::Cae2015 => {
             let sizes = [channels, hidden / 4, hidden / 2, hidden];
-            let mut encoder = vec![Layer::Dropout(dropout)];
+            let mut encoder = vec![input];
             let mut decoder = Vec::new();
             for k in 0..3 {
                 let conv = Conv1d { c_in: sizes[k], c_out: sizes[k + 1], width };
@@ -255,7 +276,24 @@ impl Network for Autoencoder {
         let first = if arch == Arch::Cae2015 { "layer1.weight" } else { ENCODER_WEIGHT };
         let shape = network::kernel_shape(checkpoint, path, first)?;
         let hidden = if arch == Arch::Cae2015 { shape[0] * 4 } else { shape[0] };
-        let config = AutoencoderConfig { hidden, channels: shape[1], width: shape[2], ..AutoencoderConfig::of(arch) };
+        let spare_root_motion = match checkpoint.meta.get(SPARED_KEY).map(String::as_str) {
+            None | Some(SPARED_NONE) => false,
+            Some(SPARED_ROOT_MOTION) => true,
+            Some(other) => {
+                let problem = format!(
+                    "`{SPARED_KEY}` is `{}`; this version knows `{SPARED_NONE}` and `{SPARED_ROOT_MOTION}`",
+                    other.escape_debug()
+                );
+                return Err(CheckpointError { path: path.into(), problem }.into());
+            }
+        };
+        let config = AutoencoderConfig {
+            hidden,
+            channels: shape[1],
+            width: shape[2],
+            spare_root_motion,
+            ..AutoencoderConfig::of(arch)
+        };
         let model = Autoencoder::new(gpu, config, Seed(0))?;
         network::load_parameters(gpu, &model.store, checkpoint, path)?;
         Ok(model)
@@ -297,5 +335,10 @@ impl Network for Autoencoder {
 
     fn frame_multiple(&self) -> usize {
         self.config.frame_multiple()
+    }
+
+    fn metadata(&self) -> Vec<(String, String)> {
+        let spared = if self.config.spare_root_motion { SPARED_ROOT_MOTION } else { SPARED_NONE };
+        vec![(SPARED_KEY.into(), spared.into())]
     }
 }

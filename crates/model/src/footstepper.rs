@@ -14,6 +14,7 @@ use std::path::Path;
 
 use manifold_core::ops::activation::Activation;
 use manifold_core::ops::conv1d::Conv1d;
+use manifold_core::ops::dropout::Dropout;
 use manifold_core::{Gpu, ParamStore, Result, Seed, Shape, Tensor};
 use manifold_motion::dataset::Dataset;
 use manifold_motion::layout;
@@ -50,10 +51,10 @@ pub struct Footstepper {
 
 pub fn layers(dropout: f32) -> Vec<Layer> {
     vec![
-        Layer::Dropout(dropout),
+        Layer::Dropout(Dropout::new(dropout)),
         Layer::conv(Conv1d { c_in: INPUTS.len(), c_out: 64, width: 65 }, "layer1", Store::Own),
         Layer::Act(Activation::Relu),
-        Layer::Dropout(dropout),
+        Layer::Dropout(Dropout::new(dropout)),
         Layer::conv(Conv1d { c_in: 64, c_out: OUTPUTS, width: 45 }, "layer2", Store::Own),
     ]
 }

@@ -11,6 +11,7 @@ use manifold_core::ops::activation::{self, Activation};
 use manifold_core::ops::adam::{self, Adam};
 use manifold_core::ops::conv1d::{self, Conv1d};
 use manifold_core::ops::depool::{self, Depool};
+use manifold_core::ops::dropout::Dropout;
 use manifold_core::ops::reduce::Losses;
 use manifold_core::ops::{bias, dropout, l1, maxpool, mse};
 use manifold_core::{Dispatch, Error, Gpu, Indices, ParamStore, Part, Result, Seed, Shape, Tensor, View};
@@ -25,7 +26,7 @@ pub enum Store {
 #[derive(Clone, PartialEq, Debug)]
 pub enum Layer {
     /// Inverted dropout in training, identity at inference.
-    Dropout(f32),
+    Dropout(Dropout),
     /// `y = conv(x, W) + b`.
     Conv {
         conv: Conv1d,
@@ -208,7 +209,7 @@ pub fn infer(gpu: &Gpu, layers: &[Layer], stores: Stores<'_>, x: &Tensor) -> Res
 /// A copy of `x` (dropout at rate 0 is the identity).
 fn copy(gpu: &Gpu, x: &Tensor, dispatches: &mut Vec<Dispatch>) -> Result<Tensor> {
     let y = Tensor::zeros(gpu, x.shape())?;
-    dispatches.push(dropout::forward(gpu, 0.0, Seed(0), x, &y)?);
+    dispatches.push(dropout::forward(gpu, &Dropout::new(0.0), Seed(0), x, &y)?);
     Ok(y)
 }
 
@@ -241,7 +242,7 @@ pub fn step_seed(seed: Seed, t: u64, k: usize) -> Seed {
 }
 
 enum Random {
-    Dropout { count: usize, rate: f32, k: usize },
+    Dropout { shape: Shape, dropout: Dropout, k: usize },
     Depool { pairs: usize, k: usize },
 }
 
@@ -302,9 +303,9 @@ impl TrainGraph {
             let (xt, yt) = (&values[x], &values[y]);
             let mut switch = None;
             match layer {
-                Layer::Dropout(rate) => {
-                    randoms.push((d.len(), Random::Dropout { count: xt.len(), rate: *rate, k }));
-                    d.push(dropout::forward(gpu, *rate, step_seed(seed, 1, k), xt, yt)?);
+                Layer::Dropout(layer) => {
+                    randoms.push((d.len(), Random::Dropout { shape: xt.shape(), dropout: layer.clone(), k }));
+                    d.push(dropout::forward(gpu, layer, step_seed(seed, 1, k), xt, yt)?);
                 }
                 Layer::Conv { conv, weight, bias, store } => {
                     let (w, b) = (stores.view(*store, Part::Value, weight)?, stores.view(*store, Part::Value, bias)?);
@@ -430,9 +431,9 @@ impl TrainGraph {
             }
             let dx = tensor(xt.shape())?;
             match layer {
-                Layer::Dropout(rate) => {
-                    randoms.push((d.len(), Random::Dropout { count: xt.len(), rate: *rate, k }));
-                    d.push(dropout::backward(gpu, *rate, step_seed(seed, 1, k), &dy, &dx)?);
+                Layer::Dropout(layer) => {
+                    randoms.push((d.len(), Random::Dropout { shape: xt.shape(), dropout: layer.clone(), k }));
+                    d.push(dropout::backward(gpu, layer, step_seed(seed, 1, k), &dy, &dx)?);
                 }
                 Layer::Conv { conv, weight, store, .. } => {
                     let w = stores.view(*store, Part::Value, weight)?;
@@ -525,11 +526,11 @@ impl TrainGraph {
     fn prepare(&self, gpu: &Gpu, t: u64) {
         for (index, random) in &self.randoms {
             let dispatch = &self.dispatches[*index];
-            match *random {
-                Random::Dropout { count, rate, k } => {
-                    dispatch.set_params(gpu, &dropout::Params::new(count, rate, step_seed(self.seed, t, k)))
+            match random {
+                Random::Dropout { shape, dropout, k } => {
+                    dispatch.set_params(gpu, &dropout::Params::new(*shape, dropout, step_seed(self.seed, t, *k)))
                 }
-                Random::Depool { pairs, k } => {
+                &Random::Depool { pairs, k } => {
                     let mode = Depool::Random(step_seed(self.seed, t, k));
                     dispatch.set_params(gpu, &depool::Params::new(pairs, mode))
                 }

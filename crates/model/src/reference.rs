@@ -1,12 +1,13 @@
 //! The autoencoder's training step composed from the CPU reference ops: loss terms and gradients for
 //! given weights, batch and step seeds. The GPU step is tested against it.
 
-use manifold_core::Seed;
 use manifold_core::ops::activation::Activation;
 use manifold_core::ops::conv1d::Conv1d;
 use manifold_core::ops::depool::Depool;
+use manifold_core::ops::dropout::Dropout;
 use manifold_core::ops::l1::weight_scale;
 use manifold_core::reference::{activation, conv1d, depool, dropout, l1, maxpool, mse};
+use manifold_core::{Seed, Shape};
 
 use crate::autoencoder::{AutoencoderConfig, DECODER_L1_LAYERS, ENCODER_L1_LAYERS};
 
@@ -33,7 +34,7 @@ fn layers(config: AutoencoderConfig) -> (Conv1d, Conv1d) {
     (Conv1d { c_in: c, c_out: hid, width }, Conv1d { c_in: hid, c_out: c, width })
 }
 
-/// The training-mode forward pass: dropout, conv, ReLU, max-pool, random depool, dropout, conv.
+/// The training-mode forward pass: dropout (sparing the channels the config spares), conv, ReLU, max-pool, random depool, dropout, conv.
 pub fn forward(
     config: AutoencoderConfig,
     weights: &Weights,
@@ -43,11 +44,11 @@ pub fn forward(
     seeds: [Seed; 3], // input dropout, depool, hidden dropout
 ) -> Forward {
     let (enc, dec) = layers(config);
-    let rate = config.dropout;
-    let dropped = dropout::forward(rate, seeds[0], x);
+    let (hidden, hidden_shape) = (Dropout::new(config.dropout), Shape::new(batch, config.hidden, frames));
+    let dropped = dropout::forward(&config.input_dropout(), seeds[0], Shape::new(batch, config.channels, frames), x);
     let z = conv1d::forward(enc, batch, frames, &dropped, &weights.encoder_weight, &weights.encoder_bias);
     let (h, argmax) = maxpool::forward(&activation::forward(Activation::Relu, &z));
-    let ud = dropout::forward(rate, seeds[2], &depool::forward(Depool::Random(seeds[1]), &h));
+    let ud = dropout::forward(&hidden, seeds[2], hidden_shape, &depool::forward(Depool::Random(seeds[1]), &h));
     let y = conv1d::forward(dec, batch, frames, &ud, &weights.decoder_weight, &weights.decoder_bias);
     Forward { dropped, z, argmax, ud, y }
 }
@@ -71,12 +72,12 @@ pub fn step(
         l1::forward(dec_scale, &weights.decoder_weight),
     ];
 
-    let rate = config.dropout;
+    let (hidden, hidden_shape) = (Dropout::new(config.dropout), Shape::new(batch, config.hidden, frames));
     let dy = mse::backward(1.0, &y, x);
     let mut decoder_weight = conv1d::backward_weight(dec, batch, frames, &ud, &dy);
     let decoder_bias = conv1d::backward_bias(dec.c_out, batch, frames, &dy);
     let dud = conv1d::backward_input(dec, batch, frames, &dy, &weights.decoder_weight);
-    let dh = depool::backward(Depool::Random(seeds[1]), &dropout::backward(rate, seeds[2], &dud));
+    let dh = depool::backward(Depool::Random(seeds[1]), &dropout::backward(&hidden, seeds[2], hidden_shape, &dud));
     let dz = activation::backward(Activation::Relu, &z, &maxpool::backward(&dh, &argmax));
     let mut encoder_weight = conv1d::backward_weight(enc, batch, frames, &dropped, &dz);
     let encoder_bias = conv1d::backward_bias(enc.c_out, batch, frames, &dz);

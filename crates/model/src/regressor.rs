@@ -14,6 +14,7 @@ use std::path::Path;
 
 use manifold_core::ops::activation::Activation;
 use manifold_core::ops::conv1d::Conv1d;
+use manifold_core::ops::dropout::Dropout;
 use manifold_core::{Gpu, ParamStore, Part, Result, Seed, Shape, Tensor};
 use manifold_motion::layout;
 
@@ -50,7 +51,7 @@ pub fn layers(hidden: usize, dropout: f32) -> Vec<Layer> {
     for k in 0..3 {
         let conv = Conv1d { c_in: sizes[k], c_out: sizes[k + 1], width: widths[k] };
         layers.extend([
-            Layer::Dropout(dropout),
+            Layer::Dropout(Dropout::new(dropout)),
             Layer::conv(conv, &format!("layer{}", k + 1), Store::Own),
             Layer::Act(Activation::Relu),
         ]);

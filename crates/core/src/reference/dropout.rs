@@ -1,23 +1,25 @@
-//! Inverted dropout: element `i` is kept when `uniform(i, seed) >= rate`, then scaled by `1/(1-rate)`.
+//! Inverted dropout: element `i` is kept when `uniform(i, seed) >= rate`, then scaled by `1/(1-rate)`;
+//! a spared channel passes unchanged.
 
+use crate::ops::dropout::Dropout;
 use crate::rng::{Seed, uniform};
-
-fn keep_scale(i: usize, rate: f32, seed: Seed) -> f32 {
-    if uniform(i as u32, seed) >= rate { 1.0 / (1.0 - rate) } else { 0.0 }
-}
+use crate::tensor::Shape;
 
 pub fn forward(
-    rate: f32,
+    dropout: &Dropout,
     seed: Seed,
-    x: &[f32], // any shape
+    shape: Shape, // of x, (batch, channels, frames)
+    x: &[f32],
 ) -> Vec<f32> {
-    x.iter().enumerate().map(|(i, &v)| v * keep_scale(i, rate, seed)).collect()
+    let factor = |i: usize| dropout.factor(i, shape.channels, shape.frames, || uniform(i as u32, seed));
+    x.iter().enumerate().map(|(i, &v)| v * factor(i)).collect()
 }
 
 pub fn backward(
-    rate: f32,
+    dropout: &Dropout,
     seed: Seed,
-    dy: &[f32], // same shape as the forward input
+    shape: Shape, // of dy, the same as the forward input's
+    dy: &[f32],
 ) -> Vec<f32> {
-    forward(rate, seed, dy)
+    forward(dropout, seed, shape, dy)
 }
