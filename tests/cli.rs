@@ -91,33 +91,35 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
         "0.1",
         "--turning",
         "90",
+        "--arm-mix",
+        "0.5",
     ]);
     let said = text(&run.stdout);
     assert!(run.status.success(), "{said}\n{}", text(&run.stderr));
     assert!(said.contains("held out  1 files by name (_elderly_)") && said.contains("jittered ±10 %"), "{said}");
-    assert!(said.contains("turned by up to 90 °/s"), "{said}");
+    assert!(
+        said.contains("turned by up to 90 °/s") && said.contains("50 % of the training clips take another"),
+        "{said}"
+    );
     let held = dataset::read(&held_out).unwrap();
-    assert_eq!((held.bone_jitter, held.turning), (0.1, 90.0));
+    assert_eq!((held.bone_jitter, held.turning, held.arm_mix), (0.1, 90.0, 0.5));
     for f in &held.files {
         assert_eq!(
             f.validation,
             f.path.contains("_elderly_") || data.files.iter().any(|d| d.validation && d.path == f.path)
         );
     }
-    let run = manifold(&["prepare", i, "--out", o, "--bone-jitter", "0.1", "--proportions", "source"]);
-    assert!(!run.status.success() && text(&run.stderr).contains("--proportions canonical"), "{}", text(&run.stderr));
-    let run = manifold(&["prepare", i, "--out", o, "--root-weight", "0"]);
-    assert!(
-        !run.status.success() && text(&run.stderr).contains("--root-weight 0 must be above 0"),
-        "{}",
-        text(&run.stderr)
-    );
-    let run = manifold(&["prepare", i, "--out", o, "--turning", "1000"]);
-    assert!(
-        !run.status.success() && text(&run.stderr).contains("--turning 1000 must be in [0, 720]"),
-        "{}",
-        text(&run.stderr)
-    );
+    for (args, complaint) in [
+        (["--bone-jitter", "0.1", "--proportions", "source"], "--proportions canonical"),
+        (["--arm-mix", "0.5", "--proportions", "source"], "keeps bone lengths only in one body"),
+        (["--root-weight", "0", "", ""], "--root-weight 0 must be above 0"),
+        (["--turning", "1000", "", ""], "--turning 1000 must be in [0, 720]"),
+        (["--arm-mix", "1.5", "", ""], "--arm-mix 1.5 must be in [0, 1]"),
+    ] {
+        let args: Vec<&str> = ["prepare", i, "--out", o].into_iter().chain(args).filter(|a| !a.is_empty()).collect();
+        let run = manifold(&args);
+        assert!(!run.status.success() && text(&run.stderr).contains(complaint), "{args:?}: {}", text(&run.stderr));
+    }
 
     // The viewer shows chosen windows of it, one clip each.
     let page = dir.join("windows.html");

@@ -211,6 +211,13 @@ fn written_and_read(data: &Dataset, name: &str) -> Dataset {
 /// An augmented dataset against the plain one: every validation window as it was, every training
 /// window changed.
 fn assert_only_training_windows_changed(plain: &Dataset, augmented: &Dataset, what: &str) {
+    let (changed, train) = training_windows_changed(plain, augmented, what);
+    assert!(changed == train, "{changed} of {train} training windows {what}");
+}
+
+/// How many of the training windows an augmentation changed, of how many, after checking that it
+/// left every validation window as it was (and that there are some).
+fn training_windows_changed(plain: &Dataset, augmented: &Dataset, what: &str) -> (usize, usize) {
     assert_eq!(plain.len(), augmented.len());
     let (mut held, mut changed) = (0, 0);
     for n in 0..plain.len() {
@@ -221,8 +228,8 @@ fn assert_only_training_windows_changed(plain: &Dataset, augmented: &Dataset, wh
             changed += usize::from(plain.window(n) != augmented.window(n));
         }
     }
-    let train = plain.len() - held;
-    assert!(held > 0 && changed == train, "{changed} of {train} training windows {what}");
+    assert!(held > 0, "no validation windows");
+    (changed, plain.len() - held)
 }
 
 /// Length augmentation: each training clip in a body of its own, every bone within ±10 % of the
@@ -320,6 +327,62 @@ fn turning_changes_the_turning_channel_alone_and_only_training_windows() {
     assert!(dataset::synthetic(&turning).windows == turned.windows, "the same clips turn the same twice");
     let read = written_and_read(&turned, "turning");
     assert_eq!((read.turning, read.windows == turned.windows), (90.0, true));
+}
+
+/// Arm mixing: every arm bone of the mixed motion points, in its torso, as the donor's does in the
+/// donor's, at the donor's length, with the donor's frames played forwards and back; every other
+/// joint is the motion's own. The donor is drawn with the asked probability and never the clip
+/// itself; `prepare` mixes training windows only, the same twice, and the dataset says so.
+#[test]
+fn arm_mixing_moves_the_arms_alone_in_the_torso_and_only_in_training_windows() {
+    use manifold_motion::dataset::{self, PrepareOptions};
+    use manifold_motion::retarget::{ARMS, CanonicalMotion, arm_donor, torso};
+
+    let motion = synth::walk(Gait::walk(11.0, 0.3)).motion;
+    let run = synth::walk(Gait::walk(14.0, -0.5)).motion;
+    let donor =
+        CanonicalMotion { positions: run.positions[40 * JOINTS..45 * JOINTS].to_vec(), frame_time: run.frame_time };
+    let mixed = motion.with_arms_of(&donor, 2);
+    assert_eq!(mixed.frames(), motion.frames());
+    let mut moved = 0.0f32;
+    for f in 0..motion.frames() {
+        let (own, out) = (motion.frame(f), mixed.frame(f));
+        let theirs = donor.frame([2, 3, 4, 3, 2, 1, 0, 1][f % 8]);
+        for j in 0..JOINTS {
+            if !ARMS.contains(&j) {
+                assert_eq!(out[j], own[j], "frame {f}: {} moved", canonical::NAMES[j]);
+                continue;
+            }
+            let p = canonical::PARENTS[j].unwrap();
+            let (got, want) =
+                (torso(out).transpose() * (out[j] - out[p]), torso(theirs).transpose() * (theirs[j] - theirs[p]));
+            assert!((got - want).length() < 1e-4, "frame {f} {}: {got} in the torso, not {want}", canonical::NAMES[j]);
+            moved = moved.max((out[j] - own[j]).length());
+        }
+    }
+    assert!(moved > 1.0, "the arms barely changed ({moved} units at most)");
+    assert_eq!(motion.with_arms_of(&CanonicalMotion { positions: Vec::new(), frame_time: 0.1 }, 0), motion);
+
+    // Drawn with the probability asked for, never the clip itself, and seeded.
+    assert!((0..200).all(|seed| arm_donor(0.0, seed, Some(0), 9).is_none()));
+    let drawn: Vec<_> = (0..400).filter_map(|seed| arm_donor(0.5, seed, Some(3), 9)).collect();
+    assert!((160..240).contains(&drawn.len()), "{} of 400 versions took arms at 0.5", drawn.len());
+    assert!(drawn.iter().all(|d| d.index < 9 && d.index != 3 && (0.0..1.0).contains(&d.start)));
+    assert!((0..9).filter(|&i| i != 3).all(|i| drawn.iter().any(|d| d.index == i)), "a donor never drawn");
+    assert_eq!(arm_donor(1.0, 7, Some(0), 1), None, "a lone clip has no one to take arms from");
+    assert_eq!(arm_donor(0.5, 11, Some(3), 9), arm_donor(0.5, 11, Some(3), 9));
+
+    let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
+    let every = PrepareOptions { mirror: true, arm_mix: 1.0, ..PrepareOptions::default() };
+    let mixed = dataset::synthetic(&every);
+    assert_only_training_windows_changed(&plain, &mixed, "given other arms");
+    assert!(dataset::synthetic(&every).windows == mixed.windows, "the same clips mix the same twice");
+    let read = written_and_read(&mixed, "arm-mix");
+    assert_eq!((read.arm_mix, read.windows == mixed.windows), (1.0, true));
+    let half = dataset::synthetic(&PrepareOptions { mirror: true, arm_mix: 0.5, ..PrepareOptions::default() });
+    let (changed, train) = training_windows_changed(&plain, &half, "given other arms");
+    assert!(changed * 5 > train && changed * 5 < 4 * train, "{changed} of {train} training windows mixed at 0.5");
+    assert_eq!(plain.arm_mix, 0.0);
 }
 
 /// Root-motion weighting: the same windows, and at weight 4 the velocity and turning deviations

@@ -61,6 +61,12 @@ pub struct Args {
     /// original normalisation: their deviations are divided by √W. 1 keeps spec §1.4.
     #[arg(long, value_name = "W", default_value_t = 1.0)]
     root_weight: f32,
+    /// Arm mixing: this fraction of the training clips (and mirror images, each drawn on its own)
+    /// take the arms of another training clip, shoulders to finger tips, relative to the torso,
+    /// from a point in it drawn from the file name. Arms and legs meet in combinations no capture
+    /// holds. Validation windows keep their own arms. 0 is off.
+    #[arg(long, value_name = "F", default_value_t = 0.0)]
+    arm_mix: f32,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -115,6 +121,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if !(args.root_weight > 0.0 && args.root_weight <= 100.0) {
         bail!("--root-weight {} must be above 0 and at most 100", args.root_weight);
     }
+    if !(0.0..=1.0).contains(&args.arm_mix) {
+        bail!(
+            "--arm-mix {} must be in [0, 1]: it is the fraction of training clips that take another's arms",
+            args.arm_mix
+        );
+    }
+    if args.arm_mix > 0.0 && matches!(args.proportions, ProportionsArg::Source) {
+        bail!(
+            "--arm-mix moves arms between bodies, which keeps bone lengths only in one body: it needs --proportions canonical"
+        );
+    }
     if let Some(empty) = args.hold_out.iter().find(|t| t.is_empty()) {
         bail!("--hold-out {empty:?} would match every file; give part of a file name, such as _elderly_");
     }
@@ -130,6 +147,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         bone_jitter: args.bone_jitter,
         turning: args.turning,
         root_weight: args.root_weight,
+        arm_mix: args.arm_mix,
     };
     let files = dataset::collect_inputs(&args.inputs)?;
     if files.is_empty() {
@@ -201,6 +219,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     if options.turning > 0.0 {
         println!("  turning   training clips turned by up to {} °/s more, left and right by turns", options.turning);
+    }
+    if options.arm_mix > 0.0 {
+        println!(
+            "  arms      {:.0} % of the training clips take another training clip's arms",
+            options.arm_mix * 100.0
+        );
     }
     if options.root_weight != 1.0 {
         println!(

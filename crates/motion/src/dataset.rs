@@ -53,6 +53,11 @@ pub struct PrepareOptions {
     /// against the original system's normalisation: their deviations are divided by its square
     /// root. 1 keeps the spec §1.4 deviations; the windows themselves do not change.
     pub root_weight: f32,
+    /// Arm mixing: this fraction of the training clips, and of their mirror images, take the arms
+    /// of another training clip ([`crate::retarget::arm_donor`], drawn from the file name), so that
+    /// the manifold sees arms and legs in combinations no capture holds. 0 is off; validation
+    /// windows keep their own arms.
+    pub arm_mix: f32,
 }
 
 impl Default for PrepareOptions {
@@ -69,6 +74,7 @@ impl Default for PrepareOptions {
             bone_jitter: 0.0,
             turning: 0.0,
             root_weight: 1.0,
+            arm_mix: 0.0,
         }
     }
 }
@@ -103,6 +109,8 @@ pub struct Dataset {
     pub turning: f32,
     /// [`PrepareOptions::root_weight`]; 1 for datasets from before it was recorded.
     pub root_weight: f32,
+    /// [`PrepareOptions::arm_mix`]; 0 for datasets from before it was recorded.
+    pub arm_mix: f32,
     pub mirror: bool,
     pub files: Vec<FileEntry>,
     /// (N, CHANNELS, window)
@@ -118,6 +126,23 @@ pub struct Dataset {
 }
 
 impl Dataset {
+    /// No windows yet, with what `options` record, at `frame_rate`.
+    fn empty(options: &PrepareOptions, frame_rate: f64) -> Dataset {
+        Dataset {
+            frame_rate,
+            window: options.windowing.window,
+            step: options.windowing.step,
+            quirks: options.quirks.name().into(),
+            proportions: options.proportions.name().into(),
+            bone_jitter: options.bone_jitter,
+            turning: options.turning,
+            root_weight: options.root_weight,
+            arm_mix: options.arm_mix,
+            mirror: options.mirror,
+            ..Dataset::default()
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.window_file.len()
     }
@@ -207,58 +232,85 @@ fn validation_files(files: &[PathBuf], fraction: f64, hold_out: &[String]) -> Ve
 /// `progress` is called after each file.
 pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl FnMut(&Path)) -> Dataset {
     let w = options.windowing.window;
-    let mut data = Dataset {
-        frame_rate: options.fps,
-        window: w,
-        step: options.windowing.step,
-        quirks: options.quirks.name().into(),
-        proportions: options.proportions.name().into(),
-        bone_jitter: options.bone_jitter,
-        turning: options.turning,
-        root_weight: options.root_weight,
-        mirror: options.mirror,
-        ..Dataset::default()
-    };
+    let mut data = Dataset::empty(options, options.fps);
     let validation = validation_files(files, options.validation, &options.hold_out);
+    // Every body first: arm mixing draws on the training clips of the whole set.
+    let mut read = Vec::new();
     for (path, &held_out) in files.iter().zip(&validation) {
-        let clip = match Clip::load(path, &options.skeleton, options.fps) {
-            Ok(clip) => clip,
-            Err(e) => {
-                data.skipped.push((path.clone(), e.to_string()));
-                progress(path);
-                continue;
+        match Clip::load(path, &options.skeleton, options.fps) {
+            Ok(clip) => {
+                let entry = FileEntry {
+                    path: path.to_string_lossy().into_owned(),
+                    joint_map: clip.binding.map.name.clone(),
+                    scale: clip.binding.scale,
+                    unit_cm: clip.binding.map.unit_cm,
+                    source_fps: clip.source.fps(),
+                    source_frames: clip.source.frames(),
+                    frames: 0,
+                    windows: 0,
+                    validation: held_out,
+                };
+                read.push((path, entry, clip.canonical.in_proportions(options.proportions)));
             }
-        };
+            Err(e) => data.skipped.push((path.clone(), e.to_string())),
+        }
+        progress(path);
+    }
+    let donors = Donors::new(read.iter().map(|(_, entry, body)| (body, entry.validation)));
+    for (n, (path, entry, body)) in read.iter().enumerate() {
         let index = data.files.len() as i32;
-        let body = clip.canonical.in_proportions(options.proportions);
-        let (count, frames) = add_windows(&mut data, options, &body, index, held_out, &file_name(path));
+        let name = file_name(path);
+        let (count, frames) = add_windows(&mut data, options, body, index, entry.validation, &name, donors.for_clip(n));
         if count == 0 {
             let why =
                 format!("{frames} feature frames give no {w}-frame window under the {} quirks", options.quirks.name());
-            data.skipped.push((path.clone(), why));
-            progress(path);
+            data.skipped.push((path.to_path_buf(), why));
             continue;
         }
-        data.files.push(FileEntry {
-            path: path.to_string_lossy().into_owned(),
-            joint_map: clip.binding.map.name.clone(),
-            scale: clip.binding.scale,
-            unit_cm: clip.binding.map.unit_cm,
-            source_fps: clip.source.fps(),
-            source_frames: clip.source.frames(),
-            frames,
-            windows: count,
-            validation: held_out,
-        });
-        progress(path);
+        data.files.push(FileEntry { frames, windows: count, ..entry.clone() });
     }
+    data.skipped.sort_by(|a, b| a.0.cmp(&b.0));
     finish(&mut data, options.root_weight);
     data
 }
 
-/// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`,
-/// each in its own jittered body when `options.bone_jitter` is on and the file trains, and turned
-/// when `options.turning` is; `name` seeds both. Returns the window count and the feature frames.
+/// The training clips that arm mixing draws on, for each clip of a set.
+struct Donors<'a> {
+    bodies: Vec<&'a CanonicalMotion>,
+    /// Each clip's own index among `bodies`, if it trains.
+    own: Vec<Option<usize>>,
+}
+
+impl<'a> Donors<'a> {
+    /// From every clip of a set, with whether it is held out for validation.
+    fn new(clips: impl Iterator<Item = (&'a CanonicalMotion, bool)>) -> Self {
+        let (mut bodies, mut own) = (Vec::new(), Vec::new());
+        for (body, held_out) in clips {
+            own.push((!held_out).then_some(bodies.len()));
+            if !held_out {
+                bodies.push(body);
+            }
+        }
+        Donors { bodies, own }
+    }
+
+    /// What clip `n` may take its arms from: the others that train.
+    fn for_clip(&self, n: usize) -> ArmDonors<'_> {
+        ArmDonors { bodies: &self.bodies, own: self.own[n] }
+    }
+}
+
+/// The training clips one clip may take its arms from, and its own index among them if it is one.
+#[derive(Clone, Copy)]
+struct ArmDonors<'a> {
+    bodies: &'a [&'a CanonicalMotion],
+    own: Option<usize>,
+}
+
+/// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`.
+/// When the file trains, each version may take the arms of one of `donors` (`options.arm_mix`),
+/// then gets its own jittered body (`options.bone_jitter`) and is turned (`options.turning`);
+/// `name` seeds all three. Returns the window count and the feature frames.
 fn add_windows(
     data: &mut Dataset,
     options: &PrepareOptions,
@@ -266,6 +318,7 @@ fn add_windows(
     index: i32,
     held_out: bool,
     name: &str,
+    donors: ArmDonors<'_>,
 ) -> (usize, usize) {
     let mut versions = vec![(motion.clone(), 0u8)];
     if options.mirror {
@@ -273,6 +326,18 @@ fn add_windows(
     }
     let (mut count, mut frames) = (0, 0);
     for (motion, mirrored) in versions {
+        // Another stream than the jitter's: "arms" in ASCII.
+        let seed = name_hash(name) ^ u64::from(mirrored) ^ 0x6172_6d73;
+        let donor = crate::retarget::arm_donor(options.arm_mix, seed, donors.own, donors.bodies.len());
+        let motion = match donor {
+            Some(donor) if !held_out => {
+                let body = donors.bodies[donor.index];
+                let body = if donor.mirrored { body.mirrored() } else { body.clone() };
+                let start = (donor.start * body.frames() as f32) as usize;
+                motion.with_arms_of(&body, start)
+            }
+            _ => motion,
+        };
         let motion = if options.bone_jitter > 0.0 && !held_out {
             let seed = name_hash(name) ^ u64::from(mirrored);
             motion.with_bone_lengths(&crate::retarget::jittered_bone_lengths(options.bone_jitter, seed))
@@ -321,30 +386,23 @@ fn finish(data: &mut Dataset, root_weight: f32) {
 /// The embedded synthetic locomotion set ([`crate::synth::locomotion_set`]) as a dataset, every fifth
 /// clip held out for validation.
 pub fn synthetic(options: &PrepareOptions) -> Dataset {
-    let mut data = Dataset {
-        frame_rate: crate::clip::MODEL_FPS,
-        window: options.windowing.window,
-        step: options.windowing.step,
-        quirks: options.quirks.name().into(),
-        proportions: options.proportions.name().into(),
-        bone_jitter: options.bone_jitter,
-        turning: options.turning,
-        root_weight: options.root_weight,
-        mirror: options.mirror,
-        ..Dataset::default()
-    };
-    for (i, (name, clip)) in crate::synth::locomotion_set().into_iter().enumerate() {
-        let held_out = i % 5 == 2;
-        let index = data.files.len() as i32;
-        let body = clip.motion.in_proportions(options.proportions);
-        let (count, frames) = add_windows(&mut data, options, &body, index, held_out, &name);
+    let mut data = Dataset::empty(options, crate::clip::MODEL_FPS);
+    let clips: Vec<_> = crate::synth::locomotion_set()
+        .into_iter()
+        .enumerate()
+        .map(|(i, (name, clip))| (name, i % 5 == 2, clip.motion.in_proportions(options.proportions)))
+        .collect();
+    let donors = Donors::new(clips.iter().map(|(_, held_out, body)| (body, *held_out)));
+    for (n, (name, held_out, body)) in clips.iter().enumerate() {
+        let (held_out, index) = (*held_out, data.files.len() as i32);
+        let (count, frames) = add_windows(&mut data, options, body, index, held_out, name, donors.for_clip(n));
         data.files.push(FileEntry {
-            path: name,
+            path: name.clone(),
             joint_map: "canonical".into(),
             scale: 1.0,
             unit_cm: 5.644,
             source_fps: crate::clip::MODEL_FPS,
-            source_frames: clip.motion.frames(),
+            source_frames: body.frames(),
             frames,
             windows: count,
             validation: held_out,
@@ -383,6 +441,7 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         ("bone_jitter".into(), data.bone_jitter.to_string()),
         ("turning".into(), data.turning.to_string()),
         ("root_weight".into(), data.root_weight.to_string()),
+        ("arm_mix".into(), data.arm_mix.to_string()),
         ("mirror".into(), data.mirror.to_string()),
         ("channels".into(), CHANNELS.to_string()),
         ("files".into(), files),
@@ -450,6 +509,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
     let bone_jitter = optional("bone_jitter", 0.0, |a| (0.0..1.0).contains(&a), "a fraction in [0, 1)")?;
     let turning = optional("turning", 0.0, |a| a.is_finite() && a >= 0.0, "a rate of 0 or more degrees a second")?;
     let root_weight = optional("root_weight", 1.0, |w| w.is_finite() && w > 0.0, "a positive weight")?;
+    let arm_mix = optional("arm_mix", 0.0, |a| (0.0..=1.0).contains(&a), "a fraction in [0, 1]")?;
     let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
         .map_err(|e| fail(format!("metadata `files`: {e}")))?;
     let data = Dataset {
@@ -461,6 +521,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         bone_jitter,
         turning,
         root_weight,
+        arm_mix,
         mirror: meta.get("mirror").is_some_and(|m| m == "true"),
         files,
         windows: f32s(get("windows", Dtype::F32)?),

@@ -8,7 +8,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use glam::{Quat, Vec3};
+use glam::{Mat3, Quat, Vec3};
 use serde::Deserialize;
 
 use crate::automap::{self, Found};
@@ -470,6 +470,28 @@ impl CanonicalMotion {
         CanonicalMotion { positions, frame_time: self.frame_time }
     }
 
+    /// The motion with the arms of `donor`: in each frame the arm bones, from the shoulders to the
+    /// finger tips, take the donor's directions relative to its torso ([`torso`]), turned into this
+    /// motion's torso; every other joint stays this motion's. The donor's frames run from `start`,
+    /// forwards and then backwards by turns, for as long as this motion lasts. In one body (the
+    /// canonical proportions) every bone keeps its length: a pose this body made with its legs and
+    /// one another take made with their arms, at once.
+    pub fn with_arms_of(&self, donor: &CanonicalMotion, start: usize) -> CanonicalMotion {
+        if donor.frames() == 0 {
+            return self.clone();
+        }
+        let mut positions = self.positions.clone();
+        for (f, out) in positions.chunks_exact_mut(JOINTS).enumerate() {
+            let theirs = donor.frame(back_and_forth(start + f, donor.frames()));
+            let turn = torso(out) * torso(theirs).transpose();
+            for j in ARMS {
+                let p = canonical::PARENTS[j].unwrap_or(joint::NECK);
+                out[j] = out[p] + turn * (theirs[j] - theirs[p]);
+            }
+        }
+        CanonicalMotion { positions, frame_time: self.frame_time }
+    }
+
     /// Left and right swapped and X negated: the motion seen in a mirror.
     pub fn mirrored(&self) -> CanonicalMotion {
         let mut positions = Vec::with_capacity(self.positions.len());
@@ -479,6 +501,51 @@ impl CanonicalMotion {
         }
         CanonicalMotion { positions, frame_time: self.frame_time }
     }
+}
+
+/// The arm joints, shoulders to finger tips, each after its parent.
+pub const ARMS: std::ops::RangeInclusive<usize> = joint::LEFT_ARM..=joint::RIGHT_HAND_INDEX;
+
+/// The torso's frame in a pose: its columns point left across the hips (right thigh to left, made
+/// square to the spine), up the spine (Spine to Neck1) and forward.
+pub fn torso(frame: &[Vec3]) -> Mat3 {
+    let up = (frame[joint::NECK] - frame[joint::SPINE]).normalize_or(Vec3::Y);
+    let across = frame[joint::LEFT_UP_LEG] - frame[joint::RIGHT_UP_LEG];
+    let left = (across - up * across.dot(up)).normalize_or(up.any_orthonormal_vector());
+    Mat3::from_cols(left, up, left.cross(up))
+}
+
+/// Index `i` of a sequence of `n` played forwards, backwards, forwards…: 0, 1, …, n − 1, n − 2, …, 0, 1, …
+fn back_and_forth(i: usize, n: usize) -> usize {
+    if n < 2 {
+        return 0;
+    }
+    let k = i % (2 * (n - 1));
+    if k < n { k } else { 2 * (n - 1) - k }
+}
+
+/// Arm mixing for one clip version: the donor it takes its arms from, if any
+/// ([`CanonicalMotion::with_arms_of`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmDonor {
+    /// Among the `donors` given to [`arm_donor`].
+    pub index: usize,
+    /// The donor's mirror image rather than the donor.
+    pub mirrored: bool,
+    /// Where in the donor to start, as a fraction of its length, in [0, 1).
+    pub start: f32,
+}
+
+/// Whether a clip version takes another's arms, with probability `fraction`, and whose, all drawn
+/// from `seed`: one of `donors` clips other than `own` (its own index among them, if it is one).
+pub fn arm_donor(fraction: f32, seed: u64, own: Option<usize>, donors: usize) -> Option<ArmDonor> {
+    let others = donors - usize::from(own.is_some_and(|o| o < donors));
+    if others == 0 || unit(seed, 1) >= fraction {
+        return None;
+    }
+    let pick = ((unit(seed, 2) * others as f32) as usize).min(others - 1);
+    let index = if own.is_some_and(|o| pick >= o) { pick + 1 } else { pick };
+    Some(ArmDonor { index, mirrored: unit(seed, 3) < 0.5, start: unit(seed, 4) })
 }
 
 /// Canonical bone lengths, each scaled by a factor drawn uniformly from [1 − amount, 1 + amount]
