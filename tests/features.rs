@@ -237,7 +237,7 @@ fn training_windows_changed(plain: &Dataset, augmented: &Dataset, what: &str) ->
 /// same twice); validation windows stay in the canonical body, and the dataset says it was jittered.
 #[test]
 fn bone_jitter_gives_each_training_clip_a_symmetric_body_and_leaves_validation_alone() {
-    use manifold_motion::dataset::{self, PrepareOptions};
+    use manifold_motion::dataset::PrepareOptions;
     use manifold_motion::retarget::jittered_bone_lengths;
 
     let (a, b) = (jittered_bone_lengths(0.1, 7), jittered_bone_lengths(0.1, 8));
@@ -263,15 +263,24 @@ fn bone_jitter_gives_each_training_clip_a_symmetric_body_and_leaves_validation_a
         }
     }
 
-    let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
-    let jittered = dataset::synthetic(&PrepareOptions { mirror: true, bone_jitter: 0.1, ..PrepareOptions::default() });
-    assert_only_training_windows_changed(&plain, &jittered, "jittered");
+    let (plain, jittered) = augmented(PrepareOptions { bone_jitter: 0.1, ..PrepareOptions::default() }, "jittered");
     assert_ne!(plain.mean, jittered.mean, "the normalisation is of the jittered training windows");
-    let again = dataset::synthetic(&PrepareOptions { mirror: true, bone_jitter: 0.1, ..PrepareOptions::default() });
-    assert!(again.windows == jittered.windows, "the same clips prepare the same jittered windows twice");
+    assert_eq!(jittered.bone_jitter, 0.1);
+}
 
-    let read = written_and_read(&jittered, "jitter");
-    assert_eq!((read.bone_jitter, read.windows == jittered.windows), (0.1, true));
+/// The synthetic set, mirrored, plainly and with the augmentation in `options`, which must change
+/// every training window and no validation window, the same way twice; the augmented set is
+/// returned as written and read back, for the caller to check what it records.
+fn augmented(options: manifold_motion::dataset::PrepareOptions, what: &str) -> (Dataset, Dataset) {
+    use manifold_motion::dataset::{self, PrepareOptions};
+    let options = PrepareOptions { mirror: true, ..options };
+    let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
+    let changed = dataset::synthetic(&options);
+    assert_only_training_windows_changed(&plain, &changed, what);
+    assert!(dataset::synthetic(&options).windows == changed.windows, "the same clips are {what} the same twice");
+    let read = written_and_read(&changed, &what.replace(' ', "-"));
+    assert!(read.windows == changed.windows, "the {what} windows changed on disk");
+    (plain, read)
 }
 
 /// Turning augmentation: a walk and a stand turned at a steady 0.01 rad a frame differ from the
@@ -280,7 +289,7 @@ fn bone_jitter_gives_each_training_clip_a_symmetric_body_and_leaves_validation_a
 /// twice, and the dataset says so.
 #[test]
 fn turning_changes_the_turning_channel_alone_and_only_training_windows() {
-    use manifold_motion::dataset::{self, PrepareOptions};
+    use manifold_motion::dataset::PrepareOptions;
     use manifold_motion::retarget::turning_rates;
 
     for speed in [11.0, 0.0] {
@@ -320,13 +329,8 @@ fn turning_changes_the_turning_channel_alone_and_only_training_windows() {
     assert_eq!(rates, turning_rates(90f32.to_radians(), 5, 600, 1.0 / 60.0), "the same seed turns the same");
     assert_ne!(rates, turning_rates(90f32.to_radians(), 6, 600, 1.0 / 60.0), "another seed turns otherwise");
 
-    let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
-    let turning = PrepareOptions { mirror: true, turning: 90.0, ..PrepareOptions::default() };
-    let turned = dataset::synthetic(&turning);
-    assert_only_training_windows_changed(&plain, &turned, "turned");
-    assert!(dataset::synthetic(&turning).windows == turned.windows, "the same clips turn the same twice");
-    let read = written_and_read(&turned, "turning");
-    assert_eq!((read.turning, read.windows == turned.windows), (90.0, true));
+    let (_, turned) = augmented(PrepareOptions { turning: 90.0, ..PrepareOptions::default() }, "turned");
+    assert_eq!(turned.turning, 90.0);
 }
 
 /// Arm mixing: every arm bone of the mixed motion points, in its torso, as the donor's does in the
@@ -372,13 +376,8 @@ fn arm_mixing_moves_the_arms_alone_in_the_torso_and_only_in_training_windows() {
     assert_eq!(arm_donor(1.0, 7, Some(0), 1), None, "a lone clip has no one to take arms from");
     assert_eq!(arm_donor(0.5, 11, Some(3), 9), arm_donor(0.5, 11, Some(3), 9));
 
-    let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
-    let every = PrepareOptions { mirror: true, arm_mix: 1.0, ..PrepareOptions::default() };
-    let mixed = dataset::synthetic(&every);
-    assert_only_training_windows_changed(&plain, &mixed, "given other arms");
-    assert!(dataset::synthetic(&every).windows == mixed.windows, "the same clips mix the same twice");
-    let read = written_and_read(&mixed, "arm-mix");
-    assert_eq!((read.arm_mix, read.windows == mixed.windows), (1.0, true));
+    let (plain, mixed) = augmented(PrepareOptions { arm_mix: 1.0, ..PrepareOptions::default() }, "given other arms");
+    assert_eq!(mixed.arm_mix, 1.0);
     let half = dataset::synthetic(&PrepareOptions { mirror: true, arm_mix: 0.5, ..PrepareOptions::default() });
     let (changed, train) = training_windows_changed(&plain, &half, "given other arms");
     assert!(changed * 5 > train && changed * 5 < 4 * train, "{changed} of {train} training windows mixed at 0.5");
