@@ -229,12 +229,13 @@ fn validation_files(files: &[PathBuf], fraction: f64, hold_out: &[String]) -> Ve
 }
 
 /// Reads, retargets and windows every file. Files that fail are listed in `skipped` with the reason;
-/// `progress` is called after each file.
+/// `progress` is called after each file is read.
 pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl FnMut(&Path)) -> Dataset {
-    let w = options.windowing.window;
     let mut data = Dataset::empty(options, options.fps);
     let validation = validation_files(files, options.validation, &options.hold_out);
-    // Every body first: arm mixing draws on the training clips of the whole set.
+    // Arm mixing draws on the training clips of the whole set, so it reads every body before it
+    // windows any; without it each file is windowed as it is read, and its motion dropped.
+    let mixing = options.arm_mix > 0.0;
     let mut read = Vec::new();
     for (path, &held_out) in files.iter().zip(&validation) {
         match Clip::load(path, &options.skeleton, options.fps) {
@@ -250,7 +251,12 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
                     windows: 0,
                     validation: held_out,
                 };
-                read.push((path, entry, clip.canonical.in_proportions(options.proportions)));
+                let body = clip.canonical.in_proportions(options.proportions);
+                if mixing {
+                    read.push((path, entry, body));
+                } else {
+                    add_file(&mut data, options, path, entry, &body, ArmDonors { bodies: &[], own: None });
+                }
             }
             Err(e) => data.skipped.push((path.clone(), e.to_string())),
         }
@@ -258,20 +264,32 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
     }
     let donors = Donors::new(read.iter().map(|(_, entry, body)| (body, entry.validation)));
     for (n, (path, entry, body)) in read.iter().enumerate() {
-        let index = data.files.len() as i32;
-        let name = file_name(path);
-        let (count, frames) = add_windows(&mut data, options, body, index, entry.validation, &name, donors.for_clip(n));
-        if count == 0 {
-            let why =
-                format!("{frames} feature frames give no {w}-frame window under the {} quirks", options.quirks.name());
-            data.skipped.push((path.to_path_buf(), why));
-            continue;
-        }
-        data.files.push(FileEntry { frames, windows: count, ..entry.clone() });
+        add_file(&mut data, options, path, entry.clone(), body, donors.for_clip(n));
     }
     data.skipped.sort_by(|a, b| a.0.cmp(&b.0));
     finish(&mut data, options.root_weight);
     data
+}
+
+/// The windows of one file's `body` appended with its `entry`, or the file listed as skipped when
+/// it is too short for a window.
+fn add_file(
+    data: &mut Dataset,
+    options: &PrepareOptions,
+    path: &Path,
+    entry: FileEntry,
+    body: &CanonicalMotion,
+    donors: ArmDonors<'_>,
+) {
+    let index = data.files.len() as i32;
+    let (count, frames) = add_windows(data, options, body, index, entry.validation, &file_name(path), donors);
+    if count == 0 {
+        let (w, quirks) = (options.windowing.window, options.quirks.name());
+        let why = format!("{frames} feature frames give no {w}-frame window under the {quirks} quirks");
+        data.skipped.push((path.to_path_buf(), why));
+    } else {
+        data.files.push(FileEntry { frames, windows: count, ..entry });
+    }
 }
 
 /// The training clips that arm mixing draws on, for each clip of a set.
