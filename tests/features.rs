@@ -335,8 +335,8 @@ fn turning_changes_the_turning_channel_alone_and_only_training_windows() {
 
 /// Arm mixing: every arm bone of the mixed motion points, in its torso, as the donor's does in the
 /// donor's, at the donor's length, with the donor's frames played forwards and back; every other
-/// joint is the motion's own. The donor is drawn with the asked probability and never the clip
-/// itself; `prepare` mixes training windows only, the same twice, and the dataset says so.
+/// joint is the motion's own. The donor is drawn with the asked probability, never the clip itself,
+/// and as itself or its mirror image; `prepare` mixes training windows only, the same twice, and the dataset says so.
 #[test]
 fn arm_mixing_moves_the_arms_alone_in_the_torso_and_only_in_training_windows() {
     use manifold_motion::dataset::{self, PrepareOptions};
@@ -374,7 +374,7 @@ fn arm_mixing_moves_the_arms_alone_in_the_torso_and_only_in_training_windows() {
     assert!(drawn.iter().all(|d| d.index < 9 && d.index != 3 && (0.0..1.0).contains(&d.start)));
     assert!((0..9).filter(|&i| i != 3).all(|i| drawn.iter().any(|d| d.index == i)), "a donor never drawn");
     assert_eq!(arm_donor(1.0, 7, Some(0), 1), None, "a lone clip has no one to take arms from");
-    assert_eq!(arm_donor(0.5, 11, Some(3), 9), arm_donor(0.5, 11, Some(3), 9));
+    assert!(drawn.iter().any(|d| d.mirrored) && drawn.iter().any(|d| !d.mirrored), "donors come mirrored and not");
 
     let (plain, mixed) = augmented(PrepareOptions { arm_mix: 1.0, ..PrepareOptions::default() }, "given other arms");
     assert_eq!(mixed.arm_mix, 1.0);

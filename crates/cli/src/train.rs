@@ -250,13 +250,6 @@ fn run<N: Network>(
             if checkpoint.mean != data.mean || checkpoint.std != data.std {
                 bail!("{}: this checkpoint was trained on another dataset (its normalisation differs)", path.display());
             }
-            let spared = checkpoint.meta.get(autoencoder::SPARED_KEY).map(String::as_str);
-            if args.spare_root_motion && spared != Some(autoencoder::SPARED_ROOT_MOTION) {
-                bail!(
-                    "{}: this run's input dropout drops every channel, so --spare-root-motion cannot join it; leave the flag out to resume it",
-                    path.display()
-                );
-            }
             if let Some(asked) = asked.filter(|a| a.name() != checkpoint.arch) {
                 bail!("{}: a `{}` checkpoint does not resume a {}", path.display(), checkpoint.arch, asked.name());
             }
@@ -275,6 +268,16 @@ fn run<N: Network>(
             Trainer::new(gpu, data, model, options)?
         }
     };
+    // The model says what its input dropout spares: a fresh one as asked, a resumed one as its
+    // checkpoint recorded.
+    let spared = (autoencoder::SPARED_KEY.to_string(), autoencoder::SPARED_ROOT_MOTION.to_string());
+    let spared = trainer.model.metadata().contains(&spared);
+    if let Some(path) = args.resume.as_ref().filter(|_| args.spare_root_motion && !spared) {
+        bail!(
+            "{}: this run's input dropout drops every channel, so --spare-root-motion cannot join it; leave the flag out to resume it",
+            path.display()
+        );
+    }
     let mut lr_changed = String::new();
     if resumed.is_some() {
         if let Some(lr) = args.lr
@@ -313,8 +316,7 @@ fn run<N: Network>(
             String::new()
         }
     );
-    let spared = (autoencoder::SPARED_KEY.to_string(), autoencoder::SPARED_ROOT_MOTION.to_string());
-    if trainer.model.metadata().contains(&spared) {
+    if spared {
         println!("the input dropout spares the root motion (vx, vz, ω): it is always seen");
     }
 

@@ -350,9 +350,12 @@ fn add_windows(
         let motion = match donor {
             Some(donor) if !held_out => {
                 let body = donors.bodies[donor.index];
-                let body = if donor.mirrored { body.mirrored() } else { body.clone() };
                 let start = (donor.start * body.frames() as f32) as usize;
-                motion.with_arms_of(&body, start)
+                if donor.mirrored {
+                    motion.with_arms_of(&body.mirrored(), start)
+                } else {
+                    motion.with_arms_of(body, start)
+                }
             }
             _ => motion,
         };
