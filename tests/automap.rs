@@ -1,6 +1,6 @@
 //! Rigs mapped with no joint map written: real Bandai-Namco captures renamed and rebuilt into the
 //! conventions users bring (Mixamo, SMPL, the Unreal mannequin, 3ds Max Biped, iClone Character
-//! Creator, Xsens, HumanIK), in other units and Z up, with twist, share, roll and end joints, and
+//! Creator, Xsens, HumanIK, DAZ Genesis 8, Second Life, Vicon, …), in other units and Z up, with twist, share, roll and end joints, and
 //! without toes. Each must map by itself, and give the features of the capture as it was.
 
 use std::path::{Path, PathBuf};
@@ -546,7 +546,88 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .leaf("head", "left_eye_smplhf")
     .leaf("head", "right_eye_smplhf")
     .scaled(0.01);
+    // DAZ Genesis 8: every long bone in a bend and a twist half, the legs under a pelvis below
+    // the hip, two joints each for the abdomen, chest and neck, metatarsals before the toes.
+    let mut genesis = rename(
+        base(),
+        sided(
+            ["{s}ThighBend", "{s}Shin", "{s}Foot", "{s}Toe", "{s}Collar", "{s}ShldrBend", "{s}ForearmBend", "{s}Hand"],
+            "l",
+            "r",
+        ),
+        &[
+            ("joint_Root", "Genesis8Female"),
+            ("Hips", "hip"),
+            ("Spine", "abdomenLower"),
+            ("Chest", "chestLower"),
+            ("Neck", "neckLower"),
+            ("Head", "head"),
+        ],
+    );
+    for s in ["l", "r"] {
+        for (child, name) in
+            [("Shin", "ThighTwist"), ("ForearmBend", "ShldrTwist"), ("Hand", "ForearmTwist"), ("Toe", "Metatarsals")]
+        {
+            genesis = genesis.between(&format!("{s}{child}"), &format!("{s}{name}"));
+        }
+    }
+    let mut genesis = genesis
+        .between("chestLower", "abdomenUpper")
+        .between("neckLower", "chestUpper")
+        .between("head", "neckUpper")
+        .between("lThighBend", "pelvis")
+        .leaf("head", "lEye")
+        .leaf("head", "rEye");
+    let pelvis = genesis.index("pelvis");
+    let right = genesis.index("rThighBend");
+    genesis.motion.skeleton.joints[right].parent = Some(pelvis);
+    // Second Life's avatar skeleton: `m` before every name and the side after it; `mHip` is the
+    // thigh, `mShoulder` the upper arm, `mFoot` the ball of the foot and `mToe` its tip.
+    let second_life = rename(
+        base(),
+        sided(
+            ["mHip{s}", "mKnee{s}", "mAnkle{s}", "mFoot{s}", "mCollar{s}", "mShoulder{s}", "mElbow{s}", "mWrist{s}"],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "mRoot"),
+            ("Hips", "mPelvis"),
+            ("Spine", "mTorso"),
+            ("Chest", "mChest"),
+            ("Neck", "mNeck"),
+            ("Head", "mHead"),
+        ],
+    )
+    .leaf("mFootLeft", "mToeLeft")
+    .leaf("mFootRight", "mToeRight")
+    .leaf("mHead", "mSkull");
+    // Vicon Shogun and the SFU captures: CMU's names with four spine joints and two in the neck.
+    let vicon = rename(
+        base(),
+        sided(
+            ["{s}UpLeg", "{s}Leg", "{s}Foot", "{s}ToeBase", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand"],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "Solving"),
+            ("Hips", "Hips"),
+            ("Spine", "Spine1"),
+            ("Chest", "Spine3"),
+            ("Neck", "Neck"),
+            ("Head", "Head"),
+        ],
+    )
+    .between("Spine1", "Spine")
+    .between("Spine3", "Spine2")
+    .between("Head", "Neck1")
+    .leaf("LeftToeBase", "LeftToeBase_End")
+    .leaf("RightToeBase", "RightToeBase_End");
     vec![
+        ("genesis8", genesis),
+        ("second-life", second_life),
+        ("vicon", vicon),
         ("lafan1", lafan),
         ("unity-humanoid", unity),
         ("rokoko", rokoko),

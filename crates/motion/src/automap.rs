@@ -6,7 +6,8 @@
 //! together, and settles what names leave open:
 //! - a leg is a calf (Calf, Leg, LowerLeg, Shin, Knee) with its parent as the thigh, whatever that
 //!   is called (LeftUpLeg, L_Hip, thigh_l), the first foot (Foot, Ankle) below it, and the first joint
-//!   below that as the toe (a toe by name first; SMPL's `L_Foot` by place), or the foot's End Site;
+//!   below that as the toe (a second foot below the first, as Second Life's `mFootLeft` below
+//!   `mAnkleLeft`, then a toe by name; SMPL's `L_Foot` by place), or the foot's End Site;
 //! - an arm is a forearm (Forearm, LowerArm, Elbow) with its parent as the upper arm (LeftArm,
 //!   upperarm_l, SMPL's L_Shoulder), the first hand (Hand, Wrist) below it, and an index finger or
 //!   the hand's next joint;
@@ -516,7 +517,11 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
                 rig.next(calf).ok_or_else(|| format!("nothing below the shin `{}` to be the foot", rig.name(calf)))?
             }
         };
-        let toe = match rig.shallowest("the toe", Some(foot), |j| role(j) == Some(Role::Toe))? {
+        // A second foot below the first is the ball of the foot: Second Life's `mFootLeft` below
+        // `mAnkleLeft`, with `mToeLeft` at the tip beyond it.
+        let ball = rig.shallowest("the ball of the foot", Some(foot), |j| role(j) == Some(Role::Foot))?;
+        let named = rig.shallowest("the toe", Some(foot), |j| role(j) == Some(Role::Toe))?;
+        let toe = match ball.or(named) {
             Some(t) => Ok(t),
             None => match rig.next(foot) {
                 Some(t) => {
