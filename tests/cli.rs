@@ -729,8 +729,15 @@ fn train_survives_kill_9_at_any_moment() {
         state ^= state << 13;
         state ^= state >> 7;
         state ^= state << 17;
-        let deadline = std::time::Instant::now() + std::time::Duration::from_millis(300 + state % 2700);
-        while std::time::Instant::now() < deadline && child.try_wait().unwrap().is_none() {
+        // Most kills land at a random moment. Every fourth waits until a checkpoint write is under
+        // way (its temporary file exists, held there for 600 ms) and lands inside it, however long
+        // this machine takes to start the GPU and reach the first write.
+        let (within_write, wait_ms) = if kills % 4 == 3 { (true, 300_000) } else { (false, 300 + state % 2700) };
+        let deadline = std::time::Instant::now() + std::time::Duration::from_millis(wait_ms);
+        while std::time::Instant::now() < deadline
+            && child.try_wait().unwrap().is_none()
+            && !(within_write && temp_of(child.id()).exists())
+        {
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
         if let Some(status) = child.try_wait().unwrap() {
@@ -760,7 +767,7 @@ fn train_survives_kill_9_at_any_moment() {
     };
     assert!(finished.success(), "the resumed run did not finish cleanly");
     assert_eq!(kills, 20, "the run finished after {kills} kills; it needs more epochs to take 20");
-    assert!(inside_writes >= 1, "none of the 20 kills landed inside a checkpoint write");
+    assert!(inside_writes >= 5, "only {inside_writes} of the 20 kills landed inside a checkpoint write");
     eprintln!("kill -9: {kills} kills, {inside_writes} inside a checkpoint write");
     assert_eq!(losses(&dir.join("run.log.csv")), want, "the killed and resumed run's losses differ");
     // The temporary files the killed writers left are gone: the next successful write sweeps them.

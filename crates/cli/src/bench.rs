@@ -20,7 +20,8 @@ pub struct Args {
     /// One JSON object per line instead of a table.
     #[arg(long)]
     json: bool,
-    /// Fewer repetitions: the same set in under a minute on lavapipe.
+    /// Fewer repetitions and no batch-64 training step: every kernel still validated, in a few
+    /// minutes on lavapipe.
     #[arg(long)]
     quick: bool,
     /// Run only the benchmarks whose name contains this (e.g. `conv1d`, `cae`).
@@ -130,7 +131,9 @@ pub fn run(args: &Args) -> Result<()> {
     }
     conv(&gpu, args)?;
     if args.wants("cae/") {
-        for batch in [1, 16, 64] {
+        // Batch 64 measures no more than batch 16 does on lavapipe, and takes minutes on a slow machine.
+        let batches: &[usize] = if args.quick { &[1, 16] } else { &[1, 16, 64] };
+        for &batch in batches {
             train_step(&gpu, args, batch)?;
         }
     }
@@ -390,7 +393,7 @@ fn other_steps(gpu: &Gpu, args: &Args) -> Result<()> {
         let losses = step.step(gpu, true)?.context("the first step returns its loss")?;
         let mse = reference::mse::forward(1.0, &step.output().download(gpu)?, &target);
         let error = validate(name, &[losses[0]], &[mse], 0.0, 1e-4)?;
-        let reps = if args.quick { 3 } else { 9 };
+        let reps = if args.quick { 1 } else { 9 };
         let seconds = median_of(reps, || {
             step.step(gpu, false)?;
             gpu.wait().map_err(Into::into)
@@ -594,8 +597,8 @@ fn train_step(gpu: &Gpu, args: &Args, batch: usize) -> Result<()> {
         eprintln!("first step alone: {first_step_only:.2} s");
     }
     let reps = match (args.quick, batch) {
-        (true, 64) => 1,
-        (true, _) => 3,
+        (true, 1) => 3,
+        (true, _) => 1,
         (false, 64) => 3,
         (false, _) => 9,
     };
