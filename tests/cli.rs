@@ -794,7 +794,24 @@ fn a_checkpoint_that_does_not_fit_leaves_the_previous_one_intact() {
             Some(blocks) => format!("trap '' XFSZ; ulimit -f {blocks}; exec \"$0\" \"$@\""),
             None => "exec \"$0\" \"$@\"".into(),
         };
-        Command::new("sh").args(["-c", &script, env!("CARGO_BIN_EXE_train")]).args(args).output().unwrap()
+        let mut command = Command::new("sh");
+        command.args(["-c", &script, env!("CARGO_BIN_EXE_train")]).args(args);
+        if limit_blocks.is_some() {
+            // Mesa 25's lavapipe (which `.ci/run` unpacks) backs GPU memory with memfd files, which
+            // the file-size limit caps too: its first touch of GPU memory is a SIGBUS. The system's
+            // driver (Mesa 22.3 on bookworm) allocates plainly, so only the checkpoint meets the limit.
+            command.env_remove("VK_ICD_FILENAMES").env_remove("VK_DRIVER_FILES");
+        }
+        let run = command.output().unwrap();
+        use std::os::unix::process::ExitStatusExt;
+        if let Some(signal) = run.status.signal() {
+            panic!(
+                "the trainer died of signal {signal} under `ulimit -f` (7 is SIGBUS: this machine's Vulkan \
+                 driver backs GPU memory with files, which the limit caps; run this test on lavapipe from Mesa \
+                 22 or 23)"
+            );
+        }
+        run
     };
     let run = train(&["--epochs", "1"], None);
     assert!(run.status.success(), "{}", text(&run.stderr));
