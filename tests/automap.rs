@@ -602,7 +602,7 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .leaf("mFootLeft", "mToeLeft")
     .leaf("mFootRight", "mToeRight")
     .leaf("mHead", "mSkull");
-    // Vicon Shogun and the SFU captures: CMU's names with four spine joints and two in the neck.
+    // Vicon Shogun and the SFU captures: CMU's names with four spine joints, two in the neck, a heel.
     let vicon = rename(
         base(),
         sided(
@@ -623,7 +623,9 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .between("Spine3", "Spine2")
     .between("Head", "Neck1")
     .leaf("LeftToeBase", "LeftToeBase_End")
-    .leaf("RightToeBase", "RightToeBase_End");
+    .leaf("RightToeBase", "RightToeBase_End")
+    // A heel beside the toe is a second foot that is no ball of the foot.
+    .leaf("LeftFoot", "LeftFootHeel");
     vec![
         ("genesis8", genesis),
         ("second-life", second_life),

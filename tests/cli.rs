@@ -807,8 +807,8 @@ fn a_checkpoint_that_does_not_fit_leaves_the_previous_one_intact() {
         if let Some(signal) = run.status.signal() {
             panic!(
                 "the trainer died of signal {signal} under `ulimit -f` (7 is SIGBUS: this machine's Vulkan \
-                 driver backs GPU memory with files, which the limit caps; run this test on lavapipe from Mesa \
-                 22 or 23)"
+                 driver backs GPU memory with files, which the limit caps; run this test on the system's \
+                 Mesa 22.3 lavapipe)"
             );
         }
         run

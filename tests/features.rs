@@ -336,7 +336,8 @@ fn turning_changes_the_turning_channel_alone_and_only_training_windows() {
 /// Arm mixing: every arm bone of the mixed motion points, in its torso, as the donor's does in the
 /// donor's, at the donor's length, with the donor's frames played forwards and back; every other
 /// joint is the motion's own. The donor is drawn with the asked probability, never the clip itself,
-/// and as itself or its mirror image; `prepare` mixes training windows only, the same twice, and the dataset says so.
+/// and as itself or its mirror image; `prepare` mixes training windows only, the same twice, and the
+/// dataset says so.
 #[test]
 fn arm_mixing_moves_the_arms_alone_in_the_torso_and_only_in_training_windows() {
     use manifold_motion::dataset::{self, PrepareOptions};

@@ -20,8 +20,8 @@ pub struct Args {
     /// One JSON object per line instead of a table.
     #[arg(long)]
     json: bool,
-    /// Fewer repetitions and no batch-64 training step: every kernel still validated, in a few
-    /// minutes on lavapipe.
+    /// Fewer repetitions and no batch-64 training step, every kernel still validated (65 s on a
+    /// slow 2-core machine's Mesa 25 lavapipe).
     #[arg(long)]
     quick: bool,
     /// Run only the benchmarks whose name contains this (e.g. `conv1d`, `cae`).

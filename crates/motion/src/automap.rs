@@ -517,10 +517,14 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
                 rig.next(calf).ok_or_else(|| format!("nothing below the shin `{}` to be the foot", rig.name(calf)))?
             }
         };
-        // A second foot below the first is the ball of the foot: Second Life's `mFootLeft` below
-        // `mAnkleLeft`, with `mToeLeft` at the tip beyond it.
-        let ball = rig.shallowest("the ball of the foot", Some(foot), |j| role(j) == Some(Role::Foot))?;
+        // A second foot on the way to the toe is the ball of the foot: Second Life's `mFootLeft`
+        // below `mAnkleLeft`, with `mToeLeft` at the tip beyond it. A second foot off that way (a
+        // `LeftFootHeel` beside the toe) is not, and two of them settle nothing.
         let named = rig.shallowest("the toe", Some(foot), |j| role(j) == Some(Role::Toe))?;
+        let ball = rig
+            .shallowest("the ball of the foot", Some(foot), |j| role(j) == Some(Role::Foot))
+            .unwrap_or(None)
+            .filter(|&b| named.is_none_or(|t| rig.is_below(t, b)));
         let toe = match ball.or(named) {
             Some(t) => Ok(t),
             None => match rig.next(foot) {
