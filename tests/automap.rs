@@ -1,6 +1,6 @@
 //! Rigs mapped with no joint map written: real Bandai-Namco captures renamed and rebuilt into the
 //! conventions users bring (Mixamo, SMPL, the Unreal mannequin, 3ds Max Biped, iClone Character
-//! Creator, Xsens, HumanIK, DAZ Genesis 8, Second Life, Vicon, …), in other units and Z up, with twist, share, roll and end joints, and
+//! Creator, Xsens, HumanIK, DAZ Genesis 8, Second Life, Vicon, Rigify, …), in other units and Z up, with twist, share, roll and end joints, and
 //! without toes. Each must map by itself, and give the features of the capture as it was.
 
 use std::path::{Path, PathBuf};
@@ -112,6 +112,21 @@ impl Rebuild {
         let channels = vec![Channel::RotationZ, Channel::RotationX, Channel::RotationY];
         let joint = Joint { name: name.into(), parent, offset: Vec3::ZERO, channels, end_site: None };
         self.insert(c, joint, |_| (Vec3::ZERO, Quat::IDENTITY), &[c + 1])
+    }
+
+    /// A joint half way along the bone to `child` (the far part of a bone split in two, as Rigify's
+    /// `DEF-thigh.L.001`): it takes half the child's offset and translation, and nothing moves.
+    fn split(mut self, child: &str, name: &str) -> Self {
+        let c = self.index(child);
+        let n = self.motion.skeleton.len();
+        let half: Vec<Vec3> = (0..self.motion.frames()).map(|f| self.motion.translations[f * n + c] * 0.5).collect();
+        for f in 0..self.motion.frames() {
+            self.motion.translations[f * n + c] *= 0.5;
+        }
+        let near = &mut self.motion.skeleton.joints[c];
+        near.offset *= 0.5;
+        let joint = Joint { name: name.into(), channels: near.channels.clone(), end_site: None, ..near.clone() };
+        self.insert(c, joint, move |f| (half[f], Quat::IDENTITY), &[c + 1])
     }
 
     /// A helper leaf under `parent` that turns on its own (a twist bone, an IK target, an end marker).
@@ -626,7 +641,81 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .leaf("RightToeBase", "RightToeBase_End")
     // A heel beside the toe is a second foot that is no ball of the foot.
     .leaf("LeftFoot", "LeftFootHeel");
+    // Blender's Rigify, its deform bones as a game export has them, in metres: a spine of
+    // `DEF-spine` to `DEF-spine.006` with the head at the top and nothing named as a head, every
+    // limb bone in two halves (`DEF-thigh.L`, `DEF-thigh.L.001` half way down), palms, a pelvis
+    // and breast bones beside the spine.
+    let mut rigify = rename(
+        base(),
+        sided(
+            [
+                "DEF-thigh.{s}",
+                "DEF-shin.{s}",
+                "DEF-foot.{s}",
+                "DEF-toe.{s}",
+                "DEF-shoulder.{s}",
+                "DEF-upper_arm.{s}",
+                "DEF-forearm.{s}",
+                "DEF-hand.{s}",
+            ],
+            "L",
+            "R",
+        ),
+        &[
+            ("joint_Root", "root"),
+            ("Hips", "DEF-spine"),
+            ("Spine", "DEF-spine.001"),
+            ("Chest", "DEF-spine.003"),
+            ("Neck", "DEF-spine.004"),
+            ("Head", "DEF-spine.006"),
+        ],
+    )
+    .between("DEF-spine.003", "DEF-spine.002")
+    .between("DEF-spine.006", "DEF-spine.005");
+    for s in ["L", "R"] {
+        for (child, near) in [("shin", "thigh"), ("foot", "shin"), ("forearm", "upper_arm"), ("hand", "forearm")] {
+            rigify = rigify.split(&format!("DEF-{child}.{s}"), &format!("DEF-{near}.{s}.001"));
+        }
+        rigify = rigify
+            .leaf(&format!("DEF-hand.{s}"), &format!("DEF-palm.01.{s}"))
+            .leaf("DEF-spine", &format!("DEF-pelvis.{s}"))
+            .leaf("DEF-spine.003", &format!("DEF-breast.{s}"));
+    }
+    let rigify = rigify.scaled(0.01);
+    // Rigify's metarig, the bones a user lays out before generating: the same spine, whole limb
+    // bones, and a heel beside the toe.
+    let metarig = rename(
+        base(),
+        sided(
+            [
+                "thigh.{s}",
+                "shin.{s}",
+                "foot.{s}",
+                "toe.{s}",
+                "shoulder.{s}",
+                "upper_arm.{s}",
+                "forearm.{s}",
+                "hand.{s}",
+            ],
+            "L",
+            "R",
+        ),
+        &[
+            ("joint_Root", "metarig"),
+            ("Hips", "spine"),
+            ("Spine", "spine.001"),
+            ("Chest", "spine.003"),
+            ("Neck", "spine.004"),
+            ("Head", "spine.006"),
+        ],
+    )
+    .between("spine.003", "spine.002")
+    .between("spine.006", "spine.005")
+    .leaf("foot.L", "heel.02.L")
+    .leaf("foot.R", "heel.02.R");
     vec![
+        ("rigify", rigify),
+        ("rigify-metarig", metarig),
         ("genesis8", genesis),
         ("second-life", second_life),
         ("vicon", vicon),
@@ -671,7 +760,7 @@ fn rigs_of_every_convention_map_themselves_and_keep_the_features() {
         let found = clip.binding.found.as_ref().unwrap_or_else(|| panic!("{name}: mapped by a built-in map"));
         eprintln!("{name}:\n{}", found.describe());
         let (up, unit) = match name {
-            "smpl" | "smpl-x" => (Up::PosY, "metres"),
+            "smpl" | "smpl-x" | "rigify" => (Up::PosY, "metres"),
             "unreal" => (Up::PosZ, "centimetres"),
             "biped" => (Up::PosZ, "inches"),
             _ => (Up::PosY, "centimetres"),

@@ -11,10 +11,12 @@
 //! - an arm is a forearm (Forearm, LowerArm, Elbow) with its parent as the upper arm (LeftArm,
 //!   upperarm_l, SMPL's L_Shoulder), the first hand (Hand, Wrist) below it, and an index finger or
 //!   the hand's next joint;
-//! - the head is the head by name, the neck the deepest Neck above it, the hips the hips (Hips,
+//! - the head is the head by name, or else the top of a spine whose joints share one name (Rigify's
+//!   `spine.006`); the neck is the deepest Neck above it (else its parent), the hips the hips (Hips,
 //!   Pelvis, Hip) at or above where both legs and the head meet, the chest where the arms leave the
 //!   spine, and the spine the joint between the hips and the chest nearest half way;
-//! - twist, share, roll, helper, IK, end and nub joints are never chosen.
+//! - twist, share, roll, helper, IK, end and nub joints are never chosen, nor the far part of a limb
+//!   bone split in two (Rigify's `DEF-thigh.L.001` below `DEF-thigh.L`).
 //!
 //! Left and right come from the names (`L`, `Left`, `_l`, `.L`, `Bip01 L`), and are checked against
 //! the pose: the left thigh lies on the side that up × forward points to, forward being from the
@@ -378,7 +380,14 @@ impl Rig<'_> {
     }
 
     fn helper(&self, j: usize) -> bool {
-        self.names[j].is_helper()
+        self.names[j].is_helper() || self.segment(j)
+    }
+
+    /// The far part of a limb bone split in two, named as the near part with a number after it
+    /// (Rigify's `DEF-thigh.L.001` below `DEF-thigh.L`): a joint part way along the bone, which no
+    /// canonical joint is.
+    fn segment(&self, j: usize) -> bool {
+        self.names[j].side.is_some() && self.skeleton.joints[j].parent.is_some_and(|p| self.names[p] == self.names[j])
     }
 
     /// The nearest ancestor that is no helper.
@@ -598,15 +607,44 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
             partial[first - 1 + k] = Some(source);
         }
     }
-    let head = attempt!(rig.shallowest("the head", None, |j| role(j) == Some(Role::Head)));
-    let Some(head) = head else {
-        return Err(fail("no head (a joint named Head) among the joints".into(), &partial));
-    };
-
-    // Hips: at or above where the legs and the head meet, a hips joint by name if there is one.
     let common = |a: usize, b: usize| -> Option<usize> {
         std::iter::once(a).chain(rig.ancestors(a)).find(|&x| x == b || rig.is_below(b, x))
     };
+    // The head by name, else the top of the spine where the spine's joints share one name: from
+    // where the arms part, up the one child named as its parent each time (Rigify's `spine.003` to
+    // `spine.006`).
+    let spine_top = || {
+        let start = common(left_arm.upper, right_arm.upper)?;
+        let mut top = start;
+        loop {
+            let up: Vec<usize> = skeleton
+                .children(top)
+                .filter(|&c| !rig.helper(c) && side(c).is_none() && rig.names[c] == rig.names[top])
+                .collect();
+            match up[..] {
+                [c] => top = c,
+                _ => break,
+            }
+        }
+        (top != start).then_some(top)
+    };
+    let head = attempt!(rig.shallowest("the head", None, |j| role(j) == Some(Role::Head)));
+    let (head, head_basis) = match head {
+        Some(h) => (h, Basis::Name),
+        None => match spine_top() {
+            Some(h) => (h, Basis::Hierarchy),
+            None => {
+                return Err(fail(
+                    "no head among the joints: none is named Head, and the spine above the arms has no \
+                     chain of joints named alike (as Rigify's spine.004 to spine.006) whose top would be it"
+                        .into(),
+                    &partial,
+                ));
+            }
+        },
+    };
+
+    // Hips: at or above where the legs and the head meet, a hips joint by name if there is one.
     let meet = common(left_leg.thigh, right_leg.thigh).and_then(|m| common(m, head));
     let Some(meet) = meet else {
         return Err(fail("the legs and the head share no joint above them".into(), &partial));
@@ -704,7 +742,7 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
     set(&mut partial, joint::SPINE, joint_source(chain[spine]), spine_basis);
     set(&mut partial, joint::SPINE + 1, joint_source(chain[chest]), Basis::Hierarchy);
     set(&mut partial, joint::NECK, joint_source(neck), neck_basis);
-    set(&mut partial, joint::NECK + 1, joint_source(head), Basis::Name);
+    set(&mut partial, joint::NECK + 1, joint_source(head), head_basis);
 
     // The unit from the leg's length in the rest pose (the first frame's where the rest has none).
     let rest = skeleton.rest_positions();
