@@ -488,6 +488,27 @@ fn eval_of_the_imported_release_matches_the_calibration() {
         let mean = weighted / both["frames"].as_f64().unwrap();
         assert!((both[key].as_f64().unwrap() - mean).abs() < 1e-9, "{key}: {both}");
     }
+    // The error joint by joint: 21 joints whose mean is the root-local error, each no less than its
+    // fixed offset and no more than that plus what is left. The released model on CMU rigs, the
+    // skeleton it was trained on, puts the joints where they are: its fixed offsets are small
+    // (measured 0.82 cm against 1.94 in all).
+    let joints = both["joints"].as_array().unwrap();
+    assert_eq!(joints.len(), 21, "{both}");
+    assert_eq!(joints[0]["joint"], "Hips");
+    let f = |v: &serde_json::Value, key: &str| v[key].as_f64().unwrap_or_else(|| panic!("no {key} in {v}"));
+    let mean = joints.iter().map(|j| f(j, "mpjpe_cm")).sum::<f64>() / 21.0;
+    assert!((mean - f(&both, "mpjpe_cm")).abs() < 1e-6, "{both}");
+    for j in joints {
+        let o =
+            j["fixed_offset_cm"].as_array().unwrap().iter().map(|c| c.as_f64().unwrap().powi(2)).sum::<f64>().sqrt();
+        let (all, rest) = (f(j, "mpjpe_cm"), f(j, "mpjpe_less_fixed_offset_cm"));
+        assert!(o <= all + 1e-6 && all <= o + rest + 1e-6, "{j}");
+    }
+    assert!(
+        f(&both, "fixed_offset_cm") < 1.0 && f(&both, "mpjpe_less_fixed_offsets_cm") < f(&both, "mpjpe_cm"),
+        "{both}"
+    );
+
     // The first clip's corruption is drawn from the same seed either way (the i-th from seed + i).
     let (row, json) = (&rows[0], &alone[0].1);
     assert!((row["corrupted_mpjpe_cm"].as_f64().unwrap() - json["corrupted_mpjpe_cm"].as_f64().unwrap()).abs() < 1e-9);

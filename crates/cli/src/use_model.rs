@@ -11,7 +11,7 @@ use manifold_motion::features::{self, Placement};
 use manifold_motion::layout::CHANNELS;
 use manifold_motion::metrics::{self, Errors};
 use manifold_motion::retarget::SkeletonChoice;
-use manifold_motion::{bvh, dataset};
+use manifold_motion::{bvh, canonical, dataset};
 
 #[derive(clap::Args)]
 pub struct ImportArgs {
@@ -235,6 +235,16 @@ fn worst_clips(rows: &[serde_json::Value], count: usize) -> String {
     order.iter().take(count).map(|row| format!("{} {:.2} cm", name(row), error(row))).collect::<Vec<_>>().join(", ")
 }
 
+/// The `count` joints of highest root-local error, each with its fixed offset, as
+/// `LeftFoot 9.5 cm (offset 5.0), …`.
+fn worst_joints(e: &metrics::JointErrors, count: usize) -> String {
+    let mut order: Vec<usize> = (0..e.mpjpe.len()).collect();
+    order.sort_by(|&a, &b| e.mpjpe[b].total_cmp(&e.mpjpe[a]));
+    let row =
+        |k: usize| format!("{} {:.2} cm (offset {:.2})", canonical::NAMES[k + 1], e.mpjpe[k], e.offset[k].length());
+    order.iter().take(count).map(|&k| row(k)).collect::<Vec<_>>().join(", ")
+}
+
 /// The ways a corrupted clip is measured, in the order `eval` reports them.
 const METHODS: [&str; 4] = ["corrupted", "baseline", "projected", "fixed"];
 
@@ -251,6 +261,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     let mut methods: Vec<Sum> = vec![Sum::default(); METHODS.len()];
     let mut frames = 0usize;
     let mut clips = 0usize;
+    // Every joint's displacement in every frame, in cm, to split the error by joint.
+    let mut displacements = Vec::new();
     // Each clip's own figures, for finding the clips a model fails on.
     let mut rows = Vec::new();
     for (i, path) in files.iter().enumerate() {
@@ -267,6 +279,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let input_skate = metrics::foot_skate(&f.data, &f.data);
         let output = model.reconstruct(&gpu, &f.data)?;
         let own = metrics::errors(&f.data, &output);
+        displacements.extend(metrics::joint_displacements(&f.data, &output).into_iter().map(|d| d * cm as f32));
         clean.add(own, input_skate, n, cm);
         let own = reported(own, cm);
         let mut row = serde_json::json!({
@@ -333,6 +346,21 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         "skating_ratio": clean.ratio / frames.max(1) as f64,
         "skating_ratio_input": clean.ratio_input / frames.max(1) as f64,
     });
+    let by_joint = metrics::joint_errors(&displacements);
+    json["fixed_offset_cm"] = by_joint.mean_offset().into();
+    json["mpjpe_less_fixed_offsets_cm"] = by_joint.mean_less_offset().into();
+    json["joints"] = (0..by_joint.mpjpe.len())
+        .map(|k| {
+            let o = by_joint.offset[k];
+            serde_json::json!({
+                "joint": canonical::NAMES[k + 1],
+                "mpjpe_cm": by_joint.mpjpe[k],
+                "fixed_offset_cm": [o.x, o.y, o.z],
+                "mpjpe_less_fixed_offset_cm": by_joint.less_offset[k],
+            })
+        })
+        .collect::<Vec<_>>()
+        .into();
     if corruption.is_some() {
         let (c, _) = corrupted.mean();
         let (p, _) = projected.mean();
@@ -377,6 +405,12 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         );
         println!("  foot skating    {:.3} cm/frame on contact frames (input {:.3})", e.foot_skate, skate_in);
         println!("  bone lengths    {:.2} cm off", e.bone_length);
+        println!("  by joint        worst {} (--json lists every joint)", worst_joints(&by_joint, 3));
+        println!(
+            "  fixed offsets   {:.2} cm a joint on average, the same in every frame; without them the error is {:.2} cm",
+            by_joint.mean_offset(),
+            by_joint.mean_less_offset()
+        );
         let (r, ri) = (clean.ratio / frames.max(1) as f64, clean.ratio_input / frames.max(1) as f64);
         println!("  skating ratio   {r:.3} (input {ri:.3}; Guided Motion Diffusion's measure on the toes)");
         if let Some(rows) = json["files"].as_array()

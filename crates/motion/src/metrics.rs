@@ -88,6 +88,71 @@ pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
     }
 }
 
+/// Each joint's root-local displacement from `reference` to `test`, frame by frame: (frames,
+/// JOINTS − 1), the reference joint left out, in canonical units.
+pub fn joint_displacements(reference: &[f32], test: &[f32]) -> Vec<Vec3> {
+    let frames = (reference.len() / CHANNELS).min(test.len() / CHANNELS);
+    let mut out = Vec::with_capacity(frames * (JOINTS - 1));
+    for t in 0..frames {
+        let rows = t * CHANNELS..(t + 1) * CHANNELS;
+        let (a, b) = (&reference[rows.clone()], &test[rows]);
+        out.extend(joints_local(b).zip(joints_local(a)).map(|(q, p)| q - p));
+    }
+    out
+}
+
+/// The error joint by joint, split into a fixed offset and the rest.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct JointErrors {
+    /// Per joint (the reference joint left out), the mean distance.
+    pub mpjpe: Vec<f64>,
+    /// Per joint, the mean displacement: the part of its error that is the same in every frame,
+    /// as when a rig puts its hip joints lower than the rigs a model was trained on.
+    pub offset: Vec<Vec3>,
+    /// Per joint, the mean distance once its offset is taken away: the part that moves.
+    pub less_offset: Vec<f64>,
+}
+
+impl JointErrors {
+    /// Mean per-joint displacement lengths, `offset`'s norm averaged over the joints.
+    pub fn mean_offset(&self) -> f64 {
+        self.offset.iter().map(|o| f64::from(o.length())).sum::<f64>() / self.offset.len().max(1) as f64
+    }
+
+    /// The root-local error over all joints once each joint's offset is taken away.
+    pub fn mean_less_offset(&self) -> f64 {
+        self.less_offset.iter().sum::<f64>() / self.less_offset.len().max(1) as f64
+    }
+
+    /// The root-local error over all joints.
+    pub fn mean(&self) -> f64 {
+        self.mpjpe.iter().sum::<f64>() / self.mpjpe.len().max(1) as f64
+    }
+}
+
+/// [`JointErrors`] of displacements gathered from [`joint_displacements`] (of one clip or of many,
+/// each in its own units already scaled to a common one).
+pub fn joint_errors(displacements: &[Vec3]) -> JointErrors {
+    let n = JOINTS - 1;
+    let frames = displacements.len() / n;
+    if frames == 0 {
+        return JointErrors::default();
+    }
+    let per_joint = |j: usize| displacements.iter().skip(j).step_by(n).take(frames);
+    let offset: Vec<Vec3> = (0..n)
+        .map(|j| {
+            let sum = per_joint(j).fold(glam::DVec3::ZERO, |s, d| s + d.as_dvec3());
+            (sum / frames as f64).as_vec3()
+        })
+        .collect();
+    let mean = |f: &dyn Fn(Vec3) -> f32, j: usize| per_joint(j).map(|&d| f64::from(f(d))).sum::<f64>() / frames as f64;
+    JointErrors {
+        mpjpe: (0..n).map(|j| mean(&|d| d.length(), j)).collect(),
+        less_offset: (0..n).map(|j| mean(&|d| (d - offset[j]).length(), j)).collect(),
+        offset,
+    }
+}
+
 /// Mean horizontal movement per frame of `test`'s feet on `reference`'s contact frames.
 pub fn foot_skate(reference: &[f32], test: &[f32]) -> f64 {
     let frames = (reference.len() / CHANNELS).min(test.len() / CHANNELS);
@@ -158,6 +223,32 @@ mod tests {
             }
         }
         world
+    }
+
+    #[test]
+    fn a_fixed_offset_is_told_from_the_error_that_moves() {
+        use crate::layout;
+        let frames = 50;
+        let reference: Vec<f32> = (0..frames * CHANNELS).map(|i| (i as f32 * 0.37).sin()).collect();
+        let mut test = reference.clone();
+        let (hip, foot) = (canonical::joint::LEFT_UP_LEG, canonical::joint::LEFT_FOOT);
+        for t in 0..frames {
+            let row = &mut test[t * CHANNELS..(t + 1) * CHANNELS];
+            // The left hip joint 3 units lower in every frame; the left foot ±1 along x by turns.
+            row[layout::joint(hip)][1] -= 3.0;
+            row[layout::joint(foot)][0] += if t % 2 == 0 { 1.0 } else { -1.0 };
+        }
+        let e = joint_errors(&joint_displacements(&reference, &test));
+        let (h, f) = (hip - 1, foot - 1);
+        assert!((e.offset[h] - Vec3::new(0.0, -3.0, 0.0)).length() < 1e-5, "{:?}", e.offset[h]);
+        assert!((e.mpjpe[h] - 3.0).abs() < 1e-5 && e.less_offset[h] < 1e-5);
+        assert!(
+            e.offset[f].length() < 1e-5 && (e.mpjpe[f] - 1.0).abs() < 1e-5 && (e.less_offset[f] - 1.0).abs() < 1e-5
+        );
+        // Over the 21 joints: the hip's 3 units and the foot's 1, the offset the hip's alone.
+        assert!((e.mean() - 4.0 / 21.0).abs() < 1e-6 && (e.mean_offset() - 3.0 / 21.0).abs() < 1e-6);
+        assert!((e.mean_less_offset() - 1.0 / 21.0).abs() < 1e-6);
+        assert!((errors(&reference, &test).mpjpe - e.mean()).abs() < 1e-6, "the same root-local error");
     }
 
     #[test]
