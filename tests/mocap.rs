@@ -235,56 +235,89 @@ fn unknown_skeletons_and_incomplete_maps_say_what_is_missing() {
     assert!((clip.binding.scale - 0.1848).abs() < 0.002);
 }
 
-/// Every clip in one body: each bone at the canonical length along its own direction. The feet
-/// must keep their contacts, stay on the floor and not start sliding, on Bandai-Namco and on the
-/// other lab's CMU clips (DAZ-named, mapped automatically).
+/// Every clip in one body: each bone at the canonical length along its own direction, and with
+/// `canonical-pelvis` the pelvis in the canonical shape too. The feet must keep their contacts, stay
+/// on the floor and not start sliding, on Bandai-Namco and on the other lab's CMU clips (DAZ-named,
+/// mapped automatically, and the Xia clips on the CMU rig). The pelvis's shape is each rig's own in
+/// the first, and one shape in the second.
 #[test]
 fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
-    use manifold_motion::canonical::{self, JOINTS as J};
+    use manifold_motion::canonical::{self, JOINTS as J, joint};
     use manifold_motion::metrics;
     use manifold_motion::retarget::Proportions;
     let test = "mocap::canonical_proportions_keep_contacts_floor_and_planted_feet";
     let Some(bandai) = bandai(test, |n| n.contains("_001.bvh") || n.contains("_014.bvh")) else { return };
     let daz = shared::shared_dir(test, "data/cmu-daz").unwrap();
+    let xia = shared::shared_dir(test, "data/cmu-xia-sample").unwrap();
     let mut files = bandai;
+    let bandai_files = files.len();
     files.extend(["08_01", "09_01", "13_10", "16_01"].map(|n| daz.join(format!("{n}.bvh"))));
-    let (mut agree, mut labels, mut skate_source, mut skate_body, mut n) = (0usize, 0usize, 0.0f64, 0.0f64, 0.0);
-    for path in &files {
-        let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap();
-        let (a, b) = (clip.features(Quirks::Corrected), clip.features_in(Quirks::Corrected, Proportions::Canonical));
-        assert_eq!(a.frames(), b.frames());
-        let body = clip.canonical.in_proportions(Proportions::Canonical);
-        for j in 2..J {
-            let p = canonical::PARENTS[j].unwrap();
-            let worst = (0..body.frames())
-                .map(|t| ((body.frame(t)[j] - body.frame(t)[p]).length() - canonical::bone_length(j)).abs())
-                .fold(0.0f32, f32::max);
-            assert!(worst < 1e-4, "{}: bone {j} off its canonical length by {worst}", path.display());
-        }
-        for t in 0..a.frames() {
-            for c in layout::CONTACTS {
-                agree += usize::from(a.frame(t)[c] == b.frame(t)[c]);
-                labels += 1;
+    files.extend(["neutral_01_000", "old_13_000"].map(|n| xia.join(format!("{n}.bvh"))));
+    let clips: Vec<Clip> = files.iter().map(|path| Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap()).collect();
+    for proportions in [Proportions::Canonical, Proportions::CanonicalPelvis] {
+        let (mut agree, mut labels, mut skate_source, mut skate_body, mut n) = (0usize, 0usize, 0.0f64, 0.0f64, 0.0);
+        // Each clip's left hip joint from its hips joint, root-local and in cm, averaged over its frames.
+        let mut hip_joint = Vec::new();
+        for (clip, path) in clips.iter().zip(&files) {
+            let (a, b) = (clip.features(Quirks::Corrected), clip.features_in(Quirks::Corrected, proportions));
+            assert_eq!(a.frames(), b.frames());
+            let body = clip.canonical.in_proportions(proportions);
+            for j in 2..J {
+                let p = canonical::PARENTS[j].unwrap();
+                let worst = (0..body.frames())
+                    .map(|t| ((body.frame(t)[j] - body.frame(t)[p]).length() - canonical::bone_length(j)).abs())
+                    .fold(0.0f32, f32::max);
+                // The canonical pelvis made symmetric: its hip bones differ from the skeleton's by 0.02.
+                let within = if matches!(j, joint::LEFT_UP_LEG | joint::RIGHT_UP_LEG) { 0.03 } else { 1e-4 };
+                assert!(
+                    worst < within,
+                    "{} {proportions:?}: bone {j} off its canonical length by {worst}",
+                    path.display()
+                );
             }
-            let floor =
-                layout::CONTACT_JOINTS.iter().map(|&j| b.frame(t)[layout::joint(j).start + 1]).fold(f32::MAX, f32::min);
-            assert!(floor > -0.05, "{} frame {t}: a foot below the floor at {floor}", path.display());
+            for t in 0..a.frames() {
+                for c in layout::CONTACTS {
+                    agree += usize::from(a.frame(t)[c] == b.frame(t)[c]);
+                    labels += 1;
+                }
+                let floor = layout::CONTACT_JOINTS
+                    .iter()
+                    .map(|&j| b.frame(t)[layout::joint(j).start + 1])
+                    .fold(f32::MAX, f32::min);
+                assert!(floor > -0.05, "{} frame {t}: a foot below the floor at {floor}", path.display());
+            }
+            let cm = clip.binding.cm_per_unit();
+            skate_source += metrics::foot_skate(&a.data, &a.data) * cm;
+            skate_body += metrics::foot_skate(&b.data, &b.data) * cm;
+            n += 1.0;
+            let at = |t: usize, j: usize| glam::Vec3::from_slice(&b.frame(t)[layout::joint(j)]);
+            let sum: glam::Vec3 = (0..b.frames()).map(|t| at(t, joint::LEFT_UP_LEG) - at(t, joint::HIPS)).sum();
+            hip_joint.push(sum / b.frames() as f32 * cm as f32);
         }
-        let cm = clip.binding.cm_per_unit();
-        skate_source += metrics::foot_skate(&a.data, &a.data) * cm;
-        skate_body += metrics::foot_skate(&b.data, &b.data) * cm;
-        n += 1.0;
+        let share = agree as f64 / labels as f64;
+        eprintln!(
+            "{proportions:?}, {} clips: contact labels agree on {:.1} %; skating {:.3} cm per contact frame as captured, {:.3} in one body",
+            files.len(),
+            100.0 * share,
+            skate_source / n,
+            skate_body / n
+        );
+        assert!(share > 0.95, "{proportions:?}: contact labels agree on {share}");
+        let (skate_source, skate_body) = (skate_source / n, skate_body / n);
+        assert!(skate_body < 1.5 * skate_source + 0.02, "{proportions:?}: skating {skate_body} against {skate_source}");
+        // The Bandai rig's hip joints against the CMU rig's (the Xia clips): 7.6 cm higher and 6 cm
+        // wider in one body by lengths alone (9.7 cm apart), 2.2 cm apart with the canonical pelvis:
+        // what is left is how each rig's spine joint tilts the pelvis's frame, and the performers'.
+        let mean = |v: &[glam::Vec3]| v.iter().copied().sum::<glam::Vec3>() / v.len() as f32;
+        let gap = (mean(&hip_joint[..bandai_files]) - mean(&hip_joint[files.len() - 2..])).length();
+        eprintln!(
+            "{proportions:?}: the left hip joint from the hips, Bandai-Namco's against the CMU rig's: {gap:.2} cm apart"
+        );
+        match proportions {
+            Proportions::CanonicalPelvis => assert!(gap < 3.0, "{proportions:?}: hip joints {gap} cm apart"),
+            _ => assert!(gap > 5.0, "{proportions:?}: hip joints {gap} cm apart"),
+        }
     }
-    let share = agree as f64 / labels as f64;
-    eprintln!(
-        "{} clips: contact labels agree on {:.1} %; skating {:.3} cm per contact frame as captured, {:.3} in one body",
-        files.len(),
-        100.0 * share,
-        skate_source / n,
-        skate_body / n
-    );
-    assert!(share > 0.95, "contact labels agree on {share}");
-    assert!(skate_body / n < 1.5 * skate_source / n + 0.02, "skating {} against {}", skate_body / n, skate_source / n);
 }
 
 /// `hold_out` leaves every file whose name contains it out of training (a style left out), beside the

@@ -212,6 +212,26 @@ fn a_run_refuses_to_resume_on_data_of_another_body() {
         subset(&dataset::synthetic(&PrepareOptions { proportions: Proportions::Source, ..Default::default() }), 4, 1);
     let error = Trainer::<Autoencoder>::resume(gpu, &other, &checkpoint, path, 2).err().unwrap().to_string();
     assert!(error.contains("run.safetensors") && error.contains("--proportions canonical"), "{error}");
+    let pelvis = subset(
+        &dataset::synthetic(&PrepareOptions { proportions: Proportions::CanonicalPelvis, ..Default::default() }),
+        4,
+        1,
+    );
+    assert_eq!(pelvis.proportions, "canonical-pelvis");
+    let error = Trainer::<Autoencoder>::resume(gpu, &pelvis, &checkpoint, path, 2).err().unwrap().to_string();
+    assert!(
+        error.contains("this dataset has canonical-pelvis") && error.contains("--proportions canonical"),
+        "{error}"
+    );
+    // A body this version does not know is refused when the model is opened, not read as another.
+    let dir = std::env::temp_dir().join(format!("manifold-trainer-{}-body", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let unknown = dir.join("unknown-body.safetensors");
+    let mut newer = checkpoint.clone();
+    newer.meta.insert("proportions".into(), "canonical-hands".into());
+    newer.write(&unknown).unwrap();
+    let error = manifold_model::manifold::Manifold::load(gpu, &unknown).err().unwrap().to_string();
+    assert!(error.contains("unknown-body.safetensors") && error.contains("\"canonical-hands\""), "{error}");
     let mut old = checkpoint.clone();
     old.meta.remove("proportions");
     let error = Trainer::<Autoencoder>::resume(gpu, &data, &old, path, 2).err().unwrap().to_string();

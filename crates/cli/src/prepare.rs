@@ -36,7 +36,9 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = QuirksArg::Corrected)]
     quirks: QuirksArg,
     /// Whose body the features are in: `canonical` (every bone at the canonical length along its
-    /// own direction, so every clip is one body) or `source` (each performer's own proportions).
+    /// own direction, so every clip is one body), `canonical-pelvis` (the same, and the hips and
+    /// spine joints placed on the hip joints as the canonical skeleton places them, whatever the
+    /// rig's convention) or `source` (each performer's own proportions).
     #[arg(long, value_enum, default_value_t = ProportionsArg::Canonical)]
     proportions: ProportionsArg,
     /// Fraction of source files held out for validation.
@@ -73,6 +75,7 @@ pub struct Args {
 pub enum ProportionsArg {
     Canonical,
     Source,
+    CanonicalPelvis,
 }
 
 impl From<ProportionsArg> for Proportions {
@@ -80,6 +83,7 @@ impl From<ProportionsArg> for Proportions {
         match p {
             ProportionsArg::Canonical => Proportions::Canonical,
             ProportionsArg::Source => Proportions::Source,
+            ProportionsArg::CanonicalPelvis => Proportions::CanonicalPelvis,
         }
     }
 }

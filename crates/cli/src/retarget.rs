@@ -31,9 +31,10 @@ pub struct Args {
     /// Also write a filmstrip PNG of the input (top) and the result (bottom).
     #[arg(long)]
     preview: Option<PathBuf>,
-    /// The body the motion goes through: the input's own (`source`), or every bone at the canonical
-    /// length along its own direction (`canonical`, as `prepare` makes datasets). Written back onto
-    /// a skeleton of other proportions, the IK fit per joint is printed.
+    /// The body the motion goes through: the input's own (`source`), every bone at the canonical
+    /// length along its own direction (`canonical`, as `prepare` makes datasets), or that with the
+    /// pelvis in the canonical shape too (`canonical-pelvis`). Written back onto a skeleton of other
+    /// proportions, the IK fit per joint is printed.
     #[arg(long, value_enum, default_value_t = crate::prepare::ProportionsArg::Source)]
     proportions: crate::prepare::ProportionsArg,
 }
@@ -87,7 +88,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         png::write(&[input, output], Filmstrip::default(), path)?;
         println!("  preview   {}", path.display());
     }
-    if proportions == Proportions::Canonical && args.onto != "canonical" {
+    if proportions.is_canonical() && args.onto != "canonical" {
         let fit = clip::ik_fit(&features.data, features.placement, &target, &motion);
         let cm: Vec<String> = manifold_motion::canonical::NAMES
             .iter()

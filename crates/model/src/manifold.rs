@@ -60,6 +60,20 @@ impl Manifold {
             );
             return Err(CheckpointError { path: path.into(), problem }.into());
         }
+        // The conventions its features are read in: a value this version does not know would
+        // otherwise read clips in another body or with other quirks than the model learnt.
+        let known = |key: &str, values: &[&str]| match checkpoint.meta.get(key) {
+            Some(v) if !values.contains(&v.as_str()) => Err(CheckpointError {
+                path: path.into(),
+                problem: format!(
+                    "metadata `{key}` is {v:?}; this version reads {} (a checkpoint from a newer version?)",
+                    values.join(", ")
+                ),
+            }),
+            _ => Ok(()),
+        };
+        known("quirks", &[Quirks::Corrected.name(), Quirks::Original.name()])?;
+        known("proportions", &Proportions::ALL.map(Proportions::name))?;
         let model = Autoencoder::from_checkpoint(gpu, &checkpoint, path)?;
         Ok(Manifold { model, checkpoint })
     }

@@ -516,7 +516,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         && Proportions::parse(p).is_none()
     {
         return Err(fail(format!(
-            "metadata `proportions` is {p:?}; a dataset is in `canonical` or `source` proportions"
+            "metadata `proportions` is {p:?}; a dataset is in `canonical`, `canonical-pelvis` or `source` proportions"
         )));
     }
     // A number that datasets from before it was recorded lack: `default` when absent.

@@ -382,18 +382,32 @@ pub enum Proportions {
     Canonical,
     /// The source's own bone lengths, scaled by its legs (before proportions were recorded).
     Source,
+    /// As [`Proportions::Canonical`], and the pelvis in the canonical skeleton's shape too: the hips
+    /// and spine joints put where the canonical skeleton has them relative to the two hip joints,
+    /// which a rig's maker places by convention (Bandai-Namco's hips joint 4 cm above the hip
+    /// joints, CMU's 12), and the legs moved apart or together to the canonical pelvis width. See
+    /// [`CanonicalMotion::with_canonical_pelvis`].
+    CanonicalPelvis,
 }
 
 impl Proportions {
+    pub const ALL: [Proportions; 3] = [Proportions::Canonical, Proportions::Source, Proportions::CanonicalPelvis];
+
     pub fn name(self) -> &'static str {
         match self {
             Proportions::Canonical => "canonical",
             Proportions::Source => "source",
+            Proportions::CanonicalPelvis => "canonical-pelvis",
         }
     }
 
     pub fn parse(text: &str) -> Option<Proportions> {
-        [Proportions::Canonical, Proportions::Source].into_iter().find(|p| p.name() == text)
+        Proportions::ALL.into_iter().find(|p| p.name() == text)
+    }
+
+    /// Whether every bone takes the canonical length (all but `source`).
+    pub fn is_canonical(self) -> bool {
+        self != Proportions::Source
     }
 }
 
@@ -421,7 +435,58 @@ impl CanonicalMotion {
         match proportions {
             Proportions::Source => self.clone(),
             Proportions::Canonical => self.with_bone_lengths(&std::array::from_fn(canonical::bone_length)),
+            Proportions::CanonicalPelvis => {
+                self.with_bone_lengths(&std::array::from_fn(canonical::bone_length)).with_canonical_pelvis()
+            }
         }
+    }
+
+    /// The pelvis in the canonical skeleton's shape. In each frame the pelvis's frame is taken from
+    /// the pose (left along the line between the hip joints, up toward the spine joint square to
+    /// it), and in it the hips joint and the spine joint are put where the canonical skeleton has
+    /// them relative to the hip joints' midpoint, and the hip joints at the canonical pelvis width
+    /// about that midpoint (the canonical left and right made mirror images). The upper body moves
+    /// with the spine joint, each leg with its hip joint; nothing turns. So the feet move only
+    /// sideways, by half the change of width, and not at all up or down: the floor survives, and a
+    /// foot planted while the pelvis faces one way stays planted (it slides only as the pelvis
+    /// turns under it, by the width change times the turn).
+    pub fn with_canonical_pelvis(&self) -> CanonicalMotion {
+        let offset = |j: usize| Vec3::from(canonical::OFFSETS[j]);
+        let (l, r) = (offset(joint::LEFT_UP_LEG), offset(joint::RIGHT_UP_LEG));
+        // The canonical pelvis in its own frame (x left, y up, z forward), symmetric, about the hip
+        // joints' midpoint: the hips joint, the spine joint and the left hip joint.
+        let half = Vec3::new((l.x - r.x) * 0.5, (l.y + r.y) * 0.5, (l.z + r.z) * 0.5);
+        let mid = Vec3::new(0.0, half.y, half.z);
+        let hips_c = -mid;
+        let spine_c = offset(joint::SPINE) - mid;
+        let width_c = half.x;
+        let lower = |j: usize, leg: usize| j == leg || ancestors(j).any(|a| a == leg);
+        let upper = |j: usize| j == joint::SPINE || ancestors(j).any(|a| a == joint::SPINE);
+        let mut positions = self.positions.clone();
+        for frame in positions.chunks_exact_mut(JOINTS) {
+            let (left_hip, right_hip) = (frame[joint::LEFT_UP_LEG], frame[joint::RIGHT_UP_LEG]);
+            let middle = (left_hip + right_hip) * 0.5;
+            let left = (left_hip - right_hip).normalize_or(Vec3::X);
+            let rise = frame[joint::SPINE] - middle;
+            let up = (rise - left * rise.dot(left)).normalize_or(Vec3::Y);
+            let pelvis = Mat3::from_cols(left, up, left.cross(up));
+            let hips = middle + pelvis * hips_c;
+            let spine = middle + pelvis * spine_c;
+            let moves = [
+                (joint::LEFT_UP_LEG, middle + pelvis * Vec3::new(width_c, 0.0, 0.0) - left_hip),
+                (joint::RIGHT_UP_LEG, middle - pelvis * Vec3::new(width_c, 0.0, 0.0) - right_hip),
+            ];
+            let spine_move = spine - frame[joint::SPINE];
+            for (j, at) in frame.iter_mut().enumerate().skip(2) {
+                if upper(j) {
+                    *at += spine_move;
+                } else if let Some((_, d)) = moves.iter().find(|(leg, _)| lower(j, *leg)) {
+                    *at += *d;
+                }
+            }
+            frame[joint::HIPS] = hips;
+        }
+        CanonicalMotion { positions, frame_time: self.frame_time }
     }
 
     /// Each bone from the hips out along its own direction at `lengths[j]` (canonical units, indexed
@@ -501,6 +566,11 @@ impl CanonicalMotion {
         }
         CanonicalMotion { positions, frame_time: self.frame_time }
     }
+}
+
+/// The canonical ancestors of joint `j`, nearest first.
+fn ancestors(j: usize) -> impl Iterator<Item = usize> {
+    std::iter::successors(canonical::PARENTS[j], |&p| canonical::PARENTS[p])
 }
 
 /// The arm joints, shoulders to finger tips, each after its parent.
