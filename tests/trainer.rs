@@ -232,6 +232,11 @@ fn a_run_refuses_to_resume_on_data_of_another_body() {
     newer.write(&unknown).unwrap();
     let error = manifold_model::manifold::Manifold::load(gpu, &unknown).err().unwrap().to_string();
     assert!(error.contains("unknown-body.safetensors") && error.contains("\"canonical-hands\""), "{error}");
+    let mut newer = checkpoint.clone();
+    newer.meta.insert("quirks".into(), "future".into());
+    newer.write(&unknown).unwrap();
+    let error = manifold_model::manifold::Manifold::load(gpu, &unknown).err().unwrap().to_string();
+    assert!(error.contains("unknown-body.safetensors") && error.contains("`quirks` is \"future\""), "{error}");
     let mut old = checkpoint.clone();
     old.meta.remove("proportions");
     let error = Trainer::<Autoencoder>::resume(gpu, &data, &old, path, 2).err().unwrap().to_string();

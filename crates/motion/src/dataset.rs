@@ -515,9 +515,8 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
     if let Some(p) = meta.get("proportions")
         && Proportions::parse(p).is_none()
     {
-        return Err(fail(format!(
-            "metadata `proportions` is {p:?}; a dataset is in `canonical`, `canonical-pelvis` or `source` proportions"
-        )));
+        let known: Vec<String> = Proportions::ALL.iter().map(|p| format!("`{}`", p.name())).collect();
+        return Err(fail(format!("metadata `proportions` is {p:?}; a dataset is in {} proportions", known.join(", "))));
     }
     // A number that datasets from before it was recorded lack: `default` when absent.
     let optional = |key: &str, default: f32, valid: fn(f32) -> bool, what: &str| match meta.get(key) {

@@ -460,8 +460,10 @@ impl CanonicalMotion {
         let hips_c = -mid;
         let spine_c = offset(joint::SPINE) - mid;
         let width_c = half.x;
-        let lower = |j: usize, leg: usize| j == leg || ancestors(j).any(|a| a == leg);
-        let upper = |j: usize| j == joint::SPINE || ancestors(j).any(|a| a == joint::SPINE);
+        // Which of the three moves each joint takes: the spine's, or a leg's (its hip joint's).
+        let groups = [joint::SPINE, joint::LEFT_UP_LEG, joint::RIGHT_UP_LEG];
+        let group: [Option<usize>; JOINTS] =
+            std::array::from_fn(|j| groups.iter().position(|&g| j == g || ancestors(j).any(|a| a == g)));
         let mut positions = self.positions.clone();
         for frame in positions.chunks_exact_mut(JOINTS) {
             let (left_hip, right_hip) = (frame[joint::LEFT_UP_LEG], frame[joint::RIGHT_UP_LEG]);
@@ -472,16 +474,11 @@ impl CanonicalMotion {
             let pelvis = Mat3::from_cols(left, up, left.cross(up));
             let hips = middle + pelvis * hips_c;
             let spine = middle + pelvis * spine_c;
-            let moves = [
-                (joint::LEFT_UP_LEG, middle + pelvis * Vec3::new(width_c, 0.0, 0.0) - left_hip),
-                (joint::RIGHT_UP_LEG, middle - pelvis * Vec3::new(width_c, 0.0, 0.0) - right_hip),
-            ];
-            let spine_move = spine - frame[joint::SPINE];
-            for (j, at) in frame.iter_mut().enumerate().skip(2) {
-                if upper(j) {
-                    *at += spine_move;
-                } else if let Some((_, d)) = moves.iter().find(|(leg, _)| lower(j, *leg)) {
-                    *at += *d;
+            let across = pelvis * Vec3::new(width_c, 0.0, 0.0);
+            let moves = [spine - frame[joint::SPINE], middle + across - left_hip, middle - across - right_hip];
+            for (at, g) in frame.iter_mut().zip(group) {
+                if let Some(g) = g {
+                    *at += moves[g];
                 }
             }
             frame[joint::HIPS] = hips;
