@@ -345,8 +345,7 @@ fn arm_mixing_moves_the_arms_alone_in_the_torso_and_only_in_training_windows() {
 
     let motion = synth::walk(Gait::walk(11.0, 0.3)).motion;
     let run = synth::walk(Gait::walk(14.0, -0.5)).motion;
-    let donor =
-        CanonicalMotion { positions: run.positions[40 * JOINTS..45 * JOINTS].to_vec(), frame_time: run.frame_time };
+    let donor = CanonicalMotion::new(run.positions[40 * JOINTS..45 * JOINTS].to_vec(), run.frame_time);
     let mixed = motion.with_arms_of(&donor, 2);
     assert_eq!(mixed.frames(), motion.frames());
     let mut moved = 0.0f32;
@@ -366,7 +365,7 @@ fn arm_mixing_moves_the_arms_alone_in_the_torso_and_only_in_training_windows() {
         }
     }
     assert!(moved > 1.0, "the arms barely changed ({moved} units at most)");
-    assert_eq!(motion.with_arms_of(&CanonicalMotion { positions: Vec::new(), frame_time: 0.1 }, 0), motion);
+    assert_eq!(motion.with_arms_of(&CanonicalMotion::new(Vec::new(), 0.1), 0), motion);
 
     // Drawn with the probability asked for, never the clip itself, and seeded.
     assert!((0..200).all(|seed| arm_donor(0.0, seed, Some(0), 9).is_none()));
@@ -423,4 +422,31 @@ fn root_motion_errors_measure_the_velocity_and_turning_offsets() {
     assert!((e.root_velocity - 0.05).abs() < 1e-6, "root velocity error {}", e.root_velocity);
     assert!((e.yaw_velocity - 0.002).abs() < 1e-6, "turning error {}", e.yaw_velocity);
     assert!(e.mpjpe < 1e-6 && e.mpjpe_world > 1.0, "local {} world {}", e.mpjpe, e.mpjpe_world);
+}
+
+/// Turning the toes about the ankles raises a standing foot's toe at its own length, turning back
+/// undoes it, and a foot in line with its shin, which gives no plane to turn in, is left alone.
+#[test]
+fn turned_toes_rise_keep_their_length_and_turn_back() {
+    use glam::Vec3;
+    use manifold_motion::retarget::turn_toes;
+    let mut frame = vec![Vec3::ZERO; JOINTS];
+    // The left foot falls 30° from the ankle under a straight shin; the right points down the shin.
+    let foot = |pitch: f32| 2.0 * Vec3::new(0.0, -pitch.to_radians().sin(), pitch.to_radians().cos());
+    frame[joint::LEFT_LEG] = Vec3::new(1.0, 5.0, 0.0);
+    frame[joint::LEFT_FOOT] = Vec3::new(1.0, 1.0, 0.0);
+    frame[joint::LEFT_TOE] = frame[joint::LEFT_FOOT] + foot(30.0);
+    frame[joint::RIGHT_LEG] = Vec3::new(-1.0, 5.0, 0.0);
+    frame[joint::RIGHT_FOOT] = Vec3::new(-1.0, 1.0, 0.0);
+    frame[joint::RIGHT_TOE] = Vec3::new(-1.0, -1.0, 0.0);
+    let before = frame.clone();
+    turn_toes(&mut frame, 20f32.to_radians());
+    let raised = frame[joint::LEFT_TOE] - frame[joint::LEFT_FOOT];
+    assert!((raised - foot(10.0)).length() < 1e-5, "a 30° foot turned 20° points along {raised}");
+    assert_eq!(frame[joint::RIGHT_TOE], before[joint::RIGHT_TOE]);
+    for j in (0..JOINTS).filter(|&j| j != joint::LEFT_TOE) {
+        assert_eq!(frame[j], before[j], "joint {j} moved");
+    }
+    turn_toes(&mut frame, -20f32.to_radians());
+    assert!((frame[joint::LEFT_TOE] - before[joint::LEFT_TOE]).length() < 1e-5);
 }

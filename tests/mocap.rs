@@ -235,16 +235,16 @@ fn unknown_skeletons_and_incomplete_maps_say_what_is_missing() {
     assert!((clip.binding.scale - 0.1848).abs() < 0.002);
 }
 
-/// Every clip in one body: each bone at the canonical length along its own direction, and with
-/// `canonical-pelvis` the pelvis in the canonical shape too. The feet must keep their contacts, stay
-/// on the floor and not start sliding, on Bandai-Namco and on the other lab's CMU clips (DAZ-named,
-/// mapped automatically, and the Xia clips on the CMU rig). The pelvis's shape is each rig's own in
-/// the first, and one shape in the second.
+/// Every clip in one body: each bone at the canonical length along its own direction, with
+/// `canonical-pelvis` the pelvis in the canonical shape too, and with `canonical-pelvis-feet` the
+/// feet as well. The feet must keep their contacts, stay on the floor and not start sliding, on
+/// Bandai-Namco and on the other lab's CMU clips (DAZ-named, mapped automatically, and the Xia clips
+/// on the CMU rig). The pelvis's shape and the feet's are each rig's own until they are made one.
 #[test]
 fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
     use manifold_motion::canonical::{self, JOINTS as J, joint};
     use manifold_motion::metrics;
-    use manifold_motion::retarget::Proportions;
+    use manifold_motion::retarget::{self, Proportions};
     let test = "mocap::canonical_proportions_keep_contacts_floor_and_planted_feet";
     let Some(bandai) = bandai(test, |n| n.contains("_001.bvh") || n.contains("_014.bvh")) else { return };
     let daz = shared::shared_dir(test, "data/cmu-daz").unwrap();
@@ -254,14 +254,35 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
     files.extend(["08_01", "09_01", "13_10", "16_01"].map(|n| daz.join(format!("{n}.bvh"))));
     files.extend(["neutral_01_000", "old_13_000"].map(|n| xia.join(format!("{n}.bvh"))));
     let clips: Vec<Clip> = files.iter().map(|path| Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap()).collect();
-    for proportions in [Proportions::Canonical, Proportions::CanonicalPelvis] {
+    for proportions in [Proportions::Canonical, Proportions::CanonicalPelvis, Proportions::CanonicalPelvisFeet] {
         let (mut agree, mut labels, mut skate_source, mut skate_body, mut n) = (0usize, 0usize, 0.0f64, 0.0f64, 0.0);
         // Each clip's left hip joint from its hips joint, root-local and in cm, averaged over its frames.
         let mut hip_joint = Vec::new();
+        // Each clip's flat feet's pitch in degrees, and its toes' turn.
+        let mut pitch = Vec::new();
         for (clip, path) in clips.iter().zip(&files) {
             let (a, b) = (clip.features(Quirks::Corrected), clip.features_in(Quirks::Corrected, proportions));
             assert_eq!(a.frames(), b.frames());
             let body = clip.canonical.in_proportions(proportions);
+            pitch.push((body.flat_foot_pitch().map(f32::to_degrees), body.toe_turn.to_degrees()));
+            if proportions == Proportions::CanonicalPelvisFeet {
+                // The way back to world space turns the toes back: the pose is the pelvis's alone. (Not
+                // the frame that `extend` adds: it extrapolates the turned toes, 0.01 units apart.)
+                let pelvis = clip.features_in(Quirks::Corrected, Proportions::CanonicalPelvis);
+                let (back, want) = (
+                    features::to_world(&b.data, b.placement, false),
+                    features::to_world(&pelvis.data, pelvis.placement, false),
+                );
+                // The reference joint is on the floor, which has moved under the turned toes.
+                let body_joints = |w: &[glam::Vec3]| w.chunks(J).flat_map(|f| f[1..].to_vec()).collect::<Vec<_>>();
+                let (back, want) = (body_joints(&back), body_joints(&want));
+                let worst = back.iter().zip(&want).map(|(x, y)| (*x - *y).length()).fold(0.0f32, f32::max);
+                assert!(
+                    worst < 1e-3,
+                    "{}: the feet's turn not undone on the way back, {worst} units off",
+                    path.display()
+                );
+            }
             for j in 2..J {
                 let p = canonical::PARENTS[j].unwrap();
                 let worst = (0..body.frames())
@@ -313,8 +334,40 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
         eprintln!(
             "{proportions:?}: the left hip joint from the hips, Bandai-Namco's against the CMU rig's: {gap:.2} cm apart"
         );
+        // A flat foot's pitch, ankle to toe: each rig's and capture's own (Bandai-Namco's 39°, the
+        // CMU rig's 14°), and with the feet in the canonical shape, the canonical rest pose's plus the
+        // lift of a planted foot (14.7°) on all three.
+        let sets = [
+            ("Bandai-Namco", 0..bandai_files),
+            ("cmu-daz", bandai_files..files.len() - 2),
+            ("Xia", files.len() - 2..files.len()),
+        ];
+        let standing = (canonical::foot_pitch() + retarget::FLAT_FOOT_LIFT).to_degrees();
+        let mut means = Vec::new();
+        for (name, range) in sets {
+            let p: Vec<f32> = pitch[range.clone()].iter().filter_map(|p| p.0).collect();
+            let (lo, hi) = p.iter().fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+            let turn: Vec<f32> = pitch[range.clone()].iter().map(|p| p.1).collect();
+            let mean = p.iter().sum::<f32>() / p.len() as f32;
+            eprintln!(
+                "{proportions:?} {name}: flat feet pitched {mean:.1}° ({lo:.1} to {hi:.1}) over {} of {} clips; toes turned {:.1}°",
+                p.len(),
+                turn.len(),
+                turn.iter().sum::<f32>() / turn.len() as f32
+            );
+            means.push(mean);
+        }
+        if proportions == Proportions::CanonicalPelvisFeet {
+            for m in &means {
+                assert!((m - standing).abs() < 1.5, "{proportions:?}: flat feet pitched {means:?}°, not {standing}°");
+            }
+        } else {
+            assert!(means[0] - means[2] > 20.0, "{proportions:?}: flat feet pitched {means:?}°");
+        }
         match proportions {
-            Proportions::CanonicalPelvis => assert!(gap < 3.0, "{proportions:?}: hip joints {gap} cm apart"),
+            Proportions::CanonicalPelvis | Proportions::CanonicalPelvisFeet => {
+                assert!(gap < 3.0, "{proportions:?}: hip joints {gap} cm apart")
+            }
             _ => assert!(gap > 5.0, "{proportions:?}: hip joints {gap} cm apart"),
         }
     }

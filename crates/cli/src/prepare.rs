@@ -38,7 +38,9 @@ pub struct Args {
     /// Whose body the features are in: `canonical` (every bone at the canonical length along its
     /// own direction, so every clip is one body), `canonical-pelvis` (the same, and the hips and
     /// spine joints placed on the hip joints as the canonical skeleton places them, whatever the
-    /// rig's convention) or `source` (each performer's own proportions).
+    /// rig's convention), `canonical-pelvis-feet` (the same, and each clip's toes turned about the
+    /// ankles so that a flat foot is pitched as the canonical skeleton's) or `source` (each
+    /// performer's own proportions).
     #[arg(long, value_enum, default_value_t = ProportionsArg::Canonical)]
     proportions: ProportionsArg,
     /// Fraction of source files held out for validation.
@@ -76,6 +78,7 @@ pub enum ProportionsArg {
     Canonical,
     Source,
     CanonicalPelvis,
+    CanonicalPelvisFeet,
 }
 
 impl From<ProportionsArg> for Proportions {
@@ -84,6 +87,7 @@ impl From<ProportionsArg> for Proportions {
             ProportionsArg::Canonical => Proportions::Canonical,
             ProportionsArg::Source => Proportions::Source,
             ProportionsArg::CanonicalPelvis => Proportions::CanonicalPelvis,
+            ProportionsArg::CanonicalPelvisFeet => Proportions::CanonicalPelvisFeet,
         }
     }
 }

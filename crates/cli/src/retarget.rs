@@ -32,9 +32,11 @@ pub struct Args {
     #[arg(long)]
     preview: Option<PathBuf>,
     /// The body the motion goes through: the input's own (`source`), every bone at the canonical
-    /// length along its own direction (`canonical`, as `prepare` makes datasets), or that with the
-    /// pelvis in the canonical shape too (`canonical-pelvis`). Written back onto a skeleton of other
-    /// proportions, the IK fit per joint is printed.
+    /// length along its own direction (`canonical`, as `prepare` makes datasets), that with the
+    /// pelvis in the canonical shape too (`canonical-pelvis`), or with the pelvis and the feet
+    /// (`canonical-pelvis-feet`: onto the canonical skeleton the feet keep the canonical shape;
+    /// onto a BVH skeleton, the input's). Written back onto a skeleton of other proportions, the IK
+    /// fit per joint is printed.
     #[arg(long, value_enum, default_value_t = crate::prepare::ProportionsArg::Source)]
     proportions: crate::prepare::ProportionsArg,
 }
@@ -46,7 +48,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let choice = SkeletonChoice::parse(&args.skeleton)?;
     let clip = crate::load_clip(&args.input, &choice, args.fps)?;
     let proportions: Proportions = args.proportions.into();
-    let features = clip.features_in(Quirks::Corrected, proportions);
+    let mut features = clip.features_in(Quirks::Corrected, proportions);
+    if args.onto == "canonical" {
+        // In the canonical body the feet stay in its shape, rather than being turned back to the input's.
+        features.placement.toe_turn = 0.0;
+    }
     let (target, unit_cm) = match args.onto.as_str() {
         "canonical" => (Target::canonical(), clip.binding.cm_per_unit()),
         "source" => (Target::of(&clip.source, &clip.binding), clip.binding.map.unit_cm),

@@ -113,6 +113,16 @@ pub fn joint_named(name: &str) -> Result<usize, String> {
         .ok_or_else(|| format!("`{name}` is not a canonical joint; they are {}", NAMES[1..].join(", ")))
 }
 
+/// How far the foot falls from the ankle to the toe in the rest pose, in radians below the
+/// horizontal, the two sides' mean (10.7°): the pitch of a flat foot in the canonical body.
+pub fn foot_pitch() -> f32 {
+    let pitch = |j: usize| {
+        let foot = Vec3::from(OFFSETS[j]);
+        (-foot.y).atan2(foot.x.hypot(foot.z))
+    };
+    0.5 * (pitch(joint::LEFT_TOE) + pitch(joint::RIGHT_TOE))
+}
+
 /// Bone length of a canonical joint to its parent.
 pub fn bone_length(joint: usize) -> f32 {
     Vec3::from(OFFSETS[joint]).length()

@@ -39,6 +39,9 @@ pub struct Placement {
     pub heading: f32,
     /// The reference joint's position in the first frame.
     pub origin: Vec3,
+    /// Radians the toes were turned about the ankles to give the feet the canonical shape
+    /// ([`CanonicalMotion::with_canonical_feet`]); [`to_world`] turns them back.
+    pub toe_turn: f32,
 }
 
 /// A clip's features: (frames, CHANNELS), frame-major.
@@ -81,9 +84,7 @@ pub fn extract(motion: &CanonicalMotion, quirks: Quirks) -> Features {
     let mut contacts = vec![[0.0f32; 4]; frames.saturating_sub(1)];
     for (f, c) in contacts.iter_mut().enumerate() {
         for (k, &j) in layout::CONTACT_JOINTS.iter().enumerate() {
-            let (now, next) = (p[f * JOINTS + j], p[(f + 1) * JOINTS + j]);
-            let slow = (next - now).length_squared() < layout::CONTACT_SPEED2;
-            c[k] = f32::from(u8::from(slow && now.y < layout::CONTACT_HEIGHTS[k]));
+            c[k] = f32::from(u8::from(in_contact(k, p[f * JOINTS + j], p[(f + 1) * JOINTS + j])));
         }
     }
 
@@ -128,11 +129,18 @@ pub fn extract(motion: &CanonicalMotion, quirks: Quirks) -> Features {
         data.extend([local.x, local.z, wrap_angle(heading[f] - heading[f + 1])]);
         data.extend(contacts[f]);
     }
-    let placement = Placement { floor, heading: heading[0], origin: reference[0] };
+    let placement = Placement { floor, heading: heading[0], origin: reference[0], toe_turn: motion.toe_turn };
     Features { data, frame_time: motion.frame_time, placement }
 }
 
-fn floor_height(p: &[Vec3], frames: usize, quirks: Quirks) -> f32 {
+/// Whether contact `k` of [`layout::CONTACT_JOINTS`] holds between two frames, given its joint's
+/// position above the floor in each: slow and low (spec §1.3 step 6).
+pub(crate) fn in_contact(k: usize, now: Vec3, next: Vec3) -> bool {
+    (next - now).length_squared() < layout::CONTACT_SPEED2 && now.y < layout::CONTACT_HEIGHTS[k]
+}
+
+/// The floor's height under (frames, JOINTS) positions.
+pub(crate) fn floor_height(p: &[Vec3], frames: usize, quirks: Quirks) -> f32 {
     match quirks {
         Quirks::Corrected => {
             let feet = layout::CONTACT_JOINTS;
@@ -176,7 +184,7 @@ fn wrap_angle(a: f32) -> f32 {
 }
 
 /// World-space joint positions of features, (frames, JOINTS): the root velocities integrated from the
-/// identity (spec "Back to world space"), then `placement` applied. With `extend`, one more frame is
+/// identity (spec "Back to world space"), then `placement` applied, the toes' turn included. With `extend`, one more frame is
 /// added after the last, restoring the frame that the features' look-ahead drops so that a clip keeps
 /// its length: its root moved by the last root velocity, its pose extrapolated linearly from the last
 /// two.
@@ -206,6 +214,9 @@ pub fn to_world(data: &[f32], placement: Placement, extend: bool) -> Vec<Vec3> {
         let v = &frame[layout::ROOT_VELOCITY];
         rotation = (Quat::from_rotation_y(-frame[layout::ROOT_YAW]) * rotation).normalize();
         translation += rotation * Vec3::new(v[0], 0.0, v[1]);
+    }
+    if placement.toe_turn != 0.0 {
+        crate::retarget::turn_toes(&mut out, -placement.toe_turn);
     }
     out
 }

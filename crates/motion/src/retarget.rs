@@ -14,6 +14,8 @@ use serde::Deserialize;
 use crate::automap::{self, Found};
 use crate::canonical::{self, JOINTS, NAMES, joint};
 use crate::error::{Error, Result};
+use crate::features::Quirks;
+use crate::layout;
 use crate::skeleton::{Motion, Pose, Skeleton, forward_kinematics};
 
 /// Where a canonical joint comes from.
@@ -388,16 +390,24 @@ pub enum Proportions {
     /// joints, CMU's 12), and the legs moved apart or together to the canonical pelvis width. See
     /// [`CanonicalMotion::with_canonical_pelvis`].
     CanonicalPelvis,
+    /// As [`Proportions::CanonicalPelvis`], and the feet in the canonical shape too: each clip's toes
+    /// turned about the ankles so that a flat foot is pitched as the canonical skeleton's is. Where
+    /// a rig puts its ankle and toe joints is its maker's choice: with the foot flat on the floor,
+    /// Bandai-Namco's foot falls 40° from the ankle to the toe, DAZ's 25°, CMU's 15°. See
+    /// [`CanonicalMotion::with_canonical_feet`].
+    CanonicalPelvisFeet,
 }
 
 impl Proportions {
-    pub const ALL: [Proportions; 3] = [Proportions::Canonical, Proportions::Source, Proportions::CanonicalPelvis];
+    pub const ALL: [Proportions; 4] =
+        [Proportions::Canonical, Proportions::Source, Proportions::CanonicalPelvis, Proportions::CanonicalPelvisFeet];
 
     pub fn name(self) -> &'static str {
         match self {
             Proportions::Canonical => "canonical",
             Proportions::Source => "source",
             Proportions::CanonicalPelvis => "canonical-pelvis",
+            Proportions::CanonicalPelvisFeet => "canonical-pelvis-feet",
         }
     }
 
@@ -417,15 +427,31 @@ pub struct CanonicalMotion {
     /// (frames, JOINTS); joint 0, the reference joint, is filled in by the features.
     pub positions: Vec<Vec3>,
     pub frame_time: f64,
+    /// Radians the toes have been turned about the ankles ([`CanonicalMotion::with_canonical_feet`]):
+    /// the features record it, and their way back to world space turns the toes back.
+    pub toe_turn: f32,
+    /// The feet's pitch in the rest pose of the rig the motion was read from, when that pose stands
+    /// (radians below the horizontal, ankle to toe): where its maker put the ankle and toe joints.
+    pub rest_foot_pitch: Option<f32>,
 }
 
 impl CanonicalMotion {
+    /// Motion at `positions`, (frames, JOINTS), from no rig: its toes unturned.
+    pub fn new(positions: Vec<Vec3>, frame_time: f64) -> CanonicalMotion {
+        CanonicalMotion { positions, frame_time, toe_turn: 0.0, rest_foot_pitch: None }
+    }
+
     pub fn frames(&self) -> usize {
         self.positions.len() / JOINTS
     }
 
     pub fn frame(&self, f: usize) -> &[Vec3] {
         &self.positions[f * JOINTS..(f + 1) * JOINTS]
+    }
+
+    /// Motion at this one's rate and with its toes' turn, at `positions`.
+    fn with_positions(&self, positions: Vec<Vec3>) -> CanonicalMotion {
+        CanonicalMotion { positions, ..*self }
     }
 
     /// The motion in `proportions`: with [`Proportions::Canonical`], each bone, from the hips out,
@@ -438,6 +464,10 @@ impl CanonicalMotion {
             Proportions::CanonicalPelvis => {
                 self.with_bone_lengths(&std::array::from_fn(canonical::bone_length)).with_canonical_pelvis()
             }
+            Proportions::CanonicalPelvisFeet => self
+                .with_bone_lengths(&std::array::from_fn(canonical::bone_length))
+                .with_canonical_pelvis()
+                .with_canonical_feet(),
         }
     }
 
@@ -483,7 +513,55 @@ impl CanonicalMotion {
             }
             frame[joint::HIPS] = hips;
         }
-        CanonicalMotion { positions, frame_time: self.frame_time }
+        self.with_positions(positions)
+    }
+
+    /// The feet in the canonical skeleton's shape: the toes turned about the ankles, by one angle for
+    /// the whole clip, from the pitch of its standing foot to the canonical skeleton's
+    /// ([`canonical::foot_pitch`]). The clip's is the median pitch of its flat feet
+    /// ([`CanonicalMotion::flat_foot_pitch`]) less [`FLAT_FOOT_LIFT`]: it is the rig's convention and
+    /// each capture's solve of it, which vary together (14° to 38° over the CMU subjects of
+    /// cmu-daz, on one DAZ skeleton). A clip with too few flat feet, such as a short run, takes the
+    /// rig's rest pose when that stands ([`CanonicalMotion::rest_foot_pitch`]); with neither it is
+    /// left as it is. The ankles, and so the legs and everything above them, stay where they are;
+    /// the features then find the floor under the turned toes. The turn is added to
+    /// [`CanonicalMotion::toe_turn`].
+    pub fn with_canonical_feet(&self) -> CanonicalMotion {
+        let standing = match (self.flat_foot_pitch(), self.rest_foot_pitch) {
+            (Some(flat), _) => flat - FLAT_FOOT_LIFT,
+            (None, Some(rest)) => rest,
+            (None, None) => return self.clone(),
+        };
+        let turn = standing - canonical::foot_pitch();
+        let mut out = self.clone();
+        turn_toes(&mut out.positions, turn);
+        out.toe_turn += turn;
+        out
+    }
+
+    /// The median pitch, in radians below the horizontal from the ankle to the toe, of every foot in
+    /// every frame where its heel and its toe are both in contact by the features' rule (low over the
+    /// clip's floor, and slow); `None` when fewer than [`MIN_FLAT_FEET`] such feet are found.
+    pub fn flat_foot_pitch(&self) -> Option<f32> {
+        let floor = Vec3::Y * crate::features::floor_height(&self.positions, self.frames(), Quirks::Corrected);
+        let mut pitches = Vec::new();
+        for f in 1..self.frames() {
+            let (now, next) = (self.frame(f - 1), self.frame(f));
+            for [heel, toe] in [[0, 1], [2, 3]] {
+                let contact = |k: usize| {
+                    let j = layout::CONTACT_JOINTS[k];
+                    crate::features::in_contact(k, now[j] - floor, next[j] - floor)
+                };
+                if contact(heel) && contact(toe) {
+                    pitches.push(pitch(now[layout::CONTACT_JOINTS[toe]] - now[layout::CONTACT_JOINTS[heel]]));
+                }
+            }
+        }
+        if pitches.len() < MIN_FLAT_FEET {
+            return None;
+        }
+        let middle = pitches.len() / 2;
+        Some(*pitches.select_nth_unstable_by(middle, f32::total_cmp).1)
     }
 
     /// Each bone from the hips out along its own direction at `lengths[j]` (canonical units, indexed
@@ -503,7 +581,7 @@ impl CanonicalMotion {
                 positions.push(base + direction * lengths[j]);
             }
         }
-        CanonicalMotion { positions, frame_time: self.frame_time }
+        self.with_positions(positions)
     }
 
     /// The motion with `rates[f]` radians more turning about +Y between frames f and f + 1, and
@@ -529,7 +607,7 @@ impl CanonicalMotion {
             let turn = Quat::from_rotation_y(yaw);
             positions.extend(self.frame(f).iter().map(|&p| root + turn * (p - hips)));
         }
-        CanonicalMotion { positions, frame_time: self.frame_time }
+        self.with_positions(positions)
     }
 
     /// The motion with the arms of `donor`: in each frame the arm bones, from the shoulders to the
@@ -551,7 +629,7 @@ impl CanonicalMotion {
                 out[j] = out[p] + turn * (theirs[j] - theirs[p]);
             }
         }
-        CanonicalMotion { positions, frame_time: self.frame_time }
+        self.with_positions(positions)
     }
 
     /// Left and right swapped and X negated: the motion seen in a mirror.
@@ -561,7 +639,33 @@ impl CanonicalMotion {
             let frame = self.frame(f);
             positions.extend(canonical::MIRROR.iter().map(|&m| frame[m] * Vec3::new(-1.0, 1.0, 1.0)));
         }
-        CanonicalMotion { positions, frame_time: self.frame_time }
+        self.with_positions(positions)
+    }
+}
+
+/// Flat feet (one foot in one frame) that [`CanonicalMotion::flat_foot_pitch`] needs.
+pub const MIN_FLAT_FEET: usize = 10;
+
+/// How much more a foot that the contact rule counts as flat is pitched than the rig's foot at rest:
+/// 3.5° on the CMU rig (the two Xia clips' mean against its rest pose) and 4.8° on the DAZ rig (the
+/// median of 32 cmu-daz clips), the two rigs here whose rest poses stand. Some of a planted foot's frames are
+/// the heel lifting, and a walker's weight is over the ball.
+pub const FLAT_FOOT_LIFT: f32 = 4.0 * std::f32::consts::PI / 180.0;
+
+/// Each frame's toes, in (frames, JOINTS) positions, turned by `angle` radians about their ankles in
+/// the plane of knee, ankle and toe: a positive angle opens the foot away from the shin, raising
+/// the toe of a foot that stands on the floor. Turning by the opposite angle undoes it. A foot in
+/// line with its shin, which has no such plane, is left as it is.
+pub fn turn_toes(positions: &mut [Vec3], angle: f32) {
+    for frame in positions.chunks_exact_mut(JOINTS) {
+        for (knee, ankle, toe) in LEGS {
+            let (shin, foot) = (frame[ankle] - frame[knee], frame[toe] - frame[ankle]);
+            let axis = shin.cross(foot);
+            // Under a thousandth of a radian from the shin's line, the plane is noise.
+            if axis.length() > 1e-3 * shin.length() * foot.length() {
+                frame[toe] = frame[ankle] + Quat::from_axis_angle(axis.normalize(), angle) * foot;
+            }
+        }
     }
 }
 
@@ -651,6 +755,13 @@ fn unit(seed: u64, key: u64) -> f32 {
 
 /// The source motion's canonical joint positions.
 pub fn to_canonical(motion: &Motion, binding: &Binding) -> CanonicalMotion {
+    let positions = canonical_positions(motion, binding);
+    let rest_foot_pitch = rest_foot_pitch(&motion.skeleton, binding);
+    CanonicalMotion { positions, frame_time: motion.frame_time, toe_turn: 0.0, rest_foot_pitch }
+}
+
+/// Every frame's canonical joint positions, (frames, JOINTS).
+fn canonical_positions(motion: &Motion, binding: &Binding) -> Vec<Vec3> {
     let up = binding.map.up.to_y_up();
     let mut pose = Pose::default();
     let mut positions = Vec::with_capacity(motion.frames() * JOINTS);
@@ -670,8 +781,33 @@ pub fn to_canonical(motion: &Motion, binding: &Binding) -> CanonicalMotion {
         }
         derive_missing(&mut positions[start..], binding);
     }
-    CanonicalMotion { positions, frame_time: motion.frame_time }
+    positions
 }
+
+/// The feet's pitch in the rig's rest pose (radians below the horizontal from the ankle to the toe,
+/// the two sides' mean) when that pose stands: both shins within 30° of straight down. A rest pose
+/// that says nothing of the legs gives `None` (Bandai-Namco's lays every bone along one axis).
+fn rest_foot_pitch(skeleton: &Skeleton, binding: &Binding) -> Option<f32> {
+    let rest = canonical_positions(&Motion::rest(skeleton.clone(), 1, 1.0), binding);
+    let mut sum = 0.0;
+    for (knee, ankle, toe) in LEGS {
+        let (shin, foot) = (rest[ankle] - rest[knee], rest[toe] - rest[ankle]);
+        if shin.try_normalize()?.y > -(30f32.to_radians().cos()) || foot.length() == 0.0 {
+            return None;
+        }
+        sum += pitch(foot);
+    }
+    Some(0.5 * sum)
+}
+
+/// How far `foot` (ankle to toe) falls below the horizontal, in radians.
+fn pitch(foot: Vec3) -> f32 {
+    (-foot.y).atan2(foot.x.hypot(foot.z))
+}
+
+/// Each leg's knee, ankle and toe.
+const LEGS: [(usize, usize, usize); 2] =
+    [(joint::LEFT_LEG, joint::LEFT_FOOT, joint::LEFT_TOE), (joint::RIGHT_LEG, joint::RIGHT_FOOT, joint::RIGHT_TOE)];
 
 fn derive_missing(frame: &mut [Vec3], binding: &Binding) {
     for (j, source) in binding.map.sources.iter().enumerate() {

@@ -114,7 +114,7 @@ pub fn walk(gait: Gait) -> Synthetic {
         positions.extend_from_slice(&p);
         contacts.push(planted);
     }
-    Synthetic { motion: CanonicalMotion { positions, frame_time: 1.0 / g.fps }, contacts }
+    Synthetic { motion: CanonicalMotion::new(positions, 1.0 / g.fps), contacts }
 }
 
 /// The ankle position and foot heading of one foot at time `t`, and whether it is planted. Foot
