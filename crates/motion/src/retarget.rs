@@ -392,8 +392,9 @@ pub enum Proportions {
     CanonicalPelvis,
     /// As [`Proportions::CanonicalPelvis`], and the feet in the canonical shape too: each clip's toes
     /// turned about the ankles so that a flat foot is pitched as the canonical skeleton's is. Where
-    /// a rig puts its ankle and toe joints is its maker's choice: with the foot flat on the floor,
-    /// Bandai-Namco's foot falls 40° from the ankle to the toe, DAZ's 25°, CMU's 15°. See
+    /// a rig puts its ankle and toe joints is its maker's choice, and each capture's solve onto it:
+    /// with the foot flat on the floor it falls from the ankle to the toe by 39° on Bandai-Namco's
+    /// rig, 14° on CMU's, and 14–38° over the CMU subjects of cmu-daz on its one DAZ skeleton. See
     /// [`CanonicalMotion::with_canonical_feet`].
     CanonicalPelvisFeet,
 }
@@ -646,10 +647,10 @@ impl CanonicalMotion {
 /// Flat feet (one foot in one frame) that [`CanonicalMotion::flat_foot_pitch`] needs.
 pub const MIN_FLAT_FEET: usize = 10;
 
-/// How much more a foot that the contact rule counts as flat is pitched than the rig's foot at rest:
-/// 3.5° on the CMU rig (the two Xia clips' mean against its rest pose) and 4.8° on the DAZ rig (the
-/// median of 32 cmu-daz clips), the two rigs here whose rest poses stand. Some of a planted foot's frames are
-/// the heel lifting, and a walker's weight is over the ball.
+/// How much more a foot that the contact rule counts as flat is pitched than the rig's foot at
+/// rest: 3.5° on the CMU rig (the two Xia clips' mean against its rest pose) and 4.8° on the DAZ
+/// rig (the median of 32 cmu-daz clips), the two rigs here whose rest poses stand. Some of a
+/// planted foot's frames are the heel lifting, and a walker's weight is over the ball.
 pub const FLAT_FOOT_LIFT: f32 = 4.0 * std::f32::consts::PI / 180.0;
 
 /// Each frame's toes, in (frames, JOINTS) positions, turned by `angle` radians about their ankles in
