@@ -116,11 +116,12 @@ pub fn joint_named(name: &str) -> Result<usize, String> {
 /// How far the foot falls from the ankle to the toe in the rest pose, in radians below the
 /// horizontal, the two sides' mean (10.7°): the pitch of a flat foot in the canonical body.
 pub fn foot_pitch() -> f32 {
-    let pitch = |j: usize| {
-        let foot = Vec3::from(OFFSETS[j]);
-        (-foot.y).atan2(foot.x.hypot(foot.z))
-    };
-    0.5 * (pitch(joint::LEFT_TOE) + pitch(joint::RIGHT_TOE))
+    0.5 * (pitch(Vec3::from(OFFSETS[joint::LEFT_TOE])) + pitch(Vec3::from(OFFSETS[joint::RIGHT_TOE])))
+}
+
+/// How far `foot` (ankle to toe, Y up) falls below the horizontal, in radians.
+pub fn pitch(foot: Vec3) -> f32 {
+    (-foot.y).atan2(foot.x.hypot(foot.z))
 }
 
 /// Bone length of a canonical joint to its parent.

@@ -554,7 +554,8 @@ impl CanonicalMotion {
                     crate::features::in_contact(k, now[j] - floor, next[j] - floor)
                 };
                 if contact(heel) && contact(toe) {
-                    pitches.push(pitch(now[layout::CONTACT_JOINTS[toe]] - now[layout::CONTACT_JOINTS[heel]]));
+                    pitches
+                        .push(canonical::pitch(now[layout::CONTACT_JOINTS[toe]] - now[layout::CONTACT_JOINTS[heel]]));
                 }
             }
         }
@@ -796,14 +797,9 @@ fn rest_foot_pitch(skeleton: &Skeleton, binding: &Binding) -> Option<f32> {
         if shin.try_normalize()?.y > -(30f32.to_radians().cos()) || foot.length() == 0.0 {
             return None;
         }
-        sum += pitch(foot);
+        sum += canonical::pitch(foot);
     }
     Some(0.5 * sum)
-}
-
-/// How far `foot` (ankle to toe) falls below the horizontal, in radians.
-fn pitch(foot: Vec3) -> f32 {
-    (-foot.y).atan2(foot.x.hypot(foot.z))
 }
 
 /// Each leg's knee, ankle and toe.
