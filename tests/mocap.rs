@@ -373,6 +373,42 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
     }
 }
 
+/// A result in the canonical body written onto another rig stands on that rig's feet: with
+/// `canonical-pelvis-feet`, a Bandai-Namco walk put onto the Xia clips' CMU rig, read back there,
+/// has the flat feet of the CMU rig's own captures, not Bandai-Namco's.
+#[test]
+fn feet_in_the_canonical_shape_go_onto_another_rig_as_its_own() {
+    use manifold_motion::retarget::Proportions;
+    let test = "mocap::feet_in_the_canonical_shape_go_onto_another_rig_as_its_own";
+    let Some(walk) = bandai(test, |n| n == "dataset-2_walk_normal_001.bvh") else { return };
+    let xia = shared::shared_dir(test, "data/cmu-xia-sample").unwrap().join("neutral_01_000.bvh");
+    let feet = Proportions::CanonicalPelvisFeet;
+    let input = Clip::load(&walk[0], &SkeletonChoice::Auto, 60.0).unwrap();
+    let rig = Clip::load(&xia, &SkeletonChoice::Auto, 60.0).unwrap();
+    let degrees = |motion: &manifold_motion::Motion| {
+        let back = Clip::from_motion(&xia, motion.clone(), &SkeletonChoice::Auto, 60.0).unwrap();
+        back.canonical.flat_foot_pitch().expect("a walk has flat feet").to_degrees()
+    };
+    let own = rig.canonical.flat_foot_pitch().unwrap().to_degrees();
+    let target = Target::of(&rig.source, &rig.binding);
+    let features = input.features_in(Quirks::Corrected, feet);
+    let turn = clip::toe_turn(&rig.source, &rig.binding, feet);
+    let onto = |toe_turn: f32| {
+        let placement = features::Placement { toe_turn, ..features.placement };
+        clip::to_motion(&features.data, features.frame_time, placement, &target).unwrap()
+    };
+    let (theirs, inputs) = (degrees(&onto(turn)), degrees(&onto(features.placement.toe_turn)));
+    let bandai = input.canonical.flat_foot_pitch().unwrap().to_degrees();
+    eprintln!(
+        "flat feet: the CMU rig's captures {own:.1}°, Bandai-Namco's {bandai:.1}°; the walk on the CMU rig {theirs:.1}° \
+         (turned by the rig's {:.1}°), {inputs:.1}° by the input's turn",
+        turn.to_degrees()
+    );
+    assert!((theirs - own).abs() < 3.0, "the walk's flat feet on the CMU rig at {theirs}°, its captures' at {own}°");
+    // The input's turn would give the CMU rig Bandai-Namco's feet.
+    assert!((inputs - own).abs() > 10.0, "by the input's turn {inputs}°, by the rig's {theirs}°");
+}
+
 /// `hold_out` leaves every file whose name contains it out of training (a style left out), beside the
 /// hashed split; the other files keep their hashed split.
 #[test]

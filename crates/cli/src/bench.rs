@@ -316,6 +316,7 @@ fn synth_60s(gpu: &Gpu, args: &Args) -> Result<()> {
         std: vec![1.0; channels],
         cm: 5.644,
         quirks: manifold_motion::features::Quirks::Corrected,
+        proportions: manifold_motion::retarget::Proportions::Source,
         speed_range: None,
         captures_skating_ratio: None,
     };

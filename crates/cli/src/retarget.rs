@@ -34,9 +34,9 @@ pub struct Args {
     /// The body the motion goes through: the input's own (`source`), every bone at the canonical
     /// length along its own direction (`canonical`, as `prepare` makes datasets), that with the
     /// pelvis in the canonical shape too (`canonical-pelvis`), or with the pelvis and the feet
-    /// (`canonical-pelvis-feet`: onto the canonical skeleton the feet keep the canonical shape;
-    /// onto a BVH skeleton, the input's). Written back onto a skeleton of other proportions, the IK
-    /// fit per joint is printed.
+    /// (`canonical-pelvis-feet`: the feet then take the shape of the skeleton written onto, the
+    /// canonical one's, the input's, or that of the --onto file as its own frames stand). Written
+    /// back onto a skeleton of other proportions, the IK fit per joint is printed.
     #[arg(long, value_enum, default_value_t = crate::prepare::ProportionsArg::Source)]
     proportions: crate::prepare::ProportionsArg,
 }
@@ -60,6 +60,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             let path = Path::new(other);
             let motion = bvh::read(path)?;
             let binding = choice.bind(&motion, path)?;
+            // Its feet, not the input's: the toes go back by the turn its own clip takes.
+            features.placement.toe_turn = clip::toe_turn(&motion, &binding, proportions);
             let unit = binding.map.unit_cm;
             (Target::of(&motion, &binding), unit)
         }

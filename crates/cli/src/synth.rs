@@ -17,7 +17,7 @@ use manifold_motion::clip::{self, MODEL_FPS, Target};
 use manifold_motion::features::{self, Placement, Quirks};
 use manifold_motion::layout::CHANNELS;
 use manifold_motion::path::{self, GroundPath, Preset};
-use manifold_motion::retarget::SkeletonChoice;
+use manifold_motion::retarget::{Proportions, SkeletonChoice};
 use manifold_motion::{bvh, canonical, metrics};
 
 #[derive(clap::Args)]
@@ -129,8 +129,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let (before, after) = (&out.before, &out.after);
     // World positions, IK, BVH.
     let clock = Instant::now();
-    let target_skeleton = onto(&args.onto)?;
-    let motion = clip::to_motion(after, 1.0 / MODEL_FPS, trajectory.placement, &target_skeleton)?;
+    let (target_skeleton, toe_turn) = onto(&args.onto, models.proportions)?;
+    let placement = Placement { toe_turn, ..trajectory.placement };
+    let motion = clip::to_motion(after, 1.0 / MODEL_FPS, placement, &target_skeleton)?;
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     let output = clock.elapsed().as_secs_f64();
     let frames = trajectory.frames;
@@ -228,6 +229,13 @@ pub fn load_models(gpu: &Gpu, regressor_path: &Path, footstepper_path: &Path) ->
         },
     };
     let original = checkpoint.meta.get("quirks").is_some_and(|q| q == "original");
+    let proportions = match checkpoint.meta.get("proportions") {
+        None => Proportions::Source,
+        Some(name) => Proportions::parse(name).with_context(|| {
+            let known = Proportions::ALL.map(Proportions::name).join(", ");
+            format!("{}: metadata `proportions` is {name:?}; this version reads {known}", regressor_path.display())
+        })?,
+    };
     Ok(Models {
         regressor,
         stepper,
@@ -237,20 +245,22 @@ pub fn load_models(gpu: &Gpu, regressor_path: &Path, footstepper_path: &Path) ->
         std: checkpoint.std.clone(),
         cm,
         quirks: if original { Quirks::Original } else { Quirks::Corrected },
+        proportions,
         speed_range: speed_range(&checkpoint, cm),
         captures_skating_ratio: checkpoint.meta.get(SKATING_RATIO_KEY).and_then(|v| v.parse().ok()),
     })
 }
 
-/// The skeleton the result goes onto.
-pub fn onto(onto: &str) -> anyhow::Result<Target> {
+/// The skeleton the result goes onto, and the turn that gives it that skeleton's feet when the
+/// networks' body (`proportions`) has the feet in the canonical shape ([`clip::toe_turn`]).
+pub fn onto(onto: &str, proportions: Proportions) -> anyhow::Result<(Target, f32)> {
     Ok(match onto {
-        "canonical" => Target::canonical(),
+        "canonical" => (Target::canonical(), 0.0),
         other => {
             let path = Path::new(other);
             let motion = bvh::read(path)?;
             let binding = SkeletonChoice::Auto.bind(&motion, path)?;
-            Target::of(&motion, &binding)
+            (Target::of(&motion, &binding), clip::toe_turn(&motion, &binding, proportions))
         }
     })
 }

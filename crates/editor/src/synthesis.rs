@@ -10,6 +10,7 @@ use manifold_model::{Footstepper, Regressor};
 use manifold_motion::features::Quirks;
 use manifold_motion::layout::{self, CHANNELS};
 use manifold_motion::path;
+use manifold_motion::retarget::Proportions;
 
 use crate::cost::{self, Cost, Term};
 use crate::decoder::Decoder;
@@ -29,6 +30,8 @@ pub struct Models {
     pub stepper_std: Vec<f32>,
     pub cm: f64,
     pub quirks: Quirks,
+    /// The body the networks were trained in, which results leave by IK.
+    pub proportions: Proportions,
     /// The training data's speeds (5th–95th percentile), m/s.
     pub speed_range: Option<(f64, f64)>,
     /// The training captures' skating ratio, when the checkpoint records it.

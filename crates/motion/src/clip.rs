@@ -64,6 +64,19 @@ impl Clip {
     }
 }
 
+/// The turn `proportions` give the toes of `motion`, read on the rig `binding` maps at the model
+/// rate (radians, [`CanonicalMotion::toe_turn`]). Put in a [`Placement`], the way back to world
+/// space takes feet in the canonical shape to that rig's, so that a result put onto the rig stands
+/// on its feet rather than the canonical ones. A rig of one frame, or one that never stands
+/// flat-footed, is measured by its rest pose when that stands; with neither the turn is zero, as it
+/// is in proportions that leave the feet alone.
+pub fn toe_turn(motion: &Motion, binding: &Binding, proportions: Proportions) -> f32 {
+    if proportions != Proportions::CanonicalPelvisFeet {
+        return 0.0;
+    }
+    to_canonical(&resample(motion, MODEL_FPS), binding).in_proportions(proportions).toe_turn
+}
+
 /// The skeleton a motion goes back onto.
 #[derive(Clone, Debug)]
 pub struct Target {
