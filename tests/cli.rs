@@ -201,6 +201,21 @@ fn retarget_onto_another_file_uses_that_skeleton() {
     let (out, _) = retarget("other", &bandai, cmu.to_str().unwrap(), "60");
     let motion = bvh::read(&out).unwrap();
     assert_eq!(motion.skeleton, bvh::read(&cmu).unwrap().skeleton);
+    // With the feet in the canonical shape, the result stands on the CMU rig's feet, not Bandai-Namco's.
+    let feet = scratch("other-feet").join("out.bvh");
+    let (input, onto, written) = (bandai.to_str().unwrap(), cmu.to_str().unwrap(), feet.to_str().unwrap());
+    let run =
+        manifold(&["retarget", input, "--out", written, "--onto", onto, "--proportions", "canonical-pelvis-feet"]);
+    assert!(run.status.success(), "retarget failed: {}", text(&run.stderr));
+    let pitch = |path: &Path| {
+        let clip = manifold_motion::clip::Clip::load(path, &manifold_motion::retarget::SkeletonChoice::Auto, 60.0);
+        clip.unwrap().canonical.flat_foot_pitch().expect("a walk stands flat-footed").to_degrees()
+    };
+    let (result, rig, input) = (pitch(&feet), pitch(&cmu), pitch(&bandai));
+    assert!(
+        (result - rig).abs() < 3.0,
+        "flat feet at {result}° on the CMU rig, its own clip's {rig}°, the input's {input}°"
+    );
 }
 
 /// Blender imports what we export, and its joint positions are ours (opt-in: `MANIFOLD_BLENDER` is the
