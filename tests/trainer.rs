@@ -201,28 +201,24 @@ fn a_run_refuses_to_resume_on_data_of_another_body() {
     use manifold_motion::retarget::Proportions;
     let gpu = gpu();
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
-    assert_eq!(data.proportions, "canonical");
+    assert_eq!(data.proportions, "canonical-pelvis", "prepare's default body");
     let options = TrainOptions { epochs: 1, batch: 4, lr: 1e-3, seed: 3, ..Default::default() };
     let trainer = Trainer::new(gpu, &data, cae(Seed(3)), options).unwrap();
     let path = std::path::Path::new("run.safetensors");
     let checkpoint = trainer.checkpoint(gpu, &[]).unwrap();
-    assert_eq!(checkpoint.meta["proportions"], "canonical", "the checkpoint records the body");
+    assert_eq!(checkpoint.meta["proportions"], "canonical-pelvis", "the checkpoint records the body");
     assert!(Trainer::<Autoencoder>::resume(gpu, &data, &checkpoint, path, 2).is_ok());
-    let other =
-        subset(&dataset::synthetic(&PrepareOptions { proportions: Proportions::Source, ..Default::default() }), 4, 1);
-    let error = Trainer::<Autoencoder>::resume(gpu, &other, &checkpoint, path, 2).err().unwrap().to_string();
-    assert!(error.contains("run.safetensors") && error.contains("--proportions canonical"), "{error}");
-    let pelvis = subset(
-        &dataset::synthetic(&PrepareOptions { proportions: Proportions::CanonicalPelvis, ..Default::default() }),
-        4,
-        1,
-    );
-    assert_eq!(pelvis.proportions, "canonical-pelvis");
-    let error = Trainer::<Autoencoder>::resume(gpu, &pelvis, &checkpoint, path, 2).err().unwrap().to_string();
-    assert!(
-        error.contains("this dataset has canonical-pelvis") && error.contains("--proportions canonical"),
-        "{error}"
-    );
+    for (body, name) in [(Proportions::Source, "source"), (Proportions::Canonical, "canonical")] {
+        let other = subset(&dataset::synthetic(&PrepareOptions { proportions: body, ..Default::default() }), 4, 1);
+        assert_eq!(other.proportions, name);
+        let error = Trainer::<Autoencoder>::resume(gpu, &other, &checkpoint, path, 2).err().unwrap().to_string();
+        assert!(
+            error.contains("run.safetensors")
+                && error.contains(&format!("this dataset has {name}"))
+                && error.contains("--proportions canonical-pelvis"),
+            "{error}"
+        );
+    }
     // A body this version does not know is refused when the model is opened, not read as another.
     let dir = std::env::temp_dir().join(format!("manifold-trainer-{}-body", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -35,13 +35,13 @@ pub struct Args {
     /// which the released weights were trained on).
     #[arg(long, value_enum, default_value_t = QuirksArg::Corrected)]
     quirks: QuirksArg,
-    /// Whose body the features are in: `canonical` (every bone at the canonical length along its
-    /// own direction, so every clip is one body), `canonical-pelvis` (the same, and the hips and
-    /// spine joints placed on the hip joints as the canonical skeleton places them, whatever the
-    /// rig's convention), `canonical-pelvis-feet` (the same, and each clip's toes turned about the
-    /// ankles so that a flat foot is pitched as the canonical skeleton's) or `source` (each
-    /// performer's own proportions).
-    #[arg(long, value_enum, default_value_t = ProportionsArg::Canonical)]
+    /// Whose body the features are in: `canonical-pelvis` (every bone at the canonical length along
+    /// its own direction, so every clip is one body, and the hips and spine joints placed on the hip
+    /// joints as the canonical skeleton places them, whatever the rig's convention), `canonical`
+    /// (the lengths alone), `canonical-pelvis-feet` (the pelvis's, and each clip's toes turned
+    /// about the ankles so that a flat foot is pitched as the canonical skeleton's) or `source`
+    /// (each performer's own proportions).
+    #[arg(long, value_enum, default_value_t = ProportionsArg::CanonicalPelvis)]
     proportions: ProportionsArg,
     /// Fraction of source files held out for validation.
     #[arg(long, default_value_t = 0.1)]

@@ -67,7 +67,7 @@ impl Default for PrepareOptions {
             fps: crate::clip::MODEL_FPS,
             windowing: Windowing::default(),
             quirks: Quirks::Corrected,
-            proportions: Proportions::Canonical,
+            proportions: Proportions::CanonicalPelvis,
             mirror: false,
             validation: 0.1,
             hold_out: Vec::new(),
