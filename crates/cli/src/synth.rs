@@ -229,13 +229,8 @@ pub fn load_models(gpu: &Gpu, regressor_path: &Path, footstepper_path: &Path) ->
         },
     };
     let original = checkpoint.meta.get("quirks").is_some_and(|q| q == "original");
-    let proportions = match checkpoint.meta.get("proportions") {
-        None => Proportions::Source,
-        Some(name) => Proportions::parse(name).with_context(|| {
-            let known = Proportions::ALL.map(Proportions::name).join(", ");
-            format!("{}: metadata `proportions` is {name:?}; this version reads {known}", regressor_path.display())
-        })?,
-    };
+    let proportions =
+        checkpoint.proportions().map_err(|problem| anyhow::anyhow!("{}: {problem}", regressor_path.display()))?;
     Ok(Models {
         regressor,
         stepper,

@@ -51,6 +51,21 @@ impl Checkpoint {
         self.params.iter().find(|p| p.name == name)
     }
 
+    /// The body its features are in (metadata `proportions`, as its training data was prepared):
+    /// `source` where none is recorded (the released weights, and checkpoints from before it was).
+    /// A value this version does not know is the error's text: read as another body, clips would
+    /// reach the network unlike what it learnt.
+    pub fn proportions(&self) -> Result<manifold_motion::retarget::Proportions, String> {
+        use manifold_motion::retarget::Proportions;
+        match self.meta.get("proportions") {
+            None => Ok(Proportions::Source),
+            Some(name) => Proportions::parse(name).ok_or_else(|| {
+                let known = Proportions::ALL.map(Proportions::name).join(", ");
+                format!("metadata `proportions` is {name:?}; this version reads {known} (a checkpoint from a newer version?)")
+            }),
+        }
+    }
+
     /// Writes the checkpoint atomically: a temporary file beside `path`, then a rename, so an
     /// interrupted write leaves the previous checkpoint whole.
     pub fn write(&self, path: &Path) -> Result<(), CheckpointError> {

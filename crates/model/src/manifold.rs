@@ -73,7 +73,7 @@ impl Manifold {
             _ => Ok(()),
         };
         known("quirks", &[Quirks::Corrected.name(), Quirks::Original.name()])?;
-        known("proportions", &Proportions::ALL.map(Proportions::name))?;
+        checkpoint.proportions().map_err(|problem| CheckpointError { path: path.into(), problem })?;
         let model = Autoencoder::from_checkpoint(gpu, &checkpoint, path)?;
         Ok(Manifold { model, checkpoint })
     }
@@ -105,7 +105,8 @@ impl Manifold {
     /// released weights (the original pipeline reads clips as they are, and the calibration holds it
     /// to that) and for checkpoints from before proportions were recorded.
     pub fn proportions(&self) -> Proportions {
-        self.checkpoint.meta.get("proportions").and_then(|p| Proportions::parse(p)).unwrap_or(Proportions::Source)
+        // Known: `load` refused any other.
+        self.checkpoint.proportions().unwrap_or(Proportions::Source)
     }
 
     /// A clip's features in the model's conventions: its quirks and its proportions.
