@@ -404,7 +404,7 @@ fn root_weight_divides_the_root_motion_deviations_alone() {
 
 /// The root-motion errors `eval` reports beside the world error: a known offset in the root's
 /// velocity and in its turning is measured back exactly, and the world error grows from it while
-/// the root-local error stays zero.
+/// the root-local error stays zero. The drift tells a steady offset from one that comes and goes.
 #[test]
 fn root_motion_errors_measure_the_velocity_and_turning_offsets() {
     use manifold_motion::metrics;
@@ -422,6 +422,25 @@ fn root_motion_errors_measure_the_velocity_and_turning_offsets() {
     assert!((e.root_velocity - 0.05).abs() < 1e-6, "root velocity error {}", e.root_velocity);
     assert!((e.yaw_velocity - 0.002).abs() < 1e-6, "turning error {}", e.yaw_velocity);
     assert!(e.mpjpe < 1e-6 && e.mpjpe_world > 1.0, "local {} world {}", e.mpjpe, e.mpjpe_world);
+    // A steady offset is all drift, signed as test less reference.
+    let drift = (e.root_drift[0] - 0.03).abs().max((e.root_drift[1] + 0.04).abs());
+    assert!(drift < 1e-6, "root drift {:?}", e.root_drift);
+    assert!((e.root_drift_length() - 0.05).abs() < 1e-6 && (e.yaw_drift - 0.002).abs() < 1e-6);
+    // The same offsets, their sign alternating frame by frame: as large an error, no drift, and
+    // far less world error than the steady one.
+    let mut wobble = walk.data.clone();
+    for t in 0..walk.frames() {
+        let sign = if t % 2 == 0 { 1.0 } else { -1.0 };
+        let frame = &mut wobble[t * CHANNELS..(t + 1) * CHANNELS];
+        frame[layout::ROOT_VELOCITY.start] += 0.03 * sign;
+        frame[layout::ROOT_VELOCITY.start + 1] -= 0.04 * sign;
+        frame[layout::ROOT_YAW] += 0.002 * sign;
+    }
+    let w = metrics::errors(&walk.data, &wobble);
+    assert!((w.root_velocity - 0.05).abs() < 1e-6, "root velocity error {}", w.root_velocity);
+    assert!(w.root_drift_length() < 0.05 / walk.frames() as f64 + 1e-6, "root drift {:?}", w.root_drift);
+    assert!(w.yaw_drift.abs() < 0.002 / walk.frames() as f64 + 1e-6, "turning drift {}", w.yaw_drift);
+    assert!(w.mpjpe_world < e.mpjpe_world / 10.0, "world {} against the steady offset's {}", w.mpjpe_world, e.mpjpe_world);
 }
 
 /// Turning the toes about the ankles raises a standing foot's toe at its own length, turning back

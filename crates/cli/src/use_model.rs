@@ -179,6 +179,10 @@ struct Sum {
     /// The published skating ratio (GMD), input and output, frame-weighted.
     ratio_input: f64,
     ratio: f64,
+    /// Each clip's |root drift| and |turning drift|, frame-weighted: unlike the mean drift in
+    /// `errors`, a clip that drifts left does not cancel one that drifts right.
+    drift: f64,
+    yaw_drift: f64,
 }
 
 impl Sum {
@@ -191,6 +195,11 @@ impl Sum {
         self.errors.bone_length += e.bone_length * w;
         self.errors.root_velocity += e.root_velocity * w;
         self.errors.yaw_velocity += e.yaw_velocity * w;
+        self.errors.root_drift[0] += e.root_drift[0] * w;
+        self.errors.root_drift[1] += e.root_drift[1] * w;
+        self.errors.yaw_drift += e.yaw_drift * w;
+        self.drift += e.root_drift_length() * w;
+        self.yaw_drift += e.yaw_drift.abs() * w;
         self.input_skate += input_skate * cm * w;
     }
 
@@ -205,6 +214,8 @@ impl Sum {
                 bone_length: e.bone_length / n,
                 root_velocity: e.root_velocity / n,
                 yaw_velocity: e.yaw_velocity / n,
+                root_drift: e.root_drift.map(|d| d / n),
+                yaw_drift: e.yaw_drift / n,
             },
             self.input_skate / n,
         )
@@ -220,6 +231,8 @@ fn reported(e: Errors, cm: f64) -> Errors {
         bone_length: e.bone_length * cm,
         root_velocity: e.root_velocity * cm,
         yaw_velocity: e.yaw_velocity.to_degrees(),
+        root_drift: e.root_drift.map(|d| d * cm),
+        yaw_drift: e.yaw_drift.to_degrees(),
     }
 }
 
@@ -290,6 +303,9 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             "bone_length_error_cm": own.bone_length,
             "root_velocity_error_cm_per_frame": own.root_velocity,
             "yaw_velocity_error_deg_per_frame": own.yaw_velocity,
+            "root_drift_cm_per_frame": own.root_drift_length(),
+            "root_drift_xz_cm_per_frame": own.root_drift,
+            "yaw_drift_deg_per_frame": own.yaw_drift,
         });
         let ratio = |data: &[f32]| {
             metrics::skating_ratio(&features::to_world(data, Placement::default(), false), MODEL_FPS, cm)
@@ -343,6 +359,9 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         "bone_length_error_cm": e.bone_length,
         "root_velocity_error_cm_per_frame": e.root_velocity,
         "yaw_velocity_error_deg_per_frame": e.yaw_velocity,
+        "root_drift_cm_per_frame": clean.drift / clean.frames.max(1.0),
+        "root_drift_xz_cm_per_frame": e.root_drift,
+        "yaw_drift_deg_per_frame": clean.yaw_drift / clean.frames.max(1.0),
         "skating_ratio": clean.ratio / frames.max(1) as f64,
         "skating_ratio_input": clean.ratio_input / frames.max(1) as f64,
     });
@@ -402,6 +421,12 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         println!(
             "  root motion     {:.3} cm/frame off in velocity, {:.3}°/frame in turning",
             e.root_velocity, e.yaw_velocity
+        );
+        let (drift, turn) = (clean.drift / clean.frames.max(1.0), clean.yaw_drift / clean.frames.max(1.0));
+        println!(
+            "  root drift      {drift:.3} cm/frame steady in a clip (on average {:+.3} sideways, {:+.3} forward), \
+             {turn:.3}°/frame in turning: what grows the world error",
+            e.root_drift[0], e.root_drift[1]
         );
         println!("  foot skating    {:.3} cm/frame on contact frames (input {:.3})", e.foot_skate, skate_in);
         println!("  bone lengths    {:.2} cm off", e.bone_length);

@@ -24,6 +24,20 @@ pub struct Errors {
     pub root_velocity: f64,
     /// Mean |ω − the reference's ω|, radians per frame.
     pub yaw_velocity: f64,
+    /// The steady part of the root velocity error: the mean over frames of the test's velocity
+    /// less the reference's, (x, z) in the root's frame, sideways and forward. A model that walks
+    /// a clip that stands shows here; unlike the error that comes and goes, it grows the world
+    /// error with every frame.
+    pub root_drift: [f64; 2],
+    /// The steady part of the turning error: the mean of ω − the reference's ω, radians per frame.
+    pub yaw_drift: f64,
+}
+
+impl Errors {
+    /// `|root_drift|`, per frame.
+    pub fn root_drift_length(&self) -> f64 {
+        self.root_drift[0].hypot(self.root_drift[1])
+    }
 }
 
 fn joints_local(frame: &[f32]) -> impl Iterator<Item = Vec3> + '_ {
@@ -72,11 +86,16 @@ pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
         }
     }
     let (mut velocity, mut yaw) = (0.0f64, 0.0f64);
+    let (mut drift, mut turn) = ([0.0f64; 2], 0.0f64);
     for t in 0..frames {
         let (a, b) = (&reference[t * CHANNELS..(t + 1) * CHANNELS], &test[t * CHANNELS..(t + 1) * CHANNELS]);
         let (va, vb) = (&a[layout::ROOT_VELOCITY], &b[layout::ROOT_VELOCITY]);
         velocity += f64::from((va[0] - vb[0]).hypot(va[1] - vb[1]));
-        yaw += f64::from((a[layout::ROOT_YAW] - b[layout::ROOT_YAW]).abs());
+        drift[0] += f64::from(vb[0] - va[0]);
+        drift[1] += f64::from(vb[1] - va[1]);
+        let w = b[layout::ROOT_YAW] - a[layout::ROOT_YAW];
+        yaw += f64::from(w.abs());
+        turn += f64::from(w);
     }
     Errors {
         mpjpe: local / count.max(1) as f64,
@@ -85,6 +104,8 @@ pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
         bone_length: length / (frames * bones.len()) as f64,
         root_velocity: velocity / frames as f64,
         yaw_velocity: yaw / frames as f64,
+        root_drift: drift.map(|d| d / frames as f64),
+        yaw_drift: turn / frames as f64,
     }
 }
 
