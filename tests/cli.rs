@@ -492,7 +492,13 @@ fn eval_of_the_imported_release_matches_the_calibration() {
     let both = eval(&[&alone[0].0, &alone[1].0]);
     let rows = both["files"].as_array().unwrap();
     assert_eq!(rows.len(), 2, "{both}");
-    for key in ["mpjpe_cm", "mpjpe_world_cm", "bone_length_error_cm", "yaw_velocity_error_deg_per_frame"] {
+    for key in [
+        "mpjpe_cm",
+        "mpjpe_world_cm",
+        "bone_length_error_cm",
+        "yaw_velocity_error_deg_per_frame",
+        "root_drift_cm_per_frame",
+    ] {
         let mut weighted = 0.0;
         for ((clip, json), row) in alone.iter().zip(rows) {
             assert_eq!(row["path"].as_str().unwrap(), clip.to_str().unwrap());
@@ -502,6 +508,18 @@ fn eval_of_the_imported_release_matches_the_calibration() {
         }
         let mean = weighted / both["frames"].as_f64().unwrap();
         assert!((both[key].as_f64().unwrap() - mean).abs() < 1e-9, "{key}: {both}");
+    }
+    // The drift is the steady part of the velocity error, so no more than it. The released model
+    // walks both clips too slowly: its drift is forward and negative (measured −0.31 and −0.36
+    // cm/frame of 0.32 and 0.37), which is most of their world error.
+    for row in rows {
+        let f = |key: &str| row[key].as_f64().unwrap_or_else(|| panic!("no {key} in {row}"));
+        let xz: Vec<f64> =
+            row["root_drift_xz_cm_per_frame"].as_array().unwrap().iter().map(|c| c.as_f64().unwrap()).collect();
+        assert!((xz[0].hypot(xz[1]) - f("root_drift_cm_per_frame")).abs() < 1e-9, "{row}");
+        assert!(f("root_drift_cm_per_frame") <= f("root_velocity_error_cm_per_frame") + 1e-9, "{row}");
+        assert!(f("yaw_drift_deg_per_frame").abs() <= f("yaw_velocity_error_deg_per_frame") + 1e-9, "{row}");
+        assert!(xz[1] < -0.2 && xz[0].abs() < 0.1, "{row}");
     }
     // The error joint by joint: 21 joints whose mean is the root-local error, each no less than its
     // fixed offset and no more than that plus what is left. The released model on CMU rigs, the

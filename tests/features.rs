@@ -440,7 +440,12 @@ fn root_motion_errors_measure_the_velocity_and_turning_offsets() {
     assert!((w.root_velocity - 0.05).abs() < 1e-6, "root velocity error {}", w.root_velocity);
     assert!(w.root_drift_length() < 0.05 / walk.frames() as f64 + 1e-6, "root drift {:?}", w.root_drift);
     assert!(w.yaw_drift.abs() < 0.002 / walk.frames() as f64 + 1e-6, "turning drift {}", w.yaw_drift);
-    assert!(w.mpjpe_world < e.mpjpe_world / 10.0, "world {} against the steady offset's {}", w.mpjpe_world, e.mpjpe_world);
+    assert!(
+        w.mpjpe_world < e.mpjpe_world / 10.0,
+        "world {} against the steady offset's {}",
+        w.mpjpe_world,
+        e.mpjpe_world
+    );
 }
 
 /// Turning the toes about the ankles raises a standing foot's toe at its own length, turning back
