@@ -498,6 +498,7 @@ fn eval_of_the_imported_release_matches_the_calibration() {
         "bone_length_error_cm",
         "yaw_velocity_error_deg_per_frame",
         "root_drift_cm_per_frame",
+        "yaw_drift_deg_per_frame",
     ] {
         let mut weighted = 0.0;
         for ((clip, json), row) in alone.iter().zip(rows) {
@@ -518,7 +519,7 @@ fn eval_of_the_imported_release_matches_the_calibration() {
             row["root_drift_xz_cm_per_frame"].as_array().unwrap().iter().map(|c| c.as_f64().unwrap()).collect();
         assert!((xz[0].hypot(xz[1]) - f("root_drift_cm_per_frame")).abs() < 1e-9, "{row}");
         assert!(f("root_drift_cm_per_frame") <= f("root_velocity_error_cm_per_frame") + 1e-9, "{row}");
-        assert!(f("yaw_drift_deg_per_frame").abs() <= f("yaw_velocity_error_deg_per_frame") + 1e-9, "{row}");
+        assert!(f("yaw_drift_deg_per_frame") <= f("yaw_velocity_error_deg_per_frame") + 1e-9, "{row}");
         assert!(xz[1] < -0.2 && xz[0].abs() < 0.1, "{row}");
     }
     // The error joint by joint: 21 joints whose mean is the root-local error, each no less than its

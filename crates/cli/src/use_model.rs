@@ -305,7 +305,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             "yaw_velocity_error_deg_per_frame": own.yaw_velocity,
             "root_drift_cm_per_frame": own.root_drift_length(),
             "root_drift_xz_cm_per_frame": own.root_drift,
-            "yaw_drift_deg_per_frame": own.yaw_drift,
+            "yaw_drift_deg_per_frame": own.yaw_drift.abs(),
         });
         let ratio = |data: &[f32]| {
             metrics::skating_ratio(&features::to_world(data, Placement::default(), false), MODEL_FPS, cm)
@@ -349,6 +349,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         bail!("none of the {} files could be evaluated", files.len());
     }
     let (e, skate_in) = clean.mean();
+    let (drift, turn) = (clean.drift / clean.frames.max(1.0), clean.yaw_drift / clean.frames.max(1.0));
     let mut json = serde_json::json!({
         "clips": clips,
         "frames": frames,
@@ -359,9 +360,9 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         "bone_length_error_cm": e.bone_length,
         "root_velocity_error_cm_per_frame": e.root_velocity,
         "yaw_velocity_error_deg_per_frame": e.yaw_velocity,
-        "root_drift_cm_per_frame": clean.drift / clean.frames.max(1.0),
+        "root_drift_cm_per_frame": drift,
         "root_drift_xz_cm_per_frame": e.root_drift,
-        "yaw_drift_deg_per_frame": clean.yaw_drift / clean.frames.max(1.0),
+        "yaw_drift_deg_per_frame": turn,
         "skating_ratio": clean.ratio / frames.max(1) as f64,
         "skating_ratio_input": clean.ratio_input / frames.max(1) as f64,
     });
@@ -422,7 +423,6 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             "  root motion     {:.3} cm/frame off in velocity, {:.3}°/frame in turning",
             e.root_velocity, e.yaw_velocity
         );
-        let (drift, turn) = (clean.drift / clean.frames.max(1.0), clean.yaw_drift / clean.frames.max(1.0));
         println!(
             "  root drift      {drift:.3} cm/frame steady in a clip (on average {:+.3} sideways, {:+.3} forward), \
              {turn:.3}°/frame in turning: what grows the world error",
