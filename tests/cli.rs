@@ -93,16 +93,20 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
         "90",
         "--arm-mix",
         "0.5",
+        "--reverse",
+        "0.25",
     ]);
     let said = text(&run.stdout);
     assert!(run.status.success(), "{said}\n{}", text(&run.stderr));
     assert!(said.contains("held out  1 files by name (_elderly_)") && said.contains("jittered ±10 %"), "{said}");
     assert!(
-        said.contains("turned by up to 90 °/s") && said.contains("50 % of the training clips take another"),
+        said.contains("turned by up to 90 °/s")
+            && said.contains("50 % of the training clips take another")
+            && said.contains("25 % of the training clips play backwards"),
         "{said}"
     );
     let held = dataset::read(&held_out).unwrap();
-    assert_eq!((held.bone_jitter, held.turning, held.arm_mix), (0.1, 90.0, 0.5));
+    assert_eq!((held.bone_jitter, held.turning, held.arm_mix, held.reverse), (0.1, 90.0, 0.5, 0.25));
     for f in &held.files {
         assert_eq!(
             f.validation,
@@ -115,6 +119,7 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
         (["--root-weight", "0", "", ""], "--root-weight 0 must be above 0"),
         (["--turning", "1000", "", ""], "--turning 1000 must be in [0, 720]"),
         (["--arm-mix", "1.5", "", ""], "--arm-mix 1.5 must be in [0, 1]"),
+        (["--reverse", "2", "", ""], "--reverse 2 must be in [0, 1]"),
     ] {
         let args: Vec<&str> = ["prepare", i, "--out", o].into_iter().chain(args).filter(|a| !a.is_empty()).collect();
         let run = manifold(&args);

@@ -384,6 +384,52 @@ fn arm_mixing_moves_the_arms_alone_in_the_torso_and_only_in_training_windows() {
     assert_eq!(plain.arm_mix, 0.0);
 }
 
+/// Reversal augmentation: a turning walk played backwards has, at each frame, the pose of the
+/// matching frame counted from the end, and its root motion (velocity and turning) reversed in
+/// sign, with the contacts where they were; the draw plays about the asked fraction backwards, and
+/// `prepare` reverses training windows only, the same twice, and the dataset says so.
+#[test]
+fn reversal_plays_the_frames_backwards_and_turns_the_root_motion_round() {
+    use manifold_motion::dataset::{self, PrepareOptions};
+    use manifold_motion::retarget::plays_backwards;
+
+    let motion = synth::walk(Gait::walk(11.0, 0.3)).motion;
+    let back = motion.reversed();
+    assert_eq!(back.frames(), motion.frames());
+    assert_eq!(back.reversed(), motion, "played backwards twice is the motion itself");
+    let (a, b) = (features::extract(&motion, Quirks::Corrected), features::extract(&back, Quirks::Corrected));
+    // Features end a frame before the motion (each frame holds the step to the next).
+    let last = a.frames();
+    let (mut worst_pose, mut worst_step, mut contacts) = (0.0f32, 0.0f32, 0);
+    for t in interior(a.frames()) {
+        let (fa, fb) = (a.frame(last - t), b.frame(t));
+        for c in layout::POSITIONS {
+            worst_pose = worst_pose.max((fa[c] - fb[c]).abs());
+        }
+        // Frame t's step backwards is the step that led into frame last − t, seen from there.
+        let before = a.frame(last - t - 1);
+        for c in layout::ROOT_MOTION {
+            worst_step = worst_step.max((before[c] + fb[c]).abs());
+        }
+        contacts += layout::CONTACTS.filter(|&c| before[c] != fb[c]).count();
+    }
+    let forward: f32 = interior(a.frames()).map(|t| a.frame(t)[layout::ROOT_VELOCITY.end - 1]).sum();
+    assert!(forward > 20.0, "the walk goes forward by {forward} units in its interior");
+    assert!(worst_pose < 1e-4 && worst_step < 2e-3, "pose off by {worst_pose}, step by {worst_step}");
+    assert!(contacts * 50 < 4 * interior(a.frames()).len(), "{contacts} contact labels changed");
+
+    assert!((0..200).all(|seed| !plays_backwards(0.0, seed)) && (0..200).all(|seed| plays_backwards(1.0, seed)));
+    let drawn = (0..400).filter(|&seed| plays_backwards(0.5, seed)).count();
+    assert!((160..240).contains(&drawn), "{drawn} of 400 versions backwards at 0.5");
+
+    let (plain, reversed) = augmented(PrepareOptions { reverse: 1.0, ..PrepareOptions::default() }, "played backwards");
+    assert_eq!(reversed.reverse, 1.0);
+    let half = dataset::synthetic(&PrepareOptions { mirror: true, reverse: 0.5, ..PrepareOptions::default() });
+    let (changed, train) = training_windows_changed(&plain, &half, "played backwards");
+    assert!(changed * 5 > train && changed * 5 < 4 * train, "{changed} of {train} training windows backwards at 0.5");
+    assert_eq!(plain.reverse, 0.0);
+}
+
 /// Root-motion weighting: the same windows, and at weight 4 the velocity and turning deviations
 /// halved while every other channel's stays; the dataset records the weight.
 #[test]

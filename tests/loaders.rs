@@ -135,7 +135,7 @@ fn datasets_never_panic() {
     // A dataset that parses but disagrees with itself is refused, naming what disagrees, instead of
     // panicking later in the trainer or the viewer.
     type Break = fn(&mut dataset::Dataset);
-    let broken: [(&str, Break); 7] = [
+    let broken: [(&str, Break); 8] = [
         ("names file 99", |d| d.window_file[1] = 99),
         ("must be positive", |d| d.step = 0),
         ("flags other than 0 and 1", |d| d.window_split[0] = 2),
@@ -143,6 +143,7 @@ fn datasets_never_panic() {
         ("metadata `turning` is \"NaN\"", |d| d.turning = f32::NAN),
         ("metadata `root_weight` is \"-1\"", |d| d.root_weight = -1.0),
         ("metadata `arm_mix` is \"2\"", |d| d.arm_mix = 2.0),
+        ("metadata `reverse` is \"-0.5\"", |d| d.reverse = -0.5),
     ];
     for (says, breaks) in broken {
         let mut bad = data.clone();

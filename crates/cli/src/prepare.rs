@@ -71,6 +71,12 @@ pub struct Args {
     /// holds. Validation windows keep their own arms. 0 is off.
     #[arg(long, value_name = "F", default_value_t = 0.0)]
     arm_mix: f32,
+    /// Reversal augmentation: this fraction of the training clips (and mirror images, each drawn on
+    /// its own) play backwards, so that forward and backward motion balance: a walk becomes a walk
+    /// backwards, a left turn a right one, and planted feet stay planted. Validation windows play
+    /// as captured. 0 is off.
+    #[arg(long, value_name = "F", default_value_t = 0.0)]
+    reverse: f32,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -140,6 +146,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "--arm-mix moves arms between bodies, which keeps bone lengths only in one body: it needs --proportions canonical"
         );
     }
+    if !(0.0..=1.0).contains(&args.reverse) {
+        bail!("--reverse {} must be in [0, 1]: it is the fraction of training clips played backwards", args.reverse);
+    }
     if let Some(empty) = args.hold_out.iter().find(|t| t.is_empty()) {
         bail!("--hold-out {empty:?} would match every file; give part of a file name, such as _elderly_");
     }
@@ -156,6 +165,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         turning: args.turning,
         root_weight: args.root_weight,
         arm_mix: args.arm_mix,
+        reverse: args.reverse,
     };
     let files = dataset::collect_inputs(&args.inputs)?;
     if files.is_empty() {
@@ -233,6 +243,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "  arms      {:.0} % of the training clips take another training clip's arms",
             options.arm_mix * 100.0
         );
+    }
+    if options.reverse > 0.0 {
+        println!("  reversed  {:.0} % of the training clips play backwards", options.reverse * 100.0);
     }
     if options.root_weight != 1.0 {
         println!(

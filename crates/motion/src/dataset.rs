@@ -58,6 +58,12 @@ pub struct PrepareOptions {
     /// the manifold sees arms and legs in combinations no capture holds. 0 is off; validation
     /// windows keep their own arms.
     pub arm_mix: f32,
+    /// Reversal augmentation: this fraction of the training clips, and of their mirror images, play
+    /// backwards ([`crate::retarget::CanonicalMotion::reversed`], drawn from the file name), so
+    /// that the root motion's directions balance: a capture of forward walks otherwise teaches the
+    /// manifold that a pose it does not know walks forward. 0 is off; validation windows play as
+    /// captured.
+    pub reverse: f32,
 }
 
 impl Default for PrepareOptions {
@@ -75,6 +81,7 @@ impl Default for PrepareOptions {
             turning: 0.0,
             root_weight: 1.0,
             arm_mix: 0.0,
+            reverse: 0.0,
         }
     }
 }
@@ -111,6 +118,8 @@ pub struct Dataset {
     pub root_weight: f32,
     /// [`PrepareOptions::arm_mix`]; 0 for datasets from before it was recorded.
     pub arm_mix: f32,
+    /// [`PrepareOptions::reverse`]; 0 for datasets from before it was recorded.
+    pub reverse: f32,
     pub mirror: bool,
     pub files: Vec<FileEntry>,
     /// (N, CHANNELS, window)
@@ -138,6 +147,7 @@ impl Dataset {
             turning: options.turning,
             root_weight: options.root_weight,
             arm_mix: options.arm_mix,
+            reverse: options.reverse,
             mirror: options.mirror,
             ..Dataset::default()
         }
@@ -327,8 +337,8 @@ struct ArmDonors<'a> {
 
 /// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`.
 /// When the file trains, each version may take the arms of one of `donors` (`options.arm_mix`),
-/// then gets its own jittered body (`options.bone_jitter`) and is turned (`options.turning`);
-/// `name` seeds all three. Returns the window count and the feature frames.
+/// then gets its own jittered body (`options.bone_jitter`), is turned (`options.turning`) and may
+/// play backwards (`options.reverse`); `name` seeds all four. Returns the window count and the feature frames.
 fn add_windows(
     data: &mut Dataset,
     options: &PrepareOptions,
@@ -374,6 +384,10 @@ fn add_windows(
         } else {
             motion
         };
+        // Another stream again: "back" in ASCII.
+        let backwards =
+            crate::retarget::plays_backwards(options.reverse, name_hash(name) ^ u64::from(mirrored) ^ 0x6261_636b);
+        let motion = if backwards && !held_out { motion.reversed() } else { motion };
         let features = crate::features::extract(&motion, options.quirks);
         frames = features.frames();
         for window in windows(&features, options.windowing, options.quirks) {
@@ -461,6 +475,7 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         ("proportions".into(), data.proportions.clone()),
         ("bone_jitter".into(), data.bone_jitter.to_string()),
         ("turning".into(), data.turning.to_string()),
+        ("reverse".into(), data.reverse.to_string()),
         ("root_weight".into(), data.root_weight.to_string()),
         ("arm_mix".into(), data.arm_mix.to_string()),
         ("mirror".into(), data.mirror.to_string()),
@@ -530,6 +545,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
     let turning = optional("turning", 0.0, |a| a.is_finite() && a >= 0.0, "a rate of 0 or more degrees a second")?;
     let root_weight = optional("root_weight", 1.0, |w| w.is_finite() && w > 0.0, "a positive weight")?;
     let arm_mix = optional("arm_mix", 0.0, |a| (0.0..=1.0).contains(&a), "a fraction in [0, 1]")?;
+    let reverse = optional("reverse", 0.0, |a| (0.0..=1.0).contains(&a), "a fraction in [0, 1]")?;
     let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
         .map_err(|e| fail(format!("metadata `files`: {e}")))?;
     let data = Dataset {
@@ -542,6 +558,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         turning,
         root_weight,
         arm_mix,
+        reverse,
         mirror: meta.get("mirror").is_some_and(|m| m == "true"),
         files,
         windows: f32s(get("windows", Dtype::F32)?),

@@ -635,6 +635,14 @@ impl CanonicalMotion {
     }
 
     /// Left and right swapped and X negated: the motion seen in a mirror.
+    /// The motion played backwards: its frames in reverse order. A walk forward becomes one
+    /// backward, a left turn a right one, and each foot still stands where it stood, so the feet's
+    /// contacts stay planted; what changes is the direction of every motion.
+    pub fn reversed(&self) -> CanonicalMotion {
+        let positions = self.positions.chunks_exact(JOINTS).rev().flatten().copied().collect();
+        self.with_positions(positions)
+    }
+
     pub fn mirrored(&self) -> CanonicalMotion {
         let mut positions = Vec::with_capacity(self.positions.len());
         for f in 0..self.frames() {
@@ -719,6 +727,12 @@ pub fn arm_donor(fraction: f32, seed: u64, own: Option<usize>, donors: usize) ->
     let pick = ((unit(seed, 2) * others as f32) as usize).min(others - 1);
     let index = if own.is_some_and(|o| pick >= o) { pick + 1 } else { pick };
     Some(ArmDonor { index, mirrored: unit(seed, 3) < 0.5, start: unit(seed, 4) })
+}
+
+/// Whether a clip version plays backwards for reversal augmentation, with probability `fraction`,
+/// drawn from `seed`.
+pub fn plays_backwards(fraction: f32, seed: u64) -> bool {
+    unit(seed, 1) < fraction
 }
 
 /// Canonical bone lengths, each scaled by a factor drawn uniformly from [1 − amount, 1 + amount]
