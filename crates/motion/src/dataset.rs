@@ -60,9 +60,9 @@ pub struct PrepareOptions {
     pub arm_mix: f32,
     /// Reversal augmentation: this fraction of the training clips, and of their mirror images, play
     /// backwards ([`crate::retarget::CanonicalMotion::reversed`], drawn from the file name), so
-    /// that the root motion's directions balance: a capture of forward walks otherwise teaches the
-    /// manifold that a pose it does not know walks forward. 0 is off; validation windows play as
-    /// captured.
+    /// that the root motion's directions balance: in a capture that mostly walks forward, the root
+    /// velocity's mean is a walk forward, and a manifold trained on it walks poses it does not know
+    /// forward (README, "Transfer to another lab"). 0 is off; validation windows play as captured.
     pub reverse: f32,
 }
 
@@ -338,7 +338,8 @@ struct ArmDonors<'a> {
 /// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`.
 /// When the file trains, each version may take the arms of one of `donors` (`options.arm_mix`),
 /// then gets its own jittered body (`options.bone_jitter`), is turned (`options.turning`) and may
-/// play backwards (`options.reverse`); `name` seeds all four. Returns the window count and the feature frames.
+/// play backwards (`options.reverse`); `name` seeds all four. Returns the window count and the
+/// feature frames.
 fn add_windows(
     data: &mut Dataset,
     options: &PrepareOptions,

@@ -634,7 +634,6 @@ impl CanonicalMotion {
         self.with_positions(positions)
     }
 
-    /// Left and right swapped and X negated: the motion seen in a mirror.
     /// The motion played backwards: its frames in reverse order. A walk forward becomes one
     /// backward, a left turn a right one, and each foot still stands where it stood, so the feet's
     /// contacts stay planted; what changes is the direction of every motion.
@@ -643,6 +642,7 @@ impl CanonicalMotion {
         self.with_positions(positions)
     }
 
+    /// Left and right swapped and X negated: the motion seen in a mirror.
     pub fn mirrored(&self) -> CanonicalMotion {
         let mut positions = Vec::with_capacity(self.positions.len());
         for f in 0..self.frames() {
