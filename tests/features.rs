@@ -416,7 +416,7 @@ fn reversal_plays_the_frames_backwards_and_turns_the_root_motion_round() {
     let forward: f32 = interior(a.frames()).map(|t| a.frame(t)[layout::ROOT_VELOCITY.end - 1]).sum();
     assert!(forward > 20.0, "the walk goes forward by {forward} units in its interior");
     assert!(worst_pose < 1e-4 && worst_step < 2e-3, "pose off by {worst_pose}, step by {worst_step}");
-    assert!(contacts * 50 < 4 * interior(a.frames()).len(), "{contacts} contact labels changed");
+    assert_eq!(contacts, 0, "contact labels changed when played backwards");
 
     assert!((0..200).all(|seed| !plays_backwards(0.0, seed)) && (0..200).all(|seed| plays_backwards(1.0, seed)));
     let drawn = (0..400).filter(|&seed| plays_backwards(0.5, seed)).count();
