@@ -7,9 +7,10 @@ use std::path::{Path, PathBuf};
 
 use glam::{Quat, Vec3};
 use manifold_motion::automap::{self, Basis, Name, Side};
+use manifold_motion::canonical::{JOINTS, joint};
 use manifold_motion::clip::{self, Clip, Target};
 use manifold_motion::features::Quirks;
-use manifold_motion::retarget::{SkeletonChoice, Source, Up};
+use manifold_motion::retarget::{Binding, SkeletonChoice, Source, Up};
 use manifold_motion::skeleton::Channel;
 use manifold_motion::{Joint, Motion, bvh};
 
@@ -189,6 +190,21 @@ impl Rebuild {
         self
     }
 
+    /// Every position channel dropped, each joint's bone taken from its first frame: a rig made for
+    /// motion in place (three.js's `pirouette.bvh` has rotations alone on its root), standing where
+    /// the capture starts.
+    fn in_place(mut self) -> Self {
+        let n = self.motion.skeleton.len();
+        for (j, joint) in self.motion.skeleton.joints.iter_mut().enumerate() {
+            joint.channels.retain(|c| c.is_rotation());
+            joint.offset = self.motion.translations[j];
+        }
+        for (i, t) in self.motion.translations.iter_mut().enumerate() {
+            *t = self.motion.skeleton.joints[i % n].offset;
+        }
+        self
+    }
+
     /// Written to disk as BVH, for the reader to take back.
     fn write(&self, dir: &Path, name: &str) -> PathBuf {
         let path = dir.join(format!("{name}.bvh"));
@@ -215,6 +231,26 @@ fn rename(r: Rebuild, sides: Vec<(String, String)>, middle: &[(&str, &str)]) -> 
     let mut all: Vec<(&str, &str)> = sides.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
     all.extend_from_slice(middle);
     r.rename(&all)
+}
+
+fn poser_rig(base: Rebuild) -> Rebuild {
+    rename(
+        base,
+        sided(["{s}thigh", "{s}shin", "{s}foot", "{s}toe", "{s}collar", "{s}shldr", "{s}forearm", "{s}hand"], "l", "r"),
+        &[
+            ("joint_Root", "Figure"),
+            ("Hips", "hip"),
+            ("Spine", "abdomen"),
+            ("Chest", "chest"),
+            ("Neck", "neck"),
+            ("Head", "head"),
+        ],
+    )
+    .between("lthigh", "lbuttock")
+    .between("rthigh", "rbuttock")
+    .without("ltoe")
+    .without("rtoe")
+    .without("head")
 }
 
 /// Each convention's rig, built from the capture.
@@ -512,6 +548,10 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .without("LeftToe")
     .without("RightToe")
     .leaf("Head", "HeadEnd");
+    // Poser and the older Biovision exports, as three.js's `pirouette.bvh`: sides glued on in lower
+    // case, buttock joints above the thighs, and neither toes nor a head: the feet and the neck end in
+    // End Sites, the top of the head being the neck's.
+    let poser = poser_rig(base());
     // OptiTrack Motive: the asset's name as a prefix, one-letter sides, `UArm` and `FArm`.
     let motive = rename(
         base(),
@@ -723,6 +763,7 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
         ("unity-humanoid", unity),
         ("rokoko", rokoko),
         ("perception-neuron", neuron),
+        ("poser", poser),
         ("optitrack-motive", motive),
         ("smpl-x", smplx),
         ("mixamo", mixamo),
@@ -734,6 +775,18 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
         ("xsens-no-rest", no_rest),
         ("humanik", humanik),
     ]
+}
+
+/// The mean distance, over the first `frames` frames, between where two motions on the bound skeleton
+/// put the canonical joints the map places: joints and End Sites (a toe at the end of the foot) alike.
+fn round_trip(binding: &Binding, a: &Motion, b: &Motion, frames: usize) -> f64 {
+    let (pa, pb) = (binding.mapped_points(a), binding.mapped_points(b));
+    let pairs: Vec<f64> = pa[..frames * JOINTS]
+        .iter()
+        .zip(&pb[..frames * JOINTS])
+        .filter_map(|(p, q)| Some(f64::from((p.as_ref()? - q.as_ref()?).length())))
+        .collect();
+    pairs.iter().sum::<f64>() / pairs.len().max(1) as f64
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -776,6 +829,11 @@ fn rigs_of_every_convention_map_themselves_and_keep_the_features() {
             );
             assert_eq!(found.bases[4], Basis::Derived);
         }
+        if name == "poser" {
+            let head = &found.map.sources[joint::NECK]; // the canonical head, after Neck1
+            assert_eq!(head, &Source::EndSite("neck".into()), "{name}: the head is the neck's End Site");
+            assert_eq!(found.map.sources[joint::NECK - 1], Source::Joint("neck".into()), "{name}: the neck");
+        }
         let got = clip.features(Quirks::Corrected);
         assert_eq!(got.frames(), want.frames(), "{name}: frames");
         // The map as `joint-map` writes it reads back, and a user who keeps it gets the same clip.
@@ -793,20 +851,47 @@ fn rigs_of_every_convention_map_themselves_and_keep_the_features() {
             clip::to_motion(&got.data, got.frame_time, got.placement, &Target::of(&clip.source, &clip.binding))
                 .unwrap();
         let input = manifold_motion::resample::resample(&clip.source, 60.0);
-        let (pa, pb) = (input.global_positions(), motion.global_positions());
-        let n = clip.source.skeleton.len();
-        let mapped: Vec<usize> = clip.binding.indices.iter().flatten().copied().collect();
         let frames = got.frames().min(input.frames());
-        let mut sum = 0.0f64;
-        for f in 0..frames {
-            for &j in &mapped {
-                sum += f64::from((pa[f * n + j] - pb[f * n + j]).length());
-            }
-        }
-        let mean_cm = sum / (frames * mapped.len()) as f64 * found.map.unit_cm;
+        let mean_cm = round_trip(&clip.binding, &input, &motion, frames) * found.map.unit_cm;
         eprintln!("{name}: round trip {mean_cm:.4} cm");
         assert!(mean_cm < 0.5, "{name}: round trip {mean_cm} cm");
     }
+}
+
+#[test]
+fn a_rig_made_for_motion_in_place_takes_motion_that_travels() {
+    let test = "automap::a_rig_made_for_motion_in_place_takes_motion_that_travels";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
+        return;
+    };
+    let dir = scratch("in-place");
+    let source = bvh::read(&path).unwrap();
+    let travelling =
+        Clip::load(&poser_rig(Rebuild { motion: source.clone() }).write(&dir, "walk"), &SkeletonChoice::Auto, 60.0)
+            .unwrap();
+    let still = poser_rig(Rebuild { motion: source }).in_place();
+    assert!(still.motion.skeleton.joints.iter().all(|j| !j.has_position()), "no joint keeps a position channel");
+    let still = Clip::load(&still.write(&dir, "still"), &SkeletonChoice::Auto, 60.0).unwrap();
+    assert_eq!(still.binding.indices, travelling.binding.indices, "the two rigs map alike");
+
+    // The walk onto the rig that stands still: its root is given position channels to travel by.
+    let f = travelling.features(Quirks::Corrected);
+    let moved =
+        clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&still.source, &still.binding)).unwrap();
+    let root = &moved.skeleton.joints[0];
+    assert_eq!(root.channels.iter().filter(|c| !c.is_rotation()).count(), 3, "the root takes position channels");
+    assert_eq!(moved.skeleton.joints[1..], still.source.skeleton.joints[1..], "every other joint stays as it was");
+    let written = dir.join("moved.bvh");
+    bvh::write(&moved, &written).unwrap();
+    let back = bvh::read(&written).unwrap();
+    let input = manifold_motion::resample::resample(&travelling.source, 60.0);
+    let frames = f.frames().min(input.frames());
+    let cm = round_trip(&travelling.binding, &input, &back, frames) * travelling.binding.map.unit_cm;
+    let travelled =
+        (input.global_positions()[(frames - 1) * input.skeleton.len() + 1] - input.global_positions()[1]).length();
+    eprintln!("a walk of {travelled:.0} cm onto a rig without position channels: round trip {cm:.4} cm");
+    assert!(travelled > 100.0, "the walk travels ({travelled} cm)");
+    assert!(cm < 0.5, "round trip {cm} cm");
 }
 
 #[test]
@@ -832,6 +917,19 @@ fn a_rig_that_cannot_be_settled_names_the_candidates() {
 /// A synthetic walk put onto the canonical skeleton, then renamed as Mixamo names it (no shared
 /// data, so it runs on a fresh clone), and the features of that rig under its canonical names.
 fn synthetic_mixamo() -> (Motion, manifold_motion::features::Features) {
+    let (mut motion, want) = synthetic_canonical();
+    for j in &mut motion.skeleton.joints {
+        let name = match j.name.as_str() {
+            "Neck1" => "Neck".to_string(),
+            other => other.to_string(),
+        };
+        j.name = format!("mixamorig:{name}");
+    }
+    (motion, want)
+}
+
+/// A synthetic walk on the canonical skeleton under its own names, and its features.
+fn synthetic_canonical() -> (Motion, manifold_motion::features::Features) {
     use manifold_motion::{features, synth};
     let walk = synth::walk(synth::Gait { seconds: 2.0, ..synth::Gait::walk(20.0, 0.3) });
     let walked = features::extract(&walk.motion, Quirks::Corrected);
@@ -841,14 +939,32 @@ fn synthetic_mixamo() -> (Motion, manifold_motion::features::Features) {
     let canonical = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
     assert_eq!(canonical.binding.map.name, "cmu");
     let want = canonical.features(Quirks::Corrected);
-    for j in &mut motion.skeleton.joints {
-        let name = match j.name.as_str() {
-            "Neck1" => "Neck".to_string(),
-            other => other.to_string(),
-        };
-        j.name = format!("mixamorig:{name}");
-    }
     (motion, want)
+}
+
+#[test]
+fn numbered_fingers_in_decimetres_as_makehuman_writes_them() {
+    // MakeHuman's BVH export: CMU's names for the body, the fingers numbered from the thumb
+    // (`finger1-1.L` to `finger5-1.L`, the index second), in decimetres (a leg of 8 units). The
+    // longer fingers come first on the branch count, so a guess by size would take the middle one.
+    let (motion, want) = synthetic_canonical();
+    let mut rig = Rebuild { motion }.rename(&[("LeftHandIndex1", "finger2-1.L"), ("RightHandIndex1", "finger2-1.R")]);
+    for side in ["L", "R"] {
+        let hand = if side == "L" { "LeftHand" } else { "RightHand" };
+        for finger in ["finger1-1", "finger3-1", "finger4-1", "finger5-1"] {
+            rig = rig.leaf(hand, &format!("{finger}.{side}"));
+        }
+        rig = rig.leaf(&format!("finger3-1.{side}"), &format!("finger3-2.{side}"));
+    }
+    let rig = rig.scaled(8.0 / manifold_motion::canonical::leg_length());
+    let clip = Clip::load(&rig.write(&scratch("makehuman"), "makehuman"), &SkeletonChoice::Auto, 60.0).unwrap();
+    let found = clip.binding.found.as_ref().expect("no built-in map has these names");
+    assert_eq!(found.map.sources[joint::LEFT_HAND_INDEX - 1], Source::Joint("finger2-1.L".into()));
+    assert_eq!(found.map.sources[joint::RIGHT_HAND_INDEX - 1], Source::Joint("finger2-1.R".into()));
+    assert_eq!(found.unit, "decimetres", "{}", found.describe());
+    let got = clip.features(Quirks::Corrected);
+    let worst = got.data.iter().zip(&want.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 2e-3, "features differ by up to {worst}");
 }
 
 #[test]
@@ -938,15 +1054,8 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         let back =
             clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
         let input = manifold_motion::resample::resample(&clip.source, 60.0);
-        let (pa, pb) = (input.global_positions(), back.global_positions());
-        let n = clip.source.skeleton.len();
-        let mapped: Vec<usize> = clip.binding.indices.iter().flatten().copied().collect();
         let frames = f.frames().min(input.frames());
-        let sum: f64 = (0..frames)
-            .flat_map(|t| mapped.iter().map(move |&j| (t, j)))
-            .map(|(t, j)| f64::from((pa[t * n + j] - pb[t * n + j]).length()))
-            .sum();
-        worst = worst.max(sum / (frames * mapped.len()) as f64 * found.map.unit_cm);
+        worst = worst.max(round_trip(&clip.binding, &input, &back, frames) * found.map.unit_cm);
     }
     eprintln!("cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm");
     assert!(worst < 0.5, "round trip {worst} cm");

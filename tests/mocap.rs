@@ -115,13 +115,12 @@ fn bandai_clips_round_trip_onto_their_own_skeleton() {
 
         // Joint positions, Bandai units are cm. The last frame is extrapolated (its pose is not in the
         // features), so it is measured apart.
-        let (a, b) = (clip.source.global_positions(), motion.global_positions());
-        let j = clip.source.skeleton.len();
+        let (a, b) = (clip.binding.mapped_points(&clip.source), clip.binding.mapped_points(&motion));
         let frames = f.frames();
         let (mut sum, mut max, mut count) = (0.0f64, 0.0f32, 0);
-        for t in 0..frames {
-            for &i in clip.binding.indices.iter().flatten() {
-                let e = (a[t * j + i] - b[t * j + i]).length();
+        for (p, q) in a[..frames * JOINTS].iter().zip(&b[..frames * JOINTS]) {
+            if let (Some(p), Some(q)) = (p, q) {
+                let e = (*p - *q).length();
                 sum += f64::from(e);
                 max = max.max(e);
                 count += 1;

@@ -7,7 +7,7 @@ use manifold_motion::bvh;
 use manifold_motion::clip::{self, Clip, Target};
 use manifold_motion::features::Quirks;
 use manifold_motion::resample::resample;
-use manifold_motion::retarget::{Proportions, SkeletonChoice};
+use manifold_motion::retarget::{Binding, Proportions, SkeletonChoice};
 use manifold_view::ViewClip;
 use manifold_view::png::{self, Filmstrip};
 
@@ -113,8 +113,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let input = resample(&clip.source, args.fps);
         // The last frame is not in the features (they look one frame ahead); it is extrapolated.
         let carried = features.frames();
-        let (mean, max) = joint_error(&input, &motion, &clip.binding.indices, 0..carried);
-        let (last, _) = joint_error(&input, &motion, &clip.binding.indices, carried..carried + 1);
+        let (mean, max) = joint_error(&input, &motion, &clip.binding, 0..carried);
+        let (last, _) = joint_error(&input, &motion, &clip.binding, carried..carried + 1);
         println!(
             "  round trip joint error  mean {:.4} cm, max {:.4} cm over {carried} frames; last frame (extrapolated) {:.2} cm",
             mean * unit_cm,
@@ -129,19 +129,21 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 fn joint_error(
     a: &manifold_motion::Motion,
     b: &manifold_motion::Motion,
-    joints: &[Option<usize>],
+    binding: &Binding,
     frames: std::ops::Range<usize>,
 ) -> (f64, f64) {
-    let (pa, pb) = (a.global_positions(), b.global_positions());
-    let n = a.skeleton.len();
+    let (pa, pb) = (binding.mapped_points(a), binding.mapped_points(b));
+    let n = manifold_motion::canonical::JOINTS;
     let end = frames.end.min(a.frames()).min(b.frames());
     let (mut sum, mut max, mut count) = (0.0f64, 0.0f64, 0usize);
     for f in frames.start..end {
-        for &j in joints.iter().flatten() {
-            let e = f64::from((pa[f * n + j] - pb[f * n + j]).length());
-            sum += e;
-            max = max.max(e);
-            count += 1;
+        for (p, q) in pa[f * n..(f + 1) * n].iter().zip(&pb[f * n..(f + 1) * n]) {
+            if let (Some(p), Some(q)) = (p, q) {
+                let e = f64::from((*p - *q).length());
+                sum += e;
+                max = max.max(e);
+                count += 1;
+            }
         }
     }
     (sum / count.max(1) as f64, max)

@@ -256,10 +256,12 @@ impl Basis {
 }
 
 /// Length units a file may be in, with centimetres per unit.
-pub const UNITS: [(&str, f64); 6] = [
+pub const UNITS: [(&str, f64); 7] = [
     ("centimetres", 1.0),
     ("metres", 100.0),
     ("millimetres", 0.1),
+    // MakeHuman's own unit, which its BVH export keeps.
+    ("decimetres", 10.0),
     ("inches", 2.54),
     ("feet", 30.48),
     // The CMU database's ASF unit, `length 0.45`: 1/0.45 inches.
@@ -415,6 +417,27 @@ impl Rig<'_> {
         Ok(top.first().copied())
     }
 
+    /// The index finger of a hand whose fingers are numbered (MakeHuman's `finger1-1.L` to
+    /// `finger5-3.L`, 3ds Max Biped's `Bip01 L Finger0` to `Finger4`): the numbers count from the
+    /// thumb, from 0 or from 1, so the index is the second number. Each finger is the first joint of
+    /// its chain, below a joint not named so (a metacarpal, or the hand).
+    fn numbered_index(&self, hand: usize) -> Option<usize> {
+        let number = |j: usize| {
+            let name = self.name(j).to_lowercase();
+            let digits: String =
+                name[name.find("finger")? + "finger".len()..].chars().take_while(char::is_ascii_digit).collect();
+            digits.parse::<u32>().ok()
+        };
+        let mut heads: Vec<(u32, usize)> = (0..self.skeleton.len())
+            .filter(|&j| self.is_below(j, hand) && !self.helper(j))
+            .filter_map(|j| Some((number(j)?, j)))
+            .filter(|&(_, j)| self.parent(j).is_none_or(|p| p == hand || number(p).is_none()))
+            .collect();
+        heads.sort();
+        heads.dedup_by_key(|h| h.0);
+        (heads.len() >= 4).then(|| heads[1].1)
+    }
+
     /// The first joint below `j` that is no helper, following the branch with the most joints.
     fn next(&self, j: usize) -> Option<usize> {
         let size = |c: usize| (0..self.skeleton.len()).filter(|&d| d == c || self.is_below(d, c)).count();
@@ -564,11 +587,13 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
             }
         };
         let index = rig.shallowest("the index finger", Some(hand), |j| rig.names[j].contains(&["index"]))?;
-        let index = match index {
+        let index = match index.or_else(|| rig.numbered_index(hand)) {
             Some(i) => Some(i),
             None => {
+                // The hand's next joint where it is no finger (SMPL's `L_Hand` after `L_Wrist`):
+                // one finger of five, unnamed, would turn the hand towards it.
                 b[3] = Basis::Hierarchy;
-                rig.next(hand).filter(|&j| role(j).is_some())
+                rig.next(hand).filter(|&j| role(j).is_some_and(|r| r != Role::Finger))
             }
         };
         if index.is_none() {
@@ -628,24 +653,41 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         }
         (top != start).then_some(top)
     };
+    // Else the End Site of a neck that ends the spine: older Poser and Biovision files (three.js's
+    // `pirouette.bvh`) stop at `neck`, the top of the head its End Site.
+    let neck_end = || {
+        let start = common(left_arm.upper, right_arm.upper)?;
+        (0..skeleton.len()).find(|&j| {
+            !rig.helper(j)
+                && side(j).is_none()
+                && rig.names[j].contains(&["neck"])
+                && skeleton.joints[j].end_site.is_some()
+                && skeleton.children(j).next().is_none()
+                && (j == start || rig.is_below(j, start))
+        })
+    };
+    // The head is a joint (`Ok`) or the End Site of one (`Err`), as the toe is.
     let head = attempt!(rig.shallowest("the head", None, |j| role(j) == Some(Role::Head)));
     let (head, head_basis) = match head {
-        Some(h) => (h, Basis::Name),
-        None => match spine_top() {
-            Some(h) => (h, Basis::Hierarchy),
-            None => {
+        Some(h) => (Ok(h), Basis::Name),
+        None => match (spine_top(), neck_end()) {
+            (Some(h), _) => (Ok(h), Basis::Hierarchy),
+            (None, Some(n)) => (Err(n), Basis::Derived),
+            (None, None) => {
                 return Err(fail(
-                    "no head among the joints: none is named Head, and the spine above the arms has no \
-                     chain of joints named alike (as Rigify's spine.004 to spine.006) whose top would be it"
+                    "no head among the joints: none is named Head, the spine above the arms has no chain of \
+                     joints named alike (as Rigify's spine.004 to spine.006) whose top would be it, and no neck \
+                     ends in an End Site"
                         .into(),
                     &partial,
                 ));
             }
         },
     };
+    let head_joint = head.unwrap_or_else(|n| n);
 
     // Hips: at or above where the legs and the head meet, a hips joint by name if there is one.
-    let meet = common(left_leg.thigh, right_leg.thigh).and_then(|m| common(m, head));
+    let meet = common(left_leg.thigh, right_leg.thigh).and_then(|m| common(m, head_joint));
     let Some(meet) = meet else {
         return Err(fail("the legs and the head share no joint above them".into(), &partial));
     };
@@ -655,9 +697,12 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         None => (meet, Basis::Hierarchy),
     };
     // Neck: the deepest joint above the head with Neck in its name (twist bones too: iClone's neck is
-    // NeckTwist01/02), else the head's parent.
-    let neck = rig.ancestors(head).take_while(|&a| a != hips).find(|&a| rig.names[a].contains(&["neck"]));
-    let (neck, neck_basis) = match neck.or_else(|| rig.parent(head).filter(|&p| p != hips)) {
+    // NeckTwist01/02), else the head's parent; the neck itself where its End Site is the head.
+    let neck = match head {
+        Ok(head) => rig.ancestors(head).take_while(|&a| a != hips).find(|&a| rig.names[a].contains(&["neck"])),
+        Err(neck) => Some(neck),
+    };
+    let (neck, neck_basis) = match neck.or_else(|| rig.parent(head_joint).filter(|&p| p != hips)) {
         Some(n) if rig.names[n].contains(&["neck"]) => (n, Basis::Name),
         Some(n) => (n, Basis::Hierarchy),
         None => return Err(fail(format!("no joint between the hips `{}` and the head", rig.name(hips)), &partial)),
@@ -687,7 +732,11 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         Err(foot) => rig.at[foot] + rig.turn[foot] * skeleton.joints[foot].end_site.unwrap_or(Vec3::ZERO),
     };
     let feet = (rig.at[left_leg.foot] + rig.at[right_leg.foot]) * 0.5;
-    let rise = rig.at[head] - feet;
+    let head_at = match head {
+        Ok(h) => rig.at[h],
+        Err(n) => rig.at[n] + rig.turn[n] * skeleton.joints[n].end_site.unwrap_or(Vec3::ZERO),
+    };
+    let rise = head_at - feet;
     let up = Up::nearest(rise);
     let up_v = up.axis();
     let toward = (toe_at(&left_leg) - rig.at[left_leg.foot]) + (toe_at(&right_leg) - rig.at[right_leg.foot]);
@@ -742,7 +791,11 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
     set(&mut partial, joint::SPINE, joint_source(chain[spine]), spine_basis);
     set(&mut partial, joint::SPINE + 1, joint_source(chain[chest]), Basis::Hierarchy);
     set(&mut partial, joint::NECK, joint_source(neck), neck_basis);
-    set(&mut partial, joint::NECK + 1, joint_source(head), head_basis);
+    let head_source = match head {
+        Ok(h) => joint_source(h),
+        Err(n) => Source::EndSite(rig.name(n).to_string()),
+    };
+    set(&mut partial, joint::NECK + 1, head_source, head_basis);
 
     // The unit from the leg's length in the rest pose (the first frame's where the rest has none).
     let rest = skeleton.rest_positions();

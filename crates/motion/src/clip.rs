@@ -128,24 +128,22 @@ pub fn world_positions(features: &Features) -> Vec<Vec3> {
 }
 
 /// How closely a motion that [`to_motion`] solved reaches what it was asked: per canonical joint
-/// (`None` for those the target does not map), the mean distance between the joint's target and the
-/// pose achieved, in the target's units. Features in other proportions than the target's cannot be
-/// reached exactly; this is by how much they are not.
+/// (`None` for those the target does not map; one an End Site plays counts), the mean distance
+/// between the joint's target and the pose achieved, in the target's units. Features in other
+/// proportions than the target's cannot be reached exactly; this is by how much they are not.
 pub fn ik_fit(data: &[f32], placement: Placement, target: &Target, motion: &Motion) -> Vec<Option<f64>> {
     let world = features::to_world(data, placement, true);
-    let achieved = motion.global_positions();
-    let (joints, binding) = (motion.skeleton.len(), &target.binding);
+    let binding = &target.binding;
+    let achieved = binding.mapped_points(motion);
     let down = binding.map.up.to_y_up().inverse();
     let frames = (world.len() / JOINTS).min(motion.frames());
-    binding
-        .indices
-        .iter()
-        .enumerate()
-        .map(|(c, index)| {
-            let i = (*index)?;
+    (0..JOINTS)
+        .map(|c| {
+            achieved.get(c).copied().flatten()?;
             let sum: f64 = (0..frames)
-                .map(|f| {
-                    f64::from((down * (world[f * JOINTS + c] / binding.scale) - achieved[f * joints + i]).length())
+                .filter_map(|f| {
+                    let at = achieved[f * JOINTS + c]?;
+                    Some(f64::from((down * (world[f * JOINTS + c] / binding.scale) - at).length()))
                 })
                 .sum();
             Some(sum / frames.max(1) as f64)

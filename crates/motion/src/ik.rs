@@ -7,14 +7,18 @@
 //! sweep is exact wherever the joints between are mapped; a few more settle the unmapped ones between
 //! (Bandai-Namco's shoulders, CMU's zero-length hip and spine joints). A joint with a single mapped descendant gets the smallest turn that
 //! aligns it, so twist carries over from the previous frame instead of jittering. Joints above the
-//! hips and joints without rotation channels keep their rest rotation.
+//! hips and joints without rotation channels keep their rest rotation. A canonical joint played by an
+//! End Site (a toe at the end of the foot) is a point like a joint's, and turns the joint that has
+//! it.
+
+use std::borrow::Cow;
 
 use glam::{DMat3, DQuat, DVec3, DVec4, Quat, Vec3};
 
 use crate::canonical::{JOINTS, joint};
 use crate::error::{Error, Result};
 use crate::retarget::Binding;
-use crate::skeleton::{Motion, Pose, Skeleton, forward_kinematics};
+use crate::skeleton::{Channel, Motion, Pose, Skeleton, forward_kinematics};
 
 /// Sweeps over the skeleton for the first frame and for every later one (warm-started from the
 /// previous frame).
@@ -39,20 +43,25 @@ pub fn solve(
     binding: &Binding,
     sweeps: Sweeps,
 ) -> Result<Motion> {
+    let moving = placeable(skeleton, binding);
+    let skeleton: &Skeleton = &moving;
     let solver = Solver::new(skeleton, binding)?;
     let frames = positions.len() / JOINTS;
     let mut motion = Motion::rest(skeleton.clone(), frames, frame_time);
     let joints = skeleton.len();
     let mut rotations = vec![Quat::IDENTITY; joints];
     let mut translations: Vec<Vec3> = skeleton.joints.iter().map(|j| j.offset).collect();
-    let mut targets = vec![None; joints];
+    let mut targets = Targets { joints: vec![None; joints], ends: vec![None; joints] };
     let down = binding.map.up.to_y_up().inverse();
     let turned = binding.map.up != crate::retarget::Up::PosY;
     for f in 0..frames {
-        for (c, index) in binding.indices.iter().enumerate() {
-            if let Some(i) = *index {
-                let p = positions[f * JOINTS + c] / binding.scale;
-                targets[i] = Some(if turned { down * p } else { p });
+        for c in 0..JOINTS {
+            let p = positions[f * JOINTS + c] / binding.scale;
+            let p = if turned { down * p } else { p };
+            if let Some(i) = binding.indices[c] {
+                targets.joints[i] = Some(p);
+            } else if let Some(i) = binding.end_sites[c] {
+                targets.ends[i] = Some(p);
             }
         }
         let count = if f == 0 { sweeps.first } else { sweeps.later };
@@ -63,13 +72,42 @@ pub fn solve(
     Ok(motion)
 }
 
+/// The skeleton to solve on: as it is, or, where neither the hips nor the root has position
+/// channels (a rig made for motion in place), with position channels given to the root so that the
+/// character can travel. The joints, their names and offsets stay; BVH readers take a root with six
+/// channels as the usual case.
+fn placeable<'a>(skeleton: &'a Skeleton, binding: &Binding) -> Cow<'a, Skeleton> {
+    let moves = |j: Option<usize>| j.and_then(|j| skeleton.joints.get(j)).is_none_or(|j| j.has_position());
+    if moves(binding.indices[joint::HIPS]) || moves(Some(0)) {
+        return Cow::Borrowed(skeleton);
+    }
+    let mut moving = skeleton.clone();
+    let root = &mut moving.joints[0];
+    root.channels.splice(0..0, [Channel::PositionX, Channel::PositionY, Channel::PositionZ]);
+    Cow::Owned(moving)
+}
+
+/// Per joint of the skeleton, where the map wants it and where it wants the joint's End Site.
+struct Targets {
+    joints: Vec<Option<Vec3>>,
+    ends: Vec<Option<Vec3>>,
+}
+
+/// A point the map places: a joint, or the End Site of one.
+#[derive(Clone, Copy, Debug)]
+enum Point {
+    Joint(usize),
+    End(usize),
+}
+
 struct Solver<'a> {
     skeleton: &'a Skeleton,
     /// The joint whose translation places the character.
     placed: usize,
     hips: usize,
-    /// Per joint, the nearest mapped joint down each branch.
-    descendants: Vec<Vec<usize>>,
+    /// Per joint, the nearest mapped point down each branch: its own End Site where the map places
+    /// that, and the first mapped joint (or End Site) down each child.
+    descendants: Vec<Vec<Point>>,
     /// Joints the solver turns, parents first.
     free: Vec<usize>,
 }
@@ -90,11 +128,12 @@ impl<'a> Solver<'a> {
             )));
         }
         let mapped: Vec<bool> = (0..skeleton.len()).map(|i| binding.indices.contains(&Some(i))).collect();
-        // Nearest mapped joints below each joint: the first mapped joint down every branch.
-        let mut descendants: Vec<Vec<usize>> = vec![Vec::new(); skeleton.len()];
+        let mut descendants: Vec<Vec<Point>> = (0..skeleton.len())
+            .map(|i| if binding.end_sites.contains(&Some(i)) { vec![Point::End(i)] } else { Vec::new() })
+            .collect();
         for i in (0..skeleton.len()).rev() {
             if let Some(p) = skeleton.joints[i].parent {
-                let below = if mapped[i] { vec![i] } else { descendants[i].clone() };
+                let below = if mapped[i] { vec![Point::Joint(i)] } else { descendants[i].clone() };
                 descendants[p].extend(below);
             }
         }
@@ -116,11 +155,11 @@ impl<'a> Solver<'a> {
         Ok(Solver { skeleton, placed, hips, descendants, free })
     }
 
-    fn frame(&self, targets: &[Option<Vec3>], translations: &mut [Vec3], rotations: &mut [Quat], sweeps: usize) {
+    fn frame(&self, targets: &Targets, translations: &mut [Vec3], rotations: &mut [Quat], sweeps: usize) {
         let mut pose = Pose::default();
         // Place the character: the placed joint's parents are fixed, so one correction is exact.
         forward_kinematics(self.skeleton, translations, rotations, &mut pose);
-        if let Some(target) = targets[self.hips] {
+        if let Some(target) = targets.joints[self.hips] {
             let error = target - pose.positions[self.hips];
             let parent = self.skeleton.joints[self.placed].parent.map_or(Quat::IDENTITY, |p| pose.rotations[p]);
             translations[self.placed] += parent.inverse() * error;
@@ -129,9 +168,15 @@ impl<'a> Solver<'a> {
             for &j in &self.free {
                 forward_kinematics(self.skeleton, translations, rotations, &mut pose);
                 let origin = pose.positions[j].as_dvec3();
-                let pairs = self.descendants[j].iter().filter_map(|&d| {
-                    let t = targets[d]?;
-                    Some((pose.positions[d].as_dvec3() - origin, t.as_dvec3() - origin))
+                let pairs = self.descendants[j].iter().filter_map(|&point| {
+                    let (at, target) = match point {
+                        Point::Joint(d) => (pose.positions[d], targets.joints[d]?),
+                        Point::End(d) => {
+                            let end = self.skeleton.joints[d].end_site?;
+                            (pose.positions[d] + pose.rotations[d] * end, targets.ends[d]?)
+                        }
+                    };
+                    Some((at.as_dvec3() - origin, target.as_dvec3() - origin))
                 });
                 let turn = best_rotation(pairs);
                 let parent = self.skeleton.joints[j].parent.map_or(DQuat::IDENTITY, |p| pose.rotations[p].as_dquat());

@@ -373,6 +373,27 @@ impl Binding {
     pub fn cm_per_unit(&self) -> f64 {
         self.map.unit_cm / f64::from(self.scale)
     }
+
+    /// Where a motion on the bound skeleton puts each canonical joint the map places, joints and
+    /// End Sites alike, in the motion's own units and axes: (frames, JOINTS), `None` for the joints
+    /// the map derives or leaves out. What a round trip back onto the skeleton is measured on.
+    pub fn mapped_points(&self, motion: &Motion) -> Vec<Option<Vec3>> {
+        let mut pose = Pose::default();
+        let mut out = Vec::with_capacity(motion.frames() * JOINTS);
+        for f in 0..motion.frames() {
+            forward_kinematics(&motion.skeleton, motion.local_translations(f), motion.local_rotations(f), &mut pose);
+            for j in 0..JOINTS {
+                out.push(match (self.indices[j], self.end_sites[j]) {
+                    (Some(i), _) => Some(pose.positions[i]),
+                    (None, Some(i)) => {
+                        motion.skeleton.joints[i].end_site.map(|end| pose.positions[i] + pose.rotations[i] * end)
+                    }
+                    (None, None) => None,
+                });
+            }
+        }
+        out
+    }
 }
 
 /// Whose body the features are in.
@@ -779,23 +800,16 @@ pub fn to_canonical(motion: &Motion, binding: &Binding) -> CanonicalMotion {
 /// Every frame's canonical joint positions, (frames, JOINTS).
 fn canonical_positions(motion: &Motion, binding: &Binding) -> Vec<Vec3> {
     let up = binding.map.up.to_y_up();
-    let mut pose = Pose::default();
-    let mut positions = Vec::with_capacity(motion.frames() * JOINTS);
-    for f in 0..motion.frames() {
-        forward_kinematics(&motion.skeleton, motion.local_translations(f), motion.local_rotations(f), &mut pose);
-        let start = positions.len();
-        for j in 0..JOINTS {
-            let at = match (binding.indices[j], binding.end_sites[j]) {
-                (Some(i), _) => pose.positions[i],
-                (None, Some(i)) => {
-                    let end = motion.skeleton.joints[i].end_site.unwrap_or(Vec3::ZERO);
-                    pose.positions[i] + pose.rotations[i] * end
-                }
-                (None, None) => Vec3::ZERO,
-            };
-            positions.push(if binding.map.up == Up::PosY { at * binding.scale } else { up * (at * binding.scale) });
-        }
-        derive_missing(&mut positions[start..], binding);
+    let mut positions: Vec<Vec3> = binding
+        .mapped_points(motion)
+        .into_iter()
+        .map(|p| {
+            let at = p.unwrap_or(Vec3::ZERO) * binding.scale;
+            if binding.map.up == Up::PosY { at } else { up * at }
+        })
+        .collect();
+    for frame in positions.chunks_mut(JOINTS) {
+        derive_missing(frame, binding);
     }
     positions
 }
