@@ -190,6 +190,40 @@ impl Rebuild {
         self
     }
 
+    /// Joint `name` taken out, its children hung from its parent with its transform folded into
+    /// theirs, so every other joint stays where it was (the Bandai captures have position channels
+    /// on every joint to carry the folded bones).
+    fn merged(mut self, name: &str) -> Self {
+        let j = self.index(name);
+        let n = self.motion.skeleton.len();
+        let parent = self.motion.skeleton.joints[j].parent;
+        let children: Vec<usize> = self.motion.skeleton.children(j).collect();
+        for f in 0..self.motion.frames() {
+            let (tj, rj) = (self.motion.translations[f * n + j], self.motion.rotations[f * n + j]);
+            for &c in &children {
+                let t = &mut self.motion.translations[f * n + c];
+                *t = tj + rj * *t;
+                let r = &mut self.motion.rotations[f * n + c];
+                *r = (rj * *r).normalize();
+            }
+        }
+        for &c in &children {
+            let joint = &mut self.motion.skeleton.joints[c];
+            joint.offset = self.motion.translations[c];
+            joint.parent = parent;
+        }
+        for joint in &mut self.motion.skeleton.joints {
+            joint.parent = joint.parent.map(|p| if p > j { p - 1 } else { p });
+        }
+        self.motion.skeleton.joints.remove(j);
+        let keep = |i: usize| i % n != j;
+        self.motion.translations =
+            self.motion.translations.iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, v)| *v).collect();
+        self.motion.rotations =
+            self.motion.rotations.iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, v)| *v).collect();
+        self
+    }
+
     /// Every position channel dropped, each joint's bone taken from its first frame: a rig made for
     /// motion in place (three.js's `pirouette.bvh` has rotations alone on its root), standing where
     /// the capture starts.
@@ -895,6 +929,39 @@ fn a_rig_made_for_motion_in_place_takes_motion_that_travels() {
 }
 
 #[test]
+fn a_rig_whose_head_sits_on_the_chest_gets_a_neck_between() {
+    // The Emotional Body Motion captures (PyMO's `AV_8Walk_Meredith_HVHA_Rep1.bvh`): `Spine` carries
+    // the head and both shoulders; there is no chest or neck joint. Built from a real walk by taking
+    // the Bandai rig's chest and neck out.
+    let test = "automap::a_rig_whose_head_sits_on_the_chest_gets_a_neck_between";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
+        return;
+    };
+    let dir = scratch("no-neck");
+    let original = bvh::read(&path).unwrap();
+    let short = Rebuild { motion: original.clone() }.merged("Neck").merged("Chest");
+    let head = |m: &Motion| m.global_positions()[m.skeleton.find("Head").unwrap()];
+    let shift = (head(&short.motion) - head(&original)).length();
+    assert!(shift < 1e-3, "taking joints out moved the head by {shift}");
+    let clip = Clip::load(&short.write(&dir, "emotional"), &SkeletonChoice::Auto, 60.0).unwrap();
+    let found = clip.binding.found.as_ref().expect("no built-in map has this rig");
+    eprintln!("{}", found.describe());
+    assert_eq!(found.map.sources[joint::NECK - 1], Source::Extend, "the neck is derived");
+    assert_eq!(found.map.sources[joint::NECK - 2], Source::Joint("Spine".into()), "the chest is the spine");
+    assert_eq!(found.map.sources[joint::NECK], Source::Joint("Head".into()));
+    let f = clip.features(Quirks::Corrected);
+    let world = clip::world_positions(&f);
+    let (chest, neck, head) = (world[joint::NECK - 1], world[joint::NECK], world[joint::NECK + 1]);
+    let off_line = (neck - chest).cross((head - chest).normalize()).length();
+    assert!(off_line < 1e-3 && (neck - chest).dot(head - neck) > 0.0, "the neck lies between the chest and the head");
+    let back = clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
+    let input = manifold_motion::resample::resample(&clip.source, 60.0);
+    let cm = round_trip(&clip.binding, &input, &back, f.frames().min(input.frames()));
+    eprintln!("no neck: round trip {cm:.4} cm");
+    assert!(cm < 0.5, "round trip {cm} cm");
+}
+
+#[test]
 fn a_rig_that_cannot_be_settled_names_the_candidates() {
     let test = "automap::a_rig_that_cannot_be_settled_names_the_candidates";
     let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk_normal_001.bvh") else { return };
@@ -933,7 +1000,7 @@ fn synthetic_canonical() -> (Motion, manifold_motion::features::Features) {
     use manifold_motion::{features, synth};
     let walk = synth::walk(synth::Gait { seconds: 2.0, ..synth::Gait::walk(20.0, 0.3) });
     let walked = features::extract(&walk.motion, Quirks::Corrected);
-    let mut motion = clip::to_motion(&walked.data, walked.frame_time, walked.placement, &Target::canonical()).unwrap();
+    let motion = clip::to_motion(&walked.data, walked.frame_time, walked.placement, &Target::canonical()).unwrap();
     // The features of the rig under its canonical names, which the built-in CMU map reads.
     let path = Rebuild { motion: motion.clone() }.write(&scratch("synthetic-canonical"), "canonical");
     let canonical = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();

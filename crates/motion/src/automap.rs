@@ -289,10 +289,10 @@ impl Found {
     /// confidence.
     pub fn describe(&self) -> String {
         let mut out = String::new();
-        for ((name, source), basis) in NAMES[1..].iter().zip(&self.map.sources).zip(&self.bases) {
+        for (j, ((name, source), basis)) in NAMES[1..].iter().zip(&self.map.sources).zip(&self.bases).enumerate() {
             let from = match source {
                 Source::Joint(s) => format!("{s:?}"),
-                Source::Extend => "the hand, extended".into(),
+                Source::Extend => crate::retarget::derived_how(j + 1).into(),
                 Source::EndSite(s) => format!("the End Site of {s:?}"),
             };
             out.push_str(&format!("  {name:<16} ← {from} ({})\n", basis.word()));
@@ -707,9 +707,15 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         Some(n) => (n, Basis::Hierarchy),
         None => return Err(fail(format!("no joint between the hips `{}` and the head", rig.name(hips)), &partial)),
     };
+    // A rig whose head sits on the joint the arms leave (the Emotional Body Motion captures' `Spine`
+    // → `Head`) has no neck: that joint is the chest, and the neck is derived between it and the head.
+    let no_neck = !rig.names[neck].contains(&["neck"]) && common(left_arm.upper, right_arm.upper) == Some(neck);
     // The spine: the joints between the hips and the neck, lowest first.
     let mut chain: Vec<usize> = rig.ancestors(neck).take_while(|&a| a != hips).filter(|&a| !rig.helper(a)).collect();
     chain.reverse();
+    if no_neck {
+        chain.push(neck);
+    }
     if chain.is_empty() {
         return Err(fail(
             format!("no spine joint between the hips `{}` and the neck `{}`", rig.name(hips), rig.name(neck)),
@@ -790,7 +796,11 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
     let spine_basis = if spine == chest { Basis::Derived } else { Basis::Hierarchy };
     set(&mut partial, joint::SPINE, joint_source(chain[spine]), spine_basis);
     set(&mut partial, joint::SPINE + 1, joint_source(chain[chest]), Basis::Hierarchy);
-    set(&mut partial, joint::NECK, joint_source(neck), neck_basis);
+    if no_neck {
+        set(&mut partial, joint::NECK, Source::Extend, Basis::Derived);
+    } else {
+        set(&mut partial, joint::NECK, joint_source(neck), neck_basis);
+    }
     let head_source = match head {
         Ok(h) => joint_source(h),
         Err(n) => Source::EndSite(rig.name(n).to_string()),

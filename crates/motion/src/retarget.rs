@@ -23,8 +23,9 @@ use crate::skeleton::{Motion, Pose, Skeleton, forward_kinematics};
 pub enum Source {
     /// A joint of the source skeleton, by name.
     Joint(String),
-    /// Extended from the parent along the grandparent→parent direction by the canonical bone length
-    /// (the hand-index joints of skeletons without fingers: forearm→hand, extended).
+    /// Derived from the joints around it: the hand-index joints of skeletons without fingers
+    /// extended from the hand along forearm→hand by the canonical bone length; the neck of a rig whose
+    /// head sits on the chest, on the line between the two at the canonical skeleton's ratio.
     Extend,
     /// The End Site of a joint of the source skeleton, by name (the toes of rigs without toe joints).
     EndSite(String),
@@ -106,7 +107,7 @@ pub struct JointMap {
 }
 
 /// Canonical joints a map may leave out; they are derived by [`Source::Extend`].
-pub const DERIVABLE: [usize; 2] = [joint::LEFT_HAND_INDEX, joint::RIGHT_HAND_INDEX];
+pub const DERIVABLE: [usize; 3] = [joint::NECK, joint::LEFT_HAND_INDEX, joint::RIGHT_HAND_INDEX];
 
 impl JointMap {
     /// The CMU 31-joint naming (Hips, LHipJoint, LeftUpLeg, …, RThumb): the canonical names are CMU's.
@@ -229,10 +230,10 @@ impl JointMap {
             self.up.name()
         );
         let mut end_sites = String::new();
-        for (name, source) in NAMES[1..].iter().zip(&self.sources) {
+        for (j, (name, source)) in NAMES[1..].iter().zip(&self.sources).enumerate() {
             match source {
                 Source::Joint(s) => out.push_str(&format!("{name} = {}\n", toml_string(s))),
-                Source::Extend => out.push_str(&format!("# {name}: derived (hand extended by the canonical bone)\n")),
+                Source::Extend => out.push_str(&format!("# {name}: derived ({})\n", derived_how(j + 1))),
                 Source::EndSite(s) => end_sites.push_str(&format!("{name} = {}\n", toml_string(s))),
             }
         }
@@ -837,13 +838,26 @@ const LEGS: [(usize, usize, usize); 2] =
 fn derive_missing(frame: &mut [Vec3], binding: &Binding) {
     for (j, source) in binding.map.sources.iter().enumerate() {
         let j = j + 1;
-        if *source == Source::Extend {
-            let parent = canonical::PARENTS[j].unwrap_or(0);
+        if *source != Source::Extend {
+            continue;
+        }
+        let parent = canonical::PARENTS[j].unwrap_or(0);
+        if j == joint::NECK {
+            // Between the chest and the head, as far along as the canonical neck is.
+            let (neck, head) = (canonical::bone_length(joint::NECK), canonical::bone_length(joint::NECK + 1));
+            let along = neck / (neck + head).max(1e-6);
+            frame[j] = frame[parent].lerp(frame[joint::NECK + 1], along);
+        } else {
             let grand = canonical::PARENTS[parent].unwrap_or(0);
             let direction = (frame[parent] - frame[grand]).normalize_or(Vec3::X);
             frame[j] = frame[parent] + direction * canonical::bone_length(j);
         }
     }
+}
+
+/// How [`Source::Extend`] derives canonical joint `j`, for a reader.
+pub fn derived_how(j: usize) -> &'static str {
+    if j == joint::NECK { "between the chest and the head" } else { "the hand, extended by the canonical bone" }
 }
 
 /// A TOML basic string of `text`: quotes, backslashes and control characters escaped, so that a joint
