@@ -337,7 +337,8 @@ impl Unmapped {
                 Some(Source::EndSite(s)) => {
                     end_sites.push_str(&format!("{name} = {}\n", crate::retarget::toml_string(s)))
                 }
-                _ if crate::retarget::DERIVABLE.contains(&j) => {
+                // The neck may be left out too (a head on the chest), but a rig that has one should name it.
+                _ if j != joint::NECK && crate::retarget::DERIVABLE.contains(&j) => {
                     out.push_str(&format!("# {name} = \"\"   # optional: derived from the hand when left out\n"))
                 }
                 _ => out.push_str(&format!("{name} = \"\"\n")),

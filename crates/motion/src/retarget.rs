@@ -164,7 +164,7 @@ impl JointMap {
     /// [joints]             # canonical name = source joint name
     /// Hips = "pelvis"
     /// LeftUpLeg = "thigh_l"
-    /// # … every canonical joint; LeftHandIndex1 and RightHandIndex1 may be left out and are then derived
+    /// # … every canonical joint; LeftHandIndex1, RightHandIndex1 and Neck1 may be left out (derived)
     /// [end_sites]          # optional: canonical joints played by a joint's End Site
     /// LeftToeBase = "foot_l"
     /// ```
