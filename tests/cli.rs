@@ -238,6 +238,25 @@ fn blender_imports_exported_clips_with_our_joint_positions() {
         let (out, _) = retarget(name, source, onto, "60");
         eprintln!("{name}: {}", blender::check(&blender, name, &out));
     }
+    // Onto a rig made for motion in place (the CMU rig with its root's position channels taken
+    // away, as three.js's pirouette.bvh has it): the root is given them back, and Blender reads that.
+    let still = scratch("blender-still-rig").join("still.bvh");
+    let text = std::fs::read_to_string(&cmu).unwrap();
+    let (hierarchy, motion) = text.split_once("MOTION").unwrap();
+    let hierarchy = hierarchy.replacen("CHANNELS 6 Xposition Yposition Zposition", "CHANNELS 3", 1);
+    let mut lines = motion.trim_start().lines();
+    let mut still_text = format!("{hierarchy}MOTION\n{}\n{}\n", lines.next().unwrap(), lines.next().unwrap());
+    for line in lines.filter(|l| !l.trim().is_empty()) {
+        let values: Vec<&str> = line.split_whitespace().skip(3).collect();
+        still_text.push_str(&values.join(" "));
+        still_text.push('\n');
+    }
+    std::fs::write(&still, still_text).unwrap();
+    assert!(!bvh::read(&still).unwrap().skeleton.joints.iter().any(|j| j.has_position()), "the rig stands still");
+    let (out, _) = retarget("blender-in-place", &bandai, still.to_str().unwrap(), "60");
+    let root = &bvh::read(&out).unwrap().skeleton.joints[0];
+    assert_eq!(root.channels.len(), 6, "the root takes position channels: {:?}", root.channels);
+    eprintln!("blender-in-place: {}", blender::check(&blender, "blender-in-place", &out));
 }
 
 #[test]
