@@ -259,3 +259,28 @@ fn a_skeleton_held_out_of_hierarchy_order_writes_as_a_hierarchy() {
         }
     }
 }
+
+#[test]
+fn offsets_that_carry_a_rest_rotation_read_their_first_three_values() {
+    // NVIDIA's SOMA exports write `OFFSET x y z rx ry rz`, the rest rotation that its first frame
+    // also holds; Blender's importer reads the first three, and so do we. Any other count is an
+    // error at its line.
+    let soma = VALID
+        .replace("\tOFFSET 0 0 0\n", "\tOFFSET 0 0 0 0.0 0.0 0.0\n")
+        .replace("\t\tOFFSET 0 -2 0\n", "\t\tOFFSET 0 -2 0 90.0 0.19 -12.5\n");
+    let motion = bvh::read(&file("soma.bvh", &soma)).unwrap();
+    let plain = bvh::read(&file("plain.bvh", VALID)).unwrap();
+    assert_eq!(motion, plain, "the rest rotations change nothing that is read");
+    for (name, offset) in
+        [("four.bvh", "0 -2 0 90.0"), ("five.bvh", "0 -2 0 90.0 1.0"), ("seven.bvh", "0 -2 0 1 2 3 4")]
+    {
+        let text = VALID.replace("\t\tOFFSET 0 -2 0\n", &format!("\t\tOFFSET {offset}\n"));
+        let error = rejected(name, &text);
+        assert_eq!(line_of(&error), 8, "{name}: {error}");
+    }
+    let text = VALID.replace("\t\tOFFSET 0 -2 0\n", "\t\tOFFSET 0 -2 0 90.0 nan 1.0\n");
+    assert!(matches!(
+        rejected("nan.bvh", &text).kind,
+        BvhErrorKind::NotFinite { .. } | BvhErrorKind::NotANumber { .. }
+    ));
+}

@@ -113,6 +113,20 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
         Ok(Vec3::from(v))
     }
 
+    /// Three more numbers on an OFFSET's line are a rest rotation, as NVIDIA's SOMA exports write
+    /// (`OFFSET x y z rx ry rz`, with six channels on every joint and the rest pose as a frame).
+    /// Like Blender's importer, which reads an OFFSET's first three values, this skips them: the
+    /// rotation channels hold each joint's whole local rotation.
+    fn skip_rest_rotation(&mut self) -> Result<(), BvhError> {
+        if self.pending.len() == 3 {
+            let extra: Vec<&str> = self.pending.drain(..).collect();
+            for token in extra {
+                self.number::<f32>(token)?;
+            }
+        }
+        Ok(())
+    }
+
     fn parse(mut self) -> Result<Motion, BvhError> {
         self.expect("HIERARCHY", "header")?;
         self.expect("ROOT", "header")?;
@@ -159,6 +173,7 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                 match token {
                     "OFFSET" => {
                         let offset = self.vector()?;
+                        self.skip_rest_rotation()?;
                         match (current, open.last()) {
                             (Some(j), _) => joints[j].offset = offset,
                             (None, Some(None)) => {
