@@ -239,6 +239,26 @@ impl Rebuild {
         self
     }
 
+    /// Every offset with position channels times `k`, the channels keeping the bones: a rest pose
+    /// whose lengths are not the ones the frames key, as Perception Neuron's and SOMA's exports
+    /// have it (their suits and solvers key each bone's length every frame).
+    fn keyed_bones(mut self, k: f32) -> Self {
+        for j in self.motion.skeleton.joints.iter_mut().filter(|j| j.parent.is_some() && j.has_position()) {
+            j.offset *= k;
+        }
+        self
+    }
+
+    /// A finger under `hand` held bent the whole clip: no canonical joint places it.
+    fn finger(self, hand: &str, name: &str, bend: Quat) -> Self {
+        let h = self.index(hand);
+        let at = self.motion.skeleton.len();
+        let offset = Vec3::new(6.0, -1.0, 1.5);
+        let channels = vec![Channel::RotationZ, Channel::RotationX, Channel::RotationY];
+        let joint = Joint { name: name.into(), parent: Some(h), offset, channels, end_site: Some(Vec3::X * 3.0) };
+        self.insert(at, joint, move |_| (offset, bend), &[])
+    }
+
     /// Written to disk as BVH, for the reader to take back.
     fn write(&self, dir: &Path, name: &str) -> PathBuf {
         let path = dir.join(format!("{name}.bvh"));
@@ -285,6 +305,35 @@ fn poser_rig(base: Rebuild) -> Rebuild {
     .without("ltoe")
     .without("rtoe")
     .without("head")
+}
+
+/// NVIDIA's SOMA, as its retargeter's files have it: a `Root` above the hips, `LeftLeg` the thigh
+/// and `LeftShin` the shin, `Spine1`, `Spine2`, `Chest`, `Neck1`, `Neck2`, end joints, six channels
+/// on every joint (the Bandai captures have them), and rest offsets that are not the bones the
+/// frames key.
+fn soma_rig(base: Rebuild) -> Rebuild {
+    rename(
+        base,
+        sided(
+            ["{s}Leg", "{s}Shin", "{s}Foot", "{s}ToeBase", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand"],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "Root"),
+            ("Hips", "Hips"),
+            ("Spine", "Spine1"),
+            ("Chest", "Chest"),
+            ("Neck", "Neck1"),
+            ("Head", "Head"),
+        ],
+    )
+    .between("Chest", "Spine2")
+    .between("Head", "Neck2")
+    .leaf("Head", "HeadEnd")
+    .leaf("LeftToeBase", "LeftToeEnd")
+    .leaf("RightToeBase", "RightToeEnd")
+    .keyed_bones(0.95)
 }
 
 /// Each convention's rig, built from the capture.
@@ -797,6 +846,7 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
         ("unity-humanoid", unity),
         ("rokoko", rokoko),
         ("perception-neuron", neuron),
+        ("soma", soma_rig(base())),
         ("poser", poser),
         ("optitrack-motive", motive),
         ("smpl-x", smplx),
@@ -926,6 +976,45 @@ fn a_rig_made_for_motion_in_place_takes_motion_that_travels() {
     eprintln!("a walk of {travelled:.0} cm onto a rig without position channels: round trip {cm:.4} cm");
     assert!(travelled > 100.0, "the walk travels ({travelled} cm)");
     assert!(cm < 0.5, "round trip {cm} cm");
+}
+
+#[test]
+fn a_rig_that_keys_its_bones_and_holds_its_fingers_goes_back_as_it_was() {
+    // SOMA's and Perception Neuron's files key every bone's length in position channels, apart
+    // from the rest offsets, and carry fingers that no canonical joint places. IK starts from the
+    // file's first frame, so the bones keep the keyed lengths and the fingers their pose: with the
+    // rest pose instead, this rig came back 1.7 cm off on average and its bent finger 5.8 cm in the first frame.
+    let test = "automap::a_rig_that_keys_its_bones_and_holds_its_fingers_goes_back_as_it_was";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
+        return;
+    };
+    let dir = scratch("keyed");
+    let rig = soma_rig(Rebuild { motion: bvh::read(&path).unwrap() }).finger(
+        "LeftHand",
+        "LeftHandMiddle1",
+        Quat::from_rotation_z(1.2) * Quat::from_rotation_x(-0.4),
+    );
+    let clip = Clip::load(&rig.write(&dir, "soma"), &SkeletonChoice::Auto, 60.0).unwrap();
+    let found = clip.binding.found.as_ref().expect("mapped from the rig");
+    let sources = &found.map.sources;
+    assert_eq!(
+        (&sources[joint::LEFT_UP_LEG - 1], &sources[joint::LEFT_UP_LEG]),
+        (&Source::Joint("LeftLeg".into()), &Source::Joint("LeftShin".into())),
+        "SOMA's LeftLeg hangs from the hips: it is the thigh"
+    );
+    let f = clip.features(Quirks::Corrected);
+    let back = clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
+    let input = manifold_motion::resample::resample(&clip.source, 60.0);
+    let frames = f.frames().min(input.frames());
+    let cm = round_trip(&clip.binding, &input, &back, frames) * found.map.unit_cm;
+    // The finger hangs from a hand whose twist about the forearm no canonical joint gives (this
+    // rig has no index finger), so after the first frame it goes where the solved twist takes it.
+    let finger = input.skeleton.find("LeftHandMiddle1").unwrap();
+    let (a, b) = (input.pose(0).positions[finger], back.pose(0).positions[finger]);
+    let finger_cm = (a - b).length() * found.map.unit_cm as f32;
+    eprintln!("keyed bones: round trip {cm:.4} cm; the bent finger {finger_cm:.4} cm off in the first frame");
+    assert!(cm < 0.01, "round trip {cm} cm");
+    assert!(finger_cm < 0.01, "the finger is {finger_cm} cm off");
 }
 
 #[test]

@@ -508,7 +508,21 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         }
         Ok(out)
     };
-    let calves = attempt!(limb(Role::Calf, "shin (Calf, Leg, LowerLeg, Shin or Knee)"));
+    let mut calves = attempt!(limb(Role::Calf, "shin (Calf, Leg, LowerLeg, Shin or Knee)"));
+    // A shin by name that hangs from where both legs meet is the thigh, and the shin is the next
+    // one below it: SOMA names its thigh `LeftLeg` and its shin `LeftShin`.
+    let mut thighs = [None, None];
+    if let [Some(left), Some(right)] = calves {
+        for (k, (calf, other)) in [(left, right), (right, left)].into_iter().enumerate() {
+            let pelvis = rig.parent(calf).is_some_and(|p| rig.is_below(other, p));
+            let below =
+                rig.shallowest("the shin", Some(calf), |j| role(j) == Some(Role::Calf) && side(j) == side(calf));
+            if pelvis && let Ok(Some(shin)) = below {
+                thighs[k] = Some(calf);
+                calves[k] = Some(shin);
+            }
+        }
+    }
     let forearms = attempt!(limb(Role::Forearm, "forearm (Forearm, LowerArm or Elbow)"));
     for (k, s) in [Side::Left, Side::Right].into_iter().enumerate() {
         if calves[k].is_none() {
@@ -537,8 +551,11 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         hand: usize,
         index: Option<usize>,
     }
-    let leg = |calf: usize| -> Result<(Leg, [Basis; 4]), String> {
-        let thigh = rig.parent(calf).ok_or_else(|| format!("the shin `{}` has no thigh above it", rig.name(calf)))?;
+    let leg = |thigh: Option<usize>, calf: usize| -> Result<(Leg, [Basis; 4]), String> {
+        let thigh = match thigh {
+            Some(t) => t,
+            None => rig.parent(calf).ok_or_else(|| format!("the shin `{}` has no thigh above it", rig.name(calf)))?,
+        };
         let mut b = [Basis::Hierarchy, Basis::Name, Basis::Name, Basis::Name];
         if role(thigh) == Some(Role::Thigh) {
             b[0] = Basis::Name;
@@ -614,8 +631,8 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         let index = a.index.map_or(Source::Extend, joint_source);
         [joint_source(a.upper), joint_source(a.forearm), joint_source(a.hand), index]
     };
-    let (left_leg, lb) = attempt!(leg(calves[0].unwrap_or_default()));
-    let (right_leg, rb) = attempt!(leg(calves[1].unwrap_or_default()));
+    let (left_leg, lb) = attempt!(leg(thighs[0], calves[0].unwrap_or_default()));
+    let (right_leg, rb) = attempt!(leg(thighs[1], calves[1].unwrap_or_default()));
     let (left_arm, la) = attempt!(arm(forearms[0].unwrap_or_default()));
     let (right_arm, ra) = attempt!(arm(forearms[1].unwrap_or_default()));
     if left_leg.thigh == right_leg.thigh || left_arm.upper == right_arm.upper {
@@ -808,8 +825,9 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
     };
     set(&mut partial, joint::NECK + 1, head_source, head_basis);
 
-    // The unit from the leg's length in the rest pose (the first frame's where the rest has none).
-    let rest = skeleton.rest_positions();
+    // The unit from the leg's length in the rest pose, with the bones the first frame keys (the
+    // first frame's pose where the rest has no legs).
+    let rest = motion.keyed_rest_positions();
     let leg_length = |at: &[Vec3]| {
         legs.iter().map(|l| (at[l.calf] - at[l.thigh]).length() + (at[l.foot] - at[l.calf]).length()).sum::<f32>() * 0.5
     };

@@ -82,6 +82,8 @@ pub fn toe_turn(motion: &Motion, binding: &Binding, proportions: Proportions) ->
 pub struct Target {
     pub skeleton: Skeleton,
     pub binding: Binding,
+    /// Where IK starts on the skeleton: the first frame of the file it came from.
+    pub start: Option<ik::Start>,
 }
 
 impl Target {
@@ -99,14 +101,15 @@ impl Target {
             scale: 1.0,
             found: None,
         };
-        Target { skeleton, binding }
+        Target { skeleton, binding, start: None }
     }
 
     /// The skeleton `motion` was captured on, bound by `binding`: results go back onto it by IK. A
     /// joint whose offset is zero but whose position channels carry its bone (a rig exported with a
     /// rest pose that says nothing, as some Xsens and game exports are) takes its first frame's
     /// translation as its rest offset, so that IK has a bone to turn. Every other joint, and the
-    /// root, is written back as it was read.
+    /// root, is written back as it was read. IK starts from the first frame ([`ik::Start`]): joints
+    /// no canonical joint settles, such as the fingers, keep the pose they have there.
     pub fn of(motion: &Motion, binding: &Binding) -> Target {
         let mut skeleton = motion.skeleton.clone();
         if motion.frames() > 0 {
@@ -118,7 +121,7 @@ impl Target {
                 }
             }
         }
-        Target { skeleton, binding: binding.clone() }
+        Target { skeleton, binding: binding.clone(), start: ik::Start::first_frame(motion) }
     }
 }
 
@@ -155,5 +158,5 @@ pub fn ik_fit(data: &[f32], placement: Placement, target: &Target, motion: &Moti
 /// the features (see [`features::to_world`]), as many as the clip they came from.
 pub fn to_motion(data: &[f32], frame_time: f64, placement: Placement, target: &Target) -> Result<Motion> {
     let world = features::to_world(data, placement, true);
-    ik::solve(&world, frame_time, &target.skeleton, &target.binding, Sweeps::default())
+    ik::solve(&world, frame_time, &target.skeleton, &target.binding, target.start.as_ref(), Sweeps::default())
 }

@@ -7,7 +7,9 @@
 //! sweep is exact wherever the joints between are mapped; a few more settle the unmapped ones between
 //! (Bandai-Namco's shoulders, CMU's zero-length hip and spine joints). A joint with a single mapped descendant gets the smallest turn that
 //! aligns it, so twist carries over from the previous frame instead of jittering. Joints above the
-//! hips and joints without rotation channels keep their rest rotation. A canonical joint played by an
+//! hips and joints without rotation channels keep their rest rotation; every other joint starts from
+//! the target file's first frame ([`Start`]), and keeps it where the targets leave it open. A
+//! canonical joint played by an
 //! End Site (a toe at the end of the foot) is a point like a joint's, and turns the joint that has
 //! it.
 
@@ -34,13 +36,37 @@ impl Default for Sweeps {
     }
 }
 
+/// Where the solver starts, per joint of the target skeleton: a local rotation and translation, as
+/// the target file's first frame has them. What the targets leave open keeps them: the joints below
+/// the mapped ones (fingers, jaw, eyes), which would otherwise take the rest pose whatever it is (a
+/// SOMA export's rest rotations live in its first frame, not its offsets, so its fingers would
+/// point 20 cm off), the twist of a joint with one mapped joint below it, and the translation of a
+/// joint below the root that has position channels (Perception Neuron and SOMA key every bone's
+/// length; the rest offsets are not those lengths).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Start {
+    pub rotations: Vec<Quat>,
+    pub translations: Vec<Vec3>,
+}
+
+impl Start {
+    /// The first frame of `motion`; none for a motion without frames.
+    pub fn first_frame(motion: &Motion) -> Option<Start> {
+        (motion.frames() > 0).then(|| Start {
+            rotations: motion.local_rotations(0).to_vec(),
+            translations: motion.local_translations(0).to_vec(),
+        })
+    }
+}
+
 /// A motion on `skeleton` whose mapped joints follow `positions`, (frames, JOINTS) canonical joint
-/// positions in canonical units.
+/// positions in canonical units, solved from `start` (the rest pose where there is none).
 pub fn solve(
     positions: &[Vec3],
     frame_time: f64,
     skeleton: &Skeleton,
     binding: &Binding,
+    start: Option<&Start>,
     sweeps: Sweeps,
 ) -> Result<Motion> {
     let moving = placeable(skeleton, binding);
@@ -51,6 +77,20 @@ pub fn solve(
     let joints = skeleton.len();
     let mut rotations = vec![Quat::IDENTITY; joints];
     let mut translations: Vec<Vec3> = skeleton.joints.iter().map(|j| j.offset).collect();
+    if let Some(start) = start.filter(|s| s.rotations.len() == joints && s.translations.len() == joints) {
+        for (j, joint) in skeleton.joints.iter().enumerate() {
+            // Joints above the hips stay at rest, and the joint that places the character is solved.
+            if solver.above_hips(j) {
+                continue;
+            }
+            if joint.rotation_order().count() == 3 {
+                rotations[j] = start.rotations[j];
+            }
+            if j != solver.placed && joint.has_position() {
+                translations[j] = start.translations[j];
+            }
+        }
+    }
     let mut targets = Targets { joints: vec![None; joints], ends: vec![None; joints] };
     let down = binding.map.up.to_y_up().inverse();
     let turned = binding.map.up != crate::retarget::Up::PosY;
@@ -137,22 +177,27 @@ impl<'a> Solver<'a> {
                 descendants[p].extend(below);
             }
         }
-        let above_hips = |i: usize| {
-            let mut j = hips;
-            while let Some(p) = skeleton.joints[j].parent {
-                if p == i {
-                    return true;
-                }
-                j = p;
-            }
-            false
-        };
-        let free = (0..skeleton.len())
+        let mut solver = Solver { skeleton, placed, hips, descendants, free: Vec::new() };
+        solver.free = (0..skeleton.len())
             .filter(|&i| {
-                !descendants[i].is_empty() && skeleton.joints[i].rotation_order().count() == 3 && !above_hips(i)
+                !solver.descendants[i].is_empty()
+                    && skeleton.joints[i].rotation_order().count() == 3
+                    && !solver.above_hips(i)
             })
             .collect();
-        Ok(Solver { skeleton, placed, hips, descendants, free })
+        Ok(solver)
+    }
+
+    /// Whether joint `i` is an ancestor of the hips.
+    fn above_hips(&self, i: usize) -> bool {
+        let mut j = self.hips;
+        while let Some(p) = self.skeleton.joints[j].parent {
+            if p == i {
+                return true;
+            }
+            j = p;
+        }
+        false
     }
 
     fn frame(&self, targets: &Targets, translations: &mut [Vec3], rotations: &mut [Quat], sweeps: usize) {

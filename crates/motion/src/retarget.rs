@@ -246,18 +246,18 @@ impl JointMap {
     /// Resolves the map's names on `skeleton`; an error lists every source joint it lacks. The scale
     /// comes from the rest pose's legs.
     pub fn bind(&self, skeleton: &Skeleton, path: &Path) -> Result<Binding> {
-        self.bind_measured(skeleton, &[], path)
+        self.bind_measured(skeleton, &skeleton.rest_positions(), &[], path)
     }
 
-    /// [`JointMap::bind`] for a motion: where the rest pose's legs have no length (files whose
-    /// offsets are zero and whose position channels carry the bones), they are measured in the first
-    /// frame.
+    /// [`JointMap::bind`] for a motion: the legs are measured in the rest pose with the bones the
+    /// first frame keys ([`Motion::keyed_rest_positions`]: a joint's position channels replace its
+    /// offset), and in the first frame's pose where they still have no length.
     pub fn bind_motion(&self, motion: &Motion, path: &Path) -> Result<Binding> {
         let first = if motion.frames() > 0 { motion.pose(0).positions } else { Vec::new() };
-        self.bind_measured(&motion.skeleton, &first, path)
+        self.bind_measured(&motion.skeleton, &motion.keyed_rest_positions(), &first, path)
     }
 
-    fn bind_measured(&self, skeleton: &Skeleton, first: &[Vec3], path: &Path) -> Result<Binding> {
+    fn bind_measured(&self, skeleton: &Skeleton, rest: &[Vec3], first: &[Vec3], path: &Path) -> Result<Binding> {
         let mut indices = [None; JOINTS];
         let mut end_sites = [None; JOINTS];
         let mut missing = Vec::new();
@@ -278,7 +278,6 @@ impl JointMap {
         if !missing.is_empty() {
             return Err(Error::UnmappedJoints { path: path.into(), missing: missing.join(", ") });
         }
-        let rest = skeleton.rest_positions();
         let leg_of = |pose: &[Vec3]| {
             let at = |j: usize| indices[j].and_then(|i| pose.get(i).copied());
             let leg = |a, b, c| Some((at(b)? - at(a)?).length() + (at(c)? - at(b)?).length());
@@ -287,7 +286,7 @@ impl JointMap {
             0.5 * (left.unwrap_or(0.0) + right.unwrap_or(0.0))
         };
         let usable = |leg: f32| leg.is_finite() && leg > 1e-6;
-        let mut source_leg = leg_of(&rest);
+        let mut source_leg = leg_of(rest);
         if !usable(source_leg) {
             source_leg = leg_of(first);
         }

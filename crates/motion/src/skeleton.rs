@@ -163,6 +163,25 @@ impl Motion {
         &self.rotations[frame * j..(frame + 1) * j]
     }
 
+    /// The rest pose with every bone as the first frame keys it: a joint below the root with
+    /// position channels takes its first-frame translation, which its channels put in place of its
+    /// offset; every rotation zero. Rigs whose rest offsets are not their bones (Perception Neuron
+    /// and SOMA exports key each bone's length every frame; some rigs' offsets are all zero) are
+    /// measured by this; for every other rig it is the rest pose.
+    pub fn keyed_rest_positions(&self) -> Vec<Vec3> {
+        let first = (self.frames() > 0).then(|| self.local_translations(0));
+        let mut out: Vec<Vec3> = Vec::with_capacity(self.skeleton.len());
+        for (j, joint) in self.skeleton.joints.iter().enumerate() {
+            let bone = match (joint.parent, first) {
+                (Some(_), Some(first)) if joint.has_position() => first[j],
+                _ => joint.offset,
+            };
+            let base = joint.parent.map_or(Vec3::ZERO, |p| out[p]);
+            out.push(base + bone);
+        }
+        out
+    }
+
     /// Forward kinematics of one frame.
     pub fn pose(&self, frame: usize) -> Pose {
         let mut pose = Pose::default();
