@@ -284,3 +284,10 @@ fn offsets_that_carry_a_rest_rotation_read_their_first_three_values() {
         BvhErrorKind::NotFinite { .. } | BvhErrorKind::NotANumber { .. }
     ));
 }
+
+#[test]
+fn a_byte_order_mark_and_windows_line_ends_read() {
+    let plain = bvh::read(&file("plain.bvh", VALID)).unwrap();
+    let windows = format!("\u{feff}{}", VALID.replace('\n', "\r\n"));
+    assert_eq!(bvh::read(&file("windows.bvh", &windows)).unwrap(), plain);
+}

@@ -55,6 +55,8 @@ pub fn parse(text: &str, path: &Path) -> Result<Motion, BvhError> {
 }
 
 pub fn parse_with(text: &str, path: &Path, limits: Limits) -> Result<Motion, BvhError> {
+    // Windows tools may start the file with a UTF-8 byte order mark.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     Parser { path, limits, lines: text.lines().enumerate(), line: 0, pending: Vec::new() }.parse()
 }
 
