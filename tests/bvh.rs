@@ -278,6 +278,14 @@ fn offsets_that_carry_a_rest_rotation_read_their_first_three_values() {
         let error = rejected(name, &text);
         assert_eq!(line_of(&error), 8, "{name}: {error}");
     }
+    // A hierarchy written on few lines still reads: what follows an OFFSET is only skipped when it
+    // is three numbers.
+    let compact = VALID.replace(
+        "\t\tOFFSET 0 -2 0\n\t\tCHANNELS 3 Zrotation Xrotation Yrotation\n\t\tEnd Site\n\t\t{\n",
+        "\t\tCHANNELS 3 Zrotation Xrotation Yrotation\n\t\tOFFSET 0 -2 0 End Site {\n",
+    );
+    assert_ne!(compact, VALID);
+    assert_eq!(bvh::read(&file("compact.bvh", &compact)).unwrap(), plain);
     let text = VALID.replace("\t\tOFFSET 0 -2 0\n", "\t\tOFFSET 0 -2 0 90.0 nan 1.0\n");
     assert!(matches!(
         rejected("nan.bvh", &text).kind,

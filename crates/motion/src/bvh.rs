@@ -120,7 +120,7 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
     /// Like Blender's importer, which reads an OFFSET's first three values, this skips them: the
     /// rotation channels hold each joint's whole local rotation.
     fn skip_rest_rotation(&mut self) -> Result<(), BvhError> {
-        if self.pending.len() == 3 {
+        if self.pending.len() == 3 && self.pending.iter().all(|t| t.parse::<f32>().is_ok()) {
             let extra: Vec<&str> = self.pending.drain(..).collect();
             for token in extra {
                 self.number::<f32>(token)?;
