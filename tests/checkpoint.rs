@@ -208,6 +208,12 @@ fn a_checkpoint_reads_back_as_written() {
     };
     checkpoint.write(&path).unwrap();
     assert_eq!(Checkpoint::read(&path).unwrap(), checkpoint);
+    // The same checkpoint is the same bytes, whatever order the metadata's hash map holds.
+    let first = std::fs::read(&path).unwrap();
+    for _ in 0..4 {
+        checkpoint.write(&path).unwrap();
+        assert!(std::fs::read(&path).unwrap() == first, "a checkpoint written again has other bytes");
+    }
 }
 
 #[test]

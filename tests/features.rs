@@ -199,10 +199,16 @@ fn a_mirrored_walk_turns_the_other_way_on_swapped_feet() {
     }
 }
 
-/// `data` written to a file of its own and read back.
+/// `data` written to a file of its own and read back. Written again, it is the same bytes (the
+/// metadata comes from a hash map, whose order changes from one map to the next).
 fn written_and_read(data: &Dataset, name: &str) -> Dataset {
     let path = std::env::temp_dir().join(format!("manifold-{name}-{}.safetensors", std::process::id()));
     manifold_motion::dataset::write(data, &path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    for _ in 0..3 {
+        manifold_motion::dataset::write(data, &path).unwrap();
+        assert!(std::fs::read(&path).unwrap() == bytes, "{name}: the dataset written again has other bytes");
+    }
     let read = manifold_motion::dataset::read(&path).unwrap();
     std::fs::remove_file(&path).ok();
     read

@@ -96,7 +96,8 @@ impl Checkpoint {
         meta.insert("format".into(), FORMAT.into());
         meta.insert("arch".into(), self.arch.clone());
         meta.insert("params".into(), self.params.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(","));
-        let data = safetensors::tensor::serialize(views, Some(meta)).map_err(|e| fail(e.to_string()))?;
+        let mut data = safetensors::tensor::serialize(views, Some(meta)).map_err(|e| fail(e.to_string()))?;
+        manifold_motion::fsutil::sort_safetensors_header(&mut data);
         manifold_motion::fsutil::write_atomic(path, &data).map_err(|e| fail(e.to_string()))
     }
 

@@ -487,7 +487,9 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         safetensors::tensor::serialize_to_file(tensors, Some(metadata), tmp).map_err(|e| match e {
             safetensors::SafeTensorError::IoError(source) => source,
             other => std::io::Error::other(other.to_string()),
-        })
+        })?;
+        // The same windows and metadata, the same bytes.
+        crate::fsutil::sort_safetensors_header_of(tmp)
     })
     .map_err(|source| Error::Io { path: path.into(), source })
 }

@@ -73,3 +73,49 @@ fn temp_beside(path: &Path) -> std::io::Result<PathBuf> {
     let name = path.file_name().ok_or_else(|| std::io::Error::other("the output path has no file name"))?;
     Ok(dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id())))
 }
+
+/// Puts the keys of a safetensors header in sorted order, so that the same tensors and metadata
+/// give the same bytes: the safetensors crate writes its `__metadata__` from a hash map, whose
+/// order changes from run to run. `file` is a whole safetensors file's bytes, or just its first
+/// 8 + header bytes. The header keeps its length (the same JSON reordered, padded with spaces as
+/// the crate pads it); one that cannot be read is left as it is.
+pub fn sort_safetensors_header(file: &mut [u8]) {
+    use std::collections::BTreeMap;
+    let Some(length) = file.get(..8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or_default())) else {
+        return;
+    };
+    let Some(header) = usize::try_from(length).ok().and_then(|n| file.get_mut(8..8usize.checked_add(n)?)) else {
+        return;
+    };
+    let Ok(mut top) = serde_json::from_slice::<BTreeMap<String, serde_json::Value>>(header) else { return };
+    if let Some(serde_json::Value::Object(meta)) = top.get_mut("__metadata__") {
+        let sorted: BTreeMap<String, serde_json::Value> = std::mem::take(meta).into_iter().collect();
+        *meta = sorted.into_iter().collect();
+    }
+    let Ok(json) = serde_json::to_vec(&top) else { return };
+    if json.len() <= header.len() {
+        header[..json.len()].copy_from_slice(&json);
+        header[json.len()..].fill(b' ');
+    }
+}
+
+/// [`sort_safetensors_header`] on a file on disk, rewriting its header in place.
+pub fn sort_safetensors_header_of(path: &Path) -> std::io::Result<()> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut file = std::fs::OpenOptions::new().read(true).write(true).open(path)?;
+    let size = file.metadata()?.len();
+    let mut head = [0u8; 8];
+    file.read_exact(&mut head)?;
+    let length = u64::from_le_bytes(head);
+    // A header is never more than the file, and the crate refuses ones past 100 MB.
+    if length > size.saturating_sub(8) || length > 100 << 20 {
+        return Ok(());
+    }
+    let mut bytes = vec![0u8; 8 + length as usize];
+    bytes[..8].copy_from_slice(&head);
+    file.read_exact(&mut bytes[8..])?;
+    sort_safetensors_header(&mut bytes);
+    file.seek(SeekFrom::Start(8))?;
+    file.write_all(&bytes[8..])?;
+    file.sync_all()
+}
