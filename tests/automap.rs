@@ -983,7 +983,8 @@ fn a_rig_that_keys_its_bones_and_holds_its_fingers_goes_back_as_it_was() {
     // SOMA's and Perception Neuron's files key every bone's length in position channels, apart
     // from the rest offsets, and carry fingers that no canonical joint places. IK starts from the
     // file's first frame, so the bones keep the keyed lengths and the fingers their pose: with the
-    // rest pose instead, this rig came back 1.7 cm off on average and its bent finger 5.8 cm in the first frame.
+    // rest pose instead, this rig came back 1.7 cm off on average, and its bent finger 5.8 cm off
+    // in the first frame.
     let test = "automap::a_rig_that_keys_its_bones_and_holds_its_fingers_goes_back_as_it_was";
     let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
         return;
