@@ -873,8 +873,12 @@ fn round_trip(binding: &Binding, a: &Motion, b: &Motion, frames: usize) -> f64 {
     pairs.iter().sum::<f64>() / pairs.len().max(1) as f64
 }
 
+/// A fresh folder of its own for each call: tests run in parallel, and several build the same
+/// synthetic rig (a shared folder, emptied by each, lost one test's files to another's).
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("manifold-automap-{}-{name}", std::process::id()));
+    static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("manifold-automap-{}-{name}-{n}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
