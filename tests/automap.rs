@@ -1221,3 +1221,17 @@ fn another_labs_captures_map_themselves_and_round_trip() {
     eprintln!("cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm");
     assert!(worst < 0.5, "round trip {worst} cm");
 }
+
+#[test]
+fn a_clip_too_short_at_the_model_rate_names_the_rate_that_reads_it() {
+    // Two frames at 120 fps are one at 60: the error says which rate keeps two.
+    let (mut motion, _) = synthetic_canonical();
+    let n = motion.skeleton.len();
+    motion.translations.truncate(2 * n);
+    motion.rotations.truncate(2 * n);
+    motion.frame_time = 1.0 / 120.0;
+    let path = Rebuild { motion }.write(&scratch("short"), "short");
+    let error = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap_err().to_string();
+    assert!(error.contains("1 frame(s) at 60 fps") && error.contains("retarget --fps 120"), "{error}");
+    assert_eq!(Clip::load(&path, &SkeletonChoice::Auto, 120.0).unwrap().canonical.frames(), 2);
+}

@@ -35,9 +35,19 @@ impl Clip {
         let binding = skeleton.bind(&source, path)?;
         let resampled = resample(&source, fps);
         if resampled.frames() < 2 {
+            // A clip of a few frames at a high rate may keep two at its own.
+            let hint = if source.frames() >= 2 {
+                let rate = source.fps();
+                format!(
+                    " (it has {} at its own {rate:.0} fps, which `retarget --fps {rate:.0}` reads)",
+                    source.frames()
+                )
+            } else {
+                String::new()
+            };
             return Err(Error::Unusable {
                 path: path.into(),
-                problem: format!("{} frame(s) at {fps} fps; features need at least 2", resampled.frames()),
+                problem: format!("{} frame(s) at {fps} fps; features need at least 2{hint}", resampled.frames()),
             });
         }
         let canonical = to_canonical(&resampled, &binding);
