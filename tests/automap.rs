@@ -239,6 +239,19 @@ impl Rebuild {
         self
     }
 
+    /// The End Site of `parent` made a joint `name` (an end marker, as some exporters write the tip
+    /// of a foot), with an End Site of its own: every point stays where it was.
+    fn end_joint(self, parent: &str, name: &str) -> Self {
+        let p = self.index(parent);
+        let at = self.motion.skeleton.len();
+        let offset = self.motion.skeleton.joints[p].end_site.expect("the parent has an End Site");
+        let mut rebuilt = self;
+        rebuilt.motion.skeleton.joints[p].end_site = None;
+        let channels = vec![Channel::RotationZ, Channel::RotationX, Channel::RotationY];
+        let joint = Joint { name: name.into(), parent: Some(p), offset, channels, end_site: Some(Vec3::ZERO) };
+        rebuilt.insert(at, joint, move |_| (offset, Quat::IDENTITY), &[])
+    }
+
     /// Every offset with position channels times `k`, the channels keeping the bones: a rest pose
     /// whose lengths are not the ones the frames key, as Perception Neuron's and SOMA's exports
     /// have it (their suits and solvers key each bone's length every frame).
@@ -631,6 +644,27 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .without("LeftToe")
     .without("RightToe")
     .leaf("Head", "HeadEnd");
+    // The same, its feet ending in end joints rather than End Sites: the toe is the end joint.
+    let neuron_ends = rename(
+        base(),
+        sided(
+            ["{s}UpLeg", "{s}Leg", "{s}Foot", "{s}Toe", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand"],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "Robot"),
+            ("Hips", "Hips"),
+            ("Spine", "Spine"),
+            ("Chest", "Spine2"),
+            ("Neck", "Neck"),
+            ("Head", "Head"),
+        ],
+    )
+    .without("LeftToe")
+    .without("RightToe")
+    .end_joint("LeftFoot", "LeftFoot_End")
+    .end_joint("RightFoot", "RightFoot_End");
     // Poser and the older Biovision exports, as three.js's `pirouette.bvh`: sides glued on in lower
     // case, buttock joints above the thighs, and neither toes nor a head: the feet and the neck end in
     // End Sites, the top of the head being the neck's.
@@ -846,6 +880,7 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
         ("unity-humanoid", unity),
         ("rokoko", rokoko),
         ("perception-neuron", neuron),
+        ("foot-end-joints", neuron_ends),
         ("soma", soma_rig(base())),
         ("poser", poser),
         ("optitrack-motive", motive),
@@ -909,6 +944,9 @@ fn rigs_of_every_convention_map_themselves_and_keep_the_features() {
         assert_eq!((found.map.up, found.unit), (up, unit), "{name}: up axis and unit");
         assert!((60.0..110.0).contains(&found.leg_cm), "{name}: leg {} cm", found.leg_cm);
         assert!(found.confidence >= 0.8, "{name}: confidence {}", found.confidence);
+        if name == "foot-end-joints" {
+            assert_eq!(found.map.sources[4], Source::Joint("LeftFoot_End".into()), "{name}: the toe is the end joint");
+        }
         if name == "smpl" {
             assert_eq!(
                 found.map.sources[4],

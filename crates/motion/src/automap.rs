@@ -586,7 +586,14 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
                     b[3] = Basis::Derived;
                     Err(foot)
                 }
-                None => return Err(format!("the foot `{}` has no toe joint and no End Site", rig.name(foot))),
+                // Nothing below the foot but an end marker (`LeftFoot_End`): its tip is the toe.
+                None => match skeleton.children(foot).next() {
+                    Some(t) => {
+                        b[3] = Basis::Hierarchy;
+                        Ok(t)
+                    }
+                    None => return Err(format!("the foot `{}` has no toe joint and no End Site", rig.name(foot))),
+                },
             },
         };
         Ok((Leg { thigh, calf, foot, toe }, b))
