@@ -669,6 +669,8 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     // case, buttock joints above the thighs, and neither toes nor a head: the feet and the neck end in
     // End Sites, the top of the head being the neck's.
     let poser = poser_rig(base());
+    // The same, its neck ending in an end joint rather than an End Site: the head is the end joint.
+    let poser_end = poser_rig(base()).end_joint("neck", "neck_End");
     // OptiTrack Motive: the asset's name as a prefix, one-letter sides, `UArm` and `FArm`.
     let motive = rename(
         base(),
@@ -883,6 +885,7 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
         ("foot-end-joints", neuron_ends),
         ("soma", soma_rig(base())),
         ("poser", poser),
+        ("poser-end-joint", poser_end),
         ("optitrack-motive", motive),
         ("smpl-x", smplx),
         ("mixamo", mixamo),
@@ -944,6 +947,10 @@ fn rigs_of_every_convention_map_themselves_and_keep_the_features() {
         assert_eq!((found.map.up, found.unit), (up, unit), "{name}: up axis and unit");
         assert!((60.0..110.0).contains(&found.leg_cm), "{name}: leg {} cm", found.leg_cm);
         assert!(found.confidence >= 0.8, "{name}: confidence {}", found.confidence);
+        if name == "poser-end-joint" {
+            let head = &found.map.sources[joint::NECK]; // the canonical head, after Neck1
+            assert_eq!(head, &Source::Joint("neck_End".into()), "{name}: the head is the neck's end joint");
+        }
         if name == "foot-end-joints" {
             assert_eq!(found.map.sources[4], Source::Joint("LeftFoot_End".into()), "{name}: the toe is the end joint");
         }

@@ -680,16 +680,24 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
     };
     // Else the End Site of a neck that ends the spine: older Poser and Biovision files (three.js's
     // `pirouette.bvh`) stop at `neck`, the top of the head its End Site.
+    // Or an end joint that is the neck's only child (`neck_End`), as a foot's can be its toe.
     let neck_end = || {
         let start = common(left_arm.upper, right_arm.upper)?;
-        (0..skeleton.len()).find(|&j| {
-            !rig.helper(j)
-                && side(j).is_none()
-                && rig.names[j].contains(&["neck"])
-                && skeleton.joints[j].end_site.is_some()
-                && skeleton.children(j).next().is_none()
-                && (j == start || rig.is_below(j, start))
-        })
+        (0..skeleton.len())
+            .filter(|&j| {
+                !rig.helper(j)
+                    && side(j).is_none()
+                    && rig.names[j].contains(&["neck"])
+                    && (j == start || rig.is_below(j, start))
+            })
+            .find_map(|j| {
+                let children: Vec<usize> = skeleton.children(j).collect();
+                match children[..] {
+                    [] if skeleton.joints[j].end_site.is_some() => Some(Err(j)),
+                    [end] if rig.helper(end) && skeleton.children(end).next().is_none() => Some(Ok(end)),
+                    _ => None,
+                }
+            })
     };
     // The head is a joint (`Ok`) or the End Site of one (`Err`), as the toe is.
     let head = attempt!(rig.shallowest("the head", None, |j| role(j) == Some(Role::Head)));
@@ -697,12 +705,13 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         Some(h) => (Ok(h), Basis::Name),
         None => match (spine_top(), neck_end()) {
             (Some(h), _) => (Ok(h), Basis::Hierarchy),
-            (None, Some(n)) => (Err(n), Basis::Derived),
+            (None, Some(Ok(end))) => (Ok(end), Basis::Hierarchy),
+            (None, Some(Err(n))) => (Err(n), Basis::Derived),
             (None, None) => {
                 return Err(fail(
                     "no head among the joints: none is named Head, the spine above the arms has no chain of \
                      joints named alike (as Rigify's spine.004 to spine.006) whose top would be it, and no neck \
-                     ends in an End Site"
+                     ends in an End Site or an end joint"
                         .into(),
                     &partial,
                 ));
