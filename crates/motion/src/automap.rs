@@ -361,6 +361,22 @@ fn pose(motion: &Motion) -> Pose {
     motion.pose(0)
 }
 
+/// A leg's joints: the toe is a joint (`Ok`) or the End Site of the foot (`Err`).
+struct Leg {
+    thigh: usize,
+    calf: usize,
+    foot: usize,
+    toe: Result<usize, usize>,
+}
+
+/// An arm's joints: no index where it is to be derived.
+struct Arm {
+    upper: usize,
+    forearm: usize,
+    hand: usize,
+    index: Option<usize>,
+}
+
 struct Rig<'a> {
     skeleton: &'a Skeleton,
     names: Vec<Name>,
@@ -396,6 +412,90 @@ impl Rig<'_> {
     /// The nearest ancestor that is no helper.
     fn parent(&self, j: usize) -> Option<usize> {
         self.ancestors(j).find(|&a| !self.helper(a))
+    }
+
+    fn role(&self, j: usize) -> Option<Role> {
+        self.names[j].role()
+    }
+
+    /// The leg of shin `calf` (its thigh given where the shin's parent is not it), with how each of
+    /// its four joints was found.
+    fn leg(&self, thigh: Option<usize>, calf: usize) -> Result<(Leg, [Basis; 4]), String> {
+        let thigh = match thigh {
+            Some(t) => t,
+            None => self.parent(calf).ok_or_else(|| format!("the shin `{}` has no thigh above it", self.name(calf)))?,
+        };
+        let mut b = [Basis::Hierarchy, Basis::Name, Basis::Name, Basis::Name];
+        if self.role(thigh) == Some(Role::Thigh) {
+            b[0] = Basis::Name;
+        }
+        let foot = match self.shallowest("the foot", Some(calf), |j| self.role(j) == Some(Role::Foot))? {
+            Some(f) => f,
+            None => {
+                b[2] = Basis::Hierarchy;
+                self.next(calf).ok_or_else(|| format!("nothing below the shin `{}` to be the foot", self.name(calf)))?
+            }
+        };
+        // A second foot on the way to the toe is the ball of the foot: Second Life's `mFootLeft`
+        // below `mAnkleLeft`, with `mToeLeft` at the tip beyond it. A second foot off that way (a
+        // `LeftFootHeel` beside the toe) is not, and two of them settle nothing.
+        let named = self.shallowest("the toe", Some(foot), |j| self.role(j) == Some(Role::Toe))?;
+        let ball = self
+            .shallowest("the ball of the foot", Some(foot), |j| self.role(j) == Some(Role::Foot))
+            .unwrap_or(None)
+            .filter(|&b| named.is_none_or(|t| self.is_below(t, b)));
+        let toe = match ball.or(named) {
+            Some(t) => Ok(t),
+            None => match self.next(foot) {
+                Some(t) => {
+                    b[3] = Basis::Hierarchy;
+                    Ok(t)
+                }
+                None if self.skeleton.joints[foot].end_site.is_some() => {
+                    b[3] = Basis::Derived;
+                    Err(foot)
+                }
+                // Nothing below the foot but an end marker (`LeftFoot_End`): its tip is the toe.
+                None => match self.skeleton.children(foot).next() {
+                    Some(t) => {
+                        b[3] = Basis::Hierarchy;
+                        Ok(t)
+                    }
+                    None => return Err(format!("the foot `{}` has no toe joint and no End Site", self.name(foot))),
+                },
+            },
+        };
+        Ok((Leg { thigh, calf, foot, toe }, b))
+    }
+
+    /// The arm of `forearm`, with how each of its four joints was found.
+    fn arm(&self, forearm: usize) -> Result<(Arm, [Basis; 4]), String> {
+        let upper = self
+            .parent(forearm)
+            .ok_or_else(|| format!("the forearm `{}` has no upper arm above it", self.name(forearm)))?;
+        let mut b = [Basis::Hierarchy, Basis::Name, Basis::Name, Basis::Name];
+        let hand = match self.shallowest("the hand", Some(forearm), |j| self.role(j) == Some(Role::Hand))? {
+            Some(h) => h,
+            None => {
+                b[2] = Basis::Hierarchy;
+                self.next(forearm)
+                    .ok_or_else(|| format!("nothing below the forearm `{}` to be the hand", self.name(forearm)))?
+            }
+        };
+        let index = self.shallowest("the index finger", Some(hand), |j| self.names[j].contains(&["index"]))?;
+        let index = match index.or_else(|| self.numbered_index(hand)) {
+            Some(i) => Some(i),
+            None => {
+                // The hand's next joint where it is no finger (SMPL's `L_Hand` after `L_Wrist`):
+                // one finger of five, unnamed, would turn the hand towards it.
+                b[3] = Basis::Hierarchy;
+                self.next(hand).filter(|&j| self.role(j).is_some_and(|r| r != Role::Finger))
+            }
+        };
+        if index.is_none() {
+            b[3] = Basis::Derived;
+        }
+        Ok((Arm { upper, forearm, hand, index }, b))
     }
 
     /// The shallowest joints below `root` (or anywhere) that satisfy `pick`; an error names them when
@@ -539,93 +639,6 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         }
     }
 
-    struct Leg {
-        thigh: usize,
-        calf: usize,
-        foot: usize,
-        toe: Result<usize, usize>,
-    }
-    struct Arm {
-        upper: usize,
-        forearm: usize,
-        hand: usize,
-        index: Option<usize>,
-    }
-    let leg = |thigh: Option<usize>, calf: usize| -> Result<(Leg, [Basis; 4]), String> {
-        let thigh = match thigh {
-            Some(t) => t,
-            None => rig.parent(calf).ok_or_else(|| format!("the shin `{}` has no thigh above it", rig.name(calf)))?,
-        };
-        let mut b = [Basis::Hierarchy, Basis::Name, Basis::Name, Basis::Name];
-        if role(thigh) == Some(Role::Thigh) {
-            b[0] = Basis::Name;
-        }
-        let foot = match rig.shallowest("the foot", Some(calf), |j| role(j) == Some(Role::Foot))? {
-            Some(f) => f,
-            None => {
-                b[2] = Basis::Hierarchy;
-                rig.next(calf).ok_or_else(|| format!("nothing below the shin `{}` to be the foot", rig.name(calf)))?
-            }
-        };
-        // A second foot on the way to the toe is the ball of the foot: Second Life's `mFootLeft`
-        // below `mAnkleLeft`, with `mToeLeft` at the tip beyond it. A second foot off that way (a
-        // `LeftFootHeel` beside the toe) is not, and two of them settle nothing.
-        let named = rig.shallowest("the toe", Some(foot), |j| role(j) == Some(Role::Toe))?;
-        let ball = rig
-            .shallowest("the ball of the foot", Some(foot), |j| role(j) == Some(Role::Foot))
-            .unwrap_or(None)
-            .filter(|&b| named.is_none_or(|t| rig.is_below(t, b)));
-        let toe = match ball.or(named) {
-            Some(t) => Ok(t),
-            None => match rig.next(foot) {
-                Some(t) => {
-                    b[3] = Basis::Hierarchy;
-                    Ok(t)
-                }
-                None if skeleton.joints[foot].end_site.is_some() => {
-                    b[3] = Basis::Derived;
-                    Err(foot)
-                }
-                // Nothing below the foot but an end marker (`LeftFoot_End`): its tip is the toe.
-                None => match skeleton.children(foot).next() {
-                    Some(t) => {
-                        b[3] = Basis::Hierarchy;
-                        Ok(t)
-                    }
-                    None => return Err(format!("the foot `{}` has no toe joint and no End Site", rig.name(foot))),
-                },
-            },
-        };
-        Ok((Leg { thigh, calf, foot, toe }, b))
-    };
-    let arm = |forearm: usize| -> Result<(Arm, [Basis; 4]), String> {
-        let upper = rig
-            .parent(forearm)
-            .ok_or_else(|| format!("the forearm `{}` has no upper arm above it", rig.name(forearm)))?;
-        let mut b = [Basis::Hierarchy, Basis::Name, Basis::Name, Basis::Name];
-        let hand = match rig.shallowest("the hand", Some(forearm), |j| role(j) == Some(Role::Hand))? {
-            Some(h) => h,
-            None => {
-                b[2] = Basis::Hierarchy;
-                rig.next(forearm)
-                    .ok_or_else(|| format!("nothing below the forearm `{}` to be the hand", rig.name(forearm)))?
-            }
-        };
-        let index = rig.shallowest("the index finger", Some(hand), |j| rig.names[j].contains(&["index"]))?;
-        let index = match index.or_else(|| rig.numbered_index(hand)) {
-            Some(i) => Some(i),
-            None => {
-                // The hand's next joint where it is no finger (SMPL's `L_Hand` after `L_Wrist`):
-                // one finger of five, unnamed, would turn the hand towards it.
-                b[3] = Basis::Hierarchy;
-                rig.next(hand).filter(|&j| role(j).is_some_and(|r| r != Role::Finger))
-            }
-        };
-        if index.is_none() {
-            b[3] = Basis::Derived;
-        }
-        Ok((Arm { upper, forearm, hand, index }, b))
-    };
     // The sources a leg and an arm give, from the thigh and the upper arm down.
     let leg_sources = |l: &Leg| {
         let toe = match l.toe {
@@ -638,10 +651,10 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         let index = a.index.map_or(Source::Extend, joint_source);
         [joint_source(a.upper), joint_source(a.forearm), joint_source(a.hand), index]
     };
-    let (left_leg, lb) = attempt!(leg(thighs[0], calves[0].unwrap_or_default()));
-    let (right_leg, rb) = attempt!(leg(thighs[1], calves[1].unwrap_or_default()));
-    let (left_arm, la) = attempt!(arm(forearms[0].unwrap_or_default()));
-    let (right_arm, ra) = attempt!(arm(forearms[1].unwrap_or_default()));
+    let (left_leg, lb) = attempt!(rig.leg(thighs[0], calves[0].unwrap_or_default()));
+    let (right_leg, rb) = attempt!(rig.leg(thighs[1], calves[1].unwrap_or_default()));
+    let (left_arm, la) = attempt!(rig.arm(forearms[0].unwrap_or_default()));
+    let (right_arm, ra) = attempt!(rig.arm(forearms[1].unwrap_or_default()));
     if left_leg.thigh == right_leg.thigh || left_arm.upper == right_arm.upper {
         return Err(fail("the two legs or the two arms share a joint".into(), &partial));
     }
