@@ -645,26 +645,9 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .without("RightToe")
     .leaf("Head", "HeadEnd");
     // The same, its feet ending in end joints rather than End Sites: the toe is the end joint.
-    let neuron_ends = rename(
-        base(),
-        sided(
-            ["{s}UpLeg", "{s}Leg", "{s}Foot", "{s}Toe", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand"],
-            "Left",
-            "Right",
-        ),
-        &[
-            ("joint_Root", "Robot"),
-            ("Hips", "Hips"),
-            ("Spine", "Spine"),
-            ("Chest", "Spine2"),
-            ("Neck", "Neck"),
-            ("Head", "Head"),
-        ],
-    )
-    .without("LeftToe")
-    .without("RightToe")
-    .end_joint("LeftFoot", "LeftFoot_End")
-    .end_joint("RightFoot", "RightFoot_End");
+    let neuron_ends = Rebuild { motion: neuron.motion.clone() }
+        .end_joint("LeftFoot", "LeftFoot_End")
+        .end_joint("RightFoot", "RightFoot_End");
     // Poser and the older Biovision exports, as three.js's `pirouette.bvh`: sides glued on in lower
     // case, buttock joints above the thighs, and neither toes nor a head: the feet and the neck end in
     // End Sites, the top of the head being the neck's.

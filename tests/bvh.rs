@@ -287,10 +287,7 @@ fn offsets_that_carry_a_rest_rotation_read_their_first_three_values() {
     assert_ne!(compact, VALID);
     assert_eq!(bvh::read(&file("compact.bvh", &compact)).unwrap(), plain);
     let text = VALID.replace("\t\tOFFSET 0 -2 0\n", "\t\tOFFSET 0 -2 0 90.0 nan 1.0\n");
-    assert!(matches!(
-        rejected("nan.bvh", &text).kind,
-        BvhErrorKind::NotFinite { .. } | BvhErrorKind::NotANumber { .. }
-    ));
+    assert!(matches!(rejected("nan.bvh", &text).kind, BvhErrorKind::NotFinite { .. }));
 }
 
 #[test]

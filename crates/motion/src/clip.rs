@@ -117,9 +117,10 @@ impl Target {
     /// The skeleton `motion` was captured on, bound by `binding`: results go back onto it by IK. A
     /// joint whose offset is zero but whose position channels carry its bone (a rig exported with a
     /// rest pose that says nothing, as some Xsens and game exports are) takes its first frame's
-    /// translation as its rest offset, so that IK has a bone to turn. Every other joint, and the
-    /// root, is written back as it was read. IK starts from the first frame ([`ik::Start`]): joints
-    /// no canonical joint settles, such as the fingers, keep the pose they have there.
+    /// translation as its rest offset, so that the file written back has its bones in the rest pose
+    /// too. Every other joint, and the root, is written back as it was read. IK starts from the first
+    /// frame ([`ik::Start`]): the translations of joints with position channels, and the pose of
+    /// joints no canonical joint settles, such as the fingers.
     pub fn of(motion: &Motion, binding: &Binding) -> Target {
         let mut skeleton = motion.skeleton.clone();
         if motion.frames() > 0 {

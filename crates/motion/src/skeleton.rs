@@ -109,10 +109,15 @@ impl Skeleton {
 
     /// Global joint positions of the rest pose (every rotation zero, every translation its offset).
     pub fn rest_positions(&self) -> Vec<Vec3> {
+        self.positions_along(|j| self.joints[j].offset)
+    }
+
+    /// Global joint positions with every rotation zero and joint `j`'s bone `bone(j)`.
+    fn positions_along(&self, bone: impl Fn(usize) -> Vec3) -> Vec<Vec3> {
         let mut out: Vec<Vec3> = Vec::with_capacity(self.len());
-        for joint in &self.joints {
+        for (j, joint) in self.joints.iter().enumerate() {
             let base = joint.parent.map_or(Vec3::ZERO, |p| out[p]);
-            out.push(base + joint.offset);
+            out.push(base + bone(j));
         }
         out
     }
@@ -170,16 +175,11 @@ impl Motion {
     /// measured by this; for every other rig it is the rest pose.
     pub fn keyed_rest_positions(&self) -> Vec<Vec3> {
         let first = (self.frames() > 0).then(|| self.local_translations(0));
-        let mut out: Vec<Vec3> = Vec::with_capacity(self.skeleton.len());
-        for (j, joint) in self.skeleton.joints.iter().enumerate() {
-            let bone = match (joint.parent, first) {
-                (Some(_), Some(first)) if joint.has_position() => first[j],
-                _ => joint.offset,
-            };
-            let base = joint.parent.map_or(Vec3::ZERO, |p| out[p]);
-            out.push(base + bone);
-        }
-        out
+        let joints = &self.skeleton.joints;
+        self.skeleton.positions_along(|j| match first {
+            Some(first) if joints[j].parent.is_some() && joints[j].has_position() => first[j],
+            _ => joints[j].offset,
+        })
     }
 
     /// Forward kinematics of one frame.
