@@ -558,6 +558,35 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .leaf("Character1_LeftUpLeg", "Character1_LeftUpLegRoll")
     .leaf("Character1_RightLeg", "Character1_RightLegRoll")
     .leaf("Character1_LeftForeArm", "Character1_LeftForeArmRoll");
+    // AdvancedSkeleton (Maya): `_M` for the middle, `Hip_L` the thigh, `Shoulder_L` the upper arm,
+    // `Scapula_L` the collar, and each limb bone cut in parts (`HipPart1_L`, `HipPart2_L`).
+    let mut advanced = rename(
+        base(),
+        sided(
+            ["Hip_{s}", "Knee_{s}", "Ankle_{s}", "Toes_{s}", "Scapula_{s}", "Shoulder_{s}", "Elbow_{s}", "Wrist_{s}"],
+            "L",
+            "R",
+        ),
+        &[
+            ("joint_Root", "Main"),
+            ("Hips", "Root_M"),
+            ("Spine", "Spine1_M"),
+            ("Chest", "Chest_M"),
+            ("Neck", "Neck_M"),
+            ("Head", "Head_M"),
+        ],
+    )
+    .between("Head_M", "NeckPart1_M")
+    .leaf("Head_M", "HeadEnd_M");
+    for s in ["L", "R"] {
+        advanced = advanced
+            .split(&format!("Knee_{s}"), &format!("HipPart1_{s}"))
+            .split(&format!("Knee_{s}"), &format!("HipPart2_{s}"))
+            .split(&format!("Ankle_{s}"), &format!("KneePart1_{s}"))
+            .split(&format!("Elbow_{s}"), &format!("ShoulderPart1_{s}"))
+            .split(&format!("Wrist_{s}"), &format!("ElbowPart1_{s}"))
+            .leaf(&format!("Toes_{s}"), &format!("ToesEnd_{s}"));
+    }
     // LAFAN1 (Ubisoft La Forge): the names `--skeleton auto` once knew none of.
     let lafan = rename(
         base(),
@@ -862,6 +891,7 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
         ("second-life", second_life),
         ("vicon", vicon),
         ("lafan1", lafan),
+        ("advanced-skeleton", advanced),
         ("unity-humanoid", unity),
         ("rokoko", rokoko),
         ("perception-neuron", neuron),
@@ -1081,6 +1111,152 @@ fn a_rig_whose_head_sits_on_the_chest_gets_a_neck_between() {
     let cm = round_trip(&clip.binding, &input, &back, f.frames().min(input.frames()));
     eprintln!("no neck: round trip {cm:.4} cm");
     assert!(cm < 0.5, "round trip {cm} cm");
+}
+
+/// orangeduck's Geno (GenoView's `Geno_bind.bvh`): CMU's names, `Neck1` and `LeftHandIndex1`
+/// among them, on a rig in centimetres with four spine joints, and zero-length end joints beside the
+/// limbs (`LeftUpLegEnd` under the shin, `LeftLegEnd` under the foot, `LeftArmEnd`, `LeftForeArmEnd`).
+fn geno_rig(base: Rebuild) -> Rebuild {
+    let mut rig = rename(
+        base,
+        sided(
+            ["{s}UpLeg", "{s}Leg", "{s}Foot", "{s}ToeBase", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand"],
+            "Left",
+            "Right",
+        ),
+        &[("joint_Root", "Root"), ("Spine", "Spine"), ("Chest", "Spine3"), ("Neck", "Neck"), ("Head", "Head")],
+    )
+    .between("Spine3", "Spine1")
+    .between("Spine3", "Spine2")
+    .between("Head", "Neck1")
+    .leaf("Head", "HeadEnd");
+    for side in ["Left", "Right"] {
+        rig = rig
+            .leaf(&format!("{side}Hand"), &format!("{side}HandIndex1"))
+            .leaf(&format!("{side}Leg"), &format!("{side}UpLegEnd"))
+            .leaf(&format!("{side}Foot"), &format!("{side}LegEnd"))
+            .leaf(&format!("{side}ForeArm"), &format!("{side}ArmEnd"))
+            .leaf(&format!("{side}Hand"), &format!("{side}ForeArmEnd"));
+    }
+    rig
+}
+
+#[test]
+fn a_rig_with_cmus_names_in_centimetres_is_mapped_from_itself() {
+    // Every name the built-in CMU map wants is there, so before this test the map was taken on names
+    // alone: its unit (1/0.45 in) made a 440 cm leg, and its chest was `Spine1`, the second of four
+    // spine joints, 25 cm below where the arms leave the spine.
+    let test = "automap::a_rig_with_cmus_names_in_centimetres_is_mapped_from_itself";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
+        return;
+    };
+    let dir = scratch("geno");
+    let rig = geno_rig(Rebuild { motion: bvh::read(&path).unwrap() });
+    assert!(manifold_motion::retarget::detect(&rig.motion.skeleton).is_some(), "the rig has CMU's names");
+    let clip = Clip::load(&rig.write(&dir, "geno"), &SkeletonChoice::Auto, 60.0).unwrap();
+    let found = clip.binding.found.as_ref().expect("mapped from the rig, not by CMU's names");
+    eprintln!("{}", found.describe());
+    assert_eq!(found.unit, "centimetres");
+    assert!((60.0..110.0).contains(&found.leg_cm), "leg {} cm", found.leg_cm);
+    assert_eq!(found.map.sources[joint::NECK - 2], Source::Joint("Spine3".into()), "the chest is where the arms leave");
+    assert_eq!(found.map.sources[joint::NECK - 1], Source::Joint("Neck1".into()));
+    let f = clip.features(Quirks::Corrected);
+    let back = clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
+    let input = manifold_motion::resample::resample(&clip.source, 60.0);
+    let cm = round_trip(&clip.binding, &input, &back, f.frames().min(input.frames())) * found.map.unit_cm;
+    eprintln!("geno: round trip {cm:.4} cm");
+    assert!(cm < 0.5, "round trip {cm} cm");
+
+    // A CMU clip is still read by the built-in map, in CMU units.
+    let Some(cmu) = shared::shared_file(test, "data/cmu-xia-sample/neutral_01_000.bvh") else { return };
+    let clip = Clip::load(&cmu, &SkeletonChoice::Auto, 60.0).unwrap();
+    assert!(clip.binding.found.is_none() && clip.binding.map.name == "cmu", "{}", clip.binding.map.name);
+}
+
+#[test]
+fn rigs_with_a_spine_or_neck_joint_fewer_map_themselves() {
+    // Two conventions whose rigs have fewer joints than the capture, so their features cannot equal
+    // its own: Biovision's example file (`Hips`, `Chest`, `LeftCollar`, `LeftUpArm`, `LeftLowArm`,
+    // `LeftUpLeg`, `LeftLowLeg`; no spine joint below the chest, no toes), and the rig whose joints are
+    // named for the bones they join (`RootJoint` the hips, `pelvis_lowerback`, `lowerback_torso`,
+    // `torso_head` the head with no neck; `lHip`, `lShoulder` the upper arm, `lTorso_Clavicle`).
+    let test = "automap::rigs_with_a_spine_or_neck_joint_fewer_map_themselves";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
+        return;
+    };
+    let dir = scratch("fewer");
+    let base = || Rebuild { motion: bvh::read(&path).unwrap() };
+    let biovision = rename(
+        base(),
+        sided(
+            ["{s}UpLeg", "{s}LowLeg", "{s}Foot", "{s}Toes", "{s}Collar", "{s}UpArm", "{s}LowArm", "{s}Hand"],
+            "Left",
+            "Right",
+        ),
+        &[("joint_Root", "Root"), ("Chest", "Chest"), ("Neck", "Neck"), ("Head", "Head")],
+    )
+    .merged("Spine")
+    .without("LeftToes")
+    .without("RightToes");
+    let games = rename(
+        base(),
+        sided(
+            [
+                "{s}Hip",
+                "{s}Knee",
+                "{s}Ankle",
+                "{s}ToeJoint",
+                "{s}Torso_Clavicle",
+                "{s}Shoulder",
+                "{s}Elbow",
+                "{s}Wrist",
+            ],
+            "l",
+            "r",
+        ),
+        &[
+            ("joint_Root", "Reference"),
+            ("Hips", "RootJoint"),
+            ("Spine", "pelvis_lowerback"),
+            ("Chest", "lowerback_torso"),
+            ("Head", "torso_head"),
+        ],
+    )
+    .merged("Neck");
+    let joint = |name: &str| Source::Joint(name.into());
+    let cases = [
+        (
+            "biovision",
+            biovision,
+            [joint("Hips"), joint("LeftUpArm"), joint("LeftLowArm"), joint("Chest"), joint("Neck")],
+        ),
+        (
+            "games",
+            games,
+            [joint("RootJoint"), joint("lShoulder"), joint("lElbow"), joint("lowerback_torso"), Source::Extend],
+        ),
+    ];
+    for (name, rig, [hips, upper, forearm, chest, neck]) in cases {
+        let clip =
+            Clip::load(&rig.write(&dir, name), &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let found = clip.binding.found.as_ref().expect("no built-in map has this rig");
+        eprintln!("{name}:\n{}", found.describe());
+        let s = &found.map.sources;
+        assert_eq!(
+            (&s[joint::HIPS - 1], &s[joint::LEFT_ARM - 1], &s[joint::LEFT_ARM]),
+            (&hips, &upper, &forearm),
+            "{name}"
+        );
+        assert_eq!((&s[joint::NECK - 2], &s[joint::NECK - 1]), (&chest, &neck), "{name}: the chest and the neck");
+        assert_eq!(found.unit, "centimetres", "{name}");
+        let f = clip.features(Quirks::Corrected);
+        let back =
+            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
+        let input = manifold_motion::resample::resample(&clip.source, 60.0);
+        let cm = round_trip(&clip.binding, &input, &back, f.frames().min(input.frames()));
+        eprintln!("{name}: round trip {cm:.4} cm");
+        assert!(cm < 0.5, "{name}: round trip {cm} cm");
+    }
 }
 
 #[test]

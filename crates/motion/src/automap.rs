@@ -120,8 +120,10 @@ impl Name {
     /// A joint no canonical joint is played by: twist and share bones, rolls, helpers, IK targets,
     /// end and nub markers.
     pub fn is_helper(&self) -> bool {
-        const WORDS: [&str; 17] = [
+        const WORDS: [&str; 18] = [
             "twist",
+            // AdvancedSkeleton's (Maya) `HipPart1_R`, `ShoulderPart2_L`: a limb bone cut in parts.
+            "part",
             "share",
             "roll",
             "helper",
@@ -154,7 +156,15 @@ impl Name {
         let has = |k: &str| joined.contains(k);
         Some(if self.is_finger() {
             Role::Finger
-        } else if has("forearm") || has("lowerarm") || has("farm") || has("elbow") || has("radius") || has("ulna") {
+        } else if has("forearm")
+            || has("lowerarm")
+            // Biovision's own example file: `LeftUpArm`, `LeftLowArm`.
+            || has("lowarm")
+            || has("farm")
+            || has("elbow")
+            || has("radius")
+            || has("ulna")
+        {
             Role::Forearm
         } else if has("hand") || has("wrist") {
             Role::Hand
@@ -623,7 +633,7 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
             }
         }
     }
-    let forearms = attempt!(limb(Role::Forearm, "forearm (Forearm, LowerArm or Elbow)"));
+    let forearms = attempt!(limb(Role::Forearm, "forearm (Forearm, LowerArm, LowArm or Elbow)"));
     for (k, s) in [Side::Left, Side::Right].into_iter().enumerate() {
         if calves[k].is_none() {
             return Err(fail(
@@ -633,7 +643,7 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         }
         if forearms[k].is_none() {
             return Err(fail(
-                format!("no {} forearm (Forearm, LowerArm or Elbow) among the joints", side_word(s)),
+                format!("no {} forearm (Forearm, LowerArm, LowArm or Elbow) among the joints", side_word(s)),
                 &partial,
             ));
         }
