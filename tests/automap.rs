@@ -1152,7 +1152,9 @@ fn a_rig_with_cmus_names_in_centimetres_is_mapped_from_itself() {
     };
     let dir = scratch("geno");
     let rig = geno_rig(Rebuild { motion: bvh::read(&path).unwrap() });
-    assert!(manifold_motion::retarget::detect(&rig.motion.skeleton).is_some(), "the rig has CMU's names");
+    let cmu = manifold_motion::retarget::JointMap::cmu();
+    assert!(cmu.bind_motion(&rig.motion, Path::new("geno.bvh")).is_ok(), "the rig has CMU's names");
+    assert!(manifold_motion::retarget::detect(&rig.motion).is_none(), "but not CMU's unit");
     let clip = Clip::load(&rig.write(&dir, "geno"), &SkeletonChoice::Auto, 60.0).unwrap();
     let found = clip.binding.found.as_ref().expect("mapped from the rig, not by CMU's names");
     eprintln!("{}", found.describe());

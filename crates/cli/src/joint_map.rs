@@ -18,7 +18,7 @@ pub struct Args {
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let motion = bvh::read(&args.input)?;
     let source = automap::comment_safe(&args.input.display().to_string());
-    let text = match retarget::detect(&motion.skeleton) {
+    let text = match retarget::detect(&motion) {
         Some(map) => format!("# {source}: detected as the built-in `{}` map\n{}", map.name, map.to_toml()),
         None => match automap::find(&motion) {
             Ok(found) => {

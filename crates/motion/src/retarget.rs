@@ -301,14 +301,25 @@ impl JointMap {
     }
 }
 
-/// The built-in map whose names the skeleton has, if any.
-pub fn detect(skeleton: &Skeleton) -> Option<JointMap> {
-    JointMap::builtin().into_iter().find(|map| {
+/// The built-in map that fits `motion`'s rig, if any: one whose joint names the skeleton has, and
+/// whose unit its legs measure in.
+///
+/// Names alone are not enough: orangeduck's Geno rig has every one of CMU's names, `Neck1` and
+/// `LeftHandIndex1` among them, in centimetres with four spine joints, and read as CMU it was in
+/// units 5.6 times too large, its chest the second spine joint, far below the arms. (The unit comes
+/// from the bones, whatever the first frame's pose; the up axis, which comes from that pose, is left
+/// to the map, so a CMU clip that starts lying down still reads as CMU.)
+pub fn detect(motion: &Motion) -> Option<JointMap> {
+    let named = JointMap::builtin().into_iter().find(|map| {
         map.sources.iter().all(|s| match s {
-            Source::Joint(name) | Source::EndSite(name) => skeleton.find(name).is_some(),
+            Source::Joint(name) | Source::EndSite(name) => motion.skeleton.find(name).is_some(),
             Source::Extend => true,
         })
-    })
+    })?;
+    match automap::find(motion) {
+        Ok(found) if found.map.unit_cm != named.unit_cm => None,
+        _ => Some(named),
+    }
 }
 
 /// How to choose the joint map of a file.
@@ -329,32 +340,25 @@ impl SkeletonChoice {
         })
     }
 
-    /// The binding of `motion`'s skeleton: a given map's, a built-in map whose names it has, or one
-    /// found from the rig itself ([`automap::find`]), which the binding carries in `found`.
-    ///
-    /// A built-in map is taken only where the rig's legs also measure in the map's unit. Names alone
-    /// are not enough: orangeduck's Geno rig has every one of CMU's names, `Neck1` and
-    /// `LeftHandIndex1` among them, in centimetres with four spine joints, and read as CMU it was in
-    /// units 5.6 times too large, its chest the second spine joint, far below the arms. (The unit
-    /// comes from the bones, whatever the first frame's pose; the up axis, which comes from that
-    /// pose, is left to the map, so a CMU clip that starts lying down still reads as CMU.)
+    /// The binding of `motion`'s skeleton: a given map's, a built-in map that fits it ([`detect`]),
+    /// or one found from the rig itself ([`automap::find`]), which the binding carries in `found`.
     pub fn bind(&self, motion: &Motion, path: &Path) -> Result<Binding> {
-        let found = |found: Found| {
-            let mut binding = found.map.bind_motion(motion, path)?;
-            binding.found = Some(Box::new(found));
-            Ok(binding)
-        };
         match self {
             SkeletonChoice::Map(map) => map.bind_motion(motion, path),
-            SkeletonChoice::Auto => match (detect(&motion.skeleton), automap::find(motion)) {
-                (Some(map), Ok(auto)) if auto.map.unit_cm != map.unit_cm => found(auto),
-                (Some(map), _) => map.bind_motion(motion, path),
-                (None, Ok(auto)) => found(auto),
-                (None, Err(unmapped)) => Err(Error::Unmapped {
-                    path: path.into(),
-                    problem: unmapped.problem.clone(),
-                    unmapped: Box::new(unmapped),
-                }),
+            SkeletonChoice::Auto => match detect(motion) {
+                Some(map) => map.bind_motion(motion, path),
+                None => match automap::find(motion) {
+                    Ok(found) => {
+                        let mut binding = found.map.bind_motion(motion, path)?;
+                        binding.found = Some(Box::new(found));
+                        Ok(binding)
+                    }
+                    Err(unmapped) => Err(Error::Unmapped {
+                        path: path.into(),
+                        problem: unmapped.problem.clone(),
+                        unmapped: Box::new(unmapped),
+                    }),
+                },
             },
         }
     }
