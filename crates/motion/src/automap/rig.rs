@@ -1,0 +1,515 @@
+//! A rig as the mapper reads it, and the steps that find its limbs, head, hips, neck and spine.
+
+use glam::{Quat, Vec3};
+
+use super::names::{Name, Role, Side};
+use super::{Basis, side_word};
+use crate::canonical::joint;
+use crate::retarget::{Source, Up};
+use crate::skeleton::{Motion, Pose, Skeleton};
+
+/// The joints' global positions and rotations in the first frame, the rest pose's where there is no
+/// frame.
+pub(super) fn pose(motion: &Motion) -> Pose {
+    if motion.frames() == 0 {
+        let positions = motion.skeleton.rest_positions();
+        return Pose { rotations: vec![Quat::IDENTITY; positions.len()], positions };
+    }
+    motion.pose(0)
+}
+
+/// A leg's joints: the toe is a joint (`Ok`) or the End Site of the foot (`Err`).
+pub(super) struct Leg {
+    pub thigh: usize,
+    pub calf: usize,
+    pub foot: usize,
+    pub toe: Result<usize, usize>,
+}
+
+/// An arm's joints: no index where it is to be derived.
+pub(super) struct Arm {
+    pub upper: usize,
+    pub forearm: usize,
+    pub hand: usize,
+    pub index: Option<usize>,
+}
+
+/// The two legs and the two arms, left first, each joint with how it was found.
+pub(super) struct Limbs {
+    pub legs: [Leg; 2],
+    pub arms: [Arm; 2],
+    pub leg_bases: [[Basis; 4]; 2],
+    pub arm_bases: [[Basis; 4]; 2],
+}
+
+/// The spine from the hips to the neck, lowest first, and which of its joints play the canonical
+/// spine and chest. A rig whose head sits on the joint the arms leave has no neck: that joint ends
+/// the chain as the chest, and the neck is derived.
+pub(super) struct Spine {
+    pub chain: Vec<usize>,
+    pub spine: usize,
+    pub chest: usize,
+    pub no_neck: bool,
+}
+
+/// A skeleton as the mapper reads it: each joint's name taken apart, its depth, and where it is and
+/// how it is turned in the first frame.
+pub(super) struct Rig<'a> {
+    pub skeleton: &'a Skeleton,
+    pub names: Vec<Name>,
+    pub depth: Vec<usize>,
+    pub at: Vec<Vec3>,
+    pub turn: Vec<Quat>,
+}
+
+impl<'a> Rig<'a> {
+    pub(super) fn new(motion: &'a Motion) -> Rig<'a> {
+        let skeleton = &motion.skeleton;
+        let names = skeleton.joints.iter().map(|j| Name::parse(&j.name)).collect();
+        let mut depth = vec![0usize; skeleton.len()];
+        for (j, joint) in skeleton.joints.iter().enumerate() {
+            depth[j] = joint.parent.map_or(0, |p| depth[p] + 1);
+        }
+        let Pose { positions: at, rotations: turn } = pose(motion);
+        Rig { skeleton, names, depth, at, turn }
+    }
+}
+
+impl Rig<'_> {
+    pub(super) fn name(&self, j: usize) -> &str {
+        &self.skeleton.joints[j].name
+    }
+
+    fn ancestors(&self, j: usize) -> impl Iterator<Item = usize> + '_ {
+        std::iter::successors(self.skeleton.joints[j].parent, |&p| self.skeleton.joints[p].parent)
+    }
+
+    fn is_below(&self, j: usize, above: usize) -> bool {
+        self.ancestors(j).any(|a| a == above)
+    }
+
+    fn helper(&self, j: usize) -> bool {
+        self.names[j].is_helper() || self.segment(j)
+    }
+
+    /// The far part of a limb bone split in two, named as the near part with a number after it
+    /// (Rigify's `DEF-thigh.L.001` below `DEF-thigh.L`): a joint part way along the bone, which no
+    /// canonical joint is.
+    fn segment(&self, j: usize) -> bool {
+        self.names[j].side.is_some() && self.skeleton.joints[j].parent.is_some_and(|p| self.names[p] == self.names[j])
+    }
+
+    /// The nearest ancestor that is no helper.
+    fn parent(&self, j: usize) -> Option<usize> {
+        self.ancestors(j).find(|&a| !self.helper(a))
+    }
+
+    fn role(&self, j: usize) -> Option<Role> {
+        self.names[j].role()
+    }
+
+    fn side(&self, j: usize) -> Option<Side> {
+        self.names[j].side
+    }
+
+    pub(super) fn source(&self, j: usize) -> Source {
+        Source::Joint(self.name(j).to_string())
+    }
+
+    /// Where joint `j` ends: its End Site in the first frame, else the joint itself.
+    fn tip(&self, j: usize) -> Vec3 {
+        self.at[j] + self.turn[j] * self.skeleton.joints[j].end_site.unwrap_or(Vec3::ZERO)
+    }
+
+    /// The lowest joint that both `a` and `b` are at or below.
+    fn common(&self, a: usize, b: usize) -> Option<usize> {
+        std::iter::once(a).chain(self.ancestors(a)).find(|&x| x == b || self.is_below(b, x))
+    }
+
+    /// The shallowest joint of `role` on each side, by name; where no joint of it names a side, the
+    /// two side-less ones at the least depth, which the pose tells apart later.
+    fn paired(&self, role: Role, what: &str) -> Result<[Option<usize>; 2], String> {
+        let mut out = [None, None];
+        for (k, s) in [Side::Left, Side::Right].into_iter().enumerate() {
+            out[k] = self.shallowest(&format!("the {} {what}", side_word(s)), None, |j| {
+                self.role(j) == Some(role) && self.side(j) == Some(s)
+            })?;
+        }
+        if out.iter().all(Option::is_none) {
+            let loose: Vec<usize> =
+                (0..self.skeleton.len()).filter(|&j| !self.helper(j) && self.role(j) == Some(role)).collect();
+            let least = loose.iter().map(|&j| self.depth[j]).min();
+            let top: Vec<usize> = loose.into_iter().filter(|&j| Some(self.depth[j]) == least).collect();
+            if top.len() == 2 {
+                out = [Some(top[0]), Some(top[1])];
+            }
+        }
+        Ok(out)
+    }
+
+    /// The legs and arms, each side by name first; two side-less ones are told apart by the pose in
+    /// [`Rig::orient`].
+    pub(super) fn limbs(&self) -> Result<Limbs, String> {
+        const SHIN: &str = "shin (Calf, Leg, LowerLeg, Shin or Knee)";
+        const FOREARM: &str = "forearm (Forearm, LowerArm, LowArm or Elbow)";
+        let mut calves = self.paired(Role::Calf, SHIN)?;
+        // A shin by name that hangs from where both legs meet is the thigh, and the shin is the next
+        // one below it: SOMA names its thigh `LeftLeg` and its shin `LeftShin`.
+        let mut thighs = [None, None];
+        if let [Some(left), Some(right)] = calves {
+            for (k, (calf, other)) in [(left, right), (right, left)].into_iter().enumerate() {
+                let pelvis = self.parent(calf).is_some_and(|p| self.is_below(other, p));
+                let below = self.shallowest("the shin", Some(calf), |j| {
+                    self.role(j) == Some(Role::Calf) && self.side(j) == self.side(calf)
+                });
+                if pelvis && let Ok(Some(shin)) = below {
+                    thighs[k] = Some(calf);
+                    calves[k] = Some(shin);
+                }
+            }
+        }
+        let forearms = self.paired(Role::Forearm, FOREARM)?;
+        for (k, s) in [Side::Left, Side::Right].into_iter().enumerate() {
+            if calves[k].is_none() {
+                return Err(format!("no {} {SHIN} among the joints", side_word(s)));
+            }
+            if forearms[k].is_none() {
+                return Err(format!("no {} {FOREARM} among the joints", side_word(s)));
+            }
+        }
+        let (left_leg, lb) = self.leg(thighs[0], calves[0].unwrap_or_default())?;
+        let (right_leg, rb) = self.leg(thighs[1], calves[1].unwrap_or_default())?;
+        let (left_arm, la) = self.arm(forearms[0].unwrap_or_default())?;
+        let (right_arm, ra) = self.arm(forearms[1].unwrap_or_default())?;
+        if left_leg.thigh == right_leg.thigh || left_arm.upper == right_arm.upper {
+            return Err("the two legs or the two arms share a joint".into());
+        }
+        Ok(Limbs { legs: [left_leg, right_leg], arms: [left_arm, right_arm], leg_bases: [lb, rb], arm_bases: [la, ra] })
+    }
+
+    /// The sources of the four limbs, from the thigh and the upper arm down, each after the canonical
+    /// joint it starts at.
+    pub(super) fn limb_sources(&self, limbs: &Limbs) -> [(usize, [Source; 4]); 4] {
+        let leg = |l: &Leg| {
+            let toe = match l.toe {
+                Ok(t) => self.source(t),
+                Err(foot) => Source::EndSite(self.name(foot).to_string()),
+            };
+            [self.source(l.thigh), self.source(l.calf), self.source(l.foot), toe]
+        };
+        let arm = |a: &Arm| {
+            let index = a.index.map_or(Source::Extend, |i| self.source(i));
+            [self.source(a.upper), self.source(a.forearm), self.source(a.hand), index]
+        };
+        [
+            (joint::LEFT_UP_LEG, leg(&limbs.legs[0])),
+            (joint::RIGHT_UP_LEG, leg(&limbs.legs[1])),
+            (joint::LEFT_ARM, arm(&limbs.arms[0])),
+            (joint::RIGHT_ARM, arm(&limbs.arms[1])),
+        ]
+    }
+
+    /// The head, a joint (`Ok`) or the End Site of one (`Err`) as the toe is, and how it was found:
+    /// by name, else the top of the spine where the spine's joints share one name, else the End Site
+    /// or end joint of a neck that ends the spine. `uppers` are the two upper arms.
+    pub(super) fn head(&self, uppers: [usize; 2]) -> Result<(Result<usize, usize>, Basis), String> {
+        if let Some(h) = self.shallowest("the head", None, |j| self.role(j) == Some(Role::Head))? {
+            return Ok((Ok(h), Basis::Name));
+        }
+        let start = self.common(uppers[0], uppers[1]);
+        match (start.and_then(|s| self.spine_top(s)), start.and_then(|s| self.neck_end(s))) {
+            (Some(h), _) => Ok((Ok(h), Basis::Hierarchy)),
+            (None, Some(Ok(end))) => Ok((Ok(end), Basis::Hierarchy)),
+            (None, Some(Err(n))) => Ok((Err(n), Basis::Derived)),
+            (None, None) => Err("no head among the joints: none is named Head, the spine above the arms has no chain \
+                 of joints named alike (as Rigify's spine.004 to spine.006) whose top would be it, and no neck \
+                 ends in an End Site or an end joint"
+                .into()),
+        }
+    }
+
+    /// From `start`, where the arms part, up the one child named as its parent each time (Rigify's
+    /// `spine.003` to `spine.006`), where that goes anywhere.
+    fn spine_top(&self, start: usize) -> Option<usize> {
+        let mut top = start;
+        loop {
+            let up: Vec<usize> = self
+                .skeleton
+                .children(top)
+                .filter(|&c| !self.helper(c) && self.side(c).is_none() && self.names[c] == self.names[top])
+                .collect();
+            match up[..] {
+                [c] => top = c,
+                _ => break,
+            }
+        }
+        (top != start).then_some(top)
+    }
+
+    /// A neck at or above `start` that ends the spine: older Poser and Biovision files (three.js's
+    /// `pirouette.bvh`) stop at `neck`, the top of the head its End Site (`Err`); or its only child is
+    /// an end joint (`neck_End`, `Ok`), as a foot's can be its toe.
+    fn neck_end(&self, start: usize) -> Option<Result<usize, usize>> {
+        (0..self.skeleton.len())
+            .filter(|&j| {
+                !self.helper(j)
+                    && self.side(j).is_none()
+                    && self.names[j].contains(&["neck"])
+                    && (j == start || self.is_below(j, start))
+            })
+            .find_map(|j| {
+                let children: Vec<usize> = self.skeleton.children(j).collect();
+                match children[..] {
+                    [] if self.skeleton.joints[j].end_site.is_some() => Some(Err(j)),
+                    [end] if self.helper(end) && self.skeleton.children(end).next().is_none() => Some(Ok(end)),
+                    _ => None,
+                }
+            })
+    }
+
+    /// The hips: at or above where the legs and the head meet, a hips joint by name if there is one.
+    pub(super) fn hips(&self, thighs: [usize; 2], head: usize) -> Result<(usize, Basis), String> {
+        let meet = self.common(thighs[0], thighs[1]).and_then(|m| self.common(m, head));
+        let Some(meet) = meet else {
+            return Err("the legs and the head share no joint above them".into());
+        };
+        let by_name = std::iter::once(meet).chain(self.ancestors(meet)).find(|&j| self.role(j) == Some(Role::Hips));
+        Ok(match by_name {
+            Some(h) => (h, Basis::Name),
+            None => (meet, Basis::Hierarchy),
+        })
+    }
+
+    /// The neck: the deepest joint above the head with Neck in its name (twist bones too: iClone's
+    /// neck is NeckTwist01/02), else the head's parent; the neck itself where its End Site is the head.
+    pub(super) fn neck(&self, head: Result<usize, usize>, hips: usize) -> Result<(usize, Basis), String> {
+        let neck = match head {
+            Ok(head) => self.ancestors(head).take_while(|&a| a != hips).find(|&a| self.names[a].contains(&["neck"])),
+            Err(neck) => Some(neck),
+        };
+        let head_joint = head.unwrap_or_else(|n| n);
+        match neck.or_else(|| self.parent(head_joint).filter(|&p| p != hips)) {
+            Some(n) if self.names[n].contains(&["neck"]) => Ok((n, Basis::Name)),
+            Some(n) => Ok((n, Basis::Hierarchy)),
+            None => Err(format!("no joint between the hips `{}` and the head", self.name(hips))),
+        }
+    }
+
+    /// The spine's joints between the hips and the neck, the chest where the arms leave them and the
+    /// spine the one nearest half way up to it. A rig whose head sits on the joint the arms leave
+    /// (the Emotional Body Motion captures' `Spine` → `Head`) has no neck: that joint is the chest.
+    pub(super) fn spine(&self, hips: usize, neck: usize, uppers: [usize; 2]) -> Result<Spine, String> {
+        let no_neck = !self.names[neck].contains(&["neck"]) && self.common(uppers[0], uppers[1]) == Some(neck);
+        let mut chain: Vec<usize> =
+            self.ancestors(neck).take_while(|&a| a != hips).filter(|&a| !self.helper(a)).collect();
+        chain.reverse();
+        if no_neck {
+            chain.push(neck);
+        }
+        if chain.is_empty() {
+            return Err(format!(
+                "no spine joint between the hips `{}` and the neck `{}`",
+                self.name(hips),
+                self.name(neck)
+            ));
+        }
+        let branch = |upper: usize| chain.iter().rposition(|&c| self.is_below(upper, c));
+        let chest = match (branch(uppers[0]), branch(uppers[1])) {
+            (Some(a), Some(b)) => a.max(b),
+            _ => chain.len() - 1,
+        };
+        let middle = (self.at[hips] + self.at[chain[chest]]) * 0.5;
+        let spine = (0..chest)
+            .min_by(|&a, &b| (self.at[chain[a]] - middle).length().total_cmp(&(self.at[chain[b]] - middle).length()))
+            .unwrap_or(chest);
+        Ok(Spine { chain, spine, chest, no_neck })
+    }
+
+    /// The up axis, nearest the feet-to-head direction, and how sure it is (the share of that
+    /// direction along it). Left and right are checked against the pose, forward being from the feet
+    /// to the toes: limbs whose names give no side are swapped where the pose says so, and a named
+    /// side the pose disputes is marked so.
+    pub(super) fn orient(&self, limbs: &mut Limbs, head: Result<usize, usize>) -> (Up, f32) {
+        let toe_at = |l: &Leg| match l.toe {
+            Ok(t) => self.at[t],
+            Err(foot) => self.tip(foot),
+        };
+        let [left, right] = &limbs.legs;
+        let feet = (self.at[left.foot] + self.at[right.foot]) * 0.5;
+        let head_at = match head {
+            Ok(h) => self.at[h],
+            Err(n) => self.tip(n),
+        };
+        let rise = head_at - feet;
+        let up = Up::nearest(rise);
+        let up_v = up.axis();
+        let toward = (toe_at(left) - self.at[left.foot]) + (toe_at(right) - self.at[right.foot]);
+        let forward = (toward - up_v * toward.dot(up_v)).normalize_or_zero();
+        let left_v = up_v.cross(forward);
+        let named = |j: usize| self.side(j).is_some();
+        let swapped = |a: Vec3, b: Vec3| (a - b).dot(left_v) < 0.0;
+        if forward != Vec3::ZERO {
+            let Limbs { legs, arms, leg_bases, arm_bases } = limbs;
+            let leg_wrong = swapped(self.at[legs[0].thigh], self.at[legs[1].thigh]);
+            let arm_wrong = swapped(self.at[arms[0].upper], self.at[arms[1].upper]);
+            if !named(legs[0].calf) && leg_wrong {
+                legs.swap(0, 1);
+                leg_bases.swap(0, 1);
+            }
+            if !named(arms[0].forearm) && arm_wrong {
+                arms.swap(0, 1);
+                arm_bases.swap(0, 1);
+            }
+            for (b, name_side, wrong) in
+                [(leg_bases, named(legs[0].calf), leg_wrong), (arm_bases, named(arms[0].forearm), arm_wrong)]
+            {
+                let basis = match (name_side, wrong) {
+                    (false, _) => Basis::Pose,
+                    (true, true) => Basis::Disputed,
+                    (true, false) => Basis::Name,
+                };
+                for side in b.iter_mut() {
+                    for x in side.iter_mut() {
+                        *x = (*x).max(basis);
+                    }
+                }
+            }
+        }
+        (up, rise.abs().max_element() / rise.length().max(1e-9))
+    }
+
+    /// The leg of shin `calf` (its thigh given where the shin's parent is not it), with how each of
+    /// its four joints was found.
+    fn leg(&self, thigh: Option<usize>, calf: usize) -> Result<(Leg, [Basis; 4]), String> {
+        let thigh = match thigh {
+            Some(t) => t,
+            None => self.parent(calf).ok_or_else(|| format!("the shin `{}` has no thigh above it", self.name(calf)))?,
+        };
+        let mut b = [Basis::Hierarchy, Basis::Name, Basis::Name, Basis::Name];
+        if self.role(thigh) == Some(Role::Thigh) {
+            b[0] = Basis::Name;
+        }
+        let foot = match self.shallowest("the foot", Some(calf), |j| self.role(j) == Some(Role::Foot))? {
+            Some(f) => f,
+            None => {
+                b[2] = Basis::Hierarchy;
+                self.next(calf).ok_or_else(|| format!("nothing below the shin `{}` to be the foot", self.name(calf)))?
+            }
+        };
+        // A second foot on the way to the toe is the ball of the foot: Second Life's `mFootLeft`
+        // below `mAnkleLeft`, with `mToeLeft` at the tip beyond it. A second foot off that way (a
+        // `LeftFootHeel` beside the toe) is not, and two of them settle nothing.
+        let named = self.shallowest("the toe", Some(foot), |j| self.role(j) == Some(Role::Toe))?;
+        let ball = self
+            .shallowest("the ball of the foot", Some(foot), |j| self.role(j) == Some(Role::Foot))
+            .unwrap_or(None)
+            .filter(|&b| named.is_none_or(|t| self.is_below(t, b)));
+        let toe = match ball.or(named) {
+            Some(t) => Ok(t),
+            None => match self.next(foot) {
+                Some(t) => {
+                    b[3] = Basis::Hierarchy;
+                    Ok(t)
+                }
+                None if self.skeleton.joints[foot].end_site.is_some() => {
+                    b[3] = Basis::Derived;
+                    Err(foot)
+                }
+                // Nothing below the foot but an end marker (`LeftFoot_End`): its tip is the toe.
+                None => match self.skeleton.children(foot).next() {
+                    Some(t) => {
+                        b[3] = Basis::Hierarchy;
+                        Ok(t)
+                    }
+                    None => return Err(format!("the foot `{}` has no toe joint and no End Site", self.name(foot))),
+                },
+            },
+        };
+        Ok((Leg { thigh, calf, foot, toe }, b))
+    }
+
+    /// The arm of `forearm`, with how each of its four joints was found.
+    fn arm(&self, forearm: usize) -> Result<(Arm, [Basis; 4]), String> {
+        let upper = self
+            .parent(forearm)
+            .ok_or_else(|| format!("the forearm `{}` has no upper arm above it", self.name(forearm)))?;
+        let mut b = [Basis::Hierarchy, Basis::Name, Basis::Name, Basis::Name];
+        let hand = match self.shallowest("the hand", Some(forearm), |j| self.role(j) == Some(Role::Hand))? {
+            Some(h) => h,
+            None => {
+                b[2] = Basis::Hierarchy;
+                self.next(forearm)
+                    .ok_or_else(|| format!("nothing below the forearm `{}` to be the hand", self.name(forearm)))?
+            }
+        };
+        let index = self.shallowest("the index finger", Some(hand), |j| self.names[j].contains(&["index"]))?;
+        let index = match index.or_else(|| self.numbered_index(hand)) {
+            Some(i) => Some(i),
+            None => {
+                // The hand's next joint where it is no finger (SMPL's `L_Hand` after `L_Wrist`):
+                // one finger of five, unnamed, would turn the hand towards it.
+                b[3] = Basis::Hierarchy;
+                self.next(hand).filter(|&j| self.role(j).is_some_and(|r| r != Role::Finger))
+            }
+        };
+        if index.is_none() {
+            b[3] = Basis::Derived;
+        }
+        Ok((Arm { upper, forearm, hand, index }, b))
+    }
+
+    /// The shallowest joints below `root` (or anywhere) that satisfy `pick`; an error names them when
+    /// more than one shares the least depth on different branches.
+    fn shallowest(
+        &self,
+        what: &str,
+        below: Option<usize>,
+        pick: impl Fn(usize) -> bool,
+    ) -> Result<Option<usize>, String> {
+        let found: Vec<usize> = (0..self.skeleton.len())
+            .filter(|&j| below.is_none_or(|b| self.is_below(j, b)) && !self.helper(j) && pick(j))
+            .collect();
+        let Some(least) = found.iter().map(|&j| self.depth[j]).min() else { return Ok(None) };
+        let top: Vec<usize> = found.into_iter().filter(|&j| self.depth[j] == least).collect();
+        if top.len() > 1 {
+            let names: Vec<String> = top.iter().map(|&j| format!("`{}`", self.name(j))).collect();
+            return Err(format!("{what}: {} could each be it", names.join(", ")));
+        }
+        Ok(top.first().copied())
+    }
+
+    /// The index finger of a hand whose fingers are numbered (MakeHuman's `finger1-1.L` to
+    /// `finger5-3.L`, 3ds Max Biped's `Bip01 L Finger0` to `Finger4`): the numbers count from the
+    /// thumb, from 0 or from 1, so the index is the second number. Each finger is the first joint of
+    /// its chain, below a joint not named so (a metacarpal, or the hand).
+    fn numbered_index(&self, hand: usize) -> Option<usize> {
+        let number = |j: usize| {
+            let name = self.name(j).to_lowercase();
+            let digits: String =
+                name[name.find("finger")? + "finger".len()..].chars().take_while(char::is_ascii_digit).collect();
+            digits.parse::<u32>().ok()
+        };
+        let mut heads: Vec<(u32, usize)> = (0..self.skeleton.len())
+            .filter(|&j| self.is_below(j, hand) && !self.helper(j))
+            .filter_map(|j| Some((number(j)?, j)))
+            .filter(|&(_, j)| self.parent(j).is_none_or(|p| p == hand || number(p).is_none()))
+            .collect();
+        heads.sort();
+        heads.dedup_by_key(|h| h.0);
+        (heads.len() >= 4).then(|| heads[1].1)
+    }
+
+    /// The first joint below `j` that is no helper, following the branch with the most joints.
+    fn next(&self, j: usize) -> Option<usize> {
+        let size = |c: usize| (0..self.skeleton.len()).filter(|&d| d == c || self.is_below(d, c)).count();
+        let mut frontier: Vec<usize> = self.skeleton.children(j).collect();
+        while !frontier.is_empty() {
+            let kept: Vec<usize> = frontier.iter().copied().filter(|&c| !self.helper(c)).collect();
+            if let Some(&best) = kept.iter().max_by_key(|&&c| (size(c), std::cmp::Reverse(c))) {
+                return Some(best);
+            }
+            frontier = frontier.iter().flat_map(|&c| self.skeleton.children(c)).collect();
+        }
+        None
+    }
+}
