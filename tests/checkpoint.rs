@@ -282,6 +282,8 @@ fn every_network_loads_from_its_own_checkpoints_and_refuses_the_others() {
         Arch::ALL.into_iter().map(|arch| Autoencoder::new(gpu, small(arch), Seed(1)).unwrap()).collect();
     let spared = AutoencoderConfig { spare_root_motion: true, ..small(Arch::Cae2016) };
     caes.push(Autoencoder::new(gpu, spared, Seed(5)).unwrap());
+    let corrupted = AutoencoderConfig { input_rate: Some(0.5), ..small(Arch::Cae2016) };
+    caes.push(Autoencoder::new(gpu, corrupted, Seed(6)).unwrap());
     let regressor =
         Regressor::new(gpu, Autoencoder::new(gpu, small(Arch::Cae2016Tied), Seed(2)).unwrap(), Seed(3)).unwrap();
     let mut stepper = Footstepper::new(gpu, Seed(4)).unwrap();
@@ -299,7 +301,18 @@ fn every_network_loads_from_its_own_checkpoints_and_refuses_the_others() {
     }
     // A checkpoint from before the input dropout could spare channels spares none; a value this
     // version does not know is refused by name.
-    let mut older = checkpoint_of(&caes[caes.len() - 1]);
+    // The input dropout's own rate comes back; a checkpoint without one drops at the hidden
+    // layers' rate, and a rate that is none is refused by name.
+    let mut rated = checkpoint_of(&caes[caes.len() - 1]);
+    assert_eq!(rated.meta.get(autoencoder::INPUT_RATE_KEY).map(String::as_str), Some("0.5"));
+    assert_eq!(load_as::<Autoencoder>(&rated).unwrap().config.input_rate, Some(0.5));
+    rated.meta.insert(autoencoder::INPUT_RATE_KEY.into(), "1.5".into());
+    let error = Autoencoder::from_checkpoint(gpu, &rated, std::path::Path::new("rated.safetensors")).err().unwrap();
+    assert!(error.to_string().contains("`input_dropout_rate` is `1.5`"), "{error}");
+    rated.meta.remove(autoencoder::INPUT_RATE_KEY);
+    assert_eq!(load_as::<Autoencoder>(&rated).unwrap().config.input_rate, None);
+    assert!(!checkpoint_of(&caes[0]).meta.contains_key(autoencoder::INPUT_RATE_KEY), "the default is not written");
+    let mut older = checkpoint_of(&caes[caes.len() - 2]);
     older.meta.remove(autoencoder::SPARED_KEY);
     assert!(!load_as::<Autoencoder>(&older).unwrap().config.spare_root_motion);
     older.meta.insert(autoencoder::SPARED_KEY.into(), "<all>".into());

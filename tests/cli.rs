@@ -733,6 +733,34 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
         assert!(!run.status.success() && said.contains(complaint), "{args:?}: {said}");
     }
 
+    // --input-dropout sets the denoising corruption alone: recorded, kept by a resume that leaves
+    // it out or gives the same rate, refused for another network, out of range, or another rate.
+    let rated = dir.join("rated.safetensors");
+    for (epochs, flag) in [("1", Some("0.5")), ("2", None)] {
+        let mut args = vec!["cae", "--epochs", epochs, "--batch", "8", "--out", rated.to_str().unwrap()];
+        if let Some(rate) = flag {
+            args.extend(["--input-dropout", rate]);
+        } else {
+            args.extend(["--resume", rated.to_str().unwrap()]);
+        }
+        let run = Command::new(env!("CARGO_BIN_EXE_train")).args(&args).output().unwrap();
+        assert!(run.status.success(), "{args:?}: {}", text(&run.stderr));
+        assert!(text(&run.stdout).contains("the input dropout drops 0.5"), "{}", text(&run.stdout));
+        let meta = manifold_model::Checkpoint::read(&rated).unwrap().meta;
+        assert_eq!((meta["epoch"].as_str(), meta["input_dropout_rate"].as_str()), (epochs, "0.5"));
+    }
+    assert!(!manifold_model::Checkpoint::read(&out).unwrap().meta.contains_key("input_dropout_rate"));
+    for (args, complaint) in [
+        (vec!["footstepper", "--input-dropout", "0.5"], "it is for `train cae`"),
+        (vec!["cae", "--input-dropout", "1"], "must be in [0, 1)"),
+        (vec!["cae", "--input-dropout", "0.3", "--resume", rated.to_str().unwrap()], "cannot join it"),
+        (vec!["cae", "--input-dropout", "0.5", "--resume", out.to_str().unwrap()], "cannot join it"),
+    ] {
+        let run = Command::new(env!("CARGO_BIN_EXE_train")).args(&args).args(["--epochs", "9"]).output().unwrap();
+        let said = text(&run.stderr);
+        assert!(!run.status.success() && said.contains(complaint), "{args:?}: {said}");
+    }
+
     // The trained model evaluates.
     let Some(clip) = shared::shared_file(
         "cli::train_writes_checkpoints_stops_on_ctrl_c_and_resumes",

@@ -93,6 +93,10 @@ struct Args {
     /// --resume keeps.
     #[arg(long)]
     spare_root_motion: bool,
+    /// cae: the input dropout's rate, the denoising corruption, in [0, 1); default 0.25, the rate of
+    /// every other dropout layer (as the original). Recorded in the checkpoint, which --resume keeps.
+    #[arg(long)]
+    input_dropout: Option<f32>,
     /// Continue from this checkpoint: the loss sequence is the one an uninterrupted run gives.
     #[arg(long)]
     resume: Option<PathBuf>,
@@ -115,6 +119,7 @@ fn main() -> std::process::ExitCode {
                 arch: None,
                 tied: false,
                 spare_root_motion: false,
+                input_dropout: None,
                 resume: None,
             };
             println!("train: no arguments, so the 2016 CAE on the embedded synthetic walks for {} epochs", args.epochs);
@@ -167,6 +172,14 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
     if job != Job::Cae && args.spare_root_motion {
         bail!("--spare-root-motion sets the autoencoder's input dropout: it is for `train cae`");
     }
+    if let Some(rate) = args.input_dropout {
+        if job != Job::Cae {
+            bail!("--input-dropout sets the autoencoder's input dropout: it is for `train cae`");
+        }
+        if !(0.0..1.0).contains(&rate) {
+            bail!("--input-dropout {rate}: the share of input values dropped must be in [0, 1), e.g. 0.5");
+        }
+    }
     if job != Job::Regressor && args.cae.is_some() {
         bail!("--cae is for `train regressor`, which trains through that model's decoder");
     }
@@ -186,8 +199,11 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
     let asked = if args.arch.is_some() || args.tied { Some(arch(args)?) } else { None };
     match job {
         Job::Cae => {
-            let config =
-                AutoencoderConfig { spare_root_motion: args.spare_root_motion, ..AutoencoderConfig::of(arch(args)?) };
+            let config = AutoencoderConfig {
+                spare_root_motion: args.spare_root_motion,
+                input_rate: args.input_dropout,
+                ..AutoencoderConfig::of(arch(args)?)
+            };
             run::<Autoencoder>(&gpu, &data, job, args, asked, |gpu, seed| Autoencoder::fresh(gpu, config, seed))
         }
         Job::Regressor => run::<Regressor>(&gpu, &data, job, args, None, |gpu, seed| {
@@ -278,6 +294,17 @@ fn run<N: Network>(
             path.display()
         );
     }
+    let rate = |meta: Vec<(String, String)>| meta.into_iter().find(|(k, _)| k == autoencoder::INPUT_RATE_KEY);
+    if let (Some(path), Some(asked)) = (&args.resume, args.input_dropout)
+        && rate(trainer.model.metadata())
+            .map_or(AutoencoderConfig::default().dropout, |(_, v)| v.parse().unwrap_or(-1.0))
+            != asked
+    {
+        bail!(
+            "{}: this run was trained with another input dropout, so --input-dropout {asked} cannot join it; leave the flag out to resume it",
+            path.display()
+        );
+    }
     let mut lr_changed = String::new();
     if resumed.is_some() {
         if let Some(lr) = args.lr
@@ -318,6 +345,9 @@ fn run<N: Network>(
     );
     if spared {
         println!("the input dropout spares the root motion (vx, vz, ω): it is always seen");
+    }
+    if let Some((_, rate)) = rate(trainer.model.metadata()) {
+        println!("the input dropout drops {rate} of the input values (every other dropout layer 0.25)");
     }
 
     let stop = Arc::new(AtomicBool::new(false));

@@ -68,6 +68,9 @@ pub struct AutoencoderConfig {
     /// The input dropout never drops the root-motion channels (vx, vz, ω), so the network is
     /// always shown the root's own motion rather than left to guess it from the pose.
     pub spare_root_motion: bool,
+    /// The input dropout's rate, the denoising corruption, where it is not `dropout`'s (the
+    /// original drops 0.25 before every convolution; `train cae --input-dropout`).
+    pub input_rate: Option<f32>,
     /// 2016: the original's per-layer L1 factor on mean |W| (spec §1.6). 2015: α on the mean |H| of
     /// the hidden units of the corrupted input. 0 turns the penalty off.
     pub l1: f32,
@@ -82,6 +85,7 @@ impl Default for AutoencoderConfig {
             width: 25,
             dropout: 0.25,
             spare_root_motion: false,
+            input_rate: None,
             l1: 0.01,
         }
     }
@@ -103,7 +107,7 @@ impl AutoencoderConfig {
 
     /// The dropout on the input, before the first convolution.
     pub fn input_dropout(&self) -> Dropout {
-        let dropout = Dropout::new(self.dropout);
+        let dropout = Dropout::new(self.input_rate.unwrap_or(self.dropout));
         if self.spare_root_motion { dropout.sparing(layout::ROOT_MOTION) } else { dropout }
     }
 
@@ -125,6 +129,8 @@ pub const DECODER_BIAS: &str = "decoder.bias";
 pub const SPARED_KEY: &str = "input_dropout_spares";
 pub const SPARED_NONE: &str = "none";
 pub const SPARED_ROOT_MOTION: &str = "root_motion";
+/// The checkpoint metadata with the input dropout's rate, where it is not the hidden layers'.
+pub const INPUT_RATE_KEY: &str = "input_dropout_rate";
 
 /// Layer-list nesting that divides each layer's L1 term in the original (spec §1.6).
 pub const ENCODER_L1_LAYERS: f32 = 10.0;
@@ -287,11 +293,22 @@ impl Network for Autoencoder {
                 return Err(CheckpointError { path: path.into(), problem }.into());
             }
         };
+        let input_rate = match checkpoint.meta.get(INPUT_RATE_KEY) {
+            None => None,
+            Some(text) => match text.parse::<f32>() {
+                Ok(rate) if (0.0..1.0).contains(&rate) => Some(rate),
+                _ => {
+                    let problem = format!("`{INPUT_RATE_KEY}` is `{}`, not a rate in [0, 1)", text.escape_debug());
+                    return Err(CheckpointError { path: path.into(), problem }.into());
+                }
+            },
+        };
         let config = AutoencoderConfig {
             hidden,
             channels: shape[1],
             width: shape[2],
             spare_root_motion,
+            input_rate,
             ..AutoencoderConfig::of(arch)
         };
         let model = Autoencoder::new(gpu, config, Seed(0))?;
@@ -339,6 +356,10 @@ impl Network for Autoencoder {
 
     fn metadata(&self) -> Vec<(String, String)> {
         let spared = if self.config.spare_root_motion { SPARED_ROOT_MOTION } else { SPARED_NONE };
-        vec![(SPARED_KEY.into(), spared.into())]
+        let mut meta = vec![(SPARED_KEY.into(), spared.into())];
+        if let Some(rate) = self.config.input_rate {
+            meta.push((INPUT_RATE_KEY.into(), rate.to_string()));
+        }
+        meta
     }
 }
