@@ -924,6 +924,15 @@ fn round_trip(binding: &Binding, a: &Motion, b: &Motion, frames: usize) -> f64 {
     pairs.iter().sum::<f64>() / pairs.len().max(1) as f64
 }
 
+/// A clip's features written back onto its own rig by IK, measured as [`round_trip`] measures, in
+/// centimetres.
+fn round_trip_of(clip: &Clip) -> f64 {
+    let f = clip.features(Quirks::Corrected);
+    let back = clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
+    let input = manifold_motion::resample::resample(&clip.source, 60.0);
+    round_trip(&clip.binding, &input, &back, f.frames().min(input.frames())) * clip.binding.map.unit_cm
+}
+
 /// A fresh folder of its own for each call: tests run in parallel, and several build the same
 /// synthetic rig (a shared folder, emptied by each, lost one test's files to another's).
 fn scratch(name: &str) -> PathBuf {
@@ -1106,9 +1115,7 @@ fn a_rig_whose_head_sits_on_the_chest_gets_a_neck_between() {
     let (chest, neck, head) = (world[joint::NECK - 1], world[joint::NECK], world[joint::NECK + 1]);
     let off_line = (neck - chest).cross((head - chest).normalize()).length();
     assert!(off_line < 1e-3 && (neck - chest).dot(head - neck) > 0.0, "the neck lies between the chest and the head");
-    let back = clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
-    let input = manifold_motion::resample::resample(&clip.source, 60.0);
-    let cm = round_trip(&clip.binding, &input, &back, f.frames().min(input.frames()));
+    let cm = round_trip_of(&clip);
     eprintln!("no neck: round trip {cm:.4} cm");
     assert!(cm < 0.5, "round trip {cm} cm");
 }
@@ -1162,10 +1169,7 @@ fn a_rig_with_cmus_names_in_centimetres_is_mapped_from_itself() {
     assert!((60.0..110.0).contains(&found.leg_cm), "leg {} cm", found.leg_cm);
     assert_eq!(found.map.sources[joint::NECK - 2], Source::Joint("Spine3".into()), "the chest is where the arms leave");
     assert_eq!(found.map.sources[joint::NECK - 1], Source::Joint("Neck1".into()));
-    let f = clip.features(Quirks::Corrected);
-    let back = clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
-    let input = manifold_motion::resample::resample(&clip.source, 60.0);
-    let cm = round_trip(&clip.binding, &input, &back, f.frames().min(input.frames())) * found.map.unit_cm;
+    let cm = round_trip_of(&clip);
     eprintln!("geno: round trip {cm:.4} cm");
     assert!(cm < 0.5, "round trip {cm} cm");
 
@@ -1251,11 +1255,7 @@ fn rigs_with_a_spine_or_neck_joint_fewer_map_themselves() {
         );
         assert_eq!((&s[joint::NECK - 2], &s[joint::NECK - 1]), (&chest, &neck), "{name}: the chest and the neck");
         assert_eq!(found.unit, "centimetres", "{name}");
-        let f = clip.features(Quirks::Corrected);
-        let back =
-            clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
-        let input = manifold_motion::resample::resample(&clip.source, 60.0);
-        let cm = round_trip(&clip.binding, &input, &back, f.frames().min(input.frames()));
+        let cm = round_trip_of(&clip);
         eprintln!("{name}: round trip {cm:.4} cm");
         assert!(cm < 0.5, "{name}: round trip {cm} cm");
     }
