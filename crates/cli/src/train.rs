@@ -294,11 +294,12 @@ fn run<N: Network>(
             path.display()
         );
     }
+    // The input dropout's rate as the checkpoint records it, where it is not every layer's 0.25.
     let rate = |meta: Vec<(String, String)>| meta.into_iter().find(|(k, _)| k == autoencoder::INPUT_RATE_KEY);
+    let hidden_rate = AutoencoderConfig::default().dropout;
+    let resumed_rate = rate(trainer.model.metadata()).map_or(hidden_rate.to_string(), |(_, v)| v);
     if let (Some(path), Some(asked)) = (&args.resume, args.input_dropout)
-        && rate(trainer.model.metadata())
-            .map_or(AutoencoderConfig::default().dropout, |(_, v)| v.parse().unwrap_or(-1.0))
-            != asked
+        && resumed_rate != asked.to_string()
     {
         bail!(
             "{}: this run was trained with another input dropout, so --input-dropout {asked} cannot join it; leave the flag out to resume it",
@@ -347,7 +348,7 @@ fn run<N: Network>(
         println!("the input dropout spares the root motion (vx, vz, ω): it is always seen");
     }
     if let Some((_, rate)) = rate(trainer.model.metadata()) {
-        println!("the input dropout drops {rate} of the input values (every other dropout layer 0.25)");
+        println!("the input dropout drops {rate} of the input values (every other dropout layer {hidden_rate})");
     }
 
     let stop = Arc::new(AtomicBool::new(false));

@@ -8,7 +8,7 @@
 //!   is called (LeftUpLeg, L_Hip, thigh_l), the first foot (Foot, Ankle) below it, and the first joint
 //!   below that as the toe (a second foot below the first, as Second Life's `mFootLeft` below
 //!   `mAnkleLeft`, then a toe by name; SMPL's `L_Foot` by place), or the foot's End Site;
-//! - an arm is a forearm (Forearm, LowerArm, Elbow) with its parent as the upper arm (LeftArm,
+//! - an arm is a forearm (Forearm, LowerArm, LowArm, Elbow) with its parent as the upper arm (LeftArm,
 //!   upperarm_l, SMPL's L_Shoulder), the first hand (Hand, Wrist) below it, and an index finger or
 //!   the hand's next joint;
 //! - the head is the head by name, or else the top of a spine whose joints share one name (Rigify's
@@ -16,7 +16,11 @@
 //!   Pelvis, Hip) at or above where both legs and the head meet, the chest where the arms leave the
 //!   spine, and the spine the joint between the hips and the chest nearest half way;
 //! - twist, share, roll, helper, IK, end and nub joints are never chosen, nor the far part of a limb
-//!   bone split in two (Rigify's `DEF-thigh.L.001` below `DEF-thigh.L`).
+//!   bone split in two (Rigify's `DEF-thigh.L.001` below `DEF-thigh.L`) or a limb bone's parts
+//!   (AdvancedSkeleton's `HipPart1_L`).
+//!
+//! A built-in map is taken before any of this only where the rig's names and unit both fit it
+//! ([`crate::retarget::detect`]).
 //!
 //! Left and right come from the names (`L`, `Left`, `_l`, `.L`, `Bip01 L`), and are checked against
 //! the pose: the left thigh lies on the side that up × forward points to, forward being from the
