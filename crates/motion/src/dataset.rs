@@ -494,7 +494,7 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
     .map_err(|source| Error::Io { path: path.into(), source })
 }
 
-/// Reads a dataset written by [`write`].
+/// Reads a dataset written by [`write()`].
 pub fn read(path: &Path) -> Result<Dataset> {
     let buffer = std::fs::read(path).map_err(|source| Error::Io { path: path.into(), source })?;
     parse(&buffer, path)
