@@ -36,11 +36,13 @@ use crate::canonical::{JOINTS, NAMES, joint};
 use crate::retarget::{JointMap, Source};
 use crate::skeleton::Motion;
 
+mod limbs;
 mod names;
 mod rig;
 
+use limbs::Leg;
 pub use names::{Name, Side};
-use rig::{Leg, Rig};
+use rig::Rig;
 
 /// How a joint was chosen, from the surest.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
