@@ -11,7 +11,7 @@ use crate::skeleton::{Motion, Pose, Skeleton};
 
 /// The joints' global positions and rotations in the first frame, the rest pose's where there is no
 /// frame.
-pub(super) fn pose(motion: &Motion) -> Pose {
+fn pose(motion: &Motion) -> Pose {
     if motion.frames() == 0 {
         let positions = motion.skeleton.rest_positions();
         return Pose { rotations: vec![Quat::IDENTITY; positions.len()], positions };
