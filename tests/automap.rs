@@ -1151,8 +1151,8 @@ fn geno_rig(base: Rebuild) -> Rebuild {
 #[test]
 fn a_rig_with_cmus_names_in_centimetres_is_mapped_from_itself() {
     // Every name the built-in CMU map wants is there, so before this test the map was taken on names
-    // alone: its unit (1/0.45 in) made a 440 cm leg, and its chest was `Spine1`, the second of four
-    // spine joints, 25 cm below where the arms leave the spine.
+    // alone: its unit (1/0.45 in) made the leg over 4 m long, and its chest was `Spine1`, the second
+    // of four spine joints, 23 cm below where the arms leave the spine in Geno's own file.
     let test = "automap::a_rig_with_cmus_names_in_centimetres_is_mapped_from_itself";
     let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
         return;

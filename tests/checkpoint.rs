@@ -299,8 +299,6 @@ fn every_network_loads_from_its_own_checkpoints_and_refuses_the_others() {
         assert!(load_as::<Regressor>(&checkpoint).is_err());
         assert!(load_as::<Footstepper>(&checkpoint).is_err());
     }
-    // A checkpoint from before the input dropout could spare channels spares none; a value this
-    // version does not know is refused by name.
     // The input dropout's own rate comes back; a checkpoint without one drops at the hidden
     // layers' rate, and a rate that is none is refused by name.
     let mut rated = checkpoint_of(&caes[caes.len() - 1]);
@@ -312,6 +310,8 @@ fn every_network_loads_from_its_own_checkpoints_and_refuses_the_others() {
     rated.meta.remove(autoencoder::INPUT_RATE_KEY);
     assert_eq!(load_as::<Autoencoder>(&rated).unwrap().config.input_rate, None);
     assert!(!checkpoint_of(&caes[0]).meta.contains_key(autoencoder::INPUT_RATE_KEY), "the default is not written");
+    // A checkpoint from before the input dropout could spare channels spares none; a value this
+    // version does not know is refused by name.
     let mut older = checkpoint_of(&caes[caes.len() - 2]);
     older.meta.remove(autoencoder::SPARED_KEY);
     assert!(!load_as::<Autoencoder>(&older).unwrap().config.spare_root_motion);
