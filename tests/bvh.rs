@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use manifold_motion::bvh::{self, Limits};
-use manifold_motion::{BvhError, BvhErrorKind};
+use manifold_motion::{BvhError, BvhErrorKind, BvhWarningKind};
 
 #[path = "support/shared.rs"]
 mod shared;
@@ -65,19 +65,87 @@ fn a_valid_file_reads_with_its_skeleton_and_motion() {
 
 #[test]
 fn a_row_with_the_wrong_value_count_is_rejected_at_its_line() {
-    let text = VALID.replace("0 1 2 90 0 0 0 0 0", "0 1 2 90 0 0 0 0");
+    // Short, with a row after it: not a file cut short but a broken one.
+    let text = VALID.replace("0 1 2 0 0 0 0 0 0", "0 1 2 0 0 0 0 0");
     let e = rejected("row-length.bvh", &text);
     assert!(matches!(e.kind, BvhErrorKind::RowLength { found: 8, expected: 9 }), "{e}");
+    assert_eq!(line_of(&e), 19);
+    // Long, the last row or not.
+    let e = rejected("row-length-long.bvh", &VALID.replace("0 1 2 90 0 0 0 0 0", "0 1 2 90 0 0 0 0 0 0"));
+    assert!(matches!(e.kind, BvhErrorKind::RowLength { found: 10, expected: 9 }), "{e}");
     assert_eq!(line_of(&e), 20);
 }
 
+/// The file's motion and what its reading warned of.
+fn read_noting(name: &str, text: &str) -> (manifold_motion::Motion, Vec<manifold_motion::BvhWarning>) {
+    let path = file(name, text);
+    let (motion, warnings) = bvh::read_noting(&path, Limits::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
+    for w in &warnings {
+        assert!(w.to_string().contains(&path.display().to_string()), "{w} does not name the file");
+    }
+    (motion, warnings)
+}
+
 #[test]
-fn a_row_count_that_disagrees_with_frames_is_rejected() {
-    let e = rejected("row-count.bvh", &VALID.replace("Frames: 2", "Frames: 3"));
-    assert!(matches!(e.kind, BvhErrorKind::RowCount { found: 2, expected: 3 }), "{e}");
-    let e = rejected("row-count-extra.bvh", &format!("{VALID}0 0 0 0 0 0 0 0 0\n"));
-    assert!(matches!(e.kind, BvhErrorKind::RowCount { found: 3, expected: 2 }), "{e}");
-    assert_eq!(line_of(&e), 21);
+fn a_row_count_that_disagrees_with_frames_is_read_as_the_rows_stand_and_warned_of() {
+    // Blender's importer reads every row whatever `Frames:` says, so a file it opens opens here.
+    let (motion, warnings) = read_noting("row-count.bvh", &VALID.replace("Frames: 2", "Frames: 3"));
+    assert_eq!(motion.frames(), 2);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_eq!(warnings[0].kind, BvhWarningKind::RowCount { declared: 3, found: 2 });
+    assert_eq!(warnings[0].line, 20);
+    let (motion, warnings) = read_noting("row-count-extra.bvh", &format!("{VALID}0 0 0 0 0 0 0 0 0\n"));
+    assert_eq!(motion.frames(), 3);
+    assert_eq!(warnings[0].kind, BvhWarningKind::RowCount { declared: 2, found: 3 });
+    assert_eq!(warnings[0].line, 21);
+    assert!(warnings[0].to_string().contains("all 3 are read"), "{}", warnings[0]);
+    let (_, warnings) = read_noting("as-declared.bvh", VALID);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    // No rows at all is no motion.
+    let e = rejected("no-rows.bvh", VALID.split("0 1 2 0").next().unwrap());
+    assert!(matches!(e.kind, BvhErrorKind::NoRows { expected: 2 }), "{e}");
+}
+
+#[test]
+fn a_last_row_cut_short_is_left_out_and_warned_of() {
+    // A capture whose writing stopped in the middle of a row, blank lines after it.
+    let (motion, warnings) = read_noting("cut.bvh", &VALID.replace("0 1 2 90 0 0 0 0 0\n", "0 1 2 90 0 0\n\n\n"));
+    assert_eq!(motion.frames(), 1);
+    let kinds: Vec<_> = warnings.iter().map(|w| (w.line, w.kind.clone())).collect();
+    assert_eq!(
+        kinds,
+        [
+            (20, BvhWarningKind::CutRow { found: 6, expected: 9 }),
+            (20, BvhWarningKind::RowCount { declared: 2, found: 1 })
+        ]
+    );
+    assert_eq!(motion.pose(0).positions[1], bvh::read(&file("whole.bvh", VALID)).unwrap().pose(0).positions[1]);
+}
+
+#[test]
+fn keywords_read_in_any_case() {
+    // Blender lower-cases every keyword before it compares; a writer that does not capitalise them
+    // writes files it opens.
+    let mut text = VALID.to_string();
+    for (from, to) in [
+        ("HIERARCHY", "hierarchy"),
+        ("ROOT", "Root"),
+        ("OFFSET", "offset"),
+        ("CHANNELS", "Channels"),
+        ("JOINT", "joint"),
+        ("End Site", "end site"),
+        ("MOTION", "Motion"),
+        ("Frames:", "FRAMES:"),
+        ("Frame Time:", "frame time:"),
+        ("Xposition", "XPOSITION"),
+    ] {
+        text = text.replace(from, to);
+    }
+    let (motion, warnings) = read_noting("lower-case.bvh", &text);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let want = bvh::read(&file("upper-case.bvh", VALID)).unwrap();
+    assert_eq!(motion.skeleton.joints[1].end_site, want.skeleton.joints[1].end_site);
+    assert_eq!((motion.translations, motion.rotations), (want.translations, want.rotations));
 }
 
 #[test]

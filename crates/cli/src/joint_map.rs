@@ -16,7 +16,8 @@ pub struct Args {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let motion = bvh::read(&args.input)?;
+    let (motion, warnings) = bvh::read_noting(&args.input, bvh::Limits::default())?;
+    crate::warn(&warnings);
     let source = automap::comment_safe(&args.input.display().to_string());
     let text = match retarget::detect(&motion) {
         Some(map) => format!("# {source}: detected as the built-in `{}` map\n{}", map.name, map.to_toml()),

@@ -120,8 +120,16 @@ pub fn load_clip(
     fps: f64,
 ) -> manifold_motion::Result<manifold_motion::clip::Clip> {
     let clip = manifold_motion::clip::Clip::load(path, skeleton, fps)?;
+    warn(&clip.warnings);
     if let Some(found) = &clip.binding.found {
         eprintln!("{}: no built-in joint map fits; mapped from the rig itself:\n{}", path.display(), found.describe());
     }
     Ok(clip)
+}
+
+/// What a file does against the letter of the format that its reading accepted, on stderr.
+pub fn warn(warnings: &[manifold_motion::BvhWarning]) {
+    for w in warnings {
+        eprintln!("warning: {w}");
+    }
 }

@@ -182,6 +182,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     });
     bar.finish_and_clear();
 
+    for warning in &data.warnings {
+        eprintln!("warning: {warning}");
+    }
     for (path, reason) in &data.skipped {
         eprintln!("skipped {}: {reason}", path.display());
     }

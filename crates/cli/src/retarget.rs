@@ -58,7 +58,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "source" => (Target::of(&clip.source, &clip.binding), clip.binding.map.unit_cm),
         other => {
             let path = Path::new(other);
-            let motion = bvh::read(path)?;
+            let (motion, warnings) = bvh::read_noting(path, bvh::Limits::default())?;
+            crate::warn(&warnings);
             let binding = choice.bind(&motion, path)?;
             // Its feet, not the input's: the toes go back by the turn its own clip takes.
             features.placement.toe_turn = clip::toe_turn(&motion, &binding, proportions);

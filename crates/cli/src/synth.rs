@@ -253,7 +253,8 @@ pub fn onto(onto: &str, proportions: Proportions) -> anyhow::Result<(Target, f32
         "canonical" => (Target::canonical(), 0.0),
         other => {
             let path = Path::new(other);
-            let motion = bvh::read(path)?;
+            let (motion, warnings) = bvh::read_noting(path, bvh::Limits::default())?;
+            crate::warn(&warnings);
             let binding = SkeletonChoice::Auto.bind(&motion, path)?;
             (Target::of(&motion, &binding), clip::toe_turn(&motion, &binding, proportions))
         }

@@ -280,7 +280,10 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for (i, path) in files.iter().enumerate() {
         let clip = match Clip::load(path, &choice, MODEL_FPS) {
-            Ok(clip) => clip,
+            Ok(clip) => {
+                crate::warn(&clip.warnings);
+                clip
+            }
             Err(e) => {
                 eprintln!("skipped {}: {e}", path.display());
                 continue;

@@ -1,16 +1,21 @@
 //! BVH in and out: our own small parser and writer (README, "Dependencies", says why not `bvh_anim`).
 //!
 //! The reader rejects, with the file, the line and the problem: motion rows whose value count does not
-//! match the hierarchy's channels, a row count that does not match `Frames:`, non-finite values, zero
-//! frames, unsupported channel layouts, duplicate joint names, and sizes past [`Limits`]. It never
-//! panics and never allocates more than the file's own size suggests.
+//! match the hierarchy's channels, non-finite values, zero frames or no motion rows, unsupported
+//! channel layouts, duplicate joint names, and sizes past [`Limits`]. It never panics and never
+//! allocates more than the file's own size suggests.
+//!
+//! What Blender's importer, the client our output is checked against, reads, it reads too, and says
+//! so in a [`BvhWarning`] (`read_noting`): a row count other than `Frames:` declares (every row is
+//! read) and a last row cut short (it is left out). Keywords are read in any case, as Blender reads
+//! them.
 
 use std::io::Read;
 use std::path::Path;
 
 use glam::{Quat, Vec3};
 
-use crate::error::{BvhError, BvhErrorKind};
+use crate::error::{BvhError, BvhErrorKind, BvhWarning, BvhWarningKind};
 use crate::skeleton::{Channel, Joint, Motion, Skeleton, degrees_from_rotation, rotation_from_degrees};
 
 /// Sizes past which a file is refused rather than read.
@@ -28,12 +33,18 @@ impl Default for Limits {
     }
 }
 
-/// Reads a BVH file.
+/// Reads a BVH file; what it accepted against the letter of the format is dropped ([`read_noting`]
+/// keeps it).
 pub fn read(path: &Path) -> Result<Motion, BvhError> {
     read_with(path, Limits::default())
 }
 
 pub fn read_with(path: &Path, limits: Limits) -> Result<Motion, BvhError> {
+    read_noting(path, limits).map(|(motion, _)| motion)
+}
+
+/// Reads a BVH file, with what it accepted against the letter of the format, for the user to hear.
+pub fn read_noting(path: &Path, limits: Limits) -> Result<(Motion, Vec<BvhWarning>), BvhError> {
     let fail = |kind| BvhError { path: path.to_path_buf(), line: None, kind };
     let file = std::fs::File::open(path).map_err(|e| fail(e.into()))?;
     let size = file.metadata().map_err(|e| fail(e.into()))?.len();
@@ -46,7 +57,7 @@ pub fn read_with(path: &Path, limits: Limits) -> Result<Motion, BvhError> {
     }
     let mut bytes = Vec::with_capacity(size as usize);
     file.take(limits.max_bytes + 1).read_to_end(&mut bytes).map_err(|e| fail(e.into()))?;
-    parse_with(&String::from_utf8_lossy(&bytes), path, limits)
+    parse_noting(&String::from_utf8_lossy(&bytes), path, limits)
 }
 
 /// Parses BVH text; `path` only names the source in errors.
@@ -55,9 +66,16 @@ pub fn parse(text: &str, path: &Path) -> Result<Motion, BvhError> {
 }
 
 pub fn parse_with(text: &str, path: &Path, limits: Limits) -> Result<Motion, BvhError> {
+    parse_noting(text, path, limits).map(|(motion, _)| motion)
+}
+
+pub fn parse_noting(text: &str, path: &Path, limits: Limits) -> Result<(Motion, Vec<BvhWarning>), BvhError> {
     // Windows tools may start the file with a UTF-8 byte order mark.
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    Parser { path, limits, lines: text.lines().enumerate(), line: 0, pending: Vec::new() }.parse()
+    let mut parser =
+        Parser { path, limits, lines: text.lines().enumerate(), line: 0, pending: Vec::new(), warnings: Vec::new() };
+    let motion = parser.parse()?;
+    Ok((motion, parser.warnings))
 }
 
 struct Parser<'a, I> {
@@ -68,6 +86,7 @@ struct Parser<'a, I> {
     line: usize,
     /// Tokens left on the current line, reversed.
     pending: Vec<&'a str>,
+    warnings: Vec<BvhWarning>,
 }
 
 impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
@@ -129,7 +148,11 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
         Ok(())
     }
 
-    fn parse(mut self) -> Result<Motion, BvhError> {
+    fn warn(&mut self, kind: BvhWarningKind) {
+        self.warnings.push(BvhWarning { path: self.path.to_path_buf(), line: self.line, kind });
+    }
+
+    fn parse(&mut self) -> Result<Motion, BvhError> {
         self.expect("HIERARCHY", "header")?;
         self.expect("ROOT", "header")?;
         let skeleton = self.hierarchy()?;
@@ -172,7 +195,7 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
             let next = loop {
                 let token = self.next_token("hierarchy")?;
                 let current = open.last().copied().flatten();
-                match token {
+                match token.to_ascii_uppercase().as_str() {
                     "OFFSET" => {
                         let offset = self.vector()?;
                         self.skip_rest_rotation()?;
@@ -196,7 +219,7 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                         joints[j].channels = self.channels(&joints[j].name)?;
                     }
                     "JOINT" if current.is_some() => break Some(self.joint_name()?),
-                    "End" if current.is_some() => {
+                    "END" if current.is_some() => {
                         self.expect("Site", "hierarchy")?;
                         self.expect("{", "hierarchy")?;
                         open.push(None);
@@ -285,10 +308,10 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
 
     fn frame_count(&mut self) -> Result<usize, BvhError> {
         let token = self.next_token("MOTION section")?;
-        let value = match token.strip_prefix("Frames:") {
+        let value = match strip_keyword(token, "Frames:") {
             Some("") => self.next_token("MOTION section")?,
             Some(rest) => rest,
-            None if token == "Frames" => {
+            None if token.eq_ignore_ascii_case("Frames") => {
                 self.expect(":", "MOTION section")?;
                 self.next_token("MOTION section")?
             }
@@ -311,7 +334,7 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
     fn frame_time(&mut self) -> Result<f64, BvhError> {
         self.expect("Frame", "MOTION section")?;
         let token = self.next_token("MOTION section")?;
-        let value = match token.strip_prefix("Time:") {
+        let value = match strip_keyword(token, "Time:") {
             Some("") => self.next_token("MOTION section")?,
             Some(rest) => rest,
             None => return Err(self.error(BvhErrorKind::Syntax { expected: "Time:", found: shorten(token) })),
@@ -323,7 +346,9 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
         Ok(seconds)
     }
 
-    /// The motion rows: one line per frame, each with exactly `channels` numbers.
+    /// The motion rows: one line per frame, each with exactly `channels` numbers. As many rows are
+    /// read as the file holds, whatever `frames` says, and a last row cut short is left out; both
+    /// are warned of.
     fn rows(&mut self, frames: usize, channels: usize) -> Result<Vec<f32>, BvhError> {
         if !self.pending.is_empty() {
             let found = shorten(self.pending[self.pending.len() - 1]);
@@ -331,45 +356,60 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
         }
         let mut values = Vec::new();
         let mut rows = 0usize;
-        for (index, line) in self.lines.by_ref() {
-            self.line = index + 1;
+        // A row with too few values, at its line: an error unless it is the last.
+        let mut short: Option<(usize, usize)> = None;
+        while let Some((index, line)) = self.lines.next() {
             let mut count = 0usize;
             for token in line.split_ascii_whitespace() {
+                if count == 0 {
+                    self.line = index + 1;
+                    if let Some((at, found)) = short {
+                        self.line = at;
+                        return Err(self.error(BvhErrorKind::RowLength { found, expected: channels }));
+                    }
+                }
                 count += 1;
                 if count > channels {
-                    break;
+                    let found = line.split_ascii_whitespace().count();
+                    return Err(self.error(BvhErrorKind::RowLength { found, expected: channels }));
                 }
-                let value: f32 = token.parse().map_err(|_| BvhError {
-                    path: self.path.into(),
-                    line: Some(self.line),
-                    kind: BvhErrorKind::NotANumber { token: shorten(token) },
-                })?;
-                if !value.is_finite() {
-                    return Err(BvhError {
-                        path: self.path.into(),
-                        line: Some(self.line),
-                        kind: BvhErrorKind::NotFinite { token: shorten(token) },
-                    });
-                }
-                values.push(value);
+                values.push(self.number(token)?);
             }
             if count == 0 {
                 continue;
             }
-            if count != channels {
-                let found = line.split_ascii_whitespace().count();
-                return Err(self.error(BvhErrorKind::RowLength { found, expected: channels }));
+            if count < channels {
+                values.truncate(values.len() - count);
+                short = Some((self.line, count));
+                continue;
             }
             rows += 1;
-            if rows > frames {
-                return Err(self.error(BvhErrorKind::RowCount { found: rows, expected: frames }));
+            if rows > self.limits.max_frames {
+                return Err(self.error(BvhErrorKind::TooLarge {
+                    what: "the motion row count",
+                    value: rows as u64,
+                    limit: self.limits.max_frames as u64,
+                }));
             }
         }
+        if let Some((at, found)) = short {
+            self.line = at;
+            self.warn(BvhWarningKind::CutRow { found, expected: channels });
+        }
+        if rows == 0 {
+            return Err(self.error(BvhErrorKind::NoRows { expected: frames }));
+        }
         if rows != frames {
-            return Err(self.error(BvhErrorKind::RowCount { found: rows, expected: frames }));
+            self.warn(BvhWarningKind::RowCount { declared: frames, found: rows });
         }
         Ok(values)
     }
+}
+
+/// `token` after `keyword`, which it starts with in any case.
+fn strip_keyword<'t>(token: &'t str, keyword: &str) -> Option<&'t str> {
+    let head = token.get(..keyword.len())?;
+    head.eq_ignore_ascii_case(keyword).then(|| &token[keyword.len()..])
 }
 
 fn shorten(token: &str) -> String {

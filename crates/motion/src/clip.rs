@@ -6,7 +6,7 @@ use glam::Vec3;
 
 use crate::bvh;
 use crate::canonical::JOINTS;
-use crate::error::{Error, Result};
+use crate::error::{BvhWarning, Error, Result};
 use crate::features::{self, Features, Placement, Quirks};
 use crate::ik::{self, Sweeps};
 use crate::resample::resample;
@@ -23,12 +23,14 @@ pub struct Clip {
     pub source: Motion,
     pub binding: Binding,
     pub canonical: CanonicalMotion,
+    /// What the file does against the letter of the format that its reading accepted.
+    pub warnings: Vec<BvhWarning>,
 }
 
 impl Clip {
     pub fn load(path: &Path, skeleton: &SkeletonChoice, fps: f64) -> Result<Clip> {
-        let source = bvh::read(path)?;
-        Clip::from_motion(path, source, skeleton, fps)
+        let (source, warnings) = bvh::read_noting(path, bvh::Limits::default())?;
+        Ok(Clip { warnings, ..Clip::from_motion(path, source, skeleton, fps)? })
     }
 
     pub fn from_motion(path: &Path, source: Motion, skeleton: &SkeletonChoice, fps: f64) -> Result<Clip> {
@@ -60,7 +62,7 @@ impl Clip {
                 ),
             });
         }
-        Ok(Clip { path: path.into(), source, binding, canonical })
+        Ok(Clip { path: path.into(), source, binding, canonical, warnings: Vec::new() })
     }
 
     /// The features in the source's own proportions.

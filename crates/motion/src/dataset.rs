@@ -132,6 +132,8 @@ pub struct Dataset {
     pub std: Vec<f32>,
     /// Files that were left out, with the reason.
     pub skipped: Vec<(PathBuf, String)>,
+    /// What files that were read do against the letter of the format (not stored).
+    pub warnings: Vec<crate::error::BvhWarning>,
 }
 
 impl Dataset {
@@ -250,6 +252,7 @@ pub fn prepare(files: &[PathBuf], options: &PrepareOptions, mut progress: impl F
     for (path, &held_out) in files.iter().zip(&validation) {
         match Clip::load(path, &options.skeleton, options.fps) {
             Ok(clip) => {
+                data.warnings.extend(clip.warnings.iter().cloned());
                 let entry = FileEntry {
                     path: path.to_string_lossy().into_owned(),
                     joint_map: clip.binding.map.name.clone(),
@@ -572,6 +575,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         mean: f32s(get("mean", Dtype::F32)?),
         std: f32s(get("std", Dtype::F32)?),
         skipped: Vec::new(),
+        warnings: Vec::new(),
     };
     data.consistent().map_err(fail)?;
     Ok(data)

@@ -33,6 +33,31 @@ pub enum Error {
     Dataset { path: PathBuf, problem: String },
 }
 
+/// Something a BVH file does against the letter of the format that the reader accepted, as Blender's
+/// importer accepts it, and that a user should hear of. `line` is 1-based.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BvhWarning {
+    pub path: PathBuf,
+    pub line: usize,
+    pub kind: BvhWarningKind,
+}
+
+impl fmt::Display for BvhWarning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}: {}", self.path.display(), self.line, self.kind)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum BvhWarningKind {
+    #[error("the header says {declared} frames but the file has {found} motion rows; all {found} are read")]
+    RowCount { declared: usize, found: usize },
+    #[error(
+        "the last motion row has {found} of its {expected} values, so the file was cut short; that row is left out"
+    )]
+    CutRow { found: usize, expected: usize },
+}
+
 /// A BVH file that cannot be read. `line` is 1-based.
 #[derive(Debug, thiserror::Error)]
 pub struct BvhError {
@@ -70,8 +95,8 @@ pub enum BvhErrorKind {
     FrameTime(f64),
     #[error("motion row has {found} values but the hierarchy declares {expected} channels")]
     RowLength { found: usize, expected: usize },
-    #[error("the header says {expected} frames but the file has {found} motion rows")]
-    RowCount { found: usize, expected: usize },
+    #[error("the header says {expected} frames but the file has no motion rows")]
+    NoRows { expected: usize },
     #[error("joint `{joint}` has unsupported channels `{channels}`: {reason}")]
     ChannelOrder { joint: String, channels: String, reason: &'static str },
     #[error("joint name `{0}` appears twice; joint names must be unique")]

@@ -21,5 +21,5 @@ pub mod skeleton;
 pub mod synth;
 pub mod window;
 
-pub use error::{BvhError, BvhErrorKind, Error, Result};
+pub use error::{BvhError, BvhErrorKind, BvhWarning, BvhWarningKind, Error, Result};
 pub use skeleton::{Channel, Joint, Motion, Pose, Skeleton};
