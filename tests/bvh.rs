@@ -218,7 +218,12 @@ fn structural_mistakes_are_rejected_with_the_line() {
     let e = rejected("frame-time.bvh", &VALID.replace("Frame Time: 0.0333333", "Frame Time: 0"));
     assert!(matches!(e.kind, BvhErrorKind::FrameTime(_)), "{e}");
     let e = rejected("two-roots.bvh", &VALID.replace("\tJOINT knee", "\tROOT knee"));
-    assert!(matches!(e.kind, BvhErrorKind::SeveralRoots), "{e}");
+    assert!(matches!(&e.kind, BvhErrorKind::SeveralRoots(name) if name == "knee"), "{e}");
+    // A prop's hierarchy after the character's.
+    let prop = "ROOT Prop Stick\n{\n\tOFFSET 0 0 0\n\tCHANNELS 3 Xposition Yposition Zposition\n}\nMOTION";
+    let e = rejected("prop.bvh", &VALID.replace("MOTION", prop));
+    assert!(matches!(&e.kind, BvhErrorKind::SeveralRoots(name) if name == "Prop Stick"), "{e}");
+    assert_eq!(line_of(&e), 16);
 }
 
 #[test]

@@ -156,7 +156,14 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
         self.expect("HIERARCHY", "header")?;
         self.expect("ROOT", "header")?;
         let skeleton = self.hierarchy()?;
-        self.expect("MOTION", "MOTION section")?;
+        let token = self.next_token("MOTION section")?;
+        if token.eq_ignore_ascii_case("ROOT") {
+            let name = self.joint_name()?;
+            return Err(self.error(BvhErrorKind::SeveralRoots(name)));
+        }
+        if !token.eq_ignore_ascii_case("MOTION") {
+            return Err(self.error(BvhErrorKind::Syntax { expected: "MOTION", found: shorten(token) }));
+        }
         let frames = self.frame_count()?;
         let frame_time = self.frame_time()?;
         let values = self.rows(frames, skeleton.channel_count())?;
@@ -230,7 +237,10 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                             break None;
                         }
                     }
-                    "ROOT" => return Err(self.error(BvhErrorKind::SeveralRoots)),
+                    "ROOT" => {
+                        let name = self.joint_name()?;
+                        return Err(self.error(BvhErrorKind::SeveralRoots(name)));
+                    }
                     other => {
                         return Err(self.error(BvhErrorKind::Syntax {
                             expected: "OFFSET, CHANNELS, JOINT, End Site or }",

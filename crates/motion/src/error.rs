@@ -101,6 +101,9 @@ pub enum BvhErrorKind {
     ChannelOrder { joint: String, channels: String, reason: &'static str },
     #[error("joint name `{0}` appears twice; joint names must be unique")]
     DuplicateJoint(String),
-    #[error("the hierarchy has more than one ROOT; only single-character files are supported")]
-    SeveralRoots,
+    #[error(
+        "a second ROOT, `{0}`: the file holds more than one hierarchy (a second character, or a prop); \
+         export the character on its own"
+    )]
+    SeveralRoots(String),
 }
