@@ -403,6 +403,30 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .without("L_Foot")
     .without("R_Foot")
     .scaled(0.01);
+    // SMPL's 24 joints as its exporters write them: the toes `L_Foot`, and `L_Hand` an end joint
+    // past the wrist, named as the hand is in other rigs. Here it stands where the wrist is (the
+    // captures' hands end in zero-length End Sites), so it gives the hand no direction and the
+    // index is derived, as the captures' own is; taken as the index, it put it on the wrist.
+    let smpl24 = rename(
+        base(),
+        sided(
+            ["{s}_Hip", "{s}_Knee", "{s}_Ankle", "{s}_Foot", "{s}_Collar", "{s}_Shoulder", "{s}_Elbow", "{s}_Wrist"],
+            "L",
+            "R",
+        ),
+        &[
+            ("joint_Root", "root"),
+            ("Hips", "Pelvis"),
+            ("Spine", "Spine1"),
+            ("Chest", "Spine3"),
+            ("Neck", "Neck"),
+            ("Head", "Head"),
+        ],
+    )
+    .between("Spine3", "Spine2")
+    .end_joint("L_Wrist", "L_Hand")
+    .end_joint("R_Wrist", "R_Hand")
+    .scaled(0.01);
     // The Unreal mannequin, Z up.
     let unreal = rename(
         base(),
@@ -903,6 +927,7 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
         ("smpl-x", smplx),
         ("mixamo", mixamo),
         ("smpl", smpl),
+        ("smpl-24", smpl24),
         ("unreal", unreal),
         ("biped", biped),
         ("iclone-cc", cc),
@@ -961,7 +986,7 @@ fn rigs_of_every_convention_map_themselves_and_keep_the_features() {
         let found = clip.binding.found.as_ref().unwrap_or_else(|| panic!("{name}: mapped by a built-in map"));
         eprintln!("{name}:\n{}", found.describe());
         let (up, unit) = match name {
-            "smpl" | "smpl-x" | "rigify" => (Up::PosY, "metres"),
+            "smpl" | "smpl-24" | "smpl-x" | "rigify" => (Up::PosY, "metres"),
             "unreal" => (Up::PosZ, "centimetres"),
             "biped" => (Up::PosZ, "inches"),
             _ => (Up::PosY, "centimetres"),
@@ -1440,4 +1465,54 @@ fn a_clip_too_short_at_the_model_rate_names_the_rate_that_reads_it() {
     let error = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap_err().to_string();
     assert!(error.contains("1 frame(s) at 60 fps") && error.contains("retarget --fps 120"), "{error}");
     assert_eq!(Clip::load(&path, &SkeletonChoice::Auto, 120.0).unwrap().canonical.frames(), 2);
+}
+
+#[test]
+fn a_cmu_clip_under_its_asf_names_maps_itself_to_the_cmu_maps_features() {
+    // The ASF-derived rig two cmu-daz clips come on: CMU's 31 joints one for one, `lhand` (CMU's
+    // LeftFingerBase) where the wrist is and `lfingers` (LeftHandIndex1) past it. The index was
+    // `lhand`, on the wrist: the hand had no direction.
+    let test = "automap::a_cmu_clip_under_its_asf_names_maps_itself_to_the_cmu_maps_features";
+    let Some(path) = shared::shared_file(test, "data/cmu-xia-sample/neutral_01_000.bvh") else { return };
+    let original = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+    assert_eq!(original.binding.map.name, "cmu");
+    let want = original.features(Quirks::Corrected);
+    let mut names = vec![
+        ("Hips", "hip"),
+        ("LowerBack", "lowerback"),
+        ("Spine", "upperback"),
+        ("Spine1", "thorax"),
+        ("Neck", "lowerneck"),
+        ("Neck1", "upperneck"),
+        ("Head", "head"),
+    ];
+    let sided = [
+        ("{S}HipJoint", "{s}hipjoint"),
+        ("{Side}UpLeg", "{s}femur"),
+        ("{Side}Leg", "{s}tibia"),
+        ("{Side}Foot", "{s}foot"),
+        ("{Side}ToeBase", "{s}toes"),
+        ("{Side}Shoulder", "{s}clavicle"),
+        ("{Side}Arm", "{s}humerus"),
+        ("{Side}ForeArm", "{s}radius"),
+        ("{Side}Hand", "{s}wrist"),
+        ("{Side}FingerBase", "{s}hand"),
+        ("{Side}HandIndex1", "{s}fingers"),
+        ("{S}Thumb", "{s}thumb"),
+    ];
+    let owned: Vec<(String, String)> = sided
+        .iter()
+        .flat_map(|(from, to)| {
+            [("Left", "L", "l"), ("Right", "R", "r")]
+                .map(|(side, s, lower)| (from.replace("{Side}", side).replace("{S}", s), to.replace("{s}", lower)))
+        })
+        .collect();
+    names.extend(owned.iter().map(|(a, b)| (a.as_str(), b.as_str())));
+    let written = Rebuild { motion: bvh::read(&path).unwrap() }.rename(&names).write(&scratch("asf"), "asf");
+    let clip = Clip::load(&written, &SkeletonChoice::Auto, 60.0).unwrap();
+    let found = clip.binding.found.as_ref().expect("mapped from the rig");
+    assert_eq!(found.map.sources[joint::LEFT_HAND_INDEX - 1], Source::Joint("lfingers".into()), "{}", found.describe());
+    let got = clip.features(Quirks::Corrected);
+    let worst = got.data.iter().zip(&want.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 2e-3, "features differ by up to {worst}\n{}", found.describe());
 }

@@ -182,16 +182,33 @@ impl Rig<'_> {
         let index = match index.or_else(|| self.numbered_index(hand)) {
             Some(i) => Some(i),
             None => {
-                // The hand's next joint where it is no finger (SMPL's `L_Hand` after `L_Wrist`):
-                // one finger of five, unnamed, would turn the hand towards it.
                 b[3] = Basis::Hierarchy;
-                self.next(hand).filter(|&j| self.role(j).is_some_and(|r| r != Role::Finger))
+                self.past_hand(forearm, hand)
             }
         };
         if index.is_none() {
             b[3] = Basis::Derived;
         }
         Ok((Arm { upper, forearm, hand, index }, b))
+    }
+
+    /// The hand's next joint away from it, standing for the index where no finger is named so:
+    /// SMPL's `L_Hand` after `L_Wrist`. Joints where the hand is are walked past, as they give it no
+    /// direction: the ASF rigs' `lhand` (CMU's `LeftFingerBase`) to `lfingers`, which as the one
+    /// bone below is the fingers' (CMU's `LeftHandIndex1`); an end joint at a zero-length End
+    /// Site's place leaves nothing, and the index is derived. Otherwise a finger is no index: one of
+    /// five, unnamed, would turn the hand towards it.
+    fn past_hand(&self, forearm: usize, hand: usize) -> Option<usize> {
+        let reach = (self.at[hand] - self.at[forearm]).length();
+        let mut next = self.next(hand)?;
+        while (self.at[next] - self.at[hand]).length() <= 1e-3 * reach {
+            next = self.next(next)?;
+        }
+        let alone = self.parent(next).is_some_and(|p| p != hand && self.skeleton.children(p).count() == 1);
+        match self.role(next)? {
+            Role::Finger if !alone => None,
+            _ => Some(next),
+        }
     }
 
     /// The index finger of a hand whose fingers are numbered (MakeHuman's `finger1-1.L` to
