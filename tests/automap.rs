@@ -1516,3 +1516,41 @@ fn a_cmu_clip_under_its_asf_names_maps_itself_to_the_cmu_maps_features() {
     let worst = got.data.iter().zip(&want.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(worst < 2e-3, "features differ by up to {worst}\n{}", found.describe());
 }
+
+#[test]
+fn a_prop_before_the_character_leaves_its_map_features_and_round_trip_as_they_were() {
+    // A hierarchy of its own before the character's, as a capture with a tracked prop holds it:
+    // the prop is joint 0, so nothing may take joint 0 for the character's root.
+    let test = "automap::a_prop_before_the_character_leaves_its_map_features_and_round_trip_as_they_were";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
+        return;
+    };
+    let original = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+    let want = original.features(Quirks::Corrected);
+    let all = [Channel::PositionX, Channel::PositionY, Channel::PositionZ];
+    let channels = [all.as_slice(), &[Channel::RotationZ, Channel::RotationX, Channel::RotationY]].concat();
+    let prop =
+        Joint { name: "Sword".into(), parent: None, offset: Vec3::ZERO, channels, end_site: Some(Vec3::Y * 80.0) };
+    let moving = |f: usize| (Vec3::new(f as f32, 100.0, 20.0), Quat::from_rotation_z(0.02 * f as f32));
+    let mut rebuilt = Rebuild { motion: bvh::read(&path).unwrap() }.insert(0, prop, moving, &[]);
+    // The character placed by its root alone, as a rig whose hips have no position channels: the
+    // hips' translation goes to `joint_Root` above them, which never turns in these captures.
+    let m = &mut rebuilt.motion;
+    let (root, hips, n) = (m.skeleton.find("joint_Root").unwrap(), m.skeleton.find("Hips").unwrap(), m.skeleton.len());
+    assert!(m.rotations.iter().skip(root).step_by(n).all(|r| r.abs_diff_eq(Quat::IDENTITY, 1e-6)));
+    for f in 0..m.frames() {
+        m.translations[f * n + root] = m.translations[f * n + hips];
+        m.translations[f * n + hips] = Vec3::ZERO;
+    }
+    m.skeleton.joints[hips].offset = Vec3::ZERO;
+    m.skeleton.joints[hips].channels.retain(|c| c.is_rotation());
+    let written = rebuilt.write(&scratch("prop"), "prop");
+    let clip = Clip::load(&written, &SkeletonChoice::Auto, 60.0).unwrap();
+    assert_eq!(clip.source.skeleton.joints[0].name, "Sword");
+    assert_eq!(clip.binding.map.name, original.binding.map.name);
+    let got = clip.features(Quirks::Corrected);
+    let worst = got.data.iter().zip(&want.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 2e-3, "the features move by up to {worst} with a prop beside the character");
+    let error = round_trip_of(&clip);
+    assert!(error < 0.05, "round trip {error} cm");
+}

@@ -217,13 +217,33 @@ fn structural_mistakes_are_rejected_with_the_line() {
     assert_eq!(line_of(&e), 1);
     let e = rejected("frame-time.bvh", &VALID.replace("Frame Time: 0.0333333", "Frame Time: 0"));
     assert!(matches!(e.kind, BvhErrorKind::FrameTime(_)), "{e}");
-    let e = rejected("two-roots.bvh", &VALID.replace("\tJOINT knee", "\tROOT knee"));
-    assert!(matches!(&e.kind, BvhErrorKind::SeveralRoots(name) if name == "knee"), "{e}");
-    // A prop's hierarchy after the character's.
-    let prop = "ROOT Prop Stick\n{\n\tOFFSET 0 0 0\n\tCHANNELS 3 Xposition Yposition Zposition\n}\nMOTION";
-    let e = rejected("prop.bvh", &VALID.replace("MOTION", prop));
-    assert!(matches!(&e.kind, BvhErrorKind::SeveralRoots(name) if name == "Prop Stick"), "{e}");
-    assert_eq!(line_of(&e), 16);
+    let e = rejected("nested-root.bvh", &VALID.replace("\tJOINT knee", "\tROOT knee"));
+    assert!(matches!(&e.kind, BvhErrorKind::NestedRoot(name) if name == "knee"), "{e}");
+    assert_eq!(line_of(&e), 6);
+    let e = rejected("after-hierarchy.bvh", &VALID.replace("MOTION", "JOINT stray\nMOTION"));
+    assert!(matches!(e.kind, BvhErrorKind::Syntax { expected: "MOTION or ROOT", .. }), "{e}");
+}
+
+#[test]
+fn a_second_hierarchy_reads_beside_the_first() {
+    // A prop after the character, as Blender reads it: its own root, its values after the first's.
+    let prop = "ROOT Prop Stick\n{\n\tOFFSET 0 0 0\n\tCHANNELS 3 Xposition Yposition Zposition\n\tEnd Site\n\t{\n\t\tOFFSET 0 5 0\n\t}\n}\nMOTION";
+    let text = VALID.replace("MOTION", prop).replace("0 0 0 0 0\n", "0 0 0 0 0 7 8 9\n");
+    let motion = bvh::read(&file("prop.bvh", &text)).unwrap();
+    let want = bvh::read(&file("without-prop.bvh", VALID)).unwrap();
+    assert_eq!(motion.skeleton.len(), 3);
+    let stick = motion.skeleton.find("Prop Stick").unwrap();
+    assert_eq!((stick, motion.skeleton.joints[stick].parent), (2, None));
+    for f in 0..2 {
+        let (pose, alone) = (motion.pose(f), want.pose(f));
+        assert_eq!(pose.positions[..2], alone.positions[..], "frame {f}: the character is as without the prop");
+        assert_eq!(pose.positions[2], glam::Vec3::new(7.0, 8.0, 9.0), "frame {f}: the prop");
+    }
+    // Written out, both hierarchies come back.
+    let path = file("prop-written.bvh", "");
+    bvh::write(&motion, &path).unwrap();
+    let back = bvh::read(&path).unwrap();
+    assert_eq!(back.pose(1).positions, motion.pose(1).positions);
 }
 
 #[test]

@@ -7,8 +7,8 @@
 //!
 //! What Blender's importer, the client our output is checked against, reads, it reads too, and says
 //! so in a [`BvhWarning`] (`read_noting`): a row count other than `Frames:` declares (every row is
-//! read) and a last row cut short (it is left out). Keywords are read in any case, as Blender reads
-//! them.
+//! read) and a last row cut short (it is left out). Keywords are read in any case, and a file may
+//! hold several hierarchies, each under its own ROOT, as Blender reads them.
 
 use std::io::Read;
 use std::path::Path;
@@ -155,24 +155,28 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
     fn parse(&mut self) -> Result<Motion, BvhError> {
         self.expect("HIERARCHY", "header")?;
         self.expect("ROOT", "header")?;
-        let skeleton = self.hierarchy()?;
-        let token = self.next_token("MOTION section")?;
-        if token.eq_ignore_ascii_case("ROOT") {
-            let name = self.joint_name()?;
-            return Err(self.error(BvhErrorKind::SeveralRoots(name)));
+        // One hierarchy after another, as Blender reads them: a prop, or a second character, beside
+        // the first. The joint map takes the character's joints; the others ride along.
+        let mut joints = Vec::new();
+        loop {
+            self.hierarchy(&mut joints)?;
+            let token = self.next_token("MOTION section")?;
+            if token.eq_ignore_ascii_case("MOTION") {
+                break;
+            }
+            if !token.eq_ignore_ascii_case("ROOT") {
+                return Err(self.error(BvhErrorKind::Syntax { expected: "MOTION or ROOT", found: shorten(token) }));
+            }
         }
-        if !token.eq_ignore_ascii_case("MOTION") {
-            return Err(self.error(BvhErrorKind::Syntax { expected: "MOTION", found: shorten(token) }));
-        }
+        let skeleton = Skeleton { joints };
         let frames = self.frame_count()?;
         let frame_time = self.frame_time()?;
         let values = self.rows(frames, skeleton.channel_count())?;
         Ok(build_motion(skeleton, frame_time, &values))
     }
 
-    /// Everything from the root's name to its closing brace.
-    fn hierarchy(&mut self) -> Result<Skeleton, BvhError> {
-        let mut joints: Vec<Joint> = Vec::new();
+    /// Everything from a root's name to its closing brace, appended to `joints`.
+    fn hierarchy(&mut self, joints: &mut Vec<Joint>) -> Result<(), BvhError> {
         // The open joints, innermost last; `None` marks an End Site block.
         let mut open: Vec<Option<usize>> = Vec::new();
         let mut name = self.joint_name()?;
@@ -239,7 +243,7 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                     }
                     "ROOT" => {
                         let name = self.joint_name()?;
-                        return Err(self.error(BvhErrorKind::SeveralRoots(name)));
+                        return Err(self.error(BvhErrorKind::NestedRoot(name)));
                     }
                     other => {
                         return Err(self.error(BvhErrorKind::Syntax {
@@ -257,7 +261,7 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                 None => break,
             }
         }
-        Ok(Skeleton { joints })
+        Ok(())
     }
 
     /// A joint's name: the rest of its line up to a `{`, single-spaced, so that 3ds Max Biped's

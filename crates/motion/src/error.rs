@@ -101,9 +101,6 @@ pub enum BvhErrorKind {
     ChannelOrder { joint: String, channels: String, reason: &'static str },
     #[error("joint name `{0}` appears twice; joint names must be unique")]
     DuplicateJoint(String),
-    #[error(
-        "a second ROOT, `{0}`: the file holds more than one hierarchy (a second character, or a prop); \
-         export the character on its own"
-    )]
-    SeveralRoots(String),
+    #[error("ROOT `{0}` inside another joint's braces: a ROOT starts a hierarchy of its own, after the last closes")]
+    NestedRoot(String),
 }

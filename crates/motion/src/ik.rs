@@ -118,13 +118,23 @@ pub fn solve(
 /// channels as the usual case.
 fn placeable<'a>(skeleton: &'a Skeleton, binding: &Binding) -> Cow<'a, Skeleton> {
     let moves = |j: Option<usize>| j.and_then(|j| skeleton.joints.get(j)).is_none_or(|j| j.has_position());
-    if moves(binding.indices[joint::HIPS]) || moves(Some(0)) {
+    let hips = binding.indices[joint::HIPS];
+    let root = hips.map(|h| root_of(skeleton, h));
+    if moves(hips) || moves(root) {
         return Cow::Borrowed(skeleton);
     }
     let mut moving = skeleton.clone();
-    let root = &mut moving.joints[0];
+    let root = &mut moving.joints[root.unwrap_or(0)];
     root.channels.splice(0..0, [Channel::PositionX, Channel::PositionY, Channel::PositionZ]);
     Cow::Owned(moving)
+}
+
+/// The root of the hierarchy joint `j` is in (a file may hold a prop's beside the character's).
+fn root_of(skeleton: &Skeleton, mut j: usize) -> usize {
+    while let Some(p) = skeleton.joints[j].parent {
+        j = p;
+    }
+    j
 }
 
 /// Per joint of the skeleton, where the map wants it and where it wants the joint's End Site.
@@ -160,11 +170,12 @@ impl<'a> Solver<'a> {
             problem,
         };
         let hips = binding.indices[joint::HIPS].ok_or_else(|| unusable("the joint map has no hips".into()))?;
-        let placed = if skeleton.joints[hips].has_position() { hips } else { 0 };
+        let root = root_of(skeleton, hips);
+        let placed = if skeleton.joints[hips].has_position() { hips } else { root };
         if !skeleton.joints[placed].has_position() {
             return Err(unusable(format!(
                 "neither the hips `{}` nor the root `{}` has position channels, so the character cannot move",
-                skeleton.joints[hips].name, skeleton.joints[0].name
+                skeleton.joints[hips].name, skeleton.joints[root].name
             )));
         }
         let mapped: Vec<bool> = (0..skeleton.len()).map(|i| binding.indices.contains(&Some(i))).collect();
