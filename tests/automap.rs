@@ -382,51 +382,42 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .leaf("mixamorig:Head", "mixamorig:HeadTop_End")
     .leaf("mixamorig:LeftToeBase", "mixamorig:LeftToe_End")
     .leaf("mixamorig:RightToeBase", "mixamorig:RightToe_End");
-    // SMPL, in metres, without its foot joints (the toes are the ankles' End Sites).
-    let smpl = rename(
-        base(),
-        sided(
-            ["{s}_Hip", "{s}_Knee", "{s}_Ankle", "{s}_Foot", "{s}_Collar", "{s}_Shoulder", "{s}_Elbow", "{s}_Wrist"],
-            "L",
-            "R",
-        ),
-        &[
-            ("joint_Root", "root"),
-            ("Hips", "Pelvis"),
-            ("Spine", "Spine1"),
-            ("Chest", "Spine3"),
-            ("Neck", "Neck"),
-            ("Head", "Head"),
-        ],
-    )
-    .between("Spine3", "Spine2")
-    .without("L_Foot")
-    .without("R_Foot")
-    .scaled(0.01);
+    // SMPL's names, in metres.
+    let smpl_named = || {
+        rename(
+            base(),
+            sided(
+                [
+                    "{s}_Hip",
+                    "{s}_Knee",
+                    "{s}_Ankle",
+                    "{s}_Foot",
+                    "{s}_Collar",
+                    "{s}_Shoulder",
+                    "{s}_Elbow",
+                    "{s}_Wrist",
+                ],
+                "L",
+                "R",
+            ),
+            &[
+                ("joint_Root", "root"),
+                ("Hips", "Pelvis"),
+                ("Spine", "Spine1"),
+                ("Chest", "Spine3"),
+                ("Neck", "Neck"),
+                ("Head", "Head"),
+            ],
+        )
+        .between("Spine3", "Spine2")
+    };
+    // Without its foot joints (the toes are the ankles' End Sites).
+    let smpl = smpl_named().without("L_Foot").without("R_Foot").scaled(0.01);
     // SMPL's 24 joints as its exporters write them: the toes `L_Foot`, and `L_Hand` an end joint
     // past the wrist, named as the hand is in other rigs. Here it stands where the wrist is (the
     // captures' hands end in zero-length End Sites), so it gives the hand no direction and the
     // index is derived, as the captures' own is; taken as the index, it put it on the wrist.
-    let smpl24 = rename(
-        base(),
-        sided(
-            ["{s}_Hip", "{s}_Knee", "{s}_Ankle", "{s}_Foot", "{s}_Collar", "{s}_Shoulder", "{s}_Elbow", "{s}_Wrist"],
-            "L",
-            "R",
-        ),
-        &[
-            ("joint_Root", "root"),
-            ("Hips", "Pelvis"),
-            ("Spine", "Spine1"),
-            ("Chest", "Spine3"),
-            ("Neck", "Neck"),
-            ("Head", "Head"),
-        ],
-    )
-    .between("Spine3", "Spine2")
-    .end_joint("L_Wrist", "L_Hand")
-    .end_joint("R_Wrist", "R_Hand")
-    .scaled(0.01);
+    let smpl24 = smpl_named().end_joint("L_Wrist", "L_Hand").end_joint("R_Wrist", "R_Hand").scaled(0.01);
     // The Unreal mannequin, Z up.
     let unreal = rename(
         base(),
