@@ -35,6 +35,11 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
         };
         std::fs::copy(data.join(format!("dataset-2_{name}.bvh")), to).unwrap();
     }
+    // One capture cut short in the middle of a row, as a recording that stopped leaves it: read, with
+    // a warning that names it.
+    let cut = input.join("nested").join("walk_normal_002.bvh");
+    let whole = std::fs::read_to_string(&cut).unwrap();
+    std::fs::write(&cut, &whole[..whole.len() * 7 / 10]).unwrap();
     std::fs::write(input.join("broken.bvh"), "HIERARCHY\nROOT Hips\n{\n\tOFFSET 0 0\n").unwrap();
     std::fs::write(input.join("notes.txt"), "not motion").unwrap();
     let out = dir.join("data.safetensors");
@@ -54,6 +59,14 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
         stderr.contains("broken.bvh") && stderr.contains(":4:"),
         "the broken file and its line are reported:\n{stderr}"
     );
+    assert!(
+        stderr.lines().any(|l| l.starts_with("warning:")
+            && l.contains("walk_normal_002.bvh:")
+            && l.contains("the header says")
+            && l.contains("are read")),
+        "the cut file's row count is warned of:\n{stderr}"
+    );
+    assert!(stderr.contains("so the file was cut short"), "the cut row is warned of:\n{stderr}");
     assert!(
         stdout.contains("5 used, 1 skipped") && stdout.contains("windows") && stdout.contains("minutes"),
         "{stdout}"
