@@ -547,6 +547,17 @@ fn eval_of_the_imported_release_matches_the_calibration() {
         let mean = weighted / both["frames"].as_f64().unwrap();
         assert!((both[key].as_f64().unwrap() - mean).abs() < 1e-9, "{key}: {both}");
     }
+    // The bone-length error by bone, each named by the joint it ends at: their mean is the total.
+    let bones: Vec<f64> = both["joints"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|j| j["joint"] != "Hips")
+        .map(|j| j["bone_length_error_cm"].as_f64().unwrap_or_else(|| panic!("no bone error in {j}")))
+        .collect();
+    assert_eq!((bones.len(), &both["joints"][0]["bone_length_error_cm"]), (20, &serde_json::Value::Null));
+    let total = both["bone_length_error_cm"].as_f64().unwrap();
+    assert!((bones.iter().sum::<f64>() / 20.0 - total).abs() < 1e-6, "{bones:?} against {total}");
     // The drift is the steady part of the velocity error, so no more than it. The released model
     // walks both clips too slowly: its drift is forward and negative (measured −0.31 and −0.36
     // cm/frame of 0.32 and 0.37), which is most of their world error.

@@ -276,6 +276,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     let mut clips = 0usize;
     // Every joint's displacement in every frame, in cm, to split the error by joint.
     let mut displacements = Vec::new();
+    // Each bone's length error in cm, times the frames it was measured on.
+    let mut bone_sums = vec![0.0f64; metrics::BONES.len()];
     // Each clip's own figures, for finding the clips a model fails on.
     let mut rows = Vec::new();
     for (i, path) in files.iter().enumerate() {
@@ -296,6 +298,9 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let output = model.reconstruct(&gpu, &f.data)?;
         let own = metrics::errors(&f.data, &output);
         displacements.extend(metrics::joint_displacements(&f.data, &output).into_iter().map(|d| d * cm as f32));
+        for (sum, e) in bone_sums.iter_mut().zip(metrics::bone_errors(&f.data, &output)) {
+            *sum += e * cm * n as f64;
+        }
         clean.add(own, input_skate, n, cm);
         let own = reported(own, cm);
         let mut row = serde_json::json!({
@@ -380,6 +385,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
                 "mpjpe_cm": by_joint.mpjpe[k],
                 "fixed_offset_cm": [o.x, o.y, o.z],
                 "mpjpe_less_fixed_offset_cm": by_joint.less_offset[k],
+                // The bone that ends at this joint (none ends at the hips).
+                "bone_length_error_cm": k.checked_sub(metrics::BONES.start - 1).map(|b| bone_sums[b] / frames.max(1) as f64),
             })
         })
         .collect::<Vec<_>>()
@@ -432,7 +439,18 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             e.root_drift[0], e.root_drift[1]
         );
         println!("  foot skating    {:.3} cm/frame on contact frames (input {:.3})", e.foot_skate, skate_in);
-        println!("  bone lengths    {:.2} cm off", e.bone_length);
+        let mut bones: Vec<(usize, f64)> = bone_sums.iter().map(|s| s / frames.max(1) as f64).enumerate().collect();
+        bones.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let worst: Vec<String> = bones
+            .iter()
+            .take(3)
+            .map(|&(b, cm)| format!("{} {cm:.2}", canonical::NAMES[metrics::BONES.start + b]))
+            .collect();
+        println!(
+            "  bone lengths    {:.2} cm off; worst the bones that end at {} (--json: `bone_length_error_cm` by joint)",
+            e.bone_length,
+            worst.join(", ")
+        );
         println!("  by joint        worst {} (--json lists every joint)", worst_joints(&by_joint, 3));
         println!(
             "  fixed offsets   {:.2} cm a joint on average, the same in every frame; without them the error is {:.2} cm",

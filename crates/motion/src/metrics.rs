@@ -71,20 +71,7 @@ pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
         }
     }
     let skate = skating(reference, &world_test, frames);
-    // Bone lengths against the reference's mean length of each bone.
-    let bone = |w: &[Vec3], t: usize, j: usize| {
-        let p = canonical::PARENTS[j].unwrap_or(0);
-        (w[t * JOINTS + j] - w[t * JOINTS + p]).length()
-    };
-    let bones: Vec<usize> = (2..JOINTS).collect();
-    let rest: Vec<f32> =
-        bones.iter().map(|&j| (0..frames).map(|t| bone(&world_ref, t, j)).sum::<f32>() / frames as f32).collect();
-    let mut length = 0.0f64;
-    for t in 0..frames {
-        for (k, &j) in bones.iter().enumerate() {
-            length += f64::from((bone(&world_test, t, j) - rest[k]).abs());
-        }
-    }
+    let bones = bone_errors_of(&world_ref, &world_test, frames);
     let (mut velocity, mut yaw) = (0.0f64, 0.0f64);
     let (mut drift, mut turn) = ([0.0f64; 2], 0.0f64);
     for t in 0..frames {
@@ -101,12 +88,40 @@ pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
         mpjpe: local / count.max(1) as f64,
         mpjpe_world: world / (frames * (JOINTS - 1)) as f64,
         foot_skate: skate,
-        bone_length: length / (frames * bones.len()) as f64,
+        bone_length: bones.iter().sum::<f64>() / bones.len() as f64,
         root_velocity: velocity / frames as f64,
         yaw_velocity: yaw / frames as f64,
         root_drift: drift.map(|d| d / frames as f64),
         yaw_drift: turn / frames as f64,
     }
+}
+
+/// The canonical joints that end a bone: every one but the reference joint and the hips.
+pub const BONES: std::ops::Range<usize> = 2..JOINTS;
+
+/// Per bone ([`BONES`], each named by the joint it ends), the mean over the frames both have of
+/// |its length in `test` − its mean length in `reference`|: where [`Errors::bone_length`], their
+/// mean, comes from.
+pub fn bone_errors(reference: &[f32], test: &[f32]) -> Vec<f64> {
+    let frames = (reference.len() / CHANNELS).min(test.len() / CHANNELS);
+    if frames == 0 {
+        return vec![0.0; BONES.len()];
+    }
+    let world = |d: &[f32]| features::to_world(&d[..frames * CHANNELS], Placement::default(), false);
+    bone_errors_of(&world(reference), &world(test), frames)
+}
+
+fn bone_errors_of(world_ref: &[Vec3], world_test: &[Vec3], frames: usize) -> Vec<f64> {
+    let bone = |w: &[Vec3], t: usize, j: usize| {
+        let p = canonical::PARENTS[j].unwrap_or(0);
+        (w[t * JOINTS + j] - w[t * JOINTS + p]).length()
+    };
+    BONES
+        .map(|j| {
+            let rest = (0..frames).map(|t| bone(world_ref, t, j)).sum::<f32>() / frames as f32;
+            (0..frames).map(|t| f64::from((bone(world_test, t, j) - rest).abs())).sum::<f64>() / frames as f64
+        })
+        .collect()
 }
 
 /// Each joint's root-local displacement from `reference` to `test`, frame by frame: (frames,
