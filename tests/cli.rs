@@ -133,6 +133,7 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
         (["--turning", "1000", "", ""], "--turning 1000 must be in [0, 720]"),
         (["--arm-mix", "1.5", "", ""], "--arm-mix 1.5 must be in [0, 1]"),
         (["--reverse", "2", "", ""], "--reverse 2 must be in [0, 1]"),
+        (["--tempo", "1.5", "", ""], "--tempo 1.5 must be in [0, 1]"),
     ] {
         let args: Vec<&str> = ["prepare", i, "--out", o].into_iter().chain(args).filter(|a| !a.is_empty()).collect();
         let run = manifold(&args);

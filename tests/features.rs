@@ -526,3 +526,52 @@ fn turned_toes_rise_keep_their_length_and_turn_back() {
     turn_toes(&mut frame, -20f32.to_radians());
     assert!((frame[joint::LEFT_TOE] - before[joint::LEFT_TOE]).length() < 1e-5);
 }
+
+/// Tempo augmentation: a walk played 1.25 times as fast keeps the poses of the frames it lands on,
+/// has a frame for every 1.25 of the capture's, and steps 1.25 times as far a frame; the drawn rates
+/// lie in [1/(1 + a), 1 + a], as many below 1 as above; `prepare` plays training windows only at
+/// another tempo, the same twice, and the dataset records the amount.
+#[test]
+fn tempo_plays_training_clips_faster_and_slower() {
+    use manifold_motion::dataset::{self, PrepareOptions};
+    use manifold_motion::retarget::tempo_rate;
+
+    let motion = synth::walk(Gait::walk(11.0, 0.0)).motion;
+    assert!(motion.at_tempo(1.0).positions == motion.positions);
+    let fast = motion.at_tempo(1.25);
+    let n = motion.frames();
+    assert_eq!(fast.frames(), ((n - 1) as f32 / 1.25) as usize + 1);
+    for (f, captured) in [(4, 5), (8, 10), (12, 15)] {
+        for (p, q) in fast.frame(f).iter().zip(motion.frame(captured)) {
+            assert!((*p - *q).length() < 1e-4, "frame {f} is the capture's frame {captured}");
+        }
+    }
+    let step = |m: &manifold_motion::retarget::CanonicalMotion| {
+        let f = features::extract(m, Quirks::Corrected);
+        let frames = interior(f.frames());
+        let count = frames.len() as f32;
+        frames.map(|t| f.frame(t)[layout::ROOT_VELOCITY].iter().map(|v| v * v).sum::<f32>().sqrt()).sum::<f32>() / count
+    };
+    let ratio = step(&fast) / step(&motion);
+    assert!((ratio - 1.25).abs() < 0.02, "the root steps {ratio} times as far a frame");
+
+    let rates: Vec<f32> = (0..400).map(|seed| tempo_rate(0.2, seed)).collect();
+    assert!(rates.iter().all(|r| (1.0 / 1.2 - 1e-6..=1.2 + 1e-6).contains(r)), "{rates:?}");
+    let slower = rates.iter().filter(|&&r| r < 1.0).count();
+    assert!((160..240).contains(&slower), "{slower} of 400 versions slower at 0.2");
+
+    // A clip at another tempo has other frames, so other windows: the validation windows are the
+    // plain set's, in order, and the training ones differ.
+    let options = PrepareOptions { mirror: true, tempo: 0.2, ..PrepareOptions::default() };
+    let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
+    let changed = dataset::synthetic(&options);
+    let split = |d: &Dataset, s: u8| -> Vec<Vec<f32>> {
+        (0..d.len()).filter(|&n| d.window_split[n] == s).map(|n| d.window(n).to_vec()).collect()
+    };
+    assert!(!split(&plain, 1).is_empty() && split(&plain, 1) == split(&changed, 1), "validation windows changed");
+    let (a, b) = (split(&plain, 0), split(&changed, 0));
+    assert!(a.len() != b.len() || a.iter().zip(&b).all(|(x, y)| x != y), "training windows played as captured");
+    assert!(dataset::synthetic(&options).windows == changed.windows, "the same clips play at the same tempo twice");
+    let read = written_and_read(&changed, "tempo");
+    assert_eq!((read.tempo, plain.tempo, read.windows == changed.windows), (0.2, 0.0, true));
+}

@@ -77,6 +77,12 @@ pub struct Args {
     /// as captured. 0 is off.
     #[arg(long, value_name = "F", default_value_t = 0.0)]
     reverse: f32,
+    /// Tempo augmentation: every training clip (and mirror image, each drawn on its own) plays at a
+    /// rate in [1/(1 + A), 1 + A], drawn from the file name, evenly in its logarithm: 0.2 plays
+    /// each between 0.83 and 1.2 times as fast as captured, so that the manifold sees runs faster
+    /// and walks slower than its performers did them. Validation windows play as captured. 0 is off.
+    #[arg(long, value_name = "A", default_value_t = 0.0)]
+    tempo: f32,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -149,6 +155,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if !(0.0..=1.0).contains(&args.reverse) {
         bail!("--reverse {} must be in [0, 1]: it is the fraction of training clips played backwards", args.reverse);
     }
+    if !(0.0..=1.0).contains(&args.tempo) {
+        bail!("--tempo {} must be in [0, 1]: clips play between 1/(1 + A) and 1 + A times as fast", args.tempo);
+    }
     if let Some(empty) = args.hold_out.iter().find(|t| t.is_empty()) {
         bail!("--hold-out {empty:?} would match every file; give part of a file name, such as _elderly_");
     }
@@ -166,6 +175,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         root_weight: args.root_weight,
         arm_mix: args.arm_mix,
         reverse: args.reverse,
+        tempo: args.tempo,
     };
     let files = dataset::collect_inputs(&args.inputs)?;
     if files.is_empty() {
@@ -246,6 +256,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "  arms      {:.0} % of the training clips take another training clip's arms",
             options.arm_mix * 100.0
         );
+    }
+    if options.tempo > 0.0 {
+        let (slow, fast) = (1.0 / (1.0 + options.tempo), 1.0 + options.tempo);
+        println!("  tempo     the training clips play at {slow:.2}–{fast:.2} times their speed");
     }
     if options.reverse > 0.0 {
         println!("  reversed  {:.0} % of the training clips play backwards", options.reverse * 100.0);

@@ -64,6 +64,11 @@ pub struct PrepareOptions {
     /// velocity's mean is a walk forward, and a manifold trained on it walks poses it does not know
     /// forward (README, "Transfer to another lab"). 0 is off; validation windows play as captured.
     pub reverse: f32,
+    /// Tempo augmentation: each training clip, and its mirror image, plays at a rate drawn from its
+    /// file name in [1 / (1 + a), 1 + a] ([`crate::retarget::tempo_rate`],
+    /// [`crate::retarget::CanonicalMotion::at_tempo`]), so that the manifold sees each motion faster
+    /// and slower than its performer did it. 0 is off; validation windows play as captured.
+    pub tempo: f32,
 }
 
 impl Default for PrepareOptions {
@@ -82,6 +87,7 @@ impl Default for PrepareOptions {
             root_weight: 1.0,
             arm_mix: 0.0,
             reverse: 0.0,
+            tempo: 0.0,
         }
     }
 }
@@ -120,6 +126,8 @@ pub struct Dataset {
     pub arm_mix: f32,
     /// [`PrepareOptions::reverse`]; 0 for datasets from before it was recorded.
     pub reverse: f32,
+    /// [`PrepareOptions::tempo`]; 0 for datasets from before it was recorded.
+    pub tempo: f32,
     pub mirror: bool,
     pub files: Vec<FileEntry>,
     /// (N, CHANNELS, window)
@@ -150,6 +158,7 @@ impl Dataset {
             root_weight: options.root_weight,
             arm_mix: options.arm_mix,
             reverse: options.reverse,
+            tempo: options.tempo,
             mirror: options.mirror,
             ..Dataset::default()
         }
@@ -341,7 +350,7 @@ struct ArmDonors<'a> {
 /// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`.
 /// When the file trains, each version may take the arms of one of `donors` (`options.arm_mix`),
 /// then gets its own jittered body (`options.bone_jitter`), is turned (`options.turning`) and may
-/// play backwards (`options.reverse`); `name` seeds all four. Returns the window count and the
+/// play backwards (`options.reverse`) and at another tempo (`options.tempo`); `name` seeds all five. Returns the window count and the
 /// feature frames.
 fn add_windows(
     data: &mut Dataset,
@@ -392,6 +401,13 @@ fn add_windows(
         let backwards =
             crate::retarget::plays_backwards(options.reverse, name_hash(name) ^ u64::from(mirrored) ^ 0x6261_636b);
         let motion = if backwards && !held_out { motion.reversed() } else { motion };
+        let motion = if options.tempo > 0.0 && !held_out {
+            // Another stream again: "tmpo" in ASCII.
+            let seed = name_hash(name) ^ u64::from(mirrored) ^ 0x746d_706f;
+            motion.at_tempo(crate::retarget::tempo_rate(options.tempo, seed))
+        } else {
+            motion
+        };
         let features = crate::features::extract(&motion, options.quirks);
         frames = features.frames();
         for window in windows(&features, options.windowing, options.quirks) {
@@ -480,6 +496,7 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         ("bone_jitter".into(), data.bone_jitter.to_string()),
         ("turning".into(), data.turning.to_string()),
         ("reverse".into(), data.reverse.to_string()),
+        ("tempo".into(), data.tempo.to_string()),
         ("root_weight".into(), data.root_weight.to_string()),
         ("arm_mix".into(), data.arm_mix.to_string()),
         ("mirror".into(), data.mirror.to_string()),
@@ -552,6 +569,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
     let root_weight = optional("root_weight", 1.0, |w| w.is_finite() && w > 0.0, "a positive weight")?;
     let arm_mix = optional("arm_mix", 0.0, |a| (0.0..=1.0).contains(&a), "a fraction in [0, 1]")?;
     let reverse = optional("reverse", 0.0, |a| (0.0..=1.0).contains(&a), "a fraction in [0, 1]")?;
+    let tempo = optional("tempo", 0.0, |a| (0.0..=1.0).contains(&a), "an amount in [0, 1]")?;
     let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
         .map_err(|e| fail(format!("metadata `files`: {e}")))?;
     let data = Dataset {
@@ -565,6 +583,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         root_weight,
         arm_mix,
         reverse,
+        tempo,
         mirror: meta.get("mirror").is_some_and(|m| m == "true"),
         files,
         windows: f32s(get("windows", Dtype::F32)?),

@@ -673,6 +673,25 @@ impl CanonicalMotion {
         self.with_positions(positions)
     }
 
+    /// The motion played `rate` times as fast (above 1, faster), at its own frame time: each frame
+    /// interpolated between the two captured frames either side of its time. A walk at 1.2 is a
+    /// brisker walk in the same poses, its root covering more ground a frame; at 0.8 a slower one.
+    pub fn at_tempo(&self, rate: f32) -> CanonicalMotion {
+        let n = self.frames();
+        if n < 2 || rate == 1.0 || !(rate > 0.0 && rate.is_finite()) {
+            return self.clone();
+        }
+        let frames = ((n - 1) as f32 / rate).floor() as usize + 1;
+        let mut positions = Vec::with_capacity(frames.max(2) * JOINTS);
+        for f in 0..frames.max(2) {
+            let t = (f as f32 * rate).min((n - 1) as f32);
+            let a = (t.floor() as usize).min(n - 2);
+            let w = t - a as f32;
+            positions.extend(self.frame(a).iter().zip(self.frame(a + 1)).map(|(p, q)| p.lerp(*q, w)));
+        }
+        self.with_positions(positions)
+    }
+
     /// Left and right swapped and X negated: the motion seen in a mirror.
     pub fn mirrored(&self) -> CanonicalMotion {
         let mut positions = Vec::with_capacity(self.positions.len());
@@ -764,6 +783,12 @@ pub fn arm_donor(fraction: f32, seed: u64, own: Option<usize>, donors: usize) ->
 /// drawn from `seed`.
 pub fn plays_backwards(fraction: f32, seed: u64) -> bool {
     unit(seed, 1) < fraction
+}
+
+/// A playback rate drawn by `seed` from [1 / (1 + amount), 1 + amount], evenly in its logarithm, so
+/// that as many clips slow down as speed up, and by as much.
+pub fn tempo_rate(amount: f32, seed: u64) -> f32 {
+    (1.0 + amount).powf(2.0 * unit(seed, 2) - 1.0)
 }
 
 /// Canonical bone lengths, each scaled by a factor drawn uniformly from [1 − amount, 1 + amount]
