@@ -220,6 +220,10 @@ fn structural_mistakes_are_rejected_with_the_line() {
     let e = rejected("nested-root.bvh", &VALID.replace("\tJOINT knee", "\tROOT knee"));
     assert!(matches!(&e.kind, BvhErrorKind::NestedRoot(name) if name == "knee"), "{e}");
     assert_eq!(line_of(&e), 6);
+    // A misspelt keyword is quoted as written, though keywords are matched in any case.
+    let e = rejected("misspelt.bvh", &VALID.replace("OFFSET 0 -2 0", "Ofset 0 -2 0"));
+    assert!(matches!(&e.kind, BvhErrorKind::Syntax { found, .. } if found == "Ofset"), "{e}");
+    assert_eq!(line_of(&e), 8);
     let e = rejected("after-hierarchy.bvh", &VALID.replace("MOTION", "JOINT stray\nMOTION"));
     assert!(matches!(e.kind, BvhErrorKind::Syntax { expected: "MOTION or ROOT", .. }), "{e}");
 }

@@ -245,10 +245,11 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                         let name = self.joint_name()?;
                         return Err(self.error(BvhErrorKind::NestedRoot(name)));
                     }
-                    other => {
+                    _ => {
+                        // As written, not upper-cased.
                         return Err(self.error(BvhErrorKind::Syntax {
                             expected: "OFFSET, CHANNELS, JOINT, End Site or }",
-                            found: shorten(other),
+                            found: shorten(token),
                         }));
                     }
                 }
