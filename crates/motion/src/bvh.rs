@@ -7,7 +7,7 @@
 //!
 //! What Blender's importer, the client our output is checked against, reads, it reads too, and says
 //! so in a [`BvhWarning`] (`read_noting`): a row count other than `Frames:` declares (every row is
-//! read) and a last row cut short (it is left out). Keywords are read in any case, and a file may
+//! read), and, where Blender gives up, a last row cut short (it is left out). Keywords are read in any case, and a file may
 //! hold several hierarchies, each under its own ROOT, as Blender reads them.
 
 use std::io::Read;

@@ -349,9 +349,9 @@ struct ArmDonors<'a> {
 
 /// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`.
 /// When the file trains, each version may take the arms of one of `donors` (`options.arm_mix`),
-/// then gets its own jittered body (`options.bone_jitter`), is turned (`options.turning`) and may
-/// play backwards (`options.reverse`) and at another tempo (`options.tempo`); `name` seeds all five. Returns the window count and the
-/// feature frames.
+/// then gets its own jittered body (`options.bone_jitter`), is turned (`options.turning`), may
+/// play backwards (`options.reverse`) and plays at another tempo (`options.tempo`); `name` seeds
+/// all five. Returns the window count and the feature frames.
 fn add_windows(
     data: &mut Dataset,
     options: &PrepareOptions,

@@ -33,8 +33,9 @@ pub enum Error {
     Dataset { path: PathBuf, problem: String },
 }
 
-/// Something a BVH file does against the letter of the format that the reader accepted, as Blender's
-/// importer accepts it, and that a user should hear of. `line` is 1-based.
+/// Something a BVH file does against the letter of the format that the reader accepted and a user
+/// should hear of: a row count Blender's importer reads too, or a last row cut short, which it
+/// refuses. `line` is 1-based.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct BvhWarning {
     pub path: PathBuf,
