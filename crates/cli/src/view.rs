@@ -34,7 +34,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let windows = parse_range(&args.windows)?;
     let mut clips = Vec::new();
     for input in &args.inputs {
-        clips.extend(scene::load(input, &choice, windows.clone())?);
+        let mut warnings = Vec::new();
+        clips.extend(scene::load(input, &choice, windows.clone(), &mut warnings)?);
+        crate::warn(&warnings);
     }
     if !(1..=64).contains(&args.columns) {
         bail!("--columns {} must be between 1 and 64", args.columns);

@@ -113,12 +113,19 @@ pub const CANONICAL_HEIGHT: f32 = 24.0;
 
 /// The clips of one input file. A BVH whose skeleton a joint map knows goes through the features (so
 /// it shows contacts and the canonical skeleton, scaled to canonical units); any other BVH is drawn on
-/// its own skeleton. A dataset gives one clip per window in `windows`.
-pub fn load(path: &Path, skeleton: &SkeletonChoice, windows: std::ops::Range<usize>) -> Result<Vec<ViewClip>> {
+/// its own skeleton. A dataset gives one clip per window in `windows`. What a BVH file does against
+/// the letter of the format that its reading accepted goes into `warnings`.
+pub fn load(
+    path: &Path,
+    skeleton: &SkeletonChoice,
+    windows: std::ops::Range<usize>,
+    warnings: &mut Vec<manifold_motion::BvhWarning>,
+) -> Result<Vec<ViewClip>> {
     let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let is_bvh = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh"));
     if is_bvh {
-        let motion = bvh::read(path).map_err(manifold_motion::Error::from)?;
+        let (motion, noted) = bvh::read_noting(path, bvh::Limits::default()).map_err(manifold_motion::Error::from)?;
+        warnings.extend(noted);
         return Ok(vec![match Clip::from_motion(path, motion.clone(), skeleton, manifold_motion::clip::MODEL_FPS) {
             Ok(clip) => {
                 let f = clip.features(Quirks::Corrected);
