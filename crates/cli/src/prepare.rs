@@ -192,9 +192,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     });
     bar.finish_and_clear();
 
-    for warning in &data.warnings {
-        eprintln!("warning: {warning}");
-    }
+    crate::warn(&data.warnings);
     for (path, reason) in &data.skipped {
         eprintln!("skipped {}: {reason}", path.display());
     }

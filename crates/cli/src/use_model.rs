@@ -296,9 +296,9 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let n = f.frames();
         let input_skate = metrics::foot_skate(&f.data, &f.data);
         let output = model.reconstruct(&gpu, &f.data)?;
-        let own = metrics::errors(&f.data, &output);
+        let (own, bones) = metrics::errors_by_bone(&f.data, &output);
         displacements.extend(metrics::joint_displacements(&f.data, &output).into_iter().map(|d| d * cm as f32));
-        for (sum, e) in bone_sums.iter_mut().zip(metrics::bone_errors(&f.data, &output)) {
+        for (sum, e) in bone_sums.iter_mut().zip(bones) {
             *sum += e * cm * n as f64;
         }
         clean.add(own, input_skate, n, cm);

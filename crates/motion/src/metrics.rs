@@ -49,9 +49,16 @@ fn joints_local(frame: &[f32]) -> impl Iterator<Item = Vec3> + '_ {
 
 /// The errors of `test` against `reference`, over the frames both have.
 pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
+    errors_by_bone(reference, test).0
+}
+
+/// [`errors`], and per bone ([`BONES`], each named by the joint it ends) the mean over the frames
+/// of |its length in `test` − its mean length in `reference`|, whose mean is
+/// [`Errors::bone_length`].
+pub fn errors_by_bone(reference: &[f32], test: &[f32]) -> (Errors, Vec<f64>) {
     let frames = (reference.len() / CHANNELS).min(test.len() / CHANNELS);
     if frames == 0 {
-        return Errors::default();
+        return (Errors::default(), vec![0.0; BONES.len()]);
     }
     let frame = |d: &[f32], t: usize| d[t * CHANNELS..(t + 1) * CHANNELS].to_vec();
     let (mut local, mut count) = (0.0f64, 0usize);
@@ -84,7 +91,7 @@ pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
         yaw += f64::from(w.abs());
         turn += f64::from(w);
     }
-    Errors {
+    let errors = Errors {
         mpjpe: local / count.max(1) as f64,
         mpjpe_world: world / (frames * (JOINTS - 1)) as f64,
         foot_skate: skate,
@@ -93,23 +100,12 @@ pub fn errors(reference: &[f32], test: &[f32]) -> Errors {
         yaw_velocity: yaw / frames as f64,
         root_drift: drift.map(|d| d / frames as f64),
         yaw_drift: turn / frames as f64,
-    }
+    };
+    (errors, bones)
 }
 
 /// The canonical joints that end a bone: every one but the reference joint and the hips.
 pub const BONES: std::ops::Range<usize> = 2..JOINTS;
-
-/// Per bone ([`BONES`], each named by the joint it ends), the mean over the frames both have of
-/// |its length in `test` − its mean length in `reference`|: where [`Errors::bone_length`], their
-/// mean, comes from.
-pub fn bone_errors(reference: &[f32], test: &[f32]) -> Vec<f64> {
-    let frames = (reference.len() / CHANNELS).min(test.len() / CHANNELS);
-    if frames == 0 {
-        return vec![0.0; BONES.len()];
-    }
-    let world = |d: &[f32]| features::to_world(&d[..frames * CHANNELS], Placement::default(), false);
-    bone_errors_of(&world(reference), &world(test), frames)
-}
 
 fn bone_errors_of(world_ref: &[Vec3], world_test: &[Vec3], frames: usize) -> Vec<f64> {
     let bone = |w: &[Vec3], t: usize, j: usize| {
