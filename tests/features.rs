@@ -569,8 +569,21 @@ fn tempo_plays_training_clips_faster_and_slower() {
         (0..d.len()).filter(|&n| d.window_split[n] == s).map(|n| d.window(n).to_vec()).collect()
     };
     assert!(!split(&plain, 1).is_empty() && split(&plain, 1) == split(&changed, 1), "validation windows changed");
-    let (a, b) = (split(&plain, 0), split(&changed, 0));
-    assert!(a.len() != b.len() || a.iter().zip(&b).all(|(x, y)| x != y), "training windows played as captured");
+    // Every training window that starts at the same frame of the same clip version in both sets
+    // holds other frames, and there are such windows in every clip.
+    let key = |d: &Dataset, n: usize| (d.window_file[n], d.window_start[n], d.window_mirrored[n]);
+    let mut pairs = 0;
+    for n in (0..changed.len()).filter(|&n| changed.window_split[n] == 0) {
+        if let Some(m) = (0..plain.len()).find(|&m| key(&plain, m) == key(&changed, n)) {
+            assert!(plain.window(m) != changed.window(n), "training window {:?} played as captured", key(&changed, n));
+            pairs += 1;
+        }
+    }
+    let training_clips: std::collections::HashSet<(i32, u8)> = (0..plain.len())
+        .filter(|&m| plain.window_split[m] == 0)
+        .map(|m| (plain.window_file[m], plain.window_mirrored[m]))
+        .collect();
+    assert!(pairs >= training_clips.len(), "{pairs} windows compared over {} clip versions", training_clips.len());
     assert!(dataset::synthetic(&options).windows == changed.windows, "the same clips play at the same tempo twice");
     let read = written_and_read(&changed, "tempo");
     assert_eq!((read.tempo, plain.tempo, read.windows == changed.windows), (0.2, 0.0, true));
