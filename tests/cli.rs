@@ -786,6 +786,28 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
         assert!(!run.status.success() && said.contains(complaint), "{args:?}: {said}");
     }
 
+    // --bone-weight joins a resumed run from there on and is recorded; it is refused for the
+    // foot-contact network and out of range.
+    let args = ["cae", "--epochs", "3", "--batch", "8", "--bone-weight", "2", "--resume", spared.to_str().unwrap()];
+    let run = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(args)
+        .args(["--out", spared.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{args:?}: {}", text(&run.stderr));
+    assert!(text(&run.stdout).contains("bone weight 0 → 2 from here on"), "{}", text(&run.stdout));
+    let meta = manifold_model::Checkpoint::read(&spared).unwrap().meta;
+    assert_eq!((meta["epoch"].as_str(), meta["bone_weight"].as_str()), ("3", "2"));
+    for (args, complaint) in [
+        (vec!["footstepper", "--bone-weight", "1"], "outputs a gait, not a pose"),
+        (vec!["cae", "--bone-weight=-1"], "must be in [0, 1000]"),
+        (vec!["cae", "--bone-weight", "NaN"], "must be in [0, 1000]"),
+    ] {
+        let run = Command::new(env!("CARGO_BIN_EXE_train")).args(&args).args(["--epochs", "9"]).output().unwrap();
+        let said = text(&run.stderr);
+        assert!(!run.status.success() && said.contains(complaint), "{args:?}: {said}");
+    }
+
     // The trained model evaluates.
     let Some(clip) = shared::shared_file(
         "cli::train_writes_checkpoints_stops_on_ctrl_c_and_resumes",

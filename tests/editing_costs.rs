@@ -221,6 +221,57 @@ fn gpu_matches_reference_interleave() {
     );
 }
 
+/// Bone lengths of normalised motion matched to another motion's, as training holds a network's
+/// output to its target's body: the reference against finite differences and against the plain cost
+/// on the mapped motion, then the GPU against the reference, added into a gradient already there.
+#[test]
+fn mapped_bone_lengths_match_a_reference_motion() {
+    let (v, r) = (motion(41), motion(42));
+    let gain: Vec<f32> = seeded(SHAPE.channels, 43).iter().map(|g| 0.5 + g.abs()).collect();
+    let offset = seeded(SHAPE.channels, 44);
+    let b = bones();
+    let map = reference::bone_length::Mapped { gain: &gain, offset: &offset, reference: Some(&r) };
+    let dv = reference::bone_length::backward_mapped(&b, SHAPE, &v, Some(&map), 2.0);
+    let f = |x: &[f32]| f64::from(reference::bone_length::forward_mapped(&b, SHAPE, x, Some(&map), 2.0));
+    assert_gradient("matched bone_length", f, &v, &dv, 400);
+
+    // With fixed lengths, the mapped cost is the plain cost of the mapped motion.
+    let mapped: Vec<f32> = v
+        .iter()
+        .enumerate()
+        .map(|(i, x)| x * gain[(i / SHAPE.frames) % SHAPE.channels] + offset[(i / SHAPE.frames) % SHAPE.channels])
+        .collect();
+    let fixed = reference::bone_length::Mapped { reference: None, ..map };
+    let got = reference::bone_length::forward_mapped(&b, SHAPE, &v, Some(&fixed), 2.0);
+    let want = reference::bone_length::forward(&b, SHAPE, &mapped, 2.0);
+    assert!((got - want).abs() <= 1e-5 * want.abs(), "mapped {got}, plain on the mapped motion {want}");
+    // Matching a motion to itself costs nothing.
+    let same = reference::bone_length::Mapped { reference: Some(&v), ..map };
+    assert!(reference::bone_length::forward_mapped(&b, SHAPE, &v, Some(&same), 2.0) < 1e-9);
+
+    let gpu = gpu();
+    let (vt, rt) = (upload(&v, SHAPE), upload(&r, SHAPE));
+    let bt = Bones::mapped(gpu, &b, &gain, &offset).unwrap();
+    let losses = Losses::new(gpu, 1).unwrap();
+    let before = seeded(SHAPE.len(), 45);
+    let dvt = upload(&before, SHAPE);
+    let target = bone_length::Target::Matching(&rt);
+    let mut d = Vec::new();
+    d.extend(bone_length::forward_to(gpu, &bt, &vt, target, 2.0, &losses, 0).unwrap());
+    d.push(bone_length::backward_to(gpu, &bt, &vt, target, 2.0, &dvt).unwrap());
+    gpu.run(&d).unwrap();
+    let want = reference::bone_length::forward_mapped(&b, SHAPE, &v, Some(&map), 2.0);
+    assert_close("matched bone_length", &losses.read(gpu).unwrap(), &[want], 1e-5, 1e-4);
+    let mut want_dv = dv;
+    want_dv.iter_mut().zip(&before).for_each(|(a, b)| *a += b);
+    assert_close("matched bone_length gradient", &dvt.download(gpu).unwrap(), &want_dv, 1e-5, 1e-3);
+    // A reference of another shape is refused.
+    let short = upload(&r[..SHAPE.with_frames(36).len()], SHAPE.with_frames(36));
+    assert!(bone_length::forward_to(gpu, &bt, &vt, bone_length::Target::Matching(&short), 2.0, &losses, 0).is_err());
+    // So is a map that does not reach the bones' channels.
+    assert!(Bones::mapped(gpu, &b, &gain[..10], &offset[..10]).is_err());
+}
+
 #[test]
 fn channel_mse_accumulates_inside_its_range_only() {
     let gpu = gpu();

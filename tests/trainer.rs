@@ -8,7 +8,7 @@ use common::{gpu, shared_file};
 use manifold_core::Seed;
 use manifold_model::autoencoder::{Arch, AutoencoderConfig};
 use manifold_model::trainer::{EpochLog, TrainOptions, Trainer};
-use manifold_model::{Autoencoder, Checkpoint, Footstepper, Network, Regressor};
+use manifold_model::{Autoencoder, Checkpoint, Footstepper, Network, Regressor, TrainGraph};
 
 /// A fresh 2016 CAE from `seed`.
 fn cae(seed: Seed) -> Autoencoder {
@@ -77,7 +77,7 @@ fn resume_repeats<N: Network>(
     lr_decay: f32,
 ) {
     let gpu = gpu();
-    let options = TrainOptions { epochs, batch: 4, lr: 1e-3, lr_decay, seed };
+    let options = TrainOptions { epochs, batch: 4, lr: 1e-3, lr_decay, seed, ..Default::default() };
     let mut whole = Trainer::new(gpu, data, fresh(Seed(seed)), options).unwrap();
     let straight = run(&mut whole, epochs, None);
     assert_eq!(straight.len() as u64, epochs * whole.batches_per_epoch() as u64, "{name}");
@@ -117,7 +117,7 @@ fn a_decaying_rate_falls_every_epoch_and_changes_the_run_from_the_second() {
     let gpu = gpu();
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);
     let trained = |lr_decay: f32| {
-        let options = TrainOptions { epochs: 3, batch: 4, lr: 1e-3, lr_decay, seed: 7 };
+        let options = TrainOptions { epochs: 3, batch: 4, lr: 1e-3, lr_decay, seed: 7, ..Default::default() };
         let mut trainer = Trainer::new(gpu, &data, cae(Seed(7)), options).unwrap();
         let (mut losses, mut rates) = (Vec::new(), Vec::new());
         while trainer.position.epoch < 3 {
@@ -320,4 +320,98 @@ fn a_diverging_run_stops_naming_the_step_and_the_fix() {
         assert!(trainer.position.epoch < 50, "lr 1e9 never diverged");
     };
     assert!(error.contains("at step") && error.contains("lower the learning rate"), "{error}");
+}
+
+/// The normalised windows of `data`'s training split, `(N, channels, frames)`.
+fn normalised_training_windows(data: &Dataset) -> (Vec<f32>, usize) {
+    let frames = data.window;
+    let mut out = Vec::new();
+    let mut count = 0;
+    for n in (0..data.len()).filter(|&n| data.window_split[n] == 0) {
+        out.extend(data.window(n).iter().enumerate().map(|(i, &x)| (x - data.mean[i / frames]) / data.std[i / frames]));
+        count += 1;
+    }
+    (out, count)
+}
+
+/// The bone-length term (`train --bone-weight`) in a training step: its loss is the CPU reference's
+/// on the step's own output against the clean input (not the dropped-out one), in the slot after
+/// the weight penalties; a network that outputs no pose is refused it by name.
+#[test]
+fn the_bone_term_holds_a_steps_output_to_its_inputs_bones() {
+    use manifold_core::Shape;
+    use manifold_core::ops::adam::Adam;
+    use manifold_model::net::{Stores, Task};
+    use manifold_model::trainer::bone_term;
+
+    let gpu = gpu();
+    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
+    let (x, _) = normalised_training_windows(&data);
+    let model = cae(Seed(9));
+    let shape = Shape::new(4, 73, data.window);
+    let mut objective = model.objective(shape);
+    let term = bone_term(73, &data.mean, &data.std, 3.0).unwrap();
+    assert_eq!(term.bones.len(), 20, "every bone of the canonical skeleton below the hips");
+    objective.bone_lengths = Some(term.clone());
+    let layers = model.layers();
+    let task = Task { layers: &layers, stores: Stores::own(&model.store), target: None, objective: &objective };
+    let adam = Adam { lr: 0.0, ..Adam::default() };
+    let mut step = TrainGraph::new(gpu, task, shape, adam, Seed(2)).unwrap();
+    assert_eq!(step.terms(), 4, "reconstruction, two weight penalties, the bones");
+    step.input().upload(gpu, &x).unwrap();
+    let terms = step.step(gpu, true).unwrap().unwrap();
+    let out = step.output().download(gpu).unwrap();
+    let map =
+        manifold_core::reference::bone_length::Mapped { gain: &term.gain, offset: &term.offset, reference: Some(&x) };
+    let want = manifold_core::reference::bone_length::forward_mapped(&term.bones, shape, &out, Some(&map), 3.0);
+    assert!(want > 1e-3, "an untrained decoder's bones are not the input's: {want}");
+    assert!((terms[3] - want).abs() <= 1e-4 * want, "the step's bone term {} against the reference's {want}", terms[3]);
+
+    let error = bone_term(4, &data.mean, &data.std, 1.0).err().unwrap().to_string();
+    assert!(error.contains("--bone-weight") && error.contains("4"), "{error}");
+}
+
+/// Trained with the bone term, a CAE's reconstructions keep the input's bones closer than the
+/// same run's without it; the checkpoint records the weight, a resumed run keeps it, and it can be
+/// changed from there on.
+#[test]
+fn training_with_the_bone_term_keeps_bone_lengths_and_resumes_with_it() {
+    use manifold_core::{Shape, Tensor};
+    use manifold_model::trainer::bone_term;
+
+    let gpu = gpu();
+    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);
+    let (x, count) = normalised_training_windows(&data);
+    let shape = Shape::new(count, 73, data.window);
+    let term = bone_term(73, &data.mean, &data.std, 1.0).unwrap();
+    let map =
+        manifold_core::reference::bone_length::Mapped { gain: &term.gain, offset: &term.offset, reference: Some(&x) };
+    let trained = |bone_weight: f32| {
+        let options = TrainOptions { epochs: 6, batch: 4, lr: 1e-3, seed: 4, bone_weight, ..Default::default() };
+        let mut trainer = Trainer::new(gpu, &data, cae(Seed(4)), options).unwrap();
+        run(&mut trainer, 6, None);
+        let input = Tensor::from_slice(gpu, shape, &x).unwrap();
+        let out = trainer.model.reconstruct(gpu, &input).unwrap().download(gpu).unwrap();
+        let error = manifold_core::reference::bone_length::forward_mapped(&term.bones, shape, &out, Some(&map), 1.0);
+        (error, trainer)
+    };
+    let (plain, _) = trained(0.0);
+    let (held, trainer) = trained(10.0);
+    eprintln!("mean squared bone-length error, in joint stds squared: {plain:.5} without the term, {held:.5} with it");
+    assert!(held < 0.5 * plain, "the bone term at weight 10 left the error at {held}, against {plain} without it");
+
+    let checkpoint = trainer.checkpoint(gpu, &[]).unwrap();
+    assert_eq!(checkpoint.meta["bone_weight"], "10");
+    let path = std::path::Path::new("bones.safetensors");
+    let mut resumed = Trainer::<Autoencoder>::resume(gpu, &data, &checkpoint, path, 7).unwrap();
+    assert_eq!(resumed.options.bone_weight, 10.0);
+    resumed.set_bone_weight(gpu, 0.0).unwrap();
+    assert!(!resumed.checkpoint(gpu, &[]).unwrap().meta.contains_key("bone_weight"), "0 is the original's objective");
+    let mut bad = checkpoint.clone();
+    bad.meta.insert("bone_weight".into(), "-1".into());
+    let error = Trainer::<Autoencoder>::resume(gpu, &data, &bad, path, 7).err().unwrap().to_string();
+    assert!(error.contains("bones.safetensors") && error.contains("`bone_weight` is -1"), "{error}");
+    // The foot-contact network outputs a gait, not a pose.
+    let options = TrainOptions { epochs: 1, batch: 4, bone_weight: 1.0, ..Default::default() };
+    assert!(Trainer::new(gpu, &data, Footstepper::new(gpu, Seed(1)).unwrap(), options).is_err());
 }

@@ -97,6 +97,12 @@ struct Args {
     /// every other dropout layer (as the original). Recorded in the checkpoint, which --resume keeps.
     #[arg(long)]
     input_dropout: Option<f32>,
+    /// cae, regressor: also hold each bone of the output to the length of the same bone in the
+    /// training window, frame by frame, at this weight (in units of the joints' std; 0, the
+    /// original's objective, by default). Recorded in the checkpoint; with --resume, the
+    /// checkpoint's unless given.
+    #[arg(long)]
+    bone_weight: Option<f32>,
     /// Continue from this checkpoint: the loss sequence is the one an uninterrupted run gives.
     #[arg(long)]
     resume: Option<PathBuf>,
@@ -120,6 +126,7 @@ fn main() -> std::process::ExitCode {
                 tied: false,
                 spare_root_motion: false,
                 input_dropout: None,
+                bone_weight: None,
                 resume: None,
             };
             println!("train: no arguments, so the 2016 CAE on the embedded synthetic walks for {} epochs", args.epochs);
@@ -190,6 +197,16 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
         && !(decay > 0.0 && decay <= 1.0)
     {
         bail!("--lr-decay {decay}: the factor the rate is multiplied by each epoch must be in (0, 1], e.g. 0.75");
+    }
+    if let Some(weight) = args.bone_weight {
+        if job == Job::Footstepper {
+            bail!(
+                "--bone-weight holds a pose's bones to their lengths; the foot-contact network outputs a gait, not a pose"
+            );
+        }
+        if !(0.0..=1000.0).contains(&weight) {
+            bail!("--bone-weight {weight}: the weight of the bone-length term must be in [0, 1000], e.g. 1");
+        }
     }
     let data: Dataset = match &args.data {
         Some(path) => dataset::read(path)?,
@@ -280,7 +297,9 @@ fn run<N: Network>(
             let model = fresh(gpu, Seed(args.seed))?;
             let lr = args.lr.unwrap_or(model.default_lr());
             let lr_decay = args.lr_decay.unwrap_or(1.0);
-            let options = TrainOptions { epochs: args.epochs, batch: args.batch, lr, lr_decay, seed: args.seed };
+            let bone_weight = args.bone_weight.unwrap_or(0.0);
+            let options =
+                TrainOptions { epochs: args.epochs, batch: args.batch, lr, lr_decay, seed: args.seed, bone_weight };
             Trainer::new(gpu, data, model, options)?
         }
     };
@@ -319,6 +338,12 @@ fn run<N: Network>(
         {
             lr_changed += &format!(", decay {} → {decay} an epoch from here on", trainer.options.lr_decay);
             trainer.set_lr_decay(decay);
+        }
+        if let Some(weight) = args.bone_weight
+            && weight != trainer.options.bone_weight
+        {
+            lr_changed += &format!(", bone weight {} → {weight} from here on", trainer.options.bone_weight);
+            trainer.set_bone_weight(gpu, weight)?;
         }
     }
     let title = trainer.model.title();

@@ -268,10 +268,14 @@ impl Kernel {
             InterleaveForward => &[(0, Uniform), (1, Read), (2, Read), (3, Read), (4, ReadWrite)],
             // params, scale, dv, dy
             InterleaveBackward => &[(0, Uniform), (2, Read), (5, Read), (6, ReadWrite)],
-            // params, v, contacts (or bones), partials
-            FootSlidingForward | BoneLengthForward => &[(0, Uniform), (1, Read), (2, Read), (3, ReadWrite)],
-            // params, v, contacts (or bones), dv
-            FootSlidingBackward | BoneLengthBackward => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
+            // params, v, contacts, partials
+            FootSlidingForward => &[(0, Uniform), (1, Read), (2, Read), (3, ReadWrite)],
+            // params, v, contacts, dv
+            FootSlidingBackward => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite)],
+            // params, v, bones, partials, reference, affine
+            BoneLengthForward => &[(0, Uniform), (1, Read), (2, Read), (3, ReadWrite), (5, Read), (6, Read)],
+            // params, v, bones, dv, reference, affine
+            BoneLengthBackward => &[(0, Uniform), (1, Read), (2, Read), (4, ReadWrite), (5, Read), (6, Read)],
             // params, v, pins, path, partials
             PinForward => &[(0, Uniform), (1, Read), (2, Read), (3, Read), (4, ReadWrite)],
             // params, v, pins, path, dv, dpath

@@ -214,15 +214,16 @@ impl Autoencoder {
                     (ENCODER_WEIGHT.into(), weight_scale(c.l1, ENCODER_L1_LAYERS, len(ENCODER_WEIGHT))),
                     (DECODER_WEIGHT.into(), weight_scale(c.l1, DECODER_L1_LAYERS, len(DECODER_WEIGHT))),
                 ],
-                activation_l1: None,
+                ..Objective::default()
             },
             Arch::Cae2016Tied => Objective {
                 weight_l1: vec![(ENCODER_WEIGHT.into(), weight_scale(c.l1, ENCODER_L1_LAYERS, len(ENCODER_WEIGHT)))],
-                activation_l1: None,
+                ..Objective::default()
             },
             Arch::Cae2015 => {
                 let hidden = shape.batch * c.hidden * shape.frames / 8;
-                Objective { weight_l1: Vec::new(), activation_l1: Some((self.encoder.len() - 1, c.l1 / hidden as f32)) }
+                let activation_l1 = Some((self.encoder.len() - 1, c.l1 / hidden as f32));
+                Objective { activation_l1, ..Objective::default() }
             }
         }
     }

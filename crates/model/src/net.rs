@@ -9,6 +9,7 @@
 
 use manifold_core::ops::activation::{self, Activation};
 use manifold_core::ops::adam::{self, Adam};
+use manifold_core::ops::bone_length::{self, Bone, Bones, Target};
 use manifold_core::ops::conv1d::{self, Conv1d};
 use manifold_core::ops::depool::{self, Depool};
 use manifold_core::ops::dropout::Dropout;
@@ -221,6 +222,19 @@ pub struct Objective {
     pub weight_l1: Vec<(String, f32)>,
     /// `scale * sum|h|` on the output of layer `index` (the 2015 hidden-unit sparsity).
     pub activation_l1: Option<(usize, f32)>,
+    /// Each bone of the output as long as the same bone of the target at the same frame.
+    pub bone_lengths: Option<BoneTerm>,
+}
+
+/// `weight · mean_{n, b, t} (|p_child − p_parent| − |q_child − q_parent|)²` between the output p
+/// and the target q, both read as positions through `p = x · gain + offset` per channel: the body of
+/// the target kept, whatever body it is in (the training set's bone-length augmentation included).
+#[derive(Clone, PartialEq, Debug)]
+pub struct BoneTerm {
+    pub bones: Vec<Bone>,
+    pub gain: Vec<f32>,
+    pub offset: Vec<f32>,
+    pub weight: f32,
 }
 
 impl Objective {
@@ -232,7 +246,7 @@ impl Objective {
             .filter(|(_, shape)| shape.len() == 3)
             .map(|(name, shape)| (name, l1::weight_scale(gamma, nesting, shape.iter().product())))
             .collect();
-        Objective { weight_l1, activation_l1: None }
+        Objective { weight_l1, ..Objective::default() }
     }
 }
 
@@ -273,8 +287,8 @@ pub struct TrainGraph {
     step: u64,
     param_len: usize,
     terms: usize,
-    // Activations and switches stay alive through the dispatches' bind groups.
-    _keep: (Vec<Tensor>, Vec<Indices>),
+    // Activations, switches and bones stay alive through the dispatches' bind groups.
+    _keep: (Vec<Tensor>, Vec<Indices>, Option<Bones>),
 }
 
 impl TrainGraph {
@@ -348,8 +362,11 @@ impl TrainGraph {
             return Err(Error::Shape { op: "training target", expected, got });
         }
 
-        // Loss terms: reconstruction, then each weight penalty, then the activation penalty.
-        let terms = 1 + objective.weight_l1.len() + usize::from(objective.activation_l1.is_some());
+        // Loss terms: reconstruction, then each weight penalty, the activation penalty, the bones.
+        let terms = 1
+            + objective.weight_l1.len()
+            + usize::from(objective.activation_l1.is_some())
+            + usize::from(objective.bone_lengths.is_some());
         let losses = Losses::new(gpu, terms)?;
         d.extend(mse::forward(gpu, &values[out], target_view, 1.0, &losses, 0)?);
         for (slot, (name, scale)) in objective.weight_l1.iter().enumerate() {
@@ -357,13 +374,26 @@ impl TrainGraph {
         }
         if let Some((index, scale)) = objective.activation_l1 {
             let h = &values[at[index + 1]];
-            d.extend(l1::forward(gpu, h.view(), scale, &losses, terms - 1)?);
+            let slot = 1 + objective.weight_l1.len();
+            d.extend(l1::forward(gpu, h.view(), scale, &losses, slot)?);
+        }
+        let bones = match &objective.bone_lengths {
+            Some(term) => Some((Bones::mapped(gpu, &term.bones, &term.gain, &term.offset)?, term.weight)),
+            None => None,
+        };
+        if let Some((bones, weight)) = &bones {
+            let target = Target::Matching(target_view);
+            d.extend(bone_length::forward_to(gpu, bones, &values[out], target, *weight, &losses, terms - 1)?);
         }
 
         // Backward. `grads[at[i]]` is the gradient of layer i's input, once computed.
         let mut grads: Vec<Option<Tensor>> = (0..values.len()).map(|_| None).collect();
         let dy = tensor(out_shape)?;
         d.push(mse::backward(gpu, &values[out], target_view, 1.0, &dy)?);
+        if let Some((bones, weight)) = &bones {
+            let target = Target::Matching(target_view);
+            d.push(bone_length::backward_to(gpu, bones, &values[out], target, *weight, &dy)?);
+        }
         grads[out] = Some(dy);
         // A gradient is overwritten by the first layer that writes it and added to by the rest.
         let mut written: Vec<String> = Vec::new();
@@ -480,7 +510,7 @@ impl TrainGraph {
             step: 0,
             param_len: own.len(),
             terms,
-            _keep: (values, argmaxes),
+            _keep: (values, argmaxes, bones.map(|(b, _)| b)),
         })
     }
 
@@ -518,7 +548,7 @@ impl TrainGraph {
         self.dispatches.len()
     }
 
-    /// Loss terms: reconstruction, each weight penalty, the activation penalty.
+    /// Loss terms: reconstruction, each weight penalty, the activation penalty, the bones.
     pub fn terms(&self) -> usize {
         self.terms
     }

@@ -15,6 +15,7 @@
 use std::path::Path;
 
 use manifold_core::ops::adam::Adam;
+use manifold_core::ops::bone_length::Bone;
 use manifold_core::{Gpu, Part, Seed, Shape, Tensor};
 use manifold_motion::dataset::Dataset;
 use manifold_motion::layout::{self, CHANNELS};
@@ -33,13 +34,19 @@ pub struct TrainOptions {
     /// rate lives in the checkpoint, so a resumed run decays exactly as an uninterrupted one.
     pub lr_decay: f32,
     pub seed: u64,
+    /// The weight of the bone-length term ([`crate::net::BoneTerm`]): each bone of the output as
+    /// long as the target's, in units of the joints' std. 0 (the original's objective) leaves it out.
+    pub bone_weight: f32,
 }
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        TrainOptions { epochs: 25, batch: 16, lr: 1e-3, lr_decay: 1.0, seed: 1 }
+        TrainOptions { epochs: 25, batch: 16, lr: 1e-3, lr_decay: 1.0, seed: 1, bone_weight: 0.0 }
     }
 }
+
+/// The checkpoint metadata with [`TrainOptions::bone_weight`], written where it is not 0.
+pub const BONE_WEIGHT_KEY: &str = "bone_weight";
 
 /// Where training stands: the next batch to train is `batch` of `epoch` (both from 0).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -108,6 +115,11 @@ impl<N: Network> Trainer<N> {
             lr: exact(checkpoint, path, "lr")?,
             lr_decay: if checkpoint.meta.contains_key("lr_decay") { exact(checkpoint, path, "lr_decay")? } else { 1.0 },
             seed: exact(checkpoint, path, "seed")?,
+            bone_weight: if checkpoint.meta.contains_key(BONE_WEIGHT_KEY) {
+                exact(checkpoint, path, BONE_WEIGHT_KEY)?
+            } else {
+                0.0
+            },
         };
         // Read from a file: a rate or factor that no run could have written is refused, not trained at.
         if !(options.lr > 0.0 && options.lr.is_finite()) {
@@ -115,6 +127,9 @@ impl<N: Network> Trainer<N> {
         }
         if !(options.lr_decay > 0.0 && options.lr_decay <= 1.0) {
             return Err(fail(format!("`lr_decay` is {}, not a factor in (0, 1]", options.lr_decay)));
+        }
+        if !(options.bone_weight >= 0.0 && options.bone_weight.is_finite()) {
+            return Err(fail(format!("`{BONE_WEIGHT_KEY}` is {}, not a weight of 0 or more", options.bone_weight)));
         }
         let position = Position {
             epoch: exact(checkpoint, path, "epoch")?,
@@ -200,12 +215,8 @@ impl<N: Network> Trainer<N> {
             }
         };
         let shape = Shape::new(options.batch, inputs.len(), frames);
-        let adam = Adam { lr: options.lr, ..Adam::default() };
         let target = train.1.is_some().then_some(target_channels);
-        let (layers, objective) = (model.layers(), model.objective(shape));
-        let task = Task { layers: &layers, stores: model.stores(), target, objective: &objective };
-        let mut step = TrainGraph::new(gpu, task, shape, adam, Seed(options.seed))?;
-        step.set_steps(position.step);
+        let step = graph(gpu, &model, &options, shape, target, (&data.mean, &data.std), position.step)?;
         let mut meta = vec![
             ("quirks".to_string(), data.quirks.clone()),
             ("proportions".to_string(), data.proportions.clone()),
@@ -269,6 +280,18 @@ impl<N: Network> Trainer<N> {
     }
 
     /// Another per-epoch decay from the end of this epoch on.
+    /// Trains from here on with the bone-length term at `weight` (0: without it). Checkpoints
+    /// record it, and the loss sequence is no longer the uninterrupted run's.
+    pub fn set_bone_weight(&mut self, gpu: &Gpu, weight: f32) -> Result<(), Error> {
+        let options = TrainOptions { bone_weight: weight, ..self.options };
+        let shape = self.step.input().shape();
+        let target = self.train.1.is_some().then_some(self.target_channels);
+        let step = graph(gpu, &self.model, &options, shape, target, (&self.mean, &self.std), self.step.steps())?;
+        self.step = step;
+        self.options = options;
+        Ok(())
+    }
+
     pub fn set_lr_decay(&mut self, decay: f32) {
         self.options.lr_decay = decay;
     }
@@ -374,6 +397,9 @@ impl<N: Network> Trainer<N> {
         ] {
             meta.insert(k.into(), value);
         }
+        if self.options.bone_weight > 0.0 {
+            meta.insert(BONE_WEIGHT_KEY.into(), self.options.bone_weight.to_string());
+        }
         meta.insert("log".into(), log.iter().map(EpochLog::csv).collect::<Vec<_>>().join("\n"));
         Ok(Checkpoint {
             arch: self.model.arch().into(),
@@ -437,6 +463,54 @@ impl EpochLog {
 
 /// A resume number read with its own type: a seed above 2^53 or a step count comes back exactly,
 /// and anything that does not parse as that type is an error naming the key and the value.
+/// The training step of `model` for batches of `shape`, its objective with the bone-length term
+/// where `options` ask for one, Adam at the run's rate and its step count at `steps`.
+fn graph<N: Network>(
+    gpu: &Gpu,
+    model: &N,
+    options: &TrainOptions,
+    shape: Shape,
+    target: Option<usize>,
+    (mean, std): (&[f32], &[f32]),
+    steps: u64,
+) -> Result<TrainGraph, Error> {
+    let mut objective = model.objective(shape);
+    if options.bone_weight > 0.0 {
+        objective.bone_lengths = Some(bone_term(target.unwrap_or(shape.channels), mean, std, options.bone_weight)?);
+    }
+    let layers = model.layers();
+    let task = Task { layers: &layers, stores: model.stores(), target, objective: &objective };
+    let adam = Adam { lr: options.lr, ..Adam::default() };
+    let mut step = TrainGraph::new(gpu, task, shape, adam, Seed(options.seed))?;
+    step.set_steps(steps);
+    Ok(step)
+}
+
+/// The bone-length term on an output of `channels` feature channels: every bone of the canonical
+/// skeleton, read out of normalised space by the dataset's statistics and measured in units of the
+/// joints' mean std, so `weight` means the same on every dataset.
+pub fn bone_term(channels: usize, mean: &[f32], std: &[f32], weight: f32) -> Result<net::BoneTerm, Error> {
+    if channels != CHANNELS {
+        return Err(Error::Train(format!(
+            "--bone-weight holds each bone of a pose to its target's length, but this network outputs {channels} \
+             channels, not the {CHANNELS} of a pose; leave it out"
+        )));
+    }
+    let unit = std[layout::POSITIONS].iter().sum::<f32>() / layout::POSITIONS.len() as f32;
+    let bones = (2..manifold_motion::canonical::JOINTS)
+        .filter_map(|j| {
+            let parent = manifold_motion::canonical::PARENTS[j]?;
+            Some(Bone { child: layout::joint(j).start, parent: layout::joint(parent).start, length: 0.0 })
+        })
+        .collect();
+    Ok(net::BoneTerm {
+        bones,
+        gain: std.iter().map(|s| s / unit).collect(),
+        offset: mean.iter().map(|m| m / unit).collect(),
+        weight,
+    })
+}
+
 fn exact<T: std::str::FromStr>(checkpoint: &Checkpoint, path: &Path, key: &str) -> Result<T, Error> {
     let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
     let text = checkpoint.meta.get(key).ok_or_else(|| fail(format!("no `{key}` to resume from")))?;
