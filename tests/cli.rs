@@ -795,7 +795,8 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
         .output()
         .unwrap();
     assert!(run.status.success(), "{args:?}: {}", text(&run.stderr));
-    assert!(text(&run.stdout).contains("bone weight 0 → 2 from here on"), "{}", text(&run.stdout));
+    let said = text(&run.stdout);
+    assert!(said.contains("bone weight 0 → 2 from here on") && said.contains("at weight 2"), "{said}");
     let meta = manifold_model::Checkpoint::read(&spared).unwrap().meta;
     assert_eq!((meta["epoch"].as_str(), meta["bone_weight"].as_str()), ("3", "2"));
     for (args, complaint) in [

@@ -372,6 +372,12 @@ fn run<N: Network>(
     if spared {
         println!("the input dropout spares the root motion (vx, vz, ω): it is always seen");
     }
+    if trainer.options.bone_weight > 0.0 {
+        println!(
+            "each output bone is held to the training window's own length at weight {}",
+            trainer.options.bone_weight
+        );
+    }
     if let Some((_, rate)) = rate(trainer.model.metadata()) {
         println!("the input dropout drops {rate} of the input values (every other dropout layer {hidden_rate})");
     }
