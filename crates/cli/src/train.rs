@@ -325,24 +325,24 @@ fn run<N: Network>(
             path.display()
         );
     }
-    let mut lr_changed = String::new();
+    let mut changed = String::new();
     if resumed.is_some() {
         if let Some(lr) = args.lr
             && lr != trainer.options.lr
         {
-            lr_changed = format!(", lr {:e} → {lr:e} from here on", trainer.options.lr);
+            changed = format!(", lr {:e} → {lr:e} from here on", trainer.options.lr);
             trainer.set_lr(lr);
         }
         if let Some(decay) = args.lr_decay
             && decay != trainer.options.lr_decay
         {
-            lr_changed += &format!(", decay {} → {decay} an epoch from here on", trainer.options.lr_decay);
+            changed += &format!(", decay {} → {decay} an epoch from here on", trainer.options.lr_decay);
             trainer.set_lr_decay(decay);
         }
         if let Some(weight) = args.bone_weight
             && weight != trainer.options.bone_weight
         {
-            lr_changed += &format!(", bone weight {} → {weight} from here on", trainer.options.bone_weight);
+            changed += &format!(", bone weight {} → {weight} from here on", trainer.options.bone_weight);
             trainer.set_bone_weight(gpu, weight)?;
         }
     }
@@ -364,7 +364,7 @@ fn run<N: Network>(
         trainer.options.lr,
         trainer.options.seed,
         if args.resume.is_some() {
-            format!(", resuming at epoch {} batch {}{lr_changed}", start.epoch + 1, start.batch)
+            format!(", resuming at epoch {} batch {}{changed}", start.epoch + 1, start.batch)
         } else {
             String::new()
         }
