@@ -88,15 +88,8 @@ pub fn root() -> Root {
 
 /// The canonical skeleton's bones with the given lengths per joint.
 pub fn bones(lengths: &[f32]) -> Vec<Bone> {
-    (2..JOINTS)
-        .filter_map(|j| {
-            let parent = canonical::PARENTS[j]?;
-            Some(Bone {
-                child: layout::joint(j).start,
-                parent: layout::joint(parent).start,
-                length: lengths.get(j).copied().unwrap_or(0.0),
-            })
-        })
+    layout::bones()
+        .map(|(j, child, parent)| Bone { child, parent, length: lengths.get(j).copied().unwrap_or(0.0) })
         .collect()
 }
 

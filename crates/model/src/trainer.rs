@@ -279,7 +279,6 @@ impl<N: Network> Trainer<N> {
         self.step.set_lr(lr);
     }
 
-    /// Another per-epoch decay from the end of this epoch on.
     /// Trains from here on with the bone-length term at `weight` (0: without it). Checkpoints
     /// record it, and the loss sequence is no longer the uninterrupted run's.
     pub fn set_bone_weight(&mut self, gpu: &Gpu, weight: f32) -> Result<(), Error> {
@@ -292,6 +291,7 @@ impl<N: Network> Trainer<N> {
         Ok(())
     }
 
+    /// Another per-epoch decay from the end of this epoch on.
     pub fn set_lr_decay(&mut self, decay: f32) {
         self.options.lr_decay = decay;
     }
@@ -461,8 +461,6 @@ impl EpochLog {
     }
 }
 
-/// A resume number read with its own type: a seed above 2^53 or a step count comes back exactly,
-/// and anything that does not parse as that type is an error naming the key and the value.
 /// The training step of `model` for batches of `shape`, its objective with the bone-length term
 /// where `options` ask for one, Adam at the run's rate and its step count at `steps`.
 fn graph<N: Network>(
@@ -497,12 +495,7 @@ pub fn bone_term(channels: usize, mean: &[f32], std: &[f32], weight: f32) -> Res
         )));
     }
     let unit = std[layout::POSITIONS].iter().sum::<f32>() / layout::POSITIONS.len() as f32;
-    let bones = (2..manifold_motion::canonical::JOINTS)
-        .filter_map(|j| {
-            let parent = manifold_motion::canonical::PARENTS[j]?;
-            Some(Bone { child: layout::joint(j).start, parent: layout::joint(parent).start, length: 0.0 })
-        })
-        .collect();
+    let bones = layout::bones().map(|(_, child, parent)| Bone { child, parent, length: 0.0 }).collect();
     Ok(net::BoneTerm {
         bones,
         gain: std.iter().map(|s| s / unit).collect(),
@@ -511,6 +504,8 @@ pub fn bone_term(channels: usize, mean: &[f32], std: &[f32], weight: f32) -> Res
     })
 }
 
+/// A resume number read with its own type: a seed above 2^53 or a step count comes back exactly,
+/// and anything that does not parse as that type is an error naming the key and the value.
 fn exact<T: std::str::FromStr>(checkpoint: &Checkpoint, path: &Path, key: &str) -> Result<T, Error> {
     let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
     let text = checkpoint.meta.get(key).ok_or_else(|| fail(format!("no `{key}` to resume from")))?;

@@ -44,6 +44,12 @@ pub const fn joint(j: usize) -> Range<usize> {
     3 * j..3 * j + 3
 }
 
+/// Every bone of the canonical skeleton below the hips, as `(joint, its x channel, its parent's x
+/// channel)`, the joint being the one the bone ends at (y and z follow each x).
+pub fn bones() -> impl Iterator<Item = (usize, usize, usize)> {
+    (2..JOINTS).filter_map(|j| canonical::PARENTS[j].map(|parent| (j, joint(j).start, joint(parent).start)))
+}
+
 /// Channels of the foot joints (heels and toes), which the normalisation weights by 1/0.9.
 pub fn foot_channels() -> impl Iterator<Item = usize> {
     CONTACT_JOINTS.into_iter().flat_map(joint)
