@@ -368,7 +368,7 @@ fn the_bone_term_holds_a_steps_output_to_its_inputs_bones() {
     assert!((terms[3] - want).abs() <= 1e-4 * want, "the step's bone term {} against the reference's {want}", terms[3]);
 
     let error = bone_term(4, &data.mean, &data.std, 1.0).err().unwrap().to_string();
-    assert!(error.contains("--bone-weight") && error.contains("4"), "{error}");
+    assert!(error.contains("--bone-weight") && error.contains("outputs 4 channels"), "{error}");
 }
 
 /// Trained with the bone term, a CAE's reconstructions keep the input's bones closer than the
@@ -413,5 +413,6 @@ fn training_with_the_bone_term_keeps_bone_lengths_and_resumes_with_it() {
     assert!(error.contains("bones.safetensors") && error.contains("`bone_weight` is -1"), "{error}");
     // The foot-contact network outputs a gait, not a pose.
     let options = TrainOptions { epochs: 1, batch: 4, bone_weight: 1.0, ..Default::default() };
-    assert!(Trainer::new(gpu, &data, Footstepper::new(gpu, Seed(1)).unwrap(), options).is_err());
+    let error = Trainer::new(gpu, &data, Footstepper::new(gpu, Seed(1)).unwrap(), options).err().unwrap().to_string();
+    assert!(error.contains("--bone-weight") && error.contains("not the 73 of a pose"), "{error}");
 }
