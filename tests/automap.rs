@@ -1106,6 +1106,83 @@ fn a_rig_that_keys_its_bones_and_holds_its_fingers_goes_back_as_it_was() {
 }
 
 #[test]
+fn a_clip_changed_frame_for_frame_takes_its_fingers_prop_and_head_back_from_each_frame() {
+    // A reconstruction, an edit or a style transfer of a clip goes back onto the clip's own rig, and
+    // what no canonical joint places (a finger, a prop in the hand, the head's turn on the neck)
+    // then follows the clip frame by frame. Held at the first frame, as it must be for a rig the
+    // motion is not from, the sword stood still in the hand, its tip 51.6 cm off on average, the
+    // waving finger's tip came back 6.3 cm off, and the head's twist drifted 11.4° off.
+    let test = "automap::a_clip_changed_frame_for_frame_takes_its_fingers_prop_and_head_back_from_each_frame";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
+        return;
+    };
+    let base = Rebuild { motion: bvh::read(&path).unwrap() };
+    let (hand, at) = (base.index("Hand_R"), base.motion.skeleton.len());
+    let all = [Channel::PositionX, Channel::PositionY, Channel::PositionZ];
+    let channels = [all.as_slice(), &[Channel::RotationZ, Channel::RotationX, Channel::RotationY]].concat();
+    let grip = Vec3::new(-8.0, 0.0, 2.0);
+    let sword =
+        Joint { name: "Sword".into(), parent: Some(hand), offset: grip, channels, end_site: Some(Vec3::Y * 80.0) };
+    let swing = move |f: usize| {
+        let t = f as f32 * 0.15;
+        (
+            grip + Vec3::new(0.0, t.sin(), 0.0),
+            Quat::from_rotation_x(0.8 * t.sin()) * Quat::from_rotation_z(0.3 * t.cos()),
+        )
+    };
+    let rig = base.insert(at, sword, swing, &[]);
+    let (hand, at) = (rig.index("Hand_L"), rig.motion.skeleton.len());
+    let offset = Vec3::new(6.0, -1.0, 1.5);
+    let rotations = vec![Channel::RotationZ, Channel::RotationX, Channel::RotationY];
+    let finger = Joint {
+        name: "LeftHandMiddle1".into(),
+        parent: Some(hand),
+        offset,
+        channels: rotations,
+        end_site: Some(Vec3::X * 8.0),
+    };
+    let rig = rig.insert(at, finger, move |f| (offset, Quat::from_rotation_z(0.9 * (f as f32 * 0.3).sin())), &[]);
+    let clip = Clip::load(&rig.write(&scratch("following"), "sword"), &SkeletonChoice::Auto, 60.0).unwrap();
+    let f = clip.features(Quirks::Corrected);
+    let input = manifold_motion::resample::resample(&clip.source, 60.0);
+    let frames = f.frames().min(input.frames());
+    let tip = |m: &Motion, name: &str, frame: usize| {
+        let j = m.skeleton.find(name).unwrap();
+        let pose = m.pose(frame);
+        pose.positions[j] + pose.rotations[j] * m.skeleton.joints[j].end_site.unwrap()
+    };
+    let off = |back: &Motion, name: &str| {
+        let sum: f32 = (0..frames).map(|k| (tip(&input, name, k) - tip(back, name, k)).length()).sum();
+        sum / frames as f32 * clip.binding.map.unit_cm as f32
+    };
+    let held = clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
+    let target = Target::following(&clip.source, &clip.binding, 60.0);
+    let followed = clip::to_motion(&f.data, f.frame_time, f.placement, &target).unwrap();
+    let cm = round_trip(&clip.binding, &input, &followed, frames) * clip.binding.map.unit_cm;
+    let [sword, finger] = ["Sword", "LeftHandMiddle1"].map(|name| (off(&held, name), off(&followed, name)));
+    // The head is placed by its End Site, so its pointing is solved either way; its twist about
+    // that bone no canonical joint gives.
+    let head = input.skeleton.find("Head").unwrap();
+    let turn = |back: &Motion| {
+        let sum: f32 = (0..frames)
+            .map(|k| input.pose(k).rotations[head].angle_between(back.pose(k).rotations[head]).to_degrees())
+            .sum();
+        sum / frames as f32
+    };
+    let twist = (turn(&held), turn(&followed));
+    eprintln!(
+        "held at the first frame → following each frame: sword's tip {sword:.3?} cm, finger's {finger:.3?} cm, head's turn {twist:.3?}°; round trip {cm:.4} cm"
+    );
+    for (name, (held, followed)) in [("sword's tip", sword), ("finger's tip", finger)] {
+        assert!(followed < 0.05, "the {name} is {followed} cm off, following the clip");
+        assert!(held > 1.0, "held at the first frame, the {name} is only {held} cm off: the test moves nothing");
+    }
+    assert!(twist.1 < 0.05, "the head is turned {}° off, following the clip", twist.1);
+    assert!(twist.0 > 1.0, "held at the first frame, the head is only {}° off: the test moves nothing", twist.0);
+    assert!(cm < 0.05, "round trip {cm} cm");
+}
+
+#[test]
 fn a_rig_whose_head_sits_on_the_chest_gets_a_neck_between() {
     // The Emotional Body Motion captures (PyMO's `AV_8Walk_Meredith_HVHA_Rep1.bvh`): `Spine` carries
     // the head and both shoulders; there is no chest or neck joint. Built from a real walk by taking
@@ -1544,4 +1621,17 @@ fn a_prop_before_the_character_leaves_its_map_features_and_round_trip_as_they_we
     assert!(worst < 2e-3, "the features move by up to {worst} with a prop beside the character");
     let error = round_trip_of(&clip);
     assert!(error < 0.05, "round trip {error} cm");
+    // Written back onto its own file as a changed copy of it, the prop goes on moving.
+    let target = Target::following(&clip.source, &clip.binding, 60.0);
+    let back = clip::to_motion(&got.data, got.frame_time, got.placement, &target).unwrap();
+    let input = manifold_motion::resample::resample(&clip.source, 60.0);
+    let worst = (0..got.frames())
+        .map(|f| {
+            let (a, b) = (input.pose(f), back.pose(f));
+            (a.positions[0] - b.positions[0]).length() + a.rotations[0].angle_between(b.rotations[0])
+        })
+        .fold(0.0f32, f32::max);
+    let moved = (input.pose(got.frames() - 1).positions[0] - input.pose(0).positions[0]).length();
+    assert!(moved > 50.0, "the prop moves {moved}");
+    assert!(worst < 1e-3, "the prop comes back up to {worst} (units and radians) off its own motion");
 }

@@ -280,7 +280,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let Edited { projected, edited, names, before: before_terms, after: after_terms, seconds, chunks } =
         edit_features(&gpu, &model, &decoder, &f.data, None, None, &raw, &lengths, args.iterations, max)?;
 
-    let target = Target::of(&clip.source, &clip.binding);
+    let target = Target::following(&clip.source, &clip.binding, MODEL_FPS);
     let motion = clip::to_motion(&edited, f.frame_time, f.placement, &target)?;
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
 
@@ -465,7 +465,7 @@ pub fn fix(args: &FixArgs) -> anyhow::Result<()> {
         (None, false) => Lost::Nothing,
     };
     let fixed = fix_features(&gpu, &model, &decoder, &f.data, lost, args.iterations, max)?;
-    let target = Target::of(&clip.source, &clip.binding);
+    let target = Target::following(&clip.source, &clip.binding, MODEL_FPS);
     let motion = clip::to_motion(&fixed.edited, f.frame_time, f.placement, &target)?;
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     if let Some(p) = &args.preview {

@@ -55,7 +55,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     let (target, unit_cm) = match args.onto.as_str() {
         "canonical" => (Target::canonical(), clip.binding.cm_per_unit()),
-        "source" => (Target::of(&clip.source, &clip.binding), clip.binding.map.unit_cm),
+        "source" => (Target::following(&clip.source, &clip.binding, args.fps), clip.binding.map.unit_cm),
         other => {
             let path = Path::new(other);
             let (motion, warnings) = bvh::read_noting(path, bvh::Limits::default())?;

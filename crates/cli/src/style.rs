@@ -178,7 +178,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let (_, style) = load(&args.style, &skeleton, &manifold, max)?;
     let transfer = style::transfer(&gpu, &manifold, &decoder, &content.data, &style.data, options)?;
 
-    let target = Target::of(&clip.source, &clip.binding);
+    let target = Target::following(&clip.source, &clip.binding, MODEL_FPS);
     let motion = clip::to_motion(&transfer.motion, content.frame_time, content.placement, &target)?;
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     if let Some(p) = &args.preview {

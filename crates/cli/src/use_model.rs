@@ -100,7 +100,7 @@ pub fn reconstruct(args: &ReconstructArgs) -> anyhow::Result<()> {
         None => features.data.clone(),
     };
     let output = model.reconstruct(&gpu, &input)?;
-    let target = Target::of(&clip.source, &clip.binding);
+    let target = Target::following(&clip.source, &clip.binding, MODEL_FPS);
     let write = |data: &[f32], path: &Path| -> anyhow::Result<()> {
         let motion = clip::to_motion(data, features.frame_time, features.placement, &target)?;
         bvh::write(&motion, path).with_context(|| format!("writing {}", path.display()))

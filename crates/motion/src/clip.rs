@@ -94,7 +94,7 @@ pub fn toe_turn(motion: &Motion, binding: &Binding, proportions: Proportions) ->
 pub struct Target {
     pub skeleton: Skeleton,
     pub binding: Binding,
-    /// Where IK starts on the skeleton: the first frame of the file it came from.
+    /// Where IK starts on the skeleton: the first frame of the file it came from, or every frame.
     pub start: Option<ik::Start>,
 }
 
@@ -135,6 +135,14 @@ impl Target {
             }
         }
         Target { skeleton, binding: binding.clone(), start: ik::Start::first_frame(motion) }
+    }
+
+    /// The skeleton `motion` was captured on, as [`Target::of`], for a result that is `motion`
+    /// changed frame for frame at `fps` (a reconstruction, an edit, a style transfer of it): what no
+    /// canonical joint settles (the fingers, a prop, the head's turn, keyed bone lengths, a forearm's
+    /// twist) follows `motion` frame by frame instead of holding its first frame.
+    pub fn following(motion: &Motion, binding: &Binding, fps: f64) -> Target {
+        Target { start: ik::Start::every_frame(&resample(motion, fps)), ..Target::of(motion, binding) }
     }
 }
 

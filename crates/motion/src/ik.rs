@@ -36,15 +36,24 @@ impl Default for Sweeps {
     }
 }
 
-/// Where the solver starts, per joint of the target skeleton: a local rotation and translation, as
-/// the target file's first frame has them. What the targets leave open keeps them: the joints below
-/// the mapped ones (fingers, jaw, eyes), which would otherwise take the rest pose whatever it is (a
-/// SOMA export's rest rotations live in its first frame, not its offsets, so its fingers would
-/// point 20 cm off), the twist of a joint with one mapped joint below it, and the translation of a
-/// joint below the root that has position channels (Perception Neuron and SOMA key every bone's
-/// length; the rest offsets are not those lengths).
+/// Where the solver starts, per joint of the target skeleton: local rotations and translations, as
+/// the target file has them, for its first frame or for every frame. What the targets leave open
+/// keeps them: the joints below the mapped ones (fingers, jaw, eyes, a prop), which would otherwise
+/// take the rest pose whatever it is (a SOMA export's rest rotations live in its first frame, not
+/// its offsets, so its fingers would point 20 cm off), the turn of a mapped joint that nothing
+/// mapped hangs from (the head, played by a joint), and the translation of a joint below the root
+/// that has position channels (Perception Neuron and SOMA key every bone's length; the rest offsets
+/// are not those lengths).
+///
+/// Held for one frame, the solve keeps that frame's values throughout, and warm-starts what it turns
+/// from the frame before. Held for every frame of a motion that the result is a changed copy of (a
+/// reconstruction, an edit, a style transfer onto the clip's own rig), frame `f` of the solve takes
+/// frame `f`'s values for what it leaves open, and starts from frame `f`'s pose what it turns, so
+/// that the twist no canonical joint gives (of a forearm, a hand) is the file's own. Past its last
+/// frame the last holds.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Start {
+    /// Frame after frame, one per joint.
     pub rotations: Vec<Quat>,
     pub translations: Vec<Vec3>,
 }
@@ -56,6 +65,24 @@ impl Start {
             rotations: motion.local_rotations(0).to_vec(),
             translations: motion.local_translations(0).to_vec(),
         })
+    }
+
+    /// Every frame of `motion`; none for a motion without frames.
+    pub fn every_frame(motion: &Motion) -> Option<Start> {
+        (motion.frames() > 0)
+            .then(|| Start { rotations: motion.rotations.clone(), translations: motion.translations.clone() })
+    }
+
+    /// How many frames it holds for a skeleton of `joints`; zero where it does not fit that skeleton.
+    fn frames(&self, joints: usize) -> usize {
+        let fits = joints > 0 && self.rotations.len() % joints == 0 && self.translations.len() == self.rotations.len();
+        if fits { self.rotations.len() / joints } else { 0 }
+    }
+
+    /// Frame `f`'s rotations and translations, the last frame's past the end.
+    fn frame(&self, f: usize, joints: usize) -> (&[Quat], &[Vec3]) {
+        let f = f.min(self.frames(joints).saturating_sub(1));
+        (&self.rotations[f * joints..(f + 1) * joints], &self.translations[f * joints..(f + 1) * joints])
     }
 }
 
@@ -77,20 +104,8 @@ pub fn solve(
     let joints = skeleton.len();
     let mut rotations = vec![Quat::IDENTITY; joints];
     let mut translations: Vec<Vec3> = skeleton.joints.iter().map(|j| j.offset).collect();
-    if let Some(start) = start.filter(|s| s.rotations.len() == joints && s.translations.len() == joints) {
-        for (j, joint) in skeleton.joints.iter().enumerate() {
-            // Joints above the hips stay at rest, and the joint that places the character is solved.
-            if solver.above_hips(j) {
-                continue;
-            }
-            if joint.rotation_order().count() == 3 {
-                rotations[j] = start.rotations[j];
-            }
-            if j != solver.placed && joint.has_position() {
-                translations[j] = start.translations[j];
-            }
-        }
-    }
+    let start = start.filter(|s| s.frames(joints) > 0);
+    let keyed = start.map_or(0, |s| s.frames(joints));
     let mut targets = Targets { joints: vec![None; joints], ends: vec![None; joints] };
     let down = binding.map.up.to_y_up().inverse();
     let turned = binding.map.up != crate::retarget::Up::PosY;
@@ -103,6 +118,9 @@ pub fn solve(
             } else if let Some(i) = binding.end_sites[c] {
                 targets.ends[i] = Some(p);
             }
+        }
+        if let Some(start) = start.filter(|_| f == 0 || f < keyed) {
+            solver.start_from(start.frame(f, joints), &mut translations, &mut rotations);
         }
         let count = if f == 0 { sweeps.first } else { sweeps.later };
         solver.frame(&targets, &mut translations, &mut rotations, count);
@@ -197,6 +215,27 @@ impl<'a> Solver<'a> {
             })
             .collect();
         Ok(solver)
+    }
+
+    /// Takes one frame of a [`Start`]: every joint's rotation and (but for the placed joint's)
+    /// translation, where its channels key them; the joints above the hips stay at rest.
+    fn start_from(
+        &self,
+        (from_rotations, from_translations): (&[Quat], &[Vec3]),
+        translations: &mut [Vec3],
+        rotations: &mut [Quat],
+    ) {
+        for (j, joint) in self.skeleton.joints.iter().enumerate() {
+            if self.above_hips(j) {
+                continue;
+            }
+            if joint.rotation_order().count() == 3 {
+                rotations[j] = from_rotations[j];
+            }
+            if j != self.placed && joint.has_position() {
+                translations[j] = from_translations[j];
+            }
+        }
     }
 
     /// Whether joint `i` is an ancestor of the hips.
