@@ -1183,6 +1183,67 @@ fn a_clip_changed_frame_for_frame_takes_its_fingers_prop_and_head_back_from_each
 }
 
 #[test]
+fn a_rig_whose_feet_and_neck_end_bare_gets_its_toes_and_head_derived() {
+    // Some writers leave a leaf joint with neither a child nor an End Site. A foot that ends so has
+    // no toe to read, and a neck that ends so no head: both are derived (the canonical foot from
+    // the ankle, facing where the hips face; the neck extended along chest→neck), where before the
+    // rig could not be mapped, and its template could not be finished. Built from a real walk by
+    // taking the toes and the head out and leaving their parents bare.
+    let test = "automap::a_rig_whose_feet_and_neck_end_bare_gets_its_toes_and_head_derived";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
+        return;
+    };
+    let original = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+    let mut bare = Rebuild { motion: bvh::read(&path).unwrap() }.without("Toes_L").without("Toes_R").without("Head");
+    for name in ["Foot_L", "Foot_R", "Neck"] {
+        let j = bare.index(name);
+        bare.motion.skeleton.joints[j].end_site = None;
+    }
+    let written = bare.write(&scratch("bare"), "bare");
+    let clip = Clip::load(&written, &SkeletonChoice::Auto, 60.0).unwrap();
+    let found = clip.binding.found.as_ref().expect("no built-in map has this rig");
+    eprintln!("{}", found.describe());
+    for j in [joint::LEFT_TOE, joint::RIGHT_TOE, joint::NECK + 1] {
+        assert_eq!(found.map.sources[j - 1], Source::Extend, "{}", found.describe());
+    }
+    assert_eq!(found.map.sources[joint::NECK - 1], Source::Joint("Neck".into()));
+    // The template says so, and reads back as the same map.
+    let toml = found.map.to_toml();
+    assert!(toml.contains("# LeftToeBase: derived") && toml.contains("# Head: derived"), "{toml}");
+    let map_path = scratch("bare-map").join("bare.toml");
+    std::fs::write(&map_path, &toml).unwrap();
+    let again = manifold_motion::retarget::JointMap::from_toml(&map_path).unwrap();
+    assert_eq!(again.sources, found.map.sources);
+
+    // Where the derived joints fall against the real ones, and what the features keep.
+    let (want, got) = (original.features(Quirks::Corrected), clip.features(Quirks::Corrected));
+    let (a, b) = (clip::world_positions(&want), clip::world_positions(&got));
+    let cm = clip.binding.cm_per_unit() as f32;
+    let frames = want.frames();
+    let off = |j: usize| {
+        (0..frames).map(|f| (a[f * JOINTS + j] - b[f * JOINTS + j]).length()).sum::<f32>() / frames as f32 * cm
+    };
+    let (toes, head) = ((off(joint::LEFT_TOE) + off(joint::RIGHT_TOE)) * 0.5, off(joint::NECK + 1));
+    let contacts = manifold_motion::layout::CONTACTS;
+    let channels = manifold_motion::layout::CHANNELS;
+    let agree = (0..frames)
+        .flat_map(|f| contacts.clone().map(move |c| f * channels + c))
+        .filter(|&i| (want.data[i] > 0.5) == (got.data[i] > 0.5))
+        .count() as f32
+        / (frames * contacts.len()) as f32;
+    let error = round_trip_of(&clip);
+    eprintln!(
+        "derived against the real joints: toes {toes:.1} cm, head {head:.1} cm off on average; contacts agree on {:.1} % of frames; round trip {error:.4} cm",
+        100.0 * agree
+    );
+    assert!(toes < 9.0, "the derived toes are {toes} cm from the real ones");
+    assert!(head < 5.0, "the derived head is {head} cm from the real one");
+    assert!(agree > 0.9, "the contacts agree on only {agree} of frames");
+    assert!(error < 0.05, "round trip {error} cm");
+    assert!(got.data.iter().all(|v| v.is_finite()));
+}
+
+#[test]
 fn a_rig_whose_head_sits_on_the_chest_gets_a_neck_between() {
     // The Emotional Body Motion captures (PyMO's `AV_8Walk_Meredith_HVHA_Rep1.bvh`): `Spine` carries
     // the head and both shoulders; there is no chest or neck joint. Built from a real walk by taking

@@ -25,7 +25,9 @@ pub enum Source {
     Joint(String),
     /// Derived from the joints around it: the hand-index joints of skeletons without fingers
     /// extended from the hand along forearm→hand by the canonical bone length; the neck of a rig whose
-    /// head sits on the chest, on the line between the two at the canonical skeleton's ratio.
+    /// head sits on the chest, on the line between the two at the canonical skeleton's ratio; the
+    /// head of a rig that ends at the neck, along chest→neck by the canonical bone; the toe of a foot
+    /// that ends the leg, the canonical foot turned to face where the hips face.
     Extend,
     /// The End Site of a joint of the source skeleton, by name (the toes of rigs without toe joints).
     EndSite(String),
@@ -107,7 +109,8 @@ pub struct JointMap {
 }
 
 /// Canonical joints a map may leave out; they are derived by [`Source::Extend`].
-pub const DERIVABLE: [usize; 3] = [joint::NECK, joint::LEFT_HAND_INDEX, joint::RIGHT_HAND_INDEX];
+pub const DERIVABLE: [usize; 6] =
+    [joint::LEFT_TOE, joint::RIGHT_TOE, joint::NECK, joint::NECK + 1, joint::LEFT_HAND_INDEX, joint::RIGHT_HAND_INDEX];
 
 impl JointMap {
     /// The CMU 31-joint naming (Hips, LHipJoint, LeftUpLeg, …, RThumb): the canonical names are CMU's.
@@ -881,7 +884,16 @@ fn derive_missing(frame: &mut [Vec3], binding: &Binding) {
             let (neck, head) = (canonical::bone_length(joint::NECK), canonical::bone_length(joint::NECK + 1));
             let along = neck / (neck + head).max(1e-6);
             frame[j] = frame[parent].lerp(frame[joint::NECK + 1], along);
+        } else if j == joint::LEFT_TOE || j == joint::RIGHT_TOE {
+            // The canonical foot, forward of and below the ankle, facing where the hips face: the
+            // left thigh to the right one, across the up axis. Nothing in the file says where the
+            // foot points, so it stays flat and straight.
+            let across = frame[joint::LEFT_UP_LEG] - frame[joint::RIGHT_UP_LEG];
+            let forward = Vec3::new(across.x, 0.0, across.z).cross(Vec3::Y).normalize_or(Vec3::Z);
+            let foot = Vec3::from(canonical::OFFSETS[j]);
+            frame[j] = frame[parent] + forward * foot.x.hypot(foot.z) + Vec3::Y * foot.y;
         } else {
+            // Along the bone above the parent: forearm→hand for the index, chest→neck for the head.
             let grand = canonical::PARENTS[parent].unwrap_or(0);
             let direction = (frame[parent] - frame[grand]).normalize_or(Vec3::X);
             frame[j] = frame[parent] + direction * canonical::bone_length(j);
@@ -891,7 +903,12 @@ fn derive_missing(frame: &mut [Vec3], binding: &Binding) {
 
 /// How [`Source::Extend`] derives canonical joint `j`, for a reader.
 pub fn derived_how(j: usize) -> &'static str {
-    if j == joint::NECK { "between the chest and the head" } else { "the hand, extended by the canonical bone" }
+    match j {
+        joint::NECK => "between the chest and the head",
+        joint::LEFT_TOE | joint::RIGHT_TOE => "the canonical foot from the ankle, facing where the hips face",
+        j if j == joint::NECK + 1 => "the neck, extended by the canonical bone",
+        _ => "the hand, extended by the canonical bone",
+    }
 }
 
 /// A TOML basic string of `text`: quotes, backslashes and control characters escaped, so that a joint

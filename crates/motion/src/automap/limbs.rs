@@ -1,17 +1,17 @@
 //! The legs and arms of a rig: each side by name, the joints of each limb by name or place.
 
 use super::names::{Role, Side};
-use super::rig::Rig;
+use super::rig::{End, Rig};
 use super::{Basis, side_word};
 use crate::canonical::joint;
 use crate::retarget::Source;
 
-/// A leg's joints: the toe is a joint (`Ok`) or the End Site of the foot (`Err`).
+/// A leg's joints: the toe is a joint, the End Site of the foot, or past a foot that ends the leg.
 pub(super) struct Leg {
     pub thigh: usize,
     pub calf: usize,
     pub foot: usize,
-    pub toe: Result<usize, usize>,
+    pub toe: End,
 }
 
 /// An arm's joints: no index where it is to be derived.
@@ -95,13 +95,7 @@ impl Rig<'_> {
     /// The sources of the four limbs, from the thigh and the upper arm down, each after the canonical
     /// joint it starts at.
     pub(super) fn limb_sources(&self, limbs: &Limbs) -> [(usize, [Source; 4]); 4] {
-        let leg = |l: &Leg| {
-            let toe = match l.toe {
-                Ok(t) => self.source(t),
-                Err(foot) => Source::EndSite(self.name(foot).to_string()),
-            };
-            [self.source(l.thigh), self.source(l.calf), self.source(l.foot), toe]
-        };
+        let leg = |l: &Leg| [self.source(l.thigh), self.source(l.calf), self.source(l.foot), self.end_source(l.toe)];
         let arm = |a: &Arm| {
             let index = a.index.map_or(Source::Extend, |i| self.source(i));
             [self.source(a.upper), self.source(a.forearm), self.source(a.hand), index]
@@ -141,23 +135,28 @@ impl Rig<'_> {
             .unwrap_or(None)
             .filter(|&b| named.is_none_or(|t| self.is_below(t, b)));
         let toe = match ball.or(named) {
-            Some(t) => Ok(t),
+            Some(t) => End::Joint(t),
             None => match self.next(foot) {
                 Some(t) => {
                     b[3] = Basis::Hierarchy;
-                    Ok(t)
+                    End::Joint(t)
                 }
-                None if self.skeleton.joints[foot].end_site.is_some() => {
+                None if self.skeleton.joints[foot].end_site.is_some() && !self.stub(foot) => {
                     b[3] = Basis::Derived;
-                    Err(foot)
+                    End::Site(foot)
                 }
                 // Nothing below the foot but an end marker (`LeftFoot_End`): its tip is the toe.
                 None => match self.skeleton.children(foot).next() {
                     Some(t) => {
                         b[3] = Basis::Hierarchy;
-                        Ok(t)
+                        End::Joint(t)
                     }
-                    None => return Err(format!("the foot `{}` has no toe joint and no End Site", self.name(foot))),
+                    // A foot with nothing below it but an End Site at its own place (as a writer
+                    // gives a bare leaf) or not even that: the toe is derived.
+                    None => {
+                        b[3] = Basis::Derived;
+                        End::Past(foot)
+                    }
                 },
             },
         };

@@ -42,7 +42,7 @@ mod rig;
 
 use limbs::Leg;
 pub use names::{Name, Side};
-use rig::Rig;
+use rig::{End, Rig};
 
 /// How a joint was chosen, from the surest.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -203,7 +203,7 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
     let uppers = [limbs.arms[0].upper, limbs.arms[1].upper];
     let (head, head_basis) = attempt!(rig.head(uppers));
     let thighs = [limbs.legs[0].thigh, limbs.legs[1].thigh];
-    let (hips, hips_basis) = attempt!(rig.hips(thighs, head.unwrap_or_else(|n| n)));
+    let (hips, hips_basis) = attempt!(rig.hips(thighs, head.joint()));
     let (neck, neck_basis) = attempt!(rig.neck(head, hips));
     let spine = attempt!(rig.spine(hips, neck, uppers));
     let (up, up_sure) = rig.orient(&mut limbs, head);
@@ -228,11 +228,10 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
     } else {
         set(joint::NECK, rig.source(neck), neck_basis);
     }
-    let head_source = match head {
-        Ok(h) => rig.source(h),
-        Err(n) => Source::EndSite(rig.name(n).to_string()),
-    };
-    set(joint::NECK + 1, head_source, head_basis);
+    if spine.no_neck && matches!(head, End::Past(_)) {
+        return Err(fail("the head and the neck would both be derived, each from the other".into(), &partial));
+    }
+    set(joint::NECK + 1, rig.end_source(head), head_basis);
 
     let (unit, unit_cm, length) = unit(&motion.keyed_rest_positions(), &rig.at, &limbs.legs);
     let sources: Vec<Source> = partial.iter().map(|s| s.clone().unwrap_or(Source::Extend)).collect();

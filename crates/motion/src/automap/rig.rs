@@ -19,6 +19,24 @@ fn pose(motion: &Motion) -> Pose {
     motion.pose(0)
 }
 
+/// Where a chain of the rig ends: at a joint, at the End Site of one, or past a joint that has
+/// neither a child nor an End Site (a bare leaf), where the canonical joint is derived.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum End {
+    Joint(usize),
+    Site(usize),
+    Past(usize),
+}
+
+impl End {
+    /// The joint it is, or the one whose End Site it is or that it lies past.
+    pub(super) fn joint(self) -> usize {
+        match self {
+            End::Joint(j) | End::Site(j) | End::Past(j) => j,
+        }
+    }
+}
+
 /// The spine from the hips to the neck, lowest first, and which of its joints play the canonical
 /// spine and chest. A rig whose head sits on the joint the arms leave has no neck: that joint ends
 /// the chain as the chest, and the neck is derived.
@@ -103,22 +121,48 @@ impl Rig<'_> {
         std::iter::once(a).chain(self.ancestors(a)).find(|&x| x == b || self.is_below(b, x))
     }
 
-    /// The head, a joint (`Ok`) or the End Site of one (`Err`) as the toe is, and how it was found:
-    /// by name, else the top of the spine where the spine's joints share one name, else the End Site
-    /// or end joint of a neck that ends the spine. `uppers` are the two upper arms.
-    pub(super) fn head(&self, uppers: [usize; 2]) -> Result<(Result<usize, usize>, Basis), String> {
+    /// The head, a joint, the End Site of one or past a neck that ends the rig, as the toe is, and how
+    /// it was found: by name, else the top of the spine where the spine's joints share one name, else
+    /// the End Site or end joint of a neck that ends the spine, or what lies past it where it ends
+    /// with neither. `uppers` are the two upper arms.
+    pub(super) fn head(&self, uppers: [usize; 2]) -> Result<(End, Basis), String> {
         if let Some(h) = self.shallowest("the head", None, |j| self.role(j) == Some(Role::Head))? {
-            return Ok((Ok(h), Basis::Name));
+            return Ok((End::Joint(h), Basis::Name));
         }
         let start = self.common(uppers[0], uppers[1]);
         match (start.and_then(|s| self.spine_top(s)), start.and_then(|s| self.neck_end(s))) {
-            (Some(h), _) => Ok((Ok(h), Basis::Hierarchy)),
-            (None, Some(Ok(end))) => Ok((Ok(end), Basis::Hierarchy)),
-            (None, Some(Err(n))) => Ok((Err(n), Basis::Derived)),
+            (Some(h), _) => Ok((End::Joint(h), Basis::Hierarchy)),
+            (None, Some(end @ End::Joint(_))) => Ok((end, Basis::Hierarchy)),
+            (None, Some(end)) => Ok((end, Basis::Derived)),
             (None, None) => Err("no head among the joints: none is named Head, the spine above the arms has no chain \
-                 of joints named alike (as Rigify's spine.004 to spine.006) whose top would be it, and no neck \
-                 ends in an End Site or an end joint"
+                 of joints named alike (as Rigify's spine.004 to spine.006) whose top would be it, and no joint \
+                 named Neck ends the spine"
                 .into()),
+        }
+    }
+
+    /// The canonical joint that `end` plays: a joint, an End Site, or derived past the joint.
+    pub(super) fn end_source(&self, end: End) -> Source {
+        match end {
+            End::Joint(j) => self.source(j),
+            End::Site(j) => Source::EndSite(self.name(j).to_string()),
+            End::Past(_) => Source::Extend,
+        }
+    }
+
+    /// Whether joint `j`'s End Site is a stub, under a twentieth of the bone into `j` long (or none
+    /// at all): one at the joint's own place, as writers give a leaf that had none, says nothing of
+    /// where a toe or a head is.
+    pub(super) fn stub(&self, j: usize) -> bool {
+        let bone = self.parent(j).map_or(0.0, |p| (self.at[j] - self.at[p]).length());
+        self.skeleton.joints[j].end_site.is_none_or(|e| e.length() < 0.05 * bone || e == Vec3::ZERO)
+    }
+
+    /// Where `end` is in the first frame; past a joint, at the joint (nothing says how far past).
+    fn end_at(&self, end: End) -> Vec3 {
+        match end {
+            End::Joint(j) | End::Past(j) => self.at[j],
+            End::Site(j) => self.tip(j),
         }
     }
 
@@ -141,9 +185,9 @@ impl Rig<'_> {
     }
 
     /// A neck at or above `start` that ends the spine: older Poser and Biovision files (three.js's
-    /// `pirouette.bvh`) stop at `neck`, the top of the head its End Site (`Err`); or its only child is
-    /// an end joint (`neck_End`, `Ok`), as a foot's can be its toe.
-    fn neck_end(&self, start: usize) -> Option<Result<usize, usize>> {
+    /// `pirouette.bvh`) stop at `neck`, the top of the head its End Site; or its only child is an end
+    /// joint (`neck_End`), as a foot's can be its toe; or it ends with neither (the head past it).
+    fn neck_end(&self, start: usize) -> Option<End> {
         (0..self.skeleton.len())
             .filter(|&j| {
                 !self.helper(j)
@@ -154,8 +198,9 @@ impl Rig<'_> {
             .find_map(|j| {
                 let children: Vec<usize> = self.skeleton.children(j).collect();
                 match children[..] {
-                    [] if self.skeleton.joints[j].end_site.is_some() => Some(Err(j)),
-                    [end] if self.helper(end) && self.skeleton.children(end).next().is_none() => Some(Ok(end)),
+                    [] if self.skeleton.joints[j].end_site.is_some() && !self.stub(j) => Some(End::Site(j)),
+                    [] => Some(End::Past(j)),
+                    [end] if self.helper(end) && self.skeleton.children(end).next().is_none() => Some(End::Joint(end)),
                     _ => None,
                 }
             })
@@ -176,12 +221,14 @@ impl Rig<'_> {
 
     /// The neck: the deepest joint above the head with Neck in its name (twist bones too: iClone's
     /// neck is NeckTwist01/02), else the head's parent; the neck itself where its End Site is the head.
-    pub(super) fn neck(&self, head: Result<usize, usize>, hips: usize) -> Result<(usize, Basis), String> {
+    pub(super) fn neck(&self, head: End, hips: usize) -> Result<(usize, Basis), String> {
         let neck = match head {
-            Ok(head) => self.ancestors(head).take_while(|&a| a != hips).find(|&a| self.names[a].contains(&["neck"])),
-            Err(neck) => Some(neck),
+            End::Joint(head) => {
+                self.ancestors(head).take_while(|&a| a != hips).find(|&a| self.names[a].contains(&["neck"]))
+            }
+            End::Site(neck) | End::Past(neck) => Some(neck),
         };
-        let head_joint = head.unwrap_or_else(|n| n);
+        let head_joint = head.joint();
         match neck.or_else(|| self.parent(head_joint).filter(|&p| p != hips)) {
             Some(n) if self.names[n].contains(&["neck"]) => Ok((n, Basis::Name)),
             Some(n) => Ok((n, Basis::Hierarchy)),
@@ -223,18 +270,11 @@ impl Rig<'_> {
     /// direction along it). Left and right are checked against the pose, forward being from the feet
     /// to the toes: limbs whose names give no side are swapped where the pose says so, and a named
     /// side the pose disputes is marked so.
-    pub(super) fn orient(&self, limbs: &mut Limbs, head: Result<usize, usize>) -> (Up, f32) {
-        let toe_at = |l: &Leg| match l.toe {
-            Ok(t) => self.at[t],
-            Err(foot) => self.tip(foot),
-        };
+    pub(super) fn orient(&self, limbs: &mut Limbs, head: End) -> (Up, f32) {
+        let toe_at = |l: &Leg| self.end_at(l.toe);
         let [left, right] = &limbs.legs;
         let feet = (self.at[left.foot] + self.at[right.foot]) * 0.5;
-        let head_at = match head {
-            Ok(h) => self.at[h],
-            Err(n) => self.tip(n),
-        };
-        let rise = head_at - feet;
+        let rise = self.end_at(head) - feet;
         let up = Up::nearest(rise);
         let up_v = up.axis();
         let toward = (toe_at(left) - self.at[left.foot]) + (toe_at(right) - self.at[right.foot]);
