@@ -13,9 +13,14 @@ pub fn check(blender: &str, name: &str, bvh: &Path) -> String {
     let joints: Vec<&str> = motion.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
     let frames: Vec<Vec<[f32; 3]>> =
         positions.chunks(joints.len()).map(|f| f.iter().map(|p| p.to_array()).collect()).collect();
-    // Blender works in f32: allow a few ulps of the largest coordinate.
+    // Blender works in f32, and turns each rotation into its bone's rest frame, which costs more
+    // where a bone's rest direction lies near the axis its bone frames are built from: allow some
+    // tens of ulps of the largest coordinate. (A Bandai run back on its own rig, whose rest pose
+    // lays every bone along one axis, came to 0.0064 cm at the left toe in Blender, 1.3e-5 of its
+    // 501 cm extent, where double-precision forward kinematics of the same file agrees with ours
+    // within 0.0001 cm.)
     let extent = positions.iter().map(|p| p.abs().max_element()).fold(0.0f32, f32::max);
-    let tolerance = format!("{}", 1e-4 + 1e-5 * f64::from(extent));
+    let tolerance = format!("{}", 1e-4 + 3e-5 * f64::from(extent));
     let ours = bvh.with_extension("json");
     std::fs::write(&ours, serde_json::json!({ "joints": joints, "positions": frames }).to_string()).unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/blender-check.py");

@@ -119,7 +119,7 @@ pub fn solve(
                 targets.ends[i] = Some(p);
             }
         }
-        if let Some(start) = start.filter(|_| f == 0 || f < keyed) {
+        if let Some(start) = start.filter(|_| f < keyed) {
             solver.start_from(start.frame(f, joints), &mut translations, &mut rotations);
         }
         let count = if f == 0 { sweeps.first } else { sweeps.later };
