@@ -164,11 +164,16 @@ impl Unmapped {
                 Some(Source::EndSite(s)) => {
                     end_sites.push_str(&format!("{name} = {}\n", crate::retarget::toml_string(s)))
                 }
-                // The neck may be left out too (a head on the chest), but a rig that has one should name it.
-                _ if j != joint::NECK && crate::retarget::DERIVABLE.contains(&j) => {
+                // What the rig gave no joint for, as the map would derive it (a toe past a bare foot).
+                Some(Source::Extend) => {
+                    out.push_str(&format!("# {name}: derived ({})\n", crate::retarget::derived_how(j)))
+                }
+                // The index may be left out; the neck, the head and the toes may be too, but a rig that
+                // has them should name them.
+                None if j == joint::LEFT_HAND_INDEX || j == joint::RIGHT_HAND_INDEX => {
                     out.push_str(&format!("# {name} = \"\"   # optional: derived from the hand when left out\n"))
                 }
-                _ => out.push_str(&format!("{name} = \"\"\n")),
+                None => out.push_str(&format!("{name} = \"\"\n")),
             }
         }
         if !end_sites.is_empty() {
