@@ -1214,6 +1214,11 @@ fn a_rig_whose_feet_and_neck_end_bare_gets_its_toes_and_head_derived() {
     std::fs::write(&map_path, &toml).unwrap();
     let again = manifold_motion::retarget::JointMap::from_toml(&map_path).unwrap();
     assert_eq!(again.sources, found.map.sources);
+    // A map that leaves out both the neck and the head, each derived from the other, is refused.
+    let neither = toml.lines().filter(|l| !l.starts_with("Neck1 =")).collect::<Vec<_>>().join("\n");
+    std::fs::write(&map_path, neither).unwrap();
+    let refused = manifold_motion::retarget::JointMap::from_toml(&map_path).unwrap_err().to_string();
+    assert!(refused.contains("both Neck1 and Head"), "{refused}");
 
     // Where the derived joints fall against the real ones, and what the features keep.
     let (want, got) = (original.features(Quirks::Corrected), clip.features(Quirks::Corrected));

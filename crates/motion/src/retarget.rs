@@ -220,6 +220,11 @@ impl JointMap {
         if !missing.is_empty() {
             return Err(fail(format!("[joints] leaves required canonical joints unmapped: {}", missing.join(", "))));
         }
+        if sources[joint::NECK - 1] == Source::Extend && sources[joint::NECK] == Source::Extend {
+            return Err(fail(
+                "[joints] leaves out both Neck1 and Head, and each is derived from the other: name one".into(),
+            ));
+        }
         let default_name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         Ok(JointMap { name: file.name.unwrap_or(default_name), unit_cm: file.unit_cm, sources, up })
     }
