@@ -1184,8 +1184,9 @@ fn a_clip_changed_frame_for_frame_takes_its_fingers_prop_and_head_back_from_each
 
 #[test]
 fn a_rig_whose_feet_and_neck_end_bare_gets_its_toes_and_head_derived() {
-    // Some writers leave a leaf joint with neither a child nor an End Site. A foot that ends so has
-    // no toe to read, and a neck that ends so no head: both are derived (the canonical foot from
+    // Some writers leave a leaf joint with neither a child nor an End Site, or with a zero-length
+    // end joint. A foot that ends so has no toe to read, and a neck that ends so no head: both are
+    // derived (the canonical foot from
     // the ankle, facing where the hips face; the neck extended along chest→neck), where before the
     // rig could not be mapped, and its template could not be finished. Built from a real walk by
     // taking the toes and the head out and leaving their parents bare.
@@ -1199,6 +1200,18 @@ fn a_rig_whose_feet_and_neck_end_bare_gets_its_toes_and_head_derived() {
         let j = bare.index(name);
         bare.motion.skeleton.joints[j].end_site = None;
     }
+    // The right foot ends in a zero-length end joint instead, as some writers put below a leaf:
+    // it is no toe.
+    let (foot, at) = (bare.index("Foot_R"), bare.motion.skeleton.len());
+    let channels = vec![Channel::RotationZ, Channel::RotationX, Channel::RotationY];
+    let marker = Joint {
+        name: "Foot_R_End".into(),
+        parent: Some(foot),
+        offset: Vec3::ZERO,
+        channels,
+        end_site: Some(Vec3::ZERO),
+    };
+    let bare = bare.insert(at, marker, |_| (Vec3::ZERO, Quat::IDENTITY), &[]);
     let written = bare.write(&scratch("bare"), "bare");
     let clip = Clip::load(&written, &SkeletonChoice::Auto, 60.0).unwrap();
     let found = clip.binding.found.as_ref().expect("no built-in map has this rig");

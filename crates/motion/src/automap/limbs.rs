@@ -134,23 +134,32 @@ impl Rig<'_> {
             .shallowest("the ball of the foot", Some(foot), |j| self.role(j) == Some(Role::Foot))
             .unwrap_or(None)
             .filter(|&b| named.is_none_or(|t| self.is_below(t, b)));
+        // A joint found as the toe that sits at the ankle (a zero-length end marker, as some
+        // writers add below a leaf) says nothing of where the toe is: its End Site is the toe
+        // where that reaches out, and the toe is derived where it does not.
+        let toe_at = |t: usize, basis: Basis, b: &mut [Basis; 4]| {
+            if !self.at_parent(t) {
+                b[3] = basis;
+                End::Joint(t)
+            } else if self.skeleton.joints[t].end_site.is_some() && !self.stub(t) {
+                b[3] = Basis::Derived;
+                End::Site(t)
+            } else {
+                b[3] = Basis::Derived;
+                End::Past(foot)
+            }
+        };
         let toe = match ball.or(named) {
-            Some(t) => End::Joint(t),
+            Some(t) => toe_at(t, Basis::Name, &mut b),
             None => match self.next(foot) {
-                Some(t) => {
-                    b[3] = Basis::Hierarchy;
-                    End::Joint(t)
-                }
+                Some(t) => toe_at(t, Basis::Hierarchy, &mut b),
                 None if self.skeleton.joints[foot].end_site.is_some() && !self.stub(foot) => {
                     b[3] = Basis::Derived;
                     End::Site(foot)
                 }
                 // Nothing below the foot but an end marker (`LeftFoot_End`): its tip is the toe.
                 None => match self.skeleton.children(foot).next() {
-                    Some(t) => {
-                        b[3] = Basis::Hierarchy;
-                        End::Joint(t)
-                    }
+                    Some(t) => toe_at(t, Basis::Hierarchy, &mut b),
                     // A foot with nothing below it but an End Site at its own place (as a writer
                     // gives a bare leaf) or not even that: the toe is derived.
                     None => {

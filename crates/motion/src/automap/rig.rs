@@ -158,6 +158,14 @@ impl Rig<'_> {
         self.skeleton.joints[j].end_site.is_none_or(|e| e.length() < 0.05 * bone || e == Vec3::ZERO)
     }
 
+    /// Whether joint `j` sits where its parent is, nearer than a twentieth of the bone into the
+    /// parent: an end marker at a leaf's own place.
+    pub(super) fn at_parent(&self, j: usize) -> bool {
+        let Some(p) = self.parent(j) else { return false };
+        let bone = self.parent(p).map_or(0.0, |g| (self.at[p] - self.at[g]).length());
+        (self.at[j] - self.at[p]).length() < 0.05 * bone
+    }
+
     /// Where `end` is in the first frame; past a joint, at the joint (nothing says how far past).
     fn end_at(&self, end: End) -> Vec3 {
         match end {
