@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{Quat, Vec3};
 use manifold_motion::automap::{self, Basis, Name, Side};
-use manifold_motion::canonical::{JOINTS, joint};
+use manifold_motion::canonical::{JOINTS, NAMES, joint};
 use manifold_motion::clip::{self, Clip, Target};
 use manifold_motion::features::Quirks;
 use manifold_motion::retarget::{Binding, SkeletonChoice, Source, Up};
@@ -1183,14 +1183,14 @@ fn a_clip_changed_frame_for_frame_takes_its_fingers_prop_and_head_back_from_each
 }
 
 #[test]
-fn a_rig_whose_feet_and_neck_end_bare_gets_its_toes_and_head_derived() {
+fn a_rig_whose_feet_and_neck_end_bare_gets_toes_that_turn_with_its_feet_and_a_head_derived() {
     // Some writers leave a leaf joint with neither a child nor an End Site, or with a zero-length
     // end joint. A foot that ends so has no toe to read, and a neck that ends so no head: both are
     // derived (the canonical foot from
     // the ankle, facing where the hips face; the neck extended along chest→neck), where before the
     // rig could not be mapped, and its template could not be finished. Built from a real walk by
     // taking the toes and the head out and leaving their parents bare.
-    let test = "automap::a_rig_whose_feet_and_neck_end_bare_gets_its_toes_and_head_derived";
+    let test = "automap::a_rig_whose_feet_and_neck_end_bare_gets_toes_that_turn_with_its_feet_and_a_head_derived";
     let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
         return;
     };
@@ -1254,11 +1254,36 @@ fn a_rig_whose_feet_and_neck_end_bare_gets_its_toes_and_head_derived() {
         "derived against the real joints: toes {toes:.1} cm, head {head:.1} cm off on average; contacts agree on {:.1} % of frames; round trip {error:.4} cm",
         100.0 * agree
     );
-    assert!(toes < 9.0, "the derived toes are {toes} cm from the real ones");
+    assert!(toes < 7.0, "the derived toes are {toes} cm from the real ones");
     assert!(head < 5.0, "the derived head is {head} cm from the real one");
-    assert!(agree > 0.9, "the contacts agree on only {agree} of frames");
+    assert!(agree > 0.95, "the contacts agree on only {agree} of frames");
     assert!(error < 0.05, "round trip {error} cm");
     assert!(got.data.iter().all(|v| v.is_finite()));
+
+    // The way back: the bare clip's features put back onto its rig from its first frame. The
+    // derived toe sits in the foot's frame, so IK turns each foot to reach it as the capture's foot
+    // turns; with the toe left flat (as before) nothing below the foot is placed, and each foot
+    // keeps its first frame's turn against the shin.
+    let input = manifold_motion::resample::resample(&clip.source, 60.0);
+    let mut flat = clip.binding.clone();
+    for toe in [joint::LEFT_TOE, joint::RIGHT_TOE] {
+        assert!(flat.derived_sites[toe].is_some(), "the {} is not placed in the foot's frame", NAMES[toe]);
+        (flat.derived_sites[toe], flat.end_sites[toe]) = (None, None);
+    }
+    let feet = ["Foot_L", "Foot_R"].map(|name| input.skeleton.find(name).unwrap());
+    let turn = |binding: &Binding| {
+        let back =
+            clip::to_motion(&got.data, got.frame_time, got.placement, &Target::of(&clip.source, binding)).unwrap();
+        let frames = back.frames().min(input.frames());
+        let sum: f32 = (0..frames)
+            .flat_map(|k| feet.map(|j| input.pose(k).rotations[j].angle_between(back.pose(k).rotations[j])))
+            .sum();
+        (sum / (2 * frames) as f32).to_degrees()
+    };
+    let (turned, held) = (turn(&clip.binding), turn(&flat));
+    eprintln!("the feet put back from the capture's features: {turned:.1}° off the capture's (held flat: {held:.1}°)");
+    assert!(turned < 0.5 * held, "the feet are {turned}° off the capture's, held {held}°");
+    assert!(turned < 10.0, "the feet are {turned}° off the capture's");
 }
 
 #[test]

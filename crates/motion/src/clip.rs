@@ -110,6 +110,7 @@ impl Target {
             map: crate::retarget::JointMap::cmu(),
             indices,
             end_sites: [None; JOINTS],
+            derived_sites: [None; JOINTS],
             scale: 1.0,
             found: None,
         };

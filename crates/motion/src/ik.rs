@@ -11,7 +11,10 @@
 //! the target file's first frame ([`Start`]), and keeps it where the targets leave it open. A
 //! canonical joint played by an
 //! End Site (a toe at the end of the foot) is a point like a joint's, and turns the joint that has
-//! it.
+//! it. A joint whose one point is its own End Site (a head, a foot whose toe is an End Site or
+//! derived) is the exception to carrying twist over: nothing below it needs its twist, and the
+//! smallest turns from frame to frame add up, over a clip, to a twist about the bone that drifts.
+//! It turns from the start's pose each frame instead.
 
 use std::borrow::Cow;
 
@@ -103,6 +106,9 @@ pub fn solve(
     let mut motion = Motion::rest(skeleton.clone(), frames, frame_time);
     let joints = skeleton.len();
     let mut rotations = vec![Quat::IDENTITY; joints];
+    // The pose a joint that places nothing but its own End Site turns from in every frame: the
+    // start's latest frame, or the rest pose.
+    let mut anchor = rotations.clone();
     let mut translations: Vec<Vec3> = skeleton.joints.iter().map(|j| j.offset).collect();
     let start = start.filter(|s| s.frames(joints) > 0);
     let keyed = start.map_or(0, |s| s.frames(joints));
@@ -121,9 +127,10 @@ pub fn solve(
         }
         if let Some(start) = start.filter(|_| f < keyed) {
             solver.start_from(start.frame(f, joints), &mut translations, &mut rotations);
+            anchor.copy_from_slice(&rotations);
         }
         let count = if f == 0 { sweeps.first } else { sweeps.later };
-        solver.frame(&targets, &mut translations, &mut rotations, count);
+        solver.frame(&targets, &anchor, &mut translations, &mut rotations, count);
         motion.translations[f * joints..(f + 1) * joints].copy_from_slice(&translations);
         motion.rotations[f * joints..(f + 1) * joints].copy_from_slice(&rotations);
     }
@@ -178,6 +185,9 @@ struct Solver<'a> {
     descendants: Vec<Vec<Point>>,
     /// Joints the solver turns, parents first.
     free: Vec<usize>,
+    /// Per joint whose End Site the map places, where that End Site is in the joint's frame: the
+    /// file's, or the point the binding derives in its place ([`Binding::site`]).
+    sites: Vec<Option<Vec3>>,
 }
 
 impl<'a> Solver<'a> {
@@ -206,7 +216,13 @@ impl<'a> Solver<'a> {
                 descendants[p].extend(below);
             }
         }
-        let mut solver = Solver { skeleton, placed, hips, descendants, free: Vec::new() };
+        let mut sites = vec![None; skeleton.len()];
+        for (c, i) in binding.end_sites.iter().enumerate() {
+            if let Some(i) = *i {
+                sites[i] = binding.site(c, skeleton);
+            }
+        }
+        let mut solver = Solver { skeleton, placed, hips, descendants, free: Vec::new(), sites };
         solver.free = (0..skeleton.len())
             .filter(|&i| {
                 !solver.descendants[i].is_empty()
@@ -250,7 +266,19 @@ impl<'a> Solver<'a> {
         false
     }
 
-    fn frame(&self, targets: &Targets, translations: &mut [Vec3], rotations: &mut [Quat], sweeps: usize) {
+    /// Solves one frame from `rotations` and `translations` (the frame before, or the start's). A
+    /// joint whose one placed point is its own End Site (a head, a foot whose toe is an End Site or
+    /// derived) turns from `anchor` instead: one point says nothing of its twist about the bone,
+    /// and turned from the frame before, the least turn each frame adds up to a twist that drifts
+    /// over the clip (18° on average on a walk's bare feet). From the anchor it is the start's.
+    fn frame(
+        &self,
+        targets: &Targets,
+        anchor: &[Quat],
+        translations: &mut [Vec3],
+        rotations: &mut [Quat],
+        sweeps: usize,
+    ) {
         let mut pose = Pose::default();
         // Place the character: the placed joint's parents are fixed, so one correction is exact.
         forward_kinematics(self.skeleton, translations, rotations, &mut pose);
@@ -261,13 +289,16 @@ impl<'a> Solver<'a> {
         }
         for _ in 0..sweeps {
             for &j in &self.free {
+                if matches!(self.descendants[j][..], [Point::End(d)] if d == j) {
+                    rotations[j] = anchor[j];
+                }
                 forward_kinematics(self.skeleton, translations, rotations, &mut pose);
                 let origin = pose.positions[j].as_dvec3();
                 let pairs = self.descendants[j].iter().filter_map(|&point| {
                     let (at, target) = match point {
                         Point::Joint(d) => (pose.positions[d], targets.joints[d]?),
                         Point::End(d) => {
-                            let end = self.skeleton.joints[d].end_site?;
+                            let end = self.sites[d]?;
                             (pose.positions[d] + pose.rotations[d] * end, targets.ends[d]?)
                         }
                     };

@@ -27,7 +27,8 @@ pub enum Source {
     /// extended from the hand along forearm→hand by the canonical bone length; the neck of a rig whose
     /// head sits on the chest, on the line between the two at the canonical skeleton's ratio; the
     /// head of a rig that ends at the neck, along chest→neck by the canonical bone; the toe of a foot
-    /// that ends the leg, the canonical foot turned to face where the hips face.
+    /// that ends the leg, the canonical foot turned to face where the hips face, and placed in the
+    /// foot's frame so that it turns with the foot where the foot joint rotates.
     Extend,
     /// The End Site of a joint of the source skeleton, by name (the toes of rigs without toe joints).
     EndSite(String),
@@ -260,9 +261,13 @@ impl JointMap {
     /// [`JointMap::bind`] for a motion: the legs are measured in the rest pose with the bones the
     /// first frame keys ([`Motion::keyed_rest_positions`]: a joint's position channels replace its
     /// offset), and in the first frame's pose where they still have no length.
+    /// A toe derived below a foot joint that turns is placed in that foot's frame, measured on the
+    /// motion ([`Binding::turn_bare_toes_with_their_feet`]).
     pub fn bind_motion(&self, motion: &Motion, path: &Path) -> Result<Binding> {
         let first = if motion.frames() > 0 { motion.pose(0).positions } else { Vec::new() };
-        self.bind_measured(&motion.skeleton, &motion.keyed_rest_positions(), &first, path)
+        let mut binding = self.bind_measured(&motion.skeleton, &motion.keyed_rest_positions(), &first, path)?;
+        binding.turn_bare_toes_with_their_feet(motion);
+        Ok(binding)
     }
 
     fn bind_measured(&self, skeleton: &Skeleton, rest: &[Vec3], first: &[Vec3], path: &Path) -> Result<Binding> {
@@ -305,7 +310,14 @@ impl JointMap {
                     .into(),
             });
         }
-        Ok(Binding { map: self.clone(), indices, end_sites, scale: canonical::leg_length() / source_leg, found: None })
+        Ok(Binding {
+            map: self.clone(),
+            indices,
+            end_sites,
+            derived_sites: [None; JOINTS],
+            scale: canonical::leg_length() / source_leg,
+            found: None,
+        })
     }
 }
 
@@ -380,6 +392,10 @@ pub struct Binding {
     pub indices: [Option<usize>; JOINTS],
     /// Per canonical joint played by an End Site, the source joint that has it.
     pub end_sites: [Option<usize>; JOINTS],
+    /// Per canonical joint played by a point the binding places on a source joint, in place of an
+    /// End Site the file does not have, where that point is in the joint's own frame: the toe of a
+    /// bare foot ([`Binding::turn_bare_toes_with_their_feet`]). `end_sites` names the joint.
+    pub derived_sites: [Option<Vec3>; JOINTS],
     /// Canonical units per source unit.
     pub scale: f32,
     /// How the map was found, when `--skeleton auto` found it from the rig itself.
@@ -404,13 +420,73 @@ impl Binding {
                 out.push(match (self.indices[j], self.end_sites[j]) {
                     (Some(i), _) => Some(pose.positions[i]),
                     (None, Some(i)) => {
-                        motion.skeleton.joints[i].end_site.map(|end| pose.positions[i] + pose.rotations[i] * end)
+                        self.site(j, &motion.skeleton).map(|end| pose.positions[i] + pose.rotations[i] * end)
                     }
                     (None, None) => None,
                 });
             }
         }
         out
+    }
+
+    /// Where canonical joint `c`'s End Site (or the point derived in its place) is, in the frame of
+    /// the joint that has it.
+    pub fn site(&self, c: usize, skeleton: &Skeleton) -> Option<Vec3> {
+        self.derived_sites[c].or_else(|| skeleton.joints.get(self.end_sites[c]?)?.end_site)
+    }
+
+    /// Places each toe the map derives below a foot joint with three rotation channels in that
+    /// foot's frame, so that the toe pitches and turns with the foot, on the way in and by IK on
+    /// the way out. The place is the derived flat foot (the canonical foot from the ankle, facing
+    /// where the hips face) as the foot's frame sees it on average over the frames where the ankle
+    /// moves least, which are the frames the foot is down and flat. A foot that turns so much over
+    /// those frames that no one place in its frame stands for them (their mean under half the
+    /// foot's length), or a motion whose hips face nowhere, keeps the flat foot of every frame.
+    fn turn_bare_toes_with_their_feet(&mut self, motion: &Motion) {
+        let up = self.map.up.to_y_up().inverse() * Vec3::Y;
+        let (Some(left), Some(right)) = (self.indices[joint::LEFT_UP_LEG], self.indices[joint::RIGHT_UP_LEG]) else {
+            return;
+        };
+        for (foot, toe) in [(joint::LEFT_FOOT, joint::LEFT_TOE), (joint::RIGHT_FOOT, joint::RIGHT_TOE)] {
+            let Some(ankle) = self.indices[foot] else { continue };
+            if self.map.sources[toe - 1] != Source::Extend
+                || motion.skeleton.joints[ankle].rotation_order().count() != 3
+            {
+                continue;
+            }
+            let canonical = Vec3::from(canonical::OFFSETS[toe]);
+            let (along, below) = (canonical.x.hypot(canonical.z) / self.scale, canonical.y / self.scale);
+            // Per frame, the ankle and, in the foot's frame, the flat foot.
+            let mut pose = Pose::default();
+            let mut frames: Vec<(Vec3, Vec3)> = Vec::with_capacity(motion.frames());
+            for f in 0..motion.frames() {
+                forward_kinematics(
+                    &motion.skeleton,
+                    motion.local_translations(f),
+                    motion.local_rotations(f),
+                    &mut pose,
+                );
+                let across = pose.positions[left] - pose.positions[right];
+                let Some(forward) = (across - up * across.dot(up)).cross(up).try_normalize() else { continue };
+                let flat = forward * along + up * below;
+                frames.push((pose.positions[ankle], pose.rotations[ankle].inverse() * flat));
+            }
+            if frames.is_empty() {
+                continue;
+            }
+            let speed = |k: usize| (frames[(k + 1).min(frames.len() - 1)].0 - frames[k.saturating_sub(1)].0).length();
+            let speeds: Vec<f32> = (0..frames.len()).map(speed).collect();
+            let mut sorted = speeds.clone();
+            let median = *sorted.select_nth_unstable_by((frames.len() - 1) / 2, f32::total_cmp).1;
+            let down: Vec<Vec3> =
+                frames.iter().zip(&speeds).filter(|&(_, &s)| s <= median).map(|(&(_, local), _)| local).collect();
+            let mean = down.iter().sum::<Vec3>() / down.len() as f32;
+            let length = along.hypot(below);
+            if mean.is_finite() && mean.length() >= 0.5 * length {
+                self.derived_sites[toe] = Some(mean.normalize() * length);
+                self.end_sites[toe] = Some(ankle);
+            }
+        }
     }
 }
 
@@ -880,7 +956,7 @@ const LEGS: [(usize, usize, usize); 2] =
 fn derive_missing(frame: &mut [Vec3], binding: &Binding) {
     for (j, source) in binding.map.sources.iter().enumerate() {
         let j = j + 1;
-        if *source != Source::Extend {
+        if *source != Source::Extend || binding.end_sites[j].is_some() {
             continue;
         }
         let parent = canonical::PARENTS[j].unwrap_or(0);
@@ -891,7 +967,8 @@ fn derive_missing(frame: &mut [Vec3], binding: &Binding) {
             frame[j] = frame[parent].lerp(frame[joint::NECK + 1], along);
         } else if j == joint::LEFT_TOE || j == joint::RIGHT_TOE {
             // The canonical foot, forward of and below the ankle, facing where the hips face: the
-            // left thigh to the right one, across the up axis. Nothing in the file says where the
+            // left thigh to the right one, across the up axis. Where the foot joint turns, the
+            // binding placed the toe in its frame instead; here nothing in the file says where the
             // foot points, so it stays flat and straight.
             let across = frame[joint::LEFT_UP_LEG] - frame[joint::RIGHT_UP_LEG];
             let forward = Vec3::new(across.x, 0.0, across.z).cross(Vec3::Y).normalize_or(Vec3::Z);
@@ -910,7 +987,9 @@ fn derive_missing(frame: &mut [Vec3], binding: &Binding) {
 pub fn derived_how(j: usize) -> &'static str {
     match j {
         joint::NECK => "between the chest and the head",
-        joint::LEFT_TOE | joint::RIGHT_TOE => "the canonical foot from the ankle, facing where the hips face",
+        joint::LEFT_TOE | joint::RIGHT_TOE => {
+            "the canonical foot from the ankle, facing where the hips face with the foot down, turning with the foot"
+        }
         j if j == joint::NECK + 1 => "the neck, extended by the canonical bone",
         _ => "the hand, extended by the canonical bone",
     }
