@@ -1608,7 +1608,7 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         .collect();
     files.sort();
     assert_eq!(files.len(), 40, "{}", dir.display());
-    let mut worst = 0.0f64;
+    let (mut worst, mut feet) = (0.0f64, Vec::new());
     for path in &files {
         let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{e}"));
         let found = clip.binding.found.as_ref().unwrap_or_else(|| panic!("{}: a built-in map?", path.display()));
@@ -1620,9 +1620,26 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         let input = manifold_motion::resample::resample(&clip.source, 60.0);
         let frames = f.frames().min(input.frames());
         worst = worst.max(round_trip(&clip.binding, &input, &back, frames) * found.map.unit_cm);
+        // On the DAZ rig the toes are the feet's End Sites: the one point each foot places. Put back
+        // from the first frame, the feet turn as the capture's only if the least turn onto that
+        // point starts from the first frame each frame; from the frame before, their twist about
+        // the foot drifted (7.4° and 8.7° on average over the 38 clips, against 3.1° and 3.2°).
+        for toe in [joint::LEFT_TOE, joint::RIGHT_TOE] {
+            let Some(foot) = clip.binding.end_sites[toe] else { continue };
+            let off: f32 = (0..frames)
+                .map(|k| input.pose(k).rotations[foot].angle_between(back.pose(k).rotations[foot]).to_degrees())
+                .sum();
+            feet.push(off / frames as f32);
+        }
     }
-    eprintln!("cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm");
+    let turn = feet.iter().sum::<f32>() / feet.len().max(1) as f32;
+    eprintln!(
+        "cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm; {} feet whose toe is an End Site put back {turn:.1}° off the capture's",
+        feet.len()
+    );
     assert!(worst < 0.5, "round trip {worst} cm");
+    assert_eq!(feet.len(), 76, "38 clips on the DAZ rig have their toes at the feet's End Sites");
+    assert!(turn < 5.0, "the feet are put back {turn}° off the capture's");
 }
 
 #[test]
