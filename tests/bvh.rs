@@ -123,6 +123,31 @@ fn a_last_row_cut_short_is_left_out_and_warned_of() {
 }
 
 #[test]
+fn rows_wrapped_over_lines_read_as_rows_and_are_warned_of() {
+    // Some writers break long rows (a 100-joint rig's 300 values) over several lines. Each row's
+    // lines are short and together exact, so the rows are unambiguous; they are read, and warned of
+    // at the first wrapped row's first line (19).
+    let wrapped = VALID
+        .replace("0 1 2 0 0 0 0 0 0\n", "0 1 2\n0 0 0\n0 0 0\n")
+        .replace("0 1 2 90 0 0 0 0 0", "0 1 2 90\n0 0 0 0 0");
+    let (motion, warnings) = read_noting("wrapped.bvh", &wrapped);
+    let whole = bvh::read(&file("unwrapped.bvh", VALID)).unwrap();
+    assert_eq!((motion.rotations.clone(), motion.translations.clone()), (whole.rotations, whole.translations));
+    let kinds: Vec<_> = warnings.iter().map(|w| (w.line, w.kind.clone())).collect();
+    assert_eq!(kinds, [(19, BvhWarningKind::WrappedRows { rows: 2 })]);
+    assert!(warnings[0].to_string().contains("wrapped.bvh:19: 2 motion row(s) are wrapped"), "{}", warnings[0]);
+    // A short line that the next one does not complete is no wrap: an error at the short line.
+    let e = rejected("wrapped-wrong.bvh", &VALID.replace("0 1 2 0 0 0 0 0 0\n", "0 1 2\n0 0 0 0 0 0 0\n"));
+    assert!(matches!(e.kind, BvhErrorKind::RowLength { found: 3, expected: 9 }), "{e}");
+    assert_eq!(line_of(&e), 19);
+    // A wrapped row cut short at the end is a cut row, left out, at the line it began on.
+    let (motion, warnings) = read_noting("wrapped-cut.bvh", &VALID.replace("0 1 2 90 0 0 0 0 0\n", "0 1 2 90\n0 0\n"));
+    assert_eq!(motion.frames(), 1);
+    assert_eq!(warnings[0].kind, BvhWarningKind::CutRow { found: 6, expected: 9 });
+    assert_eq!(warnings[0].line, 20);
+}
+
+#[test]
 fn keywords_read_in_any_case() {
     // Blender lower-cases every keyword before it compares; a writer that does not capitalise them
     // writes files it opens.

@@ -361,9 +361,11 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
         Ok(seconds)
     }
 
-    /// The motion rows: one line per frame, each with exactly `channels` numbers. As many rows are
+    /// The motion rows: one line per frame, each with exactly `channels` numbers. A row wrapped over
+    /// several lines, each short and together exact, is one row, and warned of. As many rows are
     /// read as the file holds, whatever `frames` says, and a last row cut short is left out; both
-    /// are warned of.
+    /// are warned of. A short line that the next does not complete (together they are too many)
+    /// is an error at the short line.
     fn rows(&mut self, frames: usize, channels: usize) -> Result<Vec<f32>, BvhError> {
         if !self.pending.is_empty() {
             let found = shorten(self.pending[self.pending.len() - 1]);
@@ -371,33 +373,36 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
         }
         let mut values = Vec::new();
         let mut rows = 0usize;
-        // A row with too few values, at its line: an error unless it is the last.
-        let mut short: Option<(usize, usize)> = None;
+        // The row being read when it is not yet whole: the line it began on and its values so far.
+        let mut partial: Option<(usize, usize)> = None;
+        // The rows that took more than one line, and the line the first of them began on.
+        let mut wrapped: Option<(usize, usize)> = None;
         while let Some((index, line)) = self.lines.next() {
-            let mut count = 0usize;
-            for token in line.split_ascii_whitespace() {
-                if count == 0 {
-                    self.line = index + 1;
-                    if let Some((at, found)) = short {
-                        self.line = at;
-                        return Err(self.error(BvhErrorKind::RowLength { found, expected: channels }));
-                    }
-                }
-                count += 1;
-                if count > channels {
-                    let found = line.split_ascii_whitespace().count();
-                    return Err(self.error(BvhErrorKind::RowLength { found, expected: channels }));
-                }
-                values.push(self.number(token)?);
-            }
+            let count = line.split_ascii_whitespace().count();
             if count == 0 {
                 continue;
             }
-            if count < channels {
-                values.truncate(values.len() - count);
-                short = Some((self.line, count));
+            self.line = index + 1;
+            let (began, had) = partial.unwrap_or((self.line, 0));
+            if had + count > channels {
+                // Too many for one row: this line alone, or a short line before it that it does not
+                // complete.
+                let found = if had > 0 { had } else { count };
+                self.line = began;
+                return Err(self.error(BvhErrorKind::RowLength { found, expected: channels }));
+            }
+            for token in line.split_ascii_whitespace() {
+                values.push(self.number(token)?);
+            }
+            if had + count < channels {
+                partial = Some((began, had + count));
                 continue;
             }
+            if had > 0 {
+                let (first, n) = wrapped.unwrap_or((began, 0));
+                wrapped = Some((first, n + 1));
+            }
+            partial = None;
             rows += 1;
             if rows > self.limits.max_frames {
                 return Err(self.error(BvhErrorKind::TooLarge {
@@ -407,7 +412,12 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
                 }));
             }
         }
-        if let Some((at, found)) = short {
+        if let Some((first, rows)) = wrapped {
+            self.line = first;
+            self.warn(BvhWarningKind::WrappedRows { rows });
+        }
+        if let Some((at, found)) = partial {
+            values.truncate(values.len() - found);
             self.line = at;
             self.warn(BvhWarningKind::CutRow { found, expected: channels });
         }

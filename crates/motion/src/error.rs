@@ -57,6 +57,10 @@ pub enum BvhWarningKind {
         "the last motion row has {found} of its {expected} values, so the file was cut short; that row is left out"
     )]
     CutRow { found: usize, expected: usize },
+    #[error(
+        "{rows} motion row(s) are wrapped over more than one line, from this line on; each is read as one row, as its values add up to one"
+    )]
+    WrappedRows { rows: usize },
 }
 
 /// A BVH file that cannot be read. `line` is 1-based.
