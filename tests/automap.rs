@@ -1180,6 +1180,20 @@ fn a_clip_changed_frame_for_frame_takes_its_fingers_prop_and_head_back_from_each
     assert!(twist.1 < 0.05, "the head is turned {}° off, following the clip", twist.1);
     assert!(twist.0 > 1.0, "held at the first frame, the head is only {}° off: the test moves nothing", twist.0);
     assert!(cm < 0.05, "round trip {cm} cm");
+
+    // Followed for the first half only, as `blend` follows clip A until B comes in: the sword
+    // swings with the clip to there, then holds the last frame followed.
+    let half = frames / 2;
+    let target = Target::following_for(&clip.source, &clip.binding, 60.0, half);
+    let part = clip::to_motion(&f.data, f.frame_time, f.placement, &target).unwrap();
+    let j = input.skeleton.find("Sword").unwrap();
+    let angle = |k: usize, from: usize| part.local_rotations(k)[j].angle_between(input.local_rotations(from)[j]);
+    let early = (0..half).map(|k| angle(k, k)).fold(0.0, f32::max);
+    let late = (half..frames).map(|k| angle(k, half - 1)).fold(0.0, f32::max);
+    let moving = (half..frames).map(|k| angle(k, k)).fold(0.0, f32::max);
+    eprintln!("followed for {half} of {frames} frames: the sword within {early:.2e} rad, then held within {late:.2e}");
+    assert!(early < 2e-3 && late < 2e-3, "the sword follows to frame {half} within {early} and holds within {late}");
+    assert!(moving > 0.1, "the sword would have swung by {moving} rad after frame {half}: the test holds nothing");
 }
 
 #[test]

@@ -16,7 +16,8 @@ use manifold_motion::{bvh, metrics};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The first clip (the result is on its skeleton).
+    /// The first clip (the result is on its skeleton; what the features leave open, such as its
+    /// fingers, follows it until B comes in).
     a: PathBuf,
     /// The second clip.
     b: PathBuf,
@@ -73,7 +74,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let seconds = clock.elapsed().as_secs_f64();
     let naive = blend::naive(&a.data, &b.data, &plan);
 
-    let target = Target::of(&clip_a.source, &clip_a.binding);
+    // What no canonical joint settles (fingers, a prop, the head's turn) follows A for as long as
+    // the result is A's alone, and holds from where B comes in.
+    let target = Target::following_for(&clip_a.source, &clip_a.binding, MODEL_FPS, plan.a_alone());
     let write = |data: &[f32], path: &PathBuf| -> anyhow::Result<()> {
         let motion = clip::to_motion(data, a.frame_time, a.placement, &target)?;
         bvh::write(&motion, path).with_context(|| format!("writing {}", path.display()))

@@ -72,6 +72,12 @@ impl Plan {
         (t.min(self.frames_a - 1), t.saturating_sub(self.offset).min(self.frames_b - 1))
     }
 
+    /// How many output frames at the start are A's alone, before B has any weight: up to a
+    /// transition, all of a mix at t = 0, none of any other mix.
+    pub fn a_alone(&self) -> usize {
+        self.weights.iter().position(|&w| w > 0.0).unwrap_or(self.frames())
+    }
+
     /// The frames where both clips contribute: the transition, or the whole of a mix.
     pub fn mixed(&self) -> std::ops::Range<usize> {
         let first = self.weights.iter().position(|&w| w > 0.0).unwrap_or(0);

@@ -143,7 +143,18 @@ impl Target {
     /// canonical joint settles (the fingers, a prop, the head's turn, keyed bone lengths, a forearm's
     /// twist) follows `motion` frame by frame instead of holding its first frame.
     pub fn following(motion: &Motion, binding: &Binding, fps: f64) -> Target {
-        Target { start: ik::Start::every_frame(&resample(motion, fps)), ..Target::of(motion, binding) }
+        Target::following_for(motion, binding, fps, usize::MAX)
+    }
+
+    /// As [`Target::following`] for the result's first `frames` frames at `fps`, then holding the
+    /// last of them: for a result that is `motion` up to there and another clip after (a blend
+    /// from `motion` into another). At least the first frame is followed.
+    pub fn following_for(motion: &Motion, binding: &Binding, fps: f64, frames: usize) -> Target {
+        let mut own = resample(motion, fps);
+        let keep = frames.clamp(1, own.frames().max(1)) * own.skeleton.len();
+        own.translations.truncate(keep);
+        own.rotations.truncate(keep);
+        Target { start: ik::Start::every_frame(&own), ..Target::of(motion, binding) }
     }
 }
 
