@@ -1622,7 +1622,7 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         .collect();
     files.sort();
     assert_eq!(files.len(), 40, "{}", dir.display());
-    let (mut worst, mut feet) = (0.0f64, Vec::new());
+    let (mut worst, mut feet, mut legs) = (0.0f64, Vec::new(), Vec::new());
     for path in &files {
         let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{e}"));
         let found = clip.binding.found.as_ref().unwrap_or_else(|| panic!("{}: a built-in map?", path.display()));
@@ -1637,23 +1637,36 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         // On the DAZ rig the toes are the feet's End Sites: the one point each foot places. Put back
         // from the first frame, the feet turn as the capture's only if the least turn onto that
         // point starts from the first frame each frame; from the frame before, their twist about
-        // the foot drifted (7.4° and 8.7° on average over the 38 clips, against 3.1° and 3.2°).
-        for toe in [joint::LEFT_TOE, joint::RIGHT_TOE] {
-            let Some(foot) = clip.binding.end_sites[toe] else { continue };
-            let off: f32 = (0..frames)
-                .map(|k| input.pose(k).rotations[foot].angle_between(back.pose(k).rotations[foot]).to_degrees())
+        // the foot drifted (7.4° and 8.7° on average over the 38 clips, against 3.1° and 3.2°;
+        // 2.6° and 2.5° with the legs above them turned so too).
+        let off = |j: usize| {
+            let sum: f32 = (0..frames)
+                .map(|k| input.pose(k).rotations[j].angle_between(back.pose(k).rotations[j]).to_degrees())
                 .sum();
-            feet.push(off / frames as f32);
+            sum / frames as f32
+        };
+        for toe in [joint::LEFT_TOE, joint::RIGHT_TOE] {
+            if let Some(foot) = clip.binding.end_sites[toe] {
+                feet.push(off(foot));
+            }
+        }
+        // A thigh and a shin each place one joint too, and turned from the frame before their
+        // twist drifted (10.6–11.3° and 7.9–9.5° on average), against 5.4–6.9° and 6.0–7.0° from
+        // the first frame.
+        for c in [joint::LEFT_UP_LEG, joint::LEFT_LEG, joint::RIGHT_UP_LEG, joint::RIGHT_LEG] {
+            legs.push(off(clip.binding.indices[c].unwrap()));
         }
     }
-    let turn = feet.iter().sum::<f32>() / feet.len().max(1) as f32;
+    let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
+    let (turn, leg) = (mean(&feet), mean(&legs));
     eprintln!(
-        "cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm; {} feet whose toe is an End Site put back {turn:.1}° off the capture's",
+        "cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm; put back from the first frame, {} feet whose toe is an End Site {turn:.1}° off the capture's, thighs and shins {leg:.1}°",
         feet.len()
     );
     assert!(worst < 0.5, "round trip {worst} cm");
     assert_eq!(feet.len(), 76, "38 clips on the DAZ rig have their toes at the feet's End Sites");
     assert!(turn < 5.0, "the feet are put back {turn}° off the capture's");
+    assert!(leg < 8.0, "the thighs and shins are put back {leg}° off the capture's");
 }
 
 #[test]

@@ -5,16 +5,15 @@
 //! rotation that best maps the nearest mapped joint down each of its branches onto its target (Wahba's
 //! problem, solved with Horn's quaternion method). When the targets come from the same skeleton, one
 //! sweep is exact wherever the joints between are mapped; a few more settle the unmapped ones between
-//! (Bandai-Namco's shoulders, CMU's zero-length hip and spine joints). A joint with a single mapped descendant gets the smallest turn that
-//! aligns it, so twist carries over from the previous frame instead of jittering. Joints above the
+//! (Bandai-Namco's shoulders, CMU's zero-length hip and spine joints). A joint of the arms with a
+//! single mapped descendant gets the smallest turn that aligns it, so twist carries over from the
+//! previous frame instead of jittering; elsewhere such a joint turns from the start's pose each
+//! frame ([`Solver::frame`] says why). Joints above the
 //! hips and joints without rotation channels keep their rest rotation; every other joint starts from
 //! the target file's first frame ([`Start`]), and keeps it where the targets leave it open. A
 //! canonical joint played by an
 //! End Site (a toe at the end of the foot) is a point like a joint's, and turns the joint that has
-//! it. A joint whose one point is its own End Site (a head, a foot whose toe is an End Site or
-//! derived) is the exception to carrying twist over: nothing below it needs its twist, and the
-//! smallest turns from frame to frame add up, over a clip, to a twist about the bone that drifts.
-//! It turns from the start's pose each frame instead.
+//! it.
 
 use std::borrow::Cow;
 
@@ -188,6 +187,8 @@ struct Solver<'a> {
     /// Per joint whose End Site the map places, where that End Site is in the joint's frame: the
     /// file's, or the point the binding derives in its place ([`Binding::site`]).
     sites: Vec<Option<Vec3>>,
+    /// Per joint, whether it turns from the anchor pose each frame ([`Solver::frame`]).
+    anchored: Vec<bool>,
 }
 
 impl<'a> Solver<'a> {
@@ -222,7 +223,22 @@ impl<'a> Solver<'a> {
                 sites[i] = binding.site(c, skeleton);
             }
         }
-        let mut solver = Solver { skeleton, placed, hips, descendants, free: Vec::new(), sites };
+        // The canonical joint each point plays, to tell the arms'.
+        let on_arm = |point: Point| {
+            let (slots, i) = match point {
+                Point::Joint(i) => (&binding.indices, i),
+                Point::End(i) => (&binding.end_sites, i),
+            };
+            slots.iter().position(|&s| s == Some(i)).is_some_and(|c| c >= joint::LEFT_ARM)
+        };
+        let anchored = (0..skeleton.len())
+            .map(|j| match descendants[j][..] {
+                [Point::End(d)] if d == j => true,
+                [point] => !on_arm(point),
+                _ => false,
+            })
+            .collect();
+        let mut solver = Solver { skeleton, placed, hips, descendants, free: Vec::new(), sites, anchored };
         solver.free = (0..skeleton.len())
             .filter(|&i| {
                 !solver.descendants[i].is_empty()
@@ -266,11 +282,16 @@ impl<'a> Solver<'a> {
         false
     }
 
-    /// Solves one frame from `rotations` and `translations` (the frame before, or the start's). A
-    /// joint whose one placed point is its own End Site (a head, a foot whose toe is an End Site or
-    /// derived) turns from `anchor` instead: one point says nothing of its twist about the bone,
-    /// and turned from the frame before, the least turn each frame adds up to a twist that drifts
-    /// over the clip (18° on average on a walk's bare feet). From the anchor it is the start's.
+    /// Solves one frame from `rotations` and `translations` (the frame before, or the start's).
+    /// One placed point says nothing of a joint's twist about the bone to it, and turned from the
+    /// frame before, the least turn each frame adds up over a clip to a twist that drifts (18° on
+    /// average on a walk's bare feet). So a joint with one point turns from `anchor` instead, where
+    /// its twist is the start's: a joint whose point is its own End Site (a head, a foot whose toe
+    /// is an End Site or derived), and the legs, spine and neck, whose bones stay within a cone
+    /// about the start's. A thigh turned so keeps the knee's hinge where the start has it. An arm
+    /// ranges over the whole sphere about the shoulder, and the least turn from the start flips
+    /// where a target nears the opposite of the start's direction, so the arms carry their twist
+    /// over from the frame before.
     fn frame(
         &self,
         targets: &Targets,
@@ -289,7 +310,7 @@ impl<'a> Solver<'a> {
         }
         for _ in 0..sweeps {
             for &j in &self.free {
-                if matches!(self.descendants[j][..], [Point::End(d)] if d == j) {
+                if self.anchored[j] {
                     rotations[j] = anchor[j];
                 }
                 forward_kinematics(self.skeleton, translations, rotations, &mut pose);
