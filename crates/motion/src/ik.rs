@@ -8,7 +8,7 @@
 //! (Bandai-Namco's shoulders, CMU's zero-length hip and spine joints). A joint of the arms with a
 //! single mapped descendant gets the smallest turn that aligns it, so twist carries over from the
 //! previous frame instead of jittering; elsewhere such a joint turns from the start's pose each
-//! frame ([`Solver::frame`] says why). Joints above the
+//! frame (`Solver::frame` says why). Joints above the
 //! hips and joints without rotation channels keep their rest rotation; every other joint starts from
 //! the target file's first frame ([`Start`]), and keeps it where the targets leave it open. A
 //! canonical joint played by an

@@ -262,7 +262,7 @@ impl JointMap {
     /// first frame keys ([`Motion::keyed_rest_positions`]: a joint's position channels replace its
     /// offset), and in the first frame's pose where they still have no length.
     /// A toe derived below a foot joint that turns is placed in that foot's frame, measured on the
-    /// motion ([`Binding::turn_bare_toes_with_their_feet`]).
+    /// motion (`Binding::turn_bare_toes_with_their_feet`).
     pub fn bind_motion(&self, motion: &Motion, path: &Path) -> Result<Binding> {
         let first = if motion.frames() > 0 { motion.pose(0).positions } else { Vec::new() };
         let mut binding = self.bind_measured(&motion.skeleton, &motion.keyed_rest_positions(), &first, path)?;
@@ -394,7 +394,7 @@ pub struct Binding {
     pub end_sites: [Option<usize>; JOINTS],
     /// Per canonical joint played by a point the binding places on a source joint, in place of an
     /// End Site the file does not have, where that point is in the joint's own frame: the toe of a
-    /// bare foot ([`Binding::turn_bare_toes_with_their_feet`]). `end_sites` names the joint.
+    /// bare foot (`Binding::turn_bare_toes_with_their_feet`). `end_sites` names the joint.
     pub derived_sites: [Option<Vec3>; JOINTS],
     /// Canonical units per source unit.
     pub scale: f32,
