@@ -390,7 +390,8 @@ pub struct Binding {
     pub map: JointMap,
     /// Source joint index per canonical joint (`None` for the reference and derived joints).
     pub indices: [Option<usize>; JOINTS],
-    /// Per canonical joint played by an End Site, the source joint that has it.
+    /// Per canonical joint played by an End Site, or by a point derived in its place
+    /// (`derived_sites`), the source joint that has it.
     pub end_sites: [Option<usize>; JOINTS],
     /// Per canonical joint played by a point the binding places on a source joint, in place of an
     /// End Site the file does not have, where that point is in the joint's own frame: the toe of a
@@ -409,8 +410,8 @@ impl Binding {
     }
 
     /// Where a motion on the bound skeleton puts each canonical joint the map places, joints and
-    /// End Sites alike, in the motion's own units and axes: (frames, JOINTS), `None` for the joints
-    /// the map derives or leaves out. What a round trip back onto the skeleton is measured on.
+    /// End Sites alike (and a derived toe placed in its foot's frame), in the motion's own units and
+    /// axes: (frames, JOINTS), `None` for the other joints the map derives or leaves out. What a round trip back onto the skeleton is measured on.
     pub fn mapped_points(&self, motion: &Motion) -> Vec<Option<Vec3>> {
         let mut pose = Pose::default();
         let mut out = Vec::with_capacity(motion.frames() * JOINTS);
@@ -482,7 +483,7 @@ impl Binding {
                 frames.iter().zip(&speeds).filter(|&(_, &s)| s <= median).map(|(&(_, local), _)| local).collect();
             let mean = down.iter().sum::<Vec3>() / down.len() as f32;
             let length = along.hypot(below);
-            if mean.is_finite() && mean.length() >= 0.5 * length {
+            if length > 0.0 && mean.is_finite() && mean.length() >= 0.5 * length {
                 self.derived_sites[toe] = Some(mean.normalize() * length);
                 self.end_sites[toe] = Some(ankle);
             }
