@@ -105,8 +105,8 @@ pub fn solve(
     let mut motion = Motion::rest(skeleton.clone(), frames, frame_time);
     let joints = skeleton.len();
     let mut rotations = vec![Quat::IDENTITY; joints];
-    // The pose a joint that places nothing but its own End Site turns from in every frame: the
-    // start's latest frame, or the rest pose.
+    // The pose the joints that turn from the start ([`Solver::frame`]) turn from in every frame:
+    // the start's latest frame, or the rest pose.
     let mut anchor = rotations.clone();
     let mut translations: Vec<Vec3> = skeleton.joints.iter().map(|j| j.offset).collect();
     let start = start.filter(|s| s.frames(joints) > 0);
