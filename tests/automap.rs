@@ -1622,7 +1622,7 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         .collect();
     files.sort();
     assert_eq!(files.len(), 40, "{}", dir.display());
-    let (mut worst, mut feet, mut legs) = (0.0f64, Vec::new(), Vec::new());
+    let (mut worst, mut feet, mut legs, mut jump) = (0.0f64, Vec::new(), Vec::new(), 0.0f32);
     for path in &files {
         let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{e}"));
         let found = clip.binding.found.as_ref().unwrap_or_else(|| panic!("{}: a built-in map?", path.display()));
@@ -1656,17 +1656,30 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         for c in [joint::LEFT_UP_LEG, joint::LEFT_LEG, joint::RIGHT_UP_LEG, joint::RIGHT_LEG] {
             legs.push(off(clip.binding.indices[c].unwrap()));
         }
+        // Turned from the first frame, a joint flips where its target nears the opposite of the
+        // first frame's direction. `09_10`'s capture spins the right shin half a turn about itself
+        // in frames 25–40, and the foot below it jumped 171° in one frame before IK handed over to
+        // the frame before there; 94° now, as when it always turned from the frame before.
+        for c in [joint::LEFT_LEG, joint::LEFT_FOOT, joint::RIGHT_LEG, joint::RIGHT_FOOT] {
+            let j = clip.binding.indices[c].unwrap();
+            for k in 1..frames {
+                let ours = back.local_rotations(k)[j].angle_between(back.local_rotations(k - 1)[j]);
+                let theirs = input.local_rotations(k)[j].angle_between(input.local_rotations(k - 1)[j]);
+                jump = jump.max((ours - theirs).to_degrees());
+            }
+        }
     }
     let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
     let (turn, leg) = (mean(&feet), mean(&legs));
     eprintln!(
-        "cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm; put back from the first frame, {} feet whose toe is an End Site {turn:.1}° off the capture's, thighs and shins {leg:.1}°",
+        "cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm; put back from the first frame, {} feet whose toe is an End Site {turn:.1}° off the capture's, thighs and shins {leg:.1}°; the shins and feet turn at most {jump:.0}° more in a frame than the capture's",
         feet.len()
     );
     assert!(worst < 0.5, "round trip {worst} cm");
     assert_eq!(feet.len(), 76, "38 clips on the DAZ rig have their toes at the feet's End Sites");
     assert!(turn < 5.0, "the feet are put back {turn}° off the capture's");
     assert!(leg < 8.0, "the thighs and shins are put back {leg}° off the capture's");
+    assert!(jump < 120.0, "a shin or foot flips: {jump}° more in one frame than the capture's");
 }
 
 #[test]

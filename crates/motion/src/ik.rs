@@ -288,10 +288,11 @@ impl<'a> Solver<'a> {
     /// average on a walk's bare feet). So a joint with one point turns from `anchor` instead, where
     /// its twist is the start's: a joint whose point is its own End Site (a head, a foot whose toe
     /// is an End Site or derived), and the legs, spine and neck, whose bones stay within a cone
-    /// about the start's. A thigh turned so keeps the knee's hinge where the start has it. An arm
-    /// ranges over the whole sphere about the shoulder, and the least turn from the start flips
-    /// where a target nears the opposite of the start's direction, so the arms carry their twist
-    /// over from the frame before.
+    /// about the start's. A thigh turned so keeps the knee's hinge where the start has it. The least
+    /// turn from the start flips where a target nears the opposite of the start's direction
+    /// ([`from_anchor`] hands over to the frame before there). An arm ranges over the whole sphere
+    /// about the shoulder, and turned from the start it did better on some clips and worse on
+    /// others, so the arms carry their twist over from the frame before.
     fn frame(
         &self,
         targets: &Targets,
@@ -310,9 +311,6 @@ impl<'a> Solver<'a> {
         }
         for _ in 0..sweeps {
             for &j in &self.free {
-                if self.anchored[j] {
-                    rotations[j] = anchor[j];
-                }
                 forward_kinematics(self.skeleton, translations, rotations, &mut pose);
                 let origin = pose.positions[j].as_dvec3();
                 let pairs = self.descendants[j].iter().filter_map(|&point| {
@@ -325,13 +323,35 @@ impl<'a> Solver<'a> {
                     };
                     Some((at.as_dvec3() - origin, target.as_dvec3() - origin))
                 });
-                let turn = best_rotation(pairs);
+                let pairs: Vec<(DVec3, DVec3)> = pairs.collect();
                 let parent = self.skeleton.joints[j].parent.map_or(DQuat::IDENTITY, |p| pose.rotations[p].as_dquat());
-                let global = turn * pose.rotations[j].as_dquat();
+                let now = pose.rotations[j].as_dquat();
+                let global = match pairs[..] {
+                    [(at, target)] if self.anchored[j] => from_anchor(now, parent * anchor[j].as_dquat(), at, target),
+                    _ => best_rotation(pairs.into_iter()) * now,
+                };
                 rotations[j] = (parent.inverse() * global).normalize().as_quat();
             }
         }
     }
+}
+
+/// The global rotation of a joint with one point that turns from the start (`from`: its start's
+/// local rotation under its parent's rotation now), at `now` with the point `at` and its `target`
+/// (both from the joint). Where the target lies within 90° of where the start puts the point, the
+/// least turn onto it from the start; past 150°, where that turn nears a half turn about an axis the
+/// target no longer settles and flips from frame to frame, the least turn from `now` (the frame
+/// before), as the arms always take; a smooth blend between. On cmu-daz's `09_10`, whose capture
+/// spins a shin half a turn about itself in frames 25–40, the foot below it jumped 171° in one frame
+/// without the blend, and 94° with it, as when it always turned from the frame before.
+fn from_anchor(now: DQuat, from: DQuat, at: DVec3, target: DVec3) -> DQuat {
+    let started = from * (now.inverse() * at);
+    // A bone or target of no length has no direction: the start's pose, as for any turn.
+    let degrees = started.angle_between(target).to_degrees();
+    let x = if degrees.is_finite() { ((150.0 - degrees) / 60.0).clamp(0.0, 1.0) } else { 1.0 };
+    let weight = x * x * (3.0 - 2.0 * x);
+    let carried = best_rotation(std::iter::once((at, target))) * now;
+    carried.slerp(best_rotation(std::iter::once((started, target))) * from, weight)
 }
 
 /// The rotation R closest to the identity that minimises Σ |R·a − b|² over the pairs (a, b): Horn's
