@@ -313,7 +313,7 @@ impl<'a> Solver<'a> {
             for &j in &self.free {
                 forward_kinematics(self.skeleton, translations, rotations, &mut pose);
                 let origin = pose.positions[j].as_dvec3();
-                let pairs = self.descendants[j].iter().filter_map(|&point| {
+                let mut pairs = self.descendants[j].iter().filter_map(|&point| {
                     let (at, target) = match point {
                         Point::Joint(d) => (pose.positions[d], targets.joints[d]?),
                         Point::End(d) => {
@@ -323,12 +323,13 @@ impl<'a> Solver<'a> {
                     };
                     Some((at.as_dvec3() - origin, target.as_dvec3() - origin))
                 });
-                let pairs: Vec<(DVec3, DVec3)> = pairs.collect();
                 let parent = self.skeleton.joints[j].parent.map_or(DQuat::IDENTITY, |p| pose.rotations[p].as_dquat());
                 let now = pose.rotations[j].as_dquat();
-                let global = match pairs[..] {
-                    [(at, target)] if self.anchored[j] => from_anchor(now, parent * anchor[j].as_dquat(), at, target),
-                    _ => best_rotation(pairs.into_iter()) * now,
+                // An anchored joint has one point; the others take every pair, with no Vec per joint.
+                let global = match (self.anchored[j], self.anchored[j].then(|| pairs.next()).flatten()) {
+                    (true, Some((at, target))) => from_anchor(now, parent * anchor[j].as_dquat(), at, target),
+                    (true, None) => now,
+                    (false, _) => best_rotation(pairs) * now,
                 };
                 rotations[j] = (parent.inverse() * global).normalize().as_quat();
             }
