@@ -1241,11 +1241,11 @@ fn a_rig_whose_feet_and_neck_end_bare_gets_toes_that_turn_with_its_feet_and_a_he
     std::fs::write(&map_path, &toml).unwrap();
     let again = manifold_motion::retarget::JointMap::from_toml(&map_path).unwrap();
     assert_eq!(again.sources, found.map.sources);
-    // A map that leaves out both the neck and the head, each derived from the other, is refused.
+    // A map that leaves out the neck too reads: both are then derived from the chest.
     let neither = toml.lines().filter(|l| !l.starts_with("Neck1 =")).collect::<Vec<_>>().join("\n");
     std::fs::write(&map_path, neither).unwrap();
-    let refused = manifold_motion::retarget::JointMap::from_toml(&map_path).unwrap_err().to_string();
-    assert!(refused.contains("both Neck1 and Head"), "{refused}");
+    let both = manifold_motion::retarget::JointMap::from_toml(&map_path).unwrap();
+    assert_eq!(both.sources[joint::NECK - 1], Source::Extend);
 
     // Where the derived joints fall against the real ones, and what the features keep.
     let (want, got) = (original.features(Quirks::Corrected), clip.features(Quirks::Corrected));
@@ -1298,6 +1298,69 @@ fn a_rig_whose_feet_and_neck_end_bare_gets_toes_that_turn_with_its_feet_and_a_he
     eprintln!("the feet put back from the capture's features: {turned:.1}° off the capture's (held flat: {held:.1}°)");
     assert!(turned < 0.5 * held, "the feet are {turned}° off the capture's, held {held}°");
     assert!(turned < 10.0, "the feet are {turned}° off the capture's");
+}
+
+#[test]
+fn a_rig_whose_spine_ends_at_the_arms_gets_a_neck_and_head_that_turn_with_its_chest() {
+    // A rig with no neck and no head, its spine ending at the joint the arms leave (an OpenSim-style
+    // torso): before, it could not be mapped. Built from a real walk by taking the neck and the head
+    // out, leaving the chest with the shoulders alone.
+    let test = "automap::a_rig_whose_spine_ends_at_the_arms_gets_a_neck_and_head_that_turn_with_its_chest";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_walk-turn-left_feminine_003.bvh") else {
+        return;
+    };
+    let original = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+    let mut headless = Rebuild { motion: bvh::read(&path).unwrap() }.without("Head").without("Neck");
+    let chest = headless.index("Chest");
+    headless.motion.skeleton.joints[chest].end_site = None;
+    let clip = Clip::load(&headless.write(&scratch("headless"), "torso"), &SkeletonChoice::Auto, 60.0).unwrap();
+    let found = clip.binding.found.as_ref().expect("no built-in map has this rig");
+    eprintln!("{}", found.describe());
+    assert_eq!(found.map.sources[joint::NECK - 2], Source::Joint("Chest".into()), "{}", found.describe());
+    for j in [joint::NECK, joint::NECK + 1] {
+        assert_eq!(found.map.sources[j - 1], Source::Extend, "{}", found.describe());
+    }
+    let head = joint::NECK + 1;
+    assert!(clip.binding.derived_sites[head].is_some(), "the head is not placed in the chest's frame");
+    let toml = found.map.to_toml();
+    assert!(toml.contains("# Neck1: derived") && toml.contains("# Head: derived"), "{toml}");
+
+    // Where the derived neck and head fall against the real ones, and the round trip.
+    let (want, got) = (original.features(Quirks::Corrected), clip.features(Quirks::Corrected));
+    let (a, b) = (clip::world_positions(&want), clip::world_positions(&got));
+    let cm = clip.binding.cm_per_unit() as f32;
+    let frames = want.frames();
+    let off = |j: usize| {
+        (0..frames).map(|f| (a[f * JOINTS + j] - b[f * JOINTS + j]).length()).sum::<f32>() / frames as f32 * cm
+    };
+    let (neck, top) = (off(joint::NECK), off(head));
+    let error = round_trip_of(&clip);
+    eprintln!(
+        "derived against the real joints: neck {neck:.1} cm, head {top:.1} cm off on average; round trip {error:.4} cm"
+    );
+    assert!(neck < 8.0 && top < 6.0, "the derived neck is {neck} cm and the head {top} cm from the real ones");
+    assert!(error < 0.05, "round trip {error} cm");
+    assert!(got.data.iter().all(|v| v.is_finite()));
+
+    // The way back from the first frame: IK turns the chest to reach the head as the capture's
+    // chest turns. Without the head nothing above the shoulders is placed.
+    let input = manifold_motion::resample::resample(&clip.source, 60.0);
+    let mut bare = clip.binding.clone();
+    (bare.derived_sites[head], bare.end_sites[head]) = (None, None);
+    let chest = input.skeleton.find("Chest").unwrap();
+    let turn = |binding: &Binding| {
+        let back =
+            clip::to_motion(&got.data, got.frame_time, got.placement, &Target::of(&clip.source, binding)).unwrap();
+        let frames = back.frames().min(input.frames());
+        let sum: f32 =
+            (0..frames).map(|k| input.pose(k).rotations[chest].angle_between(back.pose(k).rotations[chest])).sum();
+        (sum / frames as f32).to_degrees()
+    };
+    let (placed, unplaced) = (turn(&clip.binding), turn(&bare));
+    eprintln!(
+        "the chest put back from the capture's features: {placed:.1}° off the capture's (no head placed: {unplaced:.1}°)"
+    );
+    assert!(placed < unplaced, "the chest is {placed}° off the capture's, {unplaced}° with no head placed");
 }
 
 #[test]

@@ -26,7 +26,9 @@ pub enum Source {
     /// Derived from the joints around it: the hand-index joints of skeletons without fingers
     /// extended from the hand along forearm→hand by the canonical bone length; the neck of a rig whose
     /// head sits on the chest, on the line between the two at the canonical skeleton's ratio; the
-    /// head of a rig that ends at the neck, along chest→neck by the canonical bone; the toe of a foot
+    /// head of a rig that ends at the neck, along chest→neck by the canonical bone; the head and the
+    /// neck of a rig whose spine ends at the chest, on along the spine and turning with the chest
+    /// ([`Binding::set_a_bare_head_on_the_chest`]); the toe of a foot
     /// that ends the leg, the canonical foot turned to face where the hips face, and placed in the
     /// foot's frame so that it turns with the foot where the foot joint rotates.
     Extend,
@@ -168,7 +170,8 @@ impl JointMap {
     /// [joints]             # canonical name = source joint name
     /// Hips = "pelvis"
     /// LeftUpLeg = "thigh_l"
-    /// # … every canonical joint; LeftHandIndex1, RightHandIndex1 and Neck1 may be left out (derived)
+    /// # … every canonical joint; LeftHandIndex1, RightHandIndex1, Neck1, Head and the toes may be
+    /// # left out (derived)
     /// [end_sites]          # optional: canonical joints played by a joint's End Site
     /// LeftToeBase = "foot_l"
     /// ```
@@ -221,11 +224,6 @@ impl JointMap {
         if !missing.is_empty() {
             return Err(fail(format!("[joints] leaves required canonical joints unmapped: {}", missing.join(", "))));
         }
-        if sources[joint::NECK - 1] == Source::Extend && sources[joint::NECK] == Source::Extend {
-            return Err(fail(
-                "[joints] leaves out both Neck1 and Head, and each is derived from the other: name one".into(),
-            ));
-        }
         let default_name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         Ok(JointMap { name: file.name.unwrap_or(default_name), unit_cm: file.unit_cm, sources, up })
     }
@@ -267,6 +265,7 @@ impl JointMap {
         let first = if motion.frames() > 0 { motion.pose(0).positions } else { Vec::new() };
         let mut binding = self.bind_measured(&motion.skeleton, &motion.keyed_rest_positions(), &first, path)?;
         binding.turn_bare_toes_with_their_feet(motion);
+        binding.set_a_bare_head_on_the_chest(motion);
         Ok(binding)
     }
 
@@ -395,7 +394,8 @@ pub struct Binding {
     pub end_sites: [Option<usize>; JOINTS],
     /// Per canonical joint played by a point the binding places on a source joint, in place of an
     /// End Site the file does not have, where that point is in the joint's own frame: the toe of a
-    /// bare foot (`Binding::turn_bare_toes_with_their_feet`). `end_sites` names the joint.
+    /// bare foot (`Binding::turn_bare_toes_with_their_feet`), the head of a rig that ends at the chest
+    /// (`Binding::set_a_bare_head_on_the_chest`). `end_sites` names the joint.
     pub derived_sites: [Option<Vec3>; JOINTS],
     /// Canonical units per source unit.
     pub scale: f32,
@@ -487,6 +487,44 @@ impl Binding {
                 self.derived_sites[toe] = Some(mean.normalize() * length);
                 self.end_sites[toe] = Some(ankle);
             }
+        }
+    }
+}
+
+impl Binding {
+    /// Places the head of a map that derives both the neck and the head (a rig whose spine ends
+    /// where the arms leave it) in the chest's frame, so that the head leans and turns with the
+    /// chest on the way in, and IK turns the chest to reach it on the way out. The place is on along
+    /// the spine, from the joint below the chest through the chest, by the canonical neck and head,
+    /// as the chest's frame sees that line on average over the motion. A chest without rotation
+    /// channels, or one that turns so much against the spine that no one place stands for the
+    /// frames (their mean direction under half a unit long), keeps the line of each frame
+    /// ([`derive_missing`]).
+    fn set_a_bare_head_on_the_chest(&mut self, motion: &Motion) {
+        let (neck, head, chest) = (joint::NECK, joint::NECK + 1, joint::SPINE + 1);
+        if self.map.sources[neck - 1] != Source::Extend || self.map.sources[head - 1] != Source::Extend {
+            return;
+        }
+        let Some(top) = self.indices[chest] else { return };
+        let below = [joint::SPINE, joint::HIPS].into_iter().find_map(|j| self.indices[j].filter(|&i| i != top));
+        let Some(below) = below else { return };
+        if motion.skeleton.joints[top].rotation_order().count() != 3 {
+            return;
+        }
+        let mut pose = Pose::default();
+        let (mut sum, mut count) = (Vec3::ZERO, 0usize);
+        for f in 0..motion.frames() {
+            forward_kinematics(&motion.skeleton, motion.local_translations(f), motion.local_rotations(f), &mut pose);
+            if let Some(along) = (pose.positions[top] - pose.positions[below]).try_normalize() {
+                sum += pose.rotations[top].inverse() * along;
+                count += 1;
+            }
+        }
+        let mean = sum / count.max(1) as f32;
+        let length = (canonical::bone_length(neck) + canonical::bone_length(head)) / self.scale;
+        if count > 0 && mean.is_finite() && mean.length() >= 0.5 && length.is_finite() {
+            self.derived_sites[head] = Some(mean.normalize() * length);
+            self.end_sites[head] = Some(top);
         }
     }
 }
@@ -955,9 +993,17 @@ const LEGS: [(usize, usize, usize); 2] =
     [(joint::LEFT_LEG, joint::LEFT_FOOT, joint::LEFT_TOE), (joint::RIGHT_LEG, joint::RIGHT_FOOT, joint::RIGHT_TOE)];
 
 fn derive_missing(frame: &mut [Vec3], binding: &Binding) {
+    let (neck, head, chest) = (joint::NECK, joint::NECK + 1, joint::SPINE + 1);
+    let unplaced = |j: usize| binding.map.sources[j - 1] == Source::Extend && binding.end_sites[j].is_none();
+    if unplaced(neck) && unplaced(head) {
+        // Neither is in the file, and the chest does not turn: the head on along the spine.
+        let below = if (frame[chest] - frame[joint::SPINE]).length() > 1e-6 { joint::SPINE } else { joint::HIPS };
+        let along = (frame[chest] - frame[below]).normalize_or(Vec3::Y);
+        frame[head] = frame[chest] + along * (canonical::bone_length(neck) + canonical::bone_length(head));
+    }
     for (j, source) in binding.map.sources.iter().enumerate() {
         let j = j + 1;
-        if *source != Source::Extend || binding.end_sites[j].is_some() {
+        if *source != Source::Extend || binding.end_sites[j].is_some() || (j == head && unplaced(neck)) {
             continue;
         }
         let parent = canonical::PARENTS[j].unwrap_or(0);
@@ -991,7 +1037,9 @@ pub fn derived_how(j: usize) -> &'static str {
         joint::LEFT_TOE | joint::RIGHT_TOE => {
             "the canonical foot from the ankle, facing where the hips face with the foot down, turning with the foot"
         }
-        j if j == joint::NECK + 1 => "the neck, extended by the canonical bone",
+        j if j == joint::NECK + 1 => {
+            "the neck, extended by the canonical bone; where the neck is derived too, the chest, on along the spine by the canonical neck and head, turning with the chest"
+        }
         _ => "the hand, extended by the canonical bone",
     }
 }

@@ -12,7 +12,9 @@
 //!   upperarm_l, SMPL's L_Shoulder), the first hand (Hand, Wrist) below it, and an index finger or
 //!   the hand's next joint;
 //! - the head is the head by name, or else the top of a spine whose joints share one name (Rigify's
-//!   `spine.006`); the neck is the deepest Neck above it (else its parent), the hips the hips (Hips,
+//!   `spine.006`), or past a Neck that ends the spine; where nothing rises above the joint the arms
+//!   leave, the head and the neck are both derived, on in the line of the spine and turning with
+//!   that joint; the neck is the deepest Neck above the head (else its parent), the hips the hips (Hips,
 //!   Pelvis, Hip) at or above where both legs and the head meet, the chest where the arms leave the
 //!   spine, and the spine the joint between the hips and the chest nearest half way;
 //! - twist, share, roll, helper, IK, end and nub joints are never chosen, nor the far part of a limb
@@ -42,7 +44,7 @@ mod rig;
 
 use limbs::Leg;
 pub use names::{Name, Side};
-use rig::{End, Rig};
+use rig::Rig;
 
 /// How a joint was chosen, from the surest.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -232,9 +234,6 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
         set(joint::NECK, Source::Extend, Basis::Derived);
     } else {
         set(joint::NECK, rig.source(neck), neck_basis);
-    }
-    if spine.no_neck && matches!(head, End::Past(_)) {
-        return Err(fail("the head and the neck would both be derived, each from the other".into(), &partial));
     }
     set(joint::NECK + 1, rig.end_source(head), head_basis);
 

@@ -124,7 +124,8 @@ impl Rig<'_> {
     /// The head, a joint, the End Site of one or past a neck that ends the rig, as the toe is, and how
     /// it was found: by name, else the top of the spine where the spine's joints share one name, else
     /// the End Site or end joint of a neck that ends the spine, or what lies past it where it ends
-    /// with neither. `uppers` are the two upper arms.
+    /// with neither, else past the top of a spine that ends where the arms part. `uppers` are the
+    /// two upper arms.
     pub(super) fn head(&self, uppers: [usize; 2]) -> Result<(End, Basis), String> {
         if let Some(h) = self.shallowest("the head", None, |j| self.role(j) == Some(Role::Head))? {
             return Ok((End::Joint(h), Basis::Name));
@@ -134,11 +135,23 @@ impl Rig<'_> {
             (Some(h), _) => Ok((End::Joint(h), Basis::Hierarchy)),
             (None, Some(end @ End::Joint(_))) => Ok((end, Basis::Hierarchy)),
             (None, Some(end)) => Ok((end, Basis::Derived)),
+            // Nothing rises above where the arms part: the spine ends there, and the head is
+            // derived past it with the neck (an OpenSim-style rig, whose torso carries the arms).
+            (None, None) if let Some(top) = start.filter(|&s| self.ends_at_the_arms(s, uppers)) => {
+                Ok((End::Past(top), Basis::Derived))
+            }
             (None, None) => Err("no head among the joints: none is named Head, the spine above the arms has no chain \
                  of joints named alike (as Rigify's spine.004 to spine.006) whose top would be it, and no joint \
                  named Neck ends the spine"
                 .into()),
         }
+    }
+
+    /// Whether the spine ends at `top`, where the arms part: every joint below it but the helpers
+    /// and joints of one side (a breast bone, a shoulder pad) is on the way to an arm.
+    fn ends_at_the_arms(&self, top: usize, uppers: [usize; 2]) -> bool {
+        let toward_arm = |c: usize| uppers.iter().any(|&u| u == c || self.is_below(u, c));
+        self.skeleton.children(top).all(|c| toward_arm(c) || self.helper(c) || self.side(c).is_some())
     }
 
     /// The canonical joint that `end` plays: a joint, an End Site, or derived past the joint.
