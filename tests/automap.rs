@@ -1685,7 +1685,7 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         .collect();
     files.sort();
     assert_eq!(files.len(), 40, "{}", dir.display());
-    let (mut worst, mut feet, mut legs, mut jump) = (0.0f64, Vec::new(), Vec::new(), 0.0f32);
+    let (mut worst, mut feet, mut legs, mut arms, mut jump) = (0.0f64, Vec::new(), Vec::new(), Vec::new(), 0.0f32);
     for path in &files {
         let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{e}"));
         let found = clip.binding.found.as_ref().unwrap_or_else(|| panic!("{}: a built-in map?", path.display()));
@@ -1715,9 +1715,15 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         }
         // A thigh and a shin each place one joint too, and turned from the frame before their
         // twist drifted (10.6–11.3° and 7.9–9.5° on average), against 5.4–6.9° and 6.0–7.0° from
-        // the first frame.
+        // the first frame; 3.6° and 4.2° with each thigh twisted to bend the knee in its targets'
+        // plane.
         for c in [joint::LEFT_UP_LEG, joint::LEFT_LEG, joint::RIGHT_UP_LEG, joint::RIGHT_LEG] {
             legs.push(off(clip.binding.indices[c].unwrap()));
+        }
+        // An upper arm too, carried from the frame before: 32.0° off, its forearm 18.8°; 9.6° and
+        // 7.5° with the elbow bent in its targets' plane.
+        for c in [joint::LEFT_ARM, joint::LEFT_FORE_ARM, joint::RIGHT_ARM, joint::RIGHT_FORE_ARM] {
+            arms.push(off(clip.binding.indices[c].unwrap()));
         }
         // Turned from the first frame, a joint flips where its target nears the opposite of the
         // first frame's direction. `09_10`'s capture spins the right shin half a turn about itself
@@ -1733,15 +1739,16 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         }
     }
     let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
-    let (turn, leg) = (mean(&feet), mean(&legs));
+    let (turn, leg, arm) = (mean(&feet), mean(&legs), mean(&arms));
     eprintln!(
-        "cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm; put back from the first frame, {} feet whose toe is an End Site {turn:.1}° off the capture's, thighs and shins {leg:.1}°; the shins and feet turn at most {jump:.0}° more in a frame than the capture's",
+        "cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm; put back from the first frame, {} feet whose toe is an End Site {turn:.1}° off the capture's, thighs and shins {leg:.1}°, upper arms and forearms {arm:.1}°; the shins and feet turn at most {jump:.0}° more in a frame than the capture's",
         feet.len()
     );
     assert!(worst < 0.5, "round trip {worst} cm");
     assert_eq!(feet.len(), 76, "38 clips on the DAZ rig have their toes at the feet's End Sites");
     assert!(turn < 5.0, "the feet are put back {turn}° off the capture's");
-    assert!(leg < 8.0, "the thighs and shins are put back {leg}° off the capture's");
+    assert!(leg < 6.0, "the thighs and shins are put back {leg}° off the capture's");
+    assert!(arm < 12.0, "the upper arms and forearms are put back {arm}° off the capture's");
     assert!(jump < 120.0, "a shin or foot flips: {jump}° more in one frame than the capture's");
 }
 

@@ -8,7 +8,9 @@
 //! (Bandai-Namco's shoulders, CMU's zero-length hip and spine joints). A joint of the arms with a
 //! single mapped descendant gets the smallest turn that aligns it, so twist carries over from the
 //! previous frame instead of jittering; elsewhere such a joint turns from the start's pose each
-//! frame (`Solver::frame` says why). Joints above the
+//! frame (`Solver::frame` says why). An upper arm or a thigh then turns about its bone to bend the
+//! elbow or knee in the plane its targets do ([`hinge_twist`]), so that its twist follows the
+//! limb's hinge rather than drifting. Joints above the
 //! hips and joints without rotation channels keep their rest rotation; every other joint starts from
 //! the target file's first frame ([`Start`]), and keeps it where the targets leave it open. A
 //! canonical joint played by an
@@ -189,6 +191,9 @@ struct Solver<'a> {
     sites: Vec<Option<Vec3>>,
     /// Per joint, whether it turns from the anchor pose each frame ([`Solver::frame`]).
     anchored: Vec<bool>,
+    /// Per upper arm and thigh, the elbow and wrist (knee and ankle) whose plane sets its twist
+    /// ([`hinge_twist`]).
+    hinges: Vec<Option<(usize, usize)>>,
 }
 
 impl<'a> Solver<'a> {
@@ -238,7 +243,18 @@ impl<'a> Solver<'a> {
                 _ => false,
             })
             .collect();
-        let mut solver = Solver { skeleton, placed, hips, descendants, free: Vec::new(), sites, anchored };
+        let mut hinges = vec![None; skeleton.len()];
+        for upper in [joint::LEFT_ARM, joint::RIGHT_ARM, joint::LEFT_UP_LEG, joint::RIGHT_UP_LEG] {
+            let (Some(j), Some(elbow), Some(wrist)) =
+                (binding.indices[upper], binding.indices[upper + 1], binding.indices[upper + 2])
+            else {
+                continue;
+            };
+            if matches!(descendants[j][..], [Point::Joint(d)] if d == elbow) {
+                hinges[j] = Some((elbow, wrist));
+            }
+        }
+        let mut solver = Solver { skeleton, placed, hips, descendants, free: Vec::new(), sites, anchored, hinges };
         solver.free = (0..skeleton.len())
             .filter(|&i| {
                 !solver.descendants[i].is_empty()
@@ -292,7 +308,8 @@ impl<'a> Solver<'a> {
     /// turn from the start flips where a target nears the opposite of the start's direction
     /// ([`from_anchor`] hands over to the frame before there). An arm ranges over the whole sphere
     /// about the shoulder, and turned from the start it did better on some clips and worse on
-    /// others, so the arms carry their twist over from the frame before.
+    /// others, so the arms carry their twist over from the frame before. An upper arm and a thigh
+    /// then take the twist that bends the limb's hinge in its targets' plane ([`hinge_twist`]).
     fn frame(
         &self,
         targets: &Targets,
@@ -331,6 +348,17 @@ impl<'a> Solver<'a> {
                     (true, None) => now,
                     (false, _) => best_rotation(pairs) * now,
                 };
+                let global = match self.hinges[j] {
+                    Some((elbow, wrist)) => match (targets.joints[elbow], targets.joints[wrist]) {
+                        (Some(te), Some(tw)) => {
+                            let moved = |p: Vec3| global * (now.inverse() * (p.as_dvec3() - origin));
+                            let (e, w) = (moved(pose.positions[elbow]), moved(pose.positions[wrist]));
+                            hinge_twist(e, w, te.as_dvec3() - origin, tw.as_dvec3() - origin) * global
+                        }
+                        _ => global,
+                    },
+                    None => global,
+                };
                 rotations[j] = (parent.inverse() * global).normalize().as_quat();
             }
         }
@@ -353,6 +381,33 @@ fn from_anchor(now: DQuat, from: DQuat, at: DVec3, target: DVec3) -> DQuat {
     let weight = x * x * (3.0 - 2.0 * x);
     let carried = best_rotation(std::iter::once((at, target))) * now;
     carried.slerp(best_rotation(std::iter::once((started, target))) * from, weight)
+}
+
+/// The turn about an upper arm's bone that bends the elbow in the plane the targets bend it in: with
+/// the elbow at `elbow` and the wrist at `wrist` as the arm stands (from the shoulder, the bone
+/// already swung onto the elbow's target), and their targets `to_elbow`, `to_wrist`; the same for a
+/// thigh, its knee and ankle. One point says nothing of the bone's twist: the upper arm's, carried
+/// from the frame before, drifted (32° off the capture's on cmu-daz put back from the first frame,
+/// 9.6° with this turn), and the thigh's, turned from the start, was 6.1° off (3.6° with it). The
+/// wrist and the ankle say it, through the plane of
+/// the hinge below, which the limb keeps from frame to frame as a hinge keeps its axis. Where
+/// either limb is near straight the plane says nothing, and the turn fades out (bent under 6°:
+/// none; over 17°: all of it).
+fn hinge_twist(elbow: DVec3, wrist: DVec3, to_elbow: DVec3, to_wrist: DVec3) -> DQuat {
+    let Some(axis) = to_elbow.try_normalize() else { return DQuat::IDENTITY };
+    let normal = |bone: DVec3, fore: DVec3| {
+        let n = bone.cross(fore);
+        let sine = n.length() / (bone.length() * fore.length()).max(1e-12);
+        ((n - axis * n.dot(axis)).try_normalize(), sine)
+    };
+    let ((Some(now), bent), (Some(want), bends)) =
+        (normal(elbow, wrist - elbow), normal(to_elbow, to_wrist - to_elbow))
+    else {
+        return DQuat::IDENTITY;
+    };
+    let x = ((bent.min(bends) - 0.1) / 0.2).clamp(0.0, 1.0);
+    let angle = axis.dot(now.cross(want)).atan2(now.dot(want));
+    DQuat::from_axis_angle(axis, angle * x * x * (3.0 - 2.0 * x))
 }
 
 /// The rotation R closest to the identity that minimises Σ |R·a − b|² over the pairs (a, b): Horn's
