@@ -1715,7 +1715,7 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         }
         // A thigh and a shin each place one joint too, and turned from the frame before their
         // twist drifted (10.6–11.3° and 7.9–9.5° on average), against 5.4–6.9° and 6.0–7.0° from
-        // the first frame; 3.6° and 4.2° with each thigh twisted to bend the knee in its targets'
+        // the first frame; 2.6° and 3.3° with each thigh twisted to bend the knee in its targets'
         // plane.
         for c in [joint::LEFT_UP_LEG, joint::LEFT_LEG, joint::RIGHT_UP_LEG, joint::RIGHT_LEG] {
             legs.push(off(clip.binding.indices[c].unwrap()));
@@ -1747,7 +1747,7 @@ fn another_labs_captures_map_themselves_and_round_trip() {
     assert!(worst < 0.5, "round trip {worst} cm");
     assert_eq!(feet.len(), 76, "38 clips on the DAZ rig have their toes at the feet's End Sites");
     assert!(turn < 5.0, "the feet are put back {turn}° off the capture's");
-    assert!(leg < 6.0, "the thighs and shins are put back {leg}° off the capture's");
+    assert!(leg < 4.5, "the thighs and shins are put back {leg}° off the capture's");
     assert!(arm < 12.0, "the upper arms and forearms are put back {arm}° off the capture's");
     assert!(jump < 120.0, "a shin or foot flips: {jump}° more in one frame than the capture's");
 }
@@ -1865,4 +1865,69 @@ fn a_prop_before_the_character_leaves_its_map_features_and_round_trip_as_they_we
     let moved = (input.pose(got.frames() - 1).positions[0] - input.pose(0).positions[0]).length();
     assert!(moved > 50.0, "the prop moves {moved}");
     assert!(worst < 1e-3, "the prop comes back up to {worst} (units and radians) off its own motion");
+}
+
+/// A measurement, not a check (run it with `--ignored`): clips put back onto their own rigs from
+/// the first frame, as `retarget --onto FILE` and `synth --onto` put results back, and each mapped
+/// joint's rotation compared with the capture's, the mean angle between the two over the frames,
+/// by group of joints: the README's figures for "The way back".
+#[test]
+#[ignore]
+fn measure_rotations_put_back_from_the_first_frame() {
+    let test = "automap::measure_rotations_put_back_from_the_first_frame";
+    let sets = [
+        ("cmu-daz", "data/cmu-daz", 1),
+        ("Bandai-Namco, every 40th", "data/bandai-namco-2", 40),
+        ("Xia", "data/cmu-xia-sample", 1),
+    ];
+    let groups: [(&str, &[usize]); 7] = [
+        ("upper arms", &[joint::LEFT_ARM, joint::RIGHT_ARM]),
+        ("forearms", &[joint::LEFT_FORE_ARM, joint::RIGHT_FORE_ARM]),
+        ("hands", &[joint::LEFT_HAND, joint::RIGHT_HAND]),
+        ("thighs", &[joint::LEFT_UP_LEG, joint::RIGHT_UP_LEG]),
+        ("shins", &[joint::LEFT_LEG, joint::RIGHT_LEG]),
+        ("feet", &[joint::LEFT_FOOT, joint::RIGHT_FOOT]),
+        ("spine to head", &[joint::SPINE, joint::SPINE + 1, joint::NECK, joint::NECK + 1]),
+    ];
+    for (name, relative, every) in sets {
+        let Some(dir) = shared::shared_dir(test, relative) else { return };
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|e| e == "bvh"))
+            .collect();
+        files.sort();
+        let files: Vec<PathBuf> = files.into_iter().step_by(every).collect();
+        // Per group and for every mapped joint: the sum of per-joint means, and how many.
+        let mut sums = vec![(0.0f64, 0usize); groups.len() + 1];
+        for path in &files {
+            let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{e}"));
+            let f = clip.features(Quirks::Corrected);
+            let back =
+                clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
+            let input = manifold_motion::resample::resample(&clip.source, 60.0);
+            let frames = f.frames().min(input.frames());
+            let off = |j: usize| {
+                let sum: f64 = (0..frames)
+                    .map(|k| f64::from(input.pose(k).rotations[j].angle_between(back.pose(k).rotations[j])))
+                    .sum();
+                (sum / frames as f64).to_degrees()
+            };
+            for (c, index) in clip.binding.indices.iter().enumerate().skip(1) {
+                let Some(j) = *index else { continue };
+                let group = groups.iter().position(|(_, joints)| joints.contains(&c));
+                for g in group.into_iter().chain([groups.len()]) {
+                    sums[g].0 += off(j);
+                    sums[g].1 += 1;
+                }
+            }
+        }
+        let mean = |(sum, n): (f64, usize)| sum / n.max(1) as f64;
+        let mut line = format!("{name} ({} clips):", files.len());
+        for (g, (label, _)) in groups.iter().enumerate() {
+            line += &format!(" {label} {:.1}°,", mean(sums[g]));
+        }
+        eprintln!("{line} every mapped joint {:.1}°", mean(sums[groups.len()]));
+    }
 }

@@ -8,9 +8,9 @@
 //! (Bandai-Namco's shoulders, CMU's zero-length hip and spine joints). A joint of the arms with a
 //! single mapped descendant gets the smallest turn that aligns it, so twist carries over from the
 //! previous frame instead of jittering; elsewhere such a joint turns from the start's pose each
-//! frame (`Solver::frame` says why). An upper arm or a thigh then turns about its bone to bend the
-//! elbow or knee in the plane its targets do ([`hinge_twist`]), so that its twist follows the
-//! limb's hinge rather than drifting. Joints above the
+//! frame (`Solver::frame` says why). An upper arm or a thigh then turns about its bone to lay the
+//! elbow's or knee's hinge, an axis fixed in its frame, across the plane its targets bend the limb
+//! in ([`hinge_twist`]), so that its twist follows the hinge rather than drifting. Joints above the
 //! hips and joints without rotation channels keep their rest rotation; every other joint starts from
 //! the target file's first frame ([`Start`]), and keeps it where the targets leave it open. A
 //! canonical joint played by an
@@ -110,6 +110,8 @@ pub fn solve(
     // The pose the joints that turn from the start ([`Solver::frame`]) turn from in every frame:
     // the start's latest frame, or the rest pose.
     let mut anchor = rotations.clone();
+    // Per upper arm and thigh, its hinge's axis in its own frame ([`hinge_twist`]), once known.
+    let mut axes = vec![None; joints];
     let mut translations: Vec<Vec3> = skeleton.joints.iter().map(|j| j.offset).collect();
     let start = start.filter(|s| s.frames(joints) > 0);
     let keyed = start.map_or(0, |s| s.frames(joints));
@@ -129,9 +131,10 @@ pub fn solve(
         if let Some(start) = start.filter(|_| f < keyed) {
             solver.start_from(start.frame(f, joints), &mut translations, &mut rotations);
             anchor.copy_from_slice(&rotations);
+            axes.fill(None);
         }
         let count = if f == 0 { sweeps.first } else { sweeps.later };
-        solver.frame(&targets, &anchor, &mut translations, &mut rotations, count);
+        solver.frame(&targets, &anchor, &mut axes, &mut translations, &mut rotations, count);
         motion.translations[f * joints..(f + 1) * joints].copy_from_slice(&translations);
         motion.rotations[f * joints..(f + 1) * joints].copy_from_slice(&rotations);
     }
@@ -314,6 +317,7 @@ impl<'a> Solver<'a> {
         &self,
         targets: &Targets,
         anchor: &[Quat],
+        axes: &mut [Option<DVec3>],
         translations: &mut [Vec3],
         rotations: &mut [Quat],
         sweeps: usize,
@@ -349,14 +353,21 @@ impl<'a> Solver<'a> {
                     (false, _) => best_rotation(pairs) * now,
                 };
                 let global = match self.hinges[j] {
-                    Some((elbow, wrist)) => match (targets.joints[elbow], targets.joints[wrist]) {
-                        (Some(te), Some(tw)) => {
-                            let moved = |p: Vec3| global * (now.inverse() * (p.as_dvec3() - origin));
-                            let (e, w) = (moved(pose.positions[elbow]), moved(pose.positions[wrist]));
-                            hinge_twist(e, w, te.as_dvec3() - origin, tw.as_dvec3() - origin) * global
+                    Some((elbow, wrist)) => {
+                        // The hinge's axis, from the pose as it stands where it is bent: the start's,
+                        // or else the first frame's solved so.
+                        let bone = pose.positions[elbow].as_dvec3() - origin;
+                        let fore = (pose.positions[wrist] - pose.positions[elbow]).as_dvec3();
+                        if axes[j].is_none() && bend_sine(bone, fore) >= LOCK_SINE {
+                            axes[j] = Some(now.inverse() * bone.cross(fore).normalize());
                         }
-                        _ => global,
-                    },
+                        match (axes[j], targets.joints[elbow], targets.joints[wrist]) {
+                            (Some(axis), Some(te), Some(tw)) => {
+                                hinge_twist(global * axis, te.as_dvec3() - origin, tw.as_dvec3() - origin) * global
+                            }
+                            _ => global,
+                        }
+                    }
                     None => global,
                 };
                 rotations[j] = (parent.inverse() * global).normalize().as_quat();
@@ -383,29 +394,33 @@ fn from_anchor(now: DQuat, from: DQuat, at: DVec3, target: DVec3) -> DQuat {
     carried.slerp(best_rotation(std::iter::once((started, target))) * from, weight)
 }
 
-/// The turn about an upper arm's bone that bends the elbow in the plane the targets bend it in: with
-/// the elbow at `elbow` and the wrist at `wrist` as the arm stands (from the shoulder, the bone
-/// already swung onto the elbow's target), and their targets `to_elbow`, `to_wrist`; the same for a
-/// thigh, its knee and ankle. One point says nothing of the bone's twist: the upper arm's, carried
-/// from the frame before, drifted (32° off the capture's on cmu-daz put back from the first frame,
-/// 9.6° with this turn), and the thigh's, turned from the start, was 6.1° off (3.6° with it). The
-/// wrist and the ankle say it, through the plane of
-/// the hinge below, which the limb keeps from frame to frame as a hinge keeps its axis. Where
-/// either limb is near straight the plane says nothing, and the turn fades out (bent under 6°:
-/// none; over 17°: all of it).
-fn hinge_twist(elbow: DVec3, wrist: DVec3, to_elbow: DVec3, to_wrist: DVec3) -> DQuat {
+/// The sine of the angle a limb bends by at its hinge, from the bone to it and the bone after.
+fn bend_sine(bone: DVec3, fore: DVec3) -> f64 {
+    bone.cross(fore).length() / (bone.length() * fore.length()).max(1e-12)
+}
+
+/// Bent this far (10°), a limb says where its hinge's axis is. Nearer straight, where a real
+/// capture's knee is in a T-pose, the plane is more the capture's noise than the hinge: locked from
+/// 5° of bend, cmu-daz's thighs came back 5.4° off the capture's, against 2.6° from 10°.
+const LOCK_SINE: f64 = 0.17;
+
+/// The turn about an upper arm's bone that lays the elbow's hinge across the plane the targets bend
+/// the arm in: with the hinge's axis at `hinge` as the arm stands (the bone already swung onto the
+/// elbow's target), and the targets of the elbow and the wrist, `to_elbow` and `to_wrist`, from the
+/// shoulder; the same for a thigh, its knee and ankle. The axis is fixed in the upper arm's frame,
+/// as a hinge's is: taken where the limb first stands bent, the start's pose where that is bent.
+///
+/// One point says nothing of the bone's twist: the upper arm's, carried from the frame before,
+/// drifted (32° off the capture's on cmu-daz put back from the first frame; 9.6° with this turn),
+/// and the thigh's, turned from the start, was 6.1° off (2.6°). The wrist and the ankle say it.
+/// Where the targets are near straight their plane says nothing, and the turn fades out (bent under
+/// 6°: none; over 17°: all of it); the axis, kept, turns the twist back when they bend again.
+fn hinge_twist(hinge: DVec3, to_elbow: DVec3, to_wrist: DVec3) -> DQuat {
     let Some(axis) = to_elbow.try_normalize() else { return DQuat::IDENTITY };
-    let normal = |bone: DVec3, fore: DVec3| {
-        let n = bone.cross(fore);
-        let sine = n.length() / (bone.length() * fore.length()).max(1e-12);
-        ((n - axis * n.dot(axis)).try_normalize(), sine)
-    };
-    let ((Some(now), bent), (Some(want), bends)) =
-        (normal(elbow, wrist - elbow), normal(to_elbow, to_wrist - to_elbow))
-    else {
-        return DQuat::IDENTITY;
-    };
-    let x = ((bent.min(bends) - 0.1) / 0.2).clamp(0.0, 1.0);
+    let across = |n: DVec3| (n - axis * n.dot(axis)).try_normalize();
+    let fore = to_wrist - to_elbow;
+    let (Some(now), Some(want)) = (across(hinge), across(to_elbow.cross(fore))) else { return DQuat::IDENTITY };
+    let x = ((bend_sine(to_elbow, fore) - 0.1) / 0.2).clamp(0.0, 1.0);
     let angle = axis.dot(now.cross(want)).atan2(now.dot(want));
     DQuat::from_axis_angle(axis, angle * x * x * (3.0 - 2.0 * x))
 }
