@@ -1685,7 +1685,8 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         .collect();
     files.sort();
     assert_eq!(files.len(), 40, "{}", dir.display());
-    let (mut worst, mut feet, mut legs, mut arms, mut jump) = (0.0f64, Vec::new(), Vec::new(), Vec::new(), 0.0f32);
+    let (mut worst, mut feet, mut legs, mut arms, mut heads, mut jump) =
+        (0.0f64, Vec::new(), Vec::new(), Vec::new(), Vec::new(), 0.0f32);
     for path in &files {
         let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{e}"));
         let found = clip.binding.found.as_ref().unwrap_or_else(|| panic!("{}: a built-in map?", path.display()));
@@ -1725,6 +1726,15 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         for c in [joint::LEFT_ARM, joint::LEFT_FORE_ARM, joint::RIGHT_ARM, joint::RIGHT_FORE_ARM] {
             arms.push(off(clip.binding.indices[c].unwrap()));
         }
+        // The DAZ head has nothing placed below it, so IK leaves its turn open and it held the first
+        // frame's: 27.9° off the capture's. `retarget --onto FILE` carries the input's turn there.
+        let mut carried = back.clone();
+        clip::carry_open_turns(&mut carried, &clip.binding, &input, &clip.binding);
+        let head = clip.binding.indices[joint::NECK + 1].unwrap();
+        let sum: f32 = (0..frames)
+            .map(|k| input.pose(k).rotations[head].angle_between(carried.pose(k).rotations[head]).to_degrees())
+            .sum();
+        heads.push(sum / frames as f32);
         // Turned from the first frame, a joint flips where its target nears the opposite of the
         // first frame's direction. `09_10`'s capture spins the right shin half a turn about itself
         // in frames 25–40, and the foot below it jumped 171° in one frame before IK handed over to
@@ -1739,9 +1749,9 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         }
     }
     let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
-    let (turn, leg, arm) = (mean(&feet), mean(&legs), mean(&arms));
+    let (turn, leg, arm, head) = (mean(&feet), mean(&legs), mean(&arms), mean(&heads));
     eprintln!(
-        "cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm; put back from the first frame, {} feet whose toe is an End Site {turn:.1}° off the capture's, thighs and shins {leg:.1}°, upper arms and forearms {arm:.1}°; the shins and feet turn at most {jump:.0}° more in a frame than the capture's",
+        "cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm; put back from the first frame, {} feet whose toe is an End Site {turn:.1}° off the capture's, thighs and shins {leg:.1}°, upper arms and forearms {arm:.1}°, the head with its turn carried {head:.1}°; the shins and feet turn at most {jump:.0}° more in a frame than the capture's",
         feet.len()
     );
     assert!(worst < 0.5, "round trip {worst} cm");
@@ -1749,6 +1759,7 @@ fn another_labs_captures_map_themselves_and_round_trip() {
     assert!(turn < 5.0, "the feet are put back {turn}° off the capture's");
     assert!(leg < 4.5, "the thighs and shins are put back {leg}° off the capture's");
     assert!(arm < 12.0, "the upper arms and forearms are put back {arm}° off the capture's");
+    assert!(head < 6.0, "the heads, their turn carried, are put back {head}° off the capture's");
     assert!(jump < 120.0, "a shin or foot flips: {jump}° more in one frame than the capture's");
 }
 
@@ -1880,14 +1891,16 @@ fn measure_rotations_put_back_from_the_first_frame() {
         ("Bandai-Namco, every 40th", "data/bandai-namco-2", 40),
         ("Xia", "data/cmu-xia-sample", 1),
     ];
-    let groups: [(&str, &[usize]); 7] = [
+    let groups: [(&str, &[usize]); 9] = [
+        ("head", &[joint::NECK + 1]),
+        ("toes", &[joint::LEFT_TOE, joint::RIGHT_TOE]),
         ("upper arms", &[joint::LEFT_ARM, joint::RIGHT_ARM]),
         ("forearms", &[joint::LEFT_FORE_ARM, joint::RIGHT_FORE_ARM]),
         ("hands", &[joint::LEFT_HAND, joint::RIGHT_HAND]),
         ("thighs", &[joint::LEFT_UP_LEG, joint::RIGHT_UP_LEG]),
         ("shins", &[joint::LEFT_LEG, joint::RIGHT_LEG]),
         ("feet", &[joint::LEFT_FOOT, joint::RIGHT_FOOT]),
-        ("spine to head", &[joint::SPINE, joint::SPINE + 1, joint::NECK, joint::NECK + 1]),
+        ("spine and neck", &[joint::SPINE, joint::SPINE + 1, joint::NECK]),
     ];
     for (name, relative, every) in sets {
         let Some(dir) = shared::shared_dir(test, relative) else { return };
@@ -1899,35 +1912,42 @@ fn measure_rotations_put_back_from_the_first_frame() {
             .collect();
         files.sort();
         let files: Vec<PathBuf> = files.into_iter().step_by(every).collect();
-        // Per group and for every mapped joint: the sum of per-joint means, and how many.
-        let mut sums = vec![(0.0f64, 0usize); groups.len() + 1];
+        // Per group and for every mapped joint: the sum of per-joint means, and how many; as IK
+        // leaves them, and with the open turns carried from the capture.
+        let mut sums = [vec![(0.0f64, 0usize); groups.len() + 1], vec![(0.0f64, 0usize); groups.len() + 1]];
         for path in &files {
             let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{e}"));
             let f = clip.features(Quirks::Corrected);
-            let back =
+            let held =
                 clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
             let input = manifold_motion::resample::resample(&clip.source, 60.0);
+            let mut carried = held.clone();
+            clip::carry_open_turns(&mut carried, &clip.binding, &input, &clip.binding);
             let frames = f.frames().min(input.frames());
-            let off = |j: usize| {
-                let sum: f64 = (0..frames)
-                    .map(|k| f64::from(input.pose(k).rotations[j].angle_between(back.pose(k).rotations[j])))
-                    .sum();
-                (sum / frames as f64).to_degrees()
-            };
-            for (c, index) in clip.binding.indices.iter().enumerate().skip(1) {
-                let Some(j) = *index else { continue };
-                let group = groups.iter().position(|(_, joints)| joints.contains(&c));
-                for g in group.into_iter().chain([groups.len()]) {
-                    sums[g].0 += off(j);
-                    sums[g].1 += 1;
+            for (back, sums) in [&held, &carried].into_iter().zip(&mut sums) {
+                let off = |j: usize| {
+                    let sum: f64 = (0..frames)
+                        .map(|k| f64::from(input.pose(k).rotations[j].angle_between(back.pose(k).rotations[j])))
+                        .sum();
+                    (sum / frames as f64).to_degrees()
+                };
+                for (c, index) in clip.binding.indices.iter().enumerate().skip(1) {
+                    let Some(j) = *index else { continue };
+                    let group = groups.iter().position(|(_, joints)| joints.contains(&c));
+                    for g in group.into_iter().chain([groups.len()]) {
+                        sums[g].0 += off(j);
+                        sums[g].1 += 1;
+                    }
                 }
             }
         }
         let mean = |(sum, n): (f64, usize)| sum / n.max(1) as f64;
-        let mut line = format!("{name} ({} clips):", files.len());
-        for (g, (label, _)) in groups.iter().enumerate() {
-            line += &format!(" {label} {:.1}°,", mean(sums[g]));
+        for (how, sums) in ["as IK leaves them", "the open turns carried"].into_iter().zip(&sums) {
+            let mut line = format!("{name} ({} clips), {how}:", files.len());
+            for (g, (label, _)) in groups.iter().enumerate() {
+                line += &format!(" {label} {:.1}°,", mean(sums[g]));
+            }
+            eprintln!("{line} every mapped joint {:.1}°", mean(sums[groups.len()]));
         }
-        eprintln!("{line} every mapped joint {:.1}°", mean(sums[groups.len()]));
     }
 }

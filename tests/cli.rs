@@ -220,6 +220,19 @@ fn retarget_onto_another_file_uses_that_skeleton() {
     let (out, _) = retarget("other", &bandai, cmu.to_str().unwrap(), "60");
     let motion = bvh::read(&out).unwrap();
     assert_eq!(motion.skeleton, bvh::read(&cmu).unwrap().skeleton);
+    // Nothing the features place hangs from the head, so IK leaves its turn open; the input's own
+    // frames give it: the CMU head turns against its neck, from the first frame, by as much as the
+    // Bandai-Namco head does against its own, where IK held it still.
+    let input = manifold_motion::resample::resample(&bvh::read(&bandai).unwrap(), 60.0);
+    let turned = |m: &manifold_motion::Motion, head: usize, f: usize| {
+        m.local_rotations(0)[head].angle_between(m.local_rotations(f)[head]).to_degrees()
+    };
+    let (theirs, ours) = (input.skeleton.find("Head").unwrap(), motion.skeleton.find("Head").unwrap());
+    let frames = motion.frames().min(input.frames());
+    let most = (0..frames).map(|f| turned(&input, theirs, f)).fold(0.0, f32::max);
+    let apart = (0..frames).map(|f| (turned(&input, theirs, f) - turned(&motion, ours, f)).abs()).fold(0.0, f32::max);
+    assert!(most > 3.0, "the input's head turns at most {most}°: the test holds nothing");
+    assert!(apart < 0.5, "the head turns up to {apart}° otherwise than the input's, which turns up to {most}°");
     // With the feet in the canonical shape, the result stands on the CMU rig's feet, not Bandai-Namco's.
     let feet = scratch("other-feet").join("out.bvh");
     let (input, onto, written) = (bandai.to_str().unwrap(), cmu.to_str().unwrap(), feet.to_str().unwrap());

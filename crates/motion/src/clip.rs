@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 
 use crate::bvh;
-use crate::canonical::JOINTS;
+use crate::canonical::{JOINTS, joint};
 use crate::error::{BvhWarning, Error, Result};
 use crate::features::{self, Features, Placement, Quirks};
 use crate::ik::{self, Sweeps};
@@ -155,6 +155,45 @@ impl Target {
         own.translations.truncate(keep);
         own.rotations.truncate(keep);
         Target { start: ik::Start::every_frame(&own), ..Target::of(motion, binding) }
+    }
+}
+
+/// The canonical joints at the ends of the body, which no target turns: the toes, the head and the
+/// index fingers. The features place them, but nothing below them, so the turn of a joint that
+/// plays one is left open.
+const OPEN: [usize; 5] =
+    [joint::LEFT_TOE, joint::RIGHT_TOE, joint::NECK + 1, joint::LEFT_HAND_INDEX, joint::RIGHT_HAND_INDEX];
+
+/// Gives `result` (on the skeleton `binding` binds) the turns that its IK left open, from the motion
+/// it was made from: `source` (bound by `source_binding`, at the result's rate, frame for frame). A
+/// joint that plays one of the body's ends ([`OPEN`]) in both, with nothing the map places below
+/// it in the result, turns against its parent as the source's does against its own, from the first
+/// frame on: `retarget --onto FILE` so keeps the capture's nods and toe bends, where IK held the
+/// result's first-frame turn throughout. The two rigs' joints need not share axes: the turn is
+/// carried through the way the two stand in the first frame, in the one world their frames share
+/// (the result is placed where the source stood and faced). Past the source's last frame its last
+/// holds.
+pub fn carry_open_turns(result: &mut Motion, binding: &Binding, source: &Motion, source_binding: &Binding) {
+    let (frames, joints) = (result.frames(), result.skeleton.len());
+    if frames == 0 || source.frames() == 0 {
+        return;
+    }
+    let placed = |j: usize| binding.indices.contains(&Some(j)) || binding.end_sites.contains(&Some(j));
+    let below = |j: usize| (0..joints).any(|d| d != j && placed(d) && result.skeleton.is_below(d, j));
+    let (result_up, source_up) = (binding.map.up.to_y_up(), source_binding.map.up.to_y_up());
+    let (result_first, source_first) = (result.pose(0), source.pose(0));
+    for c in OPEN {
+        let (Some(t), Some(s)) = (binding.indices[c], source_binding.indices[c]) else { continue };
+        if result.skeleton.joints[t].rotation_order().count() != 3 || below(t) {
+            continue;
+        }
+        // From the source joint's frame to the result's, as they stand in the first frame.
+        let across = (source_up * source_first.rotations[s]).inverse() * (result_up * result_first.rotations[t]);
+        let (from, start) = (source.local_rotations(0)[s], result.local_rotations(0)[t]);
+        for f in 1..frames {
+            let turn = from.inverse() * source.local_rotations(f.min(source.frames() - 1))[s];
+            result.rotations[f * joints + t] = (start * across.inverse() * turn * across).normalize();
+        }
     }
 }
 

@@ -103,6 +103,12 @@ impl Skeleton {
         self.joints.iter().map(|j| j.channels.len()).sum()
     }
 
+    /// Whether joint `j` hangs, at any depth, from joint `above`.
+    pub fn is_below(&self, j: usize, above: usize) -> bool {
+        std::iter::successors(self.joints.get(j).and_then(|x| x.parent), |&p| self.joints.get(p).and_then(|x| x.parent))
+            .any(|a| a == above)
+    }
+
     pub fn children(&self, joint: usize) -> impl Iterator<Item = usize> + '_ {
         self.joints.iter().enumerate().filter(move |(_, j)| j.parent == Some(joint)).map(|(i, _)| i)
     }
