@@ -248,6 +248,27 @@ fn a_hidden_space_transition_skates_less_than_the_naive_one_and_repeats() {
     assert!(v("hidden", "foot_skate_cm") < v("naive", "foot_skate_cm"), "{j}");
     assert!(v("hidden", "distance_from_manifold_cm") < v("naive", "distance_from_manifold_cm"), "{j}");
     assert_eq!(run(1).1, bytes, "the same command, other bytes");
+    // Nothing the features place hangs from the head, so its turn is carried: A's up to where B
+    // comes in, and once B is all in, B's own since it came in (IK alone held A's last one there).
+    let result = manifold_motion::bvh::read(&dir.join("blend0.bvh")).unwrap();
+    let [from_a, from_b] =
+        [&a, &b].map(|p| manifold_motion::resample::resample(&manifold_motion::bvh::read(p).unwrap(), 60.0));
+    let head = result.skeleton.find("Head").unwrap();
+    let turned = |m: &manifold_motion::Motion, from: usize, to: usize| {
+        m.local_rotations(from)[head].angle_between(m.local_rotations(to)[head]).to_degrees()
+    };
+    // The result's last frame is extrapolated (the features look one frame ahead).
+    let end = (result.frames() - 1).min(200 + from_b.frames());
+    let (early, late, most) = (
+        (1..200).map(|f| (turned(&result, 0, f) - turned(&from_a, 0, f)).abs()).fold(0.0, f32::max),
+        (230..end).map(|f| (turned(&result, 200, f) - turned(&from_b, 0, f - 200)).abs()).fold(0.0, f32::max),
+        (230..end).map(|f| turned(&from_b, 0, f - 200)).fold(0.0, f32::max),
+    );
+    assert!(most > 3.0, "B's head turns at most {most}°: the test holds nothing");
+    assert!(
+        early < 0.1 && late < 0.5,
+        "the head turns up to {early}° otherwise than A's before B, {late}° than B's after"
+    );
     let bad = manifold(&["blend", s(&a), s(&b), "--model", s(model), "--out", s(&dir.join("x.bvh"))]);
     assert!(!bad.status.success() && text(&bad.stderr).contains("--transition-at"), "{}", text(&bad.stderr));
 }

@@ -11,13 +11,15 @@ use manifold_model::manifold::Manifold;
 use manifold_motion::canonical::JOINTS;
 use manifold_motion::clip::{self, MODEL_FPS, Target};
 use manifold_motion::features::{self, Placement};
+use manifold_motion::resample::resample;
 use manifold_motion::retarget::SkeletonChoice;
 use manifold_motion::{bvh, metrics};
 
 #[derive(clap::Args)]
 pub struct Args {
     /// The first clip (the result is on its skeleton; what the features leave open, such as its
-    /// fingers, follows it until B comes in).
+    /// fingers, follows it until B comes in; the head, toes and index fingers then turn as A's and
+    /// B's do, by B's weight).
     a: PathBuf,
     /// The second clip.
     b: PathBuf,
@@ -75,10 +77,20 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let naive = blend::naive(&a.data, &b.data, &plan);
 
     // What no canonical joint settles (fingers, a prop, the head's turn) follows A for as long as
-    // the result is A's alone, and holds from where B comes in.
+    // the result is A's alone, and holds from where B comes in. The joints at the body's ends (the
+    // head, the toes, an index finger) turn on as A's do, and then as B's, by B's weight.
     let target = Target::following_for(&clip_a.source, &clip_a.binding, MODEL_FPS, plan.a_alone());
+    let (source_a, source_b) = (resample(&clip_a.source, MODEL_FPS), resample(&clip_b.source, MODEL_FPS));
+    let last = plan.frames().saturating_sub(1);
     let write = |data: &[f32], path: &PathBuf| -> anyhow::Result<()> {
-        let motion = clip::to_motion(data, a.frame_time, a.placement, &target)?;
+        let mut motion = clip::to_motion(data, a.frame_time, a.placement, &target)?;
+        // A's from its last frame followed, B's from its first frame in the result.
+        let (from, binding) = (plan.a_alone().saturating_sub(1), &target.binding);
+        let a_frame = |f: usize| plan.sources(f.min(last)).0;
+        let b_frame = |f: usize| plan.sources(f.min(last)).1;
+        let b_weight = |f: usize| plan.weights[f.min(last)];
+        clip::carry_open_turns_by(&mut motion, binding, &source_a, &clip_a.binding, from, a_frame, |_| 1.0);
+        clip::carry_open_turns_by(&mut motion, binding, &source_b, &clip_b.binding, plan.offset, b_frame, b_weight);
         bvh::write(&motion, path).with_context(|| format!("writing {}", path.display()))
     };
     write(&result, &args.out)?;

@@ -68,7 +68,7 @@ impl Plan {
     }
 
     /// The frames of A and B that output frame `t` takes (each clamped into its clip).
-    fn sources(&self, t: usize) -> (usize, usize) {
+    pub fn sources(&self, t: usize) -> (usize, usize) {
         (t.min(self.frames_a - 1), t.saturating_sub(self.offset).min(self.frames_b - 1))
     }
 

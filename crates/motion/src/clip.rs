@@ -174,25 +174,44 @@ const OPEN: [usize; 5] =
 /// (the result is placed where the source stood and faced). Past the source's last frame its last
 /// holds.
 pub fn carry_open_turns(result: &mut Motion, binding: &Binding, source: &Motion, source_binding: &Binding) {
+    carry_open_turns_by(result, binding, source, source_binding, 0, |f| f, |_| 1.0);
+}
+
+/// [`carry_open_turns`] from result frame `from` on, each frame `f` after it taking the turn of the
+/// source's frame `frame(f)` since `frame(from)` (clamped into the source), by `weight(f)` of the
+/// way from the turn it has: for a result that is the source only from some frame, or in part
+/// (`blend`'s B).
+pub fn carry_open_turns_by(
+    result: &mut Motion,
+    binding: &Binding,
+    source: &Motion,
+    source_binding: &Binding,
+    from: usize,
+    frame: impl Fn(usize) -> usize,
+    weight: impl Fn(usize) -> f32,
+) {
     let (frames, joints) = (result.frames(), result.skeleton.len());
-    if frames == 0 || source.frames() == 0 {
+    if from >= frames || source.frames() == 0 {
         return;
     }
+    let at = |f: usize| frame(f).min(source.frames() - 1);
     let placed = |j: usize| binding.indices.contains(&Some(j)) || binding.end_sites.contains(&Some(j));
     let below = |j: usize| (0..joints).any(|d| d != j && placed(d) && result.skeleton.is_below(d, j));
     let (result_up, source_up) = (binding.map.up.to_y_up(), source_binding.map.up.to_y_up());
-    let (result_first, source_first) = (result.pose(0), source.pose(0));
+    let (result_then, source_then) = (result.pose(from), source.pose(at(from)));
     for c in OPEN {
         let (Some(t), Some(s)) = (binding.indices[c], source_binding.indices[c]) else { continue };
         if result.skeleton.joints[t].rotation_order().count() != 3 || below(t) {
             continue;
         }
-        // From the source joint's frame to the result's, as they stand in the first frame.
-        let across = (source_up * source_first.rotations[s]).inverse() * (result_up * result_first.rotations[t]);
-        let (from, start) = (source.local_rotations(0)[s], result.local_rotations(0)[t]);
-        for f in 1..frames {
-            let turn = from.inverse() * source.local_rotations(f.min(source.frames() - 1))[s];
-            result.rotations[f * joints + t] = (start * across.inverse() * turn * across).normalize();
+        // From the source joint's frame to the result's, as they stand at `from`.
+        let across = (source_up * source_then.rotations[s]).inverse() * (result_up * result_then.rotations[t]);
+        let (then, start) = (source.local_rotations(at(from))[s], result.local_rotations(from)[t]);
+        for f in from + 1..frames {
+            let turn = then.inverse() * source.local_rotations(at(f))[s];
+            let carried = (start * across.inverse() * turn * across).normalize();
+            let i = f * joints + t;
+            result.rotations[i] = result.rotations[i].slerp(carried, weight(f).clamp(0.0, 1.0)).normalize();
         }
     }
 }
