@@ -9,7 +9,7 @@ use glam::{Quat, Vec3};
 use manifold_motion::automap::{self, Basis, Name, Side};
 use manifold_motion::canonical::{JOINTS, NAMES, joint};
 use manifold_motion::clip::{self, Clip, Target};
-use manifold_motion::features::Quirks;
+use manifold_motion::features::{Features, Quirks};
 use manifold_motion::retarget::{Binding, SkeletonChoice, Source, Up};
 use manifold_motion::skeleton::Channel;
 use manifold_motion::{Joint, Motion, bvh};
@@ -949,6 +949,32 @@ fn round_trip_of(clip: &Clip) -> f64 {
     round_trip(&clip.binding, &input, &back, f.frames().min(input.frames())) * clip.binding.map.unit_cm
 }
 
+/// How far, in centimetres on average over the frames, `clip`'s features put canonical joint `j`
+/// from where `original`'s put it: a derived joint against the real one it stands for.
+fn offset_cm(original: &Features, clip: &Clip, features: &Features, j: usize) -> f32 {
+    let (a, b) = (clip::world_positions(original), clip::world_positions(features));
+    let frames = original.frames().min(features.frames());
+    let sum: f32 = (0..frames).map(|f| (a[f * JOINTS + j] - b[f * JOINTS + j]).length()).sum();
+    sum / frames.max(1) as f32 * clip.binding.cm_per_unit() as f32
+}
+
+/// The mean angle, in degrees over the frames and `joints` (by name), between the capture's
+/// rotations and those of `features` put back onto `clip`'s rig from its first frame through
+/// `binding`.
+fn put_back_turn(clip: &Clip, features: &Features, binding: &Binding, joints: &[&str]) -> f32 {
+    let input = manifold_motion::resample::resample(&clip.source, 60.0);
+    let joints: Vec<usize> = joints.iter().map(|name| input.skeleton.find(name).unwrap()).collect();
+    let back =
+        clip::to_motion(&features.data, features.frame_time, features.placement, &Target::of(&clip.source, binding))
+            .unwrap();
+    let frames = back.frames().min(input.frames());
+    let sum: f32 = (0..frames)
+        .flat_map(|k| joints.iter().map(move |&j| (k, j)))
+        .map(|(k, j)| input.pose(k).rotations[j].angle_between(back.pose(k).rotations[j]))
+        .sum();
+    (sum / (frames * joints.len()).max(1) as f32).to_degrees()
+}
+
 /// A fresh folder of its own for each call: tests run in parallel, and several build the same
 /// synthetic rig (a shared folder, emptied by each, lost one test's files to another's).
 fn scratch(name: &str) -> PathBuf {
@@ -1249,12 +1275,8 @@ fn a_rig_whose_feet_and_neck_end_bare_gets_toes_that_turn_with_its_feet_and_a_he
 
     // Where the derived joints fall against the real ones, and what the features keep.
     let (want, got) = (original.features(Quirks::Corrected), clip.features(Quirks::Corrected));
-    let (a, b) = (clip::world_positions(&want), clip::world_positions(&got));
-    let cm = clip.binding.cm_per_unit() as f32;
+    let off = |j: usize| offset_cm(&want, &clip, &got, j);
     let frames = want.frames();
-    let off = |j: usize| {
-        (0..frames).map(|f| (a[f * JOINTS + j] - b[f * JOINTS + j]).length()).sum::<f32>() / frames as f32 * cm
-    };
     let (toes, head) = ((off(joint::LEFT_TOE) + off(joint::RIGHT_TOE)) * 0.5, off(joint::NECK + 1));
     let contacts = manifold_motion::layout::CONTACTS;
     let channels = manifold_motion::layout::CHANNELS;
@@ -1278,22 +1300,12 @@ fn a_rig_whose_feet_and_neck_end_bare_gets_toes_that_turn_with_its_feet_and_a_he
     // derived toe sits in the foot's frame, so IK turns each foot to reach it as the capture's foot
     // turns; with the toe left flat (as before) nothing below the foot is placed, and each foot
     // keeps its first frame's turn against the shin.
-    let input = manifold_motion::resample::resample(&clip.source, 60.0);
     let mut flat = clip.binding.clone();
     for toe in [joint::LEFT_TOE, joint::RIGHT_TOE] {
         assert!(flat.derived_sites[toe].is_some(), "the {} is not placed in the foot's frame", NAMES[toe]);
         (flat.derived_sites[toe], flat.end_sites[toe]) = (None, None);
     }
-    let feet = ["Foot_L", "Foot_R"].map(|name| input.skeleton.find(name).unwrap());
-    let turn = |binding: &Binding| {
-        let back =
-            clip::to_motion(&got.data, got.frame_time, got.placement, &Target::of(&clip.source, binding)).unwrap();
-        let frames = back.frames().min(input.frames());
-        let sum: f32 = (0..frames)
-            .flat_map(|k| feet.map(|j| input.pose(k).rotations[j].angle_between(back.pose(k).rotations[j])))
-            .sum();
-        (sum / (2 * frames) as f32).to_degrees()
-    };
+    let turn = |binding: &Binding| put_back_turn(&clip, &got, binding, &["Foot_L", "Foot_R"]);
     let (turned, held) = (turn(&clip.binding), turn(&flat));
     eprintln!("the feet put back from the capture's features: {turned:.1}° off the capture's (held flat: {held:.1}°)");
     assert!(turned < 0.5 * held, "the feet are {turned}° off the capture's, held {held}°");
@@ -1327,13 +1339,7 @@ fn a_rig_whose_spine_ends_at_the_arms_gets_a_neck_and_head_that_turn_with_its_ch
 
     // Where the derived neck and head fall against the real ones, and the round trip.
     let (want, got) = (original.features(Quirks::Corrected), clip.features(Quirks::Corrected));
-    let (a, b) = (clip::world_positions(&want), clip::world_positions(&got));
-    let cm = clip.binding.cm_per_unit() as f32;
-    let frames = want.frames();
-    let off = |j: usize| {
-        (0..frames).map(|f| (a[f * JOINTS + j] - b[f * JOINTS + j]).length()).sum::<f32>() / frames as f32 * cm
-    };
-    let (neck, top) = (off(joint::NECK), off(head));
+    let (neck, top) = (offset_cm(&want, &clip, &got, joint::NECK), offset_cm(&want, &clip, &got, head));
     let error = round_trip_of(&clip);
     eprintln!(
         "derived against the real joints: neck {neck:.1} cm, head {top:.1} cm off on average; round trip {error:.4} cm"
@@ -1344,19 +1350,10 @@ fn a_rig_whose_spine_ends_at_the_arms_gets_a_neck_and_head_that_turn_with_its_ch
 
     // The way back from the first frame: IK turns the chest to reach the head as the capture's
     // chest turns. Without the head nothing above the shoulders is placed.
-    let input = manifold_motion::resample::resample(&clip.source, 60.0);
     let mut bare = clip.binding.clone();
     (bare.derived_sites[head], bare.end_sites[head]) = (None, None);
-    let chest = input.skeleton.find("Chest").unwrap();
-    let turn = |binding: &Binding| {
-        let back =
-            clip::to_motion(&got.data, got.frame_time, got.placement, &Target::of(&clip.source, binding)).unwrap();
-        let frames = back.frames().min(input.frames());
-        let sum: f32 =
-            (0..frames).map(|k| input.pose(k).rotations[chest].angle_between(back.pose(k).rotations[chest])).sum();
-        (sum / frames as f32).to_degrees()
-    };
-    let (placed, unplaced) = (turn(&clip.binding), turn(&bare));
+    let (placed, unplaced) =
+        (put_back_turn(&clip, &got, &clip.binding, &["Chest"]), put_back_turn(&clip, &got, &bare, &["Chest"]));
     eprintln!(
         "the chest put back from the capture's features: {placed:.1}° off the capture's (no head placed: {unplaced:.1}°)"
     );
