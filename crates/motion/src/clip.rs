@@ -166,7 +166,7 @@ const OPEN: [usize; 5] =
 
 /// Gives `result` (on the skeleton `binding` binds) the turns that its IK left open, from the motion
 /// it was made from: `source` (bound by `source_binding`, at the result's rate, frame for frame). A
-/// joint that plays one of the body's ends ([`OPEN`]) in both, with nothing the map places below
+/// joint that plays one of the body's ends (`OPEN`) in both, with nothing the map places below
 /// it in the result, turns against its parent as the source's does against its own, from the first
 /// frame on: `retarget --onto FILE` so keeps the capture's nods and toe bends, where IK held the
 /// result's first-frame turn throughout. The two rigs' joints need not share axes: the turn is

@@ -10,7 +10,7 @@
 //! previous frame instead of jittering; elsewhere such a joint turns from the start's pose each
 //! frame (`Solver::frame` says why). An upper arm or a thigh then turns about its bone to lay the
 //! elbow's or knee's hinge, an axis fixed in its frame, across the plane its targets bend the limb
-//! in ([`hinge_twist`]), so that its twist follows the hinge rather than drifting. Joints above the
+//! in (`hinge_twist`), so that its twist follows the hinge rather than drifting. Joints above the
 //! hips and joints without rotation channels keep their rest rotation; every other joint starts from
 //! the target file's first frame ([`Start`]), and keeps it where the targets leave it open. A
 //! canonical joint played by an

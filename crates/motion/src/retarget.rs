@@ -28,7 +28,7 @@ pub enum Source {
     /// head sits on the chest, on the line between the two at the canonical skeleton's ratio; the
     /// head of a rig that ends at the neck, along chest→neck by the canonical bone; the head and the
     /// neck of a rig whose spine ends at the chest, on along the spine and turning with the chest
-    /// ([`Binding::set_a_bare_head_on_the_chest`]); the toe of a foot
+    /// (`Binding::set_a_bare_head_on_the_chest`); the toe of a foot
     /// that ends the leg, the canonical foot turned to face where the hips face, and placed in the
     /// foot's frame so that it turns with the foot where the foot joint rotates.
     Extend,
