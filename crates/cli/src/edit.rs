@@ -26,7 +26,7 @@ pub struct Args {
     /// The edited clip, on the input's own skeleton.
     #[arg(long)]
     out: PathBuf,
-    /// Pins: a TOML file of [[pin]] tables (see the README).
+    /// Pins: a TOML file of `[[pin]]` tables (see the README).
     #[arg(long)]
     constraints: Option<PathBuf>,
     #[arg(long, default_value_t = 250)]
