@@ -18,7 +18,7 @@ use manifold_motion::{bvh, metrics};
 #[derive(clap::Args)]
 pub struct Args {
     /// The first clip (the result is on its skeleton; what the features leave open, such as its
-    /// fingers, follows it until B comes in; the head, toes and index fingers then turn as A's and
+    /// fingers, follows it until B comes in; the head, toes and bare hands then turn as A's and
     /// B's do, by B's weight).
     a: PathBuf,
     /// The second clip.
@@ -77,8 +77,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let naive = blend::naive(&a.data, &b.data, &plan);
 
     // What no canonical joint settles (fingers, a prop, the head's turn) follows A for as long as
-    // the result is A's alone, and holds from where B comes in. The joints at the body's ends (the
-    // head, the toes, an index finger) turn on as A's do, and then as B's, by B's weight.
+    // the result is A's alone, and holds from where B comes in. The joints below which nothing is
+    // placed (the head, the toes, a bare hand) turn on as A's do, and then as B's, by B's weight.
     let target = Target::following_for(&clip_a.source, &clip_a.binding, MODEL_FPS, plan.a_alone());
     let (source_a, source_b) = (resample(&clip_a.source, MODEL_FPS), resample(&clip_b.source, MODEL_FPS));
     let last = plan.frames().saturating_sub(1);

@@ -70,7 +70,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // The placement puts the result where the input stood and faced.
     let mut motion = clip::to_motion(&features.data, features.frame_time, features.placement, &target)?;
     if args.onto != "source" {
-        // What IK leaves open (the head's turn, the toes', a finger's) the input's own frames say.
+        // What IK leaves open (the head's turn, the toes', a bare hand's) the input's own frames say.
         clip::carry_open_turns(&mut motion, &target.binding, &resample(&clip.source, args.fps), &clip.binding);
     }
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;

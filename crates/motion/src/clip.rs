@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 
 use crate::bvh;
-use crate::canonical::{JOINTS, joint};
+use crate::canonical::JOINTS;
 use crate::error::{BvhWarning, Error, Result};
 use crate::features::{self, Features, Placement, Quirks};
 use crate::ik::{self, Sweeps};
@@ -158,18 +158,13 @@ impl Target {
     }
 }
 
-/// The canonical joints at the ends of the body, which no target turns: the toes, the head and the
-/// index fingers. The features place them, but nothing below them, so the turn of a joint that
-/// plays one is left open.
-const OPEN: [usize; 5] =
-    [joint::LEFT_TOE, joint::RIGHT_TOE, joint::NECK + 1, joint::LEFT_HAND_INDEX, joint::RIGHT_HAND_INDEX];
-
 /// Gives `result` (on the skeleton `binding` binds) the turns that its IK left open, from the motion
 /// it was made from: `source` (bound by `source_binding`, at the result's rate, frame for frame). A
-/// joint that plays one of the body's ends (`OPEN`) in both, with nothing the map places below
-/// it in the result, turns against its parent as the source's does against its own, from the first
-/// frame on: `retarget --onto FILE` so keeps the capture's nods and toe bends, where IK held the
-/// result's first-frame turn throughout. The two rigs' joints need not share axes: the turn is
+/// joint that plays a canonical joint in both, and below which (its End Site included) the map
+/// places nothing in the result, turns against its parent as the source's does against its own,
+/// from the first frame on: the head, the toes, a hand whose index is derived. `retarget --onto
+/// FILE` so keeps the capture's nods, toe bends and wrist turns, where IK held the result's
+/// first-frame turn throughout. The two rigs' joints need not share axes: the turn is
 /// carried through the way the two stand in the first frame, in the one world their frames share
 /// (the result is placed where the source stood and faced). Past the source's last frame its last
 /// holds.
@@ -196,10 +191,12 @@ pub fn carry_open_turns_by(
     }
     let at = |f: usize| frame(f).min(source.frames() - 1);
     let placed = |j: usize| binding.indices.contains(&Some(j)) || binding.end_sites.contains(&Some(j));
-    let below = |j: usize| (0..joints).any(|d| d != j && placed(d) && result.skeleton.is_below(d, j));
+    let below = |j: usize| {
+        binding.end_sites.contains(&Some(j)) || (0..joints).any(|d| placed(d) && result.skeleton.is_below(d, j))
+    };
     let (result_up, source_up) = (binding.map.up.to_y_up(), source_binding.map.up.to_y_up());
     let (result_then, source_then) = (result.pose(from), source.pose(at(from)));
-    for c in OPEN {
+    for c in 1..JOINTS {
         let (Some(t), Some(s)) = (binding.indices[c], source_binding.indices[c]) else { continue };
         if result.skeleton.joints[t].rotation_order().count() != 3 || below(t) {
             continue;
