@@ -103,10 +103,15 @@ impl Skeleton {
         self.joints.iter().map(|j| j.channels.len()).sum()
     }
 
+    /// Joint `j`'s parent, its parent's parent, and so on to the root.
+    pub fn ancestors(&self, j: usize) -> impl Iterator<Item = usize> + '_ {
+        let parent = |i: usize| self.joints.get(i).and_then(|joint| joint.parent);
+        std::iter::successors(parent(j), move |&p| parent(p))
+    }
+
     /// Whether joint `j` hangs, at any depth, from joint `above`.
     pub fn is_below(&self, j: usize, above: usize) -> bool {
-        std::iter::successors(self.joints.get(j).and_then(|x| x.parent), |&p| self.joints.get(p).and_then(|x| x.parent))
-            .any(|a| a == above)
+        self.ancestors(j).any(|a| a == above)
     }
 
     pub fn children(&self, joint: usize) -> impl Iterator<Item = usize> + '_ {

@@ -76,11 +76,11 @@ impl Rig<'_> {
     }
 
     pub(super) fn ancestors(&self, j: usize) -> impl Iterator<Item = usize> + '_ {
-        std::iter::successors(self.skeleton.joints[j].parent, |&p| self.skeleton.joints[p].parent)
+        self.skeleton.ancestors(j)
     }
 
     pub(super) fn is_below(&self, j: usize, above: usize) -> bool {
-        self.ancestors(j).any(|a| a == above)
+        self.skeleton.is_below(j, above)
     }
 
     pub(super) fn helper(&self, j: usize) -> bool {
