@@ -489,9 +489,7 @@ impl Binding {
             }
         }
     }
-}
 
-impl Binding {
     /// Places the head of a map that derives both the neck and the head (a rig whose spine ends
     /// where the arms leave it) in the chest's frame, so that the head leans and turns with the
     /// chest on the way in, and IK turns the chest to reach it on the way out. The place is on along
