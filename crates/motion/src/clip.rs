@@ -190,15 +190,21 @@ pub fn carry_open_turns_by(
         return;
     }
     let at = |f: usize| frame(f).min(source.frames() - 1);
-    let placed = |j: usize| binding.indices.contains(&Some(j)) || binding.end_sites.contains(&Some(j));
-    let below = |j: usize| {
-        binding.end_sites.contains(&Some(j)) || (0..joints).any(|d| placed(d) && result.skeleton.is_below(d, j))
-    };
+    // Whether the map places anything below each joint, its own End Site included.
+    let mut below = vec![false; joints];
+    for &j in binding.end_sites.iter().flatten().filter(|&&j| j < joints) {
+        below[j] = true;
+    }
+    for &j in binding.indices.iter().chain(&binding.end_sites).flatten().filter(|&&j| j < joints) {
+        for a in result.skeleton.ancestors(j) {
+            below[a] = true;
+        }
+    }
     let (result_up, source_up) = (binding.map.up.to_y_up(), source_binding.map.up.to_y_up());
     let (result_then, source_then) = (result.pose(from), source.pose(at(from)));
     for c in 1..JOINTS {
         let (Some(t), Some(s)) = (binding.indices[c], source_binding.indices[c]) else { continue };
-        if result.skeleton.joints[t].rotation_order().count() != 3 || below(t) {
+        if result.skeleton.joints[t].rotation_order().count() != 3 || below[t] {
             continue;
         }
         // From the source joint's frame to the result's, as they stand at `from`.
