@@ -899,8 +899,32 @@ fn rigs(source: &Motion) -> Vec<(&'static str, Rebuild)> {
     .between("spine.006", "spine.005")
     .leaf("foot.L", "heel.02.L")
     .leaf("foot.R", "heel.02.R");
+    // Kinect v2's joint types, as its BVH exporters name the bones: no clavicle, so `ShoulderLeft`
+    // is the upper arm, `HipLeft` the thigh and `FootLeft` the toe past `AnkleLeft`; `HandLeft` an
+    // end joint past the wrist.
+    let kinect = rename(
+        base(),
+        sided(
+            ["Hip{s}", "Knee{s}", "Ankle{s}", "Foot{s}", "Clavicle{s}", "Shoulder{s}", "Elbow{s}", "Wrist{s}"],
+            "Left",
+            "Right",
+        ),
+        &[
+            ("joint_Root", "Kinect"),
+            ("Hips", "SpineBase"),
+            ("Spine", "SpineMid"),
+            ("Chest", "SpineShoulder"),
+            ("Neck", "Neck"),
+            ("Head", "Head"),
+        ],
+    )
+    .merged("ClavicleLeft")
+    .merged("ClavicleRight")
+    .end_joint("WristLeft", "HandLeft")
+    .end_joint("WristRight", "HandRight");
     vec![
         ("rigify", rigify),
+        ("kinect", kinect),
         ("rigify-metarig", metarig),
         ("genesis8", genesis),
         ("second-life", second_life),
