@@ -1738,7 +1738,8 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         // A thigh and a shin each place one joint too, and turned from the frame before their
         // twist drifted (10.6–11.3° and 7.9–9.5° on average), against 5.4–6.9° and 6.0–7.0° from
         // the first frame; 2.6° and 3.3° with each thigh twisted to bend the knee in its targets'
-        // plane.
+        // plane, and 1.9° and 2.7° with the knee of a leg straight in the first frame taken to
+        // bend backwards.
         for c in [joint::LEFT_UP_LEG, joint::LEFT_LEG, joint::RIGHT_UP_LEG, joint::RIGHT_LEG] {
             legs.push(off(clip.binding.indices[c].unwrap()));
         }
@@ -1778,10 +1779,34 @@ fn another_labs_captures_map_themselves_and_round_trip() {
     assert!(worst < 0.5, "round trip {worst} cm");
     assert_eq!(feet.len(), 76, "38 clips on the DAZ rig have their toes at the feet's End Sites");
     assert!(turn < 5.0, "the feet are put back {turn}° off the capture's");
-    assert!(leg < 4.5, "the thighs and shins are put back {leg}° off the capture's");
+    assert!(leg < 2.6, "the thighs and shins are put back {leg}° off the capture's");
     assert!(arm < 12.0, "the upper arms and forearms are put back {arm}° off the capture's");
     assert!(head < 6.0, "the heads, their turn carried, are put back {head}° off the capture's");
     assert!(jump < 120.0, "a shin or foot flips: {jump}° more in one frame than the capture's");
+}
+
+#[test]
+fn arms_straight_in_the_first_frame_bend_their_elbows_forward() {
+    // Both arms hang straight in this wave's first frame, then go up and bend. Straight, they say
+    // nothing of the elbow's hinge, and the hinge was taken where each first bent, from the twist
+    // the arm had drifted to by then: put back from the first frame, the upper arms were 74.8° off
+    // the capture's (76° and 67° whenever bent). A body standing at rest bends its elbows forward;
+    // taking that as the hinge of an arm straight in the first frame, 14.2°.
+    let test = "automap::arms_straight_in_the_first_frame_bend_their_elbows_forward";
+    let Some(path) = shared::shared_file(test, "data/bandai-namco-2/dataset-2_wave-both-hands_youthful_009.bvh") else {
+        return;
+    };
+    let clip = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+    let f = clip.features(Quirks::Corrected);
+    let first = clip.source.pose(0);
+    for (upper, fore, hand) in [("UpperArm_L", "LowerArm_L", "Hand_L"), ("UpperArm_R", "LowerArm_R", "Hand_R")] {
+        let at = |name: &str| first.positions[clip.source.skeleton.find(name).unwrap()];
+        let bend = (at(fore) - at(upper)).angle_between(at(hand) - at(fore)).to_degrees();
+        assert!(bend < 5.0, "{upper}: bent {bend}° in the first frame; the test wants it straight");
+    }
+    let turn = put_back_turn(&clip, &f, &clip.binding, &["UpperArm_L", "UpperArm_R"]);
+    eprintln!("{}: the upper arms put back {turn:.1}° off the capture's", path.display());
+    assert!(turn < 25.0, "the upper arms are put back {turn}° off the capture's");
 }
 
 #[test]

@@ -10,7 +10,8 @@
 //! previous frame instead of jittering; elsewhere such a joint turns from the start's pose each
 //! frame (`Solver::frame` says why). An upper arm or a thigh then turns about its bone to lay the
 //! elbow's or knee's hinge, an axis fixed in its frame, across the plane its targets bend the limb
-//! in (`hinge_twist`), so that its twist follows the hinge rather than drifting. Joints above the
+//! in (`hinge_twist`), so that its twist follows the hinge rather than drifting; a limb straight in
+//! the first frame takes the hinge a body at rest bends it about (`Solver::rest_hinges`). Joints above the
 //! hips and joints without rotation channels keep their rest rotation; every other joint starts from
 //! the target file's first frame ([`Start`]), and keeps it where the targets leave it open. A
 //! canonical joint played by an
@@ -133,6 +134,9 @@ pub fn solve(
             anchor.copy_from_slice(&rotations);
             axes.fill(None);
         }
+        if f == 0 && keyed <= 1 {
+            solver.rest_hinges(&translations, &rotations, (down * Vec3::Y).as_dvec3(), &mut axes);
+        }
         let count = if f == 0 { sweeps.first } else { sweeps.later };
         solver.frame(&targets, &anchor, &mut axes, &mut translations, &mut rotations, count);
         motion.translations[f * joints..(f + 1) * joints].copy_from_slice(&translations);
@@ -166,6 +170,15 @@ fn root_of(skeleton: &Skeleton, mut j: usize) -> usize {
     j
 }
 
+/// An upper arm's or a thigh's hinge: the elbow and wrist (knee and ankle) whose plane sets its
+/// twist, and which way the limb bends from the body at rest: an elbow forward, a knee back.
+#[derive(Clone, Copy, Debug)]
+struct Hinge {
+    elbow: usize,
+    wrist: usize,
+    forward: bool,
+}
+
 /// Per joint of the skeleton, where the map wants it and where it wants the joint's End Site.
 struct Targets {
     joints: Vec<Option<Vec3>>,
@@ -194,9 +207,10 @@ struct Solver<'a> {
     sites: Vec<Option<Vec3>>,
     /// Per joint, whether it turns from the anchor pose each frame ([`Solver::frame`]).
     anchored: Vec<bool>,
-    /// Per upper arm and thigh, the elbow and wrist (knee and ankle) whose plane sets its twist
-    /// ([`hinge_twist`]).
-    hinges: Vec<Option<(usize, usize)>>,
+    /// Per upper arm and thigh, its hinge ([`hinge_twist`]).
+    hinges: Vec<Option<Hinge>>,
+    /// Per canonical joint, the joint that plays it, as the binding has them.
+    indices: [Option<usize>; JOINTS],
 }
 
 impl<'a> Solver<'a> {
@@ -254,10 +268,13 @@ impl<'a> Solver<'a> {
                 continue;
             };
             if matches!(descendants[j][..], [Point::Joint(d)] if d == elbow) {
-                hinges[j] = Some((elbow, wrist));
+                let forward = upper == joint::LEFT_ARM || upper == joint::RIGHT_ARM;
+                hinges[j] = Some(Hinge { elbow, wrist, forward });
             }
         }
-        let mut solver = Solver { skeleton, placed, hips, descendants, free: Vec::new(), sites, anchored, hinges };
+        let indices = binding.indices;
+        let mut solver =
+            Solver { skeleton, placed, hips, descendants, free: Vec::new(), sites, anchored, hinges, indices };
         solver.free = (0..skeleton.len())
             .filter(|&i| {
                 !solver.descendants[i].is_empty()
@@ -285,6 +302,38 @@ impl<'a> Solver<'a> {
             }
             if j != self.placed && joint.has_position() {
                 translations[j] = from_translations[j];
+            }
+        }
+    }
+
+    /// The hinge's axis of each upper arm and thigh that stands straight in the pose of
+    /// `translations` and `rotations` (the start's first frame), where its plane says nothing: the
+    /// axis a body at rest bends it about, across the bone, the elbow toward the front and the knee
+    /// toward the back (toward `up`, and down, for a bone along the front). The front is across the
+    /// hips and the shoulders, as the features take it. A limb that stands bent keeps its own
+    /// ([`Solver::frame`]). Taken instead where the arm first bent, from the twist it had drifted
+    /// to by then, the hinge put a wave's upper arms, straight over the head from its second frame,
+    /// back 74.8° off the capture's (14.2° so); the knees of cmu-daz's T-poses, 3.0° with their
+    /// shins (2.3°).
+    fn rest_hinges(&self, translations: &[Vec3], rotations: &[Quat], up: DVec3, axes: &mut [Option<DVec3>]) {
+        let mut pose = Pose::default();
+        forward_kinematics(self.skeleton, translations, rotations, &mut pose);
+        let at = |c: usize| self.indices[c].map(|i| pose.positions[i].as_dvec3());
+        let across = |l: usize, r: usize| at(l).zip(at(r)).map_or(DVec3::ZERO, |(l, r)| l - r);
+        let across = across(joint::LEFT_UP_LEG, joint::RIGHT_UP_LEG) + across(joint::LEFT_ARM, joint::RIGHT_ARM);
+        let Some(front) = across.cross(up).try_normalize() else { return };
+        for (j, hinge) in self.hinges.iter().enumerate() {
+            let Some(Hinge { elbow, wrist, forward }) = *hinge else { continue };
+            let origin = pose.positions[j].as_dvec3();
+            let bone = pose.positions[elbow].as_dvec3() - origin;
+            let fore = (pose.positions[wrist] - pose.positions[elbow]).as_dvec3();
+            if bend_sine(bone, fore) >= LOCK_SINE {
+                continue;
+            }
+            let sign = if forward { 1.0 } else { -1.0 };
+            let toward = if bone.cross(front).length() > 0.5 * bone.length() { front } else { up };
+            if let Some(axis) = bone.cross(toward * sign).try_normalize() {
+                axes[j] = Some(pose.rotations[j].as_dquat().inverse() * axis);
             }
         }
     }
@@ -353,7 +402,7 @@ impl<'a> Solver<'a> {
                     (false, _) => best_rotation(pairs) * now,
                 };
                 let global = match self.hinges[j] {
-                    Some((elbow, wrist)) => {
+                    Some(Hinge { elbow, wrist, .. }) => {
                         // The hinge's axis, from the pose as it stands where it is bent: the start's,
                         // or else the first frame's solved so.
                         let bone = pose.positions[elbow].as_dvec3() - origin;
@@ -408,7 +457,8 @@ const LOCK_SINE: f64 = 0.17;
 /// the arm in: with the hinge's axis at `hinge` as the arm stands (the bone already swung onto the
 /// elbow's target), and the targets of the elbow and the wrist, `to_elbow` and `to_wrist`, from the
 /// shoulder; the same for a thigh, its knee and ankle. The axis is fixed in the upper arm's frame,
-/// as a hinge's is: taken where the limb first stands bent, the start's pose where that is bent.
+/// as a hinge's is: the start's pose's where that stands bent, a body at rest's where it stands
+/// straight ([`Solver::rest_hinges`]), else taken where the limb first stands bent.
 ///
 /// One point says nothing of the bone's twist: the upper arm's, carried from the frame before,
 /// drifted (32° off the capture's on cmu-daz put back from the first frame; 9.6° with this turn),
