@@ -1706,8 +1706,8 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         .collect();
     files.sort();
     assert_eq!(files.len(), 40, "{}", dir.display());
-    let (mut worst, mut feet, mut legs, mut arms, mut heads, mut jump) =
-        (0.0f64, Vec::new(), Vec::new(), Vec::new(), Vec::new(), 0.0f32);
+    let (mut worst, mut feet, mut legs, mut arms, mut heads, mut hands, mut jump) =
+        (0.0f64, Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), 0.0f32);
     for path in &files {
         let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{e}"));
         let found = clip.binding.found.as_ref().unwrap_or_else(|| panic!("{}: a built-in map?", path.display()));
@@ -1749,14 +1749,21 @@ fn another_labs_captures_map_themselves_and_round_trip() {
             arms.push(off(clip.binding.indices[c].unwrap()));
         }
         // The DAZ head has nothing placed below it, so IK leaves its turn open and it held the first
-        // frame's: 27.9° off the capture's. `retarget --onto FILE` carries the input's turn there.
+        // frame's: 27.9° off the capture's. `retarget --onto FILE` carries the input's turn there
+        // (3.0°), and the neck's twist about the bone to the head (0.0°). A forearm's twist is
+        // open too, and the hand's turn with it: 7.5° and 11.5°; 7.1° and 7.0° carried.
         let mut carried = back.clone();
         clip::carry_open_turns(&mut carried, &clip.binding, &input, &clip.binding);
-        let head = clip.binding.indices[joint::NECK + 1].unwrap();
-        let sum: f32 = (0..frames)
-            .map(|k| input.pose(k).rotations[head].angle_between(carried.pose(k).rotations[head]).to_degrees())
-            .sum();
-        heads.push(sum / frames as f32);
+        let carried_off = |j: usize| {
+            let sum: f32 = (0..frames)
+                .map(|k| input.pose(k).rotations[j].angle_between(carried.pose(k).rotations[j]).to_degrees())
+                .sum();
+            sum / frames as f32
+        };
+        heads.push(carried_off(clip.binding.indices[joint::NECK + 1].unwrap()));
+        for c in [joint::LEFT_FORE_ARM, joint::LEFT_HAND, joint::RIGHT_FORE_ARM, joint::RIGHT_HAND] {
+            hands.push(carried_off(clip.binding.indices[c].unwrap()));
+        }
         // Turned from the first frame, a joint flips where its target nears the opposite of the
         // first frame's direction. `09_10`'s capture spins the right shin half a turn about itself
         // in frames 25–40, and the foot below it jumped 171° in one frame before IK handed over to
@@ -1771,9 +1778,9 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         }
     }
     let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
-    let (turn, leg, arm, head) = (mean(&feet), mean(&legs), mean(&arms), mean(&heads));
+    let (turn, leg, arm, head, hand) = (mean(&feet), mean(&legs), mean(&arms), mean(&heads), mean(&hands));
     eprintln!(
-        "cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm; put back from the first frame, {} feet whose toe is an End Site {turn:.1}° off the capture's, thighs and shins {leg:.1}°, upper arms and forearms {arm:.1}°, the head with its turn carried {head:.1}°; the shins and feet turn at most {jump:.0}° more in a frame than the capture's",
+        "cmu-daz: 40 clips mapped, worst mean round trip {worst:.4} cm; put back from the first frame, {} feet whose toe is an End Site {turn:.1}° off the capture's, thighs and shins {leg:.1}°, upper arms and forearms {arm:.1}°, the head with its turn carried {head:.1}°, forearms and hands {hand:.1}°; the shins and feet turn at most {jump:.0}° more in a frame than the capture's",
         feet.len()
     );
     assert!(worst < 0.5, "round trip {worst} cm");
@@ -1781,7 +1788,8 @@ fn another_labs_captures_map_themselves_and_round_trip() {
     assert!(turn < 5.0, "the feet are put back {turn}° off the capture's");
     assert!(leg < 2.6, "the thighs and shins are put back {leg}° off the capture's");
     assert!(arm < 12.0, "the upper arms and forearms are put back {arm}° off the capture's");
-    assert!(head < 6.0, "the heads, their turn carried, are put back {head}° off the capture's");
+    assert!(head < 1.5, "the heads, their turn carried, are put back {head}° off the capture's");
+    assert!(hand < 8.0, "the forearms and hands, their twist carried, are put back {hand}° off the capture's");
     assert!(jump < 120.0, "a shin or foot flips: {jump}° more in one frame than the capture's");
 }
 
@@ -1807,6 +1815,50 @@ fn arms_straight_in_the_first_frame_bend_their_elbows_forward() {
     let turn = put_back_turn(&clip, &f, &clip.binding, &["UpperArm_L", "UpperArm_R"]);
     eprintln!("{}: the upper arms put back {turn:.1}° off the capture's", path.display());
     assert!(turn < 25.0, "the upper arms are put back {turn}° off the capture's");
+}
+
+#[test]
+fn a_clip_onto_another_file_of_its_rig_keeps_its_own_turns() {
+    // `retarget --onto FILE`, where FILE is another performer's capture on the same rig: here the
+    // next Bandai-Namco file with its arms' bones 10 % shorter and its legs' 10 % longer.
+    let test = "automap::a_clip_onto_another_file_of_its_rig_keeps_its_own_turns";
+    let Some(dir) = shared::shared_dir(test, "data/bandai-namco-2") else { return };
+    let clip = Clip::load(&dir.join("dataset-2_walk-turn-left_feminine_003.bvh"), &SkeletonChoice::Auto, 60.0).unwrap();
+    let mut other = bvh::read(&dir.join("dataset-2_wave-both-hands_youthful_009.bvh")).unwrap();
+    other_proportions(&mut other);
+    let onto = Clip::from_motion(Path::new("other.bvh"), other, &SkeletonChoice::Auto, 60.0).unwrap();
+    let hips = onto.binding.indices[joint::HIPS].unwrap();
+    assert!(clip::same_rig(&onto.source.skeleton, &clip.source.skeleton, hips), "one rig, other bones and hips");
+    // A rig whose bones point elsewhere at rest is another rig, whose rotations mean something else.
+    let mut turned = onto.source.skeleton.clone();
+    let elbow = turned.find("LowerArm_L").unwrap();
+    turned.joints[elbow].offset = Quat::from_rotation_y(0.5) * turned.joints[elbow].offset;
+    assert!(!clip::same_rig(&turned, &clip.source.skeleton, hips), "a forearm 29° off at rest");
+    let f = clip.features(Quirks::Corrected);
+    let input = manifold_motion::resample::resample(&clip.source, 60.0);
+    let frames = f.frames().min(input.frames());
+    let off = |target: &Target, carry: bool| {
+        let mut back = clip::to_motion(&f.data, f.frame_time, f.placement, target).unwrap();
+        if carry {
+            clip::carry_open_turns(&mut back, &onto.binding, &input, &clip.binding);
+        }
+        let joints: Vec<usize> = clip.binding.indices.iter().skip(1).flatten().copied().collect();
+        let sum: f32 = (0..frames)
+            .flat_map(|k| joints.iter().map(move |&j| (k, j)))
+            .map(|(k, j)| input.pose(k).rotations[j].angle_between(back.pose(k).rotations[j]))
+            .sum();
+        (sum / (frames * joints.len()) as f32).to_degrees()
+    };
+    // From the other file's first frame, its forearms' twist and its hands' turn hold that frame's.
+    let first = off(&Target::of(&onto.source, &onto.binding), true);
+    let own = off(&Target::onto(&onto.source, &onto.binding, &clip.source, 60.0), false);
+    eprintln!(
+        "every mapped joint {first:.1}° off the capture's from the other file's first frame, {own:.1}° from the input's"
+    );
+    assert!(
+        own < 5.0 && first > 2.0 * own,
+        "onto the rig from the input's frames {own}°, from the file's first {first}°"
+    );
 }
 
 #[test]
@@ -1924,6 +1976,26 @@ fn a_prop_before_the_character_leaves_its_map_features_and_round_trip_as_they_we
     assert!(worst < 1e-3, "the prop comes back up to {worst} (units and radians) off its own motion");
 }
 
+/// Every limb's bones in `motion` 10 % shorter (the arms) or longer (the legs), position channels
+/// and all: another body on the same rig.
+fn other_proportions(motion: &mut Motion) {
+    let n = motion.skeleton.len();
+    for (j, joint) in motion.skeleton.joints.iter_mut().enumerate() {
+        let name = joint.name.to_lowercase();
+        let k = if ["arm", "hand", "elbow"].iter().any(|w| name.contains(w)) {
+            0.9
+        } else if ["leg", "foot", "toe", "knee", "shin", "thigh"].iter().any(|w| name.contains(w)) {
+            1.1
+        } else {
+            continue;
+        };
+        joint.offset *= k;
+        for t in motion.translations.iter_mut().skip(j).step_by(n) {
+            *t *= k;
+        }
+    }
+}
+
 /// A measurement, not a check (run it with `--ignored`): clips put back onto their own rigs from
 /// the first frame, as `retarget --onto FILE` and `synth --onto` put results back, and each mapped
 /// joint's rotation compared with the capture's, the mean angle between the two over the frames,
@@ -1933,9 +2005,11 @@ fn a_prop_before_the_character_leaves_its_map_features_and_round_trip_as_they_we
 fn measure_rotations_put_back_from_the_first_frame() {
     let test = "automap::measure_rotations_put_back_from_the_first_frame";
     let sets = [
-        ("cmu-daz", "data/cmu-daz", 1),
-        ("Bandai-Namco, every 40th", "data/bandai-namco-2", 40),
-        ("Xia", "data/cmu-xia-sample", 1),
+        ("cmu-daz", "data/cmu-daz", 1, false),
+        ("cmu-daz, each onto the next file", "data/cmu-daz", 1, true),
+        ("Bandai-Namco, every 40th", "data/bandai-namco-2", 40, false),
+        ("Bandai-Namco, every 40th, each onto the next file", "data/bandai-namco-2", 40, true),
+        ("Xia", "data/cmu-xia-sample", 1, false),
     ];
     let groups: [(&str, &[usize]); 9] = [
         ("head", &[joint::NECK + 1]),
@@ -1948,7 +2022,7 @@ fn measure_rotations_put_back_from_the_first_frame() {
         ("feet", &[joint::LEFT_FOOT, joint::RIGHT_FOOT]),
         ("spine and neck", &[joint::SPINE, joint::SPINE + 1, joint::NECK]),
     ];
-    for (name, relative, every) in sets {
+    for (name, relative, every, onto_next) in sets {
         let Some(dir) = shared::shared_dir(test, relative) else { return };
         let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
             .unwrap()
@@ -1958,19 +2032,42 @@ fn measure_rotations_put_back_from_the_first_frame() {
             .collect();
         files.sort();
         let files: Vec<PathBuf> = files.into_iter().step_by(every).collect();
-        // Per group and for every mapped joint: the sum of per-joint means, and how many; as IK
-        // leaves them, and with the open turns carried from the capture.
-        let mut sums = [vec![(0.0f64, 0usize); groups.len() + 1], vec![(0.0f64, 0usize); groups.len() + 1]];
-        for path in &files {
+        // Per way back, per group and for every mapped joint: the sum of per-joint means, and how
+        // many. From the target's first frame as IK leaves them, and with the open turns carried
+        // from the capture; onto another file of the rig, also from the input's frames.
+        let ways = ["as IK leaves them", "the open turns carried", "from the input's frames (Target::onto)"];
+        let mut sums = vec![vec![(0.0f64, 0usize); groups.len() + 1]; ways.len()];
+        let mut measured = 0;
+        for (k, path) in files.iter().enumerate() {
             let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap_or_else(|e| panic!("{e}"));
-            let f = clip.features(Quirks::Corrected);
-            let held =
-                clip::to_motion(&f.data, f.frame_time, f.placement, &Target::of(&clip.source, &clip.binding)).unwrap();
             let input = manifold_motion::resample::resample(&clip.source, 60.0);
+            let f = clip.features(Quirks::Corrected);
+            // Onto its own rig, or onto the next file's (one rig) with its limbs' bones made 10 %
+            // shorter or longer, as another performer's or character's file of the rig.
+            let onto = match onto_next {
+                true => {
+                    let mut other = bvh::read(&files[(k + 1) % files.len()]).unwrap();
+                    other_proportions(&mut other);
+                    Clip::from_motion(path, other, &SkeletonChoice::Auto, 60.0).unwrap()
+                }
+                false => clip.clone(),
+            };
+            let names = |m: &Motion| m.skeleton.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>();
+            if names(&onto.source) != names(&clip.source) {
+                continue; // cmu-daz's two ASF clips, on another rig
+            }
+            measured += 1;
+            let back = |target: &Target| clip::to_motion(&f.data, f.frame_time, f.placement, target).unwrap();
+            let held = back(&Target::of(&onto.source, &onto.binding));
             let mut carried = held.clone();
-            clip::carry_open_turns(&mut carried, &clip.binding, &input, &clip.binding);
+            clip::carry_open_turns(&mut carried, &onto.binding, &input, &clip.binding);
+            let mut results = vec![held, carried];
+            if onto_next {
+                // As `retarget` does, which carries nothing onto a result that follows the input.
+                results.push(back(&Target::onto(&onto.source, &onto.binding, &clip.source, 60.0)));
+            }
             let frames = f.frames().min(input.frames());
-            for (back, sums) in [&held, &carried].into_iter().zip(&mut sums) {
+            for (back, sums) in results.iter().zip(&mut sums) {
                 let off = |j: usize| {
                     let sum: f64 = (0..frames)
                         .map(|k| f64::from(input.pose(k).rotations[j].angle_between(back.pose(k).rotations[j])))
@@ -1988,8 +2085,8 @@ fn measure_rotations_put_back_from_the_first_frame() {
             }
         }
         let mean = |(sum, n): (f64, usize)| sum / n.max(1) as f64;
-        for (how, sums) in ["as IK leaves them", "the open turns carried"].into_iter().zip(&sums) {
-            let mut line = format!("{name} ({} clips), {how}:", files.len());
+        for (how, sums) in ways.into_iter().zip(&sums).filter(|(_, sums)| sums[groups.len()].1 > 0) {
+            let mut line = format!("{name} ({} clips), {how}:", measured);
             for (g, (label, _)) in groups.iter().enumerate() {
                 line += &format!(" {label} {:.1}°,", mean(sums[g]));
             }

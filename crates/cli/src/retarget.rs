@@ -64,13 +64,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             // Its feet, not the input's: the toes go back by the turn its own clip takes.
             features.placement.toe_turn = clip::toe_turn(&motion, &binding, proportions);
             let unit = binding.map.unit_cm;
-            (Target::of(&motion, &binding), unit)
+            (Target::onto(&motion, &binding, &clip.source, args.fps), unit)
         }
     };
     // The placement puts the result where the input stood and faced.
     let mut motion = clip::to_motion(&features.data, features.frame_time, features.placement, &target)?;
-    if args.onto != "source" {
-        // What IK leaves open (the head's turn, the toes', a bare hand's) the input's own frames say.
+    if args.onto != "source" && !target.follows() {
+        // What IK leaves open (the head's turn, the toes', a bare hand's, a forearm's twist) the
+        // input's own frames say; onto a file of the input's own rig IK started from them.
         clip::carry_open_turns(&mut motion, &target.binding, &resample(&clip.source, args.fps), &clip.binding);
     }
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use glam::Vec3;
+use glam::{Quat, Vec3};
 
 use crate::bvh;
 use crate::canonical::JOINTS;
@@ -11,7 +11,7 @@ use crate::features::{self, Features, Placement, Quirks};
 use crate::ik::{self, Sweeps};
 use crate::resample::resample;
 use crate::retarget::{Binding, CanonicalMotion, Proportions, SkeletonChoice, to_canonical};
-use crate::skeleton::{Motion, Skeleton};
+use crate::skeleton::{Motion, Pose, Skeleton};
 
 /// The model frame rate of the original (120 fps captures, every second frame).
 pub const MODEL_FPS: f64 = 60.0;
@@ -138,6 +138,31 @@ impl Target {
         Target { skeleton, binding: binding.clone(), start: ik::Start::first_frame(motion) }
     }
 
+    /// The skeleton of `motion`, a file to write onto, as [`Target::of`], for a result made from
+    /// `input` at `fps`. Where the two are one rig ([`same_rig`]: another performer's or
+    /// character's file of the same joints and axes), IK starts each frame from the input's
+    /// rotations, keeping the target's bones (its first frame's translations), so that what the
+    /// features leave open (a forearm's twist, the fingers, the head's turn) is the input's, frame
+    /// for frame. From the target's first frame instead, those hold the target file's first pose,
+    /// turned as the input's turns since its first frame at best ([`carry_open_turns`]):
+    /// Bandai-Namco clips onto another file of theirs came back with their forearms 18.0° and hands
+    /// 28.1° off their own rotations (0.4° and 0.9° so).
+    pub fn onto(motion: &Motion, binding: &Binding, input: &Motion, fps: f64) -> Target {
+        let target = Target::of(motion, binding);
+        let hips = binding.indices[crate::canonical::joint::HIPS];
+        let one = hips.is_some_and(|hips| same_rig(&motion.skeleton, &input.skeleton, hips));
+        let (Some(first), true) = (&target.start, one) else { return target };
+        let input = resample(input, fps);
+        let translations = first.translations.repeat(input.frames());
+        Target { start: ik::Start::every_frame(&input).map(|s| ik::Start { translations, ..s }), ..target }
+    }
+
+    /// Whether IK starts every frame from a motion's own ([`Target::following`], [`Target::onto`]
+    /// onto the input's rig), rather than holding one frame.
+    pub fn follows(&self) -> bool {
+        self.start.as_ref().is_some_and(|s| s.rotations.len() > self.skeleton.len())
+    }
+
     /// The skeleton `motion` was captured on, as [`Target::of`], for a result that is `motion`
     /// changed frame for frame at `fps` (a reconstruction, an edit, a style transfer of it): what no
     /// canonical joint settles (the fingers, a prop, the head's turn, keyed bone lengths, a forearm's
@@ -162,9 +187,11 @@ impl Target {
 /// it was made from: `source` (bound by `source_binding`, at the result's rate, frame for frame). A
 /// joint that plays a canonical joint in both, and below which (its End Site included) the map
 /// places nothing in the result, turns against its parent as the source's does against its own,
-/// from the first frame on: the head, the toes, a hand whose index is derived. `retarget --onto
-/// FILE` so keeps the capture's nods, toe bends and wrist turns, where IK held the result's
-/// first-frame turn throughout. The two rigs' joints need not share axes: the turn is
+/// from the first frame on: the head, the toes, a hand whose index is derived. A joint with one
+/// point placed next below it twists about the bone to it as the source's does
+/// ([`carry_open_twists`]): a forearm, a hand, a foot whose toe is its End Site, the neck.
+/// `retarget --onto FILE` so keeps the capture's nods, toe bends, wrist turns and forearm twists,
+/// where IK held the result's first-frame turn throughout. The two rigs' joints need not share axes: the turn is
 /// carried through the way the two stand in the first frame, in the one world their frames share
 /// (the result is placed where the source stood and faced). Past the source's last frame its last
 /// holds.
@@ -190,6 +217,7 @@ pub fn carry_open_turns_by(
         return;
     }
     let at = |f: usize| frame(f).min(source.frames() - 1);
+    carry_open_twists(result, binding, source, source_binding, from, at, &weight);
     // Whether the map places anything below each joint, its own End Site included.
     let mut below = vec![false; joints];
     for &j in binding.end_sites.iter().flatten().filter(|&&j| j < joints) {
@@ -217,6 +245,123 @@ pub fn carry_open_turns_by(
             result.rotations[i] = result.rotations[i].slerp(carried, weight(f).clamp(0.0, 1.0)).normalize();
         }
     }
+}
+
+/// The twist [`carry_open_turns_by`] carries: each joint that plays a canonical joint in both rigs and
+/// whose nearest placed point below is one and the same canonical joint in both (a forearm and its
+/// hand, a shin and its foot, the neck and its head, a foot and its toe), but the upper arms and
+/// thighs, whose hinge sets theirs ([`crate::ik`]), twists about the bone to that point as the
+/// source's does since frame `from`. That twist is what one point leaves open: IK turns such a
+/// joint by the least turn onto its point, and the capture's forearm turns about itself as the
+/// hand does. The rest of the joint's turn stays the result's, and its children keep their turn in
+/// the world, so that nothing IK placed moves.
+fn carry_open_twists(
+    result: &mut Motion,
+    binding: &Binding,
+    source: &Motion,
+    source_binding: &Binding,
+    from: usize,
+    at: impl Fn(usize) -> usize,
+    weight: impl Fn(usize) -> f32,
+) {
+    use crate::canonical::joint;
+    let (frames, joints) = (result.frames(), result.skeleton.len());
+    let points = one_point_below(binding, &result.skeleton);
+    let source_points = one_point_below(source_binding, &source.skeleton);
+    let (result_then, source_then) = (result.pose(from), source.pose(at(from)));
+    // The bone from joint `j` to canonical joint `point`, in the joint's own frame.
+    let bone = |binding: &Binding, skeleton: &Skeleton, pose: &Pose, j: usize, point: usize| {
+        let to = binding.point(point, skeleton, pose)? - pose.positions[j];
+        (pose.rotations[j].inverse() * to).try_normalize()
+    };
+    // The upper arms and thighs take their twist from their hinge, and a shin's is the thigh's: a
+    // knee bends about one axis.
+    let left =
+        [joint::LEFT_ARM, joint::RIGHT_ARM, joint::LEFT_UP_LEG, joint::RIGHT_UP_LEG, joint::LEFT_LEG, joint::RIGHT_LEG];
+    for c in (1..JOINTS).filter(|c| !left.contains(c)) {
+        let (Some(t), Some(s), Some(point)) = (binding.indices[c], source_binding.indices[c], points[c]) else {
+            continue;
+        };
+        if source_points[c] != Some(point) || result.skeleton.joints[t].rotation_order().count() != 3 {
+            continue;
+        }
+        let (Some(axis), Some(source_axis)) = (
+            bone(binding, &result.skeleton, &result_then, t, point),
+            bone(source_binding, &source.skeleton, &source_then, s, point),
+        ) else {
+            continue;
+        };
+        let (then, start) = (source.local_rotations(at(from))[s], result.local_rotations(from)[t]);
+        let children: Vec<usize> = result.skeleton.children(t).collect();
+        for f in from + 1..frames {
+            let i = f * joints + t;
+            let wanted = twist_angle(then.inverse() * source.local_rotations(at(f))[s], source_axis);
+            let own = twist_angle(start.inverse() * result.rotations[i], axis);
+            let change = Quat::from_axis_angle(axis, (wanted - own) * weight(f).clamp(0.0, 1.0));
+            result.rotations[i] = (result.rotations[i] * change).normalize();
+            for &child in &children {
+                let k = f * joints + child;
+                result.rotations[k] = (change.inverse() * result.rotations[k]).normalize();
+            }
+        }
+    }
+}
+
+/// Per canonical joint, the canonical joint whose point is the one nearest the map places below the
+/// joint that plays it (its End Site included), where there is exactly one: nothing else placed
+/// below it but past that point.
+fn one_point_below(binding: &Binding, skeleton: &Skeleton) -> [Option<usize>; JOINTS] {
+    // Each placed point: the joint that is it or has it as its End Site, and which.
+    let holder = |c: usize| match (binding.indices[c], binding.end_sites[c]) {
+        (Some(j), _) => Some((j, false)),
+        (None, Some(j)) => binding.site(c, skeleton).map(|_| (j, true)),
+        (None, None) => None,
+    };
+    let mapped: Vec<usize> = binding.indices.iter().flatten().copied().collect();
+    let mut out = [None; JOINTS];
+    for (c, slot) in out.iter_mut().enumerate() {
+        let Some(t) = binding.indices[c] else { continue };
+        let nearest: Vec<usize> = (0..JOINTS)
+            .filter(|&p| {
+                let Some((j, site)) = holder(p) else { return false };
+                let below = skeleton.is_below(j, t) || (site && j == t);
+                // A mapped joint below `t` that is the point's own, or above it, comes first.
+                let nearer =
+                    |m: usize| m != t && skeleton.is_below(m, t) && (skeleton.is_below(j, m) || (site && m == j));
+                below && !mapped.iter().any(|&m| nearer(m))
+            })
+            .collect();
+        if let [p] = nearest[..] {
+            *slot = Some(p);
+        }
+    }
+    out
+}
+
+/// The angle `q` turns about the unit `axis`, in its swing-twist split (the twist about `axis`
+/// first, then the swing that moves `axis`).
+fn twist_angle(q: Quat, axis: Vec3) -> f32 {
+    2.0 * axis.dot(Vec3::new(q.x, q.y, q.z)).atan2(q.w)
+}
+
+/// Whether two skeletons are one rig, whose local rotations mean the same: the same joints, by name
+/// and parent, with the same channels, and every bone below the hips (`hips`, a joint of both)
+/// pointing the same way (within 20°) where both have one. Their lengths may differ, and so may
+/// the offsets down to the hips, which place the character (Bandai-Namco's files put their hips
+/// where each capture starts).
+pub fn same_rig(a: &Skeleton, b: &Skeleton, hips: usize) -> bool {
+    let along = |x: Vec3, y: Vec3| match (x.try_normalize(), y.try_normalize()) {
+        (Some(x), Some(y)) => x.dot(y) >= 20f32.to_radians().cos(),
+        _ => true,
+    };
+    let places = |j: usize| j == hips || a.is_below(hips, j);
+    a.len() == b.len()
+        && a.joints.iter().zip(&b.joints).enumerate().all(|(j, (x, y))| {
+            x.name == y.name
+                && x.parent == y.parent
+                && x.channels == y.channels
+                && (places(j) || along(x.offset, y.offset))
+        })
 }
 
 /// World-space canonical joint positions of features, with `placement` put back.

@@ -417,17 +417,19 @@ impl Binding {
         let mut out = Vec::with_capacity(motion.frames() * JOINTS);
         for f in 0..motion.frames() {
             forward_kinematics(&motion.skeleton, motion.local_translations(f), motion.local_rotations(f), &mut pose);
-            for j in 0..JOINTS {
-                out.push(match (self.indices[j], self.end_sites[j]) {
-                    (Some(i), _) => Some(pose.positions[i]),
-                    (None, Some(i)) => {
-                        self.site(j, &motion.skeleton).map(|end| pose.positions[i] + pose.rotations[i] * end)
-                    }
-                    (None, None) => None,
-                });
-            }
+            out.extend((0..JOINTS).map(|c| self.point(c, &motion.skeleton, &pose)));
         }
         out
+    }
+
+    /// Where `pose` of the bound skeleton puts canonical joint `c`, if the map places it: the joint
+    /// that plays it, or the End Site (or the point derived in its place) of the joint that has it.
+    pub fn point(&self, c: usize, skeleton: &Skeleton, pose: &Pose) -> Option<Vec3> {
+        match (self.indices[c], self.end_sites[c]) {
+            (Some(i), _) => Some(pose.positions[i]),
+            (None, Some(i)) => self.site(c, skeleton).map(|end| pose.positions[i] + pose.rotations[i] * end),
+            (None, None) => None,
+        }
     }
 
     /// Where canonical joint `c`'s End Site (or the point derived in its place) is, in the frame of
