@@ -1751,7 +1751,7 @@ fn another_labs_captures_map_themselves_and_round_trip() {
         // The DAZ head has nothing placed below it, so IK leaves its turn open and it held the first
         // frame's: 27.9° off the capture's. `retarget --onto FILE` carries the input's turn there
         // (3.0°), and the neck's twist about the bone to the head (0.0°). A forearm's twist is
-        // open too, and the hand's turn with it: 7.5° and 11.5°; 7.1° and 7.0° carried.
+        // open too, and the hand's turn with it: 7.5° and 11.5°; 0.0° and 0.2° carried.
         let mut carried = back.clone();
         clip::carry_open_turns(&mut carried, &clip.binding, &input, &clip.binding);
         let carried_off = |j: usize| {
@@ -1789,7 +1789,7 @@ fn another_labs_captures_map_themselves_and_round_trip() {
     assert!(leg < 2.6, "the thighs and shins are put back {leg}° off the capture's");
     assert!(arm < 12.0, "the upper arms and forearms are put back {arm}° off the capture's");
     assert!(head < 1.5, "the heads, their turn carried, are put back {head}° off the capture's");
-    assert!(hand < 8.0, "the forearms and hands, their twist carried, are put back {hand}° off the capture's");
+    assert!(hand < 2.0, "the forearms and hands, their twist carried, are put back {hand}° off the capture's");
     assert!(jump < 120.0, "a shin or foot flips: {jump}° more in one frame than the capture's");
 }
 

@@ -11,7 +11,7 @@ use crate::features::{self, Features, Placement, Quirks};
 use crate::ik::{self, Sweeps};
 use crate::resample::resample;
 use crate::retarget::{Binding, CanonicalMotion, Proportions, SkeletonChoice, to_canonical};
-use crate::skeleton::{Motion, Pose, Skeleton};
+use crate::skeleton::{Motion, Skeleton};
 
 /// The model frame rate of the original (120 fps captures, every second frame).
 pub const MODEL_FPS: f64 = 60.0;
@@ -145,8 +145,9 @@ impl Target {
     /// features leave open (a forearm's twist, the fingers, the head's turn) is the input's, frame
     /// for frame. From the target's first frame instead, those hold the target file's first pose,
     /// turned as the input's turns since its first frame at best ([`carry_open_turns`]):
-    /// Bandai-Namco clips onto another file of theirs came back with their forearms 18.0° and hands
-    /// 28.1° off their own rotations (0.4° and 0.9° so).
+    /// Bandai-Namco clips onto the next file of theirs, its limbs' bones made 10 % shorter or
+    /// longer, came back with every mapped joint 9.7° off their own rotations, the forearms 20.9°
+    /// (3.6° and 10.9° so); cmu-daz's 6.1° (4.9°).
     pub fn onto(motion: &Motion, binding: &Binding, input: &Motion, fps: f64) -> Target {
         let target = Target::of(motion, binding);
         let hips = binding.indices[crate::canonical::joint::HIPS];
@@ -249,12 +250,17 @@ pub fn carry_open_turns_by(
 
 /// The twist [`carry_open_turns_by`] carries: each joint that plays a canonical joint in both rigs and
 /// whose nearest placed point below is one and the same canonical joint in both (a forearm and its
-/// hand, a shin and its foot, the neck and its head, a foot and its toe), but the upper arms and
-/// thighs, whose hinge sets theirs ([`crate::ik`]), twists about the bone to that point as the
-/// source's does since frame `from`. That twist is what one point leaves open: IK turns such a
-/// joint by the least turn onto its point, and the capture's forearm turns about itself as the
-/// hand does. The rest of the joint's turn stays the result's, and its children keep their turn in
-/// the world, so that nothing IK placed moves.
+/// hand, a hand and its index, the neck and its head, a foot and its toe) twists about the bone to
+/// that point to come nearest the source's turn in the world since frame `from`, carried onto the
+/// result's turn then. That twist is what one point leaves open: IK turns such a joint by the
+/// least turn onto its point, and the capture's forearm turns about itself as the hand does. Not
+/// the upper arms and thighs, whose hinge sets theirs ([`crate::ik`]), nor the shins, which twist
+/// with the thigh about the knee's one axis: carried, a shin kept whatever twist it had at `from`
+/// against the hinge's (on cmu-daz onto another take, 2.9° off the capture's went to 10.4°).
+/// Carried against its parent instead of in the world, a joint takes on its parent's error (the
+/// Xia clips' shins went from 2.7° to 5.0°, and cmu-daz's forearms put back onto their own rig
+/// came to 7.1° off, against 0.0°). The rest of the joint's turn stays the result's, and its
+/// children keep their turn in the world, so that nothing IK placed moves.
 fn carry_open_twists(
     result: &mut Motion,
     binding: &Binding,
@@ -268,12 +274,13 @@ fn carry_open_twists(
     let (frames, joints) = (result.frames(), result.skeleton.len());
     let points = one_point_below(binding, &result.skeleton);
     let source_points = one_point_below(source_binding, &source.skeleton);
-    let (result_then, source_then) = (result.pose(from), source.pose(at(from)));
-    // The bone from joint `j` to canonical joint `point`, in the joint's own frame.
-    let bone = |binding: &Binding, skeleton: &Skeleton, pose: &Pose, j: usize, point: usize| {
-        let to = binding.point(point, skeleton, pose)? - pose.positions[j];
-        (pose.rotations[j].inverse() * to).try_normalize()
-    };
+    // Every joint's turn in the world, frame by frame: a twist below changes none but its own, as
+    // its children keep theirs.
+    let (result_up, source_up) = (binding.map.up.to_y_up(), source_binding.map.up.to_y_up());
+    let turns = |motion: &Motion, up: Quat, f: usize| motion.pose(f).rotations.into_iter().map(move |r| up * r);
+    let ours: Vec<Quat> = (0..frames).flat_map(|f| turns(result, result_up, f)).collect();
+    let theirs: Vec<Vec<Quat>> = (0..source.frames()).map(|f| turns(source, source_up, f).collect()).collect();
+    let then = result.pose(from);
     // The upper arms and thighs take their twist from their hinge, and a shin's is the thigh's: a
     // knee bends about one axis.
     let left =
@@ -285,19 +292,18 @@ fn carry_open_twists(
         if source_points[c] != Some(point) || result.skeleton.joints[t].rotation_order().count() != 3 {
             continue;
         }
-        let (Some(axis), Some(source_axis)) = (
-            bone(binding, &result.skeleton, &result_then, t, point),
-            bone(source_binding, &source.skeleton, &source_then, s, point),
-        ) else {
-            continue;
-        };
-        let (then, start) = (source.local_rotations(at(from))[s], result.local_rotations(from)[t]);
+        // The bone to the point, in the joint's own frame.
+        let bone = binding.point(point, &result.skeleton, &then).map(|p| p - then.positions[t]);
+        let Some(axis) = bone.and_then(|b| (then.rotations[t].inverse() * b).try_normalize()) else { continue };
+        // The source joint's turn in the world since `from`, carried onto the result's as it stood then.
+        let across = theirs[at(from)][s].inverse() * ours[from * joints + t];
         let children: Vec<usize> = result.skeleton.children(t).collect();
         for f in from + 1..frames {
+            let carried = theirs[at(f)][s] * across;
+            // The twist about the bone that brings the joint nearest the carried turn.
+            let angle = twist_angle(ours[f * joints + t].inverse() * carried, axis) * weight(f).clamp(0.0, 1.0);
+            let change = Quat::from_axis_angle(axis, angle);
             let i = f * joints + t;
-            let wanted = twist_angle(then.inverse() * source.local_rotations(at(f))[s], source_axis);
-            let own = twist_angle(start.inverse() * result.rotations[i], axis);
-            let change = Quat::from_axis_angle(axis, (wanted - own) * weight(f).clamp(0.0, 1.0));
             result.rotations[i] = (result.rotations[i] * change).normalize();
             for &child in &children {
                 let k = f * joints + child;
