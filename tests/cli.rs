@@ -217,9 +217,10 @@ fn retarget_onto_another_file_uses_that_skeleton() {
     let test = "cli::retarget_onto_another_file_uses_that_skeleton";
     let Some(cmu) = shared::shared_file(test, "data/cmu-xia-sample/old_13_000.bvh") else { return };
     let Some(bandai) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_walk_normal_003.bvh")) else { return };
-    let (out, _) = retarget("other", &bandai, cmu.to_str().unwrap(), "60");
+    let (out, stdout) = retarget("other", &bandai, cmu.to_str().unwrap(), "60");
     let motion = bvh::read(&out).unwrap();
     assert_eq!(motion.skeleton, bvh::read(&cmu).unwrap().skeleton);
+    assert!(stdout.contains("start     the file's first frame"), "another rig starts from its file:\n{stdout}");
     // Nothing the features place hangs from the head, so IK leaves its turn open; the input's own
     // frames give it: the CMU head turns against its neck, from the first frame, by as much as the
     // Bandai-Namco head does against its own, where IK held it still.
@@ -248,6 +249,31 @@ fn retarget_onto_another_file_uses_that_skeleton() {
         (result - rig).abs() < 3.0,
         "flat feet at {result}° on the CMU rig, its own clip's {rig}°, the input's {input}°"
     );
+}
+
+#[test]
+fn retarget_onto_another_take_of_the_rig_follows_the_input() {
+    // Another performer's file on the input's own rig: IK starts from the input's frames, so the
+    // forearms' twist, which no canonical joint settles, is the input's own, and not what the other
+    // file's first frame holds.
+    let test = "cli::retarget_onto_another_take_of_the_rig_follows_the_input";
+    let Some(walk) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_walk_normal_003.bvh")) else { return };
+    let Some(wave) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_wave-both-hands_youthful_009.bvh")) else {
+        return;
+    };
+    let (out, stdout) = retarget("take", &walk, wave.to_str().unwrap(), "30");
+    assert!(stdout.contains("start     the input's own frames"), "{stdout}");
+    let (input, motion) = (bvh::read(&walk).unwrap(), bvh::read(&out).unwrap());
+    assert_eq!(motion.skeleton.len(), input.skeleton.len());
+    let frames = motion.frames().min(input.frames());
+    let off = |name: &str| {
+        let j = input.skeleton.find(name).unwrap();
+        let sum: f32 = (0..frames).map(|f| input.pose(f).rotations[j].angle_between(motion.pose(f).rotations[j])).sum();
+        (sum / frames as f32).to_degrees()
+    };
+    let (left, right) = (off("LowerArm_L"), off("LowerArm_R"));
+    eprintln!("the forearms {left:.1}° and {right:.1}° off the input's");
+    assert!(left < 5.0 && right < 5.0, "the forearms are {left}° and {right}° off the input's");
 }
 
 /// Blender imports what we export, and its joint positions are ours (opt-in: `MANIFOLD_BLENDER` is the

@@ -91,6 +91,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         clip.binding.scale,
         clip.binding.cm_per_unit()
     );
+    if !matches!(args.onto.as_str(), "canonical" | "source") {
+        let start = match target.follows() {
+            true => "the input's own frames, as the file is of the input's rig (the same joints and axes)",
+            false => "the file's first frame; the input's twists and open turns carried from there",
+        };
+        println!("  start     {start}");
+    }
     if let Some(path) = &args.preview {
         let name = |p: &Path| p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let input =
