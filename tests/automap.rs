@@ -1997,9 +1997,11 @@ fn other_proportions(motion: &mut Motion) {
 }
 
 /// A measurement, not a check (run it with `--ignored`): clips put back onto their own rigs from
-/// the first frame, as `retarget --onto FILE` and `synth --onto` put results back, and each mapped
-/// joint's rotation compared with the capture's, the mean angle between the two over the frames,
-/// by group of joints: the README's figures for "The way back".
+/// the first frame, as `retarget --onto FILE` and `synth --onto` put results back, and onto the
+/// next file's rig with other limb lengths (from its first frame, and from the input's frames as
+/// `Target::onto` does), and each mapped joint's rotation compared with the capture's, the mean
+/// angle between the two over the frames, by group of joints: the README's figures for "The way
+/// back".
 #[test]
 #[ignore]
 fn measure_rotations_put_back_from_the_first_frame() {

@@ -192,10 +192,10 @@ impl Target {
 /// point placed next below it twists about the bone to it as the source's does
 /// ([`carry_open_twists`]): a forearm, a hand, a foot whose toe is its End Site, the neck.
 /// `retarget --onto FILE` so keeps the capture's nods, toe bends, wrist turns and forearm twists,
-/// where IK held the result's first-frame turn throughout. The two rigs' joints need not share axes: the turn is
-/// carried through the way the two stand in the first frame, in the one world their frames share
-/// (the result is placed where the source stood and faced). Past the source's last frame its last
-/// holds.
+/// where IK held the result's first-frame turn throughout. The two rigs' joints need not share
+/// axes: the turn is carried through the way the two stand in the first frame, in the one world
+/// their frames share (the result is placed where the source stood and faced). Past the source's
+/// last frame its last holds.
 pub fn carry_open_turns(result: &mut Motion, binding: &Binding, source: &Motion, source_binding: &Binding) {
     carry_open_turns_by(result, binding, source, source_binding, 0, |f| f, |_| 1.0);
 }
@@ -279,7 +279,8 @@ fn carry_open_twists(
     let (result_up, source_up) = (binding.map.up.to_y_up(), source_binding.map.up.to_y_up());
     let turns = |motion: &Motion, up: Quat, f: usize| motion.pose(f).rotations.into_iter().map(move |r| up * r);
     let ours: Vec<Quat> = (0..frames).flat_map(|f| turns(result, result_up, f)).collect();
-    let theirs: Vec<Vec<Quat>> = (0..source.frames()).map(|f| turns(source, source_up, f).collect()).collect();
+    let theirs: Vec<Quat> = (0..source.frames()).flat_map(|f| turns(source, source_up, f)).collect();
+    let theirs = |f: usize, s: usize| theirs[at(f) * source.skeleton.len() + s];
     let then = result.pose(from);
     // The upper arms and thighs take their twist from their hinge, and a shin's is the thigh's: a
     // knee bends about one axis.
@@ -296,10 +297,10 @@ fn carry_open_twists(
         let bone = binding.point(point, &result.skeleton, &then).map(|p| p - then.positions[t]);
         let Some(axis) = bone.and_then(|b| (then.rotations[t].inverse() * b).try_normalize()) else { continue };
         // The source joint's turn in the world since `from`, carried onto the result's as it stood then.
-        let across = theirs[at(from)][s].inverse() * ours[from * joints + t];
+        let across = theirs(from, s).inverse() * ours[from * joints + t];
         let children: Vec<usize> = result.skeleton.children(t).collect();
         for f in from + 1..frames {
-            let carried = theirs[at(f)][s] * across;
+            let carried = theirs(f, s) * across;
             // The twist about the bone that brings the joint nearest the carried turn.
             let angle = twist_angle(ours[f * joints + t].inverse() * carried, axis) * weight(f).clamp(0.0, 1.0);
             let change = Quat::from_axis_angle(axis, angle);

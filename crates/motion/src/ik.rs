@@ -11,12 +11,11 @@
 //! frame (`Solver::frame` says why). An upper arm or a thigh then turns about its bone to lay the
 //! elbow's or knee's hinge, an axis fixed in its frame, across the plane its targets bend the limb
 //! in (`hinge_twist`), so that its twist follows the hinge rather than drifting; a limb straight in
-//! the first frame takes the hinge a body at rest bends it about (`Solver::rest_hinges`). Joints above the
-//! hips and joints without rotation channels keep their rest rotation; every other joint starts from
-//! the target file's first frame ([`Start`]), and keeps it where the targets leave it open. A
-//! canonical joint played by an
-//! End Site (a toe at the end of the foot) is a point like a joint's, and turns the joint that has
-//! it.
+//! the first frame takes the hinge a body at rest bends it about (`Solver::rest_hinges`). Joints
+//! above the hips and joints without rotation channels keep their rest rotation; every other joint
+//! starts from the target file's first frame ([`Start`]), and keeps it where the targets leave it
+//! open. A canonical joint played by an End Site (a toe at the end of the foot) is a point like a
+//! joint's, and turns the joint that has it.
 
 use std::borrow::Cow;
 
