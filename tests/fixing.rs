@@ -248,27 +248,27 @@ fn a_hidden_space_transition_skates_less_than_the_naive_one_and_repeats() {
     assert!(v("hidden", "foot_skate_cm") < v("naive", "foot_skate_cm"), "{j}");
     assert!(v("hidden", "distance_from_manifold_cm") < v("naive", "distance_from_manifold_cm"), "{j}");
     assert_eq!(run(1).1, bytes, "the same command, other bytes");
-    // Nothing the features place hangs from the head, so its turn is carried: A's up to where B
-    // comes in, and once B is all in, B's own since it came in (IK alone held A's last one there).
+    // Nothing the features place hangs from the head. A walk and a run are one rig, so IK starts
+    // from A's frames and B's mixed by B's weight: the head is A's up to where B comes in, and
+    // once B is all in, B's own. (Held from A's last frame followed, it was off B's by up to 11.1°;
+    // carried from there by B's turn since B came in, it kept A's last turn beneath that.)
     let result = manifold_motion::bvh::read(&dir.join("blend0.bvh")).unwrap();
     let [from_a, from_b] =
         [&a, &b].map(|p| manifold_motion::resample::resample(&manifold_motion::bvh::read(p).unwrap(), 60.0));
-    let head = result.skeleton.find("Head").unwrap();
-    let turned = |m: &manifold_motion::Motion, from: usize, to: usize| {
-        m.local_rotations(from)[head].angle_between(m.local_rotations(to)[head]).to_degrees()
-    };
     // The result's last frame is extrapolated (the features look one frame ahead).
     let end = (result.frames() - 1).min(200 + from_b.frames());
-    let (early, late, most) = (
-        (1..200).map(|f| (turned(&result, 0, f) - turned(&from_a, 0, f)).abs()).fold(0.0, f32::max),
-        (230..end).map(|f| (turned(&result, 200, f) - turned(&from_b, 0, f - 200)).abs()).fold(0.0, f32::max),
-        (230..end).map(|f| turned(&from_b, 0, f - 200)).fold(0.0, f32::max),
+    let head = result.skeleton.find("Head").unwrap();
+    let apart = |m: &manifold_motion::Motion, f: usize, n: &manifold_motion::Motion, g: usize| {
+        m.local_rotations(f)[head].angle_between(n.local_rotations(g)[head]).to_degrees()
+    };
+    let (early, late, held) = (
+        (0..200).map(|f| apart(&result, f, &from_a, f)).fold(0.0, f32::max),
+        (230..end).map(|f| apart(&result, f, &from_b, f - 200)).fold(0.0, f32::max),
+        (230..end).map(|f| apart(&from_a, 199, &from_b, f - 200)).fold(0.0, f32::max),
     );
-    assert!(most > 3.0, "B's head turns at most {most}°: the test holds nothing");
-    assert!(
-        early < 0.1 && late < 0.5,
-        "the head turns up to {early}° otherwise than A's before B, {late}° than B's after"
-    );
+    eprintln!("the head {early:.3}° off A's before B, {late:.3}° off B's after; A's last {held:.1}° off B's");
+    assert!(held > 3.0, "A's last head turn is at most {held}° off B's: the test holds nothing");
+    assert!(early < 0.1 && late < 0.5, "the head turns {early}° otherwise than A's before B, {late}° than B's after");
     let bad = manifold(&["blend", s(&a), s(&b), "--model", s(model), "--out", s(&dir.join("x.bvh"))]);
     assert!(!bad.status.success() && text(&bad.stderr).contains("--transition-at"), "{}", text(&bad.stderr));
 }

@@ -18,7 +18,8 @@ use manifold_motion::{bvh, metrics};
 #[derive(clap::Args)]
 pub struct Args {
     /// The first clip (the result is on its skeleton; what the features leave open, such as its
-    /// fingers, follows it until B comes in; the head, toes and bare hands then turn as A's and
+    /// fingers, goes from A's into B's by B's weight where the two are one rig; otherwise it
+    /// follows A until B comes in, and the head, toes, bare hands and twists then turn as A's and
     /// B's do, by B's weight).
     a: PathBuf,
     /// The second clip.
@@ -76,19 +77,27 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let seconds = clock.elapsed().as_secs_f64();
     let naive = blend::naive(&a.data, &b.data, &plan);
 
-    // What no canonical joint settles (fingers, a prop, the head's turn) follows A for as long as
-    // the result is A's alone, and holds from where B comes in. The joints below which nothing is
-    // placed (the head, the toes, a bare hand) turn on as A's do, and then as B's, by B's weight.
-    let target = Target::following_for(&clip_a.source, &clip_a.binding, MODEL_FPS, plan.a_alone());
-    let (source_a, source_b) = (resample(&clip_a.source, MODEL_FPS), resample(&clip_b.source, MODEL_FPS));
+    // What no canonical joint settles (fingers, a prop, the head's turn, a forearm's twist): where
+    // A and B are one rig, IK starts each frame from their rotations mixed by B's weight. Otherwise
+    // it follows A for as long as the result is A's alone, and holds from where B comes in; the
+    // joints below which nothing is placed (the head, the toes, a bare hand) and the twists one
+    // point leaves open then turn on as A's do, and as B's, by B's weight.
     let last = plan.frames().saturating_sub(1);
+    let b_weight = |f: usize| plan.weights[f.min(last)];
+    let sources = (&clip_a.source, &clip_b.source);
+    let (frames, a_alone) = (plan.frames(), plan.a_alone());
+    let target = Target::mixing(sources, &clip_a.binding, MODEL_FPS, frames, a_alone, |f| plan.sources(f), b_weight);
+    let one_rig = clip::one_rig(&clip_a.source.skeleton, &clip_b.source.skeleton, &clip_a.binding);
+    let (source_a, source_b) = (resample(&clip_a.source, MODEL_FPS), resample(&clip_b.source, MODEL_FPS));
     let write = |data: &[f32], path: &PathBuf| -> anyhow::Result<()> {
         let mut motion = clip::to_motion(data, a.frame_time, a.placement, &target)?;
+        if one_rig {
+            return bvh::write(&motion, path).with_context(|| format!("writing {}", path.display()));
+        }
         // A's from its last frame followed, B's from its first frame in the result.
         let (from, binding) = (plan.a_alone().saturating_sub(1), &target.binding);
         let a_frame = |f: usize| plan.sources(f.min(last)).0;
         let b_frame = |f: usize| plan.sources(f.min(last)).1;
-        let b_weight = |f: usize| plan.weights[f.min(last)];
         clip::carry_open_turns_by(&mut motion, binding, &source_a, &clip_a.binding, from, a_frame, |_| 1.0);
         clip::carry_open_turns_by(&mut motion, binding, &source_b, &clip_b.binding, plan.offset, b_frame, b_weight);
         bvh::write(&motion, path).with_context(|| format!("writing {}", path.display()))

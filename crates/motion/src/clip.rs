@@ -150,12 +150,45 @@ impl Target {
     /// (3.6° and 10.9° so); cmu-daz's 6.1° (4.9°).
     pub fn onto(motion: &Motion, binding: &Binding, input: &Motion, fps: f64) -> Target {
         let target = Target::of(motion, binding);
-        let hips = binding.indices[crate::canonical::joint::HIPS];
-        let one = hips.is_some_and(|hips| same_rig(&motion.skeleton, &input.skeleton, hips));
-        let (Some(first), true) = (&target.start, one) else { return target };
+        let (Some(first), true) = (&target.start, one_rig(&motion.skeleton, &input.skeleton, binding)) else {
+            return target;
+        };
         let input = resample(input, fps);
         let translations = first.translations.repeat(input.frames());
         Target { start: ik::Start::every_frame(&input).map(|s| ik::Start { translations, ..s }), ..target }
+    }
+
+    /// The skeleton of `a`, for a result at `fps` that mixes `a` and `b`: its frame `f` takes frames
+    /// `sources(f)` of the two at `fps`, `b`'s by `weight(f)`, for `frames` frames, the last holding
+    /// after. Where the two are one rig ([`same_rig`]), IK starts each frame from the two
+    /// frames' rotations mixed so (a slerp per joint), with `a`'s bones, so that what the features
+    /// leave open (the fingers, a forearm's twist, the head's turn) goes from `a`'s into `b`'s as the
+    /// rest of the body does; otherwise it follows `a` for its first `a_alone` frames
+    /// ([`Target::following_for`]), and the result's open turns are to be carried
+    /// ([`carry_open_turns_by`]).
+    pub fn mixing(
+        (a, b): (&Motion, &Motion),
+        binding: &Binding,
+        fps: f64,
+        frames: usize,
+        a_alone: usize,
+        sources: impl Fn(usize) -> (usize, usize),
+        weight: impl Fn(usize) -> f32,
+    ) -> Target {
+        let (a_at, b_at) = (resample(a, fps), resample(b, fps));
+        if !one_rig(&a.skeleton, &b.skeleton, binding) || a_at.frames() == 0 || b_at.frames() == 0 {
+            return Target::following_for(a, binding, fps, a_alone);
+        }
+        let mut start = ik::Start::default();
+        for f in 0..frames.max(1) {
+            let (i, k) = sources(f);
+            let (i, k) = (i.min(a_at.frames() - 1), k.min(b_at.frames() - 1));
+            let w = weight(f).clamp(0.0, 1.0);
+            let (ra, rb) = (a_at.local_rotations(i), b_at.local_rotations(k));
+            start.rotations.extend(ra.iter().zip(rb).map(|(ra, rb)| ra.slerp(*rb, w).normalize()));
+            start.translations.extend_from_slice(a_at.local_translations(i));
+        }
+        Target { start: Some(start), ..Target::of(a, binding) }
     }
 
     /// Whether IK starts every frame from a motion's own ([`Target::following`], [`Target::onto`]
@@ -349,6 +382,11 @@ fn one_point_below(binding: &Binding, skeleton: &Skeleton) -> [Option<usize>; JO
 /// first, then the swing that moves `axis`).
 fn twist_angle(q: Quat, axis: Vec3) -> f32 {
     2.0 * axis.dot(Vec3::new(q.x, q.y, q.z)).atan2(q.w)
+}
+
+/// [`same_rig`], with the hips where `binding` (of `a`) has them; no rig without hips.
+pub fn one_rig(a: &Skeleton, b: &Skeleton, binding: &Binding) -> bool {
+    binding.indices[crate::canonical::joint::HIPS].is_some_and(|hips| same_rig(a, b, hips))
 }
 
 /// Whether two skeletons are one rig, whose local rotations mean the same: the same joints, by name
