@@ -1834,6 +1834,16 @@ fn a_clip_onto_another_file_of_its_rig_keeps_its_own_turns() {
     let elbow = turned.find("LowerArm_L").unwrap();
     turned.joints[elbow].offset = Quat::from_rotation_y(0.5) * turned.joints[elbow].offset;
     assert!(!clip::same_rig(&turned, &clip.source.skeleton, hips), "a forearm 29° off at rest");
+    // Two characters of one rig family in their own namespaces, as Mixamo names a second one.
+    let spaced = |space: &str| {
+        let mut skeleton = onto.source.skeleton.clone();
+        skeleton.joints.iter_mut().for_each(|j| j.name = format!("{space}{}", j.name));
+        skeleton
+    };
+    assert!(clip::same_rig(&spaced("mixamorig:"), &spaced("mixamorig2:"), hips), "namespaces aside, one rig");
+    let mut other_names = spaced("");
+    other_names.joints[elbow].name = "LeftForeArm".into();
+    assert!(!clip::same_rig(&other_names, &clip.source.skeleton, hips), "a joint of another name");
     let f = clip.features(Quirks::Corrected);
     let input = manifold_motion::resample::resample(&clip.source, 60.0);
     let frames = f.frames().min(input.frames());

@@ -390,19 +390,21 @@ pub fn one_rig(a: &Skeleton, b: &Skeleton, binding: &Binding) -> bool {
 }
 
 /// Whether two skeletons are one rig, whose local rotations mean the same: the same joints, by name
-/// and parent, with the same channels, and every bone below the hips (`hips`, a joint of both)
-/// pointing the same way (within 20°) where both have one. Their lengths may differ, and so may
-/// the offsets down to the hips, which place the character (Bandai-Namco's files put their hips
-/// where each capture starts).
+/// (a namespace before the last `:` aside, as Mixamo's `mixamorig:` and `mixamorig2:` for two
+/// characters) and parent, with the same channels, and every bone below the hips (`hips`, a joint
+/// of both) pointing the same way (within 20°) where both have one. Their lengths may differ, and
+/// so may the offsets down to the hips, which place the character (Bandai-Namco's files put their
+/// hips where each capture starts).
 pub fn same_rig(a: &Skeleton, b: &Skeleton, hips: usize) -> bool {
     let along = |x: Vec3, y: Vec3| match (x.try_normalize(), y.try_normalize()) {
         (Some(x), Some(y)) => x.dot(y) >= 20f32.to_radians().cos(),
         _ => true,
     };
     let places = |j: usize| j == hips || a.is_below(hips, j);
+    let bare = |name: &str| name.rsplit(':').next().unwrap_or_default().to_owned();
     a.len() == b.len()
         && a.joints.iter().zip(&b.joints).enumerate().all(|(j, (x, y))| {
-            x.name == y.name
+            bare(&x.name) == bare(&y.name)
                 && x.parent == y.parent
                 && x.channels == y.channels
                 && (places(j) || along(x.offset, y.offset))
