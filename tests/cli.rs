@@ -287,7 +287,15 @@ fn blender_imports_exported_clips_with_our_joint_positions() {
     };
     let Some(bandai) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_run_feminine_002.bvh")) else { return };
     let Some(cmu) = shared::shared_file(test, "data/cmu-xia-sample/neutral_01_000.bvh") else { return };
-    for (name, source, onto) in [("blender-source", &bandai, "source"), ("blender-canonical", &cmu, "canonical")] {
+    // And onto another take of the input's rig, from the input's own frames, and onto another rig.
+    let Some(take) = shared::shared_file(test, &format!("{BANDAI}/dataset-2_walk_normal_003.bvh")) else { return };
+    let (take, rig) = (take.to_str().unwrap(), cmu.to_str().unwrap());
+    for (name, source, onto) in [
+        ("blender-source", &bandai, "source"),
+        ("blender-canonical", &cmu, "canonical"),
+        ("blender-take", &bandai, take),
+        ("blender-rig", &bandai, rig),
+    ] {
         let (out, _) = retarget(name, source, onto, "60");
         eprintln!("{name}: {}", blender::check(&blender, name, &out));
     }
