@@ -85,9 +85,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let last = plan.frames().saturating_sub(1);
     let b_weight = |f: usize| plan.weights[f.min(last)];
     let sources = (&clip_a.source, &clip_b.source);
-    let (frames, a_alone) = (plan.frames(), plan.a_alone());
-    let target = Target::mixing(sources, &clip_a.binding, MODEL_FPS, frames, a_alone, |f| plan.sources(f), b_weight);
-    let one_rig = clip::one_rig(&clip_a.source.skeleton, &clip_b.source.skeleton, &clip_a.binding);
+    let mixed = Target::mixing(sources, &clip_a.binding, MODEL_FPS, plan.frames(), |f| plan.sources(f), b_weight);
+    let one_rig = mixed.is_some();
+    let target =
+        mixed.unwrap_or_else(|| Target::following_for(&clip_a.source, &clip_a.binding, MODEL_FPS, plan.a_alone()));
     let (source_a, source_b) = (resample(&clip_a.source, MODEL_FPS), resample(&clip_b.source, MODEL_FPS));
     let write = |data: &[f32], path: &PathBuf| -> anyhow::Result<()> {
         let mut motion = clip::to_motion(data, a.frame_time, a.placement, &target)?;

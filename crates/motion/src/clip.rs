@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{Quat, Vec3};
 
+use crate::automap::without_namespace;
 use crate::bvh;
 use crate::canonical::JOINTS;
 use crate::error::{BvhWarning, Error, Result};
@@ -158,26 +159,28 @@ impl Target {
         Target { start: ik::Start::every_frame(&input).map(|s| ik::Start { translations, ..s }), ..target }
     }
 
-    /// The skeleton of `a`, for a result at `fps` that mixes `a` and `b`: its frame `f` takes frames
-    /// `sources(f)` of the two at `fps`, `b`'s by `weight(f)`, for `frames` frames, the last holding
-    /// after. Where the two are one rig ([`same_rig`]), IK starts each frame from the two
-    /// frames' rotations mixed so (a slerp per joint), with `a`'s bones, so that what the features
-    /// leave open (the fingers, a forearm's twist, the head's turn) goes from `a`'s into `b`'s as the
-    /// rest of the body does; otherwise it follows `a` for its first `a_alone` frames
-    /// ([`Target::following_for`]), and the result's open turns are to be carried
+    /// The skeleton of `a`, for a result at `fps` that mixes `a` and `b`, where the two are one rig
+    /// ([`same_rig`]; none otherwise): its frame `f` takes frames `sources(f)` of the two at `fps`,
+    /// `b`'s by `weight(f)`, for `frames` frames, the last holding after. IK starts each frame
+    /// from the two frames' rotations mixed so (a slerp per joint), with `a`'s bones, so that what
+    /// the features leave open (the fingers, a forearm's twist, the head's turn) goes from `a`'s
+    /// into `b`'s as the rest of the body does. Of two rigs, a result follows `a` for as long as it
+    /// is `a`'s alone ([`Target::following_for`]), and its open turns are carried
     /// ([`carry_open_turns_by`]).
     pub fn mixing(
         (a, b): (&Motion, &Motion),
         binding: &Binding,
         fps: f64,
         frames: usize,
-        a_alone: usize,
         sources: impl Fn(usize) -> (usize, usize),
         weight: impl Fn(usize) -> f32,
-    ) -> Target {
+    ) -> Option<Target> {
+        if !one_rig(&a.skeleton, &b.skeleton, binding) {
+            return None;
+        }
         let (a_at, b_at) = (resample(a, fps), resample(b, fps));
-        if !one_rig(&a.skeleton, &b.skeleton, binding) || a_at.frames() == 0 || b_at.frames() == 0 {
-            return Target::following_for(a, binding, fps, a_alone);
+        if a_at.frames() == 0 || b_at.frames() == 0 {
+            return None;
         }
         let mut start = ik::Start::default();
         for f in 0..frames.max(1) {
@@ -188,7 +191,7 @@ impl Target {
             start.rotations.extend(ra.iter().zip(rb).map(|(ra, rb)| ra.slerp(*rb, w).normalize()));
             start.translations.extend_from_slice(a_at.local_translations(i));
         }
-        Target { start: Some(start), ..Target::of(a, binding) }
+        Some(Target { start: Some(start), ..Target::of(a, binding) })
     }
 
     /// Whether IK starts every frame from a motion's own ([`Target::following`], [`Target::onto`]
@@ -223,7 +226,7 @@ impl Target {
 /// places nothing in the result, turns against its parent as the source's does against its own,
 /// from the first frame on: the head, the toes, a hand whose index is derived. A joint with one
 /// point placed next below it twists about the bone to it as the source's does
-/// ([`carry_open_twists`]): a forearm, a hand, a foot whose toe is its End Site, the neck.
+/// (`carry_open_twists`): a forearm, a hand, a foot whose toe is its End Site, the neck.
 /// `retarget --onto FILE` so keeps the capture's nods, toe bends, wrist turns and forearm twists,
 /// where IK held the result's first-frame turn throughout. The two rigs' joints need not share
 /// axes: the turn is carried through the way the two stand in the first frame, in the one world
@@ -252,21 +255,13 @@ pub fn carry_open_turns_by(
     }
     let at = |f: usize| frame(f).min(source.frames() - 1);
     carry_open_twists(result, binding, source, source_binding, from, at, &weight);
-    // Whether the map places anything below each joint, its own End Site included.
-    let mut below = vec![false; joints];
-    for &j in binding.end_sites.iter().flatten().filter(|&&j| j < joints) {
-        below[j] = true;
-    }
-    for &j in binding.indices.iter().chain(&binding.end_sites).flatten().filter(|&&j| j < joints) {
-        for a in result.skeleton.ancestors(j) {
-            below[a] = true;
-        }
-    }
+    // What the map places below each joint, its own End Site included.
+    let below = ik::nearest_points(&result.skeleton, binding);
     let (result_up, source_up) = (binding.map.up.to_y_up(), source_binding.map.up.to_y_up());
     let (result_then, source_then) = (result.pose(from), source.pose(at(from)));
     for c in 1..JOINTS {
         let (Some(t), Some(s)) = (binding.indices[c], source_binding.indices[c]) else { continue };
-        if result.skeleton.joints[t].rotation_order().count() != 3 || below[t] {
+        if result.skeleton.joints[t].rotation_order().count() != 3 || !below[t].is_empty() {
             continue;
         }
         // From the source joint's frame to the result's, as they stand at `from`.
@@ -348,34 +343,13 @@ fn carry_open_twists(
 }
 
 /// Per canonical joint, the canonical joint whose point is the one nearest the map places below the
-/// joint that plays it (its End Site included), where there is exactly one: nothing else placed
-/// below it but past that point.
+/// joint that plays it (its End Site included), where there is exactly one ([`ik::nearest_points`]).
 fn one_point_below(binding: &Binding, skeleton: &Skeleton) -> [Option<usize>; JOINTS] {
-    // Each placed point: the joint that is it or has it as its End Site, and which.
-    let holder = |c: usize| match (binding.indices[c], binding.end_sites[c]) {
-        (Some(j), _) => Some((j, false)),
-        (None, Some(j)) => binding.site(c, skeleton).map(|_| (j, true)),
-        (None, None) => None,
-    };
-    let mapped: Vec<usize> = binding.indices.iter().flatten().copied().collect();
-    let mut out = [None; JOINTS];
-    for (c, slot) in out.iter_mut().enumerate() {
-        let Some(t) = binding.indices[c] else { continue };
-        let nearest: Vec<usize> = (0..JOINTS)
-            .filter(|&p| {
-                let Some((j, site)) = holder(p) else { return false };
-                let below = skeleton.is_below(j, t) || (site && j == t);
-                // A mapped joint below `t` that is the point's own, or above it, comes first.
-                let nearer =
-                    |m: usize| m != t && skeleton.is_below(m, t) && (skeleton.is_below(j, m) || (site && m == j));
-                below && !mapped.iter().any(|&m| nearer(m))
-            })
-            .collect();
-        if let [p] = nearest[..] {
-            *slot = Some(p);
-        }
-    }
-    out
+    let nearest = ik::nearest_points(skeleton, binding);
+    std::array::from_fn(|c| match binding.indices[c].map(|t| &nearest[t][..]) {
+        Some(&[point]) => point.canonical(binding),
+        _ => None,
+    })
 }
 
 /// The angle `q` turns about the unit `axis`, in its swing-twist split (the twist about `axis`
@@ -385,26 +359,25 @@ fn twist_angle(q: Quat, axis: Vec3) -> f32 {
 }
 
 /// [`same_rig`], with the hips where `binding` (of `a`) has them; no rig without hips.
-pub fn one_rig(a: &Skeleton, b: &Skeleton, binding: &Binding) -> bool {
+fn one_rig(a: &Skeleton, b: &Skeleton, binding: &Binding) -> bool {
     binding.indices[crate::canonical::joint::HIPS].is_some_and(|hips| same_rig(a, b, hips))
 }
 
 /// Whether two skeletons are one rig, whose local rotations mean the same: the same joints, by name
-/// (a namespace before the last `:` aside, as Mixamo's `mixamorig:` and `mixamorig2:` for two
-/// characters) and parent, with the same channels, and every bone below the hips (`hips`, a joint
-/// of both) pointing the same way (within 20°) where both have one. Their lengths may differ, and
-/// so may the offsets down to the hips, which place the character (Bandai-Namco's files put their
-/// hips where each capture starts).
+/// (a namespace aside, as Mixamo's `mixamorig:` and `mixamorig2:` for two characters;
+/// [`without_namespace`]) and parent, with the same channels, and every bone below the hips
+/// (`hips`, a joint of both) pointing the same way (within 20°) where both have one. Their lengths
+/// may differ, and so may the offsets down to the hips, which place the character (Bandai-Namco's
+/// files put their hips where each capture starts).
 pub fn same_rig(a: &Skeleton, b: &Skeleton, hips: usize) -> bool {
     let along = |x: Vec3, y: Vec3| match (x.try_normalize(), y.try_normalize()) {
         (Some(x), Some(y)) => x.dot(y) >= 20f32.to_radians().cos(),
         _ => true,
     };
     let places = |j: usize| j == hips || a.is_below(hips, j);
-    let bare = |name: &str| name.rsplit(':').next().unwrap_or_default().to_owned();
     a.len() == b.len()
         && a.joints.iter().zip(&b.joints).enumerate().all(|(j, (x, y))| {
-            bare(&x.name) == bare(&y.name)
+            without_namespace(&x.name) == without_namespace(&y.name)
                 && x.parent == y.parent
                 && x.channels == y.channels
                 && (places(j) || along(x.offset, y.offset))

@@ -185,10 +185,39 @@ struct Targets {
 }
 
 /// A point the map places: a joint, or the End Site of one.
-#[derive(Clone, Copy, Debug)]
-enum Point {
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Point {
     Joint(usize),
     End(usize),
+}
+
+impl Point {
+    /// The canonical joint the point plays in `binding`.
+    pub(crate) fn canonical(self, binding: &Binding) -> Option<usize> {
+        let (slots, i) = match self {
+            Point::Joint(i) => (&binding.indices, i),
+            Point::End(i) => (&binding.end_sites, i),
+        };
+        slots.iter().position(|&s| s == Some(i))
+    }
+}
+
+/// Per joint of `skeleton`, the nearest points `binding` places down each of its branches: its own
+/// End Site where the map places that, and the first mapped joint (or End Site) down each child.
+/// Empty where nothing below the joint is placed.
+pub(crate) fn nearest_points(skeleton: &Skeleton, binding: &Binding) -> Vec<Vec<Point>> {
+    let mapped: Vec<bool> = (0..skeleton.len()).map(|i| binding.indices.contains(&Some(i))).collect();
+    let mut nearest: Vec<Vec<Point>> = (0..skeleton.len())
+        .map(|i| if binding.end_sites.contains(&Some(i)) { vec![Point::End(i)] } else { Vec::new() })
+        .collect();
+    // BVH lists each joint after its parent, so one sweep from the last joint settles them all.
+    for i in (0..skeleton.len()).rev() {
+        if let Some(p) = skeleton.joints[i].parent {
+            let below = if mapped[i] { vec![Point::Joint(i)] } else { nearest[i].clone() };
+            nearest[p].extend(below);
+        }
+    }
+    nearest
 }
 
 struct Solver<'a> {
@@ -228,16 +257,7 @@ impl<'a> Solver<'a> {
                 skeleton.joints[hips].name, skeleton.joints[root].name
             )));
         }
-        let mapped: Vec<bool> = (0..skeleton.len()).map(|i| binding.indices.contains(&Some(i))).collect();
-        let mut descendants: Vec<Vec<Point>> = (0..skeleton.len())
-            .map(|i| if binding.end_sites.contains(&Some(i)) { vec![Point::End(i)] } else { Vec::new() })
-            .collect();
-        for i in (0..skeleton.len()).rev() {
-            if let Some(p) = skeleton.joints[i].parent {
-                let below = if mapped[i] { vec![Point::Joint(i)] } else { descendants[i].clone() };
-                descendants[p].extend(below);
-            }
-        }
+        let descendants = nearest_points(skeleton, binding);
         let mut sites = vec![None; skeleton.len()];
         for (c, i) in binding.end_sites.iter().enumerate() {
             if let Some(i) = *i {
@@ -245,13 +265,7 @@ impl<'a> Solver<'a> {
             }
         }
         // The canonical joint each point plays, to tell the arms'.
-        let on_arm = |point: Point| {
-            let (slots, i) = match point {
-                Point::Joint(i) => (&binding.indices, i),
-                Point::End(i) => (&binding.end_sites, i),
-            };
-            slots.iter().position(|&s| s == Some(i)).is_some_and(|c| c >= joint::LEFT_ARM)
-        };
+        let on_arm = |point: Point| point.canonical(binding).is_some_and(|c| c >= joint::LEFT_ARM);
         let anchored = (0..skeleton.len())
             .map(|j| match descendants[j][..] {
                 [Point::End(d)] if d == j => true,

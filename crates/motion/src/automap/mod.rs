@@ -43,7 +43,7 @@ mod names;
 mod rig;
 
 use limbs::Leg;
-pub use names::{Name, Side};
+pub use names::{Name, Side, without_namespace};
 use rig::Rig;
 
 /// How a joint was chosen, from the surest.

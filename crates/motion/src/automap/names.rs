@@ -13,13 +13,19 @@ pub enum Side {
     Right,
 }
 
+/// A joint name without its namespace: the text after the last `:` (`mixamorig:Hips`) or `|` (a
+/// Maya path, `Character|Hips`).
+pub fn without_namespace(name: &str) -> &str {
+    name.rsplit([':', '|']).next().unwrap_or(name)
+}
+
 impl Name {
     /// Splits at separators (`_ . - :` and spaces), at lower-to-upper case changes (`LeftUpLeg`),
     /// and before the last capital of a run (`LHip`); a namespace (`mixamorig:`) is dropped. Digits
     /// stay with their word (`L5`, `Spine01`) and are removed from it afterwards, so that Xsens's
     /// `L5` is no left side.
     pub fn parse(name: &str) -> Name {
-        let name = name.rsplit([':', '|']).next().unwrap_or(name);
+        let name = without_namespace(name);
         let chars: Vec<char> = name.chars().collect();
         let mut raw: Vec<String> = Vec::new();
         let mut current = String::new();
