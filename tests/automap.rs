@@ -1861,7 +1861,7 @@ fn a_clip_onto_another_file_of_its_rig_keeps_its_own_turns() {
     };
     // From the other file's first frame, its forearms' twist and its hands' turn hold that frame's.
     let first = off(&Target::of(&onto.source, &onto.binding), true);
-    let own = off(&Target::onto(&onto.source, &onto.binding, &clip.source, 60.0), false);
+    let own = off(&Target::onto(&onto.source, &onto.binding, &clip.source, &clip.binding, 60.0).0, false);
     eprintln!(
         "every mapped joint {first:.1}° off the capture's from the other file's first frame, {own:.1}° from the input's"
     );
@@ -1869,6 +1869,60 @@ fn a_clip_onto_another_file_of_its_rig_keeps_its_own_turns() {
         own < 5.0 && first > 2.0 * own,
         "onto the rig from the input's frames {own}°, from the file's first {first}°"
     );
+}
+
+#[test]
+fn a_clip_onto_another_rig_whose_rest_stands_alike_turns_from_its_rest() {
+    // `retarget --onto FILE`, where FILE is of another rig whose rest pose stands as the input's:
+    // here the next Bandai-Namco file under an exporter's prefix, so not one rig by name, with its
+    // arms 60° lower at rest (an A-pose against the input's) and its limbs' bones other lengths.
+    let test = "automap::a_clip_onto_another_rig_whose_rest_stands_alike_turns_from_its_rest";
+    let Some(dir) = shared::shared_dir(test, "data/bandai-namco-2") else { return };
+    let clip = Clip::load(&dir.join("dataset-2_walk-turn-left_feminine_003.bvh"), &SkeletonChoice::Auto, 60.0).unwrap();
+    let mut other = bvh::read(&dir.join("dataset-2_wave-both-hands_youthful_009.bvh")).unwrap();
+    other_proportions(&mut other);
+    let bound = Clip::from_motion(Path::new("other.bvh"), other.clone(), &SkeletonChoice::Auto, 60.0).unwrap();
+    let truth = arms_lowered(&mut other, &bound.binding, 60.0);
+    prefixed(&mut other);
+    let onto = Clip::from_motion(Path::new("other.bvh"), other, &SkeletonChoice::Auto, 60.0).unwrap();
+    let f = clip.features(Quirks::Corrected);
+    let input = manifold_motion::resample::resample(&clip.source, 60.0);
+    let frames = f.frames().min(input.frames());
+    // Each mapped joint's turn in the world against the capture's, as the lowered arms hold it.
+    let off = |back: &Motion| {
+        let joints: Vec<usize> = clip.binding.indices.iter().skip(1).flatten().copied().collect();
+        let sum: f32 = (0..frames)
+            .flat_map(|k| joints.iter().map(move |&j| (k, j)))
+            .map(|(k, j)| (input.pose(k).rotations[j] * truth[j]).angle_between(back.pose(k).rotations[j]))
+            .sum();
+        (sum / (frames * joints.len()) as f32).to_degrees()
+    };
+    let back = |target: &Target| clip::to_motion(&f.data, f.frame_time, f.placement, target).unwrap();
+    let (target, how) = Target::onto(&onto.source, &onto.binding, &clip.source, &clip.binding, 60.0);
+    assert_eq!(how, clip::Onto::Rests, "another rig by name, whose rest stands as the input's");
+    let rests = off(&back(&target));
+    let mut first = back(&Target::of(&onto.source, &onto.binding));
+    clip::carry_open_turns(&mut first, &onto.binding, &input, &clip.binding);
+    let first = off(&first);
+    eprintln!(
+        "every mapped joint {first:.1}° off the capture's from the file's first frame, {rests:.1}° from the rests"
+    );
+    assert!(rests < 5.0 && first > 2.0 * rests, "from the rests {rests}°, from the file's first frame {first}°");
+    // A rest whose torso stands otherwise (bent 69° forward at the spine) says nothing of the
+    // input's turns.
+    let mut bent = onto.source.clone();
+    let rest = bent.skeleton.rest_positions();
+    let index = |c: usize| onto.binding.indices[c].unwrap();
+    let across = rest[index(joint::LEFT_UP_LEG)] - rest[index(joint::RIGHT_UP_LEG)];
+    let turn = Quat::from_axis_angle(across.normalize(), 1.2);
+    let spine = index(joint::SPINE);
+    let above: Vec<usize> = (0..bent.skeleton.len()).filter(|&j| bent.skeleton.is_below(j, spine)).collect();
+    for j in above {
+        bent.skeleton.joints[j].offset = turn * bent.skeleton.joints[j].offset;
+        bent.skeleton.joints[j].end_site = bent.skeleton.joints[j].end_site.map(|e| turn * e);
+    }
+    let (_, how) = Target::onto(&bent, &onto.binding, &clip.source, &clip.binding, 60.0);
+    assert_eq!(how, clip::Onto::FirstFrame, "a torso bent 69° forward at rest");
 }
 
 #[test]
@@ -2006,6 +2060,47 @@ fn other_proportions(motion: &mut Motion) {
     }
 }
 
+/// The rig of `motion` under an exporter's character prefix, so that it is another rig by name.
+fn prefixed(motion: &mut Motion) {
+    for joint in &mut motion.skeleton.joints {
+        joint.name = format!("Character1_{}", joint.name);
+    }
+}
+
+/// `motion` on a rig whose arms hang `deg` lower at rest (an A-pose for a T-pose), each arm's
+/// bones below the shoulder turned so, with the motion the same in the world. Per joint, the turn
+/// from its world rotation to the new rig's (`R⁻¹` in the arms, none elsewhere).
+fn arms_lowered(motion: &mut Motion, binding: &Binding, deg: f32) -> Vec<Quat> {
+    let n = motion.skeleton.len();
+    let mut after = vec![Quat::IDENTITY; n];
+    let down = binding.map.up.to_y_up().inverse() * -Vec3::Y;
+    let rest = motion.skeleton.rest_positions();
+    for (arm, fore) in [(joint::LEFT_ARM, joint::LEFT_FORE_ARM), (joint::RIGHT_ARM, joint::RIGHT_FORE_ARM)] {
+        let (Some(a), Some(b)) = (binding.indices[arm], binding.indices[fore]) else { continue };
+        let along = (rest[b] - rest[a]).normalize();
+        let r = Quat::from_axis_angle(along.cross(down).normalize(), deg.to_radians());
+        let arm: Vec<usize> = (0..n).filter(|&k| k == a || motion.skeleton.is_below(k, a)).collect();
+        for k in arm {
+            let joint = &mut motion.skeleton.joints[k];
+            joint.end_site = joint.end_site.map(|e| r * e);
+            if k != a {
+                joint.offset = r * joint.offset;
+            }
+            for f in 0..motion.frames() {
+                let i = f * n + k;
+                if k == a {
+                    motion.rotations[i] = (motion.rotations[i] * r.inverse()).normalize();
+                } else {
+                    motion.translations[i] = r * motion.translations[i];
+                    motion.rotations[i] = (r * motion.rotations[i] * r.inverse()).normalize();
+                }
+            }
+            after[k] = r.inverse();
+        }
+    }
+    after
+}
+
 /// A measurement, not a check (run it with `--ignored`): clips put back onto their own rigs from
 /// the first frame, as `retarget --onto FILE` and `synth --onto` put results back, and onto the
 /// next file's rig with other limb lengths (from its first frame, and from the input's frames as
@@ -2016,12 +2111,41 @@ fn other_proportions(motion: &mut Motion) {
 #[ignore]
 fn measure_rotations_put_back_from_the_first_frame() {
     let test = "automap::measure_rotations_put_back_from_the_first_frame";
+    // Onto its own rig; onto the next file's; that under other names (another rig, of the same
+    // rest); and that with its arms 60° lower at rest too.
+    #[derive(Clone, Copy, PartialEq)]
+    enum Onto {
+        Own,
+        Next,
+        Renamed,
+        ArmsDown,
+    }
     let sets = [
-        ("cmu-daz", "data/cmu-daz", 1, false),
-        ("cmu-daz, each onto the next file", "data/cmu-daz", 1, true),
-        ("Bandai-Namco, every 40th", "data/bandai-namco-2", 40, false),
-        ("Bandai-Namco, every 40th, each onto the next file", "data/bandai-namco-2", 40, true),
-        ("Xia", "data/cmu-xia-sample", 1, false),
+        ("cmu-daz", "data/cmu-daz", 1, Onto::Own),
+        ("cmu-daz, each onto the next file", "data/cmu-daz", 1, Onto::Next),
+        ("cmu-daz, each onto the next file under other names", "data/cmu-daz", 1, Onto::Renamed),
+        (
+            "cmu-daz, each onto the next file under other names, its arms 60° lower at rest",
+            "data/cmu-daz",
+            1,
+            Onto::ArmsDown,
+        ),
+        ("Bandai-Namco, every 40th", "data/bandai-namco-2", 40, Onto::Own),
+        ("Bandai-Namco, every 40th, each onto the next file", "data/bandai-namco-2", 40, Onto::Next),
+        (
+            "Bandai-Namco, every 40th, each onto the next file under other names",
+            "data/bandai-namco-2",
+            40,
+            Onto::Renamed,
+        ),
+        ("Xia", "data/cmu-xia-sample", 1, Onto::Own),
+        ("Xia, each onto the other under other names", "data/cmu-xia-sample", 1, Onto::Renamed),
+        (
+            "Xia, each onto the other under other names, its arms 60° lower at rest",
+            "data/cmu-xia-sample",
+            1,
+            Onto::ArmsDown,
+        ),
     ];
     let groups: [(&str, &[usize]); 9] = [
         ("head", &[joint::NECK + 1]),
@@ -2035,6 +2159,7 @@ fn measure_rotations_put_back_from_the_first_frame() {
         ("spine and neck", &[joint::SPINE, joint::SPINE + 1, joint::NECK]),
     ];
     for (name, relative, every, onto_next) in sets {
+        let mut how_onto = Vec::new();
         let Some(dir) = shared::shared_dir(test, relative) else { return };
         let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
             .unwrap()
@@ -2047,7 +2172,7 @@ fn measure_rotations_put_back_from_the_first_frame() {
         // Per way back, per group and for every mapped joint: the sum of per-joint means, and how
         // many. From the target's first frame as IK leaves them, and with the open turns carried
         // from the capture; onto another file of the rig, also from the input's frames.
-        let ways = ["as IK leaves them", "the open turns carried", "from the input's frames (Target::onto)"];
+        let ways = ["as IK leaves them", "the open turns carried", "Target::onto"];
         let mut sums = vec![vec![(0.0f64, 0usize); groups.len() + 1]; ways.len()];
         let mut measured = 0;
         for (k, path) in files.iter().enumerate() {
@@ -2056,17 +2181,27 @@ fn measure_rotations_put_back_from_the_first_frame() {
             let f = clip.features(Quirks::Corrected);
             // Onto its own rig, or onto the next file's (one rig) with its limbs' bones made 10 %
             // shorter or longer, as another performer's or character's file of the rig.
-            let onto = match onto_next {
-                true => {
+            let mut onto = match onto_next {
+                Onto::Own => clip.clone(),
+                _ => {
                     let mut other = bvh::read(&files[(k + 1) % files.len()]).unwrap();
                     other_proportions(&mut other);
                     Clip::from_motion(path, other, &SkeletonChoice::Auto, 60.0).unwrap()
                 }
-                false => clip.clone(),
             };
             let names = |m: &Motion| m.skeleton.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>();
             if names(&onto.source) != names(&clip.source) {
                 continue; // cmu-daz's two ASF clips, on another rig
+            }
+            // Per joint, from the capture's world rotation to the truth on the rig it goes onto.
+            let mut truth = vec![Quat::IDENTITY; clip.source.skeleton.len()];
+            if matches!(onto_next, Onto::Renamed | Onto::ArmsDown) {
+                let mut other = onto.source.clone();
+                if onto_next == Onto::ArmsDown {
+                    truth = arms_lowered(&mut other, &onto.binding, 60.0);
+                }
+                prefixed(&mut other);
+                onto = Clip::from_motion(path, other, &SkeletonChoice::Auto, 60.0).unwrap();
             }
             measured += 1;
             let back = |target: &Target| clip::to_motion(&f.data, f.frame_time, f.placement, target).unwrap();
@@ -2074,15 +2209,19 @@ fn measure_rotations_put_back_from_the_first_frame() {
             let mut carried = held.clone();
             clip::carry_open_turns(&mut carried, &onto.binding, &input, &clip.binding);
             let mut results = vec![held, carried];
-            if onto_next {
+            if onto_next != Onto::Own {
                 // As `retarget` does, which carries nothing onto a result that follows the input.
-                results.push(back(&Target::onto(&onto.source, &onto.binding, &clip.source, 60.0)));
+                let (target, how) = Target::onto(&onto.source, &onto.binding, &clip.source, &clip.binding, 60.0);
+                how_onto.push(how);
+                results.push(back(&target));
             }
             let frames = f.frames().min(input.frames());
             for (back, sums) in results.iter().zip(&mut sums) {
                 let off = |j: usize| {
                     let sum: f64 = (0..frames)
-                        .map(|k| f64::from(input.pose(k).rotations[j].angle_between(back.pose(k).rotations[j])))
+                        .map(|k| {
+                            f64::from((input.pose(k).rotations[j] * truth[j]).angle_between(back.pose(k).rotations[j]))
+                        })
                         .sum();
                     (sum / frames as f64).to_degrees()
                 };
@@ -2097,6 +2236,15 @@ fn measure_rotations_put_back_from_the_first_frame() {
             }
         }
         let mean = |(sum, n): (f64, usize)| sum / n.max(1) as f64;
+        if !how_onto.is_empty() {
+            let count = |o: clip::Onto| how_onto.iter().filter(|&&h| h == o).count();
+            eprintln!(
+                "{name}: Target::onto from the rests {}, the own rig {}, the first frame {}",
+                count(clip::Onto::Rests),
+                count(clip::Onto::OwnRig),
+                count(clip::Onto::FirstFrame)
+            );
+        }
         for (how, sums) in ways.into_iter().zip(&sums).filter(|(_, sums)| sums[groups.len()].1 > 0) {
             let mut line = format!("{name} ({} clips), {how}:", measured);
             for (g, (label, _)) in groups.iter().enumerate() {

@@ -252,6 +252,18 @@ fn retarget_onto_another_file_uses_that_skeleton() {
 }
 
 #[test]
+fn retarget_onto_another_rig_whose_rest_stands_alike_starts_from_the_rests() {
+    // Another lab's rig (DAZ names) onto the CMU rig: both rests stand in a T-pose, so IK starts
+    // from the input's turns from its rest, and not from the file's first pose.
+    let test = "cli::retarget_onto_another_rig_whose_rest_stands_alike_starts_from_the_rests";
+    let Some(cmu) = shared::shared_file(test, "data/cmu-xia-sample/old_13_000.bvh") else { return };
+    let Some(daz) = shared::shared_file(test, "data/cmu-daz/08_01.bvh") else { return };
+    let (out, stdout) = retarget("rests", &daz, cmu.to_str().unwrap(), "60");
+    assert_eq!(bvh::read(&out).unwrap().skeleton, bvh::read(&cmu).unwrap().skeleton);
+    assert!(stdout.contains("start     the input's own frames, turned from its rest pose onto the file's"), "{stdout}");
+}
+
+#[test]
 fn retarget_onto_another_take_of_the_rig_follows_the_input() {
     // Another performer's file on the input's own rig: IK starts from the input's frames, so the
     // forearms' twist, which no canonical joint settles, is the input's own, and not what the other
@@ -262,7 +274,7 @@ fn retarget_onto_another_take_of_the_rig_follows_the_input() {
         return;
     };
     let (out, stdout) = retarget("take", &walk, wave.to_str().unwrap(), "30");
-    assert!(stdout.contains("start     the input's own frames"), "{stdout}");
+    assert!(stdout.contains("start     the input's own frames, as the file is of the input's rig"), "{stdout}");
     let (input, motion) = (bvh::read(&walk).unwrap(), bvh::read(&out).unwrap());
     assert_eq!(motion.skeleton.len(), input.skeleton.len());
     let frames = motion.frames().min(input.frames());

@@ -19,7 +19,9 @@ pub struct Args {
     #[arg(long)]
     out: PathBuf,
     /// The skeleton to write onto: canonical (the original's 21 joints, CMU proportions), source (the
-    /// input's own), or another BVH file whose skeleton to use.
+    /// input's own), or another BVH file whose skeleton to use (IK starts from the input's own
+    /// frames where the file is of the input's rig or its rest stands as the input's, else from
+    /// the file's first frame; the output says which).
     #[arg(long, default_value = "canonical")]
     onto: String,
     /// Output frame rate; the features are computed at this rate.
@@ -53,9 +55,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         // In the canonical body the feet stay in its shape, rather than being turned back to the input's.
         features.placement.toe_turn = 0.0;
     }
-    let (target, unit_cm) = match args.onto.as_str() {
-        "canonical" => (Target::canonical(), clip.binding.cm_per_unit()),
-        "source" => (Target::following(&clip.source, &clip.binding, args.fps), clip.binding.map.unit_cm),
+    let (target, unit_cm, onto) = match args.onto.as_str() {
+        "canonical" => (Target::canonical(), clip.binding.cm_per_unit(), None),
+        "source" => (Target::following(&clip.source, &clip.binding, args.fps), clip.binding.map.unit_cm, None),
         other => {
             let path = Path::new(other);
             let (motion, warnings) = bvh::read_noting(path, bvh::Limits::default())?;
@@ -64,14 +66,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             // Its feet, not the input's: the toes go back by the turn its own clip takes.
             features.placement.toe_turn = clip::toe_turn(&motion, &binding, proportions);
             let unit = binding.map.unit_cm;
-            (Target::onto(&motion, &binding, &clip.source, args.fps), unit)
+            let (target, onto) = Target::onto(&motion, &binding, &clip.source, &clip.binding, args.fps);
+            (target, unit, Some(onto))
         }
     };
     // The placement puts the result where the input stood and faced.
     let mut motion = clip::to_motion(&features.data, features.frame_time, features.placement, &target)?;
     if args.onto != "source" && !target.follows() {
         // What IK leaves open (the head's turn, the toes', a bare hand's, a forearm's twist) the
-        // input's own frames say; onto a file of the input's own rig IK started from them.
+        // input's own frames say; onto a file of the input's own rig, or of a rest that stands as
+        // the input's, IK started from them.
         clip::carry_open_turns(&mut motion, &target.binding, &resample(&clip.source, args.fps), &clip.binding);
     }
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
@@ -91,12 +95,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         clip.binding.scale,
         clip.binding.cm_per_unit()
     );
-    if !matches!(args.onto.as_str(), "canonical" | "source") {
-        let start = match target.follows() {
-            true => "the input's own frames, as the file is of the input's rig (the same joints and axes)",
-            false => "the file's first frame; the input's twists and open turns carried from there",
-        };
-        println!("  start     {start}");
+    if let Some(onto) = onto {
+        println!("  start     {}", onto.describe());
     }
     if let Some(path) = &args.preview {
         let name = |p: &Path| p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();

@@ -140,23 +140,35 @@ impl Target {
     }
 
     /// The skeleton of `motion`, a file to write onto, as [`Target::of`], for a result made from
-    /// `input` at `fps`. Where the two are one rig ([`same_rig`]: another performer's or
-    /// character's file of the same joints and axes), IK starts each frame from the input's
-    /// rotations, keeping the target's bones (its first frame's translations), so that what the
-    /// features leave open (a forearm's twist, the fingers, the head's turn) is the input's, frame
-    /// for frame. From the target's first frame instead, those hold the target file's first pose,
-    /// turned as the input's turns since its first frame at best ([`carry_open_turns`]):
-    /// Bandai-Namco clips onto the next file of theirs, its limbs' bones made 10 % shorter or
-    /// longer, came back with every mapped joint 9.7° off their own rotations, the forearms 20.9°
-    /// (3.6° and 10.9° so); cmu-daz's 6.1° (4.9°).
-    pub fn onto(motion: &Motion, binding: &Binding, input: &Motion, fps: f64) -> Target {
+    /// `input` (bound by `input_binding`) at `fps`, and where IK starts on it ([`Onto`]). Where the
+    /// two are one rig ([`same_rig`]: another performer's or character's file of the same joints
+    /// and axes), IK starts each frame from the input's rotations, keeping the target's bones (its
+    /// first frame's translations), so that what the features leave open (a forearm's twist, the
+    /// fingers, the head's turn) is the input's, frame for frame. Where they are two rigs whose
+    /// rest poses stand alike ([`RestTurns`]), it starts each frame from the input's turns from its
+    /// rest carried onto the file's rest. From the target's first frame instead, those hold the
+    /// target file's first pose, turned as the input's turns since its first frame at best
+    /// ([`carry_open_turns`]): Bandai-Namco clips onto the next file of theirs, its limbs' bones
+    /// made 10 % shorter or longer, came back with every mapped joint 9.7° off their own
+    /// rotations, the forearms 20.9° (3.6° and 10.9° so); cmu-daz's 6.1° (4.9°).
+    pub fn onto(
+        motion: &Motion,
+        binding: &Binding,
+        input: &Motion,
+        input_binding: &Binding,
+        fps: f64,
+    ) -> (Target, Onto) {
         let target = Target::of(motion, binding);
-        let (Some(first), true) = (&target.start, one_rig(&motion.skeleton, &input.skeleton, binding)) else {
-            return target;
+        let Some(first) = &target.start else { return (target, Onto::FirstFrame) };
+        let (rotations, onto) = if one_rig(&motion.skeleton, &input.skeleton, binding) {
+            (resample(input, fps).rotations, Onto::OwnRig)
+        } else if let Some(turns) = RestTurns::between(input, input_binding, &target.skeleton, binding) {
+            (turns.carry(&resample(input, fps), &first.rotations), Onto::Rests)
+        } else {
+            return (target, Onto::FirstFrame);
         };
-        let input = resample(input, fps);
-        let translations = first.translations.repeat(input.frames());
-        Target { start: ik::Start::every_frame(&input).map(|s| ik::Start { translations, ..s }), ..target }
+        let translations = first.translations.repeat(rotations.len() / motion.skeleton.len().max(1));
+        (Target { start: Some(ik::Start { rotations, translations }), ..target }, onto)
     }
 
     /// The skeleton of `a`, for a result at `fps` that mixes `a` and `b`, where the two are one rig
@@ -217,6 +229,162 @@ impl Target {
         own.translations.truncate(keep);
         own.rotations.truncate(keep);
         Target { start: ik::Start::every_frame(&own), ..Target::of(motion, binding) }
+    }
+}
+
+/// Where [`Target::onto`] starts IK on a file's skeleton.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Onto {
+    /// From the file's first frame: what the features leave open holds its first pose, and the
+    /// input's turns since its first frame are carried onto it ([`carry_open_turns`]).
+    FirstFrame,
+    /// From the input's own rotations, frame for frame: the file is of the input's rig.
+    OwnRig,
+    /// From the input's turns from its rest, carried onto the file's rest frame for frame: two
+    /// rigs whose rests stand alike ([`RestTurns`]).
+    Rests,
+}
+
+impl Onto {
+    /// What `retarget` says of it.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Onto::FirstFrame => "the file's first frame; the input's twists and open turns carried from there",
+            Onto::OwnRig => "the input's own frames, as the file is of the input's rig (the same joints and axes)",
+            Onto::Rests => {
+                "the input's own frames, turned from its rest pose onto the file's (the two rests stand alike)"
+            }
+        }
+    }
+}
+
+/// The limbs' bones [`RestTurns`] lines up at rest: from the joint that turns the bone to the
+/// point at its end.
+const LIMB_BONES: [(usize, usize); 12] = {
+    use crate::canonical::joint::*;
+    [
+        (LEFT_ARM, LEFT_FORE_ARM),
+        (LEFT_FORE_ARM, LEFT_HAND),
+        (LEFT_HAND, LEFT_HAND_INDEX),
+        (RIGHT_ARM, RIGHT_FORE_ARM),
+        (RIGHT_FORE_ARM, RIGHT_HAND),
+        (RIGHT_HAND, RIGHT_HAND_INDEX),
+        (LEFT_UP_LEG, LEFT_LEG),
+        (LEFT_LEG, LEFT_FOOT),
+        (LEFT_FOOT, LEFT_TOE),
+        (RIGHT_UP_LEG, RIGHT_LEG),
+        (RIGHT_LEG, RIGHT_FOOT),
+        (RIGHT_FOOT, RIGHT_TOE),
+    ]
+};
+
+/// How far the torso's rest may stand from the other rig's for the two rests to be alike: the
+/// hips to the neck, the neck to the head, and across the shoulders.
+const TORSO_ALIKE_DEG: f32 = 25.0;
+/// How far a limb's bone may point from the other rig's at rest and still be lined up onto it:
+/// arms held out (a T-pose) or down at the sides (an A- or I-pose) line up; a limb folded back
+/// on itself does not.
+const LIMB_ALIKE_DEG: f32 = 100.0;
+
+/// Two rigs' rests, lined up so that a turn from one rest means the same on the other. A BVH
+/// rest pose is every rotation zero, so every joint's frame at rest is the file's world frame:
+/// a turn from the rest, in the world, is a turn of the body. The two rests are faced one way
+/// (across the hips), and each limb's bone that points elsewhere at rest (arms down against
+/// arms out) is swung onto the other's by the least turn, after the swing of the bone above it.
+/// Where the torsos do not stand alike at rest there is none: Bandai-Namco's files lay every bone
+/// along x at rest, as their position channels and rotations make the body, and stand alike only
+/// with each other.
+pub struct RestTurns {
+    /// Per canonical joint both rigs play: the source's joint, the target's, and the swing that
+    /// lines the target's bone up onto the source's at rest, in the shared world.
+    joints: Vec<(usize, usize, Quat)>,
+    /// The target's parents.
+    parents: Vec<Option<usize>>,
+    /// From each rig's world to the one they share: up, then facing.
+    source_frame: Quat,
+    target_frame: Quat,
+}
+
+impl RestTurns {
+    /// The rests of `source` (bound by `source_binding`) and `target`, lined up, if they stand alike.
+    pub fn between(
+        source: &Motion,
+        source_binding: &Binding,
+        target: &Skeleton,
+        binding: &Binding,
+    ) -> Option<RestTurns> {
+        use crate::canonical::joint;
+        let source_rest = Target::of(source, source_binding).skeleton;
+        let rest = |skeleton: &Skeleton, binding: &Binding| {
+            let pose = Motion::rest(skeleton.clone(), 1, 1.0).pose(0);
+            let up = binding.map.up.to_y_up();
+            let points: Vec<Option<Vec3>> = (0..JOINTS).map(|c| binding.point(c, skeleton, &pose)).collect();
+            // Faced one way: across the hips onto +x, in the shared y-up world.
+            let across = up * (points[joint::LEFT_UP_LEG]? - points[joint::RIGHT_UP_LEG]?);
+            let level = Vec3::new(across.x, 0.0, across.z).try_normalize()?;
+            let frame = Quat::from_rotation_arc(level, Vec3::X) * up;
+            Some((frame, points.into_iter().map(|p| p.map(|p| frame * p)).collect::<Vec<_>>()))
+        };
+        let (source_frame, theirs) = rest(&source_rest, source_binding)?;
+        let (target_frame, ours) = rest(target, binding)?;
+        let bone = |points: &[Option<Vec3>], a: usize, b: usize| (points[b]? - points[a]?).try_normalize();
+        let angle = |a: usize, b: usize| Some(bone(&theirs, a, b)?.angle_between(bone(&ours, a, b)?).to_degrees());
+        let torso = [(joint::HIPS, joint::NECK), (joint::NECK, joint::NECK + 1), (joint::RIGHT_ARM, joint::LEFT_ARM)];
+        if torso.iter().any(|&(a, b)| angle(a, b).is_none_or(|deg| deg > TORSO_ALIKE_DEG)) {
+            return None;
+        }
+        // Each limb's bone swung onto the other rig's after its parent's swing, which it turns
+        // with: a rest that differs at the shoulder (arms down) differs so all the way down the arm.
+        let mut swings = [Quat::IDENTITY; JOINTS];
+        let mut joints = Vec::new();
+        for c in 1..JOINTS {
+            let parent = crate::canonical::PARENTS[c].map_or(Quat::IDENTITY, |p| swings[p]);
+            swings[c] = match LIMB_BONES.iter().find(|&&(a, _)| a == c) {
+                Some(&(a, b)) => match (bone(&ours, a, b).map(|from| parent * from), bone(&theirs, a, b)) {
+                    (Some(from), Some(to)) if from.angle_between(to).to_degrees() <= LIMB_ALIKE_DEG => {
+                        Quat::from_rotation_arc(from, to) * parent
+                    }
+                    (Some(_), Some(_)) => return None,
+                    _ => parent,
+                },
+                None => parent,
+            };
+            if let (Some(s), Some(t)) = (source_binding.indices[c], binding.indices[c]) {
+                joints.push((s, t, swings[c]));
+            }
+        }
+        let parents = target.joints.iter().map(|j| j.parent).collect();
+        Some(RestTurns { joints, parents, source_frame, target_frame })
+    }
+
+    /// The target's local rotations, frame for frame, for `source` (at the result's rate): each
+    /// joint both rigs play turns from the target's rest as the source's turns from its own, in
+    /// the world; every other joint keeps its turn against its parent from `held` (one frame, the
+    /// target file's first).
+    pub fn carry(&self, source: &Motion, held: &[Quat]) -> Vec<Quat> {
+        let joints = held.len();
+        let mut world = vec![Quat::IDENTITY; joints];
+        let mut wanted: Vec<Option<Quat>> = vec![None; joints];
+        let mut out = Vec::with_capacity(source.frames() * joints);
+        for f in 0..source.frames() {
+            let pose = source.pose(f);
+            wanted.fill(None);
+            for &(s, t, swing) in &self.joints {
+                // The source joint's turn from its rest, in the shared world.
+                let turn = self.source_frame * pose.rotations[s] * self.source_frame.inverse();
+                wanted[t] = Some(self.target_frame.inverse() * turn * swing * self.target_frame);
+            }
+            // Parents come before their children, so one pass turns each joint in its parent's world.
+            for t in 0..joints {
+                let parent = self.parents[t].map_or(Quat::IDENTITY, |p| world[p]);
+                world[t] = match wanted[t] {
+                    Some(w) => w.normalize(),
+                    None => (parent * held[t]).normalize(),
+                };
+                out.push((parent.inverse() * world[t]).normalize());
+            }
+        }
+        out
     }
 }
 
