@@ -222,12 +222,12 @@ fn a_hidden_space_transition_skates_less_than_the_naive_one_and_repeats() {
     let folder = shared::shared_dir(test, "data/bandai-namco-2").unwrap();
     let (a, b) = (folder.join("dataset-2_walk_normal_001.bvh"), folder.join("dataset-2_run_normal_002.bvh"));
     let dir = scratch("blend");
-    let run = |k: usize| {
+    let run_with = |b: &Path, k: usize| {
         let out = dir.join(format!("blend{k}.bvh"));
         let args = [
             "blend",
             s(&a),
-            s(&b),
+            s(b),
             "--model",
             s(model),
             "--transition-at",
@@ -242,6 +242,7 @@ fn a_hidden_space_transition_skates_less_than_the_naive_one_and_repeats() {
         assert!(run.status.success(), "blend: {}", text(&run.stderr));
         (json(&run.stdout), std::fs::read(&out).unwrap())
     };
+    let run = |k: usize| run_with(&b, k);
     let (j, bytes) = run(0);
     eprintln!("blend: {j}");
     let v = |method: &str, key: &str| j[method][key].as_f64().unwrap_or_else(|| panic!("{method}.{key}: {j}"));
@@ -269,6 +270,17 @@ fn a_hidden_space_transition_skates_less_than_the_naive_one_and_repeats() {
     eprintln!("the head {early:.3}° off A's before B, {late:.3}° off B's after; A's last {held:.1}° off B's");
     assert!(held > 3.0, "A's last head turn is at most {held}° off B's: the test holds nothing");
     assert!(early < 0.1 && late < 0.5, "the head turns {early}° otherwise than A's before B, {late}° than B's after");
+    // B under an exporter's prefix is another rig by name, whose rest stands as A's: B's turns
+    // from its rest are carried onto A's, and the head is B's own once B is all in, as before.
+    let mut renamed = manifold_motion::bvh::read(&b).unwrap();
+    renamed.skeleton.joints.iter_mut().for_each(|j| j.name = format!("Character1_{}", j.name));
+    let other_rig = dir.join("b-renamed.bvh");
+    manifold_motion::bvh::write(&renamed, &other_rig).unwrap();
+    run_with(&other_rig, 2);
+    let result = manifold_motion::bvh::read(&dir.join("blend2.bvh")).unwrap();
+    let late = (230..end).map(|f| apart(&result, f, &from_b, f - 200)).fold(0.0, f32::max);
+    eprintln!("from B on another rig of the same rest, the head {late:.3}° off B's after");
+    assert!(late < 0.5, "from B on another rig, the head turns {late}° otherwise than B's after");
     let bad = manifold(&["blend", s(&a), s(&b), "--model", s(model), "--out", s(&dir.join("x.bvh"))]);
     assert!(!bad.status.success() && text(&bad.stderr).contains("--transition-at"), "{}", text(&bad.stderr));
 }

@@ -18,7 +18,8 @@ use manifold_motion::{bvh, metrics};
 #[derive(clap::Args)]
 pub struct Args {
     /// The first clip (the result is on its skeleton; what the features leave open, such as its
-    /// fingers, goes from A's into B's by B's weight where the two are one rig; otherwise it
+    /// fingers, goes from A's into B's by B's weight where the two are one rig or two whose rests
+    /// stand alike; otherwise it
     /// follows A until B comes in, and the head, toes, bare hands and twists then turn as A's and
     /// B's do, by B's weight).
     a: PathBuf,
@@ -78,21 +79,23 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let naive = blend::naive(&a.data, &b.data, &plan);
 
     // What no canonical joint settles (fingers, a prop, the head's turn, a forearm's twist): where
-    // A and B are one rig, IK starts each frame from their rotations mixed by B's weight. Otherwise
+    // A and B are one rig, or two whose rests stand alike (B's turned from its rest onto A's), IK
+    // starts each frame from their rotations mixed by B's weight. Otherwise
     // it follows A for as long as the result is A's alone, and holds from where B comes in; the
     // joints below which nothing is placed (the head, the toes, a bare hand) and the twists one
     // point leaves open then turn on as A's do, and as B's, by B's weight.
     let last = plan.frames().saturating_sub(1);
     let b_weight = |f: usize| plan.weights[f.min(last)];
     let sources = (&clip_a.source, &clip_b.source);
-    let mixed = Target::mixing(sources, &clip_a.binding, MODEL_FPS, plan.frames(), |f| plan.sources(f), b_weight);
-    let one_rig = mixed.is_some();
+    let bindings = (&clip_a.binding, &clip_b.binding);
+    let mixed = Target::mixing(sources, bindings, MODEL_FPS, plan.frames(), |f| plan.sources(f), b_weight);
+    let mixes = mixed.is_some();
     let target =
         mixed.unwrap_or_else(|| Target::following_for(&clip_a.source, &clip_a.binding, MODEL_FPS, plan.a_alone()));
     let (source_a, source_b) = (resample(&clip_a.source, MODEL_FPS), resample(&clip_b.source, MODEL_FPS));
     let write = |data: &[f32], path: &PathBuf| -> anyhow::Result<()> {
         let mut motion = clip::to_motion(data, a.frame_time, a.placement, &target)?;
-        if one_rig {
+        if mixes {
             return bvh::write(&motion, path).with_context(|| format!("writing {}", path.display()));
         }
         // A's from its last frame followed, B's from its first frame in the result.

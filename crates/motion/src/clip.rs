@@ -12,7 +12,7 @@ use crate::features::{self, Features, Placement, Quirks};
 use crate::ik::{self, Sweeps};
 use crate::resample::resample;
 use crate::retarget::{Binding, CanonicalMotion, Proportions, SkeletonChoice, to_canonical};
-use crate::skeleton::{Motion, Skeleton};
+use crate::skeleton::{Motion, Pose, Skeleton};
 
 /// The model frame rate of the original (120 fps captures, every second frame).
 pub const MODEL_FPS: f64 = 60.0;
@@ -171,39 +171,46 @@ impl Target {
         (Target { start: Some(ik::Start { rotations, translations }), ..target }, onto)
     }
 
-    /// The skeleton of `a`, for a result at `fps` that mixes `a` and `b`, where the two are one rig
-    /// ([`same_rig`]; none otherwise): its frame `f` takes frames `sources(f)` of the two at `fps`,
-    /// `b`'s by `weight(f)`, for `frames` frames, the last holding after. IK starts each frame
-    /// from the two frames' rotations mixed so (a slerp per joint), with `a`'s bones, so that what
-    /// the features leave open (the fingers, a forearm's twist, the head's turn) goes from `a`'s
-    /// into `b`'s as the rest of the body does. Of two rigs, a result follows `a` for as long as it
-    /// is `a`'s alone ([`Target::following_for`]), and its open turns are carried
-    /// ([`carry_open_turns_by`]).
+    /// The skeleton of `a`, for a result at `fps` that mixes `a` and `b` (bound by `bindings`),
+    /// where the two are one rig ([`same_rig`]) or two whose rests stand alike ([`RestTurns`]);
+    /// none otherwise. Its frame `f` takes frames `sources(f)` of the two at `fps`, `b`'s by
+    /// `weight(f)`, for `frames` frames, the last holding after. IK starts each frame from the two
+    /// frames' rotations mixed so (a slerp per joint), `b`'s carried onto `a`'s rest where it is
+    /// another rig, with `a`'s bones, so that what the features leave open (the fingers, a
+    /// forearm's twist, the head's turn) goes from `a`'s into `b`'s as the rest of the body does.
+    /// Otherwise a result follows `a` for as long as it is `a`'s alone
+    /// ([`Target::following_for`]), and its open turns are carried ([`carry_open_turns_by`]).
     pub fn mixing(
         (a, b): (&Motion, &Motion),
-        binding: &Binding,
+        (binding, b_binding): (&Binding, &Binding),
         fps: f64,
         frames: usize,
         sources: impl Fn(usize) -> (usize, usize),
         weight: impl Fn(usize) -> f32,
     ) -> Option<Target> {
-        if !one_rig(&a.skeleton, &b.skeleton, binding) {
-            return None;
-        }
         let (a_at, b_at) = (resample(a, fps), resample(b, fps));
         if a_at.frames() == 0 || b_at.frames() == 0 {
             return None;
         }
+        let target = Target::of(a, binding);
+        let turns = match one_rig(&a.skeleton, &b.skeleton, binding) {
+            true => None,
+            false => Some(RestTurns::between(b, b_binding, &target.skeleton, binding)?),
+        };
         let mut start = ik::Start::default();
         for f in 0..frames.max(1) {
             let (i, k) = sources(f);
             let (i, k) = (i.min(a_at.frames() - 1), k.min(b_at.frames() - 1));
             let w = weight(f).clamp(0.0, 1.0);
-            let (ra, rb) = (a_at.local_rotations(i), b_at.local_rotations(k));
-            start.rotations.extend(ra.iter().zip(rb).map(|(ra, rb)| ra.slerp(*rb, w).normalize()));
+            let ra = a_at.local_rotations(i);
+            let rb = match &turns {
+                None => b_at.local_rotations(k).to_vec(),
+                Some(turns) => turns.carry_frame(&b_at.pose(k), ra),
+            };
+            start.rotations.extend(ra.iter().zip(rb).map(|(ra, rb)| ra.slerp(rb, w).normalize()));
             start.translations.extend_from_slice(a_at.local_translations(i));
         }
-        Some(Target { start: Some(start), ..Target::of(a, binding) })
+        Some(Target { start: Some(start), ..target })
     }
 
     /// Whether IK starts every frame from a motion's own ([`Target::following`], [`Target::onto`]
@@ -357,32 +364,30 @@ impl RestTurns {
         Some(RestTurns { joints, parents, source_frame, target_frame })
     }
 
-    /// The target's local rotations, frame for frame, for `source` (at the result's rate): each
-    /// joint both rigs play turns from the target's rest as the source's turns from its own, in
-    /// the world; every other joint keeps its turn against its parent from `held` (one frame, the
-    /// target file's first).
+    /// The target's local rotations, frame for frame, for `source` (at the result's rate), each
+    /// frame as [`RestTurns::carry_frame`] with `held` (one frame, the target file's first).
     pub fn carry(&self, source: &Motion, held: &[Quat]) -> Vec<Quat> {
+        (0..source.frames()).flat_map(|f| self.carry_frame(&source.pose(f), held)).collect()
+    }
+
+    /// The target's local rotations for one pose of the source: each joint both rigs play turns
+    /// from the target's rest as the source's turns from its own, in the world; every other joint
+    /// keeps its turn against its parent from `held`, a frame of the target's.
+    pub fn carry_frame(&self, pose: &Pose, held: &[Quat]) -> Vec<Quat> {
         let joints = held.len();
-        let mut world = vec![Quat::IDENTITY; joints];
         let mut wanted: Vec<Option<Quat>> = vec![None; joints];
-        let mut out = Vec::with_capacity(source.frames() * joints);
-        for f in 0..source.frames() {
-            let pose = source.pose(f);
-            wanted.fill(None);
-            for &(s, t, swing) in &self.joints {
-                // The source joint's turn from its rest, in the shared world.
-                let turn = self.source_frame * pose.rotations[s] * self.source_frame.inverse();
-                wanted[t] = Some(self.target_frame.inverse() * turn * swing * self.target_frame);
-            }
-            // Parents come before their children, so one pass turns each joint in its parent's world.
-            for t in 0..joints {
-                let parent = self.parents[t].map_or(Quat::IDENTITY, |p| world[p]);
-                world[t] = match wanted[t] {
-                    Some(w) => w.normalize(),
-                    None => (parent * held[t]).normalize(),
-                };
-                out.push((parent.inverse() * world[t]).normalize());
-            }
+        for &(s, t, swing) in &self.joints {
+            // The source joint's turn from its rest, in the shared world.
+            let turn = self.source_frame * pose.rotations[s] * self.source_frame.inverse();
+            wanted[t] = Some(self.target_frame.inverse() * turn * swing * self.target_frame);
+        }
+        // Parents come before their children, so one pass turns each joint in its parent's world.
+        let mut world = vec![Quat::IDENTITY; joints];
+        let mut out = Vec::with_capacity(joints);
+        for t in 0..joints {
+            let parent = self.parents[t].map_or(Quat::IDENTITY, |p| world[p]);
+            world[t] = wanted[t].unwrap_or(parent * held[t]).normalize();
+            out.push((parent.inverse() * world[t]).normalize());
         }
         out
     }
