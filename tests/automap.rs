@@ -1671,7 +1671,8 @@ fn mutated_rigs_never_panic_the_mapper() {
         state
     };
     let alphabet = b" \t\n{}-.0123456789LRlr_:JOINTEndSiteHipsLegArmFootHandHeadNeckSpine";
-    let (mut parsed, mut mapped) = (0, 0);
+    let own = automap::find(&short).unwrap().map.bind(&short.skeleton, Path::new("short.bvh")).unwrap();
+    let (mut parsed, mut mapped, mut onto) = (0, 0, 0);
     for _ in 0..3000 {
         let mut bytes = text.as_bytes().to_vec();
         for _ in 0..1 + next() % 6 {
@@ -1688,10 +1689,16 @@ fn mutated_rigs_never_panic_the_mapper() {
         parsed += 1;
         if let Ok(found) = automap::find(&m) {
             mapped += 1;
-            let _ = found.map.bind(&m.skeleton, Path::new("mutated.bvh"));
+            let Ok(binding) = found.map.bind(&m.skeleton, Path::new("mutated.bvh")) else { continue };
+            // Onto the mutated rig and from it: their rests are compared and turned between.
+            let (_, there) = Target::onto(&m, &binding, &short, &own, 60.0);
+            let (_, back) = Target::onto(&short, &own, &m, &binding, 60.0);
+            onto += usize::from(there == clip::Onto::Rests && back == clip::Onto::Rests);
         }
     }
+    eprintln!("{parsed} mutations parsed, {mapped} mapped, {onto} turned from their rests both ways");
     assert!(parsed > 200 && mapped > 100, "the mutations reach the mapper: {parsed} parsed, {mapped} mapped");
+    assert!(onto > 20, "the mutations reach the rests' turns: {onto} of {mapped}");
 }
 
 #[test]
