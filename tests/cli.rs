@@ -134,6 +134,7 @@ fn prepare_writes_windows_splits_and_metadata_and_lists_skipped_files() {
         (["--arm-mix", "1.5", "", ""], "--arm-mix 1.5 must be in [0, 1]"),
         (["--reverse", "2", "", ""], "--reverse 2 must be in [0, 1]"),
         (["--tempo", "1.5", "", ""], "--tempo 1.5 must be in [0, 1]"),
+        (["--shoulder-jitter", "60", "", ""], "--shoulder-jitter 60 must be in [0, 45]"),
     ] {
         let args: Vec<&str> = ["prepare", i, "--out", o].into_iter().chain(args).filter(|a| !a.is_empty()).collect();
         let run = manifold(&args);

@@ -588,3 +588,54 @@ fn tempo_plays_training_clips_faster_and_slower() {
     let read = written_and_read(&changed, "tempo");
     assert_eq!((read.tempo, plain.tempo, read.windows == changed.windows), (0.2, 0.0, true));
 }
+
+/// Shoulder augmentation: each arm moves as one piece, so that every bone keeps its length and the
+/// arm its pose, while the bone from the neck to each shoulder turns by its turn in the torso's
+/// frame; no turn changes nothing; the drawn turns stay within the most asked; `prepare` changes
+/// training windows only, the same twice, and the dataset records the angle.
+#[test]
+fn shoulder_jitter_hangs_the_arms_elsewhere_on_the_chest() {
+    use glam::{Quat, Vec3};
+    use manifold_motion::dataset::{self, PrepareOptions};
+    use manifold_motion::retarget::{shoulder_turns, torso};
+
+    let motion = synth::walk(Gait::walk(11.0, 0.0)).motion;
+    let same = motion.with_shoulders_turned([Quat::IDENTITY; 2]);
+    assert!(same.positions.iter().zip(&motion.positions).all(|(a, b)| (*a - *b).length() < 1e-5), "no turn moves");
+    let turns = [Quat::from_rotation_z(0.3), Quat::from_rotation_x(-0.2)];
+    let moved = motion.with_shoulders_turned(turns);
+    for f in [0, motion.frames() / 2, motion.frames() - 1] {
+        let (before, after) = (motion.frame(f), moved.frame(f));
+        for j in 2..JOINTS {
+            let p = manifold_motion::canonical::PARENTS[j].unwrap();
+            let (a, b) = ((before[j] - before[p]).length(), (after[j] - after[p]).length());
+            assert!((a - b).abs() < 1e-4, "frame {f}: bone {j} from {a} to {b}");
+        }
+        let frame = torso(before);
+        assert!(torso(after).abs_diff_eq(frame, 1e-5), "the torso stays");
+        for (turn, shoulder) in turns.iter().zip([joint::LEFT_ARM, joint::RIGHT_ARM]) {
+            let bone = |pose: &[Vec3]| frame.transpose() * (pose[shoulder] - pose[joint::NECK]);
+            assert!((bone(after) - *turn * bone(before)).length() < 1e-4, "frame {f}: shoulder {shoulder}");
+            let hand = shoulder + 2;
+            let arm = |pose: &[Vec3]| pose[hand] - pose[shoulder];
+            assert!((arm(after) - arm(before)).length() < 1e-4, "frame {f}: the arm's pose");
+        }
+        assert_eq!(after[..joint::LEFT_ARM], before[..joint::LEFT_ARM], "frame {f}: the body below");
+    }
+    let angles: Vec<f32> =
+        (0..400).flat_map(|seed| shoulder_turns(15.0, seed)).map(|q| q.to_axis_angle().1.to_degrees()).collect();
+    assert!(angles.iter().all(|&a| a <= 15.0 + 1e-3), "{angles:?}");
+    assert!(angles.iter().any(|&a| a > 12.0) && angles.iter().any(|&a| a < 3.0), "the angles spread");
+
+    let options = PrepareOptions { mirror: true, shoulder_jitter: 15.0, ..PrepareOptions::default() };
+    let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
+    let changed = dataset::synthetic(&options);
+    let split = |d: &Dataset, s: u8| -> Vec<Vec<f32>> {
+        (0..d.len()).filter(|&n| d.window_split[n] == s).map(|n| d.window(n).to_vec()).collect()
+    };
+    assert!(!split(&plain, 1).is_empty() && split(&plain, 1) == split(&changed, 1), "validation windows changed");
+    assert!(split(&plain, 0) != split(&changed, 0), "the training windows kept their shoulders");
+    assert!(dataset::synthetic(&options).windows == changed.windows, "the same shoulders twice");
+    let read = written_and_read(&changed, "shoulders");
+    assert_eq!((read.shoulder_jitter, plain.shoulder_jitter, read.windows == changed.windows), (15.0, 0.0, true));
+}

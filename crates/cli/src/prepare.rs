@@ -55,6 +55,12 @@ pub struct Args {
     /// left and right alike. Validation windows stay in the canonical body. 0 is off.
     #[arg(long, value_name = "A", default_value_t = 0.0)]
     bone_jitter: f32,
+    /// Shoulder augmentation: every training clip (and mirror image) with each shoulder placed
+    /// otherwise on the chest, the bone from the neck to it turned by up to DEG degrees about an
+    /// axis drawn from the file name, the arm's pose unchanged: where a rig puts the shoulder
+    /// joints is its maker's convention. Validation windows keep theirs. 0 is off.
+    #[arg(long, value_name = "DEG", default_value_t = 0.0)]
+    shoulder_jitter: f32,
     /// Turning augmentation: every training clip (and mirror image) turned by extra turning that
     /// swings left and right, 2 to 6 s a swing, at up to this many degrees a second (each clip its
     /// own peak, drawn from the file name). A walk comes out curved, standing turns on the spot;
@@ -132,6 +138,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if !(0.0..0.5).contains(&args.bone_jitter) {
         bail!("--bone-jitter {} must be in [0, 0.5): it is a fraction of each bone's length", args.bone_jitter);
     }
+    if !(0.0..=45.0).contains(&args.shoulder_jitter) {
+        bail!(
+            "--shoulder-jitter {} must be in [0, 45]: it is the most a shoulder turns, in degrees",
+            args.shoulder_jitter
+        );
+    }
     if args.bone_jitter > 0.0 && matches!(args.proportions, ProportionsArg::Source) {
         bail!("--bone-jitter varies the canonical body's bone lengths; it needs --proportions canonical");
     }
@@ -171,6 +183,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         validation: args.validation,
         hold_out: args.hold_out.clone(),
         bone_jitter: args.bone_jitter,
+        shoulder_jitter: args.shoulder_jitter,
         turning: args.turning,
         root_weight: args.root_weight,
         arm_mix: args.arm_mix,
@@ -245,6 +258,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
     } else {
         println!("  body      {} proportions", options.proportions.name());
+    }
+    if options.shoulder_jitter > 0.0 {
+        println!("  shoulders training clips' shoulders turned by up to {}° on the chest", options.shoulder_jitter);
     }
     if options.turning > 0.0 {
         println!("  turning   training clips turned by up to {} °/s more, left and right by turns", options.turning);

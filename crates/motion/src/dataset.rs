@@ -69,6 +69,12 @@ pub struct PrepareOptions {
     /// [`crate::retarget::CanonicalMotion::at_tempo`]), so that the manifold sees each motion faster
     /// and slower than its performer did it. 0 is off; validation windows play as captured.
     pub tempo: f32,
+    /// Shoulder augmentation: each training clip, and its mirror image, with each shoulder placed
+    /// otherwise on the chest, the bone from Neck1 to it turned by up to this many degrees in the
+    /// torso's frame ([`crate::retarget::shoulder_turns`], drawn from its file name,
+    /// [`crate::retarget::CanonicalMotion::with_shoulders_turned`]), so that the manifold does not
+    /// learn one rig's shoulders. 0 is off; validation windows keep theirs.
+    pub shoulder_jitter: f32,
 }
 
 impl Default for PrepareOptions {
@@ -88,6 +94,7 @@ impl Default for PrepareOptions {
             arm_mix: 0.0,
             reverse: 0.0,
             tempo: 0.0,
+            shoulder_jitter: 0.0,
         }
     }
 }
@@ -128,6 +135,8 @@ pub struct Dataset {
     pub reverse: f32,
     /// [`PrepareOptions::tempo`]; 0 for datasets from before it was recorded.
     pub tempo: f32,
+    /// [`PrepareOptions::shoulder_jitter`]; 0 for datasets from before it was recorded.
+    pub shoulder_jitter: f32,
     pub mirror: bool,
     pub files: Vec<FileEntry>,
     /// (N, CHANNELS, window)
@@ -159,6 +168,7 @@ impl Dataset {
             arm_mix: options.arm_mix,
             reverse: options.reverse,
             tempo: options.tempo,
+            shoulder_jitter: options.shoulder_jitter,
             mirror: options.mirror,
             ..Dataset::default()
         }
@@ -349,9 +359,9 @@ struct ArmDonors<'a> {
 
 /// Windows of `motion` (and of its mirror image, with `options.mirror`) appended under file `index`.
 /// When the file trains, each version may take the arms of one of `donors` (`options.arm_mix`),
-/// then gets its own jittered body (`options.bone_jitter`), is turned (`options.turning`), may
-/// play backwards (`options.reverse`) and plays at another tempo (`options.tempo`); `name` seeds
-/// all five. Returns the window count and the feature frames.
+/// then gets its own jittered body (`options.bone_jitter`) and shoulders
+/// (`options.shoulder_jitter`), is turned (`options.turning`), may play backwards
+/// (`options.reverse`) and plays at another tempo (`options.tempo`); `name` seeds all six. Returns the window count and the feature frames.
 fn add_windows(
     data: &mut Dataset,
     options: &PrepareOptions,
@@ -385,6 +395,13 @@ fn add_windows(
         let motion = if options.bone_jitter > 0.0 && !held_out {
             let seed = name_hash(name) ^ u64::from(mirrored);
             motion.with_bone_lengths(&crate::retarget::jittered_bone_lengths(options.bone_jitter, seed))
+        } else {
+            motion
+        };
+        let motion = if options.shoulder_jitter > 0.0 && !held_out {
+            // Another stream again: "shld" in ASCII.
+            let seed = name_hash(name) ^ u64::from(mirrored) ^ 0x7368_6c64;
+            motion.with_shoulders_turned(crate::retarget::shoulder_turns(options.shoulder_jitter, seed))
         } else {
             motion
         };
@@ -497,6 +514,7 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         ("turning".into(), data.turning.to_string()),
         ("reverse".into(), data.reverse.to_string()),
         ("tempo".into(), data.tempo.to_string()),
+        ("shoulder_jitter".into(), data.shoulder_jitter.to_string()),
         ("root_weight".into(), data.root_weight.to_string()),
         ("arm_mix".into(), data.arm_mix.to_string()),
         ("mirror".into(), data.mirror.to_string()),
@@ -570,6 +588,8 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
     let arm_mix = optional("arm_mix", 0.0, |a| (0.0..=1.0).contains(&a), "a fraction in [0, 1]")?;
     let reverse = optional("reverse", 0.0, |a| (0.0..=1.0).contains(&a), "a fraction in [0, 1]")?;
     let tempo = optional("tempo", 0.0, |a| (0.0..=1.0).contains(&a), "an amount in [0, 1]")?;
+    let shoulder_jitter =
+        optional("shoulder_jitter", 0.0, |a| (0.0..=45.0).contains(&a), "an angle in [0, 45] degrees")?;
     let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
         .map_err(|e| fail(format!("metadata `files`: {e}")))?;
     let data = Dataset {
@@ -584,6 +604,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         arm_mix,
         reverse,
         tempo,
+        shoulder_jitter,
         mirror: meta.get("mirror").is_some_and(|m| m == "true"),
         files,
         windows: f32s(get("windows", Dtype::F32)?),

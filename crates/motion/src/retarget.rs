@@ -788,6 +788,30 @@ impl CanonicalMotion {
         self.with_positions(positions)
     }
 
+    /// The shoulders placed otherwise on the torso: each arm, shoulder to finger tips, moved so that
+    /// the bone from Neck1 to its shoulder turns by `turns` (left, right) in the torso's frame
+    /// ([`torso`]), frame by frame. The arm's pose and every bone's length stay; only where the
+    /// arm hangs from the chest changes. Where a rig's maker puts the shoulder joints on the chest
+    /// is the rig's convention, as the hip joints' place was before the pelvis was put in one
+    /// shape, and a manifold trained on one studio's rig puts them where that rig has them: on
+    /// cmu-daz's two clips on the CMU ASF rig, the left shoulder came back 4.8 cm off, 1.5 cm once
+    /// its offset in every frame was taken away (docs/transfer.md, "By motion").
+    pub fn with_shoulders_turned(&self, turns: [Quat; 2]) -> CanonicalMotion {
+        let mut positions = self.positions.clone();
+        let arms = [joint::LEFT_ARM..=joint::LEFT_HAND_INDEX, joint::RIGHT_ARM..=joint::RIGHT_HAND_INDEX];
+        for frame in positions.chunks_exact_mut(JOINTS) {
+            let frame_of = torso(frame);
+            for (turn, arm) in turns.iter().zip(arms.clone()) {
+                let bone = frame[*arm.start()] - frame[joint::NECK];
+                let shift = frame_of * (*turn * (frame_of.transpose() * bone)) - bone;
+                for j in arm {
+                    frame[j] += shift;
+                }
+            }
+        }
+        self.with_positions(positions)
+    }
+
     /// The motion played backwards: its frames in reverse order. A walk forward becomes one
     /// backward, a left turn a right one, and each foot still stands where it stood, so the feet's
     /// contacts stay planted; what changes is the direction of every motion.
@@ -912,6 +936,20 @@ pub fn plays_backwards(fraction: f32, seed: u64) -> bool {
 /// that as many clips slow down as speed up, and by as much.
 pub fn tempo_rate(amount: f32, seed: u64) -> f32 {
     (1.0 + amount).powf(2.0 * unit(seed, 2) - 1.0)
+}
+
+/// The turns of the two shoulders for shoulder augmentation
+/// ([`CanonicalMotion::with_shoulders_turned`]), drawn from `seed`: each about an axis drawn evenly
+/// over the sphere, by an angle drawn evenly from [0, `max_degrees`], left and right on their own.
+pub fn shoulder_turns(max_degrees: f32, seed: u64) -> [Quat; 2] {
+    std::array::from_fn(|side| {
+        let key = 16 + 3 * side as u64;
+        let z = 2.0 * unit(seed, key) - 1.0;
+        let around = std::f32::consts::TAU * unit(seed, key + 1);
+        let flat = (1.0 - z * z).max(0.0).sqrt();
+        let axis = Vec3::new(flat * around.cos(), flat * around.sin(), z);
+        Quat::from_axis_angle(axis.normalize_or(Vec3::Y), max_degrees.to_radians() * unit(seed, key + 2))
+    })
 }
 
 /// Canonical bone lengths, each scaled by a factor drawn uniformly from [1 − amount, 1 + amount]
