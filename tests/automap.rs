@@ -1824,15 +1824,35 @@ fn arms_straight_in_the_first_frame_bend_their_elbows_forward() {
     assert!(turn < 25.0, "the upper arms are put back {turn}° off the capture's");
 }
 
+/// A Bandai-Namco walk, and the wave's file with other limbs (`other_proportions`): a clip and a
+/// file of its rig to put it onto.
+fn walk_and_wave(test: &str) -> Option<(Clip, Motion)> {
+    let dir = shared::shared_dir(test, "data/bandai-namco-2")?;
+    let clip = Clip::load(&dir.join("dataset-2_walk-turn-left_feminine_003.bvh"), &SkeletonChoice::Auto, 60.0).unwrap();
+    let mut other = bvh::read(&dir.join("dataset-2_wave-both-hands_youthful_009.bvh")).unwrap();
+    other_proportions(&mut other);
+    Some((clip, other))
+}
+
+/// The mean angle, over the frames of both and every joint `clip`'s map places, between each
+/// joint's rotation in the world in `back` and in `input` (the clip at the result's rate) turned by
+/// `truth` (per joint: onto the rig `back` is on), in degrees.
+fn off_the_capture(clip: &Clip, input: &Motion, back: &Motion, truth: &[Quat]) -> f32 {
+    let frames = input.frames().min(back.frames());
+    let joints: Vec<usize> = clip.binding.indices.iter().skip(1).flatten().copied().collect();
+    let sum: f32 = (0..frames)
+        .flat_map(|k| joints.iter().map(move |&j| (k, j)))
+        .map(|(k, j)| (input.pose(k).rotations[j] * truth[j]).angle_between(back.pose(k).rotations[j]))
+        .sum();
+    (sum / (frames * joints.len()) as f32).to_degrees()
+}
+
 #[test]
 fn a_clip_onto_another_file_of_its_rig_keeps_its_own_turns() {
     // `retarget --onto FILE`, where FILE is another performer's capture on the same rig: here the
     // next Bandai-Namco file with its arms' bones 10 % shorter and its legs' 10 % longer.
     let test = "automap::a_clip_onto_another_file_of_its_rig_keeps_its_own_turns";
-    let Some(dir) = shared::shared_dir(test, "data/bandai-namco-2") else { return };
-    let clip = Clip::load(&dir.join("dataset-2_walk-turn-left_feminine_003.bvh"), &SkeletonChoice::Auto, 60.0).unwrap();
-    let mut other = bvh::read(&dir.join("dataset-2_wave-both-hands_youthful_009.bvh")).unwrap();
-    other_proportions(&mut other);
+    let Some((clip, other)) = walk_and_wave(test) else { return };
     let onto = Clip::from_motion(Path::new("other.bvh"), other, &SkeletonChoice::Auto, 60.0).unwrap();
     let hips = onto.binding.indices[joint::HIPS].unwrap();
     assert!(clip::same_rig(&onto.source.skeleton, &clip.source.skeleton, hips), "one rig, other bones and hips");
@@ -1853,18 +1873,13 @@ fn a_clip_onto_another_file_of_its_rig_keeps_its_own_turns() {
     assert!(!clip::same_rig(&other_names, &clip.source.skeleton, hips), "a joint of another name");
     let f = clip.features(Quirks::Corrected);
     let input = manifold_motion::resample::resample(&clip.source, 60.0);
-    let frames = f.frames().min(input.frames());
+    let truth = vec![Quat::IDENTITY; input.skeleton.len()];
     let off = |target: &Target, carry: bool| {
         let mut back = clip::to_motion(&f.data, f.frame_time, f.placement, target).unwrap();
         if carry {
             clip::carry_open_turns(&mut back, &onto.binding, &input, &clip.binding);
         }
-        let joints: Vec<usize> = clip.binding.indices.iter().skip(1).flatten().copied().collect();
-        let sum: f32 = (0..frames)
-            .flat_map(|k| joints.iter().map(move |&j| (k, j)))
-            .map(|(k, j)| input.pose(k).rotations[j].angle_between(back.pose(k).rotations[j]))
-            .sum();
-        (sum / (frames * joints.len()) as f32).to_degrees()
+        off_the_capture(&clip, &input, &back, &truth)
     };
     // From the other file's first frame, its forearms' twist and its hands' turn hold that frame's.
     let first = off(&Target::of(&onto.source, &onto.binding), true);
@@ -1884,26 +1899,15 @@ fn a_clip_onto_another_rig_whose_rest_stands_alike_turns_from_its_rest() {
     // here the next Bandai-Namco file under an exporter's prefix, so not one rig by name, with its
     // arms 60° lower at rest (an A-pose against the input's) and its limbs' bones other lengths.
     let test = "automap::a_clip_onto_another_rig_whose_rest_stands_alike_turns_from_its_rest";
-    let Some(dir) = shared::shared_dir(test, "data/bandai-namco-2") else { return };
-    let clip = Clip::load(&dir.join("dataset-2_walk-turn-left_feminine_003.bvh"), &SkeletonChoice::Auto, 60.0).unwrap();
-    let mut other = bvh::read(&dir.join("dataset-2_wave-both-hands_youthful_009.bvh")).unwrap();
-    other_proportions(&mut other);
+    let Some((clip, mut other)) = walk_and_wave(test) else { return };
     let bound = Clip::from_motion(Path::new("other.bvh"), other.clone(), &SkeletonChoice::Auto, 60.0).unwrap();
     let truth = arms_lowered(&mut other, &bound.binding, 60.0);
     prefixed(&mut other);
     let onto = Clip::from_motion(Path::new("other.bvh"), other, &SkeletonChoice::Auto, 60.0).unwrap();
     let f = clip.features(Quirks::Corrected);
     let input = manifold_motion::resample::resample(&clip.source, 60.0);
-    let frames = f.frames().min(input.frames());
     // Each mapped joint's turn in the world against the capture's, as the lowered arms hold it.
-    let off = |back: &Motion| {
-        let joints: Vec<usize> = clip.binding.indices.iter().skip(1).flatten().copied().collect();
-        let sum: f32 = (0..frames)
-            .flat_map(|k| joints.iter().map(move |&j| (k, j)))
-            .map(|(k, j)| (input.pose(k).rotations[j] * truth[j]).angle_between(back.pose(k).rotations[j]))
-            .sum();
-        (sum / (frames * joints.len()) as f32).to_degrees()
-    };
+    let off = |back: &Motion| off_the_capture(&clip, &input, back, &truth);
     let back = |target: &Target| clip::to_motion(&f.data, f.frame_time, f.placement, target).unwrap();
     let (target, how) = Target::onto(&onto.source, &onto.binding, &clip.source, &clip.binding, 60.0);
     assert_eq!(how, clip::Onto::Rests, "another rig by name, whose rest stands as the input's");

@@ -199,6 +199,11 @@ fn a_mirrored_walk_turns_the_other_way_on_swapped_feet() {
     }
 }
 
+/// The windows of `data` in split `s` (0 training, 1 validation), in order.
+fn split(data: &Dataset, s: u8) -> Vec<Vec<f32>> {
+    (0..data.len()).filter(|&n| data.window_split[n] == s).map(|n| data.window(n).to_vec()).collect()
+}
+
 /// `data` written to a file of its own and read back. Written again, it is the same bytes (the
 /// metadata comes from a hash map, whose order changes from one map to the next).
 fn written_and_read(data: &Dataset, name: &str) -> Dataset {
@@ -565,9 +570,6 @@ fn tempo_plays_training_clips_faster_and_slower() {
     let options = PrepareOptions { mirror: true, tempo: 0.2, ..PrepareOptions::default() };
     let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
     let changed = dataset::synthetic(&options);
-    let split = |d: &Dataset, s: u8| -> Vec<Vec<f32>> {
-        (0..d.len()).filter(|&n| d.window_split[n] == s).map(|n| d.window(n).to_vec()).collect()
-    };
     assert!(!split(&plain, 1).is_empty() && split(&plain, 1) == split(&changed, 1), "validation windows changed");
     // Every training window that starts at the same frame of the same clip version in both sets
     // holds other frames, and there are such windows in every clip.
@@ -630,9 +632,6 @@ fn shoulder_jitter_hangs_the_arms_elsewhere_on_the_chest() {
     let options = PrepareOptions { mirror: true, shoulder_jitter: 15.0, ..PrepareOptions::default() };
     let plain = dataset::synthetic(&PrepareOptions { mirror: true, ..PrepareOptions::default() });
     let changed = dataset::synthetic(&options);
-    let split = |d: &Dataset, s: u8| -> Vec<Vec<f32>> {
-        (0..d.len()).filter(|&n| d.window_split[n] == s).map(|n| d.window(n).to_vec()).collect()
-    };
     assert!(!split(&plain, 1).is_empty() && split(&plain, 1) == split(&changed, 1), "validation windows changed");
     assert!(split(&plain, 0) != split(&changed, 0), "the training windows kept their shoulders");
     assert!(dataset::synthetic(&options).windows == changed.windows, "the same shoulders twice");
