@@ -19,9 +19,8 @@ use manifold_motion::{bvh, metrics};
 pub struct Args {
     /// The first clip (the result is on its skeleton; what the features leave open, such as its
     /// fingers, goes from A's into B's by B's weight where the two are one rig or two whose rests
-    /// stand alike; otherwise it
-    /// follows A until B comes in, and the head, toes, bare hands and twists then turn as A's and
-    /// B's do, by B's weight).
+    /// stand alike; otherwise it follows A until B comes in, and the head, toes, bare hands and
+    /// twists then turn as A's and B's do, by B's weight).
     a: PathBuf,
     /// The second clip.
     b: PathBuf,
@@ -80,10 +79,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 
     // What no canonical joint settles (fingers, a prop, the head's turn, a forearm's twist): where
     // A and B are one rig, or two whose rests stand alike (B's turned from its rest onto A's), IK
-    // starts each frame from their rotations mixed by B's weight. Otherwise
-    // it follows A for as long as the result is A's alone, and holds from where B comes in; the
-    // joints below which nothing is placed (the head, the toes, a bare hand) and the twists one
-    // point leaves open then turn on as A's do, and as B's, by B's weight.
+    // starts each frame from their rotations mixed by B's weight. Otherwise it follows A for as
+    // long as the result is A's alone, and holds from where B comes in; the joints below which
+    // nothing is placed (the head, the toes, a bare hand) and the twists one point leaves open
+    // then turn on as A's do, and as B's, by B's weight.
     let last = plan.frames().saturating_sub(1);
     let b_weight = |f: usize| plan.weights[f.min(last)];
     let sources = (&clip_a.source, &clip_b.source);
