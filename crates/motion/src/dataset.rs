@@ -361,7 +361,8 @@ struct ArmDonors<'a> {
 /// When the file trains, each version may take the arms of one of `donors` (`options.arm_mix`),
 /// then gets its own jittered body (`options.bone_jitter`) and shoulders
 /// (`options.shoulder_jitter`), is turned (`options.turning`), may play backwards
-/// (`options.reverse`) and plays at another tempo (`options.tempo`); `name` seeds all six. Returns the window count and the feature frames.
+/// (`options.reverse`) and plays at another tempo (`options.tempo`); `name` seeds all six.
+/// Returns the window count and the feature frames.
 fn add_windows(
     data: &mut Dataset,
     options: &PrepareOptions,
