@@ -207,6 +207,76 @@ fn cmu_clips_read_at_unit_scale_with_the_original_foot_heights() {
     }
 }
 
+/// `motion` with its leaf toe joint `name` taken away and its foot given an End Site `beyond` file
+/// units farther forward than the toe joint was, level in the foot's rest frame: a rig with no toe
+/// joint, whose toe is the tip of a foot that does not bend.
+fn with_a_tip_for_a_toe(mut motion: manifold_motion::Motion, name: &str, beyond: f32) -> manifold_motion::Motion {
+    let j = motion.skeleton.find(name).unwrap();
+    assert!(motion.skeleton.children(j).next().is_none(), "{name} is a leaf");
+    let joints = motion.skeleton.len();
+    let toe = motion.skeleton.joints[j].offset;
+    let forward = glam::Vec3::new(toe.x, 0.0, toe.z).normalize();
+    let foot = motion.skeleton.joints[j].parent.unwrap();
+    motion.skeleton.joints[foot].end_site = Some(toe + forward * beyond);
+    motion.skeleton.joints.remove(j);
+    for joint in &mut motion.skeleton.joints {
+        joint.parent = joint.parent.map(|p| if p > j { p - 1 } else { p });
+    }
+    let keep = |i: usize| i % joints != j;
+    motion.translations = (0..motion.translations.len()).filter(|&i| keep(i)).map(|i| motion.translations[i]).collect();
+    motion.rotations = (0..motion.rotations.len()).filter(|&i| keep(i)).map(|i| motion.rotations[i]).collect();
+    motion
+}
+
+/// A foot with no toe joint turns about the ball of the foot as the heel lifts, so its tip, the
+/// toe such a rig has, goes through the floor: the floor stays under the standing feet rather than
+/// at the lowest tip. The Xia clips on the CMU rig, their toe joints taken away and a tip put 1.5
+/// units beyond where each was, keep the floor the clips have with their toes (within 0.3 units;
+/// 0.9 lower at the lowest tip). cmu-daz's DAZ skeleton has no toe joints, and its walks (subject
+/// 08) rise along the walk, as on tilted ground: they keep contacts on 32–52 % of their frames on
+/// each heel and toe, as the studio's walks do on 40–80 % (from the lowest point, 0 % on one walk
+/// and 16–21 % on another).
+#[test]
+fn a_foot_without_a_toe_joint_stands_on_the_floor_its_tip_goes_through() {
+    let test = "mocap::a_foot_without_a_toe_joint_stands_on_the_floor_its_tip_goes_through";
+    for name in ["neutral_01_000.bvh", "old_13_000.bvh"] {
+        let Some(path) = shared::shared_file(test, &format!("data/cmu-xia-sample/{name}")) else { return };
+        let with_toes = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+        let tips = ["LeftToeBase", "RightToeBase"]
+            .iter()
+            .fold(bvh::read(&path).unwrap(), |m, toe| with_a_tip_for_a_toe(m, toe, 1.5));
+        let tips = Clip::from_motion(&path, tips, &SkeletonChoice::Auto, 60.0).unwrap();
+        assert!(
+            tips.canonical.toe_tips && !with_toes.canonical.toe_tips,
+            "{name}: the toes are tips on the rig without toe joints alone"
+        );
+        let (floor, tips_floor) =
+            (with_toes.features(Quirks::Corrected).placement.floor, tips.features(Quirks::Corrected).placement.floor);
+        let lowest_tip = tips
+            .canonical
+            .positions
+            .chunks(JOINTS)
+            .flat_map(|frame| [frame[joint::LEFT_TOE].y, frame[joint::RIGHT_TOE].y])
+            .fold(f32::INFINITY, f32::min);
+        eprintln!(
+            "{name}: floor {floor:.3} with the toe joints, {tips_floor:.3} on the tips, the lowest tip {lowest_tip:.3}"
+        );
+        assert!(floor - lowest_tip > 0.5, "{name}: the tips go {} through the floor", floor - lowest_tip);
+        assert!((tips_floor - floor).abs() < 0.3, "{name}: the floor {tips_floor} on the tips against {floor}");
+    }
+    let Some(daz) = shared::shared_dir(test, "data/cmu-daz") else { return };
+    for n in 1..=11 {
+        let path = daz.join(format!("08_{n:02}.bvh"));
+        let clip = Clip::load(&path, &SkeletonChoice::Auto, 60.0).unwrap();
+        assert!(clip.canonical.toe_tips, "{}: no toe joints", path.display());
+        let f = clip.features(Quirks::Corrected);
+        for c in layout::CONTACTS {
+            let duty = (0..f.frames()).map(|t| f.frame(t)[c]).sum::<f32>() / f.frames() as f32;
+            assert!((0.3..=0.8).contains(&duty), "{}: contact channel {c} duty {duty}", path.display());
+        }
+    }
+}
+
 #[test]
 fn unknown_skeletons_and_incomplete_maps_say_what_is_missing() {
     let Some(files) =
@@ -300,11 +370,38 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
                     agree += usize::from(a.frame(t)[c] == b.frame(t)[c]);
                     labels += 1;
                 }
-                let floor = layout::CONTACT_JOINTS
-                    .iter()
-                    .map(|&j| b.frame(t)[layout::joint(j).start + 1])
-                    .fold(f32::MAX, f32::min);
-                assert!(floor > -0.05, "{} frame {t}: a foot below the floor at {floor}", path.display());
+                if !clip.canonical.toe_tips {
+                    let floor = layout::CONTACT_JOINTS
+                        .iter()
+                        .map(|&j| b.frame(t)[layout::joint(j).start + 1])
+                        .fold(f32::MAX, f32::min);
+                    assert!(floor > -0.05, "{} frame {t}: a foot below the floor at {floor}", path.display());
+                }
+            }
+            if clip.canonical.toe_tips {
+                // A rig with no toe joint has its toes at the feet's tips, which go lower than a
+                // ball as the heels lift, and cmu-daz's walks rise along the walk
+                // (`a_foot_without_a_toe_joint_stands_on_the_floor_its_tip_goes_through`): there the
+                // feet that stand (heel and toe still) stand on the floor, the middle of them at
+                // most half a unit over it, where ten or more stand.
+                let at = |t: usize, j: usize| body.frame(t)[j];
+                let still = |t: usize, j: usize| (at(t, j) - at(t - 1, j)).length_squared() < layout::CONTACT_SPEED2;
+                let mut standing: Vec<f32> = (1..body.frames())
+                    .flat_map(|t| {
+                        [(joint::LEFT_FOOT, joint::LEFT_TOE), (joint::RIGHT_FOOT, joint::RIGHT_TOE)].map(|f| (t, f))
+                    })
+                    .filter(|&(t, (heel, toe))| still(t, heel) && still(t, toe))
+                    .map(|(t, (_, toe))| at(t, toe).y - b.placement.floor)
+                    .collect();
+                standing.sort_by(f32::total_cmp);
+                if standing.len() >= retarget::MIN_FLAT_FEET {
+                    let middle = standing[standing.len() / 2];
+                    assert!(
+                        (0.0..=0.5).contains(&middle),
+                        "{} {proportions:?}: standing toes {middle} over the floor",
+                        path.display()
+                    );
+                }
             }
             let cm = clip.binding.cm_per_unit();
             skate_source += metrics::foot_skate(&a.data, &a.data) * cm;

@@ -68,7 +68,7 @@ pub fn extract(motion: &CanonicalMotion, quirks: Quirks) -> Features {
     let mut p = motion.positions.clone();
 
     // 4. Floor placement.
-    let floor = floor_height(&p, frames, quirks);
+    let floor = floor_height(&p, frames, quirks, motion.toe_tips);
     for v in &mut p {
         v.y -= floor;
     }
@@ -139,12 +139,35 @@ pub(crate) fn in_contact(k: usize, now: Vec3, next: Vec3) -> bool {
     (next - now).length_squared() < layout::CONTACT_SPEED2 && now.y < layout::CONTACT_HEIGHTS[k]
 }
 
-/// The floor's height under (frames, JOINTS) positions.
-pub(crate) fn floor_height(p: &[Vec3], frames: usize, quirks: Quirks) -> f32 {
+/// How far under a clip's standing toes its lowest heel or toe may lie and still be taken for the
+/// floor (canonical units). Over all 1,382 Bandai-Namco files, whose toe joints sit at the ball of
+/// the foot, their median standing toe is 0.08–0.33 over the lowest point; on the Xia clips 0.16
+/// and 0.22. On cmu-daz's DAZ skeleton, which has no toe joints, it is 0.3–3.9, and 1.6–2.4 on ten
+/// of subject 08's eleven walks (9–13 cm): their standing feet rise along each walk, as on a
+/// tilted floor (the standing toes lie about a tilted plane within 0.10–0.19 units, about a level
+/// one within 0.39–0.54), and a foot's tip, the toe such a rig has, goes lower than a ball as the
+/// heel lifts.
+const LOWEST_UNDER_STANDING_TOES: f32 = 0.5;
+/// Where the floor lies under the standing toes when the lowest point lies lower than that: their
+/// median height over the lowest point over Bandai-Namco's files, the training set's floor.
+const STANDING_TOE_CLEARANCE: f32 = 0.28;
+
+/// The floor's height under (frames, JOINTS) positions at the model rate. Corrected, it is the
+/// lowest heel or toe, unless the toes are the feet's tips (`toe_tips`: a rig with no toe joint,
+/// [`CanonicalMotion::toe_tips`]) and that lowest point lies more than
+/// [`LOWEST_UNDER_STANDING_TOES`] under the clip's standing toes: then the floor is
+/// [`STANDING_TOE_CLEARANCE`] under them, as it is under the training set's. Rigs with toe joints
+/// keep the lowest point, so every training set of them, and each model trained on one, is as it
+/// was.
+pub(crate) fn floor_height(p: &[Vec3], frames: usize, quirks: Quirks, toe_tips: bool) -> f32 {
     match quirks {
         Quirks::Corrected => {
             let feet = layout::CONTACT_JOINTS;
-            (0..frames).flat_map(|f| feet.map(|j| p[f * JOINTS + j].y)).fold(f32::INFINITY, f32::min)
+            let lowest = (0..frames).flat_map(|f| feet.map(|j| p[f * JOINTS + j].y)).fold(f32::INFINITY, f32::min);
+            match toe_tips.then(|| standing_toe_height(p, frames)).flatten() {
+                Some(toes) if toes - lowest > LOWEST_UNDER_STANDING_TOES => toes - STANDING_TOE_CLEARANCE,
+                _ => lowest,
+            }
         }
         Quirks::Original => {
             // Indices [4, 5] and [8, 9] meant for the 22-joint array, applied to the 21 body joints.
@@ -157,6 +180,25 @@ pub(crate) fn floor_height(p: &[Vec3], frames: usize, quirks: Quirks) -> f32 {
             (f64::from(lo) - (0.5 + f64::from(lo - hi).exp()).ln()) as f32
         }
     }
+}
+
+/// The median height of the toes of standing feet (the heel and the toe both slower than the
+/// contact speed, whatever their height) over every frame, when at least
+/// [`crate::retarget::MIN_FLAT_FEET`] feet stand.
+fn standing_toe_height(p: &[Vec3], frames: usize) -> Option<f32> {
+    let at = |f: usize, j: usize| p[f * JOINTS + j];
+    let slow = |f: usize, j: usize| (at(f, j) - at(f - 1, j)).length_squared() < layout::CONTACT_SPEED2;
+    let [left_heel, left_toe, right_heel, right_toe] = layout::CONTACT_JOINTS;
+    let mut toes: Vec<f32> = (1..frames)
+        .flat_map(|f| [(left_heel, left_toe), (right_heel, right_toe)].map(|foot| (f, foot)))
+        .filter(|&(f, (heel, toe))| slow(f, heel) && slow(f, toe))
+        .map(|(f, (_, toe))| at(f, toe).y)
+        .collect();
+    if toes.len() < crate::retarget::MIN_FLAT_FEET {
+        return None;
+    }
+    let middle = toes.len() / 2;
+    Some(*toes.select_nth_unstable_by(middle, f32::total_cmp).1)
 }
 
 /// `scipy.ndimage.gaussian_filter1d(x, sigma, mode='nearest')`: truncated at 4σ, edges repeated.

@@ -588,12 +588,17 @@ pub struct CanonicalMotion {
     /// The feet's pitch in the rest pose of the rig the motion was read from, when that pose stands
     /// (radians below the horizontal, ankle to toe): where its maker put the ankle and toe joints.
     pub rest_foot_pitch: Option<f32>,
+    /// Whether the toes are points fixed in the feet (End Sites, or derived) rather than joints: a
+    /// rig with no toe joint, whose toe is the foot's tip, which goes lower than a toe joint's as
+    /// the heel lifts. Where the clip's lowest point lies far under its standing toes, the features'
+    /// floor then stands under them rather than at that point ([`crate::features`]).
+    pub toe_tips: bool,
 }
 
 impl CanonicalMotion {
     /// Motion at `positions`, (frames, JOINTS), from no rig: its toes unturned.
     pub fn new(positions: Vec<Vec3>, frame_time: f64) -> CanonicalMotion {
-        CanonicalMotion { positions, frame_time, toe_turn: 0.0, rest_foot_pitch: None }
+        CanonicalMotion { positions, frame_time, toe_turn: 0.0, rest_foot_pitch: None, toe_tips: false }
     }
 
     pub fn frames(&self) -> usize {
@@ -698,7 +703,8 @@ impl CanonicalMotion {
     /// every frame where its heel and its toe are both in contact by the features' rule (low over the
     /// clip's floor, and slow); `None` when fewer than [`MIN_FLAT_FEET`] such feet are found.
     pub fn flat_foot_pitch(&self) -> Option<f32> {
-        let floor = Vec3::Y * crate::features::floor_height(&self.positions, self.frames(), Quirks::Corrected);
+        let floor =
+            Vec3::Y * crate::features::floor_height(&self.positions, self.frames(), Quirks::Corrected, self.toe_tips);
         let mut pitches = Vec::new();
         for f in 1..self.frames() {
             let (now, next) = (self.frame(f - 1), self.frame(f));
@@ -990,7 +996,8 @@ fn unit(seed: u64, key: u64) -> f32 {
 pub fn to_canonical(motion: &Motion, binding: &Binding) -> CanonicalMotion {
     let positions = canonical_positions(motion, binding);
     let rest_foot_pitch = rest_foot_pitch(&motion.skeleton, binding);
-    CanonicalMotion { positions, frame_time: motion.frame_time, toe_turn: 0.0, rest_foot_pitch }
+    let toe_tips = [joint::LEFT_TOE, joint::RIGHT_TOE].iter().any(|&toe| binding.indices[toe].is_none());
+    CanonicalMotion { positions, frame_time: motion.frame_time, toe_turn: 0.0, rest_foot_pitch, toe_tips }
 }
 
 /// Every frame's canonical joint positions, (frames, JOINTS).
