@@ -366,12 +366,23 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
                     path.display()
                 );
             }
+            // On a rig with no toe joint the floor may stand under the standing feet rather than at
+            // the lowest heel or toe (`features::floor_height`); on every other rig it is that point.
+            let lowest = (0..body.frames())
+                .flat_map(|t| layout::CONTACT_JOINTS.map(|j| body.frame(t)[j].y))
+                .fold(f32::INFINITY, f32::min);
+            let moved_floor = b.placement.floor != lowest;
+            assert!(
+                !moved_floor || clip.canonical.toe_tips,
+                "{}: the floor moved on a rig with toe joints",
+                path.display()
+            );
             for t in 0..a.frames() {
                 for c in layout::CONTACTS {
                     agree += usize::from(a.frame(t)[c] == b.frame(t)[c]);
                     labels += 1;
                 }
-                if !clip.canonical.toe_tips {
+                if !moved_floor {
                     let floor = layout::CONTACT_JOINTS
                         .iter()
                         .map(|&j| b.frame(t)[layout::joint(j).start + 1])
@@ -379,12 +390,12 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
                     assert!(floor > -0.05, "{} frame {t}: a foot below the floor at {floor}", path.display());
                 }
             }
-            if clip.canonical.toe_tips {
+            if moved_floor {
                 // A rig with no toe joint has its toes at the feet's tips, which go lower than a
                 // ball as the heels lift, and cmu-daz's walks rise along the walk
-                // (`a_foot_without_a_toe_joint_stands_on_the_floor_its_tip_goes_through`): there the
-                // feet that stand (heel and toe still) stand on the floor, the middle of them at
-                // most half a unit over it, where ten or more stand.
+                // (`a_foot_without_a_toe_joint_stands_on_the_floor_its_tip_goes_through`): where the
+                // floor is not the lowest point, the feet that stand (heel and toe still) stand on
+                // it, the middle of them at most half a unit over it. Ten or more stand.
                 let at = |t: usize, j: usize| body.frame(t)[j];
                 let still = |t: usize, j: usize| (at(t, j) - at(t - 1, j)).length_squared() < layout::CONTACT_SPEED2;
                 let mut standing: Vec<f32> = (1..body.frames())
@@ -395,14 +406,13 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
                     .map(|(t, (_, toe))| at(t, toe).y - b.placement.floor)
                     .collect();
                 standing.sort_by(f32::total_cmp);
-                if standing.len() >= retarget::MIN_FLAT_FEET {
-                    let middle = standing[standing.len() / 2];
-                    assert!(
-                        (0.0..=0.5).contains(&middle),
-                        "{} {proportions:?}: standing toes {middle} over the floor",
-                        path.display()
-                    );
-                }
+                assert!(standing.len() >= retarget::MIN_FLAT_FEET, "{}: {} feet stand", path.display(), standing.len());
+                let middle = standing[standing.len() / 2];
+                assert!(
+                    (0.0..=0.5).contains(&middle),
+                    "{} {proportions:?}: standing toes {middle} over the floor",
+                    path.display()
+                );
             }
             let cm = clip.binding.cm_per_unit();
             skate_source += metrics::foot_skate(&a.data, &a.data) * cm;

@@ -68,7 +68,7 @@ pub fn extract(motion: &CanonicalMotion, quirks: Quirks) -> Features {
     let mut p = motion.positions.clone();
 
     // 4. Floor placement.
-    let floor = floor_height(&p, frames, quirks, motion.toe_tips);
+    let floor = floor_height(motion, quirks);
     for v in &mut p {
         v.y -= floor;
     }
@@ -152,19 +152,19 @@ const LOWEST_UNDER_STANDING_TOES: f32 = 0.5;
 /// median height over the lowest point over Bandai-Namco's files, the training set's floor.
 const STANDING_TOE_CLEARANCE: f32 = 0.28;
 
-/// The floor's height under (frames, JOINTS) positions at the model rate. Corrected, it is the
-/// lowest heel or toe, unless the toes are the feet's tips (`toe_tips`: a rig with no toe joint,
-/// [`CanonicalMotion::toe_tips`]) and that lowest point lies more than
-/// [`LOWEST_UNDER_STANDING_TOES`] under the clip's standing toes: then the floor is
-/// [`STANDING_TOE_CLEARANCE`] under them, as it is under the training set's. Rigs with toe joints
-/// keep the lowest point, so every training set of them, and each model trained on one, is as it
-/// was.
-pub(crate) fn floor_height(p: &[Vec3], frames: usize, quirks: Quirks, toe_tips: bool) -> f32 {
+/// The floor's height under `motion`, at the model rate. Corrected, it is the lowest heel or toe,
+/// unless the toes are the feet's tips (a rig with no toe joint, [`CanonicalMotion::toe_tips`]) and
+/// that lowest point lies more than [`LOWEST_UNDER_STANDING_TOES`] under the clip's standing toes:
+/// then the floor is [`STANDING_TOE_CLEARANCE`] under them, as it is under the training set's. Rigs
+/// with toe joints keep the lowest point, so every training set of them, and each model trained on
+/// one, is as it was.
+pub(crate) fn floor_height(motion: &CanonicalMotion, quirks: Quirks) -> f32 {
+    let (p, frames) = (&motion.positions, motion.frames());
     match quirks {
         Quirks::Corrected => {
             let feet = layout::CONTACT_JOINTS;
             let lowest = (0..frames).flat_map(|f| feet.map(|j| p[f * JOINTS + j].y)).fold(f32::INFINITY, f32::min);
-            match toe_tips.then(|| standing_toe_height(p, frames)).flatten() {
+            match motion.toe_tips.then(|| standing_toe_height(p, frames)).flatten() {
                 Some(toes) if toes - lowest > LOWEST_UNDER_STANDING_TOES => toes - STANDING_TOE_CLEARANCE,
                 _ => lowest,
             }

@@ -703,8 +703,7 @@ impl CanonicalMotion {
     /// every frame where its heel and its toe are both in contact by the features' rule (low over the
     /// clip's floor, and slow); `None` when fewer than [`MIN_FLAT_FEET`] such feet are found.
     pub fn flat_foot_pitch(&self) -> Option<f32> {
-        let floor =
-            Vec3::Y * crate::features::floor_height(&self.positions, self.frames(), Quirks::Corrected, self.toe_tips);
+        let floor = Vec3::Y * crate::features::floor_height(self, Quirks::Corrected);
         let mut pitches = Vec::new();
         for f in 1..self.frames() {
             let (now, next) = (self.frame(f - 1), self.frame(f));
