@@ -869,7 +869,31 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
         assert!(!run.status.success() && said.contains(complaint), "{args:?}: {said}");
     }
 
-    // The trained model evaluates.
+    // Windows an earlier build's features computed are not trained on; the refusal names the file.
+    let earlier = dir.join("earlier.safetensors");
+    let data = dataset::Dataset { features_version: 1, ..dataset::synthetic(&dataset::PrepareOptions::default()) };
+    dataset::write(&data, &earlier).unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args([
+            "cae",
+            "--epochs",
+            "1",
+            "--data",
+            earlier.to_str().unwrap(),
+            "--out",
+            dir.join("no.safetensors").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let said = text(&run.stderr);
+    assert!(
+        !run.status.success() && said.contains("earlier.safetensors") && said.contains("prepare it again"),
+        "{said}"
+    );
+    assert!(!dir.join("no.safetensors").exists(), "a refused run wrote a checkpoint");
+
+    // The trained model evaluates, and one from before the features version was recorded says
+    // which clips it reads unlike its training windows.
     let Some(clip) = shared::shared_file(
         "cli::train_writes_checkpoints_stops_on_ctrl_c_and_resumes",
         &format!("{BANDAI}/dataset-2_walk_normal_001.bvh"),
@@ -877,7 +901,19 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
         return;
     };
     let run = manifold(&["eval", "--model", out.to_str().unwrap(), clip.to_str().unwrap(), "--json"]);
-    assert!(run.status.success(), "{}", text(&run.stderr));
+    assert!(
+        run.status.success() && !text(&run.stderr).contains("trained on windows in features"),
+        "{}",
+        text(&run.stderr)
+    );
+    let mut unrecorded = manifold_model::Checkpoint::read(&out).unwrap();
+    unrecorded.meta.remove(manifold_model::checkpoint::FEATURES_VERSION_KEY);
+    let old = dir.join("unrecorded.safetensors");
+    unrecorded.write(&old).unwrap();
+    let run = manifold(&["eval", "--model", old.to_str().unwrap(), clip.to_str().unwrap(), "--json"]);
+    let said = text(&run.stderr);
+    assert!(run.status.success() && said.contains("warning: ") && said.contains("unrecorded.safetensors"), "{said}");
+    assert!(said.contains("trained on windows in features 1") && said.contains("toe joints"), "{said}");
 }
 
 /// `train` killed with SIGKILL at 20 seeded moments, some inside a checkpoint write (held open by

@@ -135,7 +135,7 @@ fn datasets_never_panic() {
     // A dataset that parses but disagrees with itself is refused, naming what disagrees, instead of
     // panicking later in the trainer or the viewer.
     type Break = fn(&mut dataset::Dataset);
-    let broken: [(&str, Break); 8] = [
+    let broken: [(&str, Break); 10] = [
         ("names file 99", |d| d.window_file[1] = 99),
         ("must be positive", |d| d.step = 0),
         ("flags other than 0 and 1", |d| d.window_split[0] = 2),
@@ -144,6 +144,8 @@ fn datasets_never_panic() {
         ("metadata `root_weight` is \"-1\"", |d| d.root_weight = -1.0),
         ("metadata `arm_mix` is \"2\"", |d| d.arm_mix = 2.0),
         ("metadata `reverse` is \"-0.5\"", |d| d.reverse = -0.5),
+        ("prepared by a newer build", |d| d.features_version = manifold_motion::features::VERSION + 1),
+        ("metadata `features_version` is \"0\"", |d| d.features_version = 0),
     ];
     for (says, breaks) in broken {
         let mut bad = data.clone();
@@ -160,6 +162,13 @@ fn datasets_never_panic() {
     edited[at + 10..at + 13].copy_from_slice(b"120");
     let error = dataset::parse(&edited, &path).expect_err("a window length the tensors disagree with");
     assert!(error.to_string().contains("window values for 2 windows"), "{error}");
+    // A dataset from before the features version was recorded was computed by version 1.
+    assert_eq!(dataset::parse(&valid, &path).unwrap().features_version, manifold_motion::features::VERSION);
+    let key = b"\"features_version\":";
+    let at = valid.windows(key.len()).position(|w| w == key).expect("the features version in the metadata");
+    let mut unrecorded = valid.clone();
+    unrecorded[at + 1..at + 9].copy_from_slice(b"unknown_");
+    assert_eq!(dataset::parse(&unrecorded, &path).unwrap().features_version, 1);
     // Whatever a mutation leaves that still parses is usable to the end: every window and its file.
     let refused = refusals("dataset", 0x0bad_cafe_f00d_0001, 1500, &valid, 2000, &every_byte(), |bytes| {
         let Ok(data) = dataset::parse(&bytes, Path::new("mutated.safetensors")) else { return true };

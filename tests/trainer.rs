@@ -243,6 +243,71 @@ fn a_run_refuses_to_resume_on_data_of_another_body() {
     assert!(error.contains("--quirks original"), "{error}");
 }
 
+/// Windows computed by an earlier build's features are not trained on: a fresh run refuses them and
+/// says what changed, a run resumes only on windows of its own version, and a model trained on them
+/// says so when it is opened, where the features it is now given differ from what it learnt.
+#[test]
+fn features_of_an_earlier_build_are_refused_for_training_and_named_when_a_model_opens() {
+    use manifold_model::checkpoint::FEATURES_VERSION_KEY;
+    use manifold_model::manifold::Manifold;
+    use manifold_motion::features::VERSION;
+    let gpu = gpu();
+    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
+    assert_eq!(data.features_version, VERSION, "prepare records this build's features");
+    let earlier = Dataset { features_version: 1, ..data.clone() };
+    let options = TrainOptions { epochs: 1, batch: 4, lr: 1e-3, seed: 3, ..Default::default() };
+    let error = Trainer::new(gpu, &earlier, cae(Seed(3)), options).err().unwrap().to_string();
+    assert!(
+        error.contains("in features 1 (")
+            && error.contains("toe joints")
+            && error.contains(&format!("computes features {VERSION}"))
+            && error.contains("prepare it again"),
+        "{error}"
+    );
+    let checkpoint = Trainer::new(gpu, &data, cae(Seed(3)), options).unwrap().checkpoint(gpu, &[]).unwrap();
+    assert_eq!(checkpoint.meta[FEATURES_VERSION_KEY], VERSION.to_string(), "the checkpoint records the version");
+    let path = std::path::Path::new("run.safetensors");
+    let error = Trainer::<Autoencoder>::resume(gpu, &earlier, &checkpoint, path, 2).err().unwrap().to_string();
+    assert!(
+        error.contains("run.safetensors")
+            && error.contains(&format!("in features {VERSION}, but this dataset is in features 1")),
+        "{error}"
+    );
+    // A run from before the version was recorded trained on version 1, and carries on there alone.
+    let mut unrecorded = checkpoint.clone();
+    unrecorded.meta.remove(FEATURES_VERSION_KEY);
+    assert!(Trainer::<Autoencoder>::resume(gpu, &earlier, &unrecorded, path, 2).is_ok());
+    assert!(Trainer::<Autoencoder>::resume(gpu, &data, &unrecorded, path, 2).is_err());
+
+    let dir = std::env::temp_dir().join(format!("manifold-trainer-{}-features", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let opened = |checkpoint: &Checkpoint, name: &str| {
+        let file = dir.join(name);
+        checkpoint.write(&file).unwrap();
+        Manifold::load(gpu, &file)
+    };
+    assert_eq!(opened(&checkpoint, "current.safetensors").unwrap().stale_features(), None);
+    let note = opened(&unrecorded, "unrecorded.safetensors").unwrap().stale_features().expect("a note on features 1");
+    assert!(note.contains("trained on windows in features 1") && note.contains("toe joints"), "{note}");
+    let mut original = unrecorded.clone();
+    original.meta.insert("quirks".into(), "original".into());
+    let original = opened(&original, "original.safetensors").unwrap();
+    assert_eq!(original.stale_features(), None, "the original's export did not change");
+    let mut newer = checkpoint.clone();
+    newer.meta.insert(FEATURES_VERSION_KEY.into(), (VERSION + 1).to_string());
+    let error = opened(&newer, "newer.safetensors").err().unwrap().to_string();
+    assert!(error.contains("newer.safetensors") && error.contains("newer build"), "{error}");
+    // Windows that describe queries or styles must be in the features the model is given now.
+    let model = opened(&checkpoint, "current.safetensors").unwrap();
+    assert!(model.check_conventions(&data, path).is_ok());
+    let error = model.check_conventions(&earlier, path).err().unwrap().to_string();
+    assert!(
+        error.contains("run.safetensors") && error.contains("in features 1") && error.contains("prepare it again"),
+        "{error}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn every_other_network_resumes_bit_for_bit_too() {
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);

@@ -7,7 +7,6 @@ use anyhow::{Context, bail};
 use manifold_core::Gpu;
 use manifold_editor::blend::{self, Plan};
 use manifold_editor::{Decoder, EditGraph};
-use manifold_model::manifold::Manifold;
 use manifold_motion::canonical::JOINTS;
 use manifold_motion::clip::{self, MODEL_FPS, Target};
 use manifold_motion::features::{self, Placement};
@@ -57,7 +56,7 @@ pub struct Args {
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let gpu = Gpu::new()?;
-    let manifold = Manifold::load(&gpu, &args.model)?;
+    let manifold = crate::load_model(&gpu, &args.model)?;
     let decoder = Decoder::of(&gpu, &manifold.model)?.fold();
     let skeleton = SkeletonChoice::parse(&args.skeleton)?;
     let clip_a = crate::load_clip(&args.a, &skeleton, MODEL_FPS)?;

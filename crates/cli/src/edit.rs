@@ -265,7 +265,7 @@ pub fn edit_features(
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let gpu = Gpu::new()?;
-    let model = Manifold::load(&gpu, &args.model)?;
+    let model = crate::load_model(&gpu, &args.model)?;
     let decoder = Decoder::of(&gpu, &model.model)?.fold();
     let clip = crate::load_clip(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
     let f = model.features(&clip);
@@ -445,7 +445,7 @@ pub fn fix_features(
 
 pub fn fix(args: &FixArgs) -> anyhow::Result<()> {
     let gpu = Gpu::new()?;
-    let model = Manifold::load(&gpu, &args.model)?;
+    let model = crate::load_model(&gpu, &args.model)?;
     let decoder = Decoder::of(&gpu, &model.model)?.fold();
     let clip = crate::load_clip(&args.input, &SkeletonChoice::parse(&args.skeleton)?, MODEL_FPS)?;
     let f = model.features(&clip);

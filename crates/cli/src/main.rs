@@ -127,6 +127,20 @@ pub fn load_clip(
     Ok(clip)
 }
 
+/// A model for a command that gives it clips; where it learnt features of an earlier build than
+/// this one computes, what changed goes to stderr, so that a user knows which clips it reads unlike
+/// its training windows.
+pub fn load_model(
+    gpu: &manifold_core::Gpu,
+    path: &std::path::Path,
+) -> Result<manifold_model::manifold::Manifold, manifold_model::Error> {
+    let model = manifold_model::manifold::Manifold::load(gpu, path)?;
+    if let Some(note) = model.stale_features() {
+        eprintln!("warning: {}: {note}", path.display());
+    }
+    Ok(model)
+}
+
 /// What a file does against the letter of the format that its reading accepted, on stderr.
 pub fn warn(warnings: &[manifold_motion::BvhWarning]) {
     for w in warnings {

@@ -6,7 +6,6 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use manifold_core::Gpu;
-use manifold_model::manifold::Manifold;
 use manifold_model::search::{self, Index, Match};
 use manifold_motion::clip::{Clip, MODEL_FPS};
 use manifold_motion::dataset;
@@ -45,7 +44,7 @@ pub struct IndexArgs {
 pub fn index(args: &IndexArgs) -> anyhow::Result<()> {
     let data = dataset::read(&args.data)?;
     let gpu = Gpu::new()?;
-    let manifold = Manifold::load(&gpu, &args.model)?;
+    let manifold = crate::load_model(&gpu, &args.model)?;
     // Queries are described with the model's feature conventions; the windows must be too.
     manifold.check_conventions(&data, &args.data)?;
     let keep = |n: usize| {
@@ -130,7 +129,7 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
     let index = Index::read(&args.index)?;
     let model = args.model.clone().unwrap_or_else(|| PathBuf::from(&index.model));
     let gpu = Gpu::new()?;
-    let manifold = Manifold::load(&gpu, &model).with_context(|| {
+    let manifold = crate::load_model(&gpu, &model).with_context(|| {
         format!("{}: the model that describes the queries (give --model if it has moved)", args.index.display())
     })?;
     if 2 * manifold.model.config.hidden != index.dim {

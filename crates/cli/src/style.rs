@@ -170,7 +170,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let t = &args.transferring;
     let options = t.options()?;
     let gpu = Gpu::new()?;
-    let manifold = Manifold::load(&gpu, &t.model)?;
+    let manifold = crate::load_model(&gpu, &t.model)?;
     let decoder = Decoder::of(&gpu, &manifold.model)?.fold();
     let max = EditGraph::max_frames(&gpu, manifold.model.config.hidden);
     let skeleton = SkeletonChoice::parse(&t.skeleton)?;
@@ -281,7 +281,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     let options = t.options()?;
     let data = dataset::read(&args.data)?;
     let gpu = Gpu::new()?;
-    let manifold = Manifold::load(&gpu, &t.model)?;
+    let manifold = crate::load_model(&gpu, &t.model)?;
     let decoder = Decoder::of(&gpu, &manifold.model)?.fold();
     manifold.check_conventions(&data, &args.data)?;
     let labels: Vec<Option<(String, String)>> = data.files.iter().map(|f| bandai_labels(&f.path)).collect();

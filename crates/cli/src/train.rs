@@ -300,7 +300,10 @@ fn run<N: Network>(
             let bone_weight = args.bone_weight.unwrap_or(0.0);
             let options =
                 TrainOptions { epochs: args.epochs, batch: args.batch, lr, lr_decay, seed: args.seed, bone_weight };
-            Trainer::new(gpu, data, model, options)?
+            Trainer::new(gpu, data, model, options).with_context(|| match &args.data {
+                Some(path) => format!("--data {}", path.display()),
+                None => "the synthetic data".into(),
+            })?
         }
     };
     // The model says what its input dropout spares: a fresh one as asked, a resumed one as its

@@ -69,7 +69,7 @@ struct Using {
 impl Using {
     fn open(&self) -> anyhow::Result<(Gpu, Manifold, Option<Corruption>, SkeletonChoice)> {
         let gpu = Gpu::new()?;
-        let model = Manifold::load(&gpu, &self.model)?;
+        let model = crate::load_model(&gpu, &self.model)?;
         let corruption = self.corrupt.as_deref().map(Corruption::parse).transpose().map_err(anyhow::Error::msg)?;
         Ok((gpu, model, corruption, SkeletonChoice::parse(&self.skeleton)?))
     }

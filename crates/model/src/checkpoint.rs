@@ -16,6 +16,9 @@ use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 pub const FORMAT: &str = "manifold-checkpoint-1";
 
+/// Metadata: the features version of the windows a model was trained on ([`Checkpoint::features_version`]).
+pub const FEATURES_VERSION_KEY: &str = "features_version";
+
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {problem}")]
 pub struct CheckpointError {
@@ -63,6 +66,24 @@ impl Checkpoint {
                 let known = Proportions::ALL.map(Proportions::name).join(", ");
                 format!("metadata `proportions` is {name:?}; this version reads {known} (a checkpoint from a newer version?)")
             }),
+        }
+    }
+
+    /// The [`features::VERSION`](manifold_motion::features::VERSION) its training windows were
+    /// computed in (metadata [`FEATURES_VERSION_KEY`]): 1 where none is recorded (checkpoints from
+    /// before it was, and the released weights). A version newer than this build's is the error's text.
+    pub fn features_version(&self) -> Result<u32, String> {
+        use manifold_motion::features::VERSION;
+        match self.meta.get(FEATURES_VERSION_KEY) {
+            None => Ok(1),
+            Some(text) => match text.parse::<u32>() {
+                Ok(v @ 1..=VERSION) => Ok(v),
+                Ok(v) if v > VERSION => Err(format!(
+                    "metadata `{FEATURES_VERSION_KEY}` is {v}: trained by a newer build than this one, which reads \
+                     features {VERSION}; use that build"
+                )),
+                _ => Err(format!("metadata `{FEATURES_VERSION_KEY}` is {text:?}, not a version of 1 or more")),
+            },
         }
     }
 

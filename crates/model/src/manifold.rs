@@ -5,7 +5,7 @@ use std::path::Path;
 
 use manifold_core::{Gpu, Shape, Tensor};
 use manifold_motion::canonical;
-use manifold_motion::features::Quirks;
+use manifold_motion::features::{self, Quirks};
 use manifold_motion::layout::{self, CHANNELS};
 use manifold_motion::retarget::Proportions;
 
@@ -74,6 +74,7 @@ impl Manifold {
         };
         known("quirks", &[Quirks::Corrected.name(), Quirks::Original.name()])?;
         checkpoint.proportions().map_err(|problem| CheckpointError { path: path.into(), problem })?;
+        checkpoint.features_version().map_err(|problem| CheckpointError { path: path.into(), problem })?;
         let model = Autoencoder::from_checkpoint(gpu, &checkpoint, path)?;
         Ok(Manifold { model, checkpoint })
     }
@@ -98,7 +99,33 @@ impl Manifold {
                 data.proportions
             )));
         }
+        if data.features_version != features::VERSION {
+            return Err(Error::Train(format!(
+                "{}: prepared by an earlier build, in features {} ({}), unlike the clips this build gives the model; \
+                 prepare it again with this build",
+                path.display(),
+                data.features_version,
+                features::changes_since(data.features_version)
+            )));
+        }
         Ok(())
+    }
+
+    /// Where the model learnt features of an earlier build than the ones it is now given, what
+    /// changed since, for a warning. Clips that change are read unlike its training windows were;
+    /// `None` where nothing changed for it (its own build's features, or the original's export).
+    pub fn stale_features(&self) -> Option<String> {
+        // Known: `load` refused a version it cannot read.
+        let trained = self.checkpoint.features_version().unwrap_or(features::VERSION);
+        (self.quirks() == Quirks::Corrected && trained < features::VERSION).then(|| {
+            format!(
+                "trained on windows in features {trained}, and this build reads clips in features {} ({}); where \
+                 its training data held clips that changed, it learnt them unlike it reads them now: prepare that \
+                 data again and train again to match",
+                features::VERSION,
+                features::changes_since(trained)
+            )
+        })
     }
 
     /// Whose body the model reads motion in: as its training data was prepared; `source` for the

@@ -18,9 +18,10 @@ use manifold_core::ops::adam::Adam;
 use manifold_core::ops::bone_length::Bone;
 use manifold_core::{Gpu, Part, Seed, Shape, Tensor};
 use manifold_motion::dataset::Dataset;
+use manifold_motion::features;
 use manifold_motion::layout::{self, CHANNELS};
 
-use crate::checkpoint::{Checkpoint, CheckpointError};
+use crate::checkpoint::{Checkpoint, CheckpointError, FEATURES_VERSION_KEY};
 use crate::error::Error;
 use crate::net::{self, Task, TrainGraph};
 use crate::network::{Network, Targets};
@@ -95,6 +96,17 @@ pub struct Trainer<N> {
 impl<N: Network> Trainer<N> {
     /// Trains `model`, a fresh network, on `data`.
     pub fn new(gpu: &Gpu, data: &Dataset, model: N, options: TrainOptions) -> Result<Trainer<N>, Error> {
+        // A model learns the features its windows hold, and is given this build's: windows from an
+        // earlier build would teach it features no clip reaches it in.
+        if data.features_version != features::VERSION {
+            return Err(Error::Train(format!(
+                "the dataset was prepared by an earlier build, in features {} ({}); this build computes \
+                 features {}: prepare it again with this build",
+                data.features_version,
+                features::changes_since(data.features_version),
+                features::VERSION
+            )));
+        }
         Trainer::build(gpu, data, model, options, Position::default(), false)
     }
 
@@ -150,6 +162,14 @@ impl<N: Network> Trainer<N> {
                      prepare it with --{key} {run}"
                 )));
             }
+        }
+        let run = checkpoint.features_version().map_err(fail)?;
+        if run != data.features_version {
+            return Err(fail(format!(
+                "the run trained on windows in features {run}, but this dataset is in features {}; resume it on \
+                 the dataset it started on, or train a new run on this one",
+                data.features_version
+            )));
         }
         let model = N::from_checkpoint(gpu, checkpoint, path)?;
         let (m, v) =
@@ -220,6 +240,7 @@ impl<N: Network> Trainer<N> {
         let mut meta = vec![
             ("quirks".to_string(), data.quirks.clone()),
             ("proportions".to_string(), data.proportions.clone()),
+            (FEATURES_VERSION_KEY.to_string(), data.features_version.to_string()),
             ("frame_rate".to_string(), data.frame_rate.to_string()),
             ("window".to_string(), frames.to_string()),
             ("joint_map".to_string(), joint_maps(data)),

@@ -138,6 +138,9 @@ pub struct Dataset {
     /// [`PrepareOptions::shoulder_jitter`]; 0 for datasets from before it was recorded.
     pub shoulder_jitter: f32,
     pub mirror: bool,
+    /// The [`features::VERSION`](crate::features::VERSION) of the build that computed the windows; 1
+    /// for datasets from before it was recorded.
+    pub features_version: u32,
     pub files: Vec<FileEntry>,
     /// (N, CHANNELS, window)
     pub windows: Vec<f32>,
@@ -170,6 +173,7 @@ impl Dataset {
             tempo: options.tempo,
             shoulder_jitter: options.shoulder_jitter,
             mirror: options.mirror,
+            features_version: crate::features::VERSION,
             ..Dataset::default()
         }
     }
@@ -520,6 +524,7 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         ("arm_mix".into(), data.arm_mix.to_string()),
         ("mirror".into(), data.mirror.to_string()),
         ("channels".into(), CHANNELS.to_string()),
+        ("features_version".into(), data.features_version.to_string()),
         ("files".into(), files),
     ]);
     crate::fsutil::replace_with(path, |tmp| {
@@ -575,6 +580,20 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         let known: Vec<String> = Proportions::ALL.iter().map(|p| format!("`{}`", p.name())).collect();
         return Err(fail(format!("metadata `proportions` is {p:?}; a dataset is in {} proportions", known.join(", "))));
     }
+    let features_version = match meta.get("features_version") {
+        None => 1,
+        Some(text) => match text.parse::<u32>() {
+            Ok(v @ 1..=crate::features::VERSION) => v,
+            Ok(v) if v > crate::features::VERSION => {
+                return Err(fail(format!(
+                    "metadata `features_version` is {v}: prepared by a newer build than this one, which computes \
+                     features {}; use that build, or prepare it again with this one",
+                    crate::features::VERSION
+                )));
+            }
+            _ => return Err(fail(format!("metadata `features_version` is {text:?}, not a version of 1 or more"))),
+        },
+    };
     // A number that datasets from before it was recorded lack: `default` when absent.
     let optional = |key: &str, default: f32, valid: fn(f32) -> bool, what: &str| match meta.get(key) {
         None => Ok(default),
@@ -607,6 +626,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         tempo,
         shoulder_jitter,
         mirror: meta.get("mirror").is_some_and(|m| m == "true"),
+        features_version,
         files,
         windows: f32s(get("windows", Dtype::F32)?),
         window_file: i32s(get("window_file", Dtype::I32)?),

@@ -9,6 +9,26 @@ use crate::canonical::{JOINTS, joint};
 use crate::layout::{self, CHANNELS};
 use crate::retarget::CanonicalMotion;
 
+/// The version of the features this build computes from a clip. Datasets and checkpoints record it,
+/// so that windows computed by an earlier build are not trained on, or a model described, as if
+/// they were this build's. What each version changed:
+/// - 1: every build before the version was recorded (a dataset or checkpoint without one).
+/// - 2: the floor under a rig without toe joints lies under its standing toes when its lowest point
+///   lies far under them ([`floor_height`]). The same features as 1 on every rig with toe joints,
+///   and under [`Quirks::Original`].
+pub const VERSION: u32 = 2;
+
+/// What each version after 1 changed, in a clause: `CHANGES[v - 2]` is version `v`'s.
+const CHANGES: [&str; VERSION as usize - 1] =
+    ["features 2 put the floor of a rig without toe joints under its standing toes, not at its lowest point"];
+
+/// What changed between features `version` and this build's, for a message about data or a model
+/// computed by an earlier build; empty for this build's own.
+pub fn changes_since(version: u32) -> String {
+    let from = (version.max(1) - 1) as usize;
+    CHANGES.get(from..).unwrap_or_default().join("; ")
+}
+
 /// Where the original deliberately or accidentally differs from the obvious rule (spec §1.13).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum Quirks {
