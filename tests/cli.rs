@@ -908,6 +908,8 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     );
     let mut unrecorded = manifold_model::Checkpoint::read(&out).unwrap();
     unrecorded.meta.remove(manifold_model::checkpoint::FEATURES_VERSION_KEY);
+    // Trained on the synthetic walks, whose toes are joints, it would not warn; on an automatic map it does.
+    unrecorded.meta.insert("joint_map".into(), "auto".into());
     let old = dir.join("unrecorded.safetensors");
     unrecorded.write(&old).unwrap();
     let run = manifold(&["eval", "--model", old.to_str().unwrap(), clip.to_str().unwrap(), "--json"]);

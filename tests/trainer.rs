@@ -287,8 +287,19 @@ fn features_of_an_earlier_build_are_refused_for_training_and_named_when_a_model_
         Manifold::load(gpu, &file)
     };
     assert_eq!(opened(&checkpoint, "current.safetensors").unwrap().stale_features(), None);
-    let note = opened(&unrecorded, "unrecorded.safetensors").unwrap().stale_features().expect("a note on features 1");
-    assert!(note.contains("trained on windows in features 1") && note.contains("toe joints"), "{note}");
+    // Version 2 changed only rigs without toe joints: a model of version 1 says so where its
+    // training files were on maps that may lack them (an automatic map, a user's), not where every
+    // one was on a map with toe joints.
+    for (maps, warned) in
+        [("canonical", false), ("bandai,cmu", false), ("auto", true), ("bandai,my-rig", true), ("", true)]
+    {
+        unrecorded.meta.insert("joint_map".into(), maps.into());
+        let note = opened(&unrecorded, "unrecorded.safetensors").unwrap().stale_features();
+        assert_eq!(note.is_some(), warned, "joint maps {maps:?}: {note:?}");
+        if let Some(note) = note {
+            assert!(note.contains("trained on windows in features 1") && note.contains("toe joints"), "{note}");
+        }
+    }
     let mut original = unrecorded.clone();
     original.meta.insert("quirks".into(), "original".into());
     let original = opened(&original, "original.safetensors").unwrap();

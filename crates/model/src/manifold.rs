@@ -113,11 +113,17 @@ impl Manifold {
 
     /// Where the model learnt features of an earlier build than the ones it is now given, what
     /// changed since, for a warning. Clips that change are read unlike its training windows were;
-    /// `None` where nothing changed for it (its own build's features, or the original's export).
+    /// `None` where nothing changed for it: its own build's features, the original's export, or
+    /// training files all on maps with toe joints (its metadata `joint_map`) where every change
+    /// since was to rigs without.
     pub fn stale_features(&self) -> Option<String> {
         // Known: `load` refused a version it cannot read.
         let trained = self.checkpoint.features_version().unwrap_or(features::VERSION);
-        (self.quirks() == Quirks::Corrected && trained < features::VERSION).then(|| {
+        let maps = self.checkpoint.meta.get("joint_map").map_or("", String::as_str);
+        let toe_joints_only =
+            !maps.is_empty() && maps.split(',').all(manifold_motion::retarget::JointMap::named_with_toe_joints);
+        let unchanged = toe_joints_only && !features::changed_for_toe_joints_since(trained);
+        (self.quirks() == Quirks::Corrected && trained < features::VERSION && !unchanged).then(|| {
             format!(
                 "trained on windows in features {trained}, and this build reads clips in features {} ({}); where \
                  its training data held clips that changed, it learnt them unlike it reads them now: prepare that \

@@ -18,15 +18,34 @@ use crate::retarget::CanonicalMotion;
 ///   and under [`Quirks::Original`].
 pub const VERSION: u32 = 2;
 
-/// What each version after 1 changed, in a clause: `CHANGES[v - 2]` is version `v`'s.
-const CHANGES: [&str; VERSION as usize - 1] =
-    ["features 2 put the floor of a rig without toe joints under its standing toes, not at its lowest point"];
+/// What a version after 1 changed.
+struct Change {
+    /// In a clause, for messages.
+    what: &'static str,
+    /// Whether it changed the features of a rig whose toes are joints.
+    toe_joint_rigs: bool,
+}
+
+/// `CHANGES[v - 2]` is version `v`'s.
+const CHANGES: [Change; VERSION as usize - 1] = [Change {
+    what: "features 2 put the floor of a rig without toe joints under its standing toes, not at its lowest point",
+    toe_joint_rigs: false,
+}];
+
+fn changes_after(version: u32) -> &'static [Change] {
+    CHANGES.get((version.max(1) - 1) as usize..).unwrap_or_default()
+}
 
 /// What changed between features `version` and this build's, for a message about data or a model
 /// computed by an earlier build; empty for this build's own.
 pub fn changes_since(version: u32) -> String {
-    let from = (version.max(1) - 1) as usize;
-    CHANGES.get(from..).unwrap_or_default().join("; ")
+    changes_after(version).iter().map(|c| c.what).collect::<Vec<_>>().join("; ")
+}
+
+/// Whether anything changed since `version` for a rig whose toes are joints: where nothing did,
+/// windows of such rigs computed by that version are this build's.
+pub fn changed_for_toe_joints_since(version: u32) -> bool {
+    changes_after(version).iter().any(|c| c.toe_joint_rigs)
 }
 
 /// Where the original deliberately or accidentally differs from the obvious rule (spec §1.13).

@@ -161,6 +161,19 @@ impl JointMap {
         [JointMap::cmu(), JointMap::bandai()]
     }
 
+    /// Whether both toes are joints of the source (neither derived nor an End Site).
+    pub fn toes_are_joints(&self) -> bool {
+        [joint::LEFT_TOE, joint::RIGHT_TOE].iter().all(|&j| matches!(self.sources.get(j - 1), Some(Source::Joint(_))))
+    }
+
+    /// Whether the map a dataset records by `name` ([`crate::dataset::FileEntry::joint_map`]) put
+    /// both toes on joints: a built-in map's name, or the synthetic set's (`canonical`). A user's map
+    /// or an automatic one (`auto`) may not have; a user's map named like a built-in one is taken
+    /// for it.
+    pub fn named_with_toe_joints(name: &str) -> bool {
+        name == "canonical" || JointMap::builtin().iter().any(|m| m.name == name && m.toes_are_joints())
+    }
+
     /// A user map:
     ///
     /// ```toml
