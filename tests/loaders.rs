@@ -144,7 +144,7 @@ fn datasets_never_panic() {
         ("metadata `root_weight` is \"-1\"", |d| d.root_weight = -1.0),
         ("metadata `arm_mix` is \"2\"", |d| d.arm_mix = 2.0),
         ("metadata `reverse` is \"-0.5\"", |d| d.reverse = -0.5),
-        ("prepared by a newer build", |d| d.features_version = manifold_motion::features::VERSION + 1),
+        ("written by a newer build than this one", |d| d.features_version = manifold_motion::features::VERSION + 1),
         ("metadata `features_version` is \"0\"", |d| d.features_version = 0),
     ];
     for (says, breaks) in broken {

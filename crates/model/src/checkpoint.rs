@@ -17,7 +17,7 @@ use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 pub const FORMAT: &str = "manifold-checkpoint-1";
 
 /// Metadata: the features version of the windows a model was trained on ([`Checkpoint::features_version`]).
-pub const FEATURES_VERSION_KEY: &str = "features_version";
+pub const FEATURES_VERSION_KEY: &str = manifold_motion::features::VERSION_KEY;
 
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {problem}")]
@@ -73,18 +73,7 @@ impl Checkpoint {
     /// computed in (metadata [`FEATURES_VERSION_KEY`]): 1 where none is recorded (checkpoints from
     /// before it was, and the released weights). A version newer than this build's is the error's text.
     pub fn features_version(&self) -> Result<u32, String> {
-        use manifold_motion::features::VERSION;
-        match self.meta.get(FEATURES_VERSION_KEY) {
-            None => Ok(1),
-            Some(text) => match text.parse::<u32>() {
-                Ok(v @ 1..=VERSION) => Ok(v),
-                Ok(v) if v > VERSION => Err(format!(
-                    "metadata `{FEATURES_VERSION_KEY}` is {v}: trained by a newer build than this one, which reads \
-                     features {VERSION}; use that build"
-                )),
-                _ => Err(format!("metadata `{FEATURES_VERSION_KEY}` is {text:?}, not a version of 1 or more")),
-            },
-        }
+        manifold_motion::features::read_version(self.meta.get(FEATURES_VERSION_KEY).map(String::as_str))
     }
 
     /// Writes the checkpoint atomically: a temporary file beside `path`, then a rename, so an

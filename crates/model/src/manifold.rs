@@ -99,13 +99,10 @@ impl Manifold {
                 data.proportions
             )));
         }
-        if data.features_version != features::VERSION {
+        if let Some(problem) = features::earlier_windows(data.features_version) {
             return Err(Error::Train(format!(
-                "{}: prepared by an earlier build, in features {} ({}), unlike the clips this build gives the model; \
-                 prepare it again with this build",
-                path.display(),
-                data.features_version,
-                features::changes_since(data.features_version)
+                "{}: unlike the clips this build gives the model, {problem}",
+                path.display()
             )));
         }
         Ok(())

@@ -98,14 +98,8 @@ impl<N: Network> Trainer<N> {
     pub fn new(gpu: &Gpu, data: &Dataset, model: N, options: TrainOptions) -> Result<Trainer<N>, Error> {
         // A model learns the features its windows hold, and is given this build's: windows from an
         // earlier build would teach it features no clip reaches it in.
-        if data.features_version != features::VERSION {
-            return Err(Error::Train(format!(
-                "the dataset was prepared by an earlier build, in features {} ({}); this build computes \
-                 features {}: prepare it again with this build",
-                data.features_version,
-                features::changes_since(data.features_version),
-                features::VERSION
-            )));
+        if let Some(problem) = features::earlier_windows(data.features_version) {
+            return Err(Error::Train(format!("the dataset was {problem}")));
         }
         Trainer::build(gpu, data, model, options, Position::default(), false)
     }

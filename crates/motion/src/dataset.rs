@@ -475,7 +475,7 @@ pub fn synthetic(options: &PrepareOptions) -> Dataset {
         let (count, frames) = add_windows(&mut data, options, body, index, held_out, name, donors.for_clip(n));
         data.files.push(FileEntry {
             path: name.clone(),
-            joint_map: "canonical".into(),
+            joint_map: SYNTHETIC_MAP.into(),
             scale: 1.0,
             unit_cm: 5.644,
             source_fps: crate::clip::MODEL_FPS,
@@ -492,6 +492,9 @@ pub fn synthetic(options: &PrepareOptions) -> Dataset {
 fn bytes<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
     bytemuck::cast_slice(v)
 }
+
+/// The joint map [`synthetic`] records for its walks, which are on the canonical skeleton.
+pub const SYNTHETIC_MAP: &str = "canonical";
 
 /// Writes the dataset atomically.
 pub fn write(data: &Dataset, path: &Path) -> Result<()> {
@@ -524,7 +527,7 @@ pub fn write(data: &Dataset, path: &Path) -> Result<()> {
         ("arm_mix".into(), data.arm_mix.to_string()),
         ("mirror".into(), data.mirror.to_string()),
         ("channels".into(), CHANNELS.to_string()),
-        ("features_version".into(), data.features_version.to_string()),
+        (crate::features::VERSION_KEY.into(), data.features_version.to_string()),
         ("files".into(), files),
     ]);
     crate::fsutil::replace_with(path, |tmp| {
@@ -580,20 +583,8 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         let known: Vec<String> = Proportions::ALL.iter().map(|p| format!("`{}`", p.name())).collect();
         return Err(fail(format!("metadata `proportions` is {p:?}; a dataset is in {} proportions", known.join(", "))));
     }
-    let features_version = match meta.get("features_version") {
-        None => 1,
-        Some(text) => match text.parse::<u32>() {
-            Ok(v @ 1..=crate::features::VERSION) => v,
-            Ok(v) if v > crate::features::VERSION => {
-                return Err(fail(format!(
-                    "metadata `features_version` is {v}: prepared by a newer build than this one, which computes \
-                     features {}; use that build, or prepare it again with this one",
-                    crate::features::VERSION
-                )));
-            }
-            _ => return Err(fail(format!("metadata `features_version` is {text:?}, not a version of 1 or more"))),
-        },
-    };
+    let features_version =
+        crate::features::read_version(meta.get(crate::features::VERSION_KEY).map(String::as_str)).map_err(fail)?;
     // A number that datasets from before it was recorded lack: `default` when absent.
     let optional = |key: &str, default: f32, valid: fn(f32) -> bool, what: &str| match meta.get(key) {
         None => Ok(default),

@@ -18,6 +18,36 @@ use crate::retarget::CanonicalMotion;
 ///   and under [`Quirks::Original`].
 pub const VERSION: u32 = 2;
 
+/// The metadata key datasets and checkpoints record [`VERSION`] under.
+pub const VERSION_KEY: &str = "features_version";
+
+/// The features version a dataset or checkpoint records (`recorded`, its [`VERSION_KEY`]): 1 where
+/// none is (a file from before it was recorded). A version newer than this build's, 0 or text that
+/// is not a number is the error's text.
+pub fn read_version(recorded: Option<&str>) -> Result<u32, String> {
+    let Some(text) = recorded else { return Ok(1) };
+    match text.parse::<u32>() {
+        Ok(v @ 1..=VERSION) => Ok(v),
+        Ok(v) if v > VERSION => Err(format!(
+            "metadata `{VERSION_KEY}` is {v}: written by a newer build than this one, which computes features \
+             {VERSION}; use that build"
+        )),
+        _ => Err(format!("metadata `{VERSION_KEY}` is {text:?}, not a version of 1 or more")),
+    }
+}
+
+/// Why windows of features `version` cannot stand beside clips this build reads, or `None` where
+/// they are this build's.
+pub fn earlier_windows(version: u32) -> Option<String> {
+    (version != VERSION).then(|| {
+        format!(
+            "prepared by an earlier build, in features {version} ({}); this build computes features {VERSION}: \
+             prepare it again with this build",
+            changes_since(version)
+        )
+    })
+}
+
 /// What a version after 1 changed.
 struct Change {
     /// In a clause, for messages.

@@ -171,7 +171,8 @@ impl JointMap {
     /// or an automatic one (`auto`) may not have; a user's map named like a built-in one is taken
     /// for it.
     pub fn named_with_toe_joints(name: &str) -> bool {
-        name == "canonical" || JointMap::builtin().iter().any(|m| m.name == name && m.toes_are_joints())
+        name == crate::dataset::SYNTHETIC_MAP
+            || JointMap::builtin().iter().any(|m| m.name == name && m.toes_are_joints())
     }
 
     /// A user map:
