@@ -250,6 +250,33 @@ fn retarget_onto_another_file_uses_that_skeleton() {
         (result - rig).abs() < 3.0,
         "flat feet at {result}° on the CMU rig, its own clip's {rig}°, the input's {input}°"
     );
+    // With the shoulders too, the arms hang from the old man's raised shoulders, and the feet still
+    // stand as his; with the feet alone they hang from the walker's.
+    let shoulders = scratch("other-shoulders").join("out.bvh");
+    let written = shoulders.to_str().unwrap();
+    let run = manifold(&[
+        "retarget",
+        bandai.to_str().unwrap(),
+        "--out",
+        written,
+        "--onto",
+        onto,
+        "--proportions",
+        "canonical-pelvis-feet-shoulders",
+    ]);
+    assert!(run.status.success(), "retarget failed: {}", text(&run.stderr));
+    let under = |path: &Path| {
+        let clip = manifold_motion::clip::Clip::load(path, &manifold_motion::retarget::SkeletonChoice::Auto, 60.0);
+        let d = clip.unwrap().canonical.hanging_shoulders().expect("a walk's arms hang");
+        (-d.y).asin().to_degrees()
+    };
+    let (result, rig, feet_alone, input) = (under(&shoulders), under(&cmu), under(&feet), under(&bandai));
+    assert!(
+        (result - rig).abs() < 2.0 && (feet_alone - rig).abs() > 10.0,
+        "shoulders {result}° under the line across on the old man's rig, his own {rig}°, with the feet alone \
+         {feet_alone}°, the input's {input}°"
+    );
+    assert!((pitch(&shoulders) - pitch(&feet)).abs() < 0.5, "the feet moved with the shoulders");
 }
 
 #[test]

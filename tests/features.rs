@@ -638,3 +638,46 @@ fn shoulder_jitter_hangs_the_arms_elsewhere_on_the_chest() {
     let read = written_and_read(&changed, "shoulders");
     assert_eq!((read.shoulder_jitter, plain.shoulder_jitter, read.windows == changed.windows), (15.0, 0.0, true));
 }
+
+/// The shoulders in the canonical shape: a synthetic walk, whose shoulders sit where the canonical
+/// skeleton's T-pose has them (9° under the line across), hangs them as the canonical body does
+/// (20.5°). Nothing but the arms moves, each arm moves whole, the chest's frame stays where it was,
+/// and the inverse turn puts every joint back.
+#[test]
+fn canonical_shoulders_hang_lower_move_each_arm_whole_and_turn_back() {
+    use glam::Vec3;
+    use manifold_motion::retarget::{ARMS, canonical_shoulders, chest, turn_shoulders};
+    let walk = synth::walk(Gait::walk(11.0, 0.3)).motion;
+    let under = |d: Vec3| (-d.y).asin().to_degrees();
+    let before = walk.hanging_shoulders().expect("the synthetic walk's arms hang");
+    assert!((under(before) - 8.8).abs() < 0.5, "the walk's shoulders {}° under the line across", under(before));
+    let turned = walk.with_canonical_shoulders();
+    let after = turned.hanging_shoulders().unwrap();
+    assert!((under(after) - under(canonical_shoulders())).abs() < 0.01, "turned to {}°", under(after));
+    for f in 0..walk.frames() {
+        let (a, b) = (walk.frame(f), turned.frame(f));
+        for j in (0..JOINTS).filter(|j| !ARMS.contains(j)) {
+            assert_eq!(a[j], b[j], "frame {f}: {} moved", canonical::NAMES[j]);
+        }
+        for j in ARMS.filter(|&j| j != joint::LEFT_ARM && j != joint::RIGHT_ARM) {
+            let p = canonical::PARENTS[j].unwrap();
+            assert!(((b[j] - b[p]) - (a[j] - a[p])).length() < 1e-5, "frame {f}: {} turned", canonical::NAMES[j]);
+        }
+        let moved = (chest(b) - chest(a)).to_cols_array().iter().fold(0.0f32, |m, x| m.max(x.abs()));
+        assert!(moved < 1e-5, "frame {f}: the chest's frame moved by {moved}");
+        for shoulder in [joint::LEFT_ARM, joint::RIGHT_ARM] {
+            let length = |p: &[Vec3]| (p[shoulder] - p[joint::NECK]).length();
+            assert!(
+                (length(b) - length(a)).abs() < 0.03,
+                "frame {f}: {} bone {} → {}",
+                canonical::NAMES[shoulder],
+                length(a),
+                length(b)
+            );
+        }
+    }
+    let mut back = turned.positions.clone();
+    turn_shoulders(&mut back, turned.shoulder_turn.inverse());
+    let worst = back.iter().zip(&walk.positions).map(|(x, y)| (*x - *y).length()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "turned back {worst} units off");
+}

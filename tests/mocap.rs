@@ -306,10 +306,11 @@ fn unknown_skeletons_and_incomplete_maps_say_what_is_missing() {
 }
 
 /// Every clip in one body: each bone at the canonical length along its own direction, with
-/// `canonical-pelvis` the pelvis in the canonical shape too, and with `canonical-pelvis-feet` the
-/// feet as well. The feet must keep their contacts, stay on the floor and not start sliding, on
-/// Bandai-Namco and on the other lab's CMU clips (DAZ-named, mapped automatically, and the Xia clips
-/// on the CMU rig). The pelvis's shape and the feet's are each rig's own until they are made one.
+/// `canonical-pelvis` the pelvis in the canonical shape too, with `canonical-pelvis-feet` the feet as
+/// well, and with `canonical-pelvis-feet-shoulders` the shoulders. The feet must keep their contacts,
+/// stay on the floor and not start sliding, on Bandai-Namco and on the other lab's CMU clips
+/// (DAZ-named, mapped automatically, and the Xia clips on the CMU rig). The pelvis's shape, the
+/// feet's and where the shoulders hang are each rig's own until they are made one.
 #[test]
 fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
     use manifold_motion::canonical::{self, JOINTS as J, joint};
@@ -324,20 +325,26 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
     files.extend(["08_01", "09_01", "13_10", "16_01"].map(|n| daz.join(format!("{n}.bvh"))));
     files.extend(["neutral_01_000", "old_13_000"].map(|n| xia.join(format!("{n}.bvh"))));
     let clips: Vec<Clip> = files.iter().map(|path| Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap()).collect();
-    for proportions in [Proportions::Canonical, Proportions::CanonicalPelvis, Proportions::CanonicalPelvisFeet] {
+    let shoulders = Proportions::CanonicalPelvisFeetShoulders;
+    for proportions in
+        [Proportions::Canonical, Proportions::CanonicalPelvis, Proportions::CanonicalPelvisFeet, shoulders]
+    {
         let (mut agree, mut labels, mut skate_source, mut skate_body, mut n) = (0usize, 0usize, 0.0f64, 0.0f64, 0.0);
         // Each clip's left hip joint from its hips joint, root-local and in cm, averaged over its frames.
         let mut hip_joint = Vec::new();
         // Each clip's flat feet's pitch in degrees, and its toes' turn.
         let mut pitch = Vec::new();
+        // How far under the line across each clip hangs its shoulders from Neck1, in degrees.
+        let mut hanging = Vec::new();
         for (clip, path) in clips.iter().zip(&files) {
             let (a, b) = (clip.features(Quirks::Corrected), clip.features_in(Quirks::Corrected, proportions));
             assert_eq!(a.frames(), b.frames());
             let body = clip.canonical.in_proportions(proportions);
             pitch.push((body.flat_foot_pitch().map(f32::to_degrees), body.toe_turn.to_degrees()));
-            if proportions == Proportions::CanonicalPelvisFeet {
-                // The way back to world space turns the toes back: the pose is the pelvis's alone. (Not
-                // the frame that `extend` adds: it extrapolates the turned toes, 0.01 units apart.)
+            hanging.push(body.hanging_shoulders().map(|d| (-d.y).asin().to_degrees()));
+            if proportions.canonical_feet() {
+                // The way back to world space turns the toes and the shoulders back: the pose is the
+                // pelvis's alone.
                 let pelvis = clip.features_in(Quirks::Corrected, Proportions::CanonicalPelvis);
                 let (back, want) = (
                     features::to_world(&b.data, b.placement, false),
@@ -359,7 +366,14 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
                     .map(|t| ((body.frame(t)[j] - body.frame(t)[p]).length() - canonical::bone_length(j)).abs())
                     .fold(0.0f32, f32::max);
                 // The canonical pelvis made symmetric: its hip bones differ from the skeleton's by 0.02.
-                let within = if matches!(j, joint::LEFT_UP_LEG | joint::RIGHT_UP_LEG) { 0.03 } else { 1e-4 };
+                // The shoulders turned as mirror images about Neck1, which the canonical skeleton
+                // has off their middle by 0.17: their bones change by a few thousandths.
+                let within =
+                    if matches!(j, joint::LEFT_UP_LEG | joint::RIGHT_UP_LEG | joint::LEFT_ARM | joint::RIGHT_ARM) {
+                        0.03
+                    } else {
+                        1e-4
+                    };
                 assert!(
                     worst < within,
                     "{} {proportions:?}: bone {j} off its canonical length by {worst}",
@@ -464,7 +478,7 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
             );
             means.push(mean);
         }
-        if proportions == Proportions::CanonicalPelvisFeet {
+        if proportions.canonical_feet() {
             for m in &means {
                 assert!((m - standing).abs() < 1.5, "{proportions:?}: flat feet pitched {means:?}°, not {standing}°");
             }
@@ -472,10 +486,37 @@ fn canonical_proportions_keep_contacts_floor_and_planted_feet() {
             assert!(means[0] - means[2] > 20.0, "{proportions:?}: flat feet pitched {means:?}°");
         }
         match proportions {
-            Proportions::CanonicalPelvis | Proportions::CanonicalPelvisFeet => {
-                assert!(gap < 3.0, "{proportions:?}: hip joints {gap} cm apart")
+            Proportions::Canonical => assert!(gap > 5.0, "{proportions:?}: hip joints {gap} cm apart"),
+            _ => assert!(gap < 3.0, "{proportions:?}: hip joints {gap} cm apart"),
+        }
+        // Where the shoulders hang: Bandai-Namco's rig about 20° under the line across, CMU subject
+        // 16's ASF rig (the clip 16_01) 11°, the Xia clips' old man 5°. In the shoulders' canonical
+        // shape, every clip whose arms hang at all hangs them as the canonical body does.
+        let canonical_deg = (-retarget::canonical_shoulders().y).asin().to_degrees();
+        let subject_16 = hanging[files.len() - 3].expect("16_01's arms hang");
+        let old = hanging[files.len() - 1].expect("the old man's arms hang");
+        let bandai_deg: Vec<f32> = hanging[..bandai_files].iter().flatten().copied().collect();
+        let bandai_mean = bandai_deg.iter().sum::<f32>() / bandai_deg.len() as f32;
+        eprintln!(
+            "{proportions:?}: shoulders hang {bandai_mean:.1}° on Bandai-Namco ({} of {bandai_files} clips), \
+             {subject_16:.1}° on 16_01, {old:.1}° on the old man; the canonical body {canonical_deg:.1}°",
+            bandai_deg.len()
+        );
+        if proportions == shoulders {
+            for (h, path) in hanging.iter().zip(&files) {
+                if let Some(h) = h {
+                    assert!(
+                        (h - canonical_deg).abs() < 0.1,
+                        "{}: shoulders hang at {h}°, not {canonical_deg}°",
+                        path.display()
+                    );
+                }
             }
-            _ => assert!(gap > 5.0, "{proportions:?}: hip joints {gap} cm apart"),
+        } else {
+            assert!(
+                bandai_mean - subject_16 > 5.0 && bandai_mean - old > 10.0,
+                "{proportions:?}: shoulders hang {hanging:?}"
+            );
         }
     }
 }
@@ -499,7 +540,7 @@ fn feet_in_the_canonical_shape_go_onto_another_rig_as_its_own() {
     let own = rig.canonical.flat_foot_pitch().unwrap().to_degrees();
     let target = Target::of(&rig.source, &rig.binding);
     let features = input.features_in(Quirks::Corrected, feet);
-    let turn = clip::toe_turn(&rig.source, &rig.binding, feet);
+    let turn = clip::rig_turns(&rig.source, &rig.binding, feet).toe;
     let onto = |toe_turn: f32| {
         let placement = features::Placement { toe_turn, ..features.placement };
         clip::to_motion(&features.data, features.frame_time, placement, &target).unwrap()
@@ -514,6 +555,40 @@ fn feet_in_the_canonical_shape_go_onto_another_rig_as_its_own() {
     assert!((theirs - own).abs() < 3.0, "the walk's flat feet on the CMU rig at {theirs}°, its captures' at {own}°");
     // The input's turn would give the CMU rig Bandai-Namco's feet.
     assert!((inputs - own).abs() > 10.0, "by the input's turn {inputs}°, by the rig's {theirs}°");
+}
+
+/// With `canonical-pelvis-feet-shoulders` the shoulders go back as the rig written onto hangs them:
+/// a Bandai-Namco walk put onto the Xia clips' old man, whose shoulders hang 5° under the line
+/// across, read back there, hangs them as he does, not 20° as Bandai-Namco's walker does.
+#[test]
+fn shoulders_in_the_canonical_shape_go_onto_another_rig_as_its_own() {
+    use manifold_motion::retarget::Proportions;
+    let test = "mocap::shoulders_in_the_canonical_shape_go_onto_another_rig_as_its_own";
+    let Some(walk) = bandai(test, |n| n == "dataset-2_walk_normal_001.bvh") else { return };
+    let old = shared::shared_dir(test, "data/cmu-xia-sample").unwrap().join("old_13_000.bvh");
+    let body = Proportions::CanonicalPelvisFeetShoulders;
+    let input = Clip::load(&walk[0], &SkeletonChoice::Auto, 60.0).unwrap();
+    let rig = Clip::load(&old, &SkeletonChoice::Auto, 60.0).unwrap();
+    let degrees = |clip: &Clip| {
+        let d = clip.canonical.hanging_shoulders().expect("the arms hang");
+        (-d.y).asin().to_degrees()
+    };
+    let back = |motion: manifold_motion::Motion| Clip::from_motion(&old, motion, &SkeletonChoice::Auto, 60.0).unwrap();
+    let target = Target::of(&rig.source, &rig.binding);
+    let features = input.features_in(Quirks::Corrected, body);
+    let onto = |turns: clip::Turns| {
+        clip::to_motion(&features.data, features.frame_time, turns.place(features.placement), &target).unwrap()
+    };
+    let (own, walker) = (degrees(&rig), degrees(&input));
+    let theirs = degrees(&back(onto(clip::rig_turns(&rig.source, &rig.binding, body))));
+    let inputs = degrees(&back(onto(clip::Turns { toe: 0.0, shoulder: features.placement.shoulder_turn })));
+    eprintln!(
+        "shoulders under the line across: the old man's {own:.1}°, the walker's {walker:.1}°; the walk on the old man's \
+         rig {theirs:.1}° by his turn, {inputs:.1}° by the walker's"
+    );
+    assert!((theirs - own).abs() < 2.0, "the walk's shoulders on the old man's rig at {theirs}°, his at {own}°");
+    // The walker's turn would hang the old man's shoulders as the walker's hang.
+    assert!((inputs - own).abs() > 10.0, "by the walker's turn {inputs}°, by the old man's {theirs}°");
 }
 
 /// `hold_out` leaves every file whose name contains it out of training (a style left out), beside the

@@ -39,8 +39,10 @@ pub struct Args {
     /// its own direction, so every clip is one body, and the hips and spine joints placed on the hip
     /// joints as the canonical skeleton places them, whatever the rig's convention), `canonical`
     /// (the lengths alone), `canonical-pelvis-feet` (the pelvis's, and each clip's toes turned
-    /// about the ankles so that a flat foot is pitched as the canonical skeleton's) or `source`
-    /// (each performer's own proportions).
+    /// about the ankles so that a flat foot is pitched as the canonical skeleton's),
+    /// `canonical-pelvis-feet-shoulders` (those, and the shoulders turned about Neck1 so that hanging
+    /// arms hang from where the canonical skeleton's do) or `source` (each performer's own
+    /// proportions).
     #[arg(long, value_enum, default_value_t = ProportionsArg::CanonicalPelvis)]
     proportions: ProportionsArg,
     /// Fraction of source files held out for validation.
@@ -97,6 +99,7 @@ pub enum ProportionsArg {
     Source,
     CanonicalPelvis,
     CanonicalPelvisFeet,
+    CanonicalPelvisFeetShoulders,
 }
 
 impl From<ProportionsArg> for Proportions {
@@ -106,6 +109,7 @@ impl From<ProportionsArg> for Proportions {
             ProportionsArg::Source => Proportions::Source,
             ProportionsArg::CanonicalPelvis => Proportions::CanonicalPelvis,
             ProportionsArg::CanonicalPelvisFeet => Proportions::CanonicalPelvisFeet,
+            ProportionsArg::CanonicalPelvisFeetShoulders => Proportions::CanonicalPelvisFeetShoulders,
         }
     }
 }

@@ -37,7 +37,9 @@ pub struct Args {
     /// length along its own direction (`canonical`, as `prepare` makes datasets), that with the
     /// pelvis in the canonical shape too (`canonical-pelvis`), or with the pelvis and the feet
     /// (`canonical-pelvis-feet`: the feet then take the shape of the skeleton written onto, the
-    /// canonical one's, the input's, or that of the --onto file as its own frames stand). Written
+    /// canonical one's, the input's, or that of the --onto file as its own frames stand), or with the
+    /// shoulders too (`canonical-pelvis-feet-shoulders`: they hang from the chest as the skeleton
+    /// written onto hangs them, in the same way). Written
     /// back onto a skeleton of other proportions, the IK fit per joint is printed.
     #[arg(long, value_enum, default_value_t = crate::prepare::ProportionsArg::Source)]
     proportions: crate::prepare::ProportionsArg,
@@ -52,8 +54,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let proportions: Proportions = args.proportions.into();
     let mut features = clip.features_in(Quirks::Corrected, proportions);
     if args.onto == "canonical" {
-        // In the canonical body the feet stay in its shape, rather than being turned back to the input's.
-        features.placement.toe_turn = 0.0;
+        // In the canonical body the feet and shoulders stay in its shape, rather than being turned
+        // back to the input's.
+        features.placement = clip::Turns::default().place(features.placement);
     }
     let (target, unit_cm, onto) = match args.onto.as_str() {
         "canonical" => (Target::canonical(), clip.binding.cm_per_unit(), None),
@@ -63,8 +66,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             let (motion, warnings) = bvh::read_noting(path, bvh::Limits::default())?;
             crate::warn(&warnings);
             let binding = choice.bind(&motion, path)?;
-            // Its feet, not the input's: the toes go back by the turn its own clip takes.
-            features.placement.toe_turn = clip::toe_turn(&motion, &binding, proportions);
+            // Its feet and shoulders, not the input's: they go back by the turns its own clip takes.
+            features.placement = clip::rig_turns(&motion, &binding, proportions).place(features.placement);
             let unit = binding.map.unit_cm;
             let (target, onto) = Target::onto(&motion, &binding, &clip.source, &clip.binding, args.fps);
             (target, unit, Some(onto))

@@ -129,8 +129,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let (before, after) = (&out.before, &out.after);
     // World positions, IK, BVH.
     let clock = Instant::now();
-    let (target_skeleton, toe_turn) = onto(&args.onto, models.proportions)?;
-    let placement = Placement { toe_turn, ..trajectory.placement };
+    let (target_skeleton, turns) = onto(&args.onto, models.proportions)?;
+    let placement = turns.place(trajectory.placement);
     let motion = clip::to_motion(after, 1.0 / MODEL_FPS, placement, &target_skeleton)?;
     bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     let output = clock.elapsed().as_secs_f64();
@@ -246,17 +246,17 @@ pub fn load_models(gpu: &Gpu, regressor_path: &Path, footstepper_path: &Path) ->
     })
 }
 
-/// The skeleton the result goes onto, and the turn that gives it that skeleton's feet when the
-/// networks' body (`proportions`) has the feet in the canonical shape ([`clip::toe_turn`]).
-pub fn onto(onto: &str, proportions: Proportions) -> anyhow::Result<(Target, f32)> {
+/// The skeleton the result goes onto, and the turns that give it that skeleton's feet and shoulders
+/// when the networks' body (`proportions`) has them in the canonical shape ([`clip::rig_turns`]).
+pub fn onto(onto: &str, proportions: Proportions) -> anyhow::Result<(Target, clip::Turns)> {
     Ok(match onto {
-        "canonical" => (Target::canonical(), 0.0),
+        "canonical" => (Target::canonical(), clip::Turns::default()),
         other => {
             let path = Path::new(other);
             let (motion, warnings) = bvh::read_noting(path, bvh::Limits::default())?;
             crate::warn(&warnings);
             let binding = SkeletonChoice::Auto.bind(&motion, path)?;
-            (Target::of(&motion, &binding), clip::toe_turn(&motion, &binding, proportions))
+            (Target::of(&motion, &binding), clip::rig_turns(&motion, &binding, proportions))
         }
     })
 }

@@ -62,6 +62,7 @@ pub mod joint {
     pub const RIGHT_FOOT: usize = 8;
     pub const RIGHT_TOE: usize = 9;
     pub const SPINE: usize = 10;
+    pub const SPINE1: usize = 11;
     pub const NECK: usize = 12;
     pub const LEFT_ARM: usize = 14;
     pub const LEFT_FORE_ARM: usize = 15;

@@ -77,17 +77,35 @@ impl Clip {
     }
 }
 
-/// The turn `proportions` give the toes of `motion`, read on the rig `binding` maps at the model
-/// rate (radians, [`CanonicalMotion::toe_turn`]). Put in a [`Placement`], the way back to world
-/// space takes feet in the canonical shape to that rig's, so that a result put onto the rig stands
-/// on its feet rather than the canonical ones. A rig of one frame, or one that never stands
-/// flat-footed, is measured by its rest pose when that stands; with neither the turn is zero, as it
-/// is in proportions that leave the feet alone.
-pub fn toe_turn(motion: &Motion, binding: &Binding, proportions: Proportions) -> f32 {
-    if proportions != Proportions::CanonicalPelvisFeet {
-        return 0.0;
+/// The turns `proportions` give the toes and the shoulders of `motion`, read on the rig `binding`
+/// maps at the model rate ([`CanonicalMotion::toe_turn`], [`CanonicalMotion::shoulder_turn`]). Put
+/// in a [`Placement`] ([`Turns::place`]), the way back to world space takes feet and shoulders in
+/// the canonical shape to that rig's, so that a result put onto the rig stands on its feet and hangs
+/// its arms from its shoulders rather than the canonical ones. A rig of one frame, or one that never
+/// stands flat-footed, is measured for the feet by its rest pose when that stands; with neither the
+/// toes' turn is zero, as it is in proportions that leave the feet alone. Shoulders that never hang
+/// take no turn.
+pub fn rig_turns(motion: &Motion, binding: &Binding, proportions: Proportions) -> Turns {
+    if !proportions.canonical_feet() {
+        return Turns::default();
     }
-    to_canonical(&resample(motion, MODEL_FPS), binding).in_proportions(proportions).toe_turn
+    let body = to_canonical(&resample(motion, MODEL_FPS), binding).in_proportions(proportions);
+    Turns { toe: body.toe_turn, shoulder: body.shoulder_turn }
+}
+
+/// What a body's proportions turn on a rig ([`rig_turns`]): the toes about the ankles (radians) and
+/// the shoulders in the chest.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Turns {
+    pub toe: f32,
+    pub shoulder: Quat,
+}
+
+impl Turns {
+    /// `placement` with these turns to undo on the way back.
+    pub fn place(self, placement: Placement) -> Placement {
+        Placement { toe_turn: self.toe, shoulder_turn: self.shoulder, ..placement }
+    }
 }
 
 /// The skeleton a motion goes back onto.

@@ -111,6 +111,9 @@ pub struct Placement {
     /// Radians the toes were turned about the ankles to give the feet the canonical shape
     /// ([`CanonicalMotion::with_canonical_feet`]); [`to_world`] turns them back.
     pub toe_turn: f32,
+    /// The turn given the shoulders to put them in the canonical shape
+    /// ([`CanonicalMotion::with_canonical_shoulders`]); [`to_world`] turns them back.
+    pub shoulder_turn: Quat,
 }
 
 /// A clip's features: (frames, CHANNELS), frame-major.
@@ -198,7 +201,13 @@ pub fn extract(motion: &CanonicalMotion, quirks: Quirks) -> Features {
         data.extend([local.x, local.z, wrap_angle(heading[f] - heading[f + 1])]);
         data.extend(contacts[f]);
     }
-    let placement = Placement { floor, heading: heading[0], origin: reference[0], toe_turn: motion.toe_turn };
+    let placement = Placement {
+        floor,
+        heading: heading[0],
+        origin: reference[0],
+        toe_turn: motion.toe_turn,
+        shoulder_turn: motion.shoulder_turn,
+    };
     Features { data, frame_time: motion.frame_time, placement }
 }
 
@@ -328,6 +337,9 @@ pub fn to_world(data: &[f32], placement: Placement, extend: bool) -> Vec<Vec3> {
     }
     if placement.toe_turn != 0.0 {
         crate::retarget::turn_toes(&mut out, -placement.toe_turn);
+    }
+    if placement.shoulder_turn != Quat::IDENTITY {
+        crate::retarget::turn_shoulders(&mut out, placement.shoulder_turn.inverse());
     }
     out
 }

@@ -316,7 +316,7 @@ pub fn trajectory(
     let polyline = pts.iter().map(|p| Vec3::new((p.x / cm_per_unit) as f32, 0.0, (p.z / cm_per_unit) as f32)).collect();
     Trajectory {
         root,
-        placement: Placement { floor: 0.0, heading: heading[0], origin: positions[0], toe_turn: 0.0 },
+        placement: Placement { floor: 0.0, heading: heading[0], origin: positions[0], ..Placement::default() },
         speed: speeds,
         polyline,
         frames: n,

@@ -565,11 +565,22 @@ pub enum Proportions {
     /// rig, 14° on CMU's, and 14–38° over the CMU subjects of cmu-daz on its one DAZ skeleton. See
     /// [`CanonicalMotion::with_canonical_feet`].
     CanonicalPelvisFeet,
+    /// As [`Proportions::CanonicalPelvisFeet`], and the shoulders in the canonical shape too: where
+    /// the upper arms hang from Neck1 while they hang down, by one turn for the whole clip. Each
+    /// rig's maker and each capture's solve put them differently: 20.3° under the line across on
+    /// Bandai-Namco's rig (18.3–21.3° by style), 22.2° on cmu-daz's DAZ rig, 10.8° on CMU subject
+    /// 16's ASF rig. See [`CanonicalMotion::with_canonical_shoulders`].
+    CanonicalPelvisFeetShoulders,
 }
 
 impl Proportions {
-    pub const ALL: [Proportions; 4] =
-        [Proportions::Canonical, Proportions::Source, Proportions::CanonicalPelvis, Proportions::CanonicalPelvisFeet];
+    pub const ALL: [Proportions; 5] = [
+        Proportions::Canonical,
+        Proportions::Source,
+        Proportions::CanonicalPelvis,
+        Proportions::CanonicalPelvisFeet,
+        Proportions::CanonicalPelvisFeetShoulders,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -577,6 +588,7 @@ impl Proportions {
             Proportions::Source => "source",
             Proportions::CanonicalPelvis => "canonical-pelvis",
             Proportions::CanonicalPelvisFeet => "canonical-pelvis-feet",
+            Proportions::CanonicalPelvisFeetShoulders => "canonical-pelvis-feet-shoulders",
         }
     }
 
@@ -587,6 +599,11 @@ impl Proportions {
     /// Whether every bone takes the canonical length (all but `source`).
     pub fn is_canonical(self) -> bool {
         self != Proportions::Source
+    }
+
+    /// Whether the feet take the canonical shape ([`CanonicalMotion::with_canonical_feet`]).
+    pub fn canonical_feet(self) -> bool {
+        matches!(self, Proportions::CanonicalPelvisFeet | Proportions::CanonicalPelvisFeetShoulders)
     }
 }
 
@@ -607,12 +624,22 @@ pub struct CanonicalMotion {
     /// the heel lifts. Where the clip's lowest point lies far under its standing toes, the features'
     /// floor then stands under them rather than at that point ([`crate::features`]).
     pub toe_tips: bool,
+    /// The turn given the shoulders in the chest's frame ([`CanonicalMotion::with_canonical_shoulders`]):
+    /// the features record it, and their way back to world space turns the shoulders back.
+    pub shoulder_turn: Quat,
 }
 
 impl CanonicalMotion {
     /// Motion at `positions`, (frames, JOINTS), from no rig: its toes unturned.
     pub fn new(positions: Vec<Vec3>, frame_time: f64) -> CanonicalMotion {
-        CanonicalMotion { positions, frame_time, toe_turn: 0.0, rest_foot_pitch: None, toe_tips: false }
+        CanonicalMotion {
+            positions,
+            frame_time,
+            toe_turn: 0.0,
+            rest_foot_pitch: None,
+            toe_tips: false,
+            shoulder_turn: Quat::IDENTITY,
+        }
     }
 
     pub fn frames(&self) -> usize {
@@ -642,6 +669,11 @@ impl CanonicalMotion {
                 .with_bone_lengths(&std::array::from_fn(canonical::bone_length))
                 .with_canonical_pelvis()
                 .with_canonical_feet(),
+            Proportions::CanonicalPelvisFeetShoulders => self
+                .with_bone_lengths(&std::array::from_fn(canonical::bone_length))
+                .with_canonical_pelvis()
+                .with_canonical_feet()
+                .with_canonical_shoulders(),
         }
     }
 
@@ -711,6 +743,43 @@ impl CanonicalMotion {
         turn_toes(&mut out.positions, turn);
         out.toe_turn += turn;
         out
+    }
+
+    /// The shoulders in the canonical skeleton's shape: both upper arms moved about Neck1 by one turn
+    /// for the whole clip, in the chest's frame ([`chest`]), from where the clip hangs them
+    /// ([`CanonicalMotion::hanging_shoulders`]) to where the canonical skeleton does
+    /// ([`canonical_shoulders`]). The turn is the same for both sides, mirrored, so the chest's
+    /// frame does not move and [`turn_shoulders`] undoes it exactly. The arms keep their pose and
+    /// move with the shoulders (the hands by as much, a few centimetres); nothing below Neck1
+    /// moves, so the floor and the contacts survive. A clip whose arms never hang, such as a wave
+    /// held up throughout, is left as it is. The turn is put before
+    /// [`CanonicalMotion::shoulder_turn`].
+    pub fn with_canonical_shoulders(&self) -> CanonicalMotion {
+        let Some(hanging) = self.hanging_shoulders() else { return self.clone() };
+        let turn = Quat::from_rotation_arc(hanging, canonical_shoulders());
+        let mut out = self.clone();
+        turn_shoulders(&mut out.positions, turn);
+        out.shoulder_turn = turn * out.shoulder_turn;
+        out
+    }
+
+    /// The direction from Neck1 to the shoulders, in the chest's frame ([`chest`]) and the two
+    /// sides' mean (the right one mirrored), averaged over the frames where both upper arms hang
+    /// within [`HANGING_ARM`] of the chest's down; `None` when fewer than [`MIN_HANGING_FRAMES`] do.
+    pub fn hanging_shoulders(&self) -> Option<Vec3> {
+        let mut sum = Vec3::ZERO;
+        let mut frames = 0;
+        for f in 0..self.frames() {
+            let frame = self.frame(f);
+            let chest = chest(frame);
+            let down = -chest.y_axis;
+            let hangs = |arm: usize| (frame[arm + 1] - frame[arm]).normalize_or_zero().dot(down) > HANGING_ARM.cos();
+            if hangs(joint::LEFT_ARM) && hangs(joint::RIGHT_ARM) {
+                sum += shoulders_in(frame, chest).normalize_or_zero();
+                frames += 1;
+            }
+        }
+        (frames >= MIN_HANGING_FRAMES).then(|| sum.normalize_or(canonical_shoulders()))
     }
 
     /// The median pitch, in radians below the horizontal from the ankle to the toe, of every foot in
@@ -895,6 +964,59 @@ pub fn turn_toes(positions: &mut [Vec3], angle: f32) {
     }
 }
 
+/// How near the chest's down an upper arm must point, in radians, for
+/// [`CanonicalMotion::hanging_shoulders`] to count it as hanging.
+pub const HANGING_ARM: f32 = 45.0 * std::f32::consts::PI / 180.0;
+
+/// Frames with both arms hanging that [`CanonicalMotion::hanging_shoulders`] needs: half a second at
+/// the model rate.
+pub const MIN_HANGING_FRAMES: usize = 30;
+
+/// The chest's frame in a pose: its columns point left (the right shoulder to the left), up (Spine1
+/// to Neck1, made square to it) and forward.
+pub fn chest(frame: &[Vec3]) -> Mat3 {
+    let left = (frame[joint::LEFT_ARM] - frame[joint::RIGHT_ARM]).normalize_or(Vec3::X);
+    let rise = frame[joint::NECK] - frame[joint::SPINE1];
+    let up = (rise - left * rise.dot(left)).normalize_or(left.any_orthonormal_vector());
+    Mat3::from_cols(left, up, left.cross(up))
+}
+
+/// The two shoulders' mean place from Neck1 in `chest`, the right one mirrored: half their
+/// spread across, and how far both lie under and in front of Neck1 (the frame makes those two the
+/// same on both sides).
+fn shoulders_in(frame: &[Vec3], chest: Mat3) -> Vec3 {
+    let to = |arm: usize| chest.transpose() * (frame[arm] - frame[joint::NECK]);
+    let (left, right) = (to(joint::LEFT_ARM), to(joint::RIGHT_ARM));
+    Vec3::new(0.5 * (left.x - right.x), 0.5 * (left.y + right.y), 0.5 * (left.z + right.z))
+}
+
+/// The direction from Neck1 to the shoulders, as [`CanonicalMotion::hanging_shoulders`] measures a
+/// clip's, in the canonical body: 20.5° below the line across, the mean of three rigs' hanging arms
+/// (Bandai-Namco's 20.2°, over 54 clips of every style; cmu-daz's DAZ rig's 22.3°; the Xia clips'
+/// neutral walk on the CMU rig, 19.0°). The canonical skeleton's own rest is a T-pose, whose
+/// shoulders sit higher (8.8°) than any capture's with the arms down; CMU subject 16 hangs them at
+/// 10.8° and the Xia clips' old man at 4.6°.
+pub fn canonical_shoulders() -> Vec3 {
+    Vec3::new(0.924, -0.350, -0.153).normalize()
+}
+
+/// Turns both shoulders about Neck1 by `turn` in each frame's chest ([`chest`]), the right one by its
+/// mirror image: the two shoulders' mean place ([`shoulders_in`]) turns, and each arm moves with its
+/// shoulder. The line between the shoulders keeps its direction, so the chest's frame is the same
+/// after, and the inverse turn undoes it.
+pub fn turn_shoulders(positions: &mut [Vec3], turn: Quat) {
+    let mirror = Vec3::new(-1.0, 1.0, 1.0);
+    for frame in positions.chunks_exact_mut(JOINTS) {
+        let chest = chest(frame);
+        let mean = shoulders_in(frame, chest);
+        let change = turn * mean - mean;
+        let (left, right) = (chest * change, chest * (change * mirror));
+        for j in ARMS {
+            frame[j] += if j < joint::RIGHT_ARM { left } else { right };
+        }
+    }
+}
+
 /// The canonical ancestors of joint `j`, nearest first.
 fn ancestors(j: usize) -> impl Iterator<Item = usize> {
     std::iter::successors(canonical::PARENTS[j], |&p| canonical::PARENTS[p])
@@ -1010,7 +1132,14 @@ pub fn to_canonical(motion: &Motion, binding: &Binding) -> CanonicalMotion {
     let positions = canonical_positions(motion, binding);
     let rest_foot_pitch = rest_foot_pitch(&motion.skeleton, binding);
     let toe_tips = [joint::LEFT_TOE, joint::RIGHT_TOE].iter().any(|&toe| binding.indices[toe].is_none());
-    CanonicalMotion { positions, frame_time: motion.frame_time, toe_turn: 0.0, rest_foot_pitch, toe_tips }
+    CanonicalMotion {
+        positions,
+        frame_time: motion.frame_time,
+        toe_turn: 0.0,
+        rest_foot_pitch,
+        toe_tips,
+        shoulder_turn: Quat::IDENTITY,
+    }
 }
 
 /// Every frame's canonical joint positions, (frames, JOINTS).
