@@ -619,3 +619,103 @@ fn a_held_out_style_goes_to_validation_whole() {
         assert_eq!(held.window_split[n], u8::from(file.validation), "window {n} of {}", file.path);
     }
 }
+
+/// What the rule for hanging arms (`retarget::Hanging`) changes: for other angles from the chest's
+/// down and other numbers of frames, on every clip of Bandai-Namco, cmu-daz and the Xia clips, how
+/// many clips hang their arms at all, how many change side, and how far the shoulders (and with
+/// them the arms) move in the shoulders' canonical shape against the features' own rule: the mean
+/// over frames of the six arm joints' distance, in cm. The record's figures for "Which frames count
+/// as hanging".
+#[test]
+#[ignore]
+fn measure_hanging_rules() {
+    use manifold_motion::retarget::{Hanging, Proportions};
+    let test = "mocap::measure_hanging_rules";
+    let arms = [
+        joint::LEFT_ARM,
+        joint::LEFT_ARM + 1,
+        joint::LEFT_ARM + 2,
+        joint::RIGHT_ARM,
+        joint::RIGHT_ARM + 1,
+        joint::RIGHT_ARM + 2,
+    ];
+    let rules: Vec<Hanging> = [30.0f32, 35.0, 40.0, 45.0, 50.0, 55.0, 60.0]
+        .into_iter()
+        .flat_map(|deg| [15, 30, 60].map(|frames| Hanging { angle: deg.to_radians(), frames }))
+        .collect();
+    for (name, relative) in [("Bandai-Namco", BANDAI), ("cmu-daz", "data/cmu-daz"), ("Xia", "data/cmu-xia-sample")] {
+        let Some(dir) = shared::shared_dir(test, relative) else { return };
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|e| e == "bvh"))
+            .collect();
+        files.sort();
+        // Per rule: clips hanging, clips changing side, the sum over clips of the arms' mean
+        // distance from the rule's in cm, and the worst clip's.
+        let mut rows = vec![(0usize, 0usize, 0.0f64, (0.0f64, String::new())); rules.len()];
+        for path in &files {
+            let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap();
+            let body = clip.canonical.in_proportions(Proportions::CanonicalPelvisFeet);
+            let cm = clip.binding.cm_per_unit();
+            let own = body.with_canonical_shoulders();
+            let hangs = body.hanging_shoulders().is_some();
+            for (rule, row) in rules.iter().zip(&mut rows) {
+                let other = body.with_canonical_shoulders_by(*rule);
+                let moved = (0..body.frames())
+                    .flat_map(|t| arms.map(|j| f64::from((other.frame(t)[j] - own.frame(t)[j]).length())))
+                    .sum::<f64>()
+                    / (body.frames() * arms.len()) as f64
+                    * cm;
+                let hangs_by_rule = body.hanging_shoulders_by(*rule).is_some();
+                row.0 += usize::from(hangs_by_rule);
+                row.1 += usize::from(hangs_by_rule != hangs);
+                row.2 += moved;
+                if moved > row.3.0 {
+                    row.3 = (moved, path.file_stem().unwrap().to_string_lossy().into_owned());
+                }
+            }
+        }
+        eprintln!(
+            "\n{name}, {} clips: rule | clips hanging | changing side | arms moved, mean | worst clip",
+            files.len()
+        );
+        for (rule, (hanging, changed, sum, (worst, clip))) in rules.iter().zip(&rows) {
+            eprintln!(
+                "| {:.0}°, {} frames | {hanging} | {changed} | {:.3} cm | {worst:.2} cm ({clip}) |",
+                rule.angle.to_degrees(),
+                rule.frames,
+                sum / files.len() as f64
+            );
+        }
+    }
+}
+
+/// The rule for hanging arms is a parameter (`retarget::Hanging`), measured by
+/// `measure_hanging_rules`: near the features' own rule a walk's shoulders are found where they
+/// were, on each lab's rig; a rule no frame meets finds none, and leaves the shoulders as they are.
+#[test]
+fn a_walk_hangs_its_shoulders_alike_under_neighbouring_rules() {
+    use manifold_motion::retarget::{Hanging, Proportions};
+    let test = "mocap::a_walk_hangs_its_shoulders_alike_under_neighbouring_rules";
+    let Some(bandai) = bandai(test, |n| n == "dataset-2_walk_normal_001.bvh") else { return };
+    let daz = shared::shared_file(test, "data/cmu-daz/08_01.bvh").unwrap();
+    let xia = shared::shared_file(test, "data/cmu-xia-sample/neutral_01_000.bvh").unwrap();
+    for path in [&bandai[0], &daz, &xia] {
+        let clip = Clip::load(path, &SkeletonChoice::Auto, 60.0).unwrap();
+        let body = clip.canonical.in_proportions(Proportions::CanonicalPelvisFeet);
+        let own = body.hanging_shoulders().expect("a walk's arms hang");
+        assert_eq!(body.hanging_shoulders_by(Hanging::RULE), Some(own));
+        for degrees in [40.0f32, 50.0] {
+            let rule = Hanging { angle: degrees.to_radians(), ..Hanging::RULE };
+            let other = body.hanging_shoulders_by(rule).expect("a walk's arms hang");
+            let apart = own.angle_between(other).to_degrees();
+            assert!(apart < 0.1, "{}: shoulders {apart}° apart under {degrees}° and the rule's 45°", path.display());
+        }
+        let never = Hanging { frames: body.frames() + 1, ..Hanging::RULE };
+        assert_eq!(body.hanging_shoulders_by(never), None);
+        assert_eq!(body.with_canonical_shoulders_by(never), body);
+        assert_ne!(body.with_canonical_shoulders(), body, "{}: the shoulders did not turn", path.display());
+    }
+}

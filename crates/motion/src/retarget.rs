@@ -755,7 +755,13 @@ impl CanonicalMotion {
     /// held up throughout, is left as it is. The turn is put before
     /// [`CanonicalMotion::shoulder_turn`].
     pub fn with_canonical_shoulders(&self) -> CanonicalMotion {
-        let Some(hanging) = self.hanging_shoulders() else { return self.clone() };
+        self.with_canonical_shoulders_by(Hanging::RULE)
+    }
+
+    /// [`CanonicalMotion::with_canonical_shoulders`] with the frames where the arms hang found by
+    /// `rule` rather than the features' own [`Hanging::RULE`]: to measure what the rule changes.
+    pub fn with_canonical_shoulders_by(&self, rule: Hanging) -> CanonicalMotion {
+        let Some(hanging) = self.hanging_shoulders_by(rule) else { return self.clone() };
         let turn = Quat::from_rotation_arc(hanging, canonical_shoulders());
         let mut out = self.clone();
         turn_shoulders(&mut out.positions, turn);
@@ -765,21 +771,27 @@ impl CanonicalMotion {
 
     /// The direction from Neck1 to the shoulders, in the chest's frame ([`chest`]) and the two
     /// sides' mean (the right one mirrored), averaged over the frames where both upper arms hang
-    /// within [`HANGING_ARM`] of the chest's down; `None` when fewer than [`MIN_HANGING_FRAMES`] do.
+    /// by [`Hanging::RULE`]; `None` when too few frames do.
     pub fn hanging_shoulders(&self) -> Option<Vec3> {
+        self.hanging_shoulders_by(Hanging::RULE)
+    }
+
+    /// [`CanonicalMotion::hanging_shoulders`] with the arms counted as hanging by `rule`.
+    pub fn hanging_shoulders_by(&self, rule: Hanging) -> Option<Vec3> {
+        let cos = rule.angle.cos();
         let mut sum = Vec3::ZERO;
         let mut frames = 0;
         for f in 0..self.frames() {
             let frame = self.frame(f);
             let chest = chest(frame);
             let down = -chest.y_axis;
-            let hangs = |arm: usize| (frame[arm + 1] - frame[arm]).normalize_or_zero().dot(down) > HANGING_ARM.cos();
+            let hangs = |arm: usize| (frame[arm + 1] - frame[arm]).normalize_or_zero().dot(down) > cos;
             if hangs(joint::LEFT_ARM) && hangs(joint::RIGHT_ARM) {
                 sum += shoulders_in(frame, chest).normalize_or_zero();
                 frames += 1;
             }
         }
-        (frames >= MIN_HANGING_FRAMES).then(|| sum.normalize_or(canonical_shoulders()))
+        (frames >= rule.frames).then(|| sum.normalize_or(canonical_shoulders()))
     }
 
     /// The median pitch, in radians below the horizontal from the ankle to the toe, of every foot in
@@ -964,13 +976,22 @@ pub fn turn_toes(positions: &mut [Vec3], angle: f32) {
     }
 }
 
-/// How near the chest's down an upper arm must point, in radians, for
-/// [`CanonicalMotion::hanging_shoulders`] to count it as hanging.
-pub const HANGING_ARM: f32 = 45.0 * std::f32::consts::PI / 180.0;
+/// Which frames [`CanonicalMotion::hanging_shoulders`] counts as the arms hanging, and how many it
+/// needs to say where a clip hangs its shoulders.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hanging {
+    /// How near the chest's down both upper arms must point, in radians.
+    pub angle: f32,
+    /// Frames with both arms hanging that a clip needs.
+    pub frames: usize,
+}
 
-/// Frames with both arms hanging that [`CanonicalMotion::hanging_shoulders`] needs: half a second at
-/// the model rate.
-pub const MIN_HANGING_FRAMES: usize = 30;
+impl Hanging {
+    /// The features' rule: within 45° of the chest's down, for half a second at the model rate.
+    /// Other rules move the shoulders of Bandai-Namco, cmu-daz and the Xia clips little
+    /// (`cargo test --test mocap -- --ignored measure_hanging_rules --nocapture`).
+    pub const RULE: Hanging = Hanging { angle: 45.0 * std::f32::consts::PI / 180.0, frames: 30 };
+}
 
 /// The chest's frame in a pose: its columns point left (the right shoulder to the left), up (Spine1
 /// to Neck1, made square to it) and forward.
