@@ -1705,13 +1705,7 @@ fn mutated_rigs_never_panic_the_mapper() {
 fn another_labs_captures_map_themselves_and_round_trip() {
     let test = "automap::another_labs_captures_map_themselves_and_round_trip";
     let Some(dir) = shared::shared_dir(test, "data/cmu-daz") else { return };
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|e| e == "bvh"))
-        .collect();
-    files.sort();
+    let files = shared::bvh_files(&dir);
     assert_eq!(files.len(), 40, "{}", dir.display());
     let (mut worst, mut feet, mut legs, mut arms, mut heads, mut hands, mut jump) =
         (0.0f64, Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), 0.0f32);
@@ -2172,13 +2166,7 @@ fn measure_rotations_put_back_from_the_first_frame() {
     for (name, relative, every, onto_next) in sets {
         let mut how_onto = Vec::new();
         let Some(dir) = shared::shared_dir(test, relative) else { return };
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-            .unwrap()
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| p.extension().is_some_and(|e| e == "bvh"))
-            .collect();
-        files.sort();
+        let files = shared::bvh_files(&dir);
         let files: Vec<PathBuf> = files.into_iter().step_by(every).collect();
         // Per way back, per group and for every mapped joint: the sum of per-joint means, and how
         // many. From the target's first frame as IK leaves them, and with the open turns carried

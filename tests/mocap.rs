@@ -17,13 +17,8 @@ const BANDAI: &str = "data/bandai-namco-2";
 
 fn bandai(test: &str, filter: impl Fn(&str) -> bool) -> Option<Vec<PathBuf>> {
     let dir = shared::shared_dir(test, BANDAI)?;
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|e| e == "bvh") && filter(&p.file_name().unwrap().to_string_lossy()))
-        .collect();
-    files.sort();
+    let mut files = shared::bvh_files(&dir);
+    files.retain(|p| filter(&p.file_name().unwrap().to_string_lossy()));
     assert!(!files.is_empty(), "{test}: no matching BVH files in {}", dir.display());
     Some(files)
 }
@@ -645,13 +640,7 @@ fn measure_hanging_rules() {
         .collect();
     for (name, relative) in [("Bandai-Namco", BANDAI), ("cmu-daz", "data/cmu-daz"), ("Xia", "data/cmu-xia-sample")] {
         let Some(dir) = shared::shared_dir(test, relative) else { return };
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-            .unwrap()
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| p.extension().is_some_and(|e| e == "bvh"))
-            .collect();
-        files.sort();
+        let files = shared::bvh_files(&dir);
         // Per rule: clips hanging, clips changing side, the sum over clips of the arms' mean
         // distance from the rule's in cm, and the worst clip's.
         let mut rows = vec![(0usize, 0usize, 0.0f64, (0.0f64, String::new())); rules.len()];

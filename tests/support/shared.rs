@@ -18,6 +18,18 @@ pub fn shared_dir(test: &str, relative: &str) -> Option<PathBuf> {
     Some(path)
 }
 
+/// The `.bvh` files in `dir`, sorted by path.
+pub fn bvh_files(dir: &std::path::Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "bvh"))
+        .collect();
+    files.sort();
+    files
+}
+
 fn shared_path(test: &str, relative: &str) -> Option<PathBuf> {
     let Some(root) = std::env::var_os("MANIFOLD_SHARED") else {
         not_run(test, "MANIFOLD_SHARED is unset (set it to the folder that holds data/, e.g. ../shared)");
