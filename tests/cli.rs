@@ -570,6 +570,63 @@ fn hostile_names_show_as_text_in_viewer_pages() {
     }
 }
 
+/// `eval --masks N` draws the corruption N times, the k-th from `--seed` + k: each draw's gain is
+/// what a run with that seed reports, and the corrupted input's error is the same for every draw
+/// (under dropout every value is off by its own size either way: the spec's seed-free check).
+#[test]
+fn eval_over_masks_reports_each_draw_as_its_own_seed_does() {
+    let test = "cli::eval_over_masks_reports_each_draw_as_its_own_seed_does";
+    let Some(network) = shared::shared_file(test, "data/holden-release/network_core.npz") else { return };
+    let preprocess = shared::shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
+    let clip = shared::shared_file(test, "data/cmu-xia-sample/old_13_000.bvh").unwrap();
+    let model = scratch("eval-masks").join("holden.safetensors");
+    let (network, preprocess, model, clip) =
+        (network.to_str().unwrap(), preprocess.to_str().unwrap(), model.to_str().unwrap(), clip.to_str().unwrap());
+    let run = manifold(&["import-holden", network, preprocess, "--out", model]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let eval = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec!["eval", "--model", model, clip, "--corrupt", "dropout:0.5", "--json"];
+        args.extend(extra);
+        let run = manifold(&args);
+        assert!(run.status.success(), "{}", text(&run.stderr));
+        serde_json::from_str(text(&run.stdout).trim()).unwrap()
+    };
+    let gain = |json: &serde_json::Value| {
+        json["corrupted_input_mpjpe_cm"].as_f64().unwrap() / json["corrupted_mpjpe_cm"].as_f64().unwrap()
+    };
+    let over = eval(&["--seed", "3", "--masks", "3"]);
+    let masks = &over["denoising_over_masks"];
+    let draws = masks["draws"].as_array().unwrap_or_else(|| panic!("no draws in {over}"));
+    assert_eq!(draws.len(), 3, "{masks}");
+    let gains: Vec<f64> = draws.iter().map(|d| d["gain"].as_f64().unwrap()).collect();
+    for (k, draw) in draws.iter().enumerate() {
+        let seed = (3 + k).to_string();
+        let alone = eval(&["--seed", &seed]);
+        assert_eq!(draw["seed"].as_u64(), Some(3 + k as u64), "{draw}");
+        assert!((gains[k] - gain(&alone)).abs() < 1e-9, "draw {k}: {draw} against --seed {seed}: {alone}");
+        let input = draw["corrupted_input_mpjpe_cm"].as_f64().unwrap();
+        assert!((input - over["corrupted_input_mpjpe_cm"].as_f64().unwrap()).abs() < 1e-4, "{draw}");
+    }
+    assert!(gains[0] != gains[1] && gains[1] != gains[2], "the draws are one mask: {gains:?}");
+    let mean = gains.iter().sum::<f64>() / 3.0;
+    assert!((masks["gain_mean"].as_f64().unwrap() - mean).abs() < 1e-9, "{masks}");
+    let (lo, hi) = (gains.iter().copied().fold(f64::MAX, f64::min), gains.iter().copied().fold(f64::MIN, f64::max));
+    assert_eq!((masks["gain_min"].as_f64(), masks["gain_max"].as_f64()), (Some(lo), Some(hi)), "{masks}");
+    // One draw, the default, adds nothing; a count of 0, or masks without a corruption, is refused.
+    assert!(eval(&[]).get("denoising_over_masks").is_none());
+    let refused = |args: &[&str]| {
+        let mut all = vec!["eval", "--model", model, clip];
+        all.extend(args);
+        let run = manifold(&all);
+        assert!(!run.status.success(), "{all:?} ran");
+        text(&run.stderr)
+    };
+    let zero = refused(&["--corrupt", "dropout:0.5", "--masks", "0"]);
+    assert!(zero.contains("--masks"), "{zero}");
+    let bare = refused(&["--masks", "2"]);
+    assert!(bare.contains("--corrupt"), "{bare}");
+}
+
 /// The released CAE, imported and evaluated through our features, lands on the independent numpy
 /// calibration (`data/cmu-xia-sample/README.md`): root-local error, world error, foot skating in and
 /// out, and the mask-free corrupted error.

@@ -151,6 +151,11 @@ pub struct EvalArgs {
     /// The constraint pass's iterations for --fix.
     #[arg(long, default_value_t = 50)]
     iterations: usize,
+    /// With --corrupt: draw the corruption N times, the k-th from --seed + k (as a run with that
+    /// seed draws it), and report the projection's gain over each draw, their range and their mean.
+    /// The gain at 50 % dropout moves by a few hundredths from one draw to the next.
+    #[arg(long, default_value_t = 1, requires = "corrupt", value_parser = clap::value_parser!(u64).range(1..=100))]
+    masks: u64,
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -258,6 +263,74 @@ fn worst_joints(e: &metrics::JointErrors, count: usize) -> String {
     order.iter().take(count).map(|&k| row(k)).collect::<Vec<_>>().join(", ")
 }
 
+/// The corrupted input's and the projection's root-local error over every clip, for each of
+/// `eval --masks` draws of the corruption: the denoising gain of each draw is their ratio.
+struct Draws {
+    /// The first draw's seed; the k-th is `seed + k`, and clip `i` of it `seed + k + i`.
+    seed: u64,
+    /// Frame-weighted sums of cm, one per draw, over `frames`.
+    corrupted: Vec<f64>,
+    projected: Vec<f64>,
+    frames: f64,
+}
+
+impl Draws {
+    fn new(seed: u64, count: u64) -> Draws {
+        let zeros = vec![0.0; count as usize];
+        Draws { seed, corrupted: zeros.clone(), projected: zeros, frames: 0.0 }
+    }
+
+    /// Draws `k` = 1, 2, … of clip `i` (`features`, `n` frames, `cm` per unit), the first being
+    /// the one `eval` reports in full.
+    fn add_more(
+        &mut self,
+        gpu: &Gpu,
+        model: &Manifold,
+        features: &[f32],
+        (c, i, n, cm): (Corruption, usize, usize, f64),
+    ) -> anyhow::Result<()> {
+        for k in 1..self.corrupted.len() {
+            let bad = model.corrupt(features, c, self.seed.wrapping_add(k as u64).wrapping_add(i as u64));
+            let back = model.reconstruct(gpu, &bad)?;
+            self.add(k, metrics::errors(features, &bad), metrics::errors(features, &back), n, cm);
+        }
+        Ok(())
+    }
+
+    fn add(&mut self, k: usize, corrupted: Errors, projected: Errors, n: usize, cm: f64) {
+        self.corrupted[k] += reported(corrupted, cm).mpjpe * n as f64;
+        self.projected[k] += reported(projected, cm).mpjpe * n as f64;
+        if k == 0 {
+            self.frames += n as f64;
+        }
+    }
+
+    fn gains(&self) -> Vec<f64> {
+        self.corrupted.iter().zip(&self.projected).map(|(c, p)| c / p.max(1e-12)).collect()
+    }
+
+    fn json(&self) -> serde_json::Value {
+        let gains = self.gains();
+        let n = self.frames.max(1.0);
+        let draws: Vec<_> = (0..gains.len())
+            .map(|k| {
+                serde_json::json!({
+                    "seed": self.seed + k as u64,
+                    "gain": gains[k],
+                    "corrupted_input_mpjpe_cm": self.corrupted[k] / n,
+                    "corrupted_mpjpe_cm": self.projected[k] / n,
+                })
+            })
+            .collect();
+        serde_json::json!({
+            "draws": draws,
+            "gain_mean": gains.iter().sum::<f64>() / gains.len() as f64,
+            "gain_min": gains.iter().copied().fold(f64::INFINITY, f64::min),
+            "gain_max": gains.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        })
+    }
+}
+
 /// The ways a corrupted clip is measured, in the order `eval` reports them.
 const METHODS: [&str; 4] = ["corrupted", "baseline", "projected", "fixed"];
 
@@ -272,6 +345,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     };
     let (mut clean, mut corrupted, mut projected) = (Sum::default(), Sum::default(), Sum::default());
     let mut methods: Vec<Sum> = vec![Sum::default(); METHODS.len()];
+    let mut draws = Draws::new(args.using.seed, args.masks);
     let mut frames = 0usize;
     let mut clips = 0usize;
     // Every joint's displacement in every frame, in cm, to split the error by joint.
@@ -326,6 +400,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             let (noisy, denoised) = (metrics::errors(&f.data, &bad), metrics::errors(&f.data, &back));
             corrupted.add(noisy, input_skate, n, cm);
             projected.add(denoised, input_skate, n, cm);
+            draws.add(0, noisy, denoised, n, cm);
+            draws.add_more(&gpu, &model, &f.data, (c, i, n, cm))?;
             row["corrupted_input_mpjpe_cm"] = reported(noisy, cm).mpjpe.into();
             row["corrupted_mpjpe_cm"] = reported(denoised, cm).mpjpe.into();
             // The plain baseline knows what the fix knows. Lost values: interpolated over (the kept
@@ -422,6 +498,9 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             })
             .collect();
         json["methods"] = table.into();
+        if args.masks > 1 {
+            json["denoising_over_masks"] = draws.json();
+        }
     }
     json["files"] = rows.into();
     if args.json {
@@ -474,6 +553,19 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
                 p.mpjpe,
                 c.mpjpe / p.mpjpe.max(1e-9)
             );
+            if args.masks > 1 {
+                let over = &json["denoising_over_masks"];
+                let g = |key: &str| over[key].as_f64().unwrap_or(f64::NAN);
+                println!(
+                    "  {:<16}{:.3}–{:.3}× better, {:.3}× on average (--seed {} to {})",
+                    format!("over {} masks", args.masks),
+                    g("gain_min"),
+                    g("gain_max"),
+                    g("gain_mean"),
+                    args.using.seed,
+                    args.using.seed + args.masks - 1
+                );
+            }
             println!(
                 "  {:<12} {:>10} {:>10} {:>12} {:>10} {:>10}",
                 "", "local cm", "world cm", "skate cm/f", "bones cm", "joint cm"
