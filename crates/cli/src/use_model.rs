@@ -280,17 +280,21 @@ impl Draws {
         Draws { seed, corrupted: zeros.clone(), projected: zeros, frames: 0.0 }
     }
 
-    /// Draws `k` = 1, 2, … of clip `i` (`features`, `n` frames, `cm` per unit), the first being
-    /// the one `eval` reports in full.
+    /// Draws `k` = 1, 2, … of the clip `clip` of the run (`features`, at `cm` per unit), the
+    /// draw 0 being the one `eval` reports in full.
     fn add_more(
         &mut self,
         gpu: &Gpu,
         model: &Manifold,
         features: &[f32],
-        (c, i, n, cm): (Corruption, usize, usize, f64),
+        corruption: Corruption,
+        clip: usize,
+        cm: f64,
     ) -> anyhow::Result<()> {
+        let n = features.len() / CHANNELS;
         for k in 1..self.corrupted.len() {
-            let bad = model.corrupt(features, c, self.seed.wrapping_add(k as u64).wrapping_add(i as u64));
+            let seed = self.seed.wrapping_add(k as u64).wrapping_add(clip as u64);
+            let bad = model.corrupt(features, corruption, seed);
             let back = model.reconstruct(gpu, &bad)?;
             self.add(k, metrics::errors(features, &bad), metrics::errors(features, &back), n, cm);
         }
@@ -401,7 +405,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             corrupted.add(noisy, input_skate, n, cm);
             projected.add(denoised, input_skate, n, cm);
             draws.add(0, noisy, denoised, n, cm);
-            draws.add_more(&gpu, &model, &f.data, (c, i, n, cm))?;
+            draws.add_more(&gpu, &model, &f.data, c, i, cm)?;
             row["corrupted_input_mpjpe_cm"] = reported(noisy, cm).mpjpe.into();
             row["corrupted_mpjpe_cm"] = reported(denoised, cm).mpjpe.into();
             // The plain baseline knows what the fix knows. Lost values: interpolated over (the kept
