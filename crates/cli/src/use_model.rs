@@ -153,7 +153,8 @@ pub struct EvalArgs {
     iterations: usize,
     /// With --corrupt: draw the corruption N times, the k-th from --seed + k (as a run with that
     /// seed draws it), and report the projection's gain over each draw, their range and their mean.
-    /// The gain at 50 % dropout moves by a few hundredths from one draw to the next.
+    /// At 50 % dropout the gain moves from one draw to the next by a few hundredths over the 40
+    /// cmu-daz clips, and by tenths over two clips.
     #[arg(long, default_value_t = 1, requires = "corrupt", value_parser = clap::value_parser!(u64).range(1..=100))]
     masks: u64,
     /// One JSON object instead of text.
@@ -319,7 +320,7 @@ impl Draws {
         let draws: Vec<_> = (0..gains.len())
             .map(|k| {
                 serde_json::json!({
-                    "seed": self.seed + k as u64,
+                    "seed": self.seed.wrapping_add(k as u64),
                     "gain": gains[k],
                     "corrupted_input_mpjpe_cm": self.corrupted[k] / n,
                     "corrupted_mpjpe_cm": self.projected[k] / n,
@@ -567,7 +568,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
                     g("gain_max"),
                     g("gain_mean"),
                     args.using.seed,
-                    args.using.seed + args.masks - 1
+                    args.using.seed.wrapping_add(args.masks - 1)
                 );
             }
             println!(
