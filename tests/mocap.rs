@@ -683,7 +683,8 @@ fn measure_hanging_rules() {
 
 /// The rule for hanging arms is a parameter (`retarget::Hanging`), measured by
 /// `measure_hanging_rules`: near the features' own rule a walk's shoulders are found where they
-/// were, on each lab's rig; a rule no frame meets finds none, and leaves the shoulders as they are.
+/// were, on each lab's rig; a rule no frame meets, by its count or its angle, finds none, and
+/// leaves the shoulders as they are.
 #[test]
 fn a_walk_hangs_its_shoulders_alike_under_neighbouring_rules() {
     use manifold_motion::retarget::{Hanging, Proportions};
@@ -702,9 +703,11 @@ fn a_walk_hangs_its_shoulders_alike_under_neighbouring_rules() {
             let apart = own.angle_between(other).to_degrees();
             assert!(apart < 0.1, "{}: shoulders {apart}° apart under {degrees}° and the rule's 45°", path.display());
         }
-        let never = Hanging { frames: body.frames() + 1, ..Hanging::RULE };
-        assert_eq!(body.hanging_shoulders_by(never), None);
-        assert_eq!(body.with_canonical_shoulders_by(never), body);
+        // Too many frames, or no angle at all (no arm points exactly down): nothing hangs.
+        for never in [Hanging { frames: body.frames() + 1, ..Hanging::RULE }, Hanging { angle: 0.0, ..Hanging::RULE }] {
+            assert_eq!(body.hanging_shoulders_by(never), None, "{}: {never:?}", path.display());
+            assert_eq!(body.with_canonical_shoulders_by(never), body);
+        }
         assert_ne!(body.with_canonical_shoulders(), body, "{}: the shoulders did not turn", path.display());
     }
 }

@@ -988,7 +988,8 @@ pub struct Hanging {
 
 impl Hanging {
     /// The features' rule: within 45° of the chest's down, for half a second at the model rate.
-    /// Other rules move the shoulders of Bandai-Namco, cmu-daz and the Xia clips little
+    /// Within 5° of it, other rules move the arms of Bandai-Namco's and cmu-daz's clips by under
+    /// 0.05 cm on average, and the Xia clips' old man's by up to 0.54 cm
     /// (`cargo test --test mocap -- --ignored measure_hanging_rules --nocapture`).
     pub const RULE: Hanging = Hanging { angle: 45.0 * std::f32::consts::PI / 180.0, frames: 30 };
 }
