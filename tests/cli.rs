@@ -976,6 +976,41 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     );
     assert!(!dir.join("no.safetensors").exists(), "a refused run wrote a checkpoint");
 
+    // Data normalised otherwise (another set of clips) does not resume the run, and the refusal
+    // names --fine-tune: a new run there from the trained network, normalised as it was, at the
+    // rate and decay its checkpoint ended with.
+    let elsewhere = dir.join("elsewhere.safetensors");
+    let base = dataset::synthetic(&dataset::PrepareOptions::default());
+    dataset::write(&dataset::Dataset { mean: base.mean.iter().map(|m| m + 0.25).collect(), ..base }, &elsewhere)
+        .unwrap();
+    let tuned = dir.join("tuned.safetensors");
+    let from = |flags: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_train"))
+            .args(["cae", "--epochs", "1", "--batch", "8", "--data", elsewhere.to_str().unwrap()])
+            .args(["--out", tuned.to_str().unwrap()])
+            .args(flags)
+            .output()
+            .unwrap()
+    };
+    let run = from(&["--resume", out.to_str().unwrap()]);
+    let said = text(&run.stderr);
+    assert!(!run.status.success() && said.contains("normalisation differs") && said.contains("--fine-tune"), "{said}");
+    let run = from(&["--resume", out.to_str().unwrap(), "--fine-tune", out.to_str().unwrap()]);
+    assert!(!run.status.success() && text(&run.stderr).contains("cannot be used with"), "{}", text(&run.stderr));
+    let run = from(&["--fine-tune", out.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    assert!(
+        text(&run.stdout).contains("fine-tuning") && text(&run.stdout).contains("lr 2.5e-4 × 0.5"),
+        "{}",
+        text(&run.stdout)
+    );
+    let (trained, tuned) =
+        (manifold_model::Checkpoint::read(&out).unwrap(), manifold_model::Checkpoint::read(&tuned).unwrap());
+    assert_eq!((tuned.meta["epoch"].as_str(), tuned.meta["lr"].as_str()), ("1", "0.000125"), "one epoch, decayed once");
+    assert!(tuned.mean == trained.mean && tuned.std == trained.std, "the network's normalisation, not the new data's");
+    assert!(tuned.params.iter().zip(&trained.params).any(|(t, p)| t.data != p.data), "the network did not train");
+    assert!(dir.join("tuned.best.safetensors").is_file());
+
     // The trained model evaluates, and one from before the features version was recorded says
     // which clips it reads unlike its training windows.
     let Some(clip) = shared::shared_file(

@@ -319,6 +319,62 @@ fn features_of_an_earlier_build_are_refused_for_training_and_named_when_a_model_
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A fine-tuned run starts from a trained network on other data: the windows are normalised as the
+/// network's were, whatever the new data's own statistics, so it first sees them as it learnt them;
+/// Adam, the position and the options are the new run's. A checkpoint in other conventions, or one
+/// whose normalisation could not divide every channel, is refused by name.
+#[test]
+fn a_fine_tuned_run_starts_from_the_trained_network_in_its_normalisation() {
+    use manifold_model::trainer::Position;
+    let gpu = gpu();
+    let path = std::path::Path::new("trained.safetensors");
+    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);
+    let options = TrainOptions { epochs: 1, batch: 4, lr: 1e-3, seed: 5, ..Default::default() };
+    let mut first = Trainer::new(gpu, &data, cae(Seed(5)), options).unwrap();
+    run(&mut first, 1, None);
+    let trained = first.checkpoint(gpu, &[]).unwrap();
+    // The same windows under other statistics, as a dataset of other clips has.
+    let other = Dataset {
+        mean: data.mean.iter().map(|m| m + 0.5).collect(),
+        std: data.std.iter().map(|s| s * 1.5).collect(),
+        ..data.clone()
+    };
+    let new = TrainOptions { epochs: 1, batch: 4, lr: 2e-4, seed: 9, ..Default::default() };
+    let mut tuned = Trainer::<Autoencoder>::fine_tune(gpu, &other, &trained, path, new).unwrap();
+    assert_eq!((tuned.position, tuned.options), (Position::default(), new));
+    let seen = |trainer: &Trainer<Autoencoder>| trainer.validation_loss(gpu).unwrap().to_bits();
+    assert_eq!(seen(&tuned), seen(&first), "the trained network, shown the windows as it learnt them");
+    let own = Trainer::new(gpu, &other, Autoencoder::from_checkpoint(gpu, &trained, path).unwrap(), new).unwrap();
+    assert_ne!(seen(&own), seen(&first), "the new data's own statistics show the network other inputs");
+    run(&mut tuned, 1, None);
+    let after = tuned.checkpoint(gpu, &[]).unwrap();
+    assert_eq!(
+        (after.meta["epoch"].as_str(), after.meta["step"].as_str(), after.meta["seed"].as_str()),
+        ("1", "2", "9")
+    );
+    assert!(after.mean == trained.mean && after.std == trained.std);
+    assert!(after.params.iter().zip(&trained.params).all(|(a, t)| a.data != t.data), "a parameter did not move");
+
+    let refused = |edit: &dyn Fn(&mut Checkpoint)| {
+        let mut checkpoint = trained.clone();
+        edit(&mut checkpoint);
+        Trainer::<Autoencoder>::fine_tune(gpu, &other, &checkpoint, path, new).err().unwrap().to_string()
+    };
+    let error = refused(&|c| {
+        c.meta.insert("quirks".into(), "original".into());
+    });
+    assert!(error.contains("trained.safetensors") && error.contains("--quirks original"), "{error}");
+    let error = refused(&|c| c.std[3] = 0.0);
+    assert!(error.contains("trained.safetensors") && error.contains("the std of channel 3 is 0"), "{error}");
+    let error = refused(&|c| {
+        c.mean.pop();
+    });
+    assert!(error.contains("normalisation has 72 / 73 channels"), "{error}");
+    let earlier = Dataset { features_version: 1, ..other };
+    let error = Trainer::<Autoencoder>::fine_tune(gpu, &earlier, &trained, path, new).err().unwrap().to_string();
+    assert!(error.contains("in features 1 (") && error.contains("prepare it again"), "{error}");
+}
+
 #[test]
 fn every_other_network_resumes_bit_for_bit_too() {
     let data = subset(&dataset::synthetic(&PrepareOptions::default()), 8, 2);

@@ -106,6 +106,13 @@ struct Args {
     /// Continue from this checkpoint: the loss sequence is the one an uninterrupted run gives.
     #[arg(long)]
     resume: Option<PathBuf>,
+    /// Fine-tune: a new run on --data from the network this checkpoint holds (a finished model or
+    /// a training checkpoint), with a fresh Adam and epochs counted from 0. --data is normalised as
+    /// the checkpoint was, so the network first sees its inputs as it learnt them, and it must be
+    /// prepared in the checkpoint's body, quirks and features. The rate, decay and bone weight are
+    /// the checkpoint's unless given; its input dropout is kept.
+    #[arg(long, conflicts_with = "resume", value_name = "CHECKPOINT")]
+    fine_tune: Option<PathBuf>,
 }
 
 fn main() -> std::process::ExitCode {
@@ -128,6 +135,7 @@ fn main() -> std::process::ExitCode {
                 input_dropout: None,
                 bone_weight: None,
                 resume: None,
+                fine_tune: None,
             };
             println!("train: no arguments, so the 2016 CAE on the embedded synthetic walks for {} epochs", args.epochs);
             train(Job::Cae, &args)
@@ -277,11 +285,18 @@ fn run<N: Network>(
 ) -> anyhow::Result<()> {
     let out = args.out.clone().unwrap_or_else(|| format!("{}.safetensors", job.name()).into());
     let best_path = beside(&out, ".best.safetensors");
-    let resumed = match &args.resume {
+    // The run this one continues (--resume) or starts from (--fine-tune).
+    let from = args.resume.as_ref().or(args.fine_tune.as_ref());
+    let from = match from {
         Some(path) => {
             let checkpoint = Checkpoint::read(path)?;
-            if checkpoint.mean != data.mean || checkpoint.std != data.std {
-                bail!("{}: this checkpoint was trained on another dataset (its normalisation differs)", path.display());
+            if args.resume.is_some() && (checkpoint.mean != data.mean || checkpoint.std != data.std) {
+                bail!(
+                    "{}: this checkpoint was trained on another dataset (its normalisation differs); to train it \
+                     further on this one, use --fine-tune {} in place of --resume",
+                    path.display(),
+                    path.display()
+                );
             }
             if let Some(asked) = asked.filter(|a| a.name() != checkpoint.arch) {
                 bail!("{}: a `{}` checkpoint does not resume a {}", path.display(), checkpoint.arch, asked.name());
@@ -290,10 +305,24 @@ fn run<N: Network>(
         }
         None => None,
     };
-    let mut trainer = match &resumed {
-        Some((checkpoint, path)) => Trainer::<N>::resume(gpu, data, checkpoint, path, args.epochs)
+    let mut trainer = match (&from, args.resume.is_some()) {
+        (Some((checkpoint, path)), true) => Trainer::<N>::resume(gpu, data, checkpoint, path, args.epochs)
             .with_context(|| format!("--resume: {} does not resume `train {}`", path.display(), job.name()))?,
-        None => {
+        (Some((checkpoint, path)), false) => {
+            let recorded = TrainOptions::recorded(checkpoint, path, args.epochs)
+                .with_context(|| format!("--fine-tune {}", path.display()))?;
+            let options = TrainOptions {
+                batch: args.batch,
+                lr: args.lr.unwrap_or(recorded.lr),
+                lr_decay: args.lr_decay.unwrap_or(recorded.lr_decay),
+                seed: args.seed,
+                bone_weight: args.bone_weight.unwrap_or(recorded.bone_weight),
+                ..recorded
+            };
+            Trainer::<N>::fine_tune(gpu, data, checkpoint, path, options)
+                .with_context(|| format!("--fine-tune: {} does not start `train {}`", path.display(), job.name()))?
+        }
+        (None, _) => {
             let model = fresh(gpu, Seed(args.seed))?;
             let lr = args.lr.unwrap_or(model.default_lr());
             let lr_decay = args.lr_decay.unwrap_or(1.0);
@@ -310,9 +339,9 @@ fn run<N: Network>(
     // checkpoint recorded.
     let spared = (autoencoder::SPARED_KEY.to_string(), autoencoder::SPARED_ROOT_MOTION.to_string());
     let spared = trainer.model.metadata().contains(&spared);
-    if let Some(path) = args.resume.as_ref().filter(|_| args.spare_root_motion && !spared) {
+    if let Some((_, path)) = from.as_ref().filter(|_| args.spare_root_motion && !spared) {
         bail!(
-            "{}: this run's input dropout drops every channel, so --spare-root-motion cannot join it; leave the flag out to resume it",
+            "{}: this run's input dropout drops every channel, so --spare-root-motion cannot join it; leave the flag out to go on from it",
             path.display()
         );
     }
@@ -320,16 +349,16 @@ fn run<N: Network>(
     let rate = |meta: Vec<(String, String)>| meta.into_iter().find(|(k, _)| k == autoencoder::INPUT_RATE_KEY);
     let hidden_rate = AutoencoderConfig::default().dropout;
     let resumed_rate = rate(trainer.model.metadata()).map_or(hidden_rate.to_string(), |(_, v)| v);
-    if let (Some(path), Some(asked)) = (&args.resume, args.input_dropout)
+    if let (Some((_, path)), Some(asked)) = (&from, args.input_dropout)
         && resumed_rate != asked.to_string()
     {
         bail!(
-            "{}: this run was trained with another input dropout, so --input-dropout {asked} cannot join it; leave the flag out to resume it",
+            "{}: this run was trained with another input dropout, so --input-dropout {asked} cannot join it; leave the flag out to go on from it",
             path.display()
         );
     }
     let mut changed = String::new();
-    if resumed.is_some() {
+    if args.resume.is_some() {
         if let Some(lr) = args.lr
             && lr != trainer.options.lr
         {
@@ -350,9 +379,9 @@ fn run<N: Network>(
         }
     }
     let title = trainer.model.title();
-    let mut log: Vec<EpochLog> = match &resumed {
-        Some((c, path)) => EpochLog::history(c, path)?,
-        None => Vec::new(),
+    let mut log: Vec<EpochLog> = match (&from, args.resume.is_some()) {
+        (Some((c, path)), true) => EpochLog::history(c, path)?,
+        _ => Vec::new(),
     };
     let per_epoch = trainer.batches_per_epoch();
     let start = trainer.position;
@@ -366,10 +395,10 @@ fn run<N: Network>(
         per_epoch,
         trainer.options.lr,
         trainer.options.seed,
-        if args.resume.is_some() {
-            format!(", resuming at epoch {} batch {}{changed}", start.epoch + 1, start.batch)
-        } else {
-            String::new()
+        match (&args.resume, &args.fine_tune) {
+            (Some(_), _) => format!(", resuming at epoch {} batch {}{changed}", start.epoch + 1, start.batch),
+            (_, Some(path)) => format!(", fine-tuning {} in its normalisation", path.display()),
+            _ => String::new(),
         }
     );
     if spared {

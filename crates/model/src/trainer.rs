@@ -46,6 +46,37 @@ impl Default for TrainOptions {
     }
 }
 
+impl TrainOptions {
+    /// The options the run of `checkpoint` (read from `path`) trained under, ending at `epochs`. A
+    /// checkpoint from before decay or the bone term were recorded trained without them.
+    pub fn recorded(checkpoint: &Checkpoint, path: &Path, epochs: u64) -> Result<TrainOptions, Error> {
+        let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
+        let options = TrainOptions {
+            epochs,
+            batch: exact(checkpoint, path, "batch")?,
+            lr: exact(checkpoint, path, "lr")?,
+            lr_decay: if checkpoint.meta.contains_key("lr_decay") { exact(checkpoint, path, "lr_decay")? } else { 1.0 },
+            seed: exact(checkpoint, path, "seed")?,
+            bone_weight: if checkpoint.meta.contains_key(BONE_WEIGHT_KEY) {
+                exact(checkpoint, path, BONE_WEIGHT_KEY)?
+            } else {
+                0.0
+            },
+        };
+        // Read from a file: a rate or factor that no run could have written is refused, not trained at.
+        if !(options.lr > 0.0 && options.lr.is_finite()) {
+            return Err(fail(format!("`lr` is {}, not a positive rate", options.lr)));
+        }
+        if !(options.lr_decay > 0.0 && options.lr_decay <= 1.0) {
+            return Err(fail(format!("`lr_decay` is {}, not a factor in (0, 1]", options.lr_decay)));
+        }
+        if !(options.bone_weight >= 0.0 && options.bone_weight.is_finite()) {
+            return Err(fail(format!("`{BONE_WEIGHT_KEY}` is {}, not a weight of 0 or more", options.bone_weight)));
+        }
+        Ok(options)
+    }
+}
+
 /// The checkpoint metadata with [`TrainOptions::bone_weight`], written where it is not 0.
 pub const BONE_WEIGHT_KEY: &str = "bone_weight";
 
@@ -101,7 +132,7 @@ impl<N: Network> Trainer<N> {
         if let Some(problem) = features::earlier_windows(data.features_version) {
             return Err(Error::Train(format!("the dataset was {problem}")));
         }
-        Trainer::build(gpu, data, model, options, Position::default(), false)
+        Trainer::build(gpu, data, model, options, Position::default(), (&data.mean, &data.std), false)
     }
 
     /// Continues the run `checkpoint` (read from `path`) stopped: its network, Adam's moments, its
@@ -115,56 +146,13 @@ impl<N: Network> Trainer<N> {
         epochs: u64,
     ) -> Result<Trainer<N>, Error> {
         let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
-        let options = TrainOptions {
-            epochs,
-            batch: exact(checkpoint, path, "batch")?,
-            lr: exact(checkpoint, path, "lr")?,
-            lr_decay: if checkpoint.meta.contains_key("lr_decay") { exact(checkpoint, path, "lr_decay")? } else { 1.0 },
-            seed: exact(checkpoint, path, "seed")?,
-            bone_weight: if checkpoint.meta.contains_key(BONE_WEIGHT_KEY) {
-                exact(checkpoint, path, BONE_WEIGHT_KEY)?
-            } else {
-                0.0
-            },
-        };
-        // Read from a file: a rate or factor that no run could have written is refused, not trained at.
-        if !(options.lr > 0.0 && options.lr.is_finite()) {
-            return Err(fail(format!("`lr` is {}, not a positive rate", options.lr)));
-        }
-        if !(options.lr_decay > 0.0 && options.lr_decay <= 1.0) {
-            return Err(fail(format!("`lr_decay` is {}, not a factor in (0, 1]", options.lr_decay)));
-        }
-        if !(options.bone_weight >= 0.0 && options.bone_weight.is_finite()) {
-            return Err(fail(format!("`{BONE_WEIGHT_KEY}` is {}, not a weight of 0 or more", options.bone_weight)));
-        }
+        let options = TrainOptions::recorded(checkpoint, path, epochs)?;
         let position = Position {
             epoch: exact(checkpoint, path, "epoch")?,
             batch: exact(checkpoint, path, "epoch_batch")?,
             step: exact(checkpoint, path, "step")?,
         };
-        // The data must be in the conventions the run started in (absent: a checkpoint from before
-        // proportions were recorded, whose data was in the source's).
-        for (key, data_has, absent) in
-            [("quirks", data.quirks.as_str(), None), ("proportions", data.proportions.as_str(), Some("source"))]
-        {
-            let run = checkpoint.meta.get(key).map(String::as_str).or(absent);
-            if let Some(run) = run
-                && run != data_has
-            {
-                return Err(fail(format!(
-                    "the run trained on data prepared with --{key} {run}, but this dataset has {data_has}; \
-                     prepare it with --{key} {run}"
-                )));
-            }
-        }
-        let run = checkpoint.features_version().map_err(fail)?;
-        if run != data.features_version {
-            return Err(fail(format!(
-                "the run trained on windows in features {run}, but this dataset is in features {}; resume it on \
-                 the dataset it started on, or train a new run on this one",
-                data.features_version
-            )));
-        }
+        same_conventions(checkpoint, data).map_err(fail)?;
         let model = N::from_checkpoint(gpu, checkpoint, path)?;
         let (m, v) =
             checkpoint.adam.as_ref().ok_or_else(|| fail("no Adam state: only training checkpoints resume".into()))?;
@@ -178,7 +166,39 @@ impl<N: Network> Trainer<N> {
             store.upload(gpu, Part::FirstMoment, &slot.name, m)?;
             store.upload(gpu, Part::SecondMoment, &slot.name, v)?;
         }
-        Trainer::build(gpu, data, model, options, position, true)
+        Trainer::build(gpu, data, model, options, position, (&checkpoint.mean, &checkpoint.std), true)
+    }
+
+    /// Starts a new run on `data` from the network `checkpoint` (read from `path`) holds: its
+    /// weights and its normalisation, which the windows are then normalised by, so that the network
+    /// is first shown inputs as it was trained on them. Adam, the position and the log start afresh
+    /// under `options`. The data must be in the checkpoint's conventions and features.
+    pub fn fine_tune(
+        gpu: &Gpu,
+        data: &Dataset,
+        checkpoint: &Checkpoint,
+        path: &Path,
+        options: TrainOptions,
+    ) -> Result<Trainer<N>, Error> {
+        let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
+        if let Some(problem) = features::earlier_windows(data.features_version) {
+            return Err(Error::Train(format!("the dataset was {problem}")));
+        }
+        same_conventions(checkpoint, data).map_err(fail)?;
+        // Read from a file: a normalisation that could not divide every channel is refused.
+        let (mean, std) = (&checkpoint.mean, &checkpoint.std);
+        if mean.len() != CHANNELS || std.len() != CHANNELS {
+            return Err(fail(format!(
+                "normalisation has {} / {} channels, expected {CHANNELS}",
+                mean.len(),
+                std.len()
+            )));
+        }
+        if let Some(c) = std.iter().position(|&s| s <= 0.0) {
+            return Err(fail(format!("the std of channel {c} is {}, not a positive scale", std[c])));
+        }
+        let model = N::from_checkpoint(gpu, checkpoint, path)?;
+        Trainer::build(gpu, data, model, options, Position::default(), (&checkpoint.mean, &checkpoint.std), true)
     }
 
     fn build(
@@ -187,16 +207,15 @@ impl<N: Network> Trainer<N> {
         mut model: N,
         options: TrainOptions,
         position: Position,
-        resumed: bool,
+        (mean, std): (&[f32], &[f32]),
+        trained: bool,
     ) -> Result<Trainer<N>, Error> {
         let frames = data.window;
         let size = CHANNELS * frames;
         let normalise = |split: u8| -> Vec<f32> {
             (0..data.len())
                 .filter(|&n| data.window_split[n] == split)
-                .flat_map(|n| {
-                    data.window(n).iter().enumerate().map(|(i, &x)| (x - data.mean[i / frames]) / data.std[i / frames])
-                })
+                .flat_map(|n| data.window(n).iter().enumerate().map(|(i, &x)| (x - mean[i / frames]) / std[i / frames]))
                 .collect()
         };
         let (train, validation) = (normalise(0), normalise(1));
@@ -221,7 +240,7 @@ impl<N: Network> Trainer<N> {
         };
         // (inputs, targets) of each split; a network that reads the whole window and is trained to
         // give it back (an autoencoder) has no targets beside its inputs.
-        let (train, validation, target_channels) = match model.targets(data, resumed) {
+        let (train, validation, target_channels) = match model.targets(data, trained) {
             Targets::Window if inputs == (0..CHANNELS) => ((train, None), (validation, None), CHANNELS),
             Targets::Window => ((pick(&train), Some(train)), (pick(&validation), Some(validation)), CHANNELS),
             Targets::Own { channels, train: t, validation: v } => {
@@ -230,7 +249,7 @@ impl<N: Network> Trainer<N> {
         };
         let shape = Shape::new(options.batch, inputs.len(), frames);
         let target = train.1.is_some().then_some(target_channels);
-        let step = graph(gpu, &model, &options, shape, target, (&data.mean, &data.std), position.step)?;
+        let step = graph(gpu, &model, &options, shape, target, (mean, std), position.step)?;
         let mut meta = vec![
             ("quirks".to_string(), data.quirks.clone()),
             ("proportions".to_string(), data.proportions.clone()),
@@ -253,8 +272,8 @@ impl<N: Network> Trainer<N> {
             frames,
             input_channels: inputs.len(),
             target_channels,
-            mean: data.mean.clone(),
-            std: data.std.clone(),
+            mean: mean.to_vec(),
+            std: std.to_vec(),
             meta,
             epoch_losses: Vec::new(),
             order: Vec::new(),
@@ -517,6 +536,34 @@ pub fn bone_term(channels: usize, mean: &[f32], std: &[f32], weight: f32) -> Res
         offset: mean.iter().map(|m| m / unit).collect(),
         weight,
     })
+}
+
+/// Whether `data` is in the conventions the run of `checkpoint` trained in: its quirks, its
+/// proportions (absent: a checkpoint from before they were recorded, whose data was in the
+/// source's) and its features.
+fn same_conventions(checkpoint: &Checkpoint, data: &Dataset) -> Result<(), String> {
+    for (key, data_has, absent) in
+        [("quirks", data.quirks.as_str(), None), ("proportions", data.proportions.as_str(), Some("source"))]
+    {
+        let run = checkpoint.meta.get(key).map(String::as_str).or(absent);
+        if let Some(run) = run
+            && run != data_has
+        {
+            return Err(format!(
+                "the run trained on data prepared with --{key} {run}, but this dataset has {data_has}; \
+                 prepare it with --{key} {run}"
+            ));
+        }
+    }
+    let run = checkpoint.features_version()?;
+    if run != data.features_version {
+        return Err(format!(
+            "the run trained on windows in features {run}, but this dataset is in features {}; continue it on \
+             data prepared by the build it trained with, or train a new run on this one",
+            data.features_version
+        ));
+    }
+    Ok(())
 }
 
 /// A resume number read with its own type: a seed above 2^53 or a step count comes back exactly,
