@@ -579,13 +579,19 @@ fn eval_over_masks_reports_each_draw_as_its_own_seed_does() {
     let Some(network) = shared::shared_file(test, "data/holden-release/network_core.npz") else { return };
     let preprocess = shared::shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
     let clip = shared::shared_file(test, "data/cmu-xia-sample/old_13_000.bvh").unwrap();
+    let other = shared::shared_file(test, "data/cmu-xia-sample/neutral_01_000.bvh").unwrap();
     let model = scratch("eval-masks").join("holden.safetensors");
-    let (network, preprocess, model, clip) =
-        (network.to_str().unwrap(), preprocess.to_str().unwrap(), model.to_str().unwrap(), clip.to_str().unwrap());
+    let (network, preprocess, model, clip, other) = (
+        network.to_str().unwrap(),
+        preprocess.to_str().unwrap(),
+        model.to_str().unwrap(),
+        clip.to_str().unwrap(),
+        other.to_str().unwrap(),
+    );
     let run = manifold(&["import-holden", network, preprocess, "--out", model]);
     assert!(run.status.success(), "{}", text(&run.stderr));
     let eval = |extra: &[&str]| -> serde_json::Value {
-        let mut args = vec!["eval", "--model", model, clip, "--corrupt", "dropout:0.5", "--json"];
+        let mut args = vec!["eval", "--model", model, clip, other, "--corrupt", "dropout:0.5", "--json"];
         args.extend(extra);
         let run = manifold(&args);
         assert!(run.status.success(), "{}", text(&run.stderr));
@@ -599,6 +605,7 @@ fn eval_over_masks_reports_each_draw_as_its_own_seed_does() {
     let draws = masks["draws"].as_array().unwrap_or_else(|| panic!("no draws in {over}"));
     assert_eq!(draws.len(), 3, "{masks}");
     let gains: Vec<f64> = draws.iter().map(|d| d["gain"].as_f64().unwrap()).collect();
+    let files = over["files"].as_array().unwrap();
     for (k, draw) in draws.iter().enumerate() {
         let seed = (3 + k).to_string();
         let alone = eval(&["--seed", &seed]);
@@ -606,14 +613,31 @@ fn eval_over_masks_reports_each_draw_as_its_own_seed_does() {
         assert!((gains[k] - gain(&alone)).abs() < 1e-9, "draw {k}: {draw} against --seed {seed}: {alone}");
         let input = draw["corrupted_input_mpjpe_cm"].as_f64().unwrap();
         assert!((input - over["corrupted_input_mpjpe_cm"].as_f64().unwrap()).abs() < 1e-4, "{draw}");
+        // Each clip's own gain at draw k is the one the run with that seed gives the clip.
+        for (row, alone) in files.iter().zip(alone["files"].as_array().unwrap()) {
+            let own = row["denoising_over_masks"]["gains"][k].as_f64().unwrap_or(f64::NAN);
+            assert!((own - gain(alone)).abs() < 1e-9, "draw {k} of {}: {own} against {alone}", row["path"]);
+        }
     }
+    assert_eq!(files.len(), 2);
+    for row in files {
+        let own = &row["denoising_over_masks"];
+        let g: Vec<f64> = own["gains"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert_eq!(g.len(), 3, "{own}");
+        assert_eq!(g[0], gain(row), "draw 0 is the clip's reported gain: {row}");
+        let (lo, hi) = (g.iter().copied().fold(f64::MAX, f64::min), g.iter().copied().fold(f64::MIN, f64::max));
+        assert_eq!((own["gain_min"].as_f64(), own["gain_max"].as_f64()), (Some(lo), Some(hi)), "{own}");
+        assert!((own["gain_mean"].as_f64().unwrap() - g.iter().sum::<f64>() / 3.0).abs() < 1e-12, "{own}");
+    }
+    assert_ne!(files[0]["denoising_over_masks"]["gains"], files[1]["denoising_over_masks"]["gains"]);
     assert!(gains[0] != gains[1] && gains[1] != gains[2], "the draws are one mask: {gains:?}");
     let mean = gains.iter().sum::<f64>() / 3.0;
     assert!((masks["gain_mean"].as_f64().unwrap() - mean).abs() < 1e-9, "{masks}");
     let (lo, hi) = (gains.iter().copied().fold(f64::MAX, f64::min), gains.iter().copied().fold(f64::MIN, f64::max));
     assert_eq!((masks["gain_min"].as_f64(), masks["gain_max"].as_f64()), (Some(lo), Some(hi)), "{masks}");
     // One draw, the default, adds nothing; a count of 0, or masks without a corruption, is refused.
-    assert!(eval(&[]).get("denoising_over_masks").is_none());
+    let one = eval(&[]);
+    assert!(one.get("denoising_over_masks").is_none() && one["files"][0].get("denoising_over_masks").is_none());
     let refused = |args: &[&str]| {
         let mut all = vec!["eval", "--model", model, clip];
         all.extend(args);

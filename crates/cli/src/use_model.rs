@@ -152,7 +152,8 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 50)]
     iterations: usize,
     /// With --corrupt: draw the corruption N times, the k-th from --seed + k (as a run with that
-    /// seed draws it), and report the projection's gain over each draw, their range and their mean.
+    /// seed draws it), and report the projection's gain over each draw, their range and their mean,
+    /// over every clip and (--json, under each file) for each clip.
     /// At 50 % dropout the gain moves from one draw to the next by a few hundredths over the 40
     /// cmu-daz clips, and by tenths over two clips.
     #[arg(long, default_value_t = 1, requires = "corrupt", value_parser = clap::value_parser!(u64).range(1..=100))]
@@ -282,7 +283,7 @@ impl Draws {
     }
 
     /// Draws `k` = 1, 2, … of the clip `clip` of the run (`features`, at `cm` per unit), the
-    /// draw 0 being the one `eval` reports in full.
+    /// draw 0 being the one `eval` reports in full; returns the clip's own gain at each.
     fn add_more(
         &mut self,
         gpu: &Gpu,
@@ -291,15 +292,18 @@ impl Draws {
         corruption: Corruption,
         clip: usize,
         cm: f64,
-    ) -> anyhow::Result<()> {
+    ) -> anyhow::Result<Vec<f64>> {
         let n = features.len() / CHANNELS;
+        let mut gains = Vec::with_capacity(self.corrupted.len().saturating_sub(1));
         for k in 1..self.corrupted.len() {
             let seed = self.seed.wrapping_add(k as u64).wrapping_add(clip as u64);
             let bad = model.corrupt(features, corruption, seed);
             let back = model.reconstruct(gpu, &bad)?;
-            self.add(k, metrics::errors(features, &bad), metrics::errors(features, &back), n, cm);
+            let (noisy, denoised) = (metrics::errors(features, &bad), metrics::errors(features, &back));
+            gains.push(gain(noisy, denoised, cm));
+            self.add(k, noisy, denoised, n, cm);
         }
-        Ok(())
+        Ok(gains)
     }
 
     fn add(&mut self, k: usize, corrupted: Errors, projected: Errors, n: usize, cm: f64) {
@@ -327,13 +331,24 @@ impl Draws {
                 })
             })
             .collect();
-        serde_json::json!({
-            "draws": draws,
-            "gain_mean": gains.iter().sum::<f64>() / gains.len() as f64,
-            "gain_min": gains.iter().copied().fold(f64::INFINITY, f64::min),
-            "gain_max": gains.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-        })
+        let mut json = spread(&gains);
+        json["draws"] = draws.into();
+        json
     }
+}
+
+/// How many times nearer the clean clip the projection is than the corrupted input, root-local.
+fn gain(corrupted: Errors, projected: Errors, cm: f64) -> f64 {
+    reported(corrupted, cm).mpjpe / reported(projected, cm).mpjpe.max(1e-12)
+}
+
+/// The mean and range of denoising gains over draws of the corruption.
+fn spread(gains: &[f64]) -> serde_json::Value {
+    serde_json::json!({
+        "gain_mean": gains.iter().sum::<f64>() / gains.len().max(1) as f64,
+        "gain_min": gains.iter().copied().fold(f64::INFINITY, f64::min),
+        "gain_max": gains.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    })
 }
 
 /// The ways a corrupted clip is measured, in the order `eval` reports them.
@@ -406,7 +421,14 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             corrupted.add(noisy, input_skate, n, cm);
             projected.add(denoised, input_skate, n, cm);
             draws.add(0, noisy, denoised, n, cm);
-            draws.add_more(&gpu, &model, &f.data, c, i, cm)?;
+            let more = draws.add_more(&gpu, &model, &f.data, c, i, cm)?;
+            if args.masks > 1 {
+                // The clip's own gain at each draw, the k-th as a run with --seed + k gives it.
+                let gains: Vec<f64> = std::iter::once(gain(noisy, denoised, cm)).chain(more).collect();
+                let mut own = spread(&gains);
+                own["gains"] = gains.into();
+                row["denoising_over_masks"] = own;
+            }
             row["corrupted_input_mpjpe_cm"] = reported(noisy, cm).mpjpe.into();
             row["corrupted_mpjpe_cm"] = reported(denoised, cm).mpjpe.into();
             // The plain baseline knows what the fix knows. Lost values: interpolated over (the kept
