@@ -1010,18 +1010,18 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     let tuned = dir.join("tuned.safetensors");
     let from = |flags: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_train"))
-            .args(["cae", "--epochs", "1", "--batch", "8", "--data", elsewhere.to_str().unwrap()])
+            .args(["cae", "--batch", "8", "--data", elsewhere.to_str().unwrap()])
             .args(["--out", tuned.to_str().unwrap()])
             .args(flags)
             .output()
             .unwrap()
     };
-    let run = from(&["--resume", out.to_str().unwrap()]);
+    let run = from(&["--epochs", "1", "--resume", out.to_str().unwrap()]);
     let said = text(&run.stderr);
     assert!(!run.status.success() && said.contains("normalisation differs") && said.contains("--fine-tune"), "{said}");
-    let run = from(&["--resume", out.to_str().unwrap(), "--fine-tune", out.to_str().unwrap()]);
+    let run = from(&["--epochs", "1", "--resume", out.to_str().unwrap(), "--fine-tune", out.to_str().unwrap()]);
     assert!(!run.status.success() && text(&run.stderr).contains("cannot be used with"), "{}", text(&run.stderr));
-    let run = from(&["--fine-tune", out.to_str().unwrap()]);
+    let run = from(&["--epochs", "1", "--fine-tune", out.to_str().unwrap()]);
     assert!(run.status.success(), "{}", text(&run.stderr));
     assert!(
         text(&run.stdout).contains("fine-tuning") && text(&run.stdout).contains("lr 2.5e-4 × 0.5"),
@@ -1034,6 +1034,16 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     assert!(tuned.mean == trained.mean && tuned.std == trained.std, "the network's normalisation, not the new data's");
     assert!(tuned.params.iter().zip(&trained.params).any(|(t, p)| t.data != p.data), "the network did not train");
     assert!(dir.join("tuned.best.safetensors").is_file());
+    // The fine-tuned run resumes on the data it is fine-tuned on, and on no other.
+    let tuned = dir.join("tuned.safetensors");
+    let run = from(&["--resume", tuned.to_str().unwrap(), "--epochs", "2"]);
+    assert!(run.status.success() && text(&run.stdout).contains("resuming at epoch 2"), "{}", text(&run.stderr));
+    let run = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["cae", "--epochs", "2", "--batch", "8", "--out", tuned.to_str().unwrap()])
+        .args(["--resume", tuned.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!run.status.success() && text(&run.stderr).contains("normalisation differs"), "{}", text(&run.stderr));
 
     // The trained model evaluates, and one from before the features version was recorded says
     // which clips it reads unlike its training windows.

@@ -353,6 +353,15 @@ fn a_fine_tuned_run_starts_from_the_trained_network_in_its_normalisation() {
         ("1", "2", "9")
     );
     assert!(after.mean == trained.mean && after.std == trained.std);
+    // It resumes on the data it is fine-tuned on, which it recorded, and on no other.
+    use manifold_model::trainer::{FINE_TUNED_DATA_KEY, trained_on};
+    assert_eq!(after.meta[FINE_TUNED_DATA_KEY], other.normalisation_fingerprint());
+    assert_ne!(other.normalisation_fingerprint(), data.normalisation_fingerprint());
+    assert!(trained_on(&trained, &data) && !trained_on(&trained, &other));
+    assert!(trained_on(&after, &other) && !trained_on(&after, &data));
+    let resumed = Trainer::<Autoencoder>::resume(gpu, &other, &after, path, 2).unwrap();
+    assert_eq!(seen(&resumed), seen(&tuned), "resumed, it normalises as it was fine-tuned");
+    assert_eq!(resumed.checkpoint(gpu, &[]).unwrap().meta[FINE_TUNED_DATA_KEY], after.meta[FINE_TUNED_DATA_KEY]);
     assert!(after.params.iter().zip(&trained.params).all(|(a, t)| a.data != t.data), "a parameter did not move");
 
     let refused = |edit: &dyn Fn(&mut Checkpoint)| {

@@ -15,7 +15,7 @@ use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use manifold_core::{Gpu, Seed};
 use manifold_model::autoencoder::{self, Arch, AutoencoderConfig};
-use manifold_model::trainer::{EpochLog, TrainOptions, Trainer};
+use manifold_model::trainer::{self, EpochLog, TrainOptions, Trainer};
 use manifold_model::{Autoencoder, Checkpoint, Footstepper, Network, Regressor};
 use manifold_motion::dataset::{self, Dataset, PrepareOptions};
 
@@ -290,7 +290,7 @@ fn run<N: Network>(
     let from = match from {
         Some(path) => {
             let checkpoint = Checkpoint::read(path)?;
-            if args.resume.is_some() && (checkpoint.mean != data.mean || checkpoint.std != data.std) {
+            if args.resume.is_some() && !trainer::trained_on(&checkpoint, data) {
                 bail!(
                     "{}: this checkpoint was trained on another dataset (its normalisation differs); to train it \
                      further on this one, use --fine-tune {} in place of --resume",

@@ -77,6 +77,11 @@ impl TrainOptions {
     }
 }
 
+/// The checkpoint metadata of a fine-tuned run: the fingerprint of the normalisation of the data it
+/// is fine-tuned on ([`Dataset::normalisation_fingerprint`]), whose windows it normalises by the
+/// checkpoint's own.
+pub const FINE_TUNED_DATA_KEY: &str = "fine_tuned_data";
+
 /// The checkpoint metadata with [`TrainOptions::bone_weight`], written where it is not 0.
 pub const BONE_WEIGHT_KEY: &str = "bone_weight";
 
@@ -166,7 +171,13 @@ impl<N: Network> Trainer<N> {
             store.upload(gpu, Part::FirstMoment, &slot.name, m)?;
             store.upload(gpu, Part::SecondMoment, &slot.name, v)?;
         }
-        Trainer::build(gpu, data, model, options, position, (&checkpoint.mean, &checkpoint.std), true)
+        let mut trainer =
+            Trainer::build(gpu, data, model, options, position, (&checkpoint.mean, &checkpoint.std), true)?;
+        // A fine-tuned run goes on recording the data it is fine-tuned on.
+        if let Some(fingerprint) = checkpoint.meta.get(FINE_TUNED_DATA_KEY) {
+            trainer.meta.push((FINE_TUNED_DATA_KEY.into(), fingerprint.clone()));
+        }
+        Ok(trainer)
     }
 
     /// Starts a new run on `data` from the network `checkpoint` (read from `path`) holds: its
@@ -198,7 +209,10 @@ impl<N: Network> Trainer<N> {
             return Err(fail(format!("the std of channel {c} is {}, not a positive scale", std[c])));
         }
         let model = N::from_checkpoint(gpu, checkpoint, path)?;
-        Trainer::build(gpu, data, model, options, Position::default(), (&checkpoint.mean, &checkpoint.std), true)
+        let mut trainer =
+            Trainer::build(gpu, data, model, options, Position::default(), (&checkpoint.mean, &checkpoint.std), true)?;
+        trainer.meta.push((FINE_TUNED_DATA_KEY.into(), data.normalisation_fingerprint()));
+        Ok(trainer)
     }
 
     fn build(
@@ -536,6 +550,16 @@ pub fn bone_term(channels: usize, mean: &[f32], std: &[f32], weight: f32) -> Res
         offset: mean.iter().map(|m| m / unit).collect(),
         weight,
     })
+}
+
+/// Whether `checkpoint`'s run trained on `data`, as far as its normalisation tells, so that it
+/// may resume there: a fine-tuned run's by the fingerprint it recorded of its data's, any
+/// other's by being its data's own.
+pub fn trained_on(checkpoint: &Checkpoint, data: &Dataset) -> bool {
+    match checkpoint.meta.get(FINE_TUNED_DATA_KEY) {
+        Some(fingerprint) => *fingerprint == data.normalisation_fingerprint(),
+        None => checkpoint.mean == data.mean && checkpoint.std == data.std,
+    }
 }
 
 /// Whether `data` is in the conventions the run of `checkpoint` trained in: its quirks, its

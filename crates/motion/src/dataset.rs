@@ -191,6 +191,13 @@ impl Dataset {
         &self.windows[n * size..(n + 1) * size]
     }
 
+    /// A stable fingerprint of the normalisation, its mean and std bit for bit. A run fine-tuned on
+    /// this dataset records it, since its checkpoint carries another dataset's normalisation.
+    pub fn normalisation_fingerprint(&self) -> String {
+        let bytes = self.mean.iter().chain(&self.std).flat_map(|v| v.to_le_bytes());
+        format!("{:016x}", stable_hash(bytes))
+    }
+
     /// Total feature frames and minutes of the files that made it in.
     pub fn frames_and_minutes(&self) -> (usize, f64) {
         let frames: usize = self.files.iter().map(|f| f.frames).sum();
@@ -226,12 +233,16 @@ fn file_name(path: &Path) -> String {
     path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
 }
 
-/// A stable 64-bit hash of a file name: FNV-1a, then two xor-shift-multiply rounds to spread the bits
-/// (a hash of a name, not a random stream: the engine's one SplitMix64 is manifold_core::rng, which
-/// this crate does not depend on).
+/// A stable 64-bit hash of a file name (a hash of a name, not a random stream: the engine's one
+/// SplitMix64 is manifold_core::rng, which this crate does not depend on).
 fn name_hash(name: &str) -> u64 {
+    stable_hash(name.bytes())
+}
+
+/// FNV-1a of `bytes`, then two xor-shift-multiply rounds: the same value on every build and machine.
+fn stable_hash(bytes: impl IntoIterator<Item = u8>) -> u64 {
     let mut h: u64 = 0xcbf29ce484222325;
-    for b in name.bytes() {
+    for b in bytes {
         h = (h ^ u64::from(b)).wrapping_mul(0x100000001b3);
     }
     h ^= h >> 30;
