@@ -1034,6 +1034,13 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     assert!(tuned.mean == trained.mean && tuned.std == trained.std, "the network's normalisation, not the new data's");
     assert!(tuned.params.iter().zip(&trained.params).any(|(t, p)| t.data != p.data), "the network did not train");
     assert!(dir.join("tuned.best.safetensors").is_file());
+    // A model that records no run (an imported one) is fine-tuned at a rate the user gives.
+    let mut imported = manifold_model::Checkpoint::read(&out).unwrap();
+    imported.meta.remove("lr");
+    let imported_path = dir.join("imported.safetensors");
+    imported.write(&imported_path).unwrap();
+    let run = from(&["--epochs", "1", "--fine-tune", imported_path.to_str().unwrap()]);
+    assert!(!run.status.success() && text(&run.stderr).contains("give --lr"), "{}", text(&run.stderr));
     // The fine-tuned run resumes on the data it is fine-tuned on, and on no other.
     let tuned = dir.join("tuned.safetensors");
     let run = from(&["--resume", tuned.to_str().unwrap(), "--epochs", "2"]);

@@ -379,9 +379,22 @@ fn a_fine_tuned_run_starts_from_the_trained_network_in_its_normalisation() {
         c.mean.pop();
     });
     assert!(error.contains("normalisation has 72 / 73 channels"), "{error}");
-    let earlier = Dataset { features_version: 1, ..other };
+    let earlier = Dataset { features_version: 1, ..other.clone() };
     let error = Trainer::<Autoencoder>::fine_tune(gpu, &earlier, &trained, path, new).err().unwrap().to_string();
     assert!(error.contains("in features 1 (") && error.contains("prepare it again"), "{error}");
+    // A network of an earlier build's features (or an imported one) fine-tunes on this build's, and
+    // the run is this build's; it would not resume there. A newer build's is refused.
+    use manifold_model::checkpoint::FEATURES_VERSION_KEY;
+    let mut unrecorded = trained.clone();
+    unrecorded.meta.remove(FEATURES_VERSION_KEY);
+    assert!(Trainer::<Autoencoder>::resume(gpu, &data, &unrecorded, path, 2).is_err());
+    let tuned = Trainer::<Autoencoder>::fine_tune(gpu, &other, &unrecorded, path, new).unwrap();
+    let version = manifold_motion::features::VERSION.to_string();
+    assert_eq!(tuned.checkpoint(gpu, &[]).unwrap().meta[FEATURES_VERSION_KEY], version);
+    let error = refused(&|c| {
+        c.meta.insert(FEATURES_VERSION_KEY.into(), "99".into());
+    });
+    assert!(error.contains("newer build"), "{error}");
 }
 
 #[test]

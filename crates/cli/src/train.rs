@@ -309,8 +309,16 @@ fn run<N: Network>(
         (Some((checkpoint, path)), true) => Trainer::<N>::resume(gpu, data, checkpoint, path, args.epochs)
             .with_context(|| format!("--resume: {} does not resume `train {}`", path.display(), job.name()))?,
         (Some((checkpoint, path)), false) => {
-            let recorded = TrainOptions::recorded(checkpoint, path, args.epochs)
-                .with_context(|| format!("--fine-tune {}", path.display()))?;
+            // A model that records no run (an imported one) has no rate to go on at.
+            let recorded = match checkpoint.meta.contains_key("lr") {
+                true => TrainOptions::recorded(checkpoint, path, args.epochs)
+                    .with_context(|| format!("--fine-tune {}", path.display()))?,
+                false if args.lr.is_some() => TrainOptions { epochs: args.epochs, ..TrainOptions::default() },
+                false => bail!(
+                    "--fine-tune {}: the model records no training run to take a rate from (an imported model?); give --lr",
+                    path.display()
+                ),
+            };
             let options = TrainOptions {
                 batch: args.batch,
                 lr: args.lr.unwrap_or(recorded.lr),

@@ -158,6 +158,15 @@ impl<N: Network> Trainer<N> {
             step: exact(checkpoint, path, "step")?,
         };
         same_conventions(checkpoint, data).map_err(fail)?;
+        // One run trains on windows of one version.
+        let run = checkpoint.features_version().map_err(fail)?;
+        if run != data.features_version {
+            return Err(fail(format!(
+                "the run trained on windows in features {run}, but this dataset is in features {}; resume it on \
+                 the dataset it started on, or train a new run on this one (--fine-tune starts one from it)",
+                data.features_version
+            )));
+        }
         let model = N::from_checkpoint(gpu, checkpoint, path)?;
         let (m, v) =
             checkpoint.adam.as_ref().ok_or_else(|| fail("no Adam state: only training checkpoints resume".into()))?;
@@ -183,7 +192,9 @@ impl<N: Network> Trainer<N> {
     /// Starts a new run on `data` from the network `checkpoint` (read from `path`) holds: its
     /// weights and its normalisation, which the windows are then normalised by, so that the network
     /// is first shown inputs as it was trained on them. Adam, the position and the log start afresh
-    /// under `options`. The data must be in the checkpoint's conventions and features.
+    /// under `options`. The data must be in the checkpoint's quirks and proportions, and in this
+    /// build's features, which the network may not have learnt yet (a model of an earlier build, or
+    /// one imported).
     pub fn fine_tune(
         gpu: &Gpu,
         data: &Dataset,
@@ -196,6 +207,9 @@ impl<N: Network> Trainer<N> {
             return Err(Error::Train(format!("the dataset was {problem}")));
         }
         same_conventions(checkpoint, data).map_err(fail)?;
+        // The network may have learnt an earlier build's features: the new run learns this build's
+        // alone (`data` is in them), and its checkpoint records them. A newer build's is refused.
+        checkpoint.features_version().map_err(fail)?;
         // Read from a file: a normalisation that could not divide every channel is refused.
         let (mean, std) = (&checkpoint.mean, &checkpoint.std);
         if mean.len() != CHANNELS || std.len() != CHANNELS {
@@ -562,9 +576,9 @@ pub fn trained_on(checkpoint: &Checkpoint, data: &Dataset) -> bool {
     }
 }
 
-/// Whether `data` is in the conventions the run of `checkpoint` trained in: its quirks, its
+/// Whether `data` is in the conventions the run of `checkpoint` trained in: its quirks and its
 /// proportions (absent: a checkpoint from before they were recorded, whose data was in the
-/// source's) and its features.
+/// source's).
 fn same_conventions(checkpoint: &Checkpoint, data: &Dataset) -> Result<(), String> {
     for (key, data_has, absent) in
         [("quirks", data.quirks.as_str(), None), ("proportions", data.proportions.as_str(), Some("source"))]
@@ -578,14 +592,6 @@ fn same_conventions(checkpoint: &Checkpoint, data: &Dataset) -> Result<(), Strin
                  prepare it with --{key} {run}"
             ));
         }
-    }
-    let run = checkpoint.features_version()?;
-    if run != data.features_version {
-        return Err(format!(
-            "the run trained on windows in features {run}, but this dataset is in features {}; continue it on \
-             data prepared by the build it trained with, or train a new run on this one",
-            data.features_version
-        ));
     }
     Ok(())
 }
