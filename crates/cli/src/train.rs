@@ -109,8 +109,9 @@ struct Args {
     /// Fine-tune: a new run on --data from the network this checkpoint holds (a finished model or
     /// a training checkpoint), with a fresh Adam and epochs counted from 0. --data is normalised as
     /// the checkpoint was, so the network first sees its inputs as it learnt them, and it must be
-    /// prepared in the checkpoint's body, quirks and features. The rate, decay and bone weight are
-    /// the checkpoint's unless given; its input dropout is kept.
+    /// prepared in the checkpoint's body and quirks, by this build. The rate, decay and bone weight
+    /// are the checkpoint's unless given (an imported model, which records no rate, needs --lr);
+    /// its input dropout is kept.
     #[arg(long, conflicts_with = "resume", value_name = "CHECKPOINT")]
     fine_tune: Option<PathBuf>,
 }
