@@ -273,6 +273,26 @@ fn driven_cae(
     Ok(cae)
 }
 
+/// Where a run's network comes from.
+enum Begin {
+    /// A fresh network from the seed.
+    Fresh,
+    /// The run this checkpoint (read from the path) stopped, continued (--resume).
+    Resume(Checkpoint, PathBuf),
+    /// A new run from the network this checkpoint holds (--fine-tune).
+    FineTune(Checkpoint, PathBuf),
+}
+
+impl Begin {
+    /// The checkpoint a resumed or fine-tuned run starts from, and its path.
+    fn from(&self) -> Option<(&Checkpoint, &PathBuf)> {
+        match self {
+            Begin::Fresh => None,
+            Begin::Resume(c, p) | Begin::FineTune(c, p) => Some((c, p)),
+        }
+    }
+}
+
 /// Trains a network of kind `N`: a fresh one from `fresh`, or the run in `--resume` continued
 /// (an autoencoder's must be of the architecture `asked`, when that is given); then the loop, its checkpoints,
 /// log and loss curve.
@@ -287,29 +307,28 @@ fn run<N: Network>(
     let out = args.out.clone().unwrap_or_else(|| format!("{}.safetensors", job.name()).into());
     let best_path = beside(&out, ".best.safetensors");
     // The run this one continues (--resume) or starts from (--fine-tune).
-    let from = args.resume.as_ref().or(args.fine_tune.as_ref());
-    let from = match from {
-        Some(path) => {
-            let checkpoint = Checkpoint::read(path)?;
-            if args.resume.is_some() && !trainer::trained_on(&checkpoint, data) {
-                bail!(
-                    "{}: this checkpoint was trained on another dataset (its normalisation differs); to train it \
-                     further on this one, use --fine-tune {} in place of --resume",
-                    path.display(),
-                    path.display()
-                );
-            }
-            if let Some(asked) = asked.filter(|a| a.name() != checkpoint.arch) {
-                bail!("{}: a `{}` checkpoint does not resume a {}", path.display(), checkpoint.arch, asked.name());
-            }
-            Some((checkpoint, path.clone()))
-        }
-        None => None,
+    let begin = match (&args.resume, &args.fine_tune) {
+        (Some(path), _) => Begin::Resume(Checkpoint::read(path)?, path.clone()),
+        (None, Some(path)) => Begin::FineTune(Checkpoint::read(path)?, path.clone()),
+        (None, None) => Begin::Fresh,
     };
-    let mut trainer = match (&from, args.resume.is_some()) {
-        (Some((checkpoint, path)), true) => Trainer::<N>::resume(gpu, data, checkpoint, path, args.epochs)
+    if let Some((checkpoint, path)) = begin.from() {
+        if matches!(begin, Begin::Resume(..)) && !trainer::trained_on(checkpoint, data) {
+            bail!(
+                "{}: this checkpoint was trained on another dataset (its normalisation differs); to train it \
+                 further on this one, use --fine-tune {} in place of --resume",
+                path.display(),
+                path.display()
+            );
+        }
+        if let Some(asked) = asked.filter(|a| a.name() != checkpoint.arch) {
+            bail!("{}: a `{}` checkpoint does not resume a {}", path.display(), checkpoint.arch, asked.name());
+        }
+    }
+    let mut trainer = match &begin {
+        Begin::Resume(checkpoint, path) => Trainer::<N>::resume(gpu, data, checkpoint, path, args.epochs)
             .with_context(|| format!("--resume: {} does not resume `train {}`", path.display(), job.name()))?,
-        (Some((checkpoint, path)), false) => {
+        Begin::FineTune(checkpoint, path) => {
             // A model that records no run (an imported one) has no rate to go on at.
             let recorded = match checkpoint.meta.contains_key("lr") {
                 true => TrainOptions::recorded(checkpoint, path, args.epochs)
@@ -331,7 +350,7 @@ fn run<N: Network>(
             Trainer::<N>::fine_tune(gpu, data, checkpoint, path, options)
                 .with_context(|| format!("--fine-tune: {} does not start `train {}`", path.display(), job.name()))?
         }
-        (None, _) => {
+        Begin::Fresh => {
             let model = fresh(gpu, Seed(args.seed))?;
             let lr = args.lr.unwrap_or(model.default_lr());
             let lr_decay = args.lr_decay.unwrap_or(1.0);
@@ -348,7 +367,7 @@ fn run<N: Network>(
     // checkpoint recorded.
     let spared = (autoencoder::SPARED_KEY.to_string(), autoencoder::SPARED_ROOT_MOTION.to_string());
     let spared = trainer.model.metadata().contains(&spared);
-    if let Some((_, path)) = from.as_ref().filter(|_| args.spare_root_motion && !spared) {
+    if let Some((_, path)) = begin.from().filter(|_| args.spare_root_motion && !spared) {
         bail!(
             "{}: this run's input dropout drops every channel, so --spare-root-motion cannot join it; leave the flag out to go on from it",
             path.display()
@@ -358,7 +377,7 @@ fn run<N: Network>(
     let rate = |meta: Vec<(String, String)>| meta.into_iter().find(|(k, _)| k == autoencoder::INPUT_RATE_KEY);
     let hidden_rate = AutoencoderConfig::default().dropout;
     let resumed_rate = rate(trainer.model.metadata()).map_or(hidden_rate.to_string(), |(_, v)| v);
-    if let (Some((_, path)), Some(asked)) = (&from, args.input_dropout)
+    if let (Some((_, path)), Some(asked)) = (begin.from(), args.input_dropout)
         && resumed_rate != asked.to_string()
     {
         bail!(
@@ -367,7 +386,7 @@ fn run<N: Network>(
         );
     }
     let mut changed = String::new();
-    if args.resume.is_some() {
+    if let Begin::Resume(..) = begin {
         if let Some(lr) = args.lr
             && lr != trainer.options.lr
         {
@@ -388,8 +407,8 @@ fn run<N: Network>(
         }
     }
     let title = trainer.model.title();
-    let mut log: Vec<EpochLog> = match (&from, args.resume.is_some()) {
-        (Some((c, path)), true) => EpochLog::history(c, path)?,
+    let mut log: Vec<EpochLog> = match &begin {
+        Begin::Resume(c, path) => EpochLog::history(c, path)?,
         _ => Vec::new(),
     };
     let per_epoch = trainer.batches_per_epoch();
@@ -404,10 +423,10 @@ fn run<N: Network>(
         per_epoch,
         trainer.options.lr,
         trainer.options.seed,
-        match (&args.resume, &args.fine_tune) {
-            (Some(_), _) => format!(", resuming at epoch {} batch {}{changed}", start.epoch + 1, start.batch),
-            (_, Some(path)) => format!(", fine-tuning {} in its normalisation", path.display()),
-            _ => String::new(),
+        match &begin {
+            Begin::Resume(..) => format!(", resuming at epoch {} batch {}{changed}", start.epoch + 1, start.batch),
+            Begin::FineTune(_, path) => format!(", fine-tuning {} in its normalisation", path.display()),
+            Begin::Fresh => String::new(),
         }
     );
     if spared {

@@ -299,19 +299,20 @@ impl Draws {
             let seed = self.seed.wrapping_add(k as u64).wrapping_add(clip as u64);
             let bad = model.corrupt(features, corruption, seed);
             let back = model.reconstruct(gpu, &bad)?;
-            let (noisy, denoised) = (metrics::errors(features, &bad), metrics::errors(features, &back));
-            gains.push(gain(noisy, denoised, cm));
-            self.add(k, noisy, denoised, n, cm);
+            gains.push(self.add(k, metrics::errors(features, &bad), metrics::errors(features, &back), n, cm));
         }
         Ok(gains)
     }
 
-    fn add(&mut self, k: usize, corrupted: Errors, projected: Errors, n: usize, cm: f64) {
-        self.corrupted[k] += reported(corrupted, cm).mpjpe * n as f64;
-        self.projected[k] += reported(projected, cm).mpjpe * n as f64;
+    /// Adds a clip of `n` frames to draw `k`, and returns the clip's own gain there.
+    fn add(&mut self, k: usize, corrupted: Errors, projected: Errors, n: usize, cm: f64) -> f64 {
+        let (corrupted, projected) = (reported(corrupted, cm).mpjpe, reported(projected, cm).mpjpe);
+        self.corrupted[k] += corrupted * n as f64;
+        self.projected[k] += projected * n as f64;
         if k == 0 {
             self.frames += n as f64;
         }
+        corrupted / projected.max(1e-12)
     }
 
     fn gains(&self) -> Vec<f64> {
@@ -335,11 +336,6 @@ impl Draws {
         json["draws"] = draws.into();
         json
     }
-}
-
-/// How many times nearer the clean clip the projection is than the corrupted input, root-local.
-fn gain(corrupted: Errors, projected: Errors, cm: f64) -> f64 {
-    reported(corrupted, cm).mpjpe / reported(projected, cm).mpjpe.max(1e-12)
 }
 
 /// The mean and range of denoising gains over draws of the corruption.
@@ -420,11 +416,11 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             let (noisy, denoised) = (metrics::errors(&f.data, &bad), metrics::errors(&f.data, &back));
             corrupted.add(noisy, input_skate, n, cm);
             projected.add(denoised, input_skate, n, cm);
-            draws.add(0, noisy, denoised, n, cm);
+            let first = draws.add(0, noisy, denoised, n, cm);
             let more = draws.add_more(&gpu, &model, &f.data, c, i, cm)?;
             if args.masks > 1 {
                 // The clip's own gain at each draw, the k-th as a run with --seed + k gives it.
-                let gains: Vec<f64> = std::iter::once(gain(noisy, denoised, cm)).chain(more).collect();
+                let gains: Vec<f64> = std::iter::once(first).chain(more).collect();
                 let mut own = spread(&gains);
                 own["gains"] = gains.into();
                 row["denoising_over_masks"] = own;
