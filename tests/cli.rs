@@ -649,6 +649,13 @@ fn eval_over_masks_reports_each_draw_as_its_own_seed_does() {
     assert!(zero.contains("--masks"), "{zero}");
     let bare = refused(&["--masks", "2"]);
     assert!(bare.contains("--corrupt"), "{bare}");
+    // A corruption the seed does not change would give N copies of one draw.
+    for fixed in ["stepped:24", "missing-joint:LeftHand", "dropout:0"] {
+        let same = refused(&["--corrupt", fixed, "--masks", "2"]);
+        assert!(same.contains(fixed) && same.contains("every seed"), "{fixed}: {same}");
+        let run = manifold(&["eval", "--model", model, clip, "--corrupt", fixed, "--masks", "1", "--json"]);
+        assert!(run.status.success(), "{fixed} with one draw: {}", text(&run.stderr));
+    }
 }
 
 /// The released CAE, imported and evaluated through our features, lands on the independent numpy

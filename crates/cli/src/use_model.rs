@@ -155,7 +155,8 @@ pub struct EvalArgs {
     /// seed draws it), and report the projection's gain over each draw, their range and their mean,
     /// over every clip and (--json, under each file) for each clip.
     /// At 50 % dropout the gain moves from one draw to the next by a few hundredths over the 40
-    /// cmu-daz clips, and by tenths over two clips.
+    /// cmu-daz clips, and by tenths over two clips. Only dropout is drawn: a missing joint or a
+    /// stepped clip loses the same values from every seed, and is refused with N > 1.
     #[arg(long, default_value_t = 1, requires = "corrupt", value_parser = clap::value_parser!(u64).range(1..=100))]
     masks: u64,
     /// One JSON object instead of text.
@@ -352,6 +353,15 @@ const METHODS: [&str; 4] = ["corrupted", "baseline", "projected", "fixed"];
 
 pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     let (gpu, model, corruption, choice) = args.using.open()?;
+    if corruption.is_some_and(|c| args.masks > 1 && !c.is_random()) {
+        anyhow::bail!(
+            "--masks {} draws the corruption from {} seeds, but `{}` loses the same values from every seed, \
+             so each draw would be the first; use --masks with dropout:RATE, or leave it out",
+            args.masks,
+            args.masks,
+            args.using.corrupt.as_deref().unwrap_or_default()
+        );
+    }
     let files = dataset::collect_inputs(&args.inputs)?;
     let fixing = if args.fix {
         let decoder = manifold_editor::Decoder::of(&gpu, &model.model)?.fold();

@@ -42,6 +42,12 @@ impl Corruption {
             _ => Err(format!("`{text}`: expected dropout:RATE, missing-joint:JOINT or stepped:FRAMES")),
         }
     }
+
+    /// Whether the seed changes what is lost: dropout above 0 draws a new mask from each seed, and
+    /// a missing joint or a stepped clip loses the same values from every seed.
+    pub fn is_random(self) -> bool {
+        matches!(self, Corruption::Dropout(rate) if rate > 0.0)
+    }
 }
 
 pub struct Manifold {
