@@ -1058,6 +1058,35 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
         .output()
         .unwrap();
     assert!(!run.status.success() && text(&run.stderr).contains("normalisation differs"), "{}", text(&run.stderr));
+    // --keep-adam goes on with the checkpoint's Adam: its moments' step count carries on, where a
+    // fresh Adam's starts again. A model without Adam's state, and the flag alone, are refused.
+    let kept = dir.join("kept.safetensors");
+    let keep = |flags: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_train"))
+            .args(["cae", "--epochs", "1", "--batch", "8", "--data", elsewhere.to_str().unwrap()])
+            .args(["--out", kept.to_str().unwrap()])
+            .args(flags)
+            .output()
+            .unwrap()
+    };
+    let run = keep(&["--fine-tune", out.to_str().unwrap(), "--keep-adam"]);
+    assert!(run.status.success() && text(&run.stdout).contains("with its Adam"), "{}", text(&run.stderr));
+    let steps = |c: &manifold_model::Checkpoint| c.meta["step"].parse::<u64>().unwrap();
+    let (trained, fresh) =
+        (manifold_model::Checkpoint::read(&out).unwrap(), manifold_model::Checkpoint::read(&tuned).unwrap());
+    let kept_run = manifold_model::Checkpoint::read(&kept).unwrap();
+    let per_epoch = steps(&fresh) / 2;
+    assert_eq!(steps(&kept_run), steps(&trained) + per_epoch, "{:?} after {:?}", kept_run.meta, trained.meta);
+    assert_eq!(kept_run.meta["epoch"], "1");
+    let mut finished = trained.clone();
+    finished.adam = None;
+    let finished_path = dir.join("finished.safetensors");
+    finished.write(&finished_path).unwrap();
+    let run = keep(&["--fine-tune", finished_path.to_str().unwrap(), "--keep-adam"]);
+    let said = text(&run.stderr);
+    assert!(!run.status.success() && said.contains("finished.safetensors") && said.contains("no Adam state"), "{said}");
+    let run = keep(&["--keep-adam"]);
+    assert!(!run.status.success() && text(&run.stderr).contains("--fine-tune"), "{}", text(&run.stderr));
 
     // The trained model evaluates, and one from before the features version was recorded says
     // which clips it reads unlike its training windows.

@@ -340,7 +340,7 @@ fn a_fine_tuned_run_starts_from_the_trained_network_in_its_normalisation() {
         ..data.clone()
     };
     let new = TrainOptions { epochs: 1, batch: 4, lr: 2e-4, seed: 9, ..Default::default() };
-    let mut tuned = Trainer::<Autoencoder>::fine_tune(gpu, &other, &trained, path, new).unwrap();
+    let mut tuned = Trainer::<Autoencoder>::fine_tune(gpu, &other, &trained, path, new, false).unwrap();
     assert_eq!((tuned.position, tuned.options), (Position::default(), new));
     let seen = |trainer: &Trainer<Autoencoder>| trainer.validation_loss(gpu).unwrap().to_bits();
     assert_eq!(seen(&tuned), seen(&first), "the trained network, shown the windows as it learnt them");
@@ -364,10 +364,49 @@ fn a_fine_tuned_run_starts_from_the_trained_network_in_its_normalisation() {
     assert_eq!(resumed.checkpoint(gpu, &[]).unwrap().meta[FINE_TUNED_DATA_KEY], after.meta[FINE_TUNED_DATA_KEY]);
     assert!(after.params.iter().zip(&trained.params).all(|(a, t)| a.data != t.data), "a parameter did not move");
 
+    // Kept, Adam goes on from the trained run's moments and step count, which a fresh Adam does
+    // not; the first steps then move the network otherwise.
+    let kept = Trainer::<Autoencoder>::fine_tune(gpu, &other, &trained, path, new, true).unwrap();
+    let carried = kept.checkpoint(gpu, &[]).unwrap();
+    assert_eq!(kept.position, Position { step: 2, ..Position::default() });
+    assert!(carried.adam.is_some() && carried.adam == trained.adam, "the moments are the trained run's");
+    let mut fresh = Trainer::<Autoencoder>::fine_tune(gpu, &other, &trained, path, new, false).unwrap();
+    let zero = fresh.checkpoint(gpu, &[]).unwrap().adam.unwrap();
+    assert!(zero.0.iter().chain(&zero.1).flatten().all(|&x| x == 0.0), "a fresh Adam starts from zero");
+    // A fresh Adam's first step moves each weight by the rate, whatever its gradient (m̂ / √v̂ is
+    // g / (|g| + ε), less only where |g| is near ε), and by no more; the kept moments weigh each
+    // gradient by its history.
+    let at_rate = |trainer: &mut Trainer<Autoencoder>| {
+        trainer.next_batch(gpu).unwrap().unwrap();
+        let moved = trainer.checkpoint(gpu, &[]).unwrap();
+        let deltas: Vec<f32> = moved
+            .params
+            .iter()
+            .zip(&trained.params)
+            .flat_map(|(m, t)| m.data.iter().zip(&t.data).map(|(a, b)| (a - b).abs()))
+            .collect();
+        let moved = deltas.iter().filter(|&&d| d > 0.0).count();
+        assert!(moved > deltas.len() / 4, "{moved} of {} weights moved", deltas.len());
+        let near = deltas.iter().filter(|&&d| (0.75..1.001).contains(&(d / new.lr))).count();
+        (near as f64 / moved as f64, deltas.iter().fold(0.0f32, |a, &d| a.max(d)) / new.lr)
+    };
+    let (fresh_share, mut kept) = (at_rate(&mut fresh), kept);
+    let kept_share = at_rate(&mut kept);
+    assert!(
+        fresh_share.0 > 0.6 && fresh_share.1 < 1.001 && kept_share.0 < 0.2,
+        "the share of moved weights that moved by 0.75-1 times the rate, and the most any moved: fresh \
+         {fresh_share:?}, kept {kept_share:?}"
+    );
+    assert_eq!(kept.position.step, 3);
+    let mut finished = trained.clone();
+    finished.adam = None;
+    let error = Trainer::<Autoencoder>::fine_tune(gpu, &other, &finished, path, new, true).err().unwrap().to_string();
+    assert!(error.contains("trained.safetensors") && error.contains("no Adam state"), "{error}");
+
     let refused = |edit: &dyn Fn(&mut Checkpoint)| {
         let mut checkpoint = trained.clone();
         edit(&mut checkpoint);
-        Trainer::<Autoencoder>::fine_tune(gpu, &other, &checkpoint, path, new).err().unwrap().to_string()
+        Trainer::<Autoencoder>::fine_tune(gpu, &other, &checkpoint, path, new, false).err().unwrap().to_string()
     };
     let error = refused(&|c| {
         c.meta.insert("quirks".into(), "original".into());
@@ -380,7 +419,7 @@ fn a_fine_tuned_run_starts_from_the_trained_network_in_its_normalisation() {
     });
     assert!(error.contains("normalisation has 72 / 73 channels"), "{error}");
     let earlier = Dataset { features_version: 1, ..other.clone() };
-    let error = Trainer::<Autoencoder>::fine_tune(gpu, &earlier, &trained, path, new).err().unwrap().to_string();
+    let error = Trainer::<Autoencoder>::fine_tune(gpu, &earlier, &trained, path, new, false).err().unwrap().to_string();
     assert!(error.contains("in features 1 (") && error.contains("prepare it again"), "{error}");
     // A network of an earlier build's features (or an imported one) fine-tunes on this build's, and
     // the run is this build's; it would not resume there. A newer build's is refused.
@@ -388,7 +427,7 @@ fn a_fine_tuned_run_starts_from_the_trained_network_in_its_normalisation() {
     let mut unrecorded = trained.clone();
     unrecorded.meta.remove(FEATURES_VERSION_KEY);
     assert!(Trainer::<Autoencoder>::resume(gpu, &data, &unrecorded, path, 2).is_err());
-    let tuned = Trainer::<Autoencoder>::fine_tune(gpu, &other, &unrecorded, path, new).unwrap();
+    let tuned = Trainer::<Autoencoder>::fine_tune(gpu, &other, &unrecorded, path, new, false).unwrap();
     let version = manifold_motion::features::VERSION.to_string();
     assert_eq!(tuned.checkpoint(gpu, &[]).unwrap().meta[FEATURES_VERSION_KEY], version);
     let error = refused(&|c| {

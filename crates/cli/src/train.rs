@@ -114,6 +114,10 @@ struct Args {
     /// its input dropout is kept.
     #[arg(long, conflicts_with = "resume", value_name = "CHECKPOINT")]
     fine_tune: Option<PathBuf>,
+    /// With --fine-tune from a training checkpoint: go on with its Adam moments and step count
+    /// instead of a fresh Adam, whose first steps move every weight by about the rate.
+    #[arg(long, requires = "fine_tune")]
+    keep_adam: bool,
 }
 
 fn main() -> std::process::ExitCode {
@@ -137,6 +141,7 @@ fn main() -> std::process::ExitCode {
                 bone_weight: None,
                 resume: None,
                 fine_tune: None,
+                keep_adam: false,
             };
             println!("train: no arguments, so the 2016 CAE on the embedded synthetic walks for {} epochs", args.epochs);
             train(Job::Cae, &args)
@@ -347,7 +352,7 @@ fn run<N: Network>(
                 bone_weight: args.bone_weight.unwrap_or(recorded.bone_weight),
                 ..recorded
             };
-            Trainer::<N>::fine_tune(gpu, data, checkpoint, path, options)
+            Trainer::<N>::fine_tune(gpu, data, checkpoint, path, options, args.keep_adam)
                 .with_context(|| format!("--fine-tune: {} does not start `train {}`", path.display(), job.name()))?
         }
         Begin::Fresh => {
@@ -425,7 +430,11 @@ fn run<N: Network>(
         trainer.options.seed,
         match &begin {
             Begin::Resume(..) => format!(", resuming at epoch {} batch {}{changed}", start.epoch + 1, start.batch),
-            Begin::FineTune(_, path) => format!(", fine-tuning {} in its normalisation", path.display()),
+            Begin::FineTune(_, path) => format!(
+                ", fine-tuning {} in its normalisation{}",
+                path.display(),
+                if args.keep_adam { ", with its Adam" } else { "" }
+            ),
             Begin::Fresh => String::new(),
         }
     );

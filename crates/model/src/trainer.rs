@@ -168,18 +168,7 @@ impl<N: Network> Trainer<N> {
             )));
         }
         let model = N::from_checkpoint(gpu, checkpoint, path)?;
-        let (m, v) =
-            checkpoint.adam.as_ref().ok_or_else(|| fail("no Adam state: only training checkpoints resume".into()))?;
-        let store = model.store();
-        for slot in store.slots() {
-            let k = checkpoint.params.iter().position(|p| p.name == slot.name);
-            let (m, v) = match k {
-                Some(k) if m[k].len() == slot.len && v[k].len() == slot.len => (&m[k], &v[k]),
-                _ => return Err(fail(format!("no Adam state for `{}`", slot.name))),
-            };
-            store.upload(gpu, Part::FirstMoment, &slot.name, m)?;
-            store.upload(gpu, Part::SecondMoment, &slot.name, v)?;
-        }
+        upload_adam(gpu, &model, checkpoint, path, "resume")?;
         let mut trainer =
             Trainer::build(gpu, data, model, options, position, (&checkpoint.mean, &checkpoint.std), true)?;
         // A fine-tuned run goes on recording the data it is fine-tuned on.
@@ -195,12 +184,18 @@ impl<N: Network> Trainer<N> {
     /// under `options`. The data must be in the checkpoint's quirks and proportions, and in this
     /// build's features, which the network may not have learnt yet (a model of an earlier build, or
     /// one imported).
+    ///
+    /// With `keep_adam`, Adam's moments and step count are the checkpoint's instead, as a resume
+    /// takes them: a fresh Adam's first steps move every parameter by about the rate whatever its
+    /// gradient, and the checkpoint's moments are those of the same parameters on windows in the
+    /// same normalisation. Only a training checkpoint has them.
     pub fn fine_tune(
         gpu: &Gpu,
         data: &Dataset,
         checkpoint: &Checkpoint,
         path: &Path,
         options: TrainOptions,
+        keep_adam: bool,
     ) -> Result<Trainer<N>, Error> {
         let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
         if let Some(problem) = features::earlier_windows(data.features_version) {
@@ -223,8 +218,14 @@ impl<N: Network> Trainer<N> {
             return Err(fail(format!("the std of channel {c} is {}, not a positive scale", std[c])));
         }
         let model = N::from_checkpoint(gpu, checkpoint, path)?;
+        let mut position = Position::default();
+        if keep_adam {
+            upload_adam(gpu, &model, checkpoint, path, "keep its Adam")?;
+            // Adam's bias correction goes on from the step its moments were averaged to.
+            position.step = exact(checkpoint, path, "step")?;
+        }
         let mut trainer =
-            Trainer::build(gpu, data, model, options, Position::default(), (&checkpoint.mean, &checkpoint.std), true)?;
+            Trainer::build(gpu, data, model, options, position, (&checkpoint.mean, &checkpoint.std), true)?;
         trainer.meta.push((FINE_TUNED_DATA_KEY.into(), data.normalisation_fingerprint()));
         Ok(trainer)
     }
@@ -521,6 +522,33 @@ impl EpochLog {
             })
             .collect()
     }
+}
+
+/// Puts the Adam moments `checkpoint` (read from `path`) stored for each of `model`'s parameters into
+/// its store; `what` names the use (`resume`) in the error where the checkpoint has none.
+fn upload_adam<N: Network>(
+    gpu: &Gpu,
+    model: &N,
+    checkpoint: &Checkpoint,
+    path: &Path,
+    what: &str,
+) -> Result<(), Error> {
+    let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
+    let (m, v) = checkpoint
+        .adam
+        .as_ref()
+        .ok_or_else(|| fail(format!("no Adam state: only training checkpoints {what}, not a finished model")))?;
+    let store = model.store();
+    for slot in store.slots() {
+        let k = checkpoint.params.iter().position(|p| p.name == slot.name);
+        let (m, v) = match k {
+            Some(k) if m[k].len() == slot.len && v[k].len() == slot.len => (&m[k], &v[k]),
+            _ => return Err(fail(format!("no Adam state for `{}`", slot.name))),
+        };
+        store.upload(gpu, Part::FirstMoment, &slot.name, m)?;
+        store.upload(gpu, Part::SecondMoment, &slot.name, v)?;
+    }
+    Ok(())
 }
 
 /// The training step of `model` for batches of `shape`, its objective with the bone-length term
