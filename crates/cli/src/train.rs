@@ -115,7 +115,9 @@ struct Args {
     #[arg(long, conflicts_with = "resume", value_name = "CHECKPOINT")]
     fine_tune: Option<PathBuf>,
     /// With --fine-tune from a training checkpoint: go on with its Adam moments and step count
-    /// instead of a fresh Adam, whose first steps move every weight by about the rate.
+    /// instead of a fresh Adam, whose first step moves every weight by the rate. For more of the
+    /// checkpoint's own corpus (another body or augmentation); on other captures, whose gradients
+    /// are larger than those the moments were averaged over, its steps are too large.
     #[arg(long, requires = "fine_tune")]
     keep_adam: bool,
 }
