@@ -1072,10 +1072,11 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     let run = keep(&["--fine-tune", out.to_str().unwrap(), "--keep-adam"]);
     assert!(run.status.success() && text(&run.stdout).contains("with its Adam"), "{}", text(&run.stderr));
     let steps = |c: &manifold_model::Checkpoint| c.meta["step"].parse::<u64>().unwrap();
-    let (trained, fresh) =
+    // The fine-tuned run above, resumed to two epochs, counts each epoch's steps.
+    let (trained, tuned) =
         (manifold_model::Checkpoint::read(&out).unwrap(), manifold_model::Checkpoint::read(&tuned).unwrap());
     let kept_run = manifold_model::Checkpoint::read(&kept).unwrap();
-    let per_epoch = steps(&fresh) / 2;
+    let per_epoch = steps(&tuned) / 2;
     assert_eq!(steps(&kept_run), steps(&trained) + per_epoch, "{:?} after {:?}", kept_run.meta, trained.meta);
     assert_eq!(kept_run.meta["epoch"], "1");
     let mut finished = trained.clone();

@@ -186,9 +186,10 @@ impl<N: Network> Trainer<N> {
     /// one imported).
     ///
     /// With `keep_adam`, Adam's moments and step count are the checkpoint's instead, as a resume
-    /// takes them: a fresh Adam's first steps move every parameter by about the rate whatever its
-    /// gradient, and the checkpoint's moments are those of the same parameters on windows in the
-    /// same normalisation. Only a training checkpoint has them.
+    /// takes them: a fresh Adam's first step moves every parameter by the rate whatever its
+    /// gradient. Only a training checkpoint has them, and they suit more of the corpus they were
+    /// averaged over: on other captures, with larger gradients, the first steps are too large
+    /// (`docs/transfer.md`, "Fine-tuning on your own captures").
     pub fn fine_tune(
         gpu: &Gpu,
         data: &Dataset,
@@ -220,7 +221,7 @@ impl<N: Network> Trainer<N> {
         let model = N::from_checkpoint(gpu, checkpoint, path)?;
         let mut position = Position::default();
         if keep_adam {
-            upload_adam(gpu, &model, checkpoint, path, "keep its Adam")?;
+            upload_adam(gpu, &model, checkpoint, path, "keep (--keep-adam)")?;
             // Adam's bias correction goes on from the step its moments were averaged to.
             position.step = exact(checkpoint, path, "step")?;
         }
@@ -534,10 +535,9 @@ fn upload_adam<N: Network>(
     what: &str,
 ) -> Result<(), Error> {
     let fail = |problem: String| Error::from(CheckpointError { path: path.into(), problem });
-    let (m, v) = checkpoint
-        .adam
-        .as_ref()
-        .ok_or_else(|| fail(format!("no Adam state: only training checkpoints {what}, not a finished model")))?;
+    let (m, v) = checkpoint.adam.as_ref().ok_or_else(|| {
+        fail(format!("no Adam state to {what}: a training checkpoint has it, a finished model does not"))
+    })?;
     let store = model.store();
     for slot in store.slots() {
         let k = checkpoint.params.iter().position(|p| p.name == slot.name);
