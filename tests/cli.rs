@@ -1071,6 +1071,7 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     };
     let run = keep(&["--fine-tune", out.to_str().unwrap(), "--keep-adam"]);
     assert!(run.status.success() && text(&run.stdout).contains("with its Adam"), "{}", text(&run.stderr));
+    assert!(!text(&run.stderr).contains("warning: --keep-adam"), "the same windows: {}", text(&run.stderr));
     let steps = |c: &manifold_model::Checkpoint| c.meta["step"].parse::<u64>().unwrap();
     // The fine-tuned run above, resumed to two epochs, counts each epoch's steps.
     let (trained, tuned) =
@@ -1088,6 +1089,22 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     assert!(!run.status.success() && said.contains("finished.safetensors") && said.contains("no Adam state"), "{said}");
     let run = keep(&["--keep-adam"]);
     assert!(!run.status.success() && text(&run.stderr).contains("--fine-tune"), "{}", text(&run.stderr));
+    // Windows the network fits far worse than its own run's (the poses four times as large) warn
+    // against a kept Adam, and train.
+    let base = dataset::synthetic(&dataset::PrepareOptions::default());
+    let far = dir.join("far.safetensors");
+    dataset::write(&dataset::Dataset { windows: base.windows.iter().map(|x| x * 4.0).collect(), ..base }, &far)
+        .unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["cae", "--epochs", "1", "--batch", "8", "--data", far.to_str().unwrap()])
+        .args(["--out", kept.to_str().unwrap(), "--fine-tune", out.to_str().unwrap(), "--keep-adam"])
+        .output()
+        .unwrap();
+    let said = text(&run.stderr);
+    assert!(
+        run.status.success() && said.contains("warning: --keep-adam") && said.contains("× its own run's last"),
+        "{said}"
+    );
 
     // The trained model evaluates, and one from before the features version was recorded says
     // which clips it reads unlike its training windows.

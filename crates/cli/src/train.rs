@@ -300,6 +300,37 @@ impl Begin {
     }
 }
 
+/// How many times the checkpoint's last validation loss the new data's may be before a kept Adam
+/// is warned against: 1.0 on more of the checkpoint's corpus in another body, about 5 on a new
+/// lab's captures, where a kept Adam made the first epochs worse than the start.
+const KEPT_ADAM_LOSS_RATIO: f64 = 2.0;
+
+/// Warns where `--keep-adam` fine-tunes on data the network fits much worse than its own run's:
+/// the kept second moments were averaged over that run's smaller gradients, so a step can be
+/// several times the rate (`docs/transfer.md`, "Fine-tuning on your own captures").
+fn warn_if_far<N: Network>(
+    gpu: &Gpu,
+    trainer: &Trainer<N>,
+    checkpoint: &Checkpoint,
+    path: &Path,
+) -> anyhow::Result<()> {
+    let Some(last) = EpochLog::history(checkpoint, path)?.last().map(|log| log.validation_loss) else { return Ok(()) };
+    if trainer.validation_windows() == 0 || !last.is_finite() || last <= 0.0 {
+        return Ok(());
+    }
+    let now = trainer.validation_loss(gpu)?;
+    if now > KEPT_ADAM_LOSS_RATIO * last {
+        eprintln!(
+            "warning: --keep-adam: the network's validation loss on this data is {:.1}× its own run's last ({now:.5} \
+             against {last:.5}), so its kept Adam moments were averaged over smaller gradients than these, and a \
+             step can be several times the rate; on another lab's captures that made the first epochs worse than \
+             the start. Leave --keep-adam out for a fresh Adam",
+            now / last
+        );
+    }
+    Ok(())
+}
+
 /// Trains a network of kind `N`: a fresh one from `fresh`, or the run in `--resume` continued
 /// (an autoencoder's must be of the architecture `asked`, when that is given); then the loop, its checkpoints,
 /// log and loss curve.
@@ -412,6 +443,11 @@ fn run<N: Network>(
             changed += &format!(", bone weight {} → {weight} from here on", trainer.options.bone_weight);
             trainer.set_bone_weight(gpu, weight)?;
         }
+    }
+    if let Begin::FineTune(checkpoint, path) = &begin
+        && args.keep_adam
+    {
+        warn_if_far(gpu, &trainer, checkpoint, path)?;
     }
     let title = trainer.model.title();
     let mut log: Vec<EpochLog> = match &begin {
