@@ -293,7 +293,7 @@ enum Begin {
 
 impl Begin {
     /// The checkpoint a resumed or fine-tuned run starts from, and its path.
-    fn from(&self) -> Option<(&Checkpoint, &PathBuf)> {
+    fn checkpoint(&self) -> Option<(&Checkpoint, &PathBuf)> {
         match self {
             Begin::Fresh => None,
             Begin::Resume(c, p) | Begin::FineTune(c, p) => Some((c, p)),
@@ -302,8 +302,9 @@ impl Begin {
 }
 
 /// How many times the checkpoint's last validation loss the new data's may be before a kept Adam
-/// is warned against: 1.0 on more of the checkpoint's corpus in another body, about 5 on a new
-/// lab's captures, where a kept Adam made the first epochs worse than the start.
+/// is warned against: no warning on more of the checkpoint's corpus in another body, 3.4–4.3 from
+/// the reference manifold on cmu-daz's clips, where a kept Adam made the first epochs worse than
+/// the start.
 const KEPT_ADAM_LOSS_RATIO: f64 = 2.0;
 
 /// Warns where `--keep-adam` fine-tunes on data the network fits much worse than its own run's:
@@ -351,7 +352,7 @@ fn run<N: Network>(
         (None, Some(path)) => Begin::FineTune(Checkpoint::read(path)?, path.clone()),
         (None, None) => Begin::Fresh,
     };
-    if let Some((checkpoint, path)) = begin.from() {
+    if let Some((checkpoint, path)) = begin.checkpoint() {
         if matches!(begin, Begin::Resume(..)) && !trainer::trained_on(checkpoint, data) {
             bail!(
                 "{}: this checkpoint was trained on another dataset (its normalisation differs); to train it \
@@ -406,7 +407,7 @@ fn run<N: Network>(
     // checkpoint recorded.
     let spared = (autoencoder::SPARED_KEY.to_string(), autoencoder::SPARED_ROOT_MOTION.to_string());
     let spared = trainer.model.metadata().contains(&spared);
-    if let Some((_, path)) = begin.from().filter(|_| args.spare_root_motion && !spared) {
+    if let Some((_, path)) = begin.checkpoint().filter(|_| args.spare_root_motion && !spared) {
         bail!(
             "{}: this run's input dropout drops every channel, so --spare-root-motion cannot join it; leave the flag out to go on from it",
             path.display()
@@ -416,7 +417,7 @@ fn run<N: Network>(
     let rate = |meta: Vec<(String, String)>| meta.into_iter().find(|(k, _)| k == autoencoder::INPUT_RATE_KEY);
     let hidden_rate = AutoencoderConfig::default().dropout;
     let resumed_rate = rate(trainer.model.metadata()).map_or(hidden_rate.to_string(), |(_, v)| v);
-    if let (Some((_, path)), Some(asked)) = (begin.from(), args.input_dropout)
+    if let (Some((_, path)), Some(asked)) = (begin.checkpoint(), args.input_dropout)
         && resumed_rate != asked.to_string()
     {
         bail!(

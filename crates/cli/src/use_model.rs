@@ -56,7 +56,7 @@ struct Using {
     /// A checkpoint (from `train` or `import-holden`).
     #[arg(long)]
     model: PathBuf,
-    /// Corrupt the input first: dropout:RATE or missing-joint:JOINT.
+    /// Corrupt the input first: dropout:RATE, missing-joint:JOINT or stepped:FRAMES.
     #[arg(long)]
     corrupt: Option<String>,
     #[arg(long, default_value_t = 1)]
@@ -67,11 +67,16 @@ struct Using {
 }
 
 impl Using {
+    /// The flags read first, so that a mistyped one is refused before the GPU and the model open.
     fn open(&self) -> anyhow::Result<(Gpu, Manifold, Option<Corruption>, SkeletonChoice)> {
+        let (corruption, choice) = (self.corruption()?, SkeletonChoice::parse(&self.skeleton)?);
         let gpu = Gpu::new()?;
         let model = crate::load_model(&gpu, &self.model)?;
-        let corruption = self.corrupt.as_deref().map(Corruption::parse).transpose().map_err(anyhow::Error::msg)?;
-        Ok((gpu, model, corruption, SkeletonChoice::parse(&self.skeleton)?))
+        Ok((gpu, model, corruption, choice))
+    }
+
+    fn corruption(&self) -> anyhow::Result<Option<Corruption>> {
+        self.corrupt.as_deref().map(Corruption::parse).transpose().map_err(anyhow::Error::msg)
     }
 }
 
@@ -352,8 +357,7 @@ fn spread(gains: &[f64]) -> serde_json::Value {
 const METHODS: [&str; 4] = ["corrupted", "baseline", "projected", "fixed"];
 
 pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
-    let (gpu, model, corruption, choice) = args.using.open()?;
-    if corruption.is_some_and(|c| args.masks > 1 && !c.is_random()) {
+    if args.using.corruption()?.is_some_and(|c| args.masks > 1 && !c.is_random()) {
         anyhow::bail!(
             "--masks {} draws the corruption from {} seeds, but `{}` loses the same values from every seed, \
              so each draw would be the first; use --masks with dropout:RATE, or leave it out",
@@ -362,6 +366,7 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             args.using.corrupt.as_deref().unwrap_or_default()
         );
     }
+    let (gpu, model, corruption, choice) = args.using.open()?;
     let files = dataset::collect_inputs(&args.inputs)?;
     let fixing = if args.fix {
         let decoder = manifold_editor::Decoder::of(&gpu, &model.model)?.fold();
