@@ -1008,8 +1008,8 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     assert!(!dir.join("no.safetensors").exists(), "a refused run wrote a checkpoint");
 
     // Data normalised otherwise (another set of clips) does not resume the run, and the refusal
-    // names --fine-tune: a new run there from the trained network, normalised as it was, at the
-    // rate and decay its checkpoint ended with.
+    // names --fine-tune: a new run there from the trained network, normalised as it was, at 0.3
+    // of the rate its checkpoint ended with and at its decay.
     let elsewhere = dir.join("elsewhere.safetensors");
     let base = dataset::synthetic(&dataset::PrepareOptions::default());
     dataset::write(&dataset::Dataset { mean: base.mean.iter().map(|m| m + 0.25).collect(), ..base }, &elsewhere)
@@ -1031,13 +1031,17 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     let run = from(&["--epochs", "1", "--fine-tune", out.to_str().unwrap()]);
     assert!(run.status.success(), "{}", text(&run.stderr));
     assert!(
-        text(&run.stdout).contains("fine-tuning") && text(&run.stdout).contains("lr 2.5e-4 × 0.5"),
+        text(&run.stdout).contains("fine-tuning") && text(&run.stdout).contains("lr 7.5e-5 × 0.5"),
         "{}",
         text(&run.stdout)
     );
     let (trained, tuned) =
         (manifold_model::Checkpoint::read(&out).unwrap(), manifold_model::Checkpoint::read(&tuned).unwrap());
-    assert_eq!((tuned.meta["epoch"].as_str(), tuned.meta["lr"].as_str()), ("1", "0.000125"), "one epoch, decayed once");
+    assert_eq!(
+        (tuned.meta["epoch"].as_str(), tuned.meta["lr"].as_str()),
+        ("1", "0.0000375"),
+        "one epoch, decayed once"
+    );
     assert!(tuned.mean == trained.mean && tuned.std == trained.std, "the network's normalisation, not the new data's");
     assert!(tuned.params.iter().zip(&trained.params).any(|(t, p)| t.data != p.data), "the network did not train");
     assert!(dir.join("tuned.best.safetensors").is_file());
@@ -1080,6 +1084,7 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     let per_epoch = steps(&tuned) / 2;
     assert_eq!(steps(&kept_run), steps(&trained) + per_epoch, "{:?} after {:?}", kept_run.meta, trained.meta);
     assert_eq!(kept_run.meta["epoch"], "1");
+    assert_eq!(kept_run.meta["lr"], "0.000125", "a kept Adam goes on at the checkpoint's rate, decayed once");
     let mut finished = trained.clone();
     finished.adam = None;
     let finished_path = dir.join("finished.safetensors");

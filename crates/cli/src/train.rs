@@ -109,9 +109,10 @@ struct Args {
     /// Fine-tune: a new run on --data from the network this checkpoint holds (a finished model or
     /// a training checkpoint), with a fresh Adam and epochs counted from 0. --data is normalised as
     /// the checkpoint was, so the network first sees its inputs as it learnt them, and it must be
-    /// prepared in the checkpoint's body and quirks, by this build. The rate, decay and bone weight
-    /// are the checkpoint's unless given (an imported model, which records no rate, needs --lr);
-    /// its input dropout is kept.
+    /// prepared in the checkpoint's body and quirks, by this build. The rate is 0.3 of the
+    /// checkpoint's last unless given (3e-5 after 1e-4; its own with --keep-adam; an imported
+    /// model, which records no rate, needs --lr), and the decay and bone weight are the
+    /// checkpoint's; its input dropout is kept.
     #[arg(long, conflicts_with = "resume", value_name = "CHECKPOINT")]
     fine_tune: Option<PathBuf>,
     /// With --fine-tune from a training checkpoint: go on with its Adam moments and step count
@@ -301,6 +302,24 @@ impl Begin {
     }
 }
 
+/// The rate a fine-tune with a fresh Adam starts at unless given, as a share of the checkpoint's
+/// last. A fresh Adam's first steps move every weight by about the rate whatever its gradient,
+/// where by the end of a run most steps are well under it (on the short run of `tests/trainer.rs`,
+/// a fresh Adam moves 80 % of the weights it moves by 0.75–1× the rate, the run's own moments
+/// 9.3 %). From the reference manifold's 1e-4 on cmu-daz's clips (`docs/transfer.md`, "The
+/// fine-tune's rate"), 3e-5 left the held-out clips closer than 1e-4 at epochs 10 and 30, held
+/// out by performer at two seeds and by take, and forgot less of the studio; 1e-5 forgot less
+/// still but was behind 1e-4 on the take hold-out at epoch 10, and 3e-4 made the other performers
+/// worse than the start. A kept Adam goes on at the checkpoint's rate, as its moments did.
+const FINE_TUNE_RATE_SHARE: f32 = 0.3;
+
+/// `share` of `rate`, each taken as the shortest decimal that reads back as it: 0.3 of 2.5e-4 is
+/// 7.5e-5, as the user wrote them, whatever the f32 product's last digit.
+fn decimal_share(rate: f32, share: f32) -> f32 {
+    let decimal = |x: f32| x.to_string().parse::<f64>().unwrap_or(f64::from(x));
+    (decimal(rate) * decimal(share)) as f32
+}
+
 /// How many times the checkpoint's last validation loss the new data's may be before a kept Adam
 /// is warned against: no warning on more of the checkpoint's corpus in another body, 3.4–4.3 from
 /// the reference manifold on cmu-daz's clips, where a kept Adam made the first epochs worse than
@@ -381,7 +400,10 @@ fn run<N: Network>(
             };
             let options = TrainOptions {
                 batch: args.batch,
-                lr: args.lr.unwrap_or(recorded.lr),
+                lr: args.lr.unwrap_or(match args.keep_adam {
+                    true => recorded.lr,
+                    false => decimal_share(recorded.lr, FINE_TUNE_RATE_SHARE),
+                }),
                 lr_decay: args.lr_decay.unwrap_or(recorded.lr_decay),
                 seed: args.seed,
                 bone_weight: args.bone_weight.unwrap_or(recorded.bone_weight),
