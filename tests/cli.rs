@@ -658,6 +658,67 @@ fn eval_over_masks_reports_each_draw_as_its_own_seed_does() {
     }
 }
 
+/// `eval --group TEXT` reports the clips whose names contain TEXT, and the rest, each weighted by
+/// frames as the totals are: a group of one clip is that clip's row, a group of every clip is the
+/// totals. A group no input is in is refused before the model is read.
+#[test]
+fn eval_reports_groups_of_clips_by_file_name() {
+    let test = "cli::eval_reports_groups_of_clips_by_file_name";
+    let Some(network) = shared::shared_file(test, "data/holden-release/network_core.npz") else { return };
+    let preprocess = shared::shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
+    let old = shared::shared_file(test, "data/cmu-xia-sample/old_13_000.bvh").unwrap();
+    let neutral = shared::shared_file(test, "data/cmu-xia-sample/neutral_01_000.bvh").unwrap();
+    let model = scratch("eval-groups").join("holden.safetensors");
+    let (model, old, neutral) = (model.to_str().unwrap(), old.to_str().unwrap(), neutral.to_str().unwrap());
+    let run = manifold(&["import-holden", network.to_str().unwrap(), preprocess.to_str().unwrap(), "--out", model]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let run = manifold(&[
+        "eval",
+        "--model",
+        model,
+        old,
+        neutral,
+        "--corrupt",
+        "dropout:0.5",
+        "--json",
+        "--group",
+        "old_",
+        "--group",
+        "_000",
+    ]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let json: serde_json::Value = serde_json::from_str(text(&run.stdout).trim()).unwrap();
+    let groups = json["groups"].as_array().unwrap_or_else(|| panic!("no groups in {json}"));
+    // "old_", then "_000", then the rest: neutral is in "_000", so no clip is left over.
+    assert_eq!(groups.len(), 2, "{groups:?}");
+    let (one, all) = (&groups[0], &groups[1]);
+    assert_eq!((one["name"].as_str(), one["clips"].as_u64()), (Some("old_"), Some(1)), "{one}");
+    assert_eq!((all["name"].as_str(), all["clips"].as_u64()), (Some("_000"), Some(2)), "{all}");
+    let files = json["files"].as_array().unwrap();
+    let file = files.iter().find(|f| f["path"].as_str().unwrap().ends_with("old_13_000.bvh")).unwrap();
+    let close = |a: &serde_json::Value, b: &serde_json::Value, key: &str| {
+        let (a, b) = (a[key].as_f64().unwrap_or(f64::NAN), b[key].as_f64().unwrap_or(f64::NAN));
+        assert!((a - b).abs() < 1e-9 * b.abs().max(1.0), "{key}: {a} against {b}");
+    };
+    for key in ["mpjpe_cm", "mpjpe_world_cm", "bone_length_error_cm", "corrupted_input_mpjpe_cm", "corrupted_mpjpe_cm"]
+    {
+        close(one, file, key);
+        close(all, &json, key);
+    }
+    assert_eq!(all["frames"], json["frames"]);
+    let gain = json["corrupted_input_mpjpe_cm"].as_f64().unwrap() / json["corrupted_mpjpe_cm"].as_f64().unwrap();
+    assert!((all["denoising_gain"].as_f64().unwrap() - gain).abs() < 1e-9, "{all}");
+    // The rest is reported where a clip is in no group, and the text names each group.
+    let run = manifold(&["eval", "--model", model, old, neutral, "--group", "old_"]);
+    let said = text(&run.stdout);
+    assert!(run.status.success() && said.contains("group \"old_\"") && said.contains("the rest"), "{said}");
+    assert!(!said.contains("denoising"), "no corruption, no gain: {said}");
+    // A mistyped group is refused, naming it, before the model is read.
+    let run = manifold(&["eval", "--model", "nowhere.safetensors", old, neutral, "--group", "angry_"]);
+    let said = text(&run.stderr);
+    assert!(!run.status.success() && said.contains("--group \"angry_\"") && !said.contains("nowhere"), "{said}");
+}
+
 /// The released CAE, imported and evaluated through our features, lands on the independent numpy
 /// calibration (`data/cmu-xia-sample/README.md`): root-local error, world error, foot skating in and
 /// out, and the mask-free corrupted error.

@@ -164,9 +164,54 @@ pub struct EvalArgs {
     /// stepped clip loses the same values from every seed, and is refused with N > 1.
     #[arg(long, default_value_t = 1, requires = "corrupt", value_parser = clap::value_parser!(u64).range(1..=100))]
     masks: u64,
+    /// Also report the clips whose file name contains TEXT (repeatable) as a group of their own,
+    /// and the clips in no group as one more: the performers `prepare --hold-out` kept out of a
+    /// fine-tune beside the clips it trained on, say, or one subject's takes beside the rest. A
+    /// clip may be in several groups. Each group's figures are weighted by frames, as the totals
+    /// are (--json: under "groups", the rest with a null name); a TEXT no input's name contains is
+    /// refused.
+    #[arg(long, value_name = "TEXT")]
+    group: Vec<String>,
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
+}
+
+/// The figures of the clips among `rows` (`eval`'s per-file JSON) that `member` takes, weighted
+/// by each clip's frames, as the totals are: root-local, world and bone error, and with a
+/// corruption the denoising gain.
+fn group_json(
+    rows: &[serde_json::Value],
+    name: serde_json::Value,
+    member: impl Fn(&Path) -> bool,
+) -> serde_json::Value {
+    let members: Vec<&serde_json::Value> =
+        rows.iter().filter(|row| member(Path::new(row["path"].as_str().unwrap_or_default()))).collect();
+    let frames: u64 = members.iter().map(|row| row["frames"].as_u64().unwrap_or(0)).sum();
+    let mean = |key: &str| -> serde_json::Value {
+        let sum: Option<f64> = members.iter().map(|row| Some(row[key].as_f64()? * row["frames"].as_f64()?)).sum();
+        match sum {
+            Some(sum) if frames > 0 => (sum / frames as f64).into(),
+            _ => serde_json::Value::Null,
+        }
+    };
+    let mut json = serde_json::json!({
+        "name": name,
+        "clips": members.len(),
+        "frames": frames,
+        "mpjpe_cm": mean("mpjpe_cm"),
+        "mpjpe_world_cm": mean("mpjpe_world_cm"),
+        "bone_length_error_cm": mean("bone_length_error_cm"),
+        "root_velocity_error_cm_per_frame": mean("root_velocity_error_cm_per_frame"),
+    });
+    if let (Some(input), Some(projected)) =
+        (mean("corrupted_input_mpjpe_cm").as_f64(), mean("corrupted_mpjpe_cm").as_f64())
+    {
+        json["corrupted_input_mpjpe_cm"] = input.into();
+        json["corrupted_mpjpe_cm"] = projected.into();
+        json["denoising_gain"] = (input / projected.max(1e-12)).into();
+    }
+    json
 }
 
 /// The mean distance of one joint between two clips, root-local.
@@ -366,8 +411,18 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             args.using.corrupt.as_deref().unwrap_or_default()
         );
     }
-    let (gpu, model, corruption, choice) = args.using.open()?;
     let files = dataset::collect_inputs(&args.inputs)?;
+    // A group no input is in is a mistyped name, found before the model is read.
+    for text in &args.group {
+        let group = std::slice::from_ref(text);
+        if text.is_empty() || !files.iter().any(|f| dataset::held_out_by_name(f, group)) {
+            bail!(
+                "--group {text:?}: no input's file name contains it ({} files given); give part of a file name, as                  `--group 08_` takes 08_01.bvh, 08_02.bvh, …",
+                files.len()
+            );
+        }
+    }
+    let (gpu, model, corruption, choice) = args.using.open()?;
     let fixing = if args.fix {
         let decoder = manifold_editor::Decoder::of(&gpu, &model.model)?.fold();
         Some((decoder, manifold_editor::EditGraph::max_frames(&gpu, model.model.config.hidden)))
@@ -540,6 +595,20 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
             json["denoising_over_masks"] = draws.json();
         }
     }
+    if !args.group.is_empty() {
+        let mut groups: Vec<serde_json::Value> = args
+            .group
+            .iter()
+            .map(|text| {
+                group_json(&rows, text.as_str().into(), |f| dataset::held_out_by_name(f, std::slice::from_ref(text)))
+            })
+            .collect();
+        let rest = group_json(&rows, serde_json::Value::Null, |f| !dataset::held_out_by_name(f, &args.group));
+        if rest["clips"].as_u64() != Some(0) {
+            groups.push(rest);
+        }
+        json["groups"] = groups.into();
+    }
     json["files"] = rows.into();
     if args.json {
         println!("{json}");
@@ -581,6 +650,19 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         {
             let worst = worst_clips(rows, 3);
             println!("  worst clips     {worst} (--json lists every clip under \"files\")");
+        }
+        for group in json["groups"].as_array().into_iter().flatten() {
+            let name = group["name"].as_str().map_or_else(|| "the rest".to_string(), |text| format!("group {text:?}"));
+            let v = |key: &str| group[key].as_f64().map_or_else(|| "–".to_string(), |v| format!("{v:.2}"));
+            let gain = group["denoising_gain"].as_f64().map_or_else(String::new, |g| format!(", {g:.2}× denoising"));
+            println!(
+                "  {name:<15} {} clips, {} frames: {} cm root-local, {} cm world, {} cm bones{gain}",
+                group["clips"],
+                group["frames"],
+                v("mpjpe_cm"),
+                v("mpjpe_world_cm"),
+                v("bone_length_error_cm")
+            );
         }
         if corruption.is_some() {
             let (c, _) = corrupted.mean();
