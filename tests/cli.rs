@@ -570,26 +570,33 @@ fn hostile_names_show_as_text_in_viewer_pages() {
     }
 }
 
+/// The released CAE imported into `dir`'s scratch folder as `holden.safetensors`, for `test`;
+/// `None` (the test then does not run, and says so) where `MANIFOLD_SHARED` is unset.
+fn imported_release(test: &str, dir: &str) -> Option<PathBuf> {
+    let network = shared::shared_file(test, "data/holden-release/network_core.npz")?;
+    let preprocess = shared::shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
+    let model = scratch(dir).join("holden.safetensors");
+    let run = manifold(&[
+        "import-holden",
+        network.to_str().unwrap(),
+        preprocess.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    Some(model)
+}
+
 /// `eval --masks N` draws the corruption N times, the k-th from `--seed` + k: each draw's gain is
 /// what a run with that seed reports, and the corrupted input's error is the same for every draw
 /// (under dropout every value is off by its own size either way: the spec's seed-free check).
 #[test]
 fn eval_over_masks_reports_each_draw_as_its_own_seed_does() {
     let test = "cli::eval_over_masks_reports_each_draw_as_its_own_seed_does";
-    let Some(network) = shared::shared_file(test, "data/holden-release/network_core.npz") else { return };
-    let preprocess = shared::shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
+    let Some(model) = imported_release(test, "eval-masks") else { return };
     let clip = shared::shared_file(test, "data/cmu-xia-sample/old_13_000.bvh").unwrap();
     let other = shared::shared_file(test, "data/cmu-xia-sample/neutral_01_000.bvh").unwrap();
-    let model = scratch("eval-masks").join("holden.safetensors");
-    let (network, preprocess, model, clip, other) = (
-        network.to_str().unwrap(),
-        preprocess.to_str().unwrap(),
-        model.to_str().unwrap(),
-        clip.to_str().unwrap(),
-        other.to_str().unwrap(),
-    );
-    let run = manifold(&["import-holden", network, preprocess, "--out", model]);
-    assert!(run.status.success(), "{}", text(&run.stderr));
+    let (model, clip, other) = (model.to_str().unwrap(), clip.to_str().unwrap(), other.to_str().unwrap());
     let eval = |extra: &[&str]| -> serde_json::Value {
         let mut args = vec!["eval", "--model", model, clip, other, "--corrupt", "dropout:0.5", "--json"];
         args.extend(extra);
@@ -664,14 +671,10 @@ fn eval_over_masks_reports_each_draw_as_its_own_seed_does() {
 #[test]
 fn eval_reports_groups_of_clips_by_file_name() {
     let test = "cli::eval_reports_groups_of_clips_by_file_name";
-    let Some(network) = shared::shared_file(test, "data/holden-release/network_core.npz") else { return };
-    let preprocess = shared::shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
+    let Some(model) = imported_release(test, "eval-groups") else { return };
     let old = shared::shared_file(test, "data/cmu-xia-sample/old_13_000.bvh").unwrap();
     let neutral = shared::shared_file(test, "data/cmu-xia-sample/neutral_01_000.bvh").unwrap();
-    let model = scratch("eval-groups").join("holden.safetensors");
     let (model, old, neutral) = (model.to_str().unwrap(), old.to_str().unwrap(), neutral.to_str().unwrap());
-    let run = manifold(&["import-holden", network.to_str().unwrap(), preprocess.to_str().unwrap(), "--out", model]);
-    assert!(run.status.success(), "{}", text(&run.stderr));
     let run = manifold(&[
         "eval",
         "--model",
@@ -725,18 +728,8 @@ fn eval_reports_groups_of_clips_by_file_name() {
 #[test]
 fn eval_of_the_imported_release_matches_the_calibration() {
     let test = "cli::eval_of_the_imported_release_matches_the_calibration";
-    let Some(network) = shared::shared_file(test, "data/holden-release/network_core.npz") else { return };
-    let preprocess = shared::shared_file(test, "data/holden-release/preprocess_core.npz").unwrap();
-    let dir = scratch("eval");
-    let model = dir.join("holden.safetensors");
-    let run = manifold(&[
-        "import-holden",
-        network.to_str().unwrap(),
-        preprocess.to_str().unwrap(),
-        "--out",
-        model.to_str().unwrap(),
-    ]);
-    assert!(run.status.success(), "{}", text(&run.stderr));
+    let Some(model) = imported_release(test, "eval") else { return };
+    let dir = model.parent().unwrap().to_path_buf();
     // (clip, root-local, world, skating in, skating out, corrupted) in cm
     let eval = |clips: &[&Path]| -> serde_json::Value {
         let mut args = vec!["eval", "--model", model.to_str().unwrap(), "--corrupt", "dropout:0.5", "--json"];
