@@ -1085,7 +1085,9 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     let run = from(&["--epochs", "1", "--fine-tune", out.to_str().unwrap()]);
     assert!(run.status.success(), "{}", text(&run.stderr));
     assert!(
-        text(&run.stdout).contains("fine-tuning") && text(&run.stdout).contains("lr 7.5e-5 × 0.5"),
+        text(&run.stdout).contains("fine-tuning")
+            && text(&run.stdout).contains("lr 7.5e-5 × 0.5")
+            && text(&run.stdout).contains("lr 0.3 × its last, 2.5e-4"),
         "{}",
         text(&run.stdout)
     );

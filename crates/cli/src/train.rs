@@ -492,11 +492,19 @@ fn run<N: Network>(
         trainer.options.seed,
         match &begin {
             Begin::Resume(..) => format!(", resuming at epoch {} batch {}{changed}", start.epoch + 1, start.batch),
-            Begin::FineTune(_, path) => format!(
-                ", fine-tuning {} in its normalisation{}",
-                path.display(),
-                if args.keep_adam { ", with its Adam" } else { "" }
-            ),
+            Begin::FineTune(checkpoint, path) => {
+                // Where the rate was chosen for the user, from what.
+                let shared = checkpoint.meta.get("lr").and_then(|lr| lr.parse::<f32>().ok());
+                let shared = shared.filter(|_| args.lr.is_none() && !args.keep_adam);
+                format!(
+                    ", fine-tuning {} in its normalisation{}{}",
+                    path.display(),
+                    if args.keep_adam { ", with its Adam" } else { "" },
+                    shared.map_or_else(String::new, |lr| format!(
+                        " (lr {FINE_TUNE_RATE_SHARE} × its last, {lr:e}; --lr sets another)"
+                    ))
+                )
+            }
             Begin::Fresh => String::new(),
         }
     );
