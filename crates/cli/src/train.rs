@@ -313,8 +313,8 @@ impl Begin {
 /// worse than the start. A kept Adam goes on at the checkpoint's rate, as its moments did.
 const FINE_TUNE_RATE_SHARE: f32 = 0.3;
 
-/// `share` of `rate`, each taken as the shortest decimal that reads back as it: 0.3 of 2.5e-4 is
-/// 7.5e-5, as the user wrote them, whatever the f32 product's last digit.
+/// `share` of `rate`, each taken as the shortest decimal that reads back as it: 0.3 of 1e-4 is
+/// 3e-5, where the product of the two f32s is 3.0000001e-5.
 fn decimal_share(rate: f32, share: f32) -> f32 {
     let decimal = |x: f32| x.to_string().parse::<f64>().unwrap_or(f64::from(x));
     (decimal(rate) * decimal(share)) as f32
@@ -686,5 +686,17 @@ mod tests {
         assert_eq!(written, [1, 2, 4]);
         assert!(!is_best(&[], &entry(1, f64::NAN)));
         assert!(is_best(&[entry(1, f64::NAN)], &entry(2, 0.5)));
+    }
+
+    /// A fine-tune's default rate prints as the decimals it comes from, which the f32 product
+    /// does not: 0.3 × 1e-4 is 3.0000001e-5 in f32.
+    #[test]
+    fn a_share_of_a_rate_is_the_share_of_its_decimal() {
+        assert_ne!(format!("{:e}", 1e-4f32 * 0.3), "3e-5", "the f32 product no longer needs the decimal");
+        for (rate, share, expected) in
+            [(1e-4, 0.3, "3e-5"), (2.5e-4, 0.3, "7.5e-5"), (1e-3, 0.3, "3e-4"), (3e-4, 0.1, "3e-5")]
+        {
+            assert_eq!(format!("{:e}", decimal_share(rate, share)), expected, "{share} × {rate:e}");
+        }
     }
 }
