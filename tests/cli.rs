@@ -720,6 +720,7 @@ fn eval_reports_groups_of_clips_by_file_name() {
     let run = manifold(&["eval", "--model", "nowhere.safetensors", old, neutral, "--group", "angry_"]);
     let said = text(&run.stderr);
     assert!(!run.status.success() && said.contains("--group \"angry_\"") && !said.contains("nowhere"), "{said}");
+    assert!(said.contains("as `--group 08_` takes") && !said.contains("  "), "one sentence, spaced once: {said}");
 }
 
 /// The released CAE, imported and evaluated through our features, lands on the independent numpy

@@ -417,7 +417,8 @@ pub fn eval(args: &EvalArgs) -> anyhow::Result<()> {
         let group = std::slice::from_ref(text);
         if text.is_empty() || !files.iter().any(|f| dataset::held_out_by_name(f, group)) {
             bail!(
-                "--group {text:?}: no input's file name contains it ({} files given); give part of a file name, as                  `--group 08_` takes 08_01.bvh, 08_02.bvh, …",
+                "--group {text:?}: no input's file name contains it ({} files given); give part of a file name, as \
+                 `--group 08_` takes 08_01.bvh, 08_02.bvh, …",
                 files.len()
             );
         }
