@@ -115,8 +115,9 @@ struct Args {
     /// checkpoint's; its input dropout is kept.
     #[arg(long, conflicts_with = "resume", value_name = "CHECKPOINT")]
     fine_tune: Option<PathBuf>,
-    /// With --fine-tune from a training checkpoint: go on with its Adam moments and step count
-    /// instead of a fresh Adam, whose first step moves every weight by the rate. For more of the
+    /// With --fine-tune from a training checkpoint: go on with its Adam moments and step count,
+    /// at its rate unless --lr is given, instead of a fresh Adam, whose first step moves every
+    /// weight by the rate. For more of the
     /// checkpoint's own corpus (another body or augmentation); on other captures, whose gradients
     /// are larger than those the moments were averaged over, its steps are too large, and `train`
     /// warns where the network's validation loss on --data is over twice its own run's last.
