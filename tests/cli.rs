@@ -1132,6 +1132,7 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     };
     let run = keep(&["--fine-tune", out.to_str().unwrap(), "--keep-adam"]);
     assert!(run.status.success() && text(&run.stdout).contains("with its Adam"), "{}", text(&run.stderr));
+    assert!(!text(&run.stdout).contains("× its last"), "a kept Adam's rate is the checkpoint's: {}", text(&run.stdout));
     assert!(!text(&run.stderr).contains("warning: --keep-adam"), "the same windows: {}", text(&run.stderr));
     let steps = |c: &manifold_model::Checkpoint| c.meta["step"].parse::<u64>().unwrap();
     // The fine-tuned run above, resumed to two epochs, counts each epoch's steps.

@@ -117,10 +117,10 @@ struct Args {
     fine_tune: Option<PathBuf>,
     /// With --fine-tune from a training checkpoint: go on with its Adam moments and step count,
     /// at its rate unless --lr is given, instead of a fresh Adam, whose first step moves every
-    /// weight by the rate. For more of the
-    /// checkpoint's own corpus (another body or augmentation); on other captures, whose gradients
-    /// are larger than those the moments were averaged over, its steps are too large, and `train`
-    /// warns where the network's validation loss on --data is over twice its own run's last.
+    /// weight by the rate. For more of the checkpoint's own corpus (another body or augmentation);
+    /// on other captures, whose gradients are larger than those the moments were averaged over,
+    /// its steps are too large, and `train` warns where the network's validation loss on --data is
+    /// over twice its own run's last.
     #[arg(long, requires = "fine_tune")]
     keep_adam: bool,
 }
@@ -385,6 +385,8 @@ fn run<N: Network>(
             bail!("{}: a `{}` checkpoint does not resume a {}", path.display(), checkpoint.arch, asked.name());
         }
     }
+    // The checkpoint's rate a fine-tune's default was a share of, for the banner.
+    let mut shared_rate = None;
     let mut trainer = match &begin {
         Begin::Resume(checkpoint, path) => Trainer::<N>::resume(gpu, data, checkpoint, path, args.epochs)
             .with_context(|| format!("--resume: {} does not resume `train {}`", path.display(), job.name()))?,
@@ -399,12 +401,17 @@ fn run<N: Network>(
                     path.display()
                 ),
             };
+            let lr = match (args.lr, args.keep_adam) {
+                (Some(lr), _) => lr,
+                (None, true) => recorded.lr,
+                (None, false) => {
+                    shared_rate = Some(recorded.lr);
+                    decimal_share(recorded.lr, FINE_TUNE_RATE_SHARE)
+                }
+            };
             let options = TrainOptions {
                 batch: args.batch,
-                lr: args.lr.unwrap_or(match args.keep_adam {
-                    true => recorded.lr,
-                    false => decimal_share(recorded.lr, FINE_TUNE_RATE_SHARE),
-                }),
+                lr,
                 lr_decay: args.lr_decay.unwrap_or(recorded.lr_decay),
                 seed: args.seed,
                 bone_weight: args.bone_weight.unwrap_or(recorded.bone_weight),
@@ -493,19 +500,14 @@ fn run<N: Network>(
         trainer.options.seed,
         match &begin {
             Begin::Resume(..) => format!(", resuming at epoch {} batch {}{changed}", start.epoch + 1, start.batch),
-            Begin::FineTune(checkpoint, path) => {
-                // Where the rate was chosen for the user, from what.
-                let shared = checkpoint.meta.get("lr").and_then(|lr| lr.parse::<f32>().ok());
-                let shared = shared.filter(|_| args.lr.is_none() && !args.keep_adam);
-                format!(
-                    ", fine-tuning {} in its normalisation{}{}",
-                    path.display(),
-                    if args.keep_adam { ", with its Adam" } else { "" },
-                    shared.map_or_else(String::new, |lr| format!(
-                        " (lr {FINE_TUNE_RATE_SHARE} × its last, {lr:e}; --lr sets another)"
-                    ))
-                )
-            }
+            Begin::FineTune(_, path) => format!(
+                ", fine-tuning {} in its normalisation{}{}",
+                path.display(),
+                if args.keep_adam { ", with its Adam" } else { "" },
+                shared_rate.map_or_else(String::new, |lr| format!(
+                    " (lr {FINE_TUNE_RATE_SHARE} × its last, {lr:e}; --lr sets another)"
+                ))
+            ),
             Begin::Fresh => String::new(),
         }
     );
