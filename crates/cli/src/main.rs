@@ -3,6 +3,7 @@
 mod bench;
 mod blend;
 mod edit;
+mod eval;
 mod joint_map;
 mod prepare;
 mod progress;
@@ -40,7 +41,7 @@ enum Command {
     /// Project a clip onto the manifold (optionally corrupted first) and write it as BVH.
     Reconstruct(use_model::ReconstructArgs),
     /// Measure a model's reconstruction (and denoising) errors on BVH files.
-    Eval(use_model::EvalArgs),
+    Eval(eval::EvalArgs),
     /// Synthesise full-body motion along a path on the ground (Γ, F(ω, τ), Υ, the decoder, editing).
     Synth(synth::Args),
     /// Edit a clip in the manifold's hidden space: no foot sliding, its bone lengths and trajectory, pinned joints.
@@ -72,7 +73,7 @@ fn main() -> std::process::ExitCode {
         Command::View(args) => view::run(&args),
         Command::ImportHolden(args) => use_model::import_holden(&args),
         Command::Reconstruct(args) => use_model::reconstruct(&args),
-        Command::Eval(args) => use_model::eval(&args),
+        Command::Eval(args) => eval::eval(&args),
         Command::Synth(args) => synth::run(&args),
         Command::Edit(args) => edit::run(&args),
         Command::Fix(args) => edit::fix(&args),
