@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use manifold_motion::dataset::{self, PrepareOptions};
+use manifold_motion::dataset::{self, Dataset, PrepareOptions};
 use manifold_motion::features::Quirks;
 use manifold_motion::retarget::{Proportions, SkeletonChoice};
 use manifold_motion::window::Windowing;
@@ -130,6 +130,42 @@ impl From<QuirksArg> for Quirks {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
+    let options = options(args)?;
+    let files = dataset::collect_inputs(&args.inputs)?;
+    if files.is_empty() {
+        bail!(
+            "no .bvh files found in {}",
+            args.inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        );
+    }
+    let started = std::time::Instant::now();
+    let bar = crate::progress::bar(files.len() as u64, "files");
+    let data = dataset::prepare(&files, &options, |path| {
+        bar.set_message(path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+
+    crate::warn(&data.warnings);
+    for (path, reason) in &data.skipped {
+        eprintln!("skipped {}: {reason}", path.display());
+    }
+    if data.is_empty() {
+        bail!("none of the {} files gave a training window; nothing written", files.len());
+    }
+    dataset::write(&data, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    summary(&data, &options, args);
+    let seconds = started.elapsed().as_secs_f64();
+    match peak_memory_bytes() {
+        Some(peak) => println!("  took      {seconds:.1} s, peak memory {:.0} MB", peak as f64 / 1e6),
+        None => println!("  took      {seconds:.1} s"),
+    }
+    Ok(())
+}
+
+/// The flags as dataset options, each refused with its range where it is out of it, and the
+/// augmentations that need one body refused without it.
+fn options(args: &Args) -> anyhow::Result<PrepareOptions> {
     if !(args.fps > 0.0 && args.fps <= 1000.0) {
         bail!("--fps {} must be between 0 and 1000", args.fps);
     }
@@ -177,7 +213,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let Some(empty) = args.hold_out.iter().find(|t| t.is_empty()) {
         bail!("--hold-out {empty:?} would match every file; give part of a file name, such as _elderly_");
     }
-    let options = PrepareOptions {
+    Ok(PrepareOptions {
         skeleton: SkeletonChoice::parse(&args.skeleton)?,
         fps: args.fps,
         windowing: Windowing { window: args.window, step: args.step },
@@ -193,31 +229,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         arm_mix: args.arm_mix,
         reverse: args.reverse,
         tempo: args.tempo,
-    };
-    let files = dataset::collect_inputs(&args.inputs)?;
-    if files.is_empty() {
-        bail!(
-            "no .bvh files found in {}",
-            args.inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
-        );
-    }
-    let started = std::time::Instant::now();
-    let bar = crate::progress::bar(files.len() as u64, "files");
-    let data = dataset::prepare(&files, &options, |path| {
-        bar.set_message(path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
-        bar.inc(1);
-    });
-    bar.finish_and_clear();
+    })
+}
 
-    crate::warn(&data.warnings);
-    for (path, reason) in &data.skipped {
-        eprintln!("skipped {}: {reason}", path.display());
-    }
-    if data.is_empty() {
-        bail!("none of the {} files gave a training window; nothing written", files.len());
-    }
-    dataset::write(&data, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
-
+/// What was written: files, frames, windows, the skeletons' scales, the body and every
+/// augmentation in use.
+fn summary(data: &Dataset, options: &PrepareOptions, args: &Args) {
     let (frames, minutes) = data.frames_and_minutes();
     let validation = data.window_split.iter().filter(|&&s| s == 1).count();
     let held_out = data.files.iter().filter(|f| f.validation).count();
@@ -294,12 +311,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             data.files.iter().filter(|f| dataset::held_out_by_name(std::path::Path::new(&f.path), &options.hold_out));
         println!("  held out  {} files by name ({})", held.count(), options.hold_out.join(", "));
     }
-    let seconds = started.elapsed().as_secs_f64();
-    match peak_memory_bytes() {
-        Some(peak) => println!("  took      {seconds:.1} s, peak memory {:.0} MB", peak as f64 / 1e6),
-        None => println!("  took      {seconds:.1} s"),
-    }
-    Ok(())
 }
 
 /// The process's peak resident memory (`VmHWM` in /proc/self/status), where the system says it.
