@@ -1,0 +1,422 @@
+//! One training step of a layer list recorded once: forward, the loss terms, backward and Adam,
+//! every dispatch built when the step is and submitted together each time it runs.
+
+use manifold_core::ops::adam::{self, Adam};
+use manifold_core::ops::bone_length::{self, Bones, Target};
+use manifold_core::ops::conv1d;
+use manifold_core::ops::depool::{self, Depool};
+use manifold_core::ops::dropout::Dropout;
+use manifold_core::ops::reduce::Losses;
+use manifold_core::ops::{activation, bias, dropout, l1, maxpool, mse};
+use manifold_core::{Dispatch, Error, Gpu, Indices, ParamStore, Part, Result, Seed, Shape, Tensor};
+
+use super::{Layer, Objective, Store, Stores, Task, step_seed};
+
+enum Random {
+    Dropout { shape: Shape, dropout: Dropout, k: usize },
+    Depool { pairs: usize, k: usize },
+}
+
+/// A reusable training step of one layer list for one batch shape: every dispatch built once,
+/// recorded into one encoder and submitted once per step.
+pub struct TrainGraph {
+    input: Tensor,
+    target: Option<Tensor>,
+    output: Tensor,
+    losses: Losses,
+    dispatches: Vec<Dispatch>,
+    /// Dispatches whose params change every step, with what they need.
+    randoms: Vec<(usize, Random)>,
+    adam_index: usize,
+    adam: Adam,
+    seed: Seed,
+    step: u64,
+    param_len: usize,
+    terms: usize,
+    // Activations, switches and bones stay alive through the dispatches' bind groups.
+    _keep: (Vec<Tensor>, Vec<Indices>, Option<Bones>),
+}
+
+impl TrainGraph {
+    /// Builds the step of `task` for inputs of `shape`.
+    pub fn new(gpu: &Gpu, task: Task<'_>, shape: Shape, adam: Adam, seed: Seed) -> Result<Self> {
+        let Task { layers, stores, target: target_channels, objective } = task;
+        let mut r = Recorder::new(gpu, stores, seed, shape)?;
+        r.forward(layers)?;
+        let out = r.at[layers.len()];
+        let out_shape = r.values[out].shape();
+        let target = match target_channels {
+            Some(c) => Some(Tensor::zeros(gpu, shape.with_frames(out_shape.frames).with_channels(c))?),
+            None => None,
+        };
+        let target_shape = target.as_ref().unwrap_or(&r.values[0]).shape();
+        if target_shape != out_shape {
+            let (expected, got) = (format!("{out_shape:?}"), format!("{target_shape:?}"));
+            return Err(Error::Shape { op: "training target", expected, got });
+        }
+        let LossTerms { losses, terms, bones, dy } = r.losses(objective, out, target.as_ref())?;
+        let kept = r.backward(layers, objective, out, dy)?;
+        let Recorder { mut values, argmaxes, dispatches: mut d, randoms, .. } = r;
+        let adam_index = d.len();
+        d.push(adam::step(gpu, adam, stores.own, 1)?);
+        let output = values.swap_remove(out);
+        let input = values.swap_remove(0);
+        values.extend(kept);
+        Ok(TrainGraph {
+            input,
+            target,
+            output,
+            losses,
+            dispatches: d,
+            randoms,
+            adam_index,
+            adam,
+            seed,
+            step: 0,
+            param_len: stores.own.len(),
+            terms,
+            _keep: (values, argmaxes, bones),
+        })
+    }
+
+    /// The batch the next step trains on; upload into it between steps.
+    pub fn input(&self) -> &Tensor {
+        &self.input
+    }
+
+    /// The separate target, when the step has one.
+    pub fn target(&self) -> Option<&Tensor> {
+        self.target.as_ref()
+    }
+
+    /// The last step's output (with training-time dropout and depool).
+    pub fn output(&self) -> &Tensor {
+        &self.output
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// Continues counting from `steps`: the next step is `steps + 1`, with that step's masks and
+    /// Adam bias correction.
+    pub fn set_steps(&mut self, steps: u64) {
+        self.step = steps;
+    }
+
+    /// Adam's learning rate from the next step on.
+    pub fn set_lr(&mut self, lr: f32) {
+        self.adam.lr = lr;
+    }
+
+    pub fn dispatch_count(&self) -> usize {
+        self.dispatches.len()
+    }
+
+    /// Loss terms: reconstruction, each weight penalty, the activation penalty, the bones.
+    pub fn terms(&self) -> usize {
+        self.terms
+    }
+
+    fn prepare(&self, gpu: &Gpu, t: u64) {
+        for (index, random) in &self.randoms {
+            let dispatch = &self.dispatches[*index];
+            match random {
+                Random::Dropout { shape, dropout, k } => {
+                    dispatch.set_params(gpu, &dropout::Params::new(*shape, dropout, step_seed(self.seed, t, *k)))
+                }
+                &Random::Depool { pairs, k } => {
+                    let mode = Depool::Random(step_seed(self.seed, t, k));
+                    dispatch.set_params(gpu, &depool::Params::new(pairs, mode))
+                }
+            }
+        }
+        self.dispatches[self.adam_index].set_params(gpu, &self.adam.params(self.param_len, t));
+    }
+
+    /// One step: every dispatch in one encoder, one submit. With `read_loss` it waits and returns
+    /// the loss terms; a non-finite total is [`Error::NonFiniteLoss`].
+    pub fn step(&mut self, gpu: &Gpu, read_loss: bool) -> Result<Option<Vec<f32>>> {
+        self.step += 1;
+        self.prepare(gpu, self.step);
+        gpu.submit(&self.dispatches)?;
+        if !read_loss {
+            return Ok(None);
+        }
+        let terms = self.losses.read(gpu)?;
+        let total: f32 = terms.iter().sum();
+        if !total.is_finite() {
+            return Err(Error::NonFiniteLoss { step: self.step, value: total });
+        }
+        Ok(Some(terms))
+    }
+}
+
+/// A training step while it is recorded: the activations, the pools' switches and the dispatches
+/// so far, forward, then the loss terms, then backward.
+struct Recorder<'a> {
+    gpu: &'a Gpu,
+    stores: Stores<'a>,
+    seed: Seed,
+    /// `values[at[i]]` is layer i's input (a bias works in place, so shares it); `values[0]` the
+    /// batch.
+    values: Vec<Tensor>,
+    at: Vec<usize>,
+    /// Per layer, its switches' index in `argmaxes` (pools only).
+    switches: Vec<Option<usize>>,
+    argmaxes: Vec<Indices>,
+    dispatches: Vec<Dispatch>,
+    randoms: Vec<(usize, Random)>,
+    /// The random layers counted so far.
+    k: usize,
+}
+
+impl<'a> Recorder<'a> {
+    fn new(gpu: &'a Gpu, stores: Stores<'a>, seed: Seed, shape: Shape) -> Result<Self> {
+        Ok(Recorder {
+            gpu,
+            stores,
+            seed,
+            values: vec![Tensor::zeros(gpu, shape)?],
+            at: vec![0],
+            switches: Vec::new(),
+            argmaxes: Vec::new(),
+            dispatches: Vec::new(),
+            randoms: Vec::new(),
+            k: 0,
+        })
+    }
+
+    /// Every layer's forward dispatch, the random ones with step 1's seeds (reset every step).
+    fn forward(&mut self, layers: &[Layer]) -> Result<()> {
+        let (gpu, stores, seed) = (self.gpu, self.stores, self.seed);
+        for layer in layers {
+            let x = self.at[self.at.len() - 1];
+            let out_shape = layer.output(self.values[x].shape());
+            let y = if matches!(layer, Layer::Bias { .. }) {
+                x
+            } else {
+                self.values.push(Tensor::zeros(gpu, out_shape)?);
+                self.values.len() - 1
+            };
+            let (xt, yt) = (&self.values[x], &self.values[y]);
+            let (d, k) = (&mut self.dispatches, self.k);
+            let mut switch = None;
+            match layer {
+                Layer::Dropout(layer) => {
+                    self.randoms.push((d.len(), Random::Dropout { shape: xt.shape(), dropout: layer.clone(), k }));
+                    d.push(dropout::forward(gpu, layer, step_seed(seed, 1, k), xt, yt)?);
+                }
+                Layer::Conv { conv, weight, bias, store } => {
+                    let (w, b) = (stores.view(*store, Part::Value, weight)?, stores.view(*store, Part::Value, bias)?);
+                    d.extend(conv1d::forward(gpu, *conv, xt, w, b, yt)?);
+                }
+                Layer::TiedConv { conv, weight, store } => {
+                    let w = stores.view(*store, Part::Value, weight)?;
+                    d.extend(conv1d::backward_input(gpu, *conv, xt, w, yt)?);
+                }
+                Layer::Bias { name, scale, store, .. } => {
+                    d.push(bias::forward(gpu, yt, stores.view(*store, Part::Value, name)?, *scale)?);
+                }
+                Layer::Act(kind) => d.push(activation::forward(gpu, *kind, xt, yt)?),
+                Layer::Pool => {
+                    self.argmaxes.push(Indices::zeros(gpu, out_shape.len())?);
+                    switch = Some(self.argmaxes.len() - 1);
+                    d.push(maxpool::forward(gpu, xt, yt, &self.argmaxes[self.argmaxes.len() - 1])?);
+                }
+                Layer::Depool => {
+                    self.randoms.push((d.len(), Random::Depool { pairs: xt.len(), k }));
+                    d.push(depool::forward(gpu, Depool::Random(step_seed(seed, 1, k)), xt, yt)?);
+                }
+                Layer::Spread => d.push(depool::forward(gpu, Depool::Spread, xt, yt)?),
+            }
+            self.switches.push(switch);
+            if layer.random() {
+                self.k += 1;
+            }
+            self.at.push(y);
+        }
+        Ok(())
+    }
+
+    /// The loss terms on the output `values[out]` against `target` (the input where there is
+    /// none): reconstruction, then each weight penalty, the activation penalty, the bones; and the
+    /// output's gradient.
+    fn losses(&mut self, objective: &Objective, out: usize, target: Option<&Tensor>) -> Result<LossTerms> {
+        let (gpu, own) = (self.gpu, self.stores.own);
+        let (values, d) = (&self.values, &mut self.dispatches);
+        let target = target.unwrap_or(&values[0]);
+        let terms = 1
+            + objective.weight_l1.len()
+            + usize::from(objective.activation_l1.is_some())
+            + usize::from(objective.bone_lengths.is_some());
+        let losses = Losses::new(gpu, terms)?;
+        d.extend(mse::forward(gpu, &values[out], target, 1.0, &losses, 0)?);
+        for (slot, (name, scale)) in objective.weight_l1.iter().enumerate() {
+            d.extend(l1::forward(gpu, own.view(Part::Value, name)?, *scale, &losses, 1 + slot)?);
+        }
+        if let Some((index, scale)) = objective.activation_l1 {
+            let h = &values[self.at[index + 1]];
+            let slot = 1 + objective.weight_l1.len();
+            d.extend(l1::forward(gpu, h.view(), scale, &losses, slot)?);
+        }
+        let bones = match &objective.bone_lengths {
+            Some(term) => Some((Bones::mapped(gpu, &term.bones, &term.gain, &term.offset)?, term.weight)),
+            None => None,
+        };
+        if let Some((bones, weight)) = &bones {
+            let target = Target::Matching(target);
+            d.extend(bone_length::forward_to(gpu, bones, &values[out], target, *weight, &losses, terms - 1)?);
+        }
+        let dy = Tensor::zeros(gpu, values[out].shape())?;
+        d.push(mse::backward(gpu, &values[out], target, 1.0, &dy)?);
+        if let Some((bones, weight)) = &bones {
+            let target = Target::Matching(target);
+            d.push(bone_length::backward_to(gpu, bones, &values[out], target, *weight, &dy)?);
+        }
+        Ok(LossTerms { losses, terms, bones: bones.map(|(b, _)| b), dy })
+    }
+
+    /// Every layer's backward dispatches from the output's gradient `dy`, last layer first: its
+    /// parameters' gradients, then its input's while an earlier layer still trains; then the
+    /// weight penalties' gradients. Returns the gradients and zero biases the dispatches use.
+    fn backward(&mut self, layers: &[Layer], objective: &Objective, out: usize, dy: Tensor) -> Result<Vec<Tensor>> {
+        let (gpu, stores, seed) = (self.gpu, self.stores, self.seed);
+        let own = stores.own;
+        // `grads[at[i]]` is the gradient of layer i's input, once computed.
+        let mut grads: Vec<Option<Tensor>> = (0..self.values.len()).map(|_| None).collect();
+        grads[out] = Some(dy);
+        // A gradient is overwritten by the first layer that writes it and added to by the rest.
+        let mut written = Written::default();
+        let mut kept = Vec::new();
+        let zero_bias: Vec<Tensor> = layers
+            .iter()
+            .filter_map(|l| match l {
+                Layer::TiedConv { conv, .. } => Some(Tensor::zeros(gpu, Shape::new(1, conv.c_out, 1))),
+                _ => None,
+            })
+            .collect::<Result<_>>()?;
+        let mut tied = zero_bias.len();
+        for (i, layer) in layers.iter().enumerate().rev() {
+            if layer.random() {
+                self.k -= 1;
+            }
+            let (values, at, d) = (&self.values, &self.at, &mut self.dispatches);
+            if let Some((index, scale)) = objective.activation_l1
+                && index == i
+            {
+                let g = grads[at[i + 1]].as_ref().expect("gradient of a later layer");
+                d.push(l1::backward(gpu, values[at[i + 1]].view(), scale, g.view())?);
+            }
+            let (x, y) = (at[i], at[i + 1]);
+            let dy = grads[y].take().expect("gradient of a later layer");
+            let xt = &values[x];
+            parameter_gradients(gpu, own, layer, xt, &dy, &mut written, d)?;
+            if let Layer::TiedConv { .. } = layer {
+                tied -= 1;
+            }
+            // The input gradient, while an earlier layer still has parameters to train.
+            if !layers[..i].iter().any(Layer::trains) {
+                kept.push(dy);
+                break;
+            }
+            if let Layer::Bias { .. } = layer {
+                // In place: the gradient passes through unchanged.
+                grads[x] = Some(dy);
+                continue;
+            }
+            let dx = Tensor::zeros(gpu, xt.shape())?;
+            let k = self.k;
+            match layer {
+                Layer::Dropout(layer) => {
+                    self.randoms.push((d.len(), Random::Dropout { shape: xt.shape(), dropout: layer.clone(), k }));
+                    d.push(dropout::backward(gpu, layer, step_seed(seed, 1, k), &dy, &dx)?);
+                }
+                Layer::Conv { conv, weight, store, .. } => {
+                    let w = stores.view(*store, Part::Value, weight)?;
+                    d.extend(conv1d::backward_input(gpu, *conv, &dy, w, &dx)?);
+                }
+                Layer::TiedConv { conv, weight, store } => {
+                    let w = stores.view(*store, Part::Value, weight)?;
+                    d.extend(conv1d::forward(gpu, *conv, &dy, w, zero_bias[tied].view(), &dx)?);
+                }
+                Layer::Act(kind) => d.push(activation::backward(gpu, *kind, xt, &dy, &dx)?),
+                Layer::Pool => {
+                    let argmax = &self.argmaxes[self.switches[i].expect("a pool's switches")];
+                    d.push(maxpool::backward(gpu, &dy, argmax, &dx)?);
+                }
+                Layer::Depool => {
+                    self.randoms.push((d.len(), Random::Depool { pairs: dx.len(), k }));
+                    d.push(depool::backward(gpu, Depool::Random(step_seed(seed, 1, k)), &dy, &dx)?);
+                }
+                Layer::Spread => d.push(depool::backward(gpu, Depool::Spread, &dy, &dx)?),
+                Layer::Bias { .. } => unreachable!("handled above"),
+            }
+            kept.push(dy);
+            grads[x] = Some(dx);
+        }
+        for (name, scale) in &objective.weight_l1 {
+            let d = &mut self.dispatches;
+            d.push(l1::backward(gpu, own.view(Part::Value, name)?, *scale, own.view(Part::Grad, name)?)?);
+        }
+        kept.extend(zero_bias);
+        Ok(kept)
+    }
+}
+
+/// What [`Recorder::losses`] records: the terms' sums and their count, the bones the bone term
+/// reads (kept alive with the dispatches), and the output's gradient.
+struct LossTerms {
+    losses: Losses,
+    terms: usize,
+    bones: Option<Bones>,
+    dy: Tensor,
+}
+
+/// The parameter gradients `layer` writes, from its input `xt` and its output's gradient `dy`,
+/// where it trains.
+fn parameter_gradients(
+    gpu: &Gpu,
+    own: &ParamStore,
+    layer: &Layer,
+    xt: &Tensor,
+    dy: &Tensor,
+    written: &mut Written,
+    d: &mut Vec<Dispatch>,
+) -> Result<()> {
+    match layer {
+        Layer::Conv { conv, weight, bias, store: Store::Own } => {
+            let gw = own.view(Part::Grad, weight)?;
+            d.extend(conv1d::backward_weight(gpu, *conv, xt, dy, gw, written.again(weight))?);
+            let gb = own.view(Part::Grad, bias)?;
+            d.push(conv1d::backward_bias(gpu, *conv, dy, gb, written.again(bias))?);
+        }
+        Layer::TiedConv { conv, weight, store: Store::Own } => {
+            // dW[o, i, k] = sum_t x[o, t + pad - k] dy[i, t]: the plain weight gradient with
+            // input and output swapped.
+            let gw = own.view(Part::Grad, weight)?;
+            d.extend(conv1d::backward_weight(gpu, *conv, dy, xt, gw, written.again(weight))?);
+        }
+        Layer::Bias { name, scale, store: Store::Own, .. } => {
+            let gb = own.view(Part::Grad, name)?;
+            d.push(bias::backward(gpu, dy, *scale, gb, written.again(name))?);
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// The parameter gradients written so far: a tied weight's second layer adds to the first's.
+#[derive(Default)]
+struct Written(Vec<String>);
+
+impl Written {
+    /// Whether `name`'s gradient was written before (so this layer adds to it); notes it.
+    fn again(&mut self, name: &str) -> bool {
+        let seen = self.0.iter().any(|n| n == name);
+        if !seen {
+            self.0.push(name.to_string());
+        }
+        seen
+    }
+}
