@@ -74,6 +74,66 @@ fn speed_range(checkpoint: &Checkpoint, cm: f64) -> Option<(f64, f64)> {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
+    let (ground, seconds) = ground_path(args)?;
+    let gpu = Gpu::new()?;
+    let started = Instant::now();
+    let models = load_models(&gpu, &args.regressor, &args.footstepper)?;
+    let loading = started.elapsed().as_secs_f64();
+    let trajectory = path::trajectory(&ground, args.speed, seconds, MODEL_FPS, models.cm);
+    let moving: Vec<f32> = trajectory.speed.iter().copied().filter(|&s| s > 0.0).collect();
+    let requested = moving.iter().map(|&s| f64::from(s)).sum::<f64>() / moving.len().max(1) as f64;
+    let warnings = speed_warnings(models.speed_range, &moving);
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let stepping = Stepping { alpha: args.stride, beta: args.beta };
+    let out = synthesise(&gpu, &models, &trajectory, stepping, args.iterations)?;
+    let (before, after) = (&out.before, &out.after);
+    // World positions, IK, BVH.
+    let clock = Instant::now();
+    let (target_skeleton, turns) = onto(&args.onto, models.proportions)?;
+    let placement = turns.place(trajectory.placement);
+    let motion = clip::to_motion(after, 1.0 / MODEL_FPS, placement, &target_skeleton)?;
+    bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    let output = clock.elapsed().as_secs_f64();
+    let frames = trajectory.frames;
+    let Stages { footsteps, synthesis, constraints } = out.stages;
+    let report = measure(before, after, &trajectory, models.cm, requested);
+    let terms: serde_json::Map<String, serde_json::Value> = out
+        .names
+        .iter()
+        .zip(out.terms_before.iter().zip(&out.terms_after))
+        .map(|(n, (b, a))| (n.to_string(), serde_json::json!({ "before": b, "after": a })))
+        .collect();
+    let mut json = serde_json::json!({
+        "out": args.out.display().to_string(),
+        "frames": frames,
+        "seconds": frames as f64 / MODEL_FPS,
+        "iterations": args.iterations,
+        "stage_seconds": {
+            "load": loading, "footsteps": footsteps, "synthesis": synthesis,
+            "constraints": constraints, "output": output
+        },
+        "terms": terms,
+        "warnings": warnings,
+        "skating_ratio_captures": models.captures_skating_ratio,
+    });
+    if let (Some(a), Some(b)) = (json.as_object_mut(), report.as_object()) {
+        a.extend(b.clone());
+    }
+    pictures(args, before, after, trajectory.placement)?;
+    if args.json {
+        println!("{json}");
+    } else {
+        print(&json, args);
+    }
+    Ok(())
+}
+
+/// The ground path `--path` or `--preset` gives, and the seconds to cut it at (`--seconds`, for a
+/// path from a file), each flag refused out of its range; a path that takes too long to walk is
+/// refused before a frame is allocated, since a small file can describe a very long walk.
+fn ground_path(args: &Args) -> anyhow::Result<(GroundPath, Option<f64>)> {
     if !(args.stride > 0.0 && args.stride <= 4.0 && args.beta.is_finite() && args.beta.abs() <= 1.0) {
         bail!("--stride must be in (0, 4] and --beta in [-1, 1]");
     }
@@ -94,7 +154,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         (None, None) => bail!("give --path or --preset"),
     };
-    // Checked before a frame is allocated: a small file can describe a very long walk.
     let seconds = if args.path.is_some() { args.seconds } else { None };
     let needs = ground.seconds_at_most(args.speed);
     if seconds.is_none() && needs > path::MAX_SECONDS {
@@ -104,107 +163,77 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             path::MAX_SECONDS
         );
     }
-    let gpu = Gpu::new()?;
-    let started = Instant::now();
-    let models = load_models(&gpu, &args.regressor, &args.footstepper)?;
-    let loading = started.elapsed().as_secs_f64();
-    let trajectory = path::trajectory(&ground, args.speed, seconds, MODEL_FPS, models.cm);
-    let moving: Vec<f32> = trajectory.speed.iter().copied().filter(|&s| s > 0.0).collect();
-    let requested = moving.iter().map(|&s| f64::from(s)).sum::<f64>() / moving.len().max(1) as f64;
+    Ok((ground, seconds))
+}
+
+/// A warning where the path's speeds (`moving`, m/s) leave the training data's `range` by more
+/// than a tenth.
+fn speed_warnings(range: Option<(f64, f64)>, moving: &[f32]) -> Vec<String> {
     let mut warnings = Vec::new();
-    if let Some((lo, hi)) = models.speed_range {
-        if moving.iter().any(|&s| f64::from(s) < lo * 0.9 || f64::from(s) > hi * 1.1) {
-            warnings.push(format!(
-                "the path asks for {:.2}–{:.2} m/s; the training data covered {lo:.2}–{hi:.2} m/s (5th–95th percentile), so expect less natural motion outside it",
-                moving.iter().copied().fold(f32::INFINITY, f32::min),
-                moving.iter().copied().fold(0.0, f32::max)
-            ));
-        }
+    if let Some((lo, hi)) = range
+        && moving.iter().any(|&s| f64::from(s) < lo * 0.9 || f64::from(s) > hi * 1.1)
+    {
+        warnings.push(format!(
+            "the path asks for {:.2}–{:.2} m/s; the training data covered {lo:.2}–{hi:.2} m/s (5th–95th percentile), so expect less natural motion outside it",
+            moving.iter().copied().fold(f32::INFINITY, f32::min),
+            moving.iter().copied().fold(0.0, f32::max)
+        ));
     }
-    for w in &warnings {
-        eprintln!("warning: {w}");
-    }
-    let stepping = Stepping { alpha: args.stride, beta: args.beta };
-    let out = synthesise(&gpu, &models, &trajectory, stepping, args.iterations)?;
-    let (before, after) = (&out.before, &out.after);
-    // World positions, IK, BVH.
-    let clock = Instant::now();
-    let (target_skeleton, turns) = onto(&args.onto, models.proportions)?;
-    let placement = turns.place(trajectory.placement);
-    let motion = clip::to_motion(after, 1.0 / MODEL_FPS, placement, &target_skeleton)?;
-    bvh::write(&motion, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
-    let output = clock.elapsed().as_secs_f64();
-    let frames = trajectory.frames;
-    let Stages { footsteps, synthesis, constraints } = out.stages;
-    let (before_terms, after_terms) = (&out.terms_before, &out.terms_after);
-    let report = measure(before, after, &trajectory, models.cm, requested);
-    let names = &out.names;
-    let terms: serde_json::Map<String, serde_json::Value> = names
-        .iter()
-        .zip(before_terms.iter().zip(after_terms))
-        .map(|(n, (b, a))| (n.to_string(), serde_json::json!({ "before": b, "after": a })))
-        .collect();
-    let mut json = serde_json::json!({
-        "out": args.out.display().to_string(),
-        "frames": frames,
-        "seconds": frames as f64 / MODEL_FPS,
-        "iterations": args.iterations,
-        "stage_seconds": {
-            "load": loading, "footsteps": footsteps, "synthesis": synthesis,
-            "constraints": constraints, "output": output
-        },
-        "terms": terms,
-        "warnings": warnings,
-        "skating_ratio_captures": models.captures_skating_ratio,
-    });
-    if let (Some(a), Some(b)) = (json.as_object_mut(), report.as_object()) {
-        a.extend(b.clone());
-    }
+    warnings
+}
+
+/// `--preview`'s filmstrip (synthesised and edited) and `--html`'s viewer page (edited).
+fn pictures(args: &Args, before: &[f32], after: &[f32], placement: Placement) -> anyhow::Result<()> {
     if let Some(p) = &args.preview {
         let clips = [
-            manifold_view::ViewClip::from_features("synthesised", before, 1.0 / MODEL_FPS, trajectory.placement),
-            manifold_view::ViewClip::from_features("edited", after, 1.0 / MODEL_FPS, trajectory.placement),
+            manifold_view::ViewClip::from_features("synthesised", before, 1.0 / MODEL_FPS, placement),
+            manifold_view::ViewClip::from_features("edited", after, 1.0 / MODEL_FPS, placement),
         ];
         manifold_view::png::write(&clips, manifold_view::png::Filmstrip::default(), p)?;
     }
     if let Some(p) = &args.html {
-        let clips =
-            [manifold_view::ViewClip::from_features("synthesised", after, 1.0 / MODEL_FPS, trajectory.placement)];
+        let clips = [manifold_view::ViewClip::from_features("synthesised", after, 1.0 / MODEL_FPS, placement)];
         let (page, _) = manifold_view::html::page(&clips, "manifold synth");
         manifold_motion::fsutil::write_atomic(p, page.as_bytes())?;
     }
-    if args.json {
-        println!("{json}");
-    } else {
-        let r = |key: &str| json[key].as_f64().unwrap_or(f64::NAN);
-        println!("wrote {}: {} frames ({:.1} s) at 60 fps", args.out.display(), frames, frames as f64 / MODEL_FPS);
-        println!(
-            "  stages      footsteps {:.2} s, synthesis {:.2} s, constraints {:.2} s ({} iterations), output {:.2} s",
-            footsteps, synthesis, constraints, args.iterations, output
-        );
-        let captures = match models.captures_skating_ratio {
-            Some(c) => format!("{c:.3}"),
-            None => "not recorded in this checkpoint".into(),
-        };
-        println!(
-            "  foot skate  {:.3} → {:.3} cm per contact frame; skating ratio {:.3} (training captures {captures})",
-            r("foot_skate_before_cm"),
-            r("foot_skate_cm"),
-            r("skating_ratio"),
-        );
-        println!("  bones       {:.2} % length error", r("bone_length_error_percent"));
-        println!(
-            "  path        root {:.1} cm from it on average, {:.1} cm at most",
-            r("path_error_mean_cm"),
-            r("path_error_max_cm")
-        );
-        println!(
-            "  speed       requested {:.2} m/s, achieved {:.2} m/s",
-            r("speed_requested_m_s"),
-            r("speed_achieved_m_s")
-        );
-    }
     Ok(())
+}
+
+/// The report as text, from its JSON.
+fn print(json: &serde_json::Value, args: &Args) {
+    let r = |key: &str| json[key].as_f64().unwrap_or(f64::NAN);
+    let stage = |key: &str| json["stage_seconds"][key].as_f64().unwrap_or(f64::NAN);
+    let frames = json["frames"].as_u64().unwrap_or(0);
+    println!("wrote {}: {} frames ({:.1} s) at 60 fps", args.out.display(), frames, frames as f64 / MODEL_FPS);
+    println!(
+        "  stages      footsteps {:.2} s, synthesis {:.2} s, constraints {:.2} s ({} iterations), output {:.2} s",
+        stage("footsteps"),
+        stage("synthesis"),
+        stage("constraints"),
+        args.iterations,
+        stage("output")
+    );
+    let captures = match json["skating_ratio_captures"].as_f64() {
+        Some(c) => format!("{c:.3}"),
+        None => "not recorded in this checkpoint".into(),
+    };
+    println!(
+        "  foot skate  {:.3} → {:.3} cm per contact frame; skating ratio {:.3} (training captures {captures})",
+        r("foot_skate_before_cm"),
+        r("foot_skate_cm"),
+        r("skating_ratio"),
+    );
+    println!("  bones       {:.2} % length error", r("bone_length_error_percent"));
+    println!(
+        "  path        root {:.1} cm from it on average, {:.1} cm at most",
+        r("path_error_mean_cm"),
+        r("path_error_max_cm")
+    );
+    println!(
+        "  speed       requested {:.2} m/s, achieved {:.2} m/s",
+        r("speed_requested_m_s"),
+        r("speed_achieved_m_s")
+    );
 }
 
 /// The networks of two checkpoints, each checked to be of its kind.
