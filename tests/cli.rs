@@ -1029,10 +1029,26 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
     assert!(said.contains("bone weight 0 → 2 from here on") && said.contains("at weight 2"), "{said}");
     let meta = manifold_model::Checkpoint::read(&spared).unwrap().meta;
     assert_eq!((meta["epoch"].as_str(), meta["bone_weight"].as_str()), ("3", "2"));
+    assert!(!meta.contains_key("bone_pass"), "the training pass is the default, and not written");
+    // --bone-pass clean moves the term onto a clean pass from there on, and is recorded.
+    let args = ["cae", "--epochs", "4", "--batch", "8", "--bone-pass", "clean", "--resume", spared.to_str().unwrap()];
+    let run = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(args)
+        .args(["--out", spared.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{args:?}: {}", text(&run.stderr));
+    let said = text(&run.stdout);
+    let (changed, banner) = ("bone pass training → clean from here on", "at weight 2, on a clean pass of each batch");
+    assert!(said.contains(changed) && said.contains(banner), "{said}");
+    let meta = manifold_model::Checkpoint::read(&spared).unwrap().meta;
+    assert_eq!((meta["epoch"].as_str(), meta["bone_pass"].as_str()), ("4", "clean"));
     for (args, complaint) in [
         (vec!["footstepper", "--bone-weight", "1"], "outputs a gait, not a pose"),
         (vec!["cae", "--bone-weight=-1"], "must be in [0, 1000]"),
         (vec!["cae", "--bone-weight", "NaN"], "must be in [0, 1000]"),
+        (vec!["footstepper", "--bone-pass", "clean"], "foot-contact network"),
+        (vec!["cae", "--bone-pass", "clean"], "give --bone-weight W too"),
     ] {
         let run = Command::new(env!("CARGO_BIN_EXE_train")).args(&args).args(["--epochs", "9"]).output().unwrap();
         let said = text(&run.stderr);

@@ -564,6 +564,70 @@ fn the_bone_term_holds_a_steps_output_to_its_inputs_bones() {
     assert!(error.contains("--bone-weight") && error.contains("outputs 4 channels"), "{error}");
 }
 
+/// The bone term on the clean pass (`BoneTerm::clean`): its loss is the CPU reference's on the
+/// network's inference output (no dropout, the spread depool), the reconstruction `eval`
+/// measures, and its gradient is the training pass's plus the bone term's through the clean
+/// layers, as a step of those layers alone gives it, at every step, not only the first.
+#[test]
+fn a_clean_bone_term_measures_the_inference_output_and_adds_its_gradient() {
+    use manifold_core::ops::adam::Adam;
+    use manifold_core::{Part, Shape, Tensor};
+    use manifold_model::net::{self, BoneTerm, Layer, Objective, Stores, Task};
+    use manifold_model::trainer::bone_term;
+
+    let gpu = gpu();
+    let data = subset(&dataset::synthetic(&PrepareOptions::default()), 4, 1);
+    let (x, _) = normalised_training_windows(&data);
+    let model = cae(Seed(9));
+    let shape = Shape::new(4, 73, data.window);
+    let layers = model.layers();
+    let clean_layers: Vec<Layer> = layers
+        .iter()
+        .filter(|l| !matches!(l, Layer::Dropout(_)))
+        .map(|l| if matches!(l, Layer::Depool) { Layer::Spread } else { l.clone() })
+        .collect();
+    // Two steps at rate 0 of `layers` towards `objective` (a gradient left over from the first
+    // would show in the second): the second's loss terms and every gradient.
+    let step = |layers: &[Layer], objective: &Objective| {
+        let task = Task { layers, stores: Stores::own(&model.store), target: None, objective };
+        let mut graph = TrainGraph::new(gpu, task, shape, Adam { lr: 0.0, ..Adam::default() }, Seed(2)).unwrap();
+        graph.input().upload(gpu, &x).unwrap();
+        graph.step(gpu, false).unwrap();
+        let terms = graph.step(gpu, true).unwrap().unwrap();
+        let grads: Vec<f32> = net::parameters(layers)
+            .iter()
+            .flat_map(|(name, _)| model.store.download(gpu, Part::Grad, name).unwrap())
+            .collect();
+        (terms, grads)
+    };
+    let plain = model.objective(shape);
+    let with = |term: &BoneTerm| Objective { bone_lengths: Some(term.clone()), ..plain.clone() };
+    let mut term = bone_term(73, &data.mean, &data.std, 3.0).unwrap();
+    term.clean = true;
+    let (terms, full) = step(&layers, &with(&term));
+    assert_eq!(terms.len(), 4, "reconstruction, two weight penalties, the bones");
+
+    let input = Tensor::zeros(gpu, shape).unwrap();
+    input.upload(gpu, &x).unwrap();
+    let out = net::infer(gpu, &layers, Stores::own(&model.store), &input).unwrap().download(gpu).unwrap();
+    let map =
+        manifold_core::reference::bone_length::Mapped { gain: &term.gain, offset: &term.offset, reference: Some(&x) };
+    let want = manifold_core::reference::bone_length::forward_mapped(&term.bones, shape, &out, Some(&map), 3.0);
+    assert!(want > 1e-3, "an untrained decoder's bones are not the input's: {want}");
+    assert!((terms[3] - want).abs() <= 1e-4 * want, "the clean bone term {} against the reference's {want}", terms[3]);
+
+    let (_, main) = step(&layers, &plain);
+    term.clean = false;
+    let (_, clean_with) = step(&clean_layers, &with(&term));
+    let (_, clean_without) = step(&clean_layers, &plain);
+    let scale = full.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+    let worst =
+        (0..full.len()).map(|i| (full[i] - (main[i] + clean_with[i] - clean_without[i])).abs()).fold(0.0f32, f32::max);
+    assert!(scale > 0.0 && worst <= 1e-4 * scale, "gradients {worst} apart, against {scale} at most");
+    let bones_alone = (0..full.len()).map(|i| (clean_with[i] - clean_without[i]).abs()).fold(0.0f32, f32::max);
+    assert!(bones_alone > 1e-2 * scale, "the bone term moves the gradient ({bones_alone} of {scale})");
+}
+
 /// Trained with the bone term, a CAE's reconstructions keep the input's bones closer than the
 /// same run's without it; the checkpoint records the weight, a resumed run keeps it, and it can be
 /// changed from there on.
@@ -604,6 +668,15 @@ fn training_with_the_bone_term_keeps_bone_lengths_and_resumes_with_it() {
     bad.meta.insert("bone_weight".into(), "-1".into());
     let error = Trainer::<Autoencoder>::resume(gpu, &data, &bad, path, 7).err().unwrap().to_string();
     assert!(error.contains("bones.safetensors") && error.contains("`bone_weight` is -1"), "{error}");
+    let mut bad = checkpoint.clone();
+    bad.meta.insert("bone_pass".into(), "sideways".into());
+    let error = Trainer::<Autoencoder>::resume(gpu, &data, &bad, path, 7).err().unwrap().to_string();
+    assert!(error.contains("`bone_pass` is \"sideways\", not `training` or `clean`"), "{error}");
+    let mut clean = checkpoint.clone();
+    clean.meta.insert("bone_pass".into(), "clean".into());
+    let resumed = Trainer::<Autoencoder>::resume(gpu, &data, &clean, path, 7).unwrap();
+    assert_eq!(resumed.options.bone_pass, manifold_model::trainer::BonePass::Clean);
+    assert_eq!(resumed.checkpoint(gpu, &[]).unwrap().meta["bone_pass"], "clean", "kept through a resume");
     // The foot-contact network outputs a gait, not a pose.
     let options = TrainOptions { epochs: 1, batch: 4, bone_weight: 1.0, ..Default::default() };
     let error = Trainer::new(gpu, &data, Footstepper::new(gpu, Seed(1)).unwrap(), options).err().unwrap().to_string();

@@ -16,7 +16,7 @@ use anyhow::bail;
 use clap::{Parser, Subcommand};
 use manifold_core::{Gpu, Seed};
 use manifold_model::autoencoder::{Arch, AutoencoderConfig};
-use manifold_model::trainer::{EpochLog, Trainer};
+use manifold_model::trainer::{BonePass, EpochLog, Trainer};
 use manifold_model::{Autoencoder, Footstepper, Network, Regressor};
 use manifold_motion::dataset::{self, Dataset, PrepareOptions};
 
@@ -106,6 +106,13 @@ struct Args {
     /// checkpoint's unless given.
     #[arg(long)]
     bone_weight: Option<f32>,
+    /// cae, regressor, with a bone weight: the output the bone-length term holds. training (the
+    /// default): the training pass's, through the dropout masks and the random depool. clean: a
+    /// second pass of each batch without them, the reconstruction `eval` measures (a step takes
+    /// about twice as long). Recorded in the checkpoint; with --resume or --fine-tune, the
+    /// checkpoint's unless given.
+    #[arg(long, value_enum)]
+    bone_pass: Option<BonePassArg>,
     /// Continue from this checkpoint: the loss sequence is the one an uninterrupted run gives.
     #[arg(long)]
     resume: Option<PathBuf>,
@@ -147,6 +154,7 @@ fn main() -> std::process::ExitCode {
                 spare_root_motion: false,
                 input_dropout: None,
                 bone_weight: None,
+                bone_pass: None,
                 resume: None,
                 fine_tune: None,
                 keep_adam: false,
@@ -170,6 +178,22 @@ fn main() -> std::process::ExitCode {
 fn beside(out: &Path, suffix: &str) -> PathBuf {
     let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "cae".into());
     out.with_file_name(format!("{stem}{suffix}"))
+}
+
+/// `--bone-pass`: the output the bone-length term holds.
+#[derive(Clone, Copy, PartialEq, Eq, Debug, clap::ValueEnum)]
+enum BonePassArg {
+    Training,
+    Clean,
+}
+
+impl From<BonePassArg> for BonePass {
+    fn from(pass: BonePassArg) -> BonePass {
+        match pass {
+            BonePassArg::Training => BonePass::Training,
+            BonePassArg::Clean => BonePass::Clean,
+        }
+    }
 }
 
 /// `--arch`: the paper the autoencoder comes from.
@@ -229,6 +253,11 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
         if !(0.0..=1000.0).contains(&weight) {
             bail!("--bone-weight {weight}: the weight of the bone-length term must be in [0, 1000], e.g. 1");
         }
+    }
+    if job == Job::Footstepper && args.bone_pass.is_some() {
+        bail!(
+            "--bone-pass places the bone-length term, which the foot-contact network, whose output is a gait, has not"
+        );
     }
     let data: Dataset = match &args.data {
         Some(path) => dataset::read(path)?,
@@ -306,6 +335,9 @@ fn run<N: Network>(
         Begin::Resume(..) => begin::apply_changes(gpu, &mut trainer, args)?,
         _ => String::new(),
     };
+    if args.bone_pass == Some(BonePassArg::Clean) && trainer.options.bone_weight == 0.0 {
+        bail!("--bone-pass clean places the bone-length term, which this run has not: give --bone-weight W too");
+    }
     if let Begin::FineTune(checkpoint, path) = &begin
         && args.keep_adam
     {
@@ -360,8 +392,12 @@ fn banner<N: Network>(
         println!("the input dropout spares the root motion (vx, vz, ω): it is always seen");
     }
     if trainer.options.bone_weight > 0.0 {
+        let pass = match trainer.options.bone_pass {
+            BonePass::Training => "",
+            BonePass::Clean => ", on a clean pass of each batch (no dropout, the spread depool: what eval measures)",
+        };
         println!(
-            "each output bone is held to the training window's own length at weight {}",
+            "each output bone is held to the training window's own length at weight {}{pass}",
             trainer.options.bone_weight
         );
     }

@@ -38,11 +38,43 @@ pub struct TrainOptions {
     /// The weight of the bone-length term ([`crate::net::BoneTerm`]): each bone of the output as
     /// long as the target's, in units of the joints' std. 0 (the original's objective) leaves it out.
     pub bone_weight: f32,
+    /// Which output the bone-length term holds.
+    pub bone_pass: BonePass,
 }
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        TrainOptions { epochs: 25, batch: 16, lr: 1e-3, lr_decay: 1.0, seed: 1, bone_weight: 0.0 }
+        TrainOptions {
+            epochs: 25,
+            batch: 16,
+            lr: 1e-3,
+            lr_decay: 1.0,
+            seed: 1,
+            bone_weight: 0.0,
+            bone_pass: BonePass::Training,
+        }
+    }
+}
+
+/// Which output the bone-length term holds ([`crate::net::BoneTerm::clean`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum BonePass {
+    /// The training pass's, through the dropout masks and the random depool.
+    #[default]
+    Training,
+    /// A second pass of each batch without dropout and with the spread depool: the
+    /// reconstruction `eval` measures.
+    Clean,
+}
+
+impl BonePass {
+    pub const ALL: [BonePass; 2] = [BonePass::Training, BonePass::Clean];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            BonePass::Training => "training",
+            BonePass::Clean => "clean",
+        }
     }
 }
 
@@ -61,6 +93,13 @@ impl TrainOptions {
                 exact(checkpoint, path, BONE_WEIGHT_KEY)?
             } else {
                 0.0
+            },
+            bone_pass: match checkpoint.meta.get(BONE_PASS_KEY) {
+                None => BonePass::Training,
+                Some(text) => BonePass::ALL
+                    .into_iter()
+                    .find(|p| p.name() == text)
+                    .ok_or_else(|| fail(format!("`{BONE_PASS_KEY}` is {text:?}, not `training` or `clean`")))?,
             },
         };
         // Read from a file: a rate or factor that no run could have written is refused, not trained at.
@@ -84,6 +123,10 @@ pub const FINE_TUNED_DATA_KEY: &str = "fine_tuned_data";
 
 /// The checkpoint metadata with [`TrainOptions::bone_weight`], written where it is not 0.
 pub const BONE_WEIGHT_KEY: &str = "bone_weight";
+
+/// The checkpoint metadata with [`TrainOptions::bone_pass`], written where the term is on the
+/// clean pass (`clean`); a checkpoint without it trained on the training pass.
+pub const BONE_PASS_KEY: &str = "bone_pass";
 
 /// Where training stands: the next batch to train is `batch` of `epoch` (both from 0).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -346,7 +389,17 @@ impl<N: Network> Trainer<N> {
     /// Trains from here on with the bone-length term at `weight` (0: without it). Checkpoints
     /// record it, and the loss sequence is no longer the uninterrupted run's.
     pub fn set_bone_weight(&mut self, gpu: &Gpu, weight: f32) -> Result<(), Error> {
-        let options = TrainOptions { bone_weight: weight, ..self.options };
+        self.rebuild(gpu, TrainOptions { bone_weight: weight, ..self.options })
+    }
+
+    /// Trains from here on with the bone-length term on `pass`'s output, as
+    /// [`Trainer::set_bone_weight`] with its weight.
+    pub fn set_bone_pass(&mut self, gpu: &Gpu, pass: BonePass) -> Result<(), Error> {
+        self.rebuild(gpu, TrainOptions { bone_pass: pass, ..self.options })
+    }
+
+    /// The training step rebuilt for `options`, at the step count reached.
+    fn rebuild(&mut self, gpu: &Gpu, options: TrainOptions) -> Result<(), Error> {
         let shape = self.step.input().shape();
         let target = self.train.1.is_some().then_some(self.target_channels);
         let step = graph(gpu, &self.model, &options, shape, target, (&self.mean, &self.std), self.step.steps())?;
@@ -463,6 +516,9 @@ impl<N: Network> Trainer<N> {
         }
         if self.options.bone_weight > 0.0 {
             meta.insert(BONE_WEIGHT_KEY.into(), self.options.bone_weight.to_string());
+            if self.options.bone_pass == BonePass::Clean {
+                meta.insert(BONE_PASS_KEY.into(), BonePass::Clean.name().into());
+            }
         }
         meta.insert("log".into(), log.iter().map(EpochLog::csv).collect::<Vec<_>>().join("\n"));
         Ok(Checkpoint {
@@ -564,7 +620,8 @@ fn graph<N: Network>(
 ) -> Result<TrainGraph, Error> {
     let mut objective = model.objective(shape);
     if options.bone_weight > 0.0 {
-        objective.bone_lengths = Some(bone_term(target.unwrap_or(shape.channels), mean, std, options.bone_weight)?);
+        let term = bone_term(target.unwrap_or(shape.channels), mean, std, options.bone_weight)?;
+        objective.bone_lengths = Some(net::BoneTerm { clean: options.bone_pass == BonePass::Clean, ..term });
     }
     let layers = model.layers();
     let task = Task { layers: &layers, stores: model.stores(), target, objective: &objective };
@@ -576,7 +633,8 @@ fn graph<N: Network>(
 
 /// The bone-length term on an output of `channels` feature channels: every bone of the canonical
 /// skeleton, read out of normalised space by the dataset's statistics and measured in units of the
-/// joints' mean std, so `weight` means the same on every dataset.
+/// joints' mean std, so `weight` means the same on every dataset. It holds the training pass's
+/// output; [`BonePass::Clean`] sets [`net::BoneTerm::clean`].
 pub fn bone_term(channels: usize, mean: &[f32], std: &[f32], weight: f32) -> Result<net::BoneTerm, Error> {
     if channels != CHANNELS {
         return Err(Error::Train(format!(
@@ -591,6 +649,7 @@ pub fn bone_term(channels: usize, mean: &[f32], std: &[f32], weight: f32) -> Res
         gain: std.iter().map(|s| s / unit).collect(),
         offset: mean.iter().map(|m| m / unit).collect(),
         weight,
+        clean: false,
     })
 }
 

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use manifold_core::{Gpu, Seed};
 use manifold_model::autoencoder::{self, Arch, AutoencoderConfig};
-use manifold_model::trainer::{self, EpochLog, TrainOptions, Trainer};
+use manifold_model::trainer::{self, BonePass, EpochLog, TrainOptions, Trainer};
 use manifold_model::{Checkpoint, Network};
 use manifold_motion::dataset::Dataset;
 
@@ -87,8 +87,9 @@ pub(super) fn start<N: Network>(
             let lr = args.lr.unwrap_or(model.default_lr());
             let lr_decay = args.lr_decay.unwrap_or(1.0);
             let bone_weight = args.bone_weight.unwrap_or(0.0);
-            let options =
-                TrainOptions { epochs: args.epochs, batch: args.batch, lr, lr_decay, seed: args.seed, bone_weight };
+            let bone_pass = args.bone_pass.map(BonePass::from).unwrap_or_default();
+            let (epochs, batch, seed) = (args.epochs, args.batch, args.seed);
+            let options = TrainOptions { epochs, batch, lr, lr_decay, seed, bone_weight, bone_pass };
             let trainer = Trainer::new(gpu, data, model, options).with_context(|| match &args.data {
                 Some(path) => format!("--data {}", path.display()),
                 None => "the synthetic data".into(),
@@ -123,6 +124,7 @@ fn fine_tune_options(checkpoint: &Checkpoint, path: &Path, args: &Args) -> anyho
         lr_decay: args.lr_decay.unwrap_or(recorded.lr_decay),
         seed: args.seed,
         bone_weight: args.bone_weight.unwrap_or(recorded.bone_weight),
+        bone_pass: args.bone_pass.map_or(recorded.bone_pass, BonePass::from),
         ..recorded
     };
     Ok((options, shared_rate))
@@ -161,7 +163,7 @@ pub(super) fn hidden_rate() -> f32 {
     AutoencoderConfig::default().dropout
 }
 
-/// A resumed run's rate, decay and bone weight changed to the flags' where they differ, said as
+/// A resumed run's rate, decay, bone weight and bone pass changed to the flags' where they differ, said as
 /// `, lr 1e-3 → 3e-4 from here on, …` for the banner.
 pub(super) fn apply_changes<N: Network>(gpu: &Gpu, trainer: &mut Trainer<N>, args: &Args) -> anyhow::Result<String> {
     let mut changed = String::new();
@@ -182,6 +184,12 @@ pub(super) fn apply_changes<N: Network>(gpu: &Gpu, trainer: &mut Trainer<N>, arg
     {
         changed += &format!(", bone weight {} → {weight} from here on", trainer.options.bone_weight);
         trainer.set_bone_weight(gpu, weight)?;
+    }
+    if let Some(pass) = args.bone_pass.map(BonePass::from)
+        && pass != trainer.options.bone_pass
+    {
+        changed += &format!(", bone pass {} → {} from here on", trainer.options.bone_pass.name(), pass.name());
+        trainer.set_bone_pass(gpu, pass)?;
     }
     Ok(changed)
 }

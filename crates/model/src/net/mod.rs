@@ -237,6 +237,10 @@ pub struct BoneTerm {
     pub gain: Vec<f32>,
     pub offset: Vec<f32>,
     pub weight: f32,
+    /// Taken on a second pass of the batch as [`infer`] runs it (no dropout, the spread depool),
+    /// the reconstruction `eval` measures, instead of on the training pass's output, whose bones
+    /// vary with the masks and the random depool; its gradient adds to the training pass's.
+    pub clean: bool,
 }
 
 impl Objective {

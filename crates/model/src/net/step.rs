@@ -10,7 +10,7 @@ use manifold_core::ops::reduce::Losses;
 use manifold_core::ops::{activation, bias, dropout, l1, maxpool, mse};
 use manifold_core::{Dispatch, Error, Gpu, Indices, ParamStore, Part, Result, Seed, Shape, Tensor};
 
-use super::{Layer, Objective, Store, Stores, Task, step_seed};
+use super::{BoneTerm, Layer, Objective, Store, Stores, Task, step_seed};
 
 enum Random {
     Dropout { shape: Shape, dropout: Dropout, k: usize },
@@ -33,8 +33,9 @@ pub struct TrainGraph {
     step: u64,
     param_len: usize,
     terms: usize,
-    // Activations, switches and bones stay alive through the dispatches' bind groups.
-    _keep: (Vec<Tensor>, Vec<Indices>, Option<Bones>),
+    // Activations, switches and bones stay alive through the dispatches' bind groups, the clean
+    // pass's too.
+    _keep: (Vec<Tensor>, Vec<Indices>, Vec<Bones>),
 }
 
 impl TrainGraph {
@@ -54,14 +55,29 @@ impl TrainGraph {
             let (expected, got) = (format!("{out_shape:?}"), format!("{target_shape:?}"));
             return Err(Error::Shape { op: "training target", expected, got });
         }
-        let LossTerms { losses, terms, bones, dy } = r.losses(objective, out, target.as_ref())?;
-        let kept = r.backward(layers, objective, out, dy)?;
-        let Recorder { mut values, argmaxes, dispatches: mut d, randoms, .. } = r;
+        let clean = objective.bone_lengths.as_ref().filter(|term| term.clean);
+        let LossTerms { losses, terms, bones, dy } = r.losses(objective, out, target.as_ref(), clean.is_none())?;
+        let mut bones: Vec<Bones> = bones.into_iter().collect();
+        let mut written = Written::default();
+        let kept = r.backward(layers, objective, out, dy, &mut written)?;
+        let mut clean_pass = None;
+        if let Some(term) = clean {
+            let target = target.as_ref().unwrap_or(&r.values[0]);
+            let (mut c, clean_bones) = r.clean_pass(layers, term, target, (&losses, terms - 1), &mut written)?;
+            r.dispatches.append(&mut c.dispatches);
+            bones.push(clean_bones);
+            clean_pass = Some(c);
+        }
+        let Recorder { mut values, mut argmaxes, dispatches: mut d, randoms, .. } = r;
         let adam_index = d.len();
         d.push(adam::step(gpu, adam, stores.own, 1)?);
         let output = values.swap_remove(out);
         let input = values.swap_remove(0);
         values.extend(kept);
+        if let Some(c) = clean_pass {
+            values.extend(c.values);
+            argmaxes.extend(c.argmaxes);
+        }
         Ok(TrainGraph {
             input,
             target,
@@ -240,9 +256,15 @@ impl<'a> Recorder<'a> {
     }
 
     /// The loss terms on the output `values[out]` against `target` (the input where there is
-    /// none): reconstruction, then each weight penalty, the activation penalty, the bones; and the
-    /// output's gradient.
-    fn losses(&mut self, objective: &Objective, out: usize, target: Option<&Tensor>) -> Result<LossTerms> {
+    /// none): reconstruction, then each weight penalty, the activation penalty, the bones (their
+    /// slot kept, but left to the clean pass, without `bones_here`); and the output's gradient.
+    fn losses(
+        &mut self,
+        objective: &Objective,
+        out: usize,
+        target: Option<&Tensor>,
+        bones_here: bool,
+    ) -> Result<LossTerms> {
         let (gpu, own) = (self.gpu, self.stores.own);
         let (values, d) = (&self.values, &mut self.dispatches);
         let target = target.unwrap_or(&values[0]);
@@ -261,8 +283,8 @@ impl<'a> Recorder<'a> {
             d.extend(l1::forward(gpu, h.view(), scale, &losses, slot)?);
         }
         let bones = match &objective.bone_lengths {
-            Some(term) => Some((Bones::mapped(gpu, &term.bones, &term.gain, &term.offset)?, term.weight)),
-            None => None,
+            Some(term) if bones_here => Some((Bones::mapped(gpu, &term.bones, &term.gain, &term.offset)?, term.weight)),
+            _ => None,
         };
         if let Some((bones, weight)) = &bones {
             let target = Target::Matching(target);
@@ -279,15 +301,22 @@ impl<'a> Recorder<'a> {
 
     /// Every layer's backward dispatches from the output's gradient `dy`, last layer first: its
     /// parameters' gradients, then its input's while an earlier layer still trains; then the
-    /// weight penalties' gradients. Returns the gradients and zero biases the dispatches use.
-    fn backward(&mut self, layers: &[Layer], objective: &Objective, out: usize, dy: Tensor) -> Result<Vec<Tensor>> {
+    /// weight penalties' gradients. A parameter gradient is overwritten by the first layer that
+    /// writes it (`written` says which have been) and added to by the rest, the clean pass's
+    /// included. Returns the gradients and zero biases the dispatches use.
+    fn backward(
+        &mut self,
+        layers: &[Layer],
+        objective: &Objective,
+        out: usize,
+        dy: Tensor,
+        written: &mut Written,
+    ) -> Result<Vec<Tensor>> {
         let (gpu, stores, seed) = (self.gpu, self.stores, self.seed);
         let own = stores.own;
         // `grads[at[i]]` is the gradient of layer i's input, once computed.
         let mut grads: Vec<Option<Tensor>> = (0..self.values.len()).map(|_| None).collect();
         grads[out] = Some(dy);
-        // A gradient is overwritten by the first layer that writes it and added to by the rest.
-        let mut written = Written::default();
         let mut kept = Vec::new();
         let zero_bias: Vec<Tensor> = layers
             .iter()
@@ -311,7 +340,7 @@ impl<'a> Recorder<'a> {
             let (x, y) = (at[i], at[i + 1]);
             let dy = grads[y].take().expect("gradient of a later layer");
             let xt = &values[x];
-            parameter_gradients(gpu, own, layer, xt, &dy, &mut written, d)?;
+            parameter_gradients(gpu, own, layer, xt, &dy, written, d)?;
             if let Layer::TiedConv { .. } = layer {
                 tied -= 1;
             }
@@ -362,6 +391,69 @@ impl<'a> Recorder<'a> {
         kept.extend(zero_bias);
         Ok(kept)
     }
+}
+
+impl<'a> Recorder<'a> {
+    /// The clean pass of `layers` on this recording's batch, for the bone term `term` against
+    /// `target` into loss `slot`: a copy of the batch, forward as [`super::infer`] runs it, the
+    /// term, and backward, its parameter gradients added to the training pass's (`written`). Its
+    /// dispatches are to run after this recording's; returns it and the bones it reads.
+    fn clean_pass(
+        &self,
+        layers: &[Layer],
+        term: &BoneTerm,
+        target: &Tensor,
+        (losses, slot): (&Losses, usize),
+        written: &mut Written,
+    ) -> Result<(Recorder<'a>, Bones)> {
+        let mut c = Recorder::new(self.gpu, self.stores, self.seed, self.values[0].shape())?;
+        let pass = clean_pass(layers);
+        let copy = dropout::forward(self.gpu, &Dropout::new(0.0), Seed(0), &self.values[0], &c.values[0])?;
+        c.dispatches.push(copy);
+        c.forward(&pass)?;
+        let out = c.at[pass.len()];
+        let (bones, dy) = c.bone_term(term, out, target, losses, slot)?;
+        let kept = c.backward(&pass, &Objective::default(), out, dy, written)?;
+        c.values.extend(kept);
+        Ok((c, bones))
+    }
+
+    /// The clean pass's bone term on `values[out]` against `target`, into loss `slot`, and the
+    /// output's gradient (the term's alone: the clean pass has no reconstruction term). The bone
+    /// kernel adds to the gradient, so it is cleared first, every step, from a tensor of zeros
+    /// (kept with the activations).
+    fn bone_term(
+        &mut self,
+        term: &BoneTerm,
+        out: usize,
+        target: &Tensor,
+        losses: &Losses,
+        slot: usize,
+    ) -> Result<(Bones, Tensor)> {
+        let gpu = self.gpu;
+        let (values, d) = (&mut self.values, &mut self.dispatches);
+        let shape = values[out].shape();
+        let bones = Bones::mapped(gpu, &term.bones, &term.gain, &term.offset)?;
+        let target = Target::Matching(target);
+        d.extend(bone_length::forward_to(gpu, &bones, &values[out], target, term.weight, losses, slot)?);
+        let (dy, zeros) = (Tensor::zeros(gpu, shape)?, Tensor::zeros(gpu, shape)?);
+        d.push(dropout::forward(gpu, &Dropout::new(0.0), Seed(0), &zeros, &dy)?);
+        d.push(bone_length::backward_to(gpu, &bones, &values[out], target, term.weight, &dy)?);
+        values.push(zeros);
+        Ok((bones, dy))
+    }
+}
+
+/// `layers` as [`super::infer`] runs them: without dropout, every depool the spread one.
+fn clean_pass(layers: &[Layer]) -> Vec<Layer> {
+    layers
+        .iter()
+        .filter(|layer| !matches!(layer, Layer::Dropout(_)))
+        .map(|layer| match layer {
+            Layer::Depool => Layer::Spread,
+            other => other.clone(),
+        })
+        .collect()
 }
 
 /// What [`Recorder::losses`] records: the terms' sums and their count, the bones the bone term
