@@ -1016,33 +1016,27 @@ fn train_writes_checkpoints_stops_on_ctrl_c_and_resumes() {
         assert!(!run.status.success() && said.contains(complaint), "{args:?}: {said}");
     }
 
-    // --bone-weight joins a resumed run from there on and is recorded; it is refused for the
-    // foot-contact network and out of range.
-    let args = ["cae", "--epochs", "3", "--batch", "8", "--bone-weight", "2", "--resume", spared.to_str().unwrap()];
-    let run = Command::new(env!("CARGO_BIN_EXE_train"))
-        .args(args)
-        .args(["--out", spared.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{args:?}: {}", text(&run.stderr));
-    let said = text(&run.stdout);
-    assert!(said.contains("bone weight 0 → 2 from here on") && said.contains("at weight 2"), "{said}");
-    let meta = manifold_model::Checkpoint::read(&spared).unwrap().meta;
-    assert_eq!((meta["epoch"].as_str(), meta["bone_weight"].as_str()), ("3", "2"));
-    assert!(!meta.contains_key("bone_pass"), "the training pass is the default, and not written");
-    // --bone-pass clean moves the term onto a clean pass from there on, and is recorded.
-    let args = ["cae", "--epochs", "4", "--batch", "8", "--bone-pass", "clean", "--resume", spared.to_str().unwrap()];
-    let run = Command::new(env!("CARGO_BIN_EXE_train"))
-        .args(args)
-        .args(["--out", spared.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{args:?}: {}", text(&run.stderr));
-    let said = text(&run.stdout);
-    let (changed, banner) = ("bone pass training → clean from here on", "at weight 2, on a clean pass of each batch");
-    assert!(said.contains(changed) && said.contains(banner), "{said}");
-    let meta = manifold_model::Checkpoint::read(&spared).unwrap().meta;
-    assert_eq!((meta["epoch"].as_str(), meta["bone_pass"].as_str()), ("4", "clean"));
+    // --bone-weight, then --bone-pass clean, join a resumed run from there on and are recorded
+    // (the training pass, the default, is not written); both are refused for the foot-contact
+    // network, the weight out of range and the clean pass without a weight.
+    let on_clean = "at weight 2, on a clean pass of each batch";
+    for (epoch, flag, value, changed, banner, pass) in [
+        ("3", "--bone-weight", "2", "bone weight 0 → 2 from here on", "at weight 2", None),
+        ("4", "--bone-pass", "clean", "bone pass training → clean from here on", on_clean, Some("clean")),
+    ] {
+        let args = ["cae", "--epochs", epoch, "--batch", "8", flag, value, "--resume", spared.to_str().unwrap()];
+        let run = Command::new(env!("CARGO_BIN_EXE_train"))
+            .args(args)
+            .args(["--out", spared.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{args:?}: {}", text(&run.stderr));
+        let said = text(&run.stdout);
+        assert!(said.contains(changed) && said.contains(banner), "{said}");
+        let meta = manifold_model::Checkpoint::read(&spared).unwrap().meta;
+        assert_eq!((meta["epoch"].as_str(), meta["bone_weight"].as_str()), (epoch, "2"));
+        assert_eq!(meta.get("bone_pass").map(String::as_str), pass, "{args:?}");
+    }
     for (args, complaint) in [
         (vec!["footstepper", "--bone-weight", "1"], "outputs a gait, not a pose"),
         (vec!["cae", "--bone-weight=-1"], "must be in [0, 1000]"),
