@@ -1,5 +1,5 @@
 //! The manifold's other uses as a user runs them, on real captures through the released CAE:
-//! `manifold style` (both passes), `manifold fix` and `eval --corrupt … --fix` against a plain
+//! `manifold style` (both passes) and `style-eval`, `manifold fix` and `eval --corrupt … --fix` against a plain
 //! baseline, and what a broken capture still knows (`fill`).
 
 use std::path::{Path, PathBuf};
@@ -174,6 +174,91 @@ fn style_moves_towards_the_style_keeps_the_content_and_repeats_bit_for_bit() {
         "-1",
     ]);
     assert!(!bad.status.success() && text(&bad.stderr).contains("--style-weight"), "{}", text(&bad.stderr));
+}
+
+/// `manifold style-eval` on six captures, two motions in two styles, with the `_002` takes held out:
+/// the classifier is scored on the two held-out captures, and each motion's normal capture is
+/// carried into the other style, from the held-out takes where they have both and from training
+/// captures where they have none. The totals are the sums of the styles' rows and of the pairs'
+/// own results, and the text says what the JSON says. Without held-out captures the dataset is
+/// refused, naming it, before the model is read.
+#[test]
+fn style_eval_scores_held_out_captures_and_transfers_and_reports_them_consistently() {
+    let test = "fixing::style_eval_scores_held_out_captures_and_transfers_and_reports_them_consistently";
+    let Some(model) = released(test) else { return };
+    let folder = shared::shared_dir(test, "data/bandai-namco-2").unwrap();
+    let dir = scratch("style-eval");
+    let clips = dir.join("clips");
+    std::fs::create_dir_all(&clips).unwrap();
+    let names = ["run_normal_001", "run_normal_002", "run_elderly_001", "run_elderly_002"];
+    for name in names.iter().chain(&["walk-turn-left_normal_001", "walk-turn-left_elderly_001"]) {
+        let file = format!("dataset-2_{name}.bvh");
+        std::os::unix::fs::symlink(folder.join(&file), clips.join(&file)).unwrap();
+    }
+    let data = dir.join("data.safetensors");
+    let prepare = |extra: &[&str]| {
+        let mut args = vec!["prepare", s(&clips), "--out", s(&data), "--quirks", "original", "--proportions", "source"];
+        args.extend(["--validation", "0"].iter().chain(extra));
+        let run = manifold(&args);
+        assert!(run.status.success(), "prepare: {}", text(&run.stderr));
+    };
+    prepare(&[]);
+    let run = manifold(&["style-eval", "--data", s(&data), "--model", "nowhere.safetensors"]);
+    let said = text(&run.stderr);
+    assert!(!run.status.success() && said.contains("no validation captures") && said.contains(s(&data)), "{said}");
+    assert!(!said.contains("nowhere"), "refused before the model is read: {said}");
+
+    prepare(&["--hold-out", "_002"]);
+    let eval = |extra: &[&str]| {
+        let mut args = vec!["style-eval", "--data", s(&data), "--model", s(model), "--frames", "120"];
+        args.extend(["--iterations", "20", "--constraint-iterations", "10"].iter().chain(extra));
+        let run = manifold(&args);
+        assert!(run.status.success(), "style-eval: {}", text(&run.stderr));
+        text(&run.stdout).to_string()
+    };
+    let j = json(eval(&["--json"]).as_bytes());
+    eprintln!("style-eval: {j}");
+    let windows = manifold_motion::dataset::read(&data).unwrap();
+    let training = (0..windows.len()).filter(|&n| !windows.files[windows.window_file[n] as usize].validation).count();
+    assert_eq!(j["training_windows"], training, "{j}");
+    assert_eq!((j["validation_captures"].as_u64(), j["transfers"].as_u64()), (Some(2), Some(2)), "{j}");
+
+    let pairs = j["pairs"].as_array().unwrap();
+    let ends = |pair: &serde_json::Value, key: &str, name: &str| pair[key].as_str().unwrap().ends_with(name);
+    let (run, walk) = (&pairs[0], &pairs[1]);
+    assert!(ends(run, "content", "run_normal_002.bvh") && ends(run, "style", "run_elderly_002.bvh"), "{run}");
+    assert!(run["content_validation"] == true && run["style_validation"] == true, "{run}");
+    assert!(ends(walk, "content", "left_normal_001.bvh") && ends(walk, "style", "left_elderly_001.bvh"), "{walk}");
+    assert!(walk["content_validation"] == false && walk["style_validation"] == false, "{walk}");
+    assert!(pairs.iter().all(|p| p["target"] == "elderly"), "{j}");
+
+    let styles = j["per_style"].as_array().unwrap();
+    let mut labels: Vec<&str> = styles.iter().map(|r| r["style"].as_str().unwrap()).collect();
+    labels.sort();
+    assert_eq!(labels, ["elderly", "normal"], "{j}");
+    let sum = |key: &str| styles.iter().map(|r| r[key].as_u64().unwrap()).sum::<u64>();
+    assert_eq!((sum("validation_captures"), sum("transfers")), (2, 2), "{j}");
+    assert_eq!(sum("validation_correct"), j["validation_correct"].as_u64().unwrap(), "{j}");
+    let landed = pairs.iter().filter(|p| p["classified"] == p["target"]).count() as u64;
+    assert_eq!((sum("transfers_landed"), j["transfers_landed"].as_u64()), (landed, Some(landed)), "{j}");
+    assert_eq!(j["transfer_share_on_target"].as_f64(), Some(landed as f64 / 2.0), "{j}");
+    let skate: Vec<f64> = pairs.iter().map(|p| p["foot_skate_cm"].as_f64().unwrap()).collect();
+    assert!((j["foot_skate_cm_mean"].as_f64().unwrap() - (skate[0] + skate[1]) / 2.0).abs() < 1e-12, "{j}");
+
+    let said = eval(&[]);
+    let right = j["validation_correct"].as_u64().unwrap();
+    let first =
+        format!("over {training} training windows: {right}/2 validation captures ({:.0} %)", 50.0 * right as f64);
+    assert!(said.contains(&first), "{first:?} in\n{said}");
+    assert!(said.contains(&format!("transfers on their target style: {landed}/2")), "{said}");
+    for row in styles {
+        let cells = format!("{}/{}", row["validation_correct"], row["validation_captures"]);
+        let line = said.lines().find(|l| l.starts_with(row["style"].as_str().unwrap())).unwrap_or("");
+        assert!(
+            line.contains(&cells) && line.contains(&format!("{}/{}", row["transfers_landed"], row["transfers"])),
+            "{said}"
+        );
+    }
 }
 
 /// `manifold fix --missing-joint` writes a clip whose other joints are the input's and repeats.

@@ -53,7 +53,7 @@ enum Command {
     Style(style::Args),
     /// The style classifier's accuracy on a dataset's validation captures, and the share of transfers
     /// it assigns to their target style.
-    StyleEval(style::EvalArgs),
+    StyleEval(style::eval::EvalArgs),
     /// Mix two clips, or go from one into the other, in hidden space (beside the naive blend).
     Blend(blend::Args),
     /// Describe every window of a dataset in hidden space, for `search`.
@@ -78,7 +78,7 @@ fn main() -> std::process::ExitCode {
         Command::Edit(args) => edit::run(&args),
         Command::Fix(args) => edit::fix(&args),
         Command::Style(args) => style::run(&args),
-        Command::StyleEval(args) => style::eval(&args),
+        Command::StyleEval(args) => style::eval::run(&args),
         Command::Blend(args) => blend::run(&args),
         Command::Index(args) => search::index(&args),
         Command::Search(args) => search::run(&args),

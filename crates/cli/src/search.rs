@@ -14,7 +14,7 @@ use manifold_motion::layout::CHANNELS;
 use manifold_motion::retarget::SkeletonChoice;
 
 use crate::progress;
-use crate::style::bandai_labels;
+use crate::style::eval::bandai_labels;
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug, clap::ValueEnum)]
 pub enum Split {
