@@ -6,10 +6,11 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use manifold_core::Gpu;
+use manifold_model::manifold::Manifold;
 use manifold_model::search::{self, Index, Match};
 use manifold_motion::clip::{Clip, MODEL_FPS};
 use manifold_motion::dataset;
-use manifold_motion::features::Placement;
+use manifold_motion::features::{Features, Placement};
 use manifold_motion::layout::CHANNELS;
 use manifold_motion::retarget::SkeletonChoice;
 
@@ -141,102 +142,135 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
             2 * manifold.model.config.hidden
         );
     }
-    let skeleton = SkeletonChoice::parse(&args.skeleton)?;
+    let searcher =
+        Searcher { gpu: &gpu, manifold: &manifold, index: &index, skeleton: SkeletonChoice::parse(&args.skeleton)? };
     let queries = dataset::collect_inputs(&args.query)?;
-    let mut results = Vec::new();
-    let (mut content_hits, mut style_hits, mut labelled) = (0usize, 0usize, 0usize);
-    let mut seconds = 0.0;
-    let mut first_view = None;
+    let mut answers = Vec::new();
     for path in &queries {
-        let clip = crate::load_clip(path, &skeleton, MODEL_FPS)?;
-        let mut f = manifold.features(&clip);
-        f.data.truncate(index.window * CHANNELS);
-        let (h, _) = manifold.encode(&gpu, &f.data)?;
-        let q = search::descriptor(&h, manifold.model.config.hidden);
-        let clock = Instant::now();
-        let own: Vec<bool> = index.files.iter().map(|f| args.others && same_file(path, f)).collect();
-        let matches: Vec<Match> = index.nearest_where(&q, args.k, |file| !own[file]);
-        seconds += clock.elapsed().as_secs_f64();
-        let labels = path.to_str().and_then(bandai_labels);
-        let mut hits = (0, 0);
-        let rows: Vec<serde_json::Value> = matches
-            .iter()
-            .map(|m| {
-                let file = &index.files[m.file];
-                if let (Some((c, s)), Some((mc, ms))) = (&labels, bandai_labels(file)) {
-                    hits.0 += usize::from(*c == mc);
-                    hits.1 += usize::from(*s == ms);
-                }
-                serde_json::json!({"file": file, "start": m.start, "distance": m.distance})
-            })
-            .collect();
-        if labels.is_some() {
-            labelled += matches.len();
-            content_hits += hits.0;
-            style_hits += hits.1;
-        }
-        if first_view.is_none() {
-            first_view = Some((f.clone(), matches.clone()));
-        }
-        results.push(serde_json::json!({"query": path.display().to_string(), "matches": rows}));
+        answers.push(searcher.ask(path, args.k, args.others)?);
     }
-    let json = serde_json::json!({
-        "index_windows": index.len(),
-        "queries": queries.len(),
-        "query_seconds_mean": seconds / queries.len().max(1) as f64,
-        "precision_content": (labelled > 0).then(|| content_hits as f64 / labelled as f64),
-        "precision_style": (labelled > 0).then(|| style_hits as f64 / labelled as f64),
-        "results": results,
-    });
-    if let (Some(page), Some((query, matches))) = (&args.html, first_view) {
-        let mut clips =
-            vec![manifold_view::ViewClip::from_features("query", &query.data, query.frame_time, query.placement)];
-        for (k, m) in matches.iter().enumerate() {
-            let path = Path::new(&index.files[m.file]);
-            let Ok(clip) = Clip::load(path, &skeleton, MODEL_FPS) else {
-                eprintln!("note: match {} ({}) could not be loaded for the page", k + 1, path.display());
-                continue;
-            };
-            let f = manifold.features(&clip);
-            let (start, end) = (m.start.min(f.frames()), (m.start + index.window).min(f.frames()));
-            let name =
-                format!("{}. {} from frame {} (distance {:.2})", k + 1, index.files[m.file], m.start, m.distance);
-            clips.push(manifold_view::ViewClip::from_features(
-                &name,
-                &f.data[start * CHANNELS..end * CHANNELS],
-                f.frame_time,
-                Placement::default(),
-            ));
-        }
-        let (html, _) = manifold_view::html::page(&clips, "manifold search");
-        manifold_motion::fsutil::write_atomic(page, html.as_bytes())
-            .with_context(|| format!("writing {}", page.display()))?;
+    let json = report(&index, &answers);
+    if let (Some(page), Some(first)) = (&args.html, answers.first()) {
+        searcher.write_page(page, first)?;
     }
     if args.json {
         println!("{json}");
-        return Ok(());
+    } else {
+        print(&json, args.k);
     }
-    for r in &results {
+    Ok(())
+}
+
+/// What answers queries: the model that describes them and the index it searches.
+struct Searcher<'a> {
+    gpu: &'a Gpu,
+    manifold: &'a Manifold,
+    index: &'a Index,
+    skeleton: SkeletonChoice,
+}
+
+/// One query's nearest windows, its features, and how many of them share its labels.
+struct Answer {
+    path: PathBuf,
+    features: Features,
+    matches: Vec<Match>,
+    /// `(content, style)` labels shared, where the query's name carries Bandai-Namco labels.
+    hits: Option<(usize, usize)>,
+    seconds: f64,
+}
+
+impl Searcher<'_> {
+    /// The `k` nearest windows to a clip's first window (none of its own file's with `others`).
+    fn ask(&self, path: &Path, k: usize, others: bool) -> anyhow::Result<Answer> {
+        let clip = crate::load_clip(path, &self.skeleton, MODEL_FPS)?;
+        let mut features = self.manifold.features(&clip);
+        features.data.truncate(self.index.window * CHANNELS);
+        let (h, _) = self.manifold.encode(self.gpu, &features.data)?;
+        let q = search::descriptor(&h, self.manifold.model.config.hidden);
+        let clock = Instant::now();
+        let own: Vec<bool> = self.index.files.iter().map(|f| others && same_file(path, f)).collect();
+        let matches: Vec<Match> = self.index.nearest_where(&q, k, |file| !own[file]);
+        let seconds = clock.elapsed().as_secs_f64();
+        let hits = path.to_str().and_then(bandai_labels).map(|(c, s)| {
+            let labels = matches.iter().filter_map(|m| bandai_labels(&self.index.files[m.file]));
+            labels.fold((0, 0), |(hc, hs), (mc, ms)| (hc + usize::from(c == mc), hs + usize::from(s == ms)))
+        });
+        Ok(Answer { path: path.to_path_buf(), features, matches, hits, seconds })
+    }
+
+    /// A page that plays the query beside its matches.
+    fn write_page(&self, page: &Path, answer: &Answer) -> anyhow::Result<()> {
+        let query = &answer.features;
+        let mut clips =
+            vec![manifold_view::ViewClip::from_features("query", &query.data, query.frame_time, query.placement)];
+        for (k, m) in answer.matches.iter().enumerate() {
+            let file = &self.index.files[m.file];
+            let Ok(clip) = Clip::load(Path::new(file), &self.skeleton, MODEL_FPS) else {
+                eprintln!("note: match {} ({file}) could not be loaded for the page", k + 1);
+                continue;
+            };
+            let f = self.manifold.features(&clip);
+            let (start, end) = (m.start.min(f.frames()), (m.start + self.index.window).min(f.frames()));
+            let name = format!("{}. {file} from frame {} (distance {:.2})", k + 1, m.start, m.distance);
+            let window = &f.data[start * CHANNELS..end * CHANNELS];
+            clips.push(manifold_view::ViewClip::from_features(&name, window, f.frame_time, Placement::default()));
+        }
+        let (html, _) = manifold_view::html::page(&clips, "manifold search");
+        manifold_motion::fsutil::write_atomic(page, html.as_bytes())
+            .with_context(|| format!("writing {}", page.display()))
+    }
+}
+
+fn report(index: &Index, answers: &[Answer]) -> serde_json::Value {
+    let labelled: usize = answers.iter().filter(|a| a.hits.is_some()).map(|a| a.matches.len()).sum();
+    let (content, style) = answers.iter().filter_map(|a| a.hits).fold((0, 0), |(c, s), (hc, hs)| (c + hc, s + hs));
+    let precision = |hits: usize| (labelled > 0).then(|| hits as f64 / labelled as f64);
+    let results: Vec<serde_json::Value> = answers
+        .iter()
+        .map(|a| {
+            let rows: Vec<serde_json::Value> = a
+                .matches
+                .iter()
+                .map(|m| serde_json::json!({"file": index.files[m.file], "start": m.start, "distance": m.distance}))
+                .collect();
+            serde_json::json!({"query": a.path.display().to_string(), "matches": rows})
+        })
+        .collect();
+    serde_json::json!({
+        "index_windows": index.len(),
+        "queries": answers.len(),
+        "query_seconds_mean": answers.iter().map(|a| a.seconds).sum::<f64>() / answers.len().max(1) as f64,
+        "precision_content": precision(content),
+        "precision_style": precision(style),
+        "results": results,
+    })
+}
+
+/// The report as text, from its JSON.
+fn print(json: &serde_json::Value, k: usize) {
+    for r in json["results"].as_array().into_iter().flatten() {
         println!("{}", r["query"].as_str().unwrap_or(""));
-        for (k, m) in r["matches"].as_array().into_iter().flatten().enumerate() {
+        for (n, m) in r["matches"].as_array().into_iter().flatten().enumerate() {
             println!(
                 "  {}. {} from frame {} (distance {:.3})",
-                k + 1,
+                n + 1,
                 m["file"].as_str().unwrap_or(""),
                 m["start"],
                 m["distance"].as_f64().unwrap_or(f64::NAN)
             );
         }
     }
-    if labelled > 0 {
+    let queries = json["queries"].as_u64().unwrap_or(0);
+    if let (Some(content), Some(style)) = (json["precision_content"].as_f64(), json["precision_style"].as_f64()) {
         println!(
-            "top-{} precision over {} queries: content {:.0} %, style {:.0} %",
-            args.k,
-            queries.len(),
-            100.0 * content_hits as f64 / labelled as f64,
-            100.0 * style_hits as f64 / labelled as f64
+            "top-{k} precision over {queries} queries: content {:.0} %, style {:.0} %",
+            100.0 * content,
+            100.0 * style
         );
     }
-    println!("{:.2} ms per query over {} windows", 1e3 * seconds / queries.len().max(1) as f64, index.len());
-    Ok(())
+    println!(
+        "{:.2} ms per query over {} windows",
+        1e3 * json["query_seconds_mean"].as_f64().unwrap_or(f64::NAN),
+        json["index_windows"]
+    );
 }
