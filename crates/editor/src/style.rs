@@ -156,84 +156,23 @@ pub fn transfer(
     if !(w.is_finite() && w >= 0.0) {
         return Err(Error::Input { what: "style weight".into(), problem: format!("{w} is not a number ≥ 0") });
     }
-    let frames = content.len() / CHANNELS;
-    if frames == 0 || style.len() < CHANNELS {
+    if content.len() < CHANNELS || style.len() < CHANNELS {
         return Err(Error::Input {
             what: "clips".into(),
             problem: "the content and the style need a frame each".into(),
         });
     }
     let hidden = manifold.model.config.hidden;
-    let (mean, std) = (&manifold.checkpoint.mean, &manifold.checkpoint.std);
-    let statistics = Statistics { mean, std };
     let (h_content, padded) = manifold.encode(gpu, content)?;
     let (h_style, _) = manifold.encode(gpu, style)?;
-    let style_gram = gram(&h_style, hidden, options.scale);
-    let h0 = match options.init {
-        Init::Content => h_content.clone(),
-        Init::Noise(seed) => {
-            let limit = (6.0 / (CHANNELS + frames) as f32).sqrt();
-            let noise: Vec<f32> = (0..frames * CHANNELS)
-                .map(|i| {
-                    let u = manifold_core::rng::uniform(i as u32, Seed(seed)) * 2.0 - 1.0;
-                    u * limit * std[i % CHANNELS] + mean[i % CHANNELS]
-                })
-                .collect();
-            manifold.encode(gpu, &noise)?.0
-        }
-    };
+    let pass = Passes { gpu, manifold, decoder, options, padded };
 
-    // Pass 1: style and content.
     let clock = Instant::now();
-    let rescale = match options.scale {
-        GramScale::PerFrame => REFERENCE_HIDDEN_FRAMES * REFERENCE_HIDDEN_FRAMES,
-        GramScale::Sum => 1.0,
-    };
-    let (target, scale) = (style_gram.clone(), options.scale);
-    let style_term = match options.gram_of {
-        GramOf::Hidden => Term::Style { gram: target, scale },
-        GramOf::Motion => Term::DecodedStyle { gram: target, scale, encoder: Encoder::of(gpu, &manifold.model)? },
-    };
-    let style_weight = w / (1.0 + w) * rescale;
-    let terms =
-        vec![(style_weight, style_term.clone()), (1.0 / (1.0 + w), Term::Content { hidden: h_content.clone() })];
-    let mut graph = EditGraph::new(gpu, decoder, statistics, &h0, padded, &Cost { terms }, EDIT_ADAM)?;
-    graph.run(gpu, options.iterations, 0)?;
-    let h1 = graph.hidden(gpu)?;
-    let mut styled = graph.motion(gpu)?;
-    styled.truncate(frames * CHANNELS);
+    let style_term = pass.style_term(gram(&h_style, hidden, options.scale))?;
+    let (h1, styled) = pass.style(content, &h_content, &style_term)?;
     let first = clock.elapsed().as_secs_f64();
-
-    // Pass 2: the content's trajectory at the transfer's speed, its contacts, the constraints.
     let clock = Instant::now();
-    let content_speed = mean_speed(content);
-    let speed_ratio = if content_speed > 1e-6 { mean_speed(&styled) / content_speed } else { 1.0 };
-    let mut tail = content.to_vec();
-    for t in 0..frames {
-        for c in layout::ROOT_VELOCITY {
-            tail[t * CHANNELS + c] = (f64::from(content[t * CHANNELS + c]) * speed_ratio) as f32;
-        }
-    }
-    let terms = vec![
-        Term::FootSliding { contacts: cost::channels(&tail, layout::CONTACTS, padded) },
-        Term::BoneLengths { lengths: cost::measured_lengths(content) },
-        Term::Trajectory { target: cost::channels(&tail, layout::ROOT_MOTION, padded) },
-    ];
-    let quirks = if options.scale == GramScale::Sum { Quirks::Original } else { Quirks::Corrected };
-    let mut cost = Cost::of(terms, quirks);
-    if options.hold_style {
-        cost.terms.push((style_weight, style_term));
-    }
-    let mut graph = EditGraph::new(gpu, decoder, statistics, &h1, padded, &cost, EDIT_ADAM)?;
-    graph.run(gpu, options.constraint_iterations, 0)?;
-    let mut motion = graph.motion(gpu)?;
-    motion.truncate(frames * CHANNELS);
-    for t in 0..frames {
-        motion[t * CHANNELS..][layout::REFERENCE].fill(0.0);
-        for c in layout::ROOT_MOTION.start..layout::CONTACTS.end {
-            motion[t * CHANNELS + c] = tail[t * CHANNELS + c];
-        }
-    }
+    let (motion, speed_ratio) = pass.constraints(content, &styled, &h1, style_term)?;
     let second = clock.elapsed().as_secs_f64();
 
     let per_frame = |h: &[f32]| gram(h, hidden, GramScale::PerFrame);
@@ -252,6 +191,108 @@ pub fn transfer(
         motion,
         styled,
     })
+}
+
+/// The two passes of a transfer, on one model and padding.
+struct Passes<'a> {
+    gpu: &'a Gpu,
+    manifold: &'a Manifold,
+    decoder: &'a Folded,
+    options: Options,
+    /// Frames of the hidden units' input, the content's padded.
+    padded: usize,
+}
+
+impl Passes<'_> {
+    fn statistics(&self) -> Statistics<'_> {
+        Statistics { mean: &self.manifold.checkpoint.mean, std: &self.manifold.checkpoint.std }
+    }
+
+    /// The style term towards `target`, a Gram of the style clip's hidden units, and its weight.
+    fn style_term(&self, target: Vec<f32>) -> Result<(f32, Term)> {
+        let (w, scale) = (self.options.style_weight, self.options.scale);
+        let rescale = match scale {
+            GramScale::PerFrame => REFERENCE_HIDDEN_FRAMES * REFERENCE_HIDDEN_FRAMES,
+            GramScale::Sum => 1.0,
+        };
+        let term = match self.options.gram_of {
+            GramOf::Hidden => Term::Style { gram: target, scale },
+            GramOf::Motion => {
+                Term::DecodedStyle { gram: target, scale, encoder: Encoder::of(self.gpu, &self.manifold.model)? }
+            }
+        };
+        Ok((w / (1.0 + w) * rescale, term))
+    }
+
+    /// Where the first pass starts: the content's hidden units, or encoded noise.
+    fn start(&self, frames: usize, h_content: &[f32]) -> Result<Vec<f32>> {
+        let Init::Noise(seed) = self.options.init else { return Ok(h_content.to_vec()) };
+        let (mean, std) = (&self.manifold.checkpoint.mean, &self.manifold.checkpoint.std);
+        let limit = (6.0 / (CHANNELS + frames) as f32).sqrt();
+        let noise: Vec<f32> = (0..frames * CHANNELS)
+            .map(|i| {
+                let u = manifold_core::rng::uniform(i as u32, Seed(seed)) * 2.0 - 1.0;
+                u * limit * std[i % CHANNELS] + mean[i % CHANNELS]
+            })
+            .collect();
+        Ok(self.manifold.encode(self.gpu, &noise)?.0)
+    }
+
+    /// Pass 1, style and content: the hidden units it leaves, and their motion.
+    fn style(&self, content: &[f32], h_content: &[f32], (weight, term): &(f32, Term)) -> Result<(Vec<f32>, Vec<f32>)> {
+        let frames = content.len() / CHANNELS;
+        let h0 = self.start(frames, h_content)?;
+        let w = self.options.style_weight;
+        let terms = vec![(*weight, term.clone()), (1.0 / (1.0 + w), Term::Content { hidden: h_content.to_vec() })];
+        let cost = Cost { terms };
+        let mut graph = EditGraph::new(self.gpu, self.decoder, self.statistics(), &h0, self.padded, &cost, EDIT_ADAM)?;
+        graph.run(self.gpu, self.options.iterations, 0)?;
+        let mut styled = graph.motion(self.gpu)?;
+        styled.truncate(frames * CHANNELS);
+        Ok((graph.hidden(self.gpu)?, styled))
+    }
+
+    /// Pass 2: the content's trajectory at the transfer's speed, its contacts, the constraints (and
+    /// the style term, held). The motion, its root motion and contacts the content's rescaled, and
+    /// that speed over the content's.
+    fn constraints(
+        &self,
+        content: &[f32],
+        styled: &[f32],
+        h1: &[f32],
+        (weight, term): (f32, Term),
+    ) -> Result<(Vec<f32>, f64)> {
+        let frames = content.len() / CHANNELS;
+        let content_speed = mean_speed(content);
+        let speed_ratio = if content_speed > 1e-6 { mean_speed(styled) / content_speed } else { 1.0 };
+        let mut tail = content.to_vec();
+        for t in 0..frames {
+            for c in layout::ROOT_VELOCITY {
+                tail[t * CHANNELS + c] = (f64::from(content[t * CHANNELS + c]) * speed_ratio) as f32;
+            }
+        }
+        let terms = vec![
+            Term::FootSliding { contacts: cost::channels(&tail, layout::CONTACTS, self.padded) },
+            Term::BoneLengths { lengths: cost::measured_lengths(content) },
+            Term::Trajectory { target: cost::channels(&tail, layout::ROOT_MOTION, self.padded) },
+        ];
+        let quirks = if self.options.scale == GramScale::Sum { Quirks::Original } else { Quirks::Corrected };
+        let mut cost = Cost::of(terms, quirks);
+        if self.options.hold_style {
+            cost.terms.push((weight, term));
+        }
+        let mut graph = EditGraph::new(self.gpu, self.decoder, self.statistics(), h1, self.padded, &cost, EDIT_ADAM)?;
+        graph.run(self.gpu, self.options.constraint_iterations, 0)?;
+        let mut motion = graph.motion(self.gpu)?;
+        motion.truncate(frames * CHANNELS);
+        for t in 0..frames {
+            motion[t * CHANNELS..][layout::REFERENCE].fill(0.0);
+            for c in layout::ROOT_MOTION.start..layout::CONTACTS.end {
+                motion[t * CHANNELS + c] = tail[t * CHANNELS + c];
+            }
+        }
+        Ok((motion, speed_ratio))
+    }
 }
 
 /// Nearest style centroid in Gram space: each style's mean per-frame Gram.
