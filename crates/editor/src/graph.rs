@@ -77,142 +77,49 @@ impl EditGraph {
     pub fn new(
         gpu: &Gpu,
         decoder: &Folded,
-        Statistics { mean, std }: Statistics<'_>,
+        statistics: Statistics<'_>,
         h0: &[f32],
         frames: usize,
         cost: &Cost,
         settings: Adam,
     ) -> Result<EditGraph> {
-        let channels = decoder.channels;
-        if channels != CHANNELS || mean.len() != CHANNELS || std.len() != CHANNELS {
-            return Err(fail(
-                "decoder",
-                format!("{channels} channels and {} statistics; expected {CHANNELS}", mean.len()),
-            ));
-        }
-        if frames == 0 || frames % 2 != 0 {
-            return Err(fail("clip", format!("{frames} frames; the editor needs a positive even count")));
-        }
-        let half = frames / 2;
-        let hidden_shape = Shape::new(1, decoder.conv.c_in, half);
-        if h0.len() != hidden_shape.len() {
-            return Err(fail("hidden units", format!("{} values, expected {}", h0.len(), hidden_shape.len())));
-        }
-        let v_shape = Shape::new(1, channels, frames);
-        let zeros = |s: Shape| Tensor::zeros(gpu, s);
-        let upload = |data: &[f32], s: Shape| Tensor::from_slice(gpu, s, data);
-
-        let hidden = upload(h0, hidden_shape)?;
-        let moments = [zeros(hidden_shape)?, zeros(hidden_shape)?, zeros(hidden_shape)?];
-        let weight = upload(&decoder.weight, Shape::new(1, 1, decoder.weight.len()))?;
-        let bias = upload(&decoder.bias, Shape::new(1, 1, decoder.bias.len()))?;
-        let (std_t, mean_t) = (upload(std, Shape::new(1, channels, 1))?, upload(mean, Shape::new(1, channels, 1))?);
-        let phases = zeros(Shape::new(1, 2 * channels, half))?;
-        let motion = zeros(v_shape)?;
-        let dv = zeros(v_shape)?;
-        let dphases = zeros(Shape::new(1, 2 * channels, half))?;
-        let path = zeros(v_shape.with_channels(3))?;
-        let dpath = zeros(v_shape.with_channels(3))?;
-
+        let b = Buffers::new(gpu, decoder, statistics, h0, frames)?;
         // Decode: the weight blocking runs once; the padding and the conv every iteration.
-        let [pad, block, conv] = conv1d::forward(gpu, decoder.conv, &hidden, weight.view(), bias.view(), &phases)?;
+        let [pad, block, conv] =
+            conv1d::forward(gpu, decoder.conv, &b.hidden, b.weight.view(), b.bias.view(), &b.phases)?;
         let mut once = vec![block];
-        let mut decode = vec![pad, conv, interleave::forward(gpu, &phases, std_t.view(), mean_t.view(), &motion)?];
-
+        let mut decode = vec![pad, conv, interleave::forward(gpu, &b.phases, b.std.view(), b.mean.view(), &b.motion)?];
         let losses = Losses::new(gpu, cost.terms.len().max(1))?;
-        let mut r = Recorder {
-            gpu,
-            hidden: &hidden,
-            motion: &motion,
-            phases: &phases,
-            std,
-            dv: &dv,
-            path: &path,
-            dpath: &dpath,
-            losses: &losses,
-            frames,
-            once: Vec::new(),
-            evaluate: Vec::new(),
-            v_gradient: Vec::new(),
-            h_terms: Vec::new(),
-            keep: Vec::new(),
-            bones: Vec::new(),
-            pins: Vec::new(),
-            switches: Vec::new(),
-            world: false,
-        };
-        // A decoded style's gradient overwrites dV, so it is recorded before the terms that add to it.
-        let mut order: Vec<usize> = (0..cost.terms.len()).collect();
-        order.sort_by_key(|&slot| !matches!(cost.terms[slot].1, Term::DecodedStyle { .. }));
-        for slot in order {
-            let (w, term) = &cost.terms[slot];
-            r.add(slot, *w, term)?;
+        let recorded = b.record(gpu, statistics.std, &losses, frames, cost)?;
+        once.extend(recorded.once);
+        if recorded.world {
+            decode.push(root_path::forward(gpu, cost::root(), &b.motion, &b.path)?);
         }
-        let names = cost.terms.iter().map(|(_, t)| t.name()).collect();
-        let Recorder {
-            once: recorded_once,
-            evaluate,
-            v_gradient,
-            h_terms: h_gradient,
-            mut keep,
-            bones: bones_kept,
-            pins: pins_kept,
-            switches,
-            world,
-            ..
-        } = r;
-        once.extend(recorded_once);
-        if world {
-            decode.push(root_path::forward(gpu, cost::root(), &motion, &path)?);
-        }
-        let mut gradient = v_gradient;
-        let dh = &moments[0];
-        let back_through_decoder = !gradient.is_empty();
-        if back_through_decoder {
-            gradient.push(interleave::backward(gpu, &dv, std_t.view(), &dphases)?);
-            let [pad, block, conv] = conv1d::backward_input(gpu, decoder.conv, &dphases, weight.view(), dh)?;
-            once.push(block);
-            gradient.extend([pad, conv]);
-        }
-        for (k, term) in h_gradient.iter().enumerate() {
-            let accumulate = back_through_decoder || k > 0;
-            let range = 0..hidden_shape.channels;
-            match term {
-                HTerm::Content { target, weight } => {
-                    gradient.push(channel_mse::backward(gpu, &hidden, range, target, *weight, dh, accumulate)?)
-                }
-                HTerm::Style { target, gram: g, dgram, scale, weight } => {
-                    gradient.push(gram::forward(gpu, *scale, &hidden, g)?);
-                    gradient.push(channel_mse::backward(gpu, g, range, target, *weight, dgram, false)?);
-                    gradient.push(gram::backward(gpu, *scale, &hidden, dgram, dh, accumulate)?);
-                }
-            }
-        }
-        if gradient.is_empty() {
-            return Err(fail("cost", "no terms to minimise".into()));
-        }
-        for term in h_gradient {
+        let gradient = b.backward(gpu, decoder, recorded.v_gradient, &recorded.h_terms, &mut once)?;
+        let mut keep = recorded.keep;
+        for term in recorded.h_terms {
             match term {
                 HTerm::Content { target, .. } => keep.push(target),
                 HTerm::Style { target, gram, dgram, .. } => keep.extend([target, gram, dgram]),
             }
         }
-        keep.extend([weight, bias, std_t, mean_t, phases, dv, dphases, path, dpath]);
+        let Buffers { hidden, moments, motion, weight, bias, std, mean, phases, dv, dphases, path, dpath } = b;
+        keep.extend([weight, bias, std, mean, phases, dv, dphases, path, dpath]);
         Ok(EditGraph {
             frames,
             hidden,
             motion,
             decode,
             gradient,
-            evaluate,
+            evaluate: recorded.evaluate,
             once,
             adam: Vec::new(),
             settings,
             moments,
             losses,
-            names,
+            names: cost.terms.iter().map(|(_, t)| t.name()).collect(),
             steps: 0,
-            _keep: (keep, bones_kept, pins_kept, switches),
+            _keep: (keep, recorded.bones, recorded.pins, recorded.switches),
         })
     }
 
@@ -334,6 +241,153 @@ impl EditGraph {
     /// The current hidden units `(hidden, frames / 2)`.
     pub fn hidden(&self, gpu: &Gpu) -> Result<Vec<f32>> {
         Ok(self.hidden.download(gpu)?)
+    }
+}
+
+/// A graph's buffers: the hidden units and Adam's moments (the first H's gradient), the decoder's
+/// weights and the statistics, the decoded phases and motion, and the gradients' scratch.
+struct Buffers {
+    hidden: Tensor,
+    moments: [Tensor; 3],
+    weight: Tensor,
+    bias: Tensor,
+    std: Tensor,
+    mean: Tensor,
+    phases: Tensor,
+    motion: Tensor,
+    dv: Tensor,
+    dphases: Tensor,
+    path: Tensor,
+    dpath: Tensor,
+}
+
+/// What the cost's terms recorded, for the graph to own.
+struct Recorded {
+    once: Vec<Dispatch>,
+    evaluate: Vec<Dispatch>,
+    v_gradient: Vec<Dispatch>,
+    h_terms: Vec<HTerm>,
+    keep: Vec<Tensor>,
+    bones: Vec<Bones>,
+    pins: Vec<Pins>,
+    switches: Vec<Indices>,
+    world: bool,
+}
+
+impl Buffers {
+    /// Refused unless the decoder and statistics have [`CHANNELS`], `frames` is positive and even,
+    /// and `h0` is the decoder's input for that many frames.
+    fn new(
+        gpu: &Gpu,
+        decoder: &Folded,
+        Statistics { mean, std }: Statistics<'_>,
+        h0: &[f32],
+        frames: usize,
+    ) -> Result<Buffers> {
+        let channels = decoder.channels;
+        if channels != CHANNELS || mean.len() != CHANNELS || std.len() != CHANNELS {
+            return Err(fail(
+                "decoder",
+                format!("{channels} channels and {} statistics; expected {CHANNELS}", mean.len()),
+            ));
+        }
+        if frames == 0 || frames % 2 != 0 {
+            return Err(fail("clip", format!("{frames} frames; the editor needs a positive even count")));
+        }
+        let half = frames / 2;
+        let hidden_shape = Shape::new(1, decoder.conv.c_in, half);
+        if h0.len() != hidden_shape.len() {
+            return Err(fail("hidden units", format!("{} values, expected {}", h0.len(), hidden_shape.len())));
+        }
+        let v_shape = Shape::new(1, channels, frames);
+        let zeros = |s: Shape| Tensor::zeros(gpu, s);
+        let upload = |data: &[f32], s: Shape| Tensor::from_slice(gpu, s, data);
+        Ok(Buffers {
+            hidden: upload(h0, hidden_shape)?,
+            moments: [zeros(hidden_shape)?, zeros(hidden_shape)?, zeros(hidden_shape)?],
+            weight: upload(&decoder.weight, Shape::new(1, 1, decoder.weight.len()))?,
+            bias: upload(&decoder.bias, Shape::new(1, 1, decoder.bias.len()))?,
+            std: upload(std, Shape::new(1, channels, 1))?,
+            mean: upload(mean, Shape::new(1, channels, 1))?,
+            phases: zeros(Shape::new(1, 2 * channels, half))?,
+            motion: zeros(v_shape)?,
+            dv: zeros(v_shape)?,
+            dphases: zeros(Shape::new(1, 2 * channels, half))?,
+            path: zeros(v_shape.with_channels(3))?,
+            dpath: zeros(v_shape.with_channels(3))?,
+        })
+    }
+
+    /// Each term's evaluation and gradient recorded, a decoded style's first: its gradient
+    /// overwrites dV, so it comes before the terms that add to it.
+    fn record(&self, gpu: &Gpu, std: &[f32], losses: &Losses, frames: usize, cost: &Cost) -> Result<Recorded> {
+        let mut r = Recorder {
+            gpu,
+            hidden: &self.hidden,
+            motion: &self.motion,
+            phases: &self.phases,
+            std,
+            dv: &self.dv,
+            path: &self.path,
+            dpath: &self.dpath,
+            losses,
+            frames,
+            once: Vec::new(),
+            evaluate: Vec::new(),
+            v_gradient: Vec::new(),
+            h_terms: Vec::new(),
+            keep: Vec::new(),
+            bones: Vec::new(),
+            pins: Vec::new(),
+            switches: Vec::new(),
+            world: false,
+        };
+        let mut order: Vec<usize> = (0..cost.terms.len()).collect();
+        order.sort_by_key(|&slot| !matches!(cost.terms[slot].1, Term::DecodedStyle { .. }));
+        for slot in order {
+            let (w, term) = &cost.terms[slot];
+            r.add(slot, *w, term)?;
+        }
+        let Recorder { once, evaluate, v_gradient, h_terms, keep, bones, pins, switches, world, .. } = r;
+        Ok(Recorded { once, evaluate, v_gradient, h_terms, keep, bones, pins, switches, world })
+    }
+
+    /// The gradient with respect to H: the terms' on V back through the interleave and the conv
+    /// (its weight blocking into `once`), then the terms on H itself added.
+    fn backward(
+        &self,
+        gpu: &Gpu,
+        decoder: &Folded,
+        mut gradient: Vec<Dispatch>,
+        h_terms: &[HTerm],
+        once: &mut Vec<Dispatch>,
+    ) -> Result<Vec<Dispatch>> {
+        let dh = &self.moments[0];
+        let back_through_decoder = !gradient.is_empty();
+        if back_through_decoder {
+            gradient.push(interleave::backward(gpu, &self.dv, self.std.view(), &self.dphases)?);
+            let [pad, block, conv] = conv1d::backward_input(gpu, decoder.conv, &self.dphases, self.weight.view(), dh)?;
+            once.push(block);
+            gradient.extend([pad, conv]);
+        }
+        for (k, term) in h_terms.iter().enumerate() {
+            let accumulate = back_through_decoder || k > 0;
+            let range = 0..self.hidden.shape().channels;
+            match term {
+                HTerm::Content { target, weight } => {
+                    gradient.push(channel_mse::backward(gpu, &self.hidden, range, target, *weight, dh, accumulate)?)
+                }
+                HTerm::Style { target, gram: g, dgram, scale, weight } => {
+                    gradient.push(gram::forward(gpu, *scale, &self.hidden, g)?);
+                    gradient.push(channel_mse::backward(gpu, g, range, target, *weight, dgram, false)?);
+                    gradient.push(gram::backward(gpu, *scale, &self.hidden, dgram, dh, accumulate)?);
+                }
+            }
+        }
+        if gradient.is_empty() {
+            return Err(fail("cost", "no terms to minimise".into()));
+        }
+        Ok(gradient)
     }
 }
 
