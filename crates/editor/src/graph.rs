@@ -262,6 +262,7 @@ struct Buffers {
 }
 
 /// What the cost's terms recorded, for the graph to own.
+#[derive(Default)]
 struct Recorded {
     once: Vec<Dispatch>,
     evaluate: Vec<Dispatch>,
@@ -332,15 +333,7 @@ impl Buffers {
             dpath: &self.dpath,
             losses,
             frames,
-            once: Vec::new(),
-            evaluate: Vec::new(),
-            v_gradient: Vec::new(),
-            h_terms: Vec::new(),
-            keep: Vec::new(),
-            bones: Vec::new(),
-            pins: Vec::new(),
-            switches: Vec::new(),
-            world: false,
+            out: Recorded::default(),
         };
         let mut order: Vec<usize> = (0..cost.terms.len()).collect();
         order.sort_by_key(|&slot| !matches!(cost.terms[slot].1, Term::DecodedStyle { .. }));
@@ -348,8 +341,7 @@ impl Buffers {
             let (w, term) = &cost.terms[slot];
             r.add(slot, *w, term)?;
         }
-        let Recorder { once, evaluate, v_gradient, h_terms, keep, bones, pins, switches, world, .. } = r;
-        Ok(Recorded { once, evaluate, v_gradient, h_terms, keep, bones, pins, switches, world })
+        Ok(r.out)
     }
 
     /// The gradient with respect to H: the terms' on V back through the interleave and the conv
@@ -405,15 +397,8 @@ struct Recorder<'a> {
     dpath: &'a Tensor,
     losses: &'a Losses,
     frames: usize,
-    once: Vec<Dispatch>,
-    evaluate: Vec<Dispatch>,
-    v_gradient: Vec<Dispatch>,
-    h_terms: Vec<HTerm>,
-    keep: Vec<Tensor>,
-    bones: Vec<Bones>,
-    pins: Vec<Pins>,
-    switches: Vec<Indices>,
-    world: bool,
+    /// What the terms have recorded so far.
+    out: Recorded,
 }
 
 impl Recorder<'_> {
@@ -426,9 +411,9 @@ impl Recorder<'_> {
 
     /// A term whose gradient adds into dV clears it first when it is the first.
     fn clear_first(&mut self) -> Result<()> {
-        if self.v_gradient.is_empty() {
-            let d = clear(self.gpu, self.motion, self.dv, &mut self.keep)?;
-            self.v_gradient.push(d);
+        if self.out.v_gradient.is_empty() {
+            let d = clear(self.gpu, self.motion, self.dv, &mut self.out.keep)?;
+            self.out.v_gradient.push(d);
         }
         Ok(())
     }
@@ -441,10 +426,10 @@ impl Recorder<'_> {
             Term::Trajectory { target } => {
                 let t = self.upload("trajectory target", target, v_shape.with_channels(3))?;
                 let (range, weight) = (layout::ROOT_MOTION, w * TRAJECTORY_SCALE);
-                let first = self.v_gradient.is_empty();
-                self.evaluate.extend(channel_mse::forward(gpu, motion, range.clone(), &t, weight, losses, slot)?);
-                self.v_gradient.push(channel_mse::backward(gpu, motion, range, &t, weight, dv, !first)?);
-                self.keep.push(t);
+                let first = self.out.v_gradient.is_empty();
+                self.out.evaluate.extend(channel_mse::forward(gpu, motion, range.clone(), &t, weight, losses, slot)?);
+                self.out.v_gradient.push(channel_mse::backward(gpu, motion, range, &t, weight, dv, !first)?);
+                self.out.keep.push(t);
             }
             Term::Known { target, weights } => {
                 let t = self.upload("known values", target, v_shape)?;
@@ -452,8 +437,8 @@ impl Recorder<'_> {
                 let sum = weights.iter().map(|&x| f64::from(x)).sum::<f64>() as f32;
                 let known = channel_mse::Weights { values: &k, sum };
                 let (all, weight) = (0..CHANNELS, w * TRAJECTORY_SCALE);
-                let first = self.v_gradient.is_empty();
-                self.evaluate.extend(channel_mse::forward_weighted(
+                let first = self.out.v_gradient.is_empty();
+                self.out.evaluate.extend(channel_mse::forward_weighted(
                     gpu,
                     motion,
                     all.clone(),
@@ -463,7 +448,7 @@ impl Recorder<'_> {
                     losses,
                     slot,
                 )?);
-                self.v_gradient.push(channel_mse::backward_weighted(
+                self.out.v_gradient.push(channel_mse::backward_weighted(
                     gpu,
                     motion,
                     all,
@@ -473,21 +458,21 @@ impl Recorder<'_> {
                     dv,
                     !first,
                 )?);
-                self.keep.extend([t, k]);
+                self.out.keep.extend([t, k]);
             }
             Term::FootSliding { contacts } => {
                 let c = self.upload("contacts", contacts, v_shape.with_channels(4))?;
                 self.clear_first()?;
-                self.evaluate.extend(foot_sliding::forward(gpu, cost::feet(), motion, &c, w, losses, slot)?);
-                self.v_gradient.push(foot_sliding::backward(gpu, cost::feet(), motion, &c, w, dv)?);
-                self.keep.push(c);
+                self.out.evaluate.extend(foot_sliding::forward(gpu, cost::feet(), motion, &c, w, losses, slot)?);
+                self.out.v_gradient.push(foot_sliding::backward(gpu, cost::feet(), motion, &c, w, dv)?);
+                self.out.keep.push(c);
             }
             Term::BoneLengths { lengths } => {
                 let b = Bones::new(gpu, &cost::bones(lengths))?;
                 self.clear_first()?;
-                self.evaluate.extend(bone_length::forward(gpu, &b, motion, w, losses, slot)?);
-                self.v_gradient.push(bone_length::backward(gpu, &b, motion, w, dv)?);
-                self.bones.push(b);
+                self.out.evaluate.extend(bone_length::forward(gpu, &b, motion, w, losses, slot)?);
+                self.out.v_gradient.push(bone_length::backward(gpu, &b, motion, w, dv)?);
+                self.out.bones.push(b);
             }
             Term::Pins(list) => {
                 let frames = self.frames;
@@ -499,28 +484,28 @@ impl Recorder<'_> {
                 let p = Pins::new(gpu, &weighted)?;
                 self.clear_first()?;
                 let (path, dpath) = (self.path, self.dpath);
-                self.evaluate.extend(pin::forward(gpu, &p, motion, path, losses, slot)?);
-                self.v_gradient.push(pin::backward(gpu, &p, motion, path, dv, dpath)?);
+                self.out.evaluate.extend(pin::forward(gpu, &p, motion, path, losses, slot)?);
+                self.out.v_gradient.push(pin::backward(gpu, &p, motion, path, dv, dpath)?);
                 if p.world() {
-                    self.world = true;
-                    self.v_gradient.push(root_path::backward(gpu, cost::root(), motion, path, dpath, dv)?);
+                    self.out.world = true;
+                    self.out.v_gradient.push(root_path::backward(gpu, cost::root(), motion, path, dpath, dv)?);
                 }
-                self.pins.push(p);
+                self.out.pins.push(p);
             }
             Term::Content { hidden: target } => {
                 let t = self.upload("content hidden units", target, hidden_shape)?;
                 let range = 0..hidden_shape.channels;
-                self.evaluate.extend(channel_mse::forward(gpu, self.hidden, range, &t, w, losses, slot)?);
-                self.h_terms.push(HTerm::Content { target: t, weight: w });
+                self.out.evaluate.extend(channel_mse::forward(gpu, self.hidden, range, &t, w, losses, slot)?);
+                self.out.h_terms.push(HTerm::Content { target: t, weight: w });
             }
             Term::Style { gram: target, scale } => {
                 let c = hidden_shape.channels;
                 let gs = Shape::new(1, c, c);
                 let t = self.upload("style Gram matrix", target, gs)?;
                 let (g, dg) = (Tensor::zeros(gpu, gs)?, Tensor::zeros(gpu, gs)?);
-                self.evaluate.push(gram::forward(gpu, *scale, self.hidden, &g)?);
-                self.evaluate.extend(channel_mse::forward(gpu, &g, 0..c, &t, w, losses, slot)?);
-                self.h_terms.push(HTerm::Style { target: t, gram: g, dgram: dg, scale: *scale, weight: w });
+                self.out.evaluate.push(gram::forward(gpu, *scale, self.hidden, &g)?);
+                self.out.evaluate.extend(channel_mse::forward(gpu, &g, 0..c, &t, w, losses, slot)?);
+                self.out.h_terms.push(HTerm::Style { target: t, gram: g, dgram: dg, scale: *scale, weight: w });
             }
             Term::DecodedStyle { gram: target, scale, encoder } => {
                 self.decoded_style(slot, w, target, *scale, encoder)?
@@ -542,7 +527,7 @@ impl Recorder<'_> {
         encoder: &Encoder,
     ) -> Result<()> {
         let gpu = self.gpu;
-        if !self.v_gradient.is_empty() {
+        if !self.out.v_gradient.is_empty() {
             return Err(fail("cost", "one decoded-style term at most".into()));
         }
         let (channels, hidden) = (encoder.conv.c_in, encoder.conv.c_out);
@@ -571,7 +556,7 @@ impl Recorder<'_> {
         let mut encode = |list: &mut Vec<Dispatch>| -> Result<()> {
             list.push(interleave::forward(gpu, self.phases, ones.view(), zeros.view(), &x)?);
             let [pad, block, conv] = conv1d::forward(gpu, encoder.conv, &x, weight.view(), bias.view(), &a)?;
-            self.once.push(block);
+            self.out.once.push(block);
             list.extend([pad, conv, activation::forward(gpu, Activation::Relu, &a, &r)?]);
             list.push(maxpool::forward(gpu, &r, &p, &argmax)?);
             list.push(gram::forward(gpu, scale, &p, &g)?);
@@ -586,12 +571,12 @@ impl Recorder<'_> {
         gradient.push(maxpool::backward(gpu, &dp, &argmax, &dr)?);
         gradient.push(activation::backward(gpu, Activation::Relu, &a, &dr, &da)?);
         let [pad, block, conv] = conv1d::backward_input(gpu, encoder.conv, &da, back.view(), self.dv)?;
-        self.once.push(block);
+        self.out.once.push(block);
         gradient.extend([pad, conv]);
-        self.evaluate.extend(evaluate);
-        self.v_gradient.extend(gradient);
-        self.keep.extend([t, weight, back, bias, ones, zeros, x, a, r, p, g, dg, dp, dr, da]);
-        self.switches.push(argmax);
+        self.out.evaluate.extend(evaluate);
+        self.out.v_gradient.extend(gradient);
+        self.out.keep.extend([t, weight, back, bias, ones, zeros, x, a, r, p, g, dg, dp, dr, da]);
+        self.out.switches.push(argmax);
         Ok(())
     }
 }
