@@ -3,11 +3,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
-use manifold_motion::bvh;
 use manifold_motion::clip::{self, Clip, Target};
-use manifold_motion::features::Quirks;
+use manifold_motion::features::{Features, Quirks};
 use manifold_motion::resample::resample;
 use manifold_motion::retarget::{Binding, Proportions, SkeletonChoice};
+use manifold_motion::{Motion, bvh};
 use manifold_view::ViewClip;
 use manifold_view::png::{self, Filmstrip};
 
@@ -53,26 +53,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let clip = crate::load_clip(&args.input, &choice, args.fps)?;
     let proportions: Proportions = args.proportions.into();
     let mut features = clip.features_in(Quirks::Corrected, proportions);
-    if args.onto == "canonical" {
-        // In the canonical body the feet and shoulders stay in its shape, rather than being turned
-        // back to the input's.
-        features.placement = clip::Turns::default().place(features.placement);
-    }
-    let (target, unit_cm, onto) = match args.onto.as_str() {
-        "canonical" => (Target::canonical(), clip.binding.cm_per_unit(), None),
-        "source" => (Target::following(&clip.source, &clip.binding, args.fps), clip.binding.map.unit_cm, None),
-        other => {
-            let path = Path::new(other);
-            let (motion, warnings) = bvh::read_noting(path, bvh::Limits::default())?;
-            crate::warn(&warnings);
-            let binding = choice.bind(&motion, path)?;
-            // Its feet and shoulders, not the input's: they go back by the turns its own clip takes.
-            features.placement = clip::rig_turns(&motion, &binding, proportions).place(features.placement);
-            let unit = binding.map.unit_cm;
-            let (target, onto) = Target::onto(&motion, &binding, &clip.source, &clip.binding, args.fps);
-            (target, unit, Some(onto))
-        }
-    };
+    let (target, unit_cm, onto) = target_of(args, &clip, &choice, proportions, &mut features)?;
     // The placement puts the result where the input stood and faced.
     let mut motion = clip::to_motion(&features.data, features.frame_time, features.placement, &target)?;
     if args.onto != "source" && !target.follows() {
@@ -102,52 +83,97 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         println!("  start     {}", onto.describe());
     }
     if let Some(path) = &args.preview {
-        let name = |p: &Path| p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-        let input =
-            ViewClip::from_features(&name(&args.input), &features.data, features.frame_time, features.placement);
-        // The result through the features too, so both rows share the canonical units.
-        let choice = SkeletonChoice::Map(target.binding.map.clone());
-        let again = Clip::from_motion(&args.out, motion.clone(), &choice, args.fps)?.features(Quirks::Corrected);
-        let output = ViewClip::from_features(&name(&args.out), &again.data, again.frame_time, again.placement);
-        png::write(&[input, output], Filmstrip::default(), path)?;
+        write_preview(args, path, &features, &target, &motion)?;
         println!("  preview   {}", path.display());
     }
     if proportions.is_canonical() && args.onto != "canonical" {
-        let fit = clip::ik_fit(&features.data, features.placement, &target, &motion);
-        let cm: Vec<String> = manifold_motion::canonical::NAMES
-            .iter()
-            .zip(&fit)
-            .filter_map(|(name, d)| d.map(|d| format!("{name} {:.2}", d * unit_cm)))
-            .collect();
-        let mapped: Vec<f64> = fit.iter().flatten().copied().collect();
-        let mean = mapped.iter().sum::<f64>() / mapped.len().max(1) as f64 * unit_cm;
-        println!(
-            "  IK fit    mean {mean:.2} cm between the canonical body's joints and the pose reached; per joint (cm):"
-        );
-        println!("            {}", cm.join(", "));
+        print_ik_fit(&features, &target, &motion, unit_cm);
     } else if args.onto == "source" {
-        let input = resample(&clip.source, args.fps);
-        // The last frame is not in the features (they look one frame ahead); it is extrapolated.
-        let carried = features.frames();
-        let (mean, max) = joint_error(&input, &motion, &clip.binding, 0..carried);
-        let (last, _) = joint_error(&input, &motion, &clip.binding, carried..carried + 1);
-        println!(
-            "  round trip joint error  mean {:.4} cm, max {:.4} cm over {carried} frames; last frame (extrapolated) {:.2} cm",
-            mean * unit_cm,
-            max * unit_cm,
-            last * unit_cm
-        );
+        print_round_trip(&clip, &features, &motion, args.fps, unit_cm);
     }
     Ok(())
 }
 
+/// The skeleton to write onto, the centimetres of its units, and where IK starts onto a file;
+/// `features`' placement turned for it.
+fn target_of(
+    args: &Args,
+    clip: &Clip,
+    choice: &SkeletonChoice,
+    proportions: Proportions,
+    features: &mut Features,
+) -> anyhow::Result<(Target, f64, Option<clip::Onto>)> {
+    Ok(match args.onto.as_str() {
+        "canonical" => {
+            // In the canonical body the feet and shoulders stay in its shape, rather than being
+            // turned back to the input's.
+            features.placement = clip::Turns::default().place(features.placement);
+            (Target::canonical(), clip.binding.cm_per_unit(), None)
+        }
+        "source" => (Target::following(&clip.source, &clip.binding, args.fps), clip.binding.map.unit_cm, None),
+        other => {
+            let path = Path::new(other);
+            let (motion, warnings) = bvh::read_noting(path, bvh::Limits::default())?;
+            crate::warn(&warnings);
+            let binding = choice.bind(&motion, path)?;
+            // Its feet and shoulders, not the input's: they go back by the turns its own clip takes.
+            features.placement = clip::rig_turns(&motion, &binding, proportions).place(features.placement);
+            let unit = binding.map.unit_cm;
+            let (target, onto) = Target::onto(&motion, &binding, &clip.source, &clip.binding, args.fps);
+            (target, unit, Some(onto))
+        }
+    })
+}
+
+/// A filmstrip of the input and the result, both through the features so that they share the
+/// canonical units.
+fn write_preview(
+    args: &Args,
+    path: &Path,
+    features: &Features,
+    target: &Target,
+    motion: &Motion,
+) -> anyhow::Result<()> {
+    let name = |p: &Path| p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let input = ViewClip::from_features(&name(&args.input), &features.data, features.frame_time, features.placement);
+    let choice = SkeletonChoice::Map(target.binding.map.clone());
+    let again = Clip::from_motion(&args.out, motion.clone(), &choice, args.fps)?.features(Quirks::Corrected);
+    let output = ViewClip::from_features(&name(&args.out), &again.data, again.frame_time, again.placement);
+    png::write(&[input, output], Filmstrip::default(), path)?;
+    Ok(())
+}
+
+/// How near IK came to the canonical body's joints, in all and joint by joint.
+fn print_ik_fit(features: &Features, target: &Target, motion: &Motion, unit_cm: f64) {
+    let fit = clip::ik_fit(&features.data, features.placement, target, motion);
+    let cm: Vec<String> = manifold_motion::canonical::NAMES
+        .iter()
+        .zip(&fit)
+        .filter_map(|(name, d)| d.map(|d| format!("{name} {:.2}", d * unit_cm)))
+        .collect();
+    let mapped: Vec<f64> = fit.iter().flatten().copied().collect();
+    let mean = mapped.iter().sum::<f64>() / mapped.len().max(1) as f64 * unit_cm;
+    println!("  IK fit    mean {mean:.2} cm between the canonical body's joints and the pose reached; per joint (cm):");
+    println!("            {}", cm.join(", "));
+}
+
+/// The result back on the input's own skeleton against the input, joint by joint.
+fn print_round_trip(clip: &Clip, features: &Features, motion: &Motion, fps: f64, unit_cm: f64) {
+    let input = resample(&clip.source, fps);
+    // The last frame is not in the features (they look one frame ahead); it is extrapolated.
+    let carried = features.frames();
+    let (mean, max) = joint_error(&input, motion, &clip.binding, 0..carried);
+    let (last, _) = joint_error(&input, motion, &clip.binding, carried..carried + 1);
+    println!(
+        "  round trip joint error  mean {:.4} cm, max {:.4} cm over {carried} frames; last frame (extrapolated) {:.2} cm",
+        mean * unit_cm,
+        max * unit_cm,
+        last * unit_cm
+    );
+}
+
 /// Mean and max distance of the mapped joints over `frames` (those both motions have).
-fn joint_error(
-    a: &manifold_motion::Motion,
-    b: &manifold_motion::Motion,
-    binding: &Binding,
-    frames: std::ops::Range<usize>,
-) -> (f64, f64) {
+fn joint_error(a: &Motion, b: &Motion, binding: &Binding, frames: std::ops::Range<usize>) -> (f64, f64) {
     let (pa, pb) = (binding.mapped_points(a), binding.mapped_points(b));
     let n = manifold_motion::canonical::JOINTS;
     let end = frames.end.min(a.frames()).min(b.frames());
