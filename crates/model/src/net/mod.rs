@@ -212,8 +212,13 @@ pub fn infer(gpu: &Gpu, layers: &[Layer], stores: Stores<'_>, x: &Tensor) -> Res
 /// A copy of `x` (dropout at rate 0 is the identity).
 fn copy(gpu: &Gpu, x: &Tensor, dispatches: &mut Vec<Dispatch>) -> Result<Tensor> {
     let y = Tensor::zeros(gpu, x.shape())?;
-    dispatches.push(dropout::forward(gpu, &Dropout::new(0.0), Seed(0), x, &y)?);
+    dispatches.push(copy_into(gpu, x, &y)?);
     Ok(y)
+}
+
+/// A dispatch that copies `x` into `y`, every time it runs.
+fn copy_into(gpu: &Gpu, x: &Tensor, y: &Tensor) -> Result<Dispatch> {
+    dropout::forward(gpu, &Dropout::new(0.0), Seed(0), x, y)
 }
 
 /// What a training step minimises, besides the mean squared error against its target.

@@ -10,7 +10,7 @@ use manifold_core::ops::reduce::Losses;
 use manifold_core::ops::{activation, bias, dropout, l1, maxpool, mse};
 use manifold_core::{Dispatch, Error, Gpu, Indices, ParamStore, Part, Result, Seed, Shape, Tensor};
 
-use super::{BoneTerm, Layer, Objective, Store, Stores, Task, step_seed};
+use super::{BoneTerm, Layer, Objective, Store, Stores, Task, copy_into, step_seed};
 
 enum Random {
     Dropout { shape: Shape, dropout: Dropout, k: usize },
@@ -407,9 +407,8 @@ impl<'a> Recorder<'a> {
         written: &mut Written,
     ) -> Result<(Recorder<'a>, Bones)> {
         let mut c = Recorder::new(self.gpu, self.stores, self.seed, self.values[0].shape())?;
-        let pass = clean_pass(layers);
-        let copy = dropout::forward(self.gpu, &Dropout::new(0.0), Seed(0), &self.values[0], &c.values[0])?;
-        c.dispatches.push(copy);
+        let pass = inferred_layers(layers);
+        c.dispatches.push(copy_into(self.gpu, &self.values[0], &c.values[0])?);
         c.forward(&pass)?;
         let out = c.at[pass.len()];
         let (bones, dy) = c.bone_term(term, out, target, losses, slot)?;
@@ -437,7 +436,7 @@ impl<'a> Recorder<'a> {
         let target = Target::Matching(target);
         d.extend(bone_length::forward_to(gpu, &bones, &values[out], target, term.weight, losses, slot)?);
         let (dy, zeros) = (Tensor::zeros(gpu, shape)?, Tensor::zeros(gpu, shape)?);
-        d.push(dropout::forward(gpu, &Dropout::new(0.0), Seed(0), &zeros, &dy)?);
+        d.push(copy_into(gpu, &zeros, &dy)?);
         d.push(bone_length::backward_to(gpu, &bones, &values[out], target, term.weight, &dy)?);
         values.push(zeros);
         Ok((bones, dy))
@@ -445,7 +444,7 @@ impl<'a> Recorder<'a> {
 }
 
 /// `layers` as [`super::infer`] runs them: without dropout, every depool the spread one.
-fn clean_pass(layers: &[Layer]) -> Vec<Layer> {
+fn inferred_layers(layers: &[Layer]) -> Vec<Layer> {
     layers
         .iter()
         .filter(|layer| !matches!(layer, Layer::Dropout(_)))
