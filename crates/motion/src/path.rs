@@ -229,79 +229,11 @@ pub fn trajectory(
     fps: f64,
     cm_per_unit: f64,
 ) -> Trajectory {
-    let pts = &path.points;
-    let fallback = path.speed.unwrap_or(default_speed);
-    // Arc length at each point, and the speed there (interpolated between points that state one).
-    let mut arc = vec![0.0f64];
-    for w in pts.windows(2) {
-        arc.push(arc[arc.len() - 1] + (w[1].x - w[0].x).hypot(w[1].z - w[0].z));
-    }
-    let stated: Vec<(f64, f64)> = pts.iter().zip(&arc).filter_map(|(p, &a)| p.speed.map(|s| (a, s))).collect();
-    let speed_at = |a: f64| -> f64 {
-        match stated.iter().position(|&(at, _)| at >= a) {
-            _ if stated.is_empty() => fallback,
-            Some(0) => stated[0].1,
-            None => stated[stated.len() - 1].1,
-            Some(k) => {
-                let ((a0, s0), (a1, s1)) = (stated[k - 1], stated[k]);
-                s0 + (s1 - s0) * (a - a0) / (a1 - a0).max(1e-9)
-            }
-        }
-    };
-    let at = |a: f64| -> (f64, f64) {
-        let k = arc.partition_point(|&x| x <= a).clamp(1, pts.len() - 1);
-        let u = ((a - arc[k - 1]) / (arc[k] - arc[k - 1]).max(1e-9)).clamp(0.0, 1.0);
-        (pts[k - 1].x + u * (pts[k].x - pts[k - 1].x), pts[k - 1].z + u * (pts[k].z - pts[k - 1].z))
-    };
-    let total = arc[arc.len() - 1];
     let seconds = seconds.unwrap_or(MAX_SECONDS).min(MAX_SECONDS);
     let limit = (seconds * fps).round() as usize + 1;
-    let mut positions = Vec::new();
-    let mut speeds = Vec::new();
-    let mut a = 0.0f64;
-    let mut next_point = 1;
-    let mut waiting = pts[0].wait.map_or(0, |w| (w * fps).round() as usize);
-    while positions.len() < limit {
-        let (x, z) = at(a);
-        positions.push(Vec3::new((x / cm_per_unit) as f32, 0.0, (z / cm_per_unit) as f32));
-        if a >= total && waiting == 0 {
-            speeds.push(0.0);
-            break;
-        }
-        if waiting > 0 {
-            waiting -= 1;
-            speeds.push(0.0);
-            continue;
-        }
-        let s = speed_at(a);
-        speeds.push(s as f32);
-        let before = a;
-        a = (a + s * 100.0 / fps).min(total);
-        // Passing a point with a wait stops there.
-        while next_point < pts.len() && arc[next_point] <= a {
-            if let Some(w) = pts[next_point].wait.filter(|&w| w > 0.0 && arc[next_point] > before) {
-                a = arc[next_point];
-                waiting = (w * fps).round() as usize;
-                next_point += 1;
-                break;
-            }
-            next_point += 1;
-        }
-    }
+    let (positions, mut speeds) = Measured::new(path, default_speed).walk(fps, limit, cm_per_unit);
     let frames = positions.len();
-    // Heading: the direction of travel, held through stops, smoothed.
-    let mut direction = vec![Vec3::Z; frames];
-    let first = (1..frames).map(|t| positions[t] - positions[t - 1]).find(|d| d.length() > 1e-6).unwrap_or(Vec3::Z);
-    let mut last = first.normalize();
-    for t in 0..frames {
-        let d = if t + 1 < frames { positions[t + 1] - positions[t] } else { Vec3::ZERO };
-        if d.length() > 1e-6 {
-            last = d.normalize();
-        }
-        direction[t] = last;
-    }
-    let smooth = gaussian_filter(&direction, 20.0);
-    let heading: Vec<f32> = smooth.iter().map(|f| f.x.atan2(f.z)).collect();
+    let heading = headings(&positions);
     let n = frames.saturating_sub(1).max(1);
     let mut root = vec![0.0f32; 3 * n];
     for t in 0..frames.saturating_sub(1) {
@@ -313,14 +245,120 @@ pub fn trajectory(
     }
     speeds.truncate(n);
     speeds.resize(n, 0.0);
-    let polyline = pts.iter().map(|p| Vec3::new((p.x / cm_per_unit) as f32, 0.0, (p.z / cm_per_unit) as f32)).collect();
+    let on_ground = |p: &Point| Vec3::new((p.x / cm_per_unit) as f32, 0.0, (p.z / cm_per_unit) as f32);
     Trajectory {
         root,
         placement: Placement { floor: 0.0, heading: heading[0], origin: positions[0], ..Placement::default() },
         speed: speeds,
-        polyline,
+        polyline: path.points.iter().map(on_ground).collect(),
         frames: n,
     }
+}
+
+/// A path measured along its length: the arc length at each point, and the speeds the points state.
+struct Measured<'a> {
+    points: &'a [Point],
+    /// Arc length at each point, in the path's centimetres.
+    arc: Vec<f64>,
+    /// `(arc length, m/s)` at each point that states a speed.
+    stated: Vec<(f64, f64)>,
+    /// The speed where no point states one.
+    fallback: f64,
+}
+
+impl<'a> Measured<'a> {
+    fn new(path: &'a GroundPath, default_speed: f64) -> Self {
+        let points = &path.points[..];
+        let mut arc = vec![0.0f64];
+        for w in points.windows(2) {
+            arc.push(arc[arc.len() - 1] + (w[1].x - w[0].x).hypot(w[1].z - w[0].z));
+        }
+        let stated = points.iter().zip(&arc).filter_map(|(p, &a)| p.speed.map(|s| (a, s))).collect();
+        Measured { points, arc, stated, fallback: path.speed.unwrap_or(default_speed) }
+    }
+
+    fn total(&self) -> f64 {
+        self.arc[self.arc.len() - 1]
+    }
+
+    /// The speed at arc length `a`, interpolated between the points that state one.
+    fn speed_at(&self, a: f64) -> f64 {
+        let stated = &self.stated;
+        match stated.iter().position(|&(at, _)| at >= a) {
+            _ if stated.is_empty() => self.fallback,
+            Some(0) => stated[0].1,
+            None => stated[stated.len() - 1].1,
+            Some(k) => {
+                let ((a0, s0), (a1, s1)) = (stated[k - 1], stated[k]);
+                s0 + (s1 - s0) * (a - a0) / (a1 - a0).max(1e-9)
+            }
+        }
+    }
+
+    /// The ground position `(x, z)` at arc length `a`.
+    fn at(&self, a: f64) -> (f64, f64) {
+        let (arc, pts) = (&self.arc, self.points);
+        let k = arc.partition_point(|&x| x <= a).clamp(1, pts.len() - 1);
+        let u = ((a - arc[k - 1]) / (arc[k] - arc[k - 1]).max(1e-9)).clamp(0.0, 1.0);
+        (pts[k - 1].x + u * (pts[k].x - pts[k - 1].x), pts[k - 1].z + u * (pts[k].z - pts[k - 1].z))
+    }
+
+    /// The positions (canonical units, on the ground) and requested speeds (m/s) frame by frame, at
+    /// most `limit` frames: standing through each wait, and one frame more at the end.
+    fn walk(&self, fps: f64, limit: usize, cm_per_unit: f64) -> (Vec<Vec3>, Vec<f32>) {
+        let (pts, arc, total) = (self.points, &self.arc, self.total());
+        let mut positions = Vec::new();
+        let mut speeds = Vec::new();
+        let mut a = 0.0f64;
+        let mut next_point = 1;
+        let mut waiting = pts[0].wait.map_or(0, |w| (w * fps).round() as usize);
+        while positions.len() < limit {
+            let (x, z) = self.at(a);
+            positions.push(Vec3::new((x / cm_per_unit) as f32, 0.0, (z / cm_per_unit) as f32));
+            if a >= total && waiting == 0 {
+                speeds.push(0.0);
+                break;
+            }
+            if waiting > 0 {
+                waiting -= 1;
+                speeds.push(0.0);
+                continue;
+            }
+            let s = self.speed_at(a);
+            speeds.push(s as f32);
+            let before = a;
+            a = (a + s * 100.0 / fps).min(total);
+            // Passing a point with a wait stops there.
+            while next_point < pts.len() && arc[next_point] <= a {
+                if let Some(w) = pts[next_point].wait.filter(|&w| w > 0.0 && arc[next_point] > before) {
+                    a = arc[next_point];
+                    waiting = (w * fps).round() as usize;
+                    next_point += 1;
+                    break;
+                }
+                next_point += 1;
+            }
+        }
+        (positions, speeds)
+    }
+}
+
+/// The heading (yaw, radians) at each of `positions`: the direction of travel, held through stops,
+/// smoothed.
+fn headings(positions: &[Vec3]) -> Vec<f32> {
+    let frames = positions.len();
+    let mut direction = vec![Vec3::Z; frames];
+    let first = (1..frames).map(|t| positions[t] - positions[t - 1]).find(|d| d.length() > 1e-6).unwrap_or(Vec3::Z);
+    let mut last = first.normalize();
+    for t in 0..frames {
+        let d = if t + 1 < frames { positions[t + 1] - positions[t] } else { Vec3::ZERO };
+        if d.length() > 1e-6 {
+            last = d.normalize();
+        }
+        direction[t] = last;
+    }
+    let smooth = gaussian_filter(&direction, 20.0);
+    smooth.iter().map(|f| f.x.atan2(f.z)).collect()
 }
 
 fn wrap(a: f32) -> f32 {
