@@ -179,90 +179,82 @@ impl<'a, I: Iterator<Item = (usize, &'a str)>> Parser<'a, I> {
     fn hierarchy(&mut self, joints: &mut Vec<Joint>) -> Result<(), BvhError> {
         // The open joints, innermost last; `None` marks an End Site block.
         let mut open: Vec<Option<usize>> = Vec::new();
-        let mut name = self.joint_name()?;
-        let mut parent = None;
-        loop {
-            // A new joint `name` under `parent`.
-            if joints.iter().any(|j| j.name == name) {
-                return Err(self.error(BvhErrorKind::DuplicateJoint(name)));
-            }
-            if joints.len() >= self.limits.max_joints {
-                return Err(self.error(BvhErrorKind::TooLarge {
-                    what: "the joint count",
-                    value: joints.len() as u64 + 1,
-                    limit: self.limits.max_joints as u64,
-                }));
-            }
-            joints.push(Joint {
-                name: std::mem::take(&mut name),
-                parent,
-                offset: Vec3::ZERO,
-                channels: Vec::new(),
-                end_site: None,
-            });
-            self.expect("{", "hierarchy")?;
+        let mut next = Some((self.joint_name()?, None));
+        while let Some((name, parent)) = next {
+            self.open_joint(joints, name, parent)?;
             open.push(Some(joints.len() - 1));
-            // Read items until a nested JOINT starts or the hierarchy closes.
-            let next = loop {
-                let token = self.next_token("hierarchy")?;
-                let current = open.last().copied().flatten();
-                match token.to_ascii_uppercase().as_str() {
-                    "OFFSET" => {
-                        let offset = self.vector()?;
-                        self.skip_rest_rotation()?;
-                        match (current, open.last()) {
-                            (Some(j), _) => joints[j].offset = offset,
-                            (None, Some(None)) => {
-                                let owner = open.iter().rev().find_map(|o| *o);
-                                if let Some(j) = owner {
-                                    joints[j].end_site = Some(offset);
-                                }
-                            }
-                            _ => {}
-                        }
-                    }
-                    "CHANNELS" => {
-                        let Some(j) = current else {
-                            return Err(
-                                self.error(BvhErrorKind::Syntax { expected: "OFFSET or }", found: token.into() })
-                            );
-                        };
-                        joints[j].channels = self.channels(&joints[j].name)?;
-                    }
-                    "JOINT" if current.is_some() => break Some(self.joint_name()?),
-                    "END" if current.is_some() => {
-                        self.expect("Site", "hierarchy")?;
-                        self.expect("{", "hierarchy")?;
-                        open.push(None);
-                    }
-                    "}" => {
-                        open.pop();
-                        if open.is_empty() {
-                            break None;
-                        }
-                    }
-                    "ROOT" => {
-                        let name = self.joint_name()?;
-                        return Err(self.error(BvhErrorKind::NestedRoot(name)));
-                    }
-                    _ => {
-                        // As written, not upper-cased.
-                        return Err(self.error(BvhErrorKind::Syntax {
-                            expected: "OFFSET, CHANNELS, JOINT, End Site or }",
-                            found: shorten(token),
-                        }));
-                    }
-                }
-            };
-            match next {
-                Some(child) => {
-                    name = child;
-                    parent = open.last().copied().flatten();
-                }
-                None => break,
-            }
+            next = self.joint_items(joints, &mut open)?.map(|child| (child, open.last().copied().flatten()));
         }
         Ok(())
+    }
+
+    /// A new joint `name` under `parent` appended to `joints`, through its opening brace.
+    fn open_joint(&mut self, joints: &mut Vec<Joint>, name: String, parent: Option<usize>) -> Result<(), BvhError> {
+        if joints.iter().any(|j| j.name == name) {
+            return Err(self.error(BvhErrorKind::DuplicateJoint(name)));
+        }
+        if joints.len() >= self.limits.max_joints {
+            return Err(self.error(BvhErrorKind::TooLarge {
+                what: "the joint count",
+                value: joints.len() as u64 + 1,
+                limit: self.limits.max_joints as u64,
+            }));
+        }
+        joints.push(Joint { name, parent, offset: Vec3::ZERO, channels: Vec::new(), end_site: None });
+        self.expect("{", "hierarchy")
+    }
+
+    /// The items of the innermost `open` joint or End Site and the braces that close them, until a
+    /// nested JOINT starts (its name is returned) or the hierarchy closes (`None`).
+    fn joint_items(&mut self, joints: &mut [Joint], open: &mut Vec<Option<usize>>) -> Result<Option<String>, BvhError> {
+        loop {
+            let token = self.next_token("hierarchy")?;
+            let current = open.last().copied().flatten();
+            match token.to_ascii_uppercase().as_str() {
+                "OFFSET" => {
+                    let offset = self.vector()?;
+                    self.skip_rest_rotation()?;
+                    match current {
+                        Some(j) => joints[j].offset = offset,
+                        // An End Site's offset belongs to the joint it ends.
+                        None => {
+                            if let Some(j) = open.iter().rev().find_map(|o| *o) {
+                                joints[j].end_site = Some(offset);
+                            }
+                        }
+                    }
+                }
+                "CHANNELS" => {
+                    let Some(j) = current else {
+                        return Err(self.error(BvhErrorKind::Syntax { expected: "OFFSET or }", found: token.into() }));
+                    };
+                    joints[j].channels = self.channels(&joints[j].name)?;
+                }
+                "JOINT" if current.is_some() => return Ok(Some(self.joint_name()?)),
+                "END" if current.is_some() => {
+                    self.expect("Site", "hierarchy")?;
+                    self.expect("{", "hierarchy")?;
+                    open.push(None);
+                }
+                "}" => {
+                    open.pop();
+                    if open.is_empty() {
+                        return Ok(None);
+                    }
+                }
+                "ROOT" => {
+                    let name = self.joint_name()?;
+                    return Err(self.error(BvhErrorKind::NestedRoot(name)));
+                }
+                _ => {
+                    // As written, not upper-cased.
+                    return Err(self.error(BvhErrorKind::Syntax {
+                        expected: "OFFSET, CHANNELS, JOINT, End Site or }",
+                        found: shorten(token),
+                    }));
+                }
+            }
+        }
     }
 
     /// A joint's name: the rest of its line up to a `{`, single-spaced, so that 3ds Max Biped's
