@@ -561,65 +561,38 @@ pub fn read(path: &Path) -> Result<Dataset> {
 /// A dataset from the bytes of a file; `path` names it in errors. Every size is checked against the
 /// bytes present before anything is allocated from it.
 pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
-    let fail = |problem: String| Error::Dataset { path: path.into(), problem };
-    let (_, header) = SafeTensors::read_metadata(buffer).map_err(|e| fail(format!("not a safetensors file: {e}")))?;
-    let meta = header.metadata().clone().unwrap_or_default();
-    if meta.get("format").map(String::as_str) != Some(FORMAT) {
-        return Err(fail(format!(
-            "not a Manifold dataset (format `{}`); make one with `manifold prepare`",
-            meta.get("format").map_or("none", |s| s)
-        )));
-    }
-    let tensors = SafeTensors::deserialize(buffer).map_err(|e| fail(e.to_string()))?;
+    let meta = Metadata::read(buffer, path)?;
+    let tensors = SafeTensors::deserialize(buffer).map_err(|e| meta.fail(e.to_string()))?;
     let get = |name: &str, dtype: Dtype| {
-        let t = tensors.tensor(name).map_err(|e| fail(format!("tensor `{name}`: {e}")))?;
+        let t = tensors.tensor(name).map_err(|e| meta.fail(format!("tensor `{name}`: {e}")))?;
         if t.dtype() != dtype {
-            return Err(fail(format!("tensor `{name}` is {:?}, expected {dtype:?}", t.dtype())));
+            return Err(meta.fail(format!("tensor `{name}` is {:?}, expected {dtype:?}", t.dtype())));
         }
         Ok(t.data().to_vec())
     };
     let f32s = |b: Vec<u8>| b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>();
     let i32s = |b: Vec<u8>| b.chunks_exact(4).map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>();
-    let text = |key: &str| meta.get(key).ok_or_else(|| fail(format!("metadata `{key}` missing")));
-    let count = |key: &str| {
-        let v = text(key)?;
-        v.parse::<usize>().map_err(|_| fail(format!("metadata `{key}` is {v:?}, not a whole number")))
-    };
-    let frame_rate = text("frame_rate")?;
-    let frame_rate: f64 =
-        frame_rate.parse().map_err(|_| fail(format!("metadata `frame_rate` is {frame_rate:?}, not a number")))?;
-    if let Some(p) = meta.get("proportions")
-        && Proportions::parse(p).is_none()
-    {
-        let known: Vec<String> = Proportions::ALL.iter().map(|p| format!("`{}`", p.name())).collect();
-        return Err(fail(format!("metadata `proportions` is {p:?}; a dataset is in {} proportions", known.join(", "))));
-    }
+    let frame_rate = meta.frame_rate()?;
+    let proportions = meta.proportions()?;
     let features_version =
-        crate::features::read_version(meta.get(crate::features::VERSION_KEY).map(String::as_str)).map_err(fail)?;
-    // A number that datasets from before it was recorded lack: `default` when absent.
-    let optional = |key: &str, default: f32, valid: fn(f32) -> bool, what: &str| match meta.get(key) {
-        None => Ok(default),
-        Some(text) => match text.parse::<f32>() {
-            Ok(x) if valid(x) => Ok(x),
-            _ => Err(fail(format!("metadata `{key}` is {text:?}, not {what}"))),
-        },
-    };
-    let bone_jitter = optional("bone_jitter", 0.0, |a| (0.0..1.0).contains(&a), "a fraction in [0, 1)")?;
-    let turning = optional("turning", 0.0, |a| a.is_finite() && a >= 0.0, "a rate of 0 or more degrees a second")?;
-    let root_weight = optional("root_weight", 1.0, |w| w.is_finite() && w > 0.0, "a positive weight")?;
-    let arm_mix = optional("arm_mix", 0.0, |a| (0.0..=1.0).contains(&a), "a fraction in [0, 1]")?;
-    let reverse = optional("reverse", 0.0, |a| (0.0..=1.0).contains(&a), "a fraction in [0, 1]")?;
-    let tempo = optional("tempo", 0.0, |a| (0.0..=1.0).contains(&a), "an amount in [0, 1]")?;
+        crate::features::read_version(meta.get(crate::features::VERSION_KEY)).map_err(|p| meta.fail(p))?;
+    let bone_jitter = meta.optional("bone_jitter", 0.0, |a| (0.0..1.0).contains(&a), "a fraction in [0, 1)")?;
+    let turning =
+        meta.optional("turning", 0.0, |a| a.is_finite() && a >= 0.0, "a rate of 0 or more degrees a second")?;
+    let root_weight = meta.optional("root_weight", 1.0, |w| w.is_finite() && w > 0.0, "a positive weight")?;
+    let arm_mix = meta.optional("arm_mix", 0.0, |a| (0.0..=1.0).contains(&a), "a fraction in [0, 1]")?;
+    let reverse = meta.optional("reverse", 0.0, |a| (0.0..=1.0).contains(&a), "a fraction in [0, 1]")?;
+    let tempo = meta.optional("tempo", 0.0, |a| (0.0..=1.0).contains(&a), "an amount in [0, 1]")?;
     let shoulder_jitter =
-        optional("shoulder_jitter", 0.0, |a| (0.0..=45.0).contains(&a), "an angle in [0, 45] degrees")?;
-    let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").map_or("[]", |s| s))
-        .map_err(|e| fail(format!("metadata `files`: {e}")))?;
+        meta.optional("shoulder_jitter", 0.0, |a| (0.0..=45.0).contains(&a), "an angle in [0, 45] degrees")?;
+    let files: Vec<FileEntry> = serde_json::from_str(meta.get("files").unwrap_or("[]"))
+        .map_err(|e| meta.fail(format!("metadata `files`: {e}")))?;
     let data = Dataset {
         frame_rate,
-        window: count("window")?,
-        step: count("step")?,
-        quirks: meta.get("quirks").cloned().unwrap_or_default(),
-        proportions: meta.get("proportions").cloned().unwrap_or_else(|| Proportions::Source.name().into()),
+        window: meta.count("window")?,
+        step: meta.count("step")?,
+        quirks: meta.get("quirks").unwrap_or_default().into(),
+        proportions,
         bone_jitter,
         turning,
         root_weight,
@@ -627,7 +600,7 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         reverse,
         tempo,
         shoulder_jitter,
-        mirror: meta.get("mirror").is_some_and(|m| m == "true"),
+        mirror: meta.get("mirror") == Some("true"),
         features_version,
         files,
         windows: f32s(get("windows", Dtype::F32)?),
@@ -640,8 +613,78 @@ pub fn parse(buffer: &[u8], path: &Path) -> Result<Dataset> {
         skipped: Vec::new(),
         warnings: Vec::new(),
     };
-    data.consistent().map_err(fail)?;
+    data.consistent().map_err(|p| meta.fail(p))?;
     Ok(data)
+}
+
+/// A dataset file's metadata, with the file's path for its errors.
+struct Metadata<'a> {
+    map: HashMap<String, String>,
+    path: &'a Path,
+}
+
+impl<'a> Metadata<'a> {
+    /// The metadata of the safetensors file in `buffer`, refused unless it is a Manifold dataset's.
+    fn read(buffer: &[u8], path: &'a Path) -> Result<Self> {
+        let fail = |problem: String| Error::Dataset { path: path.into(), problem };
+        let (_, header) =
+            SafeTensors::read_metadata(buffer).map_err(|e| fail(format!("not a safetensors file: {e}")))?;
+        let meta = Metadata { map: header.metadata().clone().unwrap_or_default(), path };
+        if meta.get("format") != Some(FORMAT) {
+            return Err(fail(format!(
+                "not a Manifold dataset (format `{}`); make one with `manifold prepare`",
+                meta.get("format").unwrap_or("none")
+            )));
+        }
+        Ok(meta)
+    }
+
+    fn fail(&self, problem: String) -> Error {
+        Error::Dataset { path: self.path.into(), problem }
+    }
+
+    fn get(&self, key: &str) -> Option<&str> {
+        self.map.get(key).map(String::as_str)
+    }
+
+    fn text(&self, key: &str) -> Result<&str> {
+        self.get(key).ok_or_else(|| self.fail(format!("metadata `{key}` missing")))
+    }
+
+    fn count(&self, key: &str) -> Result<usize> {
+        let v = self.text(key)?;
+        v.parse::<usize>().map_err(|_| self.fail(format!("metadata `{key}` is {v:?}, not a whole number")))
+    }
+
+    fn frame_rate(&self) -> Result<f64> {
+        let v = self.text("frame_rate")?;
+        v.parse().map_err(|_| self.fail(format!("metadata `frame_rate` is {v:?}, not a number")))
+    }
+
+    /// The proportions' name, [`Proportions::Source`]'s where it is absent.
+    fn proportions(&self) -> Result<String> {
+        match self.get("proportions") {
+            None => Ok(Proportions::Source.name().into()),
+            Some(p) if Proportions::parse(p).is_some() => Ok(p.into()),
+            Some(p) => {
+                let known: Vec<String> = Proportions::ALL.iter().map(|p| format!("`{}`", p.name())).collect();
+                let problem =
+                    format!("metadata `proportions` is {p:?}; a dataset is in {} proportions", known.join(", "));
+                Err(self.fail(problem))
+            }
+        }
+    }
+
+    /// A number that datasets from before it was recorded lack: `default` when absent.
+    fn optional(&self, key: &str, default: f32, valid: fn(f32) -> bool, what: &str) -> Result<f32> {
+        match self.get(key) {
+            None => Ok(default),
+            Some(text) => match text.parse::<f32>() {
+                Ok(x) if valid(x) => Ok(x),
+                _ => Err(self.fail(format!("metadata `{key}` is {text:?}, not {what}"))),
+            },
+        }
+    }
 }
 
 impl Dataset {
