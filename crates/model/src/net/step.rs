@@ -312,19 +312,13 @@ impl<'a> Recorder<'a> {
         dy: Tensor,
         written: &mut Written,
     ) -> Result<Vec<Tensor>> {
-        let (gpu, stores, seed) = (self.gpu, self.stores, self.seed);
+        let (gpu, stores) = (self.gpu, self.stores);
         let own = stores.own;
         // `grads[at[i]]` is the gradient of layer i's input, once computed.
         let mut grads: Vec<Option<Tensor>> = (0..self.values.len()).map(|_| None).collect();
         grads[out] = Some(dy);
         let mut kept = Vec::new();
-        let zero_bias: Vec<Tensor> = layers
-            .iter()
-            .filter_map(|l| match l {
-                Layer::TiedConv { conv, .. } => Some(Tensor::zeros(gpu, Shape::new(1, conv.c_out, 1))),
-                _ => None,
-            })
-            .collect::<Result<_>>()?;
+        let zero_bias = zero_biases(gpu, layers)?;
         let mut tied = zero_bias.len();
         for (i, layer) in layers.iter().enumerate().rev() {
             if layer.random() {
@@ -355,32 +349,7 @@ impl<'a> Recorder<'a> {
                 continue;
             }
             let dx = Tensor::zeros(gpu, xt.shape())?;
-            let k = self.k;
-            match layer {
-                Layer::Dropout(layer) => {
-                    self.randoms.push((d.len(), Random::Dropout { shape: xt.shape(), dropout: layer.clone(), k }));
-                    d.push(dropout::backward(gpu, layer, step_seed(seed, 1, k), &dy, &dx)?);
-                }
-                Layer::Conv { conv, weight, store, .. } => {
-                    let w = stores.view(*store, Part::Value, weight)?;
-                    d.extend(conv1d::backward_input(gpu, *conv, &dy, w, &dx)?);
-                }
-                Layer::TiedConv { conv, weight, store } => {
-                    let w = stores.view(*store, Part::Value, weight)?;
-                    d.extend(conv1d::forward(gpu, *conv, &dy, w, zero_bias[tied].view(), &dx)?);
-                }
-                Layer::Act(kind) => d.push(activation::backward(gpu, *kind, xt, &dy, &dx)?),
-                Layer::Pool => {
-                    let argmax = &self.argmaxes[self.switches[i].expect("a pool's switches")];
-                    d.push(maxpool::backward(gpu, &dy, argmax, &dx)?);
-                }
-                Layer::Depool => {
-                    self.randoms.push((d.len(), Random::Depool { pairs: dx.len(), k }));
-                    d.push(depool::backward(gpu, Depool::Random(step_seed(seed, 1, k)), &dy, &dx)?);
-                }
-                Layer::Spread => d.push(depool::backward(gpu, Depool::Spread, &dy, &dx)?),
-                Layer::Bias { .. } => unreachable!("handled above"),
-            }
+            self.input_gradient(i, layer, &dy, &dx, zero_bias.get(tied))?;
             kept.push(dy);
             grads[x] = Some(dx);
         }
@@ -391,6 +360,59 @@ impl<'a> Recorder<'a> {
         kept.extend(zero_bias);
         Ok(kept)
     }
+
+    /// Layer `i`'s input gradient into `dx` from its output's `dy`, recorded; a tied conv runs
+    /// forward with its transposed kernel and `zero_bias`.
+    fn input_gradient(
+        &mut self,
+        i: usize,
+        layer: &Layer,
+        dy: &Tensor,
+        dx: &Tensor,
+        zero_bias: Option<&Tensor>,
+    ) -> Result<()> {
+        let (gpu, stores, seed, k) = (self.gpu, self.stores, self.seed, self.k);
+        let (xt, d) = (&self.values[self.at[i]], &mut self.dispatches);
+        match layer {
+            Layer::Dropout(layer) => {
+                self.randoms.push((d.len(), Random::Dropout { shape: xt.shape(), dropout: layer.clone(), k }));
+                d.push(dropout::backward(gpu, layer, step_seed(seed, 1, k), dy, dx)?);
+            }
+            Layer::Conv { conv, weight, store, .. } => {
+                let w = stores.view(*store, Part::Value, weight)?;
+                d.extend(conv1d::backward_input(gpu, *conv, dy, w, dx)?);
+            }
+            Layer::TiedConv { conv, weight, store } => {
+                let w = stores.view(*store, Part::Value, weight)?;
+                let bias = zero_bias.expect("a zero bias for each tied conv");
+                d.extend(conv1d::forward(gpu, *conv, dy, w, bias.view(), dx)?);
+            }
+            Layer::Act(kind) => d.push(activation::backward(gpu, *kind, xt, dy, dx)?),
+            Layer::Pool => {
+                let argmax = &self.argmaxes[self.switches[i].expect("a pool's switches")];
+                d.push(maxpool::backward(gpu, dy, argmax, dx)?);
+            }
+            Layer::Depool => {
+                self.randoms.push((d.len(), Random::Depool { pairs: dx.len(), k }));
+                d.push(depool::backward(gpu, Depool::Random(step_seed(seed, 1, k)), dy, dx)?);
+            }
+            Layer::Spread => d.push(depool::backward(gpu, Depool::Spread, dy, dx)?),
+            Layer::Bias { .. } => unreachable!("a bias passes its gradient through in place"),
+        }
+        Ok(())
+    }
+}
+
+/// A zero bias for each tied conv of `layers`, in order: a tied conv's input gradient is the
+/// forward conv with the transposed kernel and no bias.
+fn zero_biases(gpu: &Gpu, layers: &[Layer]) -> Result<Vec<Tensor>> {
+    layers
+        .iter()
+        .filter_map(|l| match l {
+            Layer::TiedConv { conv, .. } => Some(Tensor::zeros(gpu, Shape::new(1, conv.c_out, 1))),
+            _ => None,
+        })
+        .collect()
 }
 
 impl<'a> Recorder<'a> {
