@@ -419,98 +419,110 @@ impl Recorder<'_> {
     }
 
     fn add(&mut self, slot: usize, w: f32, term: &Term) -> Result<()> {
-        let (gpu, motion, dv, losses) = (self.gpu, self.motion, self.dv, self.losses);
-        let v_shape = motion.shape();
-        let hidden_shape = self.hidden.shape();
         match term {
-            Term::Trajectory { target } => {
-                let t = self.upload("trajectory target", target, v_shape.with_channels(3))?;
-                let (range, weight) = (layout::ROOT_MOTION, w * TRAJECTORY_SCALE);
-                let first = self.out.v_gradient.is_empty();
-                self.out.evaluate.extend(channel_mse::forward(gpu, motion, range.clone(), &t, weight, losses, slot)?);
-                self.out.v_gradient.push(channel_mse::backward(gpu, motion, range, &t, weight, dv, !first)?);
-                self.out.keep.push(t);
-            }
-            Term::Known { target, weights } => {
-                let t = self.upload("known values", target, v_shape)?;
-                let k = self.upload("known values' weights", weights, v_shape)?;
-                let sum = weights.iter().map(|&x| f64::from(x)).sum::<f64>() as f32;
-                let known = channel_mse::Weights { values: &k, sum };
-                let (all, weight) = (0..CHANNELS, w * TRAJECTORY_SCALE);
-                let first = self.out.v_gradient.is_empty();
-                self.out.evaluate.extend(channel_mse::forward_weighted(
-                    gpu,
-                    motion,
-                    all.clone(),
-                    &t,
-                    Some(known),
-                    weight,
-                    losses,
-                    slot,
-                )?);
-                self.out.v_gradient.push(channel_mse::backward_weighted(
-                    gpu,
-                    motion,
-                    all,
-                    &t,
-                    Some(known),
-                    weight,
-                    dv,
-                    !first,
-                )?);
-                self.out.keep.extend([t, k]);
-            }
-            Term::FootSliding { contacts } => {
-                let c = self.upload("contacts", contacts, v_shape.with_channels(4))?;
-                self.clear_first()?;
-                self.out.evaluate.extend(foot_sliding::forward(gpu, cost::feet(), motion, &c, w, losses, slot)?);
-                self.out.v_gradient.push(foot_sliding::backward(gpu, cost::feet(), motion, &c, w, dv)?);
-                self.out.keep.push(c);
-            }
-            Term::BoneLengths { lengths } => {
-                let b = Bones::new(gpu, &cost::bones(lengths))?;
-                self.clear_first()?;
-                self.out.evaluate.extend(bone_length::forward(gpu, &b, motion, w, losses, slot)?);
-                self.out.v_gradient.push(bone_length::backward(gpu, &b, motion, w, dv)?);
-                self.out.bones.push(b);
-            }
-            Term::Pins(list) => {
-                let frames = self.frames;
-                let weighted: Vec<_> = list.iter().map(|p| pin::Pin { weight: p.weight * w, ..*p }).collect();
-                if let Some(p) = weighted.iter().find(|p| p.last >= frames || p.first > p.last) {
-                    let problem = format!("frames {}..={} outside the clip's 0..{frames}", p.first, p.last);
-                    return Err(fail("pin", problem));
-                }
-                let p = Pins::new(gpu, &weighted)?;
-                self.clear_first()?;
-                let (path, dpath) = (self.path, self.dpath);
-                self.out.evaluate.extend(pin::forward(gpu, &p, motion, path, losses, slot)?);
-                self.out.v_gradient.push(pin::backward(gpu, &p, motion, path, dv, dpath)?);
-                if p.world() {
-                    self.out.world = true;
-                    self.out.v_gradient.push(root_path::backward(gpu, cost::root(), motion, path, dpath, dv)?);
-                }
-                self.out.pins.push(p);
-            }
-            Term::Content { hidden: target } => {
-                let t = self.upload("content hidden units", target, hidden_shape)?;
-                let range = 0..hidden_shape.channels;
-                self.out.evaluate.extend(channel_mse::forward(gpu, self.hidden, range, &t, w, losses, slot)?);
-                self.out.h_terms.push(HTerm::Content { target: t, weight: w });
-            }
-            Term::Style { gram: target, scale } => {
-                let c = hidden_shape.channels;
-                let gs = Shape::new(1, c, c);
-                let t = self.upload("style Gram matrix", target, gs)?;
-                let (g, dg) = (Tensor::zeros(gpu, gs)?, Tensor::zeros(gpu, gs)?);
-                self.out.evaluate.push(gram::forward(gpu, *scale, self.hidden, &g)?);
-                self.out.evaluate.extend(channel_mse::forward(gpu, &g, 0..c, &t, w, losses, slot)?);
-                self.out.h_terms.push(HTerm::Style { target: t, gram: g, dgram: dg, scale: *scale, weight: w });
-            }
-            Term::DecodedStyle { gram: target, scale, encoder } => {
-                self.decoded_style(slot, w, target, *scale, encoder)?
-            }
+            Term::Trajectory { target } => self.trajectory(slot, w, target),
+            Term::Known { target, weights } => self.known(slot, w, target, weights),
+            Term::FootSliding { contacts } => self.foot_sliding(slot, w, contacts),
+            Term::BoneLengths { lengths } => self.bone_lengths(slot, w, lengths),
+            Term::Pins(list) => self.pins(slot, w, list),
+            Term::Content { hidden: target } => self.content(slot, w, target),
+            Term::Style { gram: target, scale } => self.style(slot, w, target, *scale),
+            Term::DecodedStyle { gram: target, scale, encoder } => self.decoded_style(slot, w, target, *scale, encoder),
         }
+    }
+
+    /// The root's motion channels held to `target`, `(3, frames)`.
+    fn trajectory(&mut self, slot: usize, w: f32, target: &[f32]) -> Result<()> {
+        let (gpu, motion, dv, losses) = (self.gpu, self.motion, self.dv, self.losses);
+        let t = self.upload("trajectory target", target, motion.shape().with_channels(3))?;
+        let (range, weight) = (layout::ROOT_MOTION, w * TRAJECTORY_SCALE);
+        let first = self.out.v_gradient.is_empty();
+        self.out.evaluate.extend(channel_mse::forward(gpu, motion, range.clone(), &t, weight, losses, slot)?);
+        self.out.v_gradient.push(channel_mse::backward(gpu, motion, range, &t, weight, dv, !first)?);
+        self.out.keep.push(t);
+        Ok(())
+    }
+
+    /// Every channel held to `target` where `weights` says it is known.
+    fn known(&mut self, slot: usize, w: f32, target: &[f32], weights: &[f32]) -> Result<()> {
+        let (gpu, motion, dv, losses) = (self.gpu, self.motion, self.dv, self.losses);
+        let t = self.upload("known values", target, motion.shape())?;
+        let k = self.upload("known values' weights", weights, motion.shape())?;
+        let sum = weights.iter().map(|&x| f64::from(x)).sum::<f64>() as f32;
+        let known = Some(channel_mse::Weights { values: &k, sum });
+        let (all, weight) = (0..CHANNELS, w * TRAJECTORY_SCALE);
+        let first = self.out.v_gradient.is_empty();
+        let forward = channel_mse::forward_weighted(gpu, motion, all.clone(), &t, known, weight, losses, slot)?;
+        self.out.evaluate.extend(forward);
+        let backward = channel_mse::backward_weighted(gpu, motion, all, &t, known, weight, dv, !first)?;
+        self.out.v_gradient.push(backward);
+        self.out.keep.extend([t, k]);
+        Ok(())
+    }
+
+    /// The feet held still where `contacts`, `(4, frames)`, says they are down.
+    fn foot_sliding(&mut self, slot: usize, w: f32, contacts: &[f32]) -> Result<()> {
+        let (gpu, motion, dv, losses) = (self.gpu, self.motion, self.dv, self.losses);
+        let c = self.upload("contacts", contacts, motion.shape().with_channels(4))?;
+        self.clear_first()?;
+        self.out.evaluate.extend(foot_sliding::forward(gpu, cost::feet(), motion, &c, w, losses, slot)?);
+        self.out.v_gradient.push(foot_sliding::backward(gpu, cost::feet(), motion, &c, w, dv)?);
+        self.out.keep.push(c);
+        Ok(())
+    }
+
+    /// Each bone held to its length in `lengths`.
+    fn bone_lengths(&mut self, slot: usize, w: f32, lengths: &[f32]) -> Result<()> {
+        let (gpu, motion, dv, losses) = (self.gpu, self.motion, self.dv, self.losses);
+        let b = Bones::new(gpu, &cost::bones(lengths))?;
+        self.clear_first()?;
+        self.out.evaluate.extend(bone_length::forward(gpu, &b, motion, w, losses, slot)?);
+        self.out.v_gradient.push(bone_length::backward(gpu, &b, motion, w, dv)?);
+        self.out.bones.push(b);
+        Ok(())
+    }
+
+    /// Joints pinned over frame ranges; a pin in world space also back through the root's path.
+    fn pins(&mut self, slot: usize, w: f32, list: &[pin::Pin]) -> Result<()> {
+        let (gpu, motion, dv, losses, frames) = (self.gpu, self.motion, self.dv, self.losses, self.frames);
+        let weighted: Vec<_> = list.iter().map(|p| pin::Pin { weight: p.weight * w, ..*p }).collect();
+        if let Some(p) = weighted.iter().find(|p| p.last >= frames || p.first > p.last) {
+            let problem = format!("frames {}..={} outside the clip's 0..{frames}", p.first, p.last);
+            return Err(fail("pin", problem));
+        }
+        let p = Pins::new(gpu, &weighted)?;
+        self.clear_first()?;
+        let (path, dpath) = (self.path, self.dpath);
+        self.out.evaluate.extend(pin::forward(gpu, &p, motion, path, losses, slot)?);
+        self.out.v_gradient.push(pin::backward(gpu, &p, motion, path, dv, dpath)?);
+        if p.world() {
+            self.out.world = true;
+            self.out.v_gradient.push(root_path::backward(gpu, cost::root(), motion, path, dpath, dv)?);
+        }
+        self.out.pins.push(p);
+        Ok(())
+    }
+
+    /// H held to `target`; its gradient is taken on H, after the decoder's.
+    fn content(&mut self, slot: usize, w: f32, target: &[f32]) -> Result<()> {
+        let hidden_shape = self.hidden.shape();
+        let t = self.upload("content hidden units", target, hidden_shape)?;
+        let range = 0..hidden_shape.channels;
+        self.out.evaluate.extend(channel_mse::forward(self.gpu, self.hidden, range, &t, w, self.losses, slot)?);
+        self.out.h_terms.push(HTerm::Content { target: t, weight: w });
+        Ok(())
+    }
+
+    /// H's Gram matrix held to `target`; its gradient is taken on H, after the decoder's.
+    fn style(&mut self, slot: usize, w: f32, target: &[f32], scale: GramScale) -> Result<()> {
+        let gpu = self.gpu;
+        let c = self.hidden.shape().channels;
+        let gs = Shape::new(1, c, c);
+        let t = self.upload("style Gram matrix", target, gs)?;
+        let (g, dg) = (Tensor::zeros(gpu, gs)?, Tensor::zeros(gpu, gs)?);
+        self.out.evaluate.push(gram::forward(gpu, scale, self.hidden, &g)?);
+        self.out.evaluate.extend(channel_mse::forward(gpu, &g, 0..c, &t, w, self.losses, slot)?);
+        self.out.h_terms.push(HTerm::Style { target: t, gram: g, dgram: dg, scale, weight: w });
         Ok(())
     }
 
