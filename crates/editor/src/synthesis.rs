@@ -73,44 +73,22 @@ pub fn synthesise(
     iterations: usize,
 ) -> Result<Synthesised> {
     let (mean, std) = (&models.mean, &models.std);
-    let frames = trajectory.frames;
-    let padded = frames.next_multiple_of(models.regressor.cae.config.frame_multiple());
-    let at = |t: usize| t.min(frames - 1);
+    let padded = trajectory.frames.next_multiple_of(models.regressor.cae.config.frame_multiple());
+    let root = PaddedRoot { trajectory, padded };
     // Footsteps: Γ on the normalised trajectory, then F(ω, τ).
     let clock = Instant::now();
-    let root = layout::ROOT_MOTION;
-    let normalise = |mean: &[f32], std: &[f32]| {
-        let mut out = vec![0.0f32; 3 * padded];
-        for (k, c) in root.clone().enumerate() {
-            for t in 0..padded {
-                out[k * padded + t] = (trajectory.root[k * frames + at(t)] - mean[c]) / std[c];
-            }
-        }
-        out
-    };
-    let gait = models.stepper.gait(gpu, &normalise(&models.stepper_mean, &models.stepper_std))?;
+    let gait = models.stepper.gait(gpu, &root.normalised(&models.stepper_mean, &models.stepper_std))?;
     let signs = footstepper::contacts(&gait, stepping);
     let footsteps = clock.elapsed().as_secs_f64();
     // Υ, then the decoder.
     let clock = Instant::now();
-    let mut x = normalise(mean, std);
-    x.extend(&signs);
-    let input = Tensor::from_slice(gpu, Shape::new(1, 7, padded), &x)?;
-    let hidden = models.regressor.hidden(gpu, &input)?;
-    // The bone lengths of the body the manifold makes: each bone's mean in the decoder's own output.
-    let decoded = models.regressor.cae.decode(gpu, &hidden)?.download(gpu)?;
-    let lengths = cost::measured_lengths(&frame_major(&decoded, mean, std, padded));
-    let hidden = hidden.download(gpu)?;
+    let (hidden, lengths) = regress(gpu, models, &root, &signs)?;
     let folded = Decoder::of(gpu, &models.regressor.cae)?.fold();
     let contacts: Vec<f32> = signs.iter().map(|&s| if s > 0.0 { 1.0 } else { 0.0 }).collect();
-    let target: Vec<f32> = (0..3)
-        .flat_map(|k| (0..padded).map(move |t| (k, t)))
-        .map(|(k, t)| trajectory.root[k * frames + at(t)])
-        .collect();
     let terms = vec![
         Term::FootSliding { contacts: contacts.clone() },
         Term::BoneLengths { lengths },
-        Term::Trajectory { target },
+        Term::Trajectory { target: root.values() },
     ];
     let cost = Cost::of(terms, models.quirks);
     let mut graph = EditGraph::new(gpu, &folded, Statistics { mean, std }, &hidden, padded, &cost, EDIT_ADAM)?;
@@ -123,27 +101,73 @@ pub fn synthesise(
     let terms_after = graph.cost(gpu)?;
     let edited = graph.motion(gpu)?;
     let constraints = clock.elapsed().as_secs_f64();
-    // The last seven channels are the input's, as the original writes them; the reference joint is
-    // zero by definition.
-    let overwrite = |mut data: Vec<f32>| {
+    Ok(Synthesised {
+        before: root.with_inputs(first, &contacts),
+        after: root.with_inputs(edited, &contacts),
+        names: graph.term_names().to_vec(),
+        terms_before,
+        terms_after,
+        stages: Stages { footsteps, synthesis, constraints },
+    })
+}
+
+/// Υ's hidden units for the trajectory and contact signs `signs`, `(1, hidden, padded / 2)`, and
+/// the bone lengths of the body the manifold makes: each bone's mean in the decoder's own output.
+fn regress(gpu: &Gpu, models: &Models, root: &PaddedRoot<'_>, signs: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
+    let (mean, std, padded) = (&models.mean, &models.std, root.padded);
+    let mut x = root.normalised(mean, std);
+    x.extend(signs);
+    let input = Tensor::from_slice(gpu, Shape::new(1, 7, padded), &x)?;
+    let hidden = models.regressor.hidden(gpu, &input)?;
+    let decoded = models.regressor.cae.decode(gpu, &hidden)?.download(gpu)?;
+    let lengths = cost::measured_lengths(&frame_major(&decoded, mean, std, padded));
+    Ok((hidden.download(gpu)?, lengths))
+}
+
+/// A trajectory's root motion over `padded` frames, the last frame held past its end.
+struct PaddedRoot<'a> {
+    trajectory: &'a path::Trajectory,
+    padded: usize,
+}
+
+impl PaddedRoot<'_> {
+    /// The root motion at padded frame `t`, channel `k` of three.
+    fn at(&self, k: usize, t: usize) -> f32 {
+        let frames = self.trajectory.frames;
+        self.trajectory.root[k * frames + t.min(frames - 1)]
+    }
+
+    /// `(3, padded)` as they are.
+    fn values(&self) -> Vec<f32> {
+        (0..3).flat_map(|k| (0..self.padded).map(move |t| self.at(k, t))).collect()
+    }
+
+    /// `(3, padded)` normalised by the root-motion channels of `mean` and `std`.
+    fn normalised(&self, mean: &[f32], std: &[f32]) -> Vec<f32> {
+        let mut out = vec![0.0f32; 3 * self.padded];
+        for (k, c) in layout::ROOT_MOTION.enumerate() {
+            for t in 0..self.padded {
+                out[k * self.padded + t] = (self.at(k, t) - mean[c]) / std[c];
+            }
+        }
+        out
+    }
+
+    /// `data` cut to the trajectory's frames, its last seven channels the input's, as the original
+    /// writes them (the root motion and `contacts`, `(4, padded)`), and the reference joint zero by
+    /// definition.
+    fn with_inputs(&self, mut data: Vec<f32>, contacts: &[f32]) -> Vec<f32> {
+        let (frames, padded) = (self.trajectory.frames, self.padded);
         data.truncate(frames * CHANNELS);
         for t in 0..frames {
             data[t * CHANNELS..][layout::REFERENCE].fill(0.0);
-            for (k, c) in root.clone().enumerate() {
-                data[t * CHANNELS + c] = trajectory.root[k * frames + t];
+            for (k, c) in layout::ROOT_MOTION.enumerate() {
+                data[t * CHANNELS + c] = self.trajectory.root[k * frames + t];
             }
             for (k, c) in layout::CONTACTS.enumerate() {
                 data[t * CHANNELS + c] = contacts[k * padded + t];
             }
         }
         data
-    };
-    Ok(Synthesised {
-        before: overwrite(first),
-        after: overwrite(edited),
-        names: graph.term_names().to_vec(),
-        terms_before,
-        terms_after,
-        stages: Stages { footsteps, synthesis, constraints },
-    })
+    }
 }
