@@ -166,6 +166,29 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 /// The flags as dataset options, each refused with its range where it is out of it, and the
 /// augmentations that need one body refused without it.
 fn options(args: &Args) -> anyhow::Result<PrepareOptions> {
+    check_sampling(args)?;
+    check_augmentations(args)?;
+    Ok(PrepareOptions {
+        skeleton: SkeletonChoice::parse(&args.skeleton)?,
+        fps: args.fps,
+        windowing: Windowing { window: args.window, step: args.step },
+        quirks: args.quirks.into(),
+        proportions: args.proportions.into(),
+        mirror: args.mirror,
+        validation: args.validation,
+        hold_out: args.hold_out.clone(),
+        bone_jitter: args.bone_jitter,
+        shoulder_jitter: args.shoulder_jitter,
+        turning: args.turning,
+        root_weight: args.root_weight,
+        arm_mix: args.arm_mix,
+        reverse: args.reverse,
+        tempo: args.tempo,
+    })
+}
+
+/// The frame rate, windows and validation share in their ranges.
+fn check_sampling(args: &Args) -> anyhow::Result<()> {
     if !(args.fps > 0.0 && args.fps <= 1000.0) {
         bail!("--fps {} must be between 0 and 1000", args.fps);
     }
@@ -175,6 +198,12 @@ fn options(args: &Args) -> anyhow::Result<PrepareOptions> {
     if !(0.0..1.0).contains(&args.validation) {
         bail!("--validation {} must be in [0, 1)", args.validation);
     }
+    Ok(())
+}
+
+/// Each augmentation in its range, those that need one body with it, and no name holding out every
+/// file.
+fn check_augmentations(args: &Args) -> anyhow::Result<()> {
     if !(0.0..0.5).contains(&args.bone_jitter) {
         bail!("--bone-jitter {} must be in [0, 0.5): it is a fraction of each bone's length", args.bone_jitter);
     }
@@ -213,23 +242,7 @@ fn options(args: &Args) -> anyhow::Result<PrepareOptions> {
     if let Some(empty) = args.hold_out.iter().find(|t| t.is_empty()) {
         bail!("--hold-out {empty:?} would match every file; give part of a file name, such as _elderly_");
     }
-    Ok(PrepareOptions {
-        skeleton: SkeletonChoice::parse(&args.skeleton)?,
-        fps: args.fps,
-        windowing: Windowing { window: args.window, step: args.step },
-        quirks: args.quirks.into(),
-        proportions: args.proportions.into(),
-        mirror: args.mirror,
-        validation: args.validation,
-        hold_out: args.hold_out.clone(),
-        bone_jitter: args.bone_jitter,
-        shoulder_jitter: args.shoulder_jitter,
-        turning: args.turning,
-        root_weight: args.root_weight,
-        arm_mix: args.arm_mix,
-        reverse: args.reverse,
-        tempo: args.tempo,
-    })
+    Ok(())
 }
 
 /// What was written: files, frames, windows, the skeletons' scales, the body and every
@@ -258,6 +271,12 @@ fn summary(data: &Dataset, options: &PrepareOptions, args: &Args) {
         args.window,
         args.step
     );
+    print_skeletons(data);
+    print_body(data, options);
+}
+
+/// Each joint map and scale the files were read with, the first five.
+fn print_skeletons(data: &Dataset) {
     let mut maps: Vec<(String, f32, f64)> = Vec::new();
     for f in &data.files {
         if !maps.iter().any(|(m, s, _)| *m == f.joint_map && (s - f.scale).abs() < 1e-6) {
@@ -270,6 +289,10 @@ fn summary(data: &Dataset, options: &PrepareOptions, args: &Args) {
     if maps.len() > 5 {
         println!("  skeleton  … and {} more scale factors", maps.len() - 5);
     }
+}
+
+/// The quirks, the body and every augmentation in use.
+fn print_body(data: &Dataset, options: &PrepareOptions) {
     println!("  quirks    {}", options.quirks.name());
     if options.bone_jitter > 0.0 {
         println!(
