@@ -393,54 +393,7 @@ fn add_windows(
     }
     let (mut count, mut frames) = (0, 0);
     for (motion, mirrored) in versions {
-        // Another stream than the jitter's: "arms" in ASCII.
-        let seed = name_hash(name) ^ u64::from(mirrored) ^ 0x6172_6d73;
-        let donor = crate::retarget::arm_donor(options.arm_mix, seed, donors.own, donors.bodies.len());
-        let motion = match donor {
-            Some(donor) if !held_out => {
-                let body = donors.bodies[donor.index];
-                let start = (donor.start * body.frames() as f32) as usize;
-                if donor.mirrored {
-                    motion.with_arms_of(&body.mirrored(), start)
-                } else {
-                    motion.with_arms_of(body, start)
-                }
-            }
-            _ => motion,
-        };
-        let motion = if options.bone_jitter > 0.0 && !held_out {
-            let seed = name_hash(name) ^ u64::from(mirrored);
-            motion.with_bone_lengths(&crate::retarget::jittered_bone_lengths(options.bone_jitter, seed))
-        } else {
-            motion
-        };
-        let motion = if options.shoulder_jitter > 0.0 && !held_out {
-            // Another stream again: "shld" in ASCII.
-            let seed = name_hash(name) ^ u64::from(mirrored) ^ 0x7368_6c64;
-            motion.with_shoulders_turned(crate::retarget::shoulder_turns(options.shoulder_jitter, seed))
-        } else {
-            motion
-        };
-        let motion = if options.turning > 0.0 && !held_out {
-            // Another stream than the jitter's: "turn" in ASCII.
-            let seed = name_hash(name) ^ u64::from(mirrored) ^ 0x7475_726e;
-            let rates =
-                crate::retarget::turning_rates(options.turning.to_radians(), seed, motion.frames(), motion.frame_time);
-            motion.turned(&rates)
-        } else {
-            motion
-        };
-        // Another stream again: "back" in ASCII.
-        let backwards =
-            crate::retarget::plays_backwards(options.reverse, name_hash(name) ^ u64::from(mirrored) ^ 0x6261_636b);
-        let motion = if backwards && !held_out { motion.reversed() } else { motion };
-        let motion = if options.tempo > 0.0 && !held_out {
-            // Another stream again: "tmpo" in ASCII.
-            let seed = name_hash(name) ^ u64::from(mirrored) ^ 0x746d_706f;
-            motion.at_tempo(crate::retarget::tempo_rate(options.tempo, seed))
-        } else {
-            motion
-        };
+        let motion = if held_out { motion } else { augmented(motion, mirrored, options, name, &donors) };
         let features = crate::features::extract(&motion, options.quirks);
         frames = features.frames();
         for window in windows(&features, options.windowing, options.quirks) {
@@ -453,6 +406,51 @@ fn add_windows(
         }
     }
     (count, frames)
+}
+
+/// A training version of `motion` (a mirror image where `mirrored` is 1) with the augmentations
+/// `options` ask for, in order: another clip's arms, its own jittered bones and turned shoulders,
+/// turning, backwards and another tempo. Each draws from its own stream of `name` and `mirrored`.
+fn augmented(
+    motion: CanonicalMotion,
+    mirrored: u8,
+    options: &PrepareOptions,
+    name: &str,
+    donors: &ArmDonors<'_>,
+) -> CanonicalMotion {
+    use crate::retarget::{
+        arm_donor, jittered_bone_lengths, plays_backwards, shoulder_turns, tempo_rate, turning_rates,
+    };
+    // The jitter's stream is the name's own; the others are "arms", "shld", "turn", "back" and
+    // "tmpo" in ASCII.
+    let seed = |stream: u64| name_hash(name) ^ u64::from(mirrored) ^ stream;
+    let mut motion = motion;
+    if let Some(donor) = arm_donor(options.arm_mix, seed(0x6172_6d73), donors.own, donors.bodies.len()) {
+        let body = donors.bodies[donor.index];
+        let start = (donor.start * body.frames() as f32) as usize;
+        motion = if donor.mirrored {
+            motion.with_arms_of(&body.mirrored(), start)
+        } else {
+            motion.with_arms_of(body, start)
+        };
+    }
+    if options.bone_jitter > 0.0 {
+        motion = motion.with_bone_lengths(&jittered_bone_lengths(options.bone_jitter, seed(0)));
+    }
+    if options.shoulder_jitter > 0.0 {
+        motion = motion.with_shoulders_turned(shoulder_turns(options.shoulder_jitter, seed(0x7368_6c64)));
+    }
+    if options.turning > 0.0 {
+        let rates = turning_rates(options.turning.to_radians(), seed(0x7475_726e), motion.frames(), motion.frame_time);
+        motion = motion.turned(&rates);
+    }
+    if plays_backwards(options.reverse, seed(0x6261_636b)) {
+        motion = motion.reversed();
+    }
+    if options.tempo > 0.0 {
+        motion = motion.at_tempo(tempo_rate(options.tempo, seed(0x746d_706f)));
+    }
+    motion
 }
 
 /// The normalisation of the training windows (of all windows, when none are held for training), the
