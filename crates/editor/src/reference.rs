@@ -4,6 +4,7 @@
 
 use manifold_core::ops::activation::Activation;
 use manifold_core::ops::depool::Depool;
+use manifold_core::ops::gram::GramScale;
 use manifold_core::reference as r;
 use manifold_core::{Shape, ops::pin};
 use manifold_motion::layout::{self, CHANNELS};
@@ -51,67 +52,92 @@ pub fn cost(
     let shape = Shape::new(1, CHANNELS, frames);
     let mut dv = vec![0.0f32; v.len()];
     let mut dh = vec![0.0f32; h.len()];
-    let mut values = Vec::new();
-    let add = |sum: &mut [f32], more: &[f32]| sum.iter_mut().zip(more).for_each(|(a, b)| *a += b);
-    for (w, term) in &cost.terms {
-        match term {
+    let values = (cost.terms.iter())
+        .map(|(w, term)| match term {
             Term::Trajectory { target } => {
-                let range = layout::ROOT_MOTION;
-                values.push(r::channel_mse::forward(shape, &v, range.clone(), target, w * TRAJECTORY_SCALE));
-                add(&mut dv, &r::channel_mse::backward(shape, &v, range, target, w * TRAJECTORY_SCALE));
+                let (range, scale) = (layout::ROOT_MOTION, w * TRAJECTORY_SCALE);
+                add(&mut dv, &r::channel_mse::backward(shape, &v, range.clone(), target, scale));
+                r::channel_mse::forward(shape, &v, range, target, scale)
             }
             Term::Known { target, weights } => {
                 let (all, scale) = (0..CHANNELS, w * TRAJECTORY_SCALE);
-                values.push(r::channel_mse::forward_weighted(shape, &v, all.clone(), target, weights, scale));
-                add(&mut dv, &r::channel_mse::backward_weighted(shape, &v, all, target, weights, scale));
+                add(&mut dv, &r::channel_mse::backward_weighted(shape, &v, all.clone(), target, weights, scale));
+                r::channel_mse::forward_weighted(shape, &v, all, target, weights, scale)
             }
             Term::FootSliding { contacts } => {
-                values.push(r::foot_sliding::forward(cost::feet(), shape, &v, contacts, *w));
                 add(&mut dv, &r::foot_sliding::backward(cost::feet(), shape, &v, contacts, *w));
+                r::foot_sliding::forward(cost::feet(), shape, &v, contacts, *w)
             }
             Term::BoneLengths { lengths } => {
                 let bones = cost::bones(lengths);
-                values.push(r::bone_length::forward(&bones, shape, &v, *w));
                 add(&mut dv, &r::bone_length::backward(&bones, shape, &v, *w));
+                r::bone_length::forward(&bones, shape, &v, *w)
             }
-            Term::Pins(list) => {
-                let pins: Vec<_> = list.iter().map(|p| pin::Pin { weight: p.weight * w, ..*p }).collect();
-                let path = r::root_path::forward(cost::root(), shape, &v);
-                values.push(r::pin::forward(&pins, shape, &v, &path));
-                let (direct, dpath) = r::pin::backward(&pins, shape, &v, &path);
-                add(&mut dv, &direct);
-                add(&mut dv, &r::root_path::backward(cost::root(), shape, &v, &dpath));
-            }
+            Term::Pins(list) => pins(list, *w, shape, &v, &mut dv),
             Term::Content { hidden } => {
                 let hs = Shape::new(1, decoder.conv.c_in, frames / 2);
-                values.push(r::channel_mse::forward(hs, h, 0..hs.channels, hidden, *w));
                 add(&mut dh, &r::channel_mse::backward(hs, h, 0..hs.channels, hidden, *w));
+                r::channel_mse::forward(hs, h, 0..hs.channels, hidden, *w)
             }
-            Term::Style { gram, scale } => {
-                let (c, half) = (decoder.conv.c_in, frames / 2);
-                let g = r::gram::forward(*scale, 1, c, half, h);
-                let gs = Shape::new(1, c, c);
-                values.push(r::channel_mse::forward(gs, &g, 0..c, gram, *w));
-                let dg = r::channel_mse::backward(gs, &g, 0..c, gram, *w);
-                add(&mut dh, &r::gram::backward(*scale, 1, c, half, h, &dg));
-            }
+            Term::Style { gram, scale } => style(gram, *scale, *w, (decoder.conv.c_in, frames / 2), h, &mut dh),
             Term::DecodedStyle { gram, scale, encoder } => {
-                let (c, half) = (encoder.conv.c_out, frames / 2);
-                let (a, p, argmax) = encode_layers(encoder, mean, std, &v, frames);
-                let g = r::gram::forward(*scale, 1, c, half, &p);
-                let gs = Shape::new(1, c, c);
-                values.push(r::channel_mse::forward(gs, &g, 0..c, gram, *w));
-                let dg = r::channel_mse::backward(gs, &g, 0..c, gram, *w);
-                let dr = r::maxpool::backward(&r::gram::backward(*scale, 1, c, half, &p, &dg), &argmax);
-                let da = r::activation::backward(Activation::Relu, &a, &dr);
-                let dx = r::conv1d::backward_input(encoder.conv, 1, frames, &da, &encoder.weight);
-                let dv_x: Vec<f32> = dx.iter().enumerate().map(|(i, &g)| g / std[i / frames]).collect();
-                add(&mut dv, &dv_x);
+                decoded_style(gram, *scale, *w, encoder, (mean, std), &v, &mut dv)
             }
-        }
-    }
+        })
+        .collect();
     let dy: Vec<f32> = dv.iter().enumerate().map(|(i, &g)| g * std[i / frames]).collect();
     let dup = r::conv1d::backward_input(decoder.conv, 1, frames, &dy, &decoder.weight);
     add(&mut dh, &r::depool::backward(Depool::Spread, &dup));
     (values, dh)
+}
+
+fn add(sum: &mut [f32], more: &[f32]) {
+    sum.iter_mut().zip(more).for_each(|(a, b)| *a += b);
+}
+
+/// The pins' value at weight `w`; their gradient, direct and through the root's path, added to `dv`.
+fn pins(list: &[pin::Pin], w: f32, shape: Shape, v: &[f32], dv: &mut [f32]) -> f32 {
+    let pins: Vec<_> = list.iter().map(|p| pin::Pin { weight: p.weight * w, ..*p }).collect();
+    let path = r::root_path::forward(cost::root(), shape, v);
+    let value = r::pin::forward(&pins, shape, v, &path);
+    let (direct, dpath) = r::pin::backward(&pins, shape, v, &path);
+    add(dv, &direct);
+    add(dv, &r::root_path::backward(cost::root(), shape, v, &dpath));
+    value
+}
+
+/// `w · mse(G(H), gram)` of H `(c, half)`; its gradient added to `dh`.
+fn style(gram: &[f32], scale: GramScale, w: f32, (c, half): (usize, usize), h: &[f32], dh: &mut [f32]) -> f32 {
+    let g = r::gram::forward(scale, 1, c, half, h);
+    let gs = Shape::new(1, c, c);
+    let value = r::channel_mse::forward(gs, &g, 0..c, gram, w);
+    let dg = r::channel_mse::backward(gs, &g, 0..c, gram, w);
+    add(dh, &r::gram::backward(scale, 1, c, half, h, &dg));
+    value
+}
+
+/// `w · mse(G(Φ(V)), gram)`, Φ the encoder on V normalised by `(mean, std)`; its gradient back
+/// through the encoder added to `dv`.
+fn decoded_style(
+    gram: &[f32],
+    scale: GramScale,
+    w: f32,
+    encoder: &Encoder,
+    (mean, std): (&[f32], &[f32]),
+    v: &[f32],
+    dv: &mut [f32],
+) -> f32 {
+    let frames = v.len() / CHANNELS;
+    let (c, half) = (encoder.conv.c_out, frames / 2);
+    let (a, p, argmax) = encode_layers(encoder, mean, std, v, frames);
+    let g = r::gram::forward(scale, 1, c, half, &p);
+    let gs = Shape::new(1, c, c);
+    let value = r::channel_mse::forward(gs, &g, 0..c, gram, w);
+    let dg = r::channel_mse::backward(gs, &g, 0..c, gram, w);
+    let dr = r::maxpool::backward(&r::gram::backward(scale, 1, c, half, &p, &dg), &argmax);
+    let da = r::activation::backward(Activation::Relu, &a, &dr);
+    let dx = r::conv1d::backward_input(encoder.conv, 1, frames, &da, &encoder.weight);
+    let dv_x: Vec<f32> = dx.iter().enumerate().map(|(i, &g)| g / std[i / frames]).collect();
+    add(dv, &dv_x);
+    value
 }
