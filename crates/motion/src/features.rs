@@ -153,12 +153,7 @@ pub fn extract(motion: &CanonicalMotion, quirks: Quirks) -> Features {
     }
 
     // 6. Contacts: slow and low, per heel and toe.
-    let mut contacts = vec![[0.0f32; 4]; frames.saturating_sub(1)];
-    for (f, c) in contacts.iter_mut().enumerate() {
-        for (k, &j) in layout::CONTACT_JOINTS.iter().enumerate() {
-            c[k] = f32::from(u8::from(in_contact(k, p[f * JOINTS + j], p[(f + 1) * JOINTS + j])));
-        }
-    }
+    let contacts = contacts(&p, frames);
 
     // 7. Root velocity in the world frame.
     let velocity: Vec<Vec3> = reference.windows(2).map(|w| w[1] - w[0]).collect();
@@ -173,15 +168,7 @@ pub fn extract(motion: &CanonicalMotion, quirks: Quirks) -> Features {
     }
 
     // 9. Forward direction from hips and shoulders, smoothed over σ = 20 frames.
-    let forward: Vec<Vec3> = (0..frames)
-        .map(|f| {
-            let q = &p[f * JOINTS..(f + 1) * JOINTS];
-            let across = (q[joint::LEFT_UP_LEG] - q[joint::RIGHT_UP_LEG]) + (q[joint::LEFT_ARM] - q[joint::RIGHT_ARM]);
-            across.normalize_or_zero().cross(Vec3::Y)
-        })
-        .collect();
-    let forward = gaussian_filter(&forward, 20.0);
-    let heading: Vec<f32> = forward.iter().map(|f| f.x.atan2(f.z)).collect();
+    let heading = headings(&p, frames);
 
     // 10. Remove the Y rotation: R_t turns forward_t onto +Z.
     let rotation: Vec<Quat> = heading.iter().map(|&h| Quat::from_rotation_y(-h)).collect();
@@ -209,6 +196,31 @@ pub fn extract(motion: &CanonicalMotion, quirks: Quirks) -> Features {
         shoulder_turn: motion.shoulder_turn,
     };
     Features { data, frame_time: motion.frame_time, placement }
+}
+
+/// Step 6: each heel's and toe's contact between each frame and the next, 1 where it is slow and
+/// low, of positions `p` `(frames, JOINTS)` above the floor.
+fn contacts(p: &[Vec3], frames: usize) -> Vec<[f32; 4]> {
+    let mut contacts = vec![[0.0f32; 4]; frames.saturating_sub(1)];
+    for (f, c) in contacts.iter_mut().enumerate() {
+        for (k, &j) in layout::CONTACT_JOINTS.iter().enumerate() {
+            c[k] = f32::from(u8::from(in_contact(k, p[f * JOINTS + j], p[(f + 1) * JOINTS + j])));
+        }
+    }
+    contacts
+}
+
+/// Step 9: the heading, atan2(x, z), of each frame's forward direction, square to the hips and the
+/// shoulders, smoothed over σ = 20 frames.
+fn headings(p: &[Vec3], frames: usize) -> Vec<f32> {
+    let forward: Vec<Vec3> = (0..frames)
+        .map(|f| {
+            let q = &p[f * JOINTS..(f + 1) * JOINTS];
+            let across = (q[joint::LEFT_UP_LEG] - q[joint::RIGHT_UP_LEG]) + (q[joint::LEFT_ARM] - q[joint::RIGHT_ARM]);
+            across.normalize_or_zero().cross(Vec3::Y)
+        })
+        .collect();
+    gaussian_filter(&forward, 20.0).iter().map(|f| f.x.atan2(f.z)).collect()
 }
 
 /// Whether contact `k` of [`layout::CONTACT_JOINTS`] holds between two frames, given its joint's
