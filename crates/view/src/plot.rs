@@ -104,25 +104,51 @@ pub fn loss_curve(path: &Path, title: &str, series: &[Series<'_>]) -> Result<Lab
     if !lo.is_finite() {
         return Err(fail("no positive, finite loss to plot".into()));
     }
-    let (lo, hi) = (lo * 0.8, hi * 1.25);
-    let epochs = series.iter().map(|s| s.values.len()).max().unwrap_or(1).max(2);
-    let labels = font();
+    let chart = Chart { title, series, labels: font(), range: (lo * 0.8, hi * 1.25) };
     let (width, height) = (900u32, 500u32);
     let mut buffer = vec![0u8; (width * height * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
-        let mut builder = ChartBuilder::on(&root);
+        chart.draw(&root).map_err(fail)?;
+    }
+    let mut pixmap = tiny_skia::Pixmap::new(width, height).ok_or_else(|| fail("image".into()))?;
+    for (dst, src) in pixmap.pixels_mut().iter_mut().zip(buffer.chunks_exact(3)) {
+        *dst = tiny_skia::ColorU8::from_rgba(src[0], src[1], src[2], 255).premultiply();
+    }
+    let png = pixmap.encode_png().map_err(|e| fail(e.to_string()))?;
+    manifold_motion::fsutil::write_atomic(path, &png).map_err(|source| Error::Io { path: path.into(), source })?;
+    Ok(if chart.labels { Labels::Drawn } else { Labels::Missing })
+}
+
+/// A loss plot: its series, its title and axis labels where a font was found, and the losses its
+/// log axis spans.
+struct Chart<'a> {
+    title: &'a str,
+    series: &'a [Series<'a>],
+    labels: bool,
+    range: (f64, f64),
+}
+
+impl Chart<'_> {
+    /// The chart drawn onto `root`: the mesh, each series and, with labels, their legend.
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, plotters::coord::Shift>,
+    ) -> std::result::Result<(), String> {
+        let (lo, hi) = self.range;
+        let epochs = self.series.iter().map(|s| s.values.len()).max().unwrap_or(1).max(2);
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let mut builder = ChartBuilder::on(root);
         builder.margin(20);
-        if labels {
-            builder.caption(title, ("sans-serif", 22)).x_label_area_size(40).y_label_area_size(70);
+        if self.labels {
+            builder.caption(self.title, ("sans-serif", 22)).x_label_area_size(40).y_label_area_size(70);
         }
         // Whole epochs on an integer axis: ticks fall on epochs only, never between them.
         let (bold, light) = loss_ticks(lo, hi);
         let loss_axis = (lo..hi).log_scale().with_key_points(bold).with_light_points(light);
-        let mut chart = builder.build_cartesian_2d(1u32..epochs as u32, loss_axis).map_err(|e| fail(e.to_string()))?;
+        let mut chart = builder.build_cartesian_2d(1u32..epochs as u32, loss_axis).map_err(|e| e.to_string())?;
         let mut mesh = chart.configure_mesh();
-        if labels {
+        if self.labels {
             mesh.x_desc("epoch")
                 .y_desc("loss")
                 .x_labels(epoch_labels(epochs))
@@ -131,9 +157,9 @@ pub fn loss_curve(path: &Path, title: &str, series: &[Series<'_>]) -> Result<Lab
         } else {
             mesh.disable_x_axis().disable_y_axis();
         }
-        mesh.draw().map_err(|e| fail(e.to_string()))?;
+        mesh.draw().map_err(|e| e.to_string())?;
         let colours = [RGBColor(220, 110, 20), RGBColor(40, 110, 210), RGBColor(40, 160, 90)];
-        for (k, s) in series.iter().enumerate() {
+        for (k, s) in self.series.iter().enumerate() {
             let colour = colours[k % colours.len()];
             let points = s
                 .values
@@ -142,30 +168,23 @@ pub fn loss_curve(path: &Path, title: &str, series: &[Series<'_>]) -> Result<Lab
                 .filter(|(_, v)| v.is_finite() && **v > 0.0)
                 .map(|(e, v)| ((e + 1) as u32, *v));
             let drawn =
-                chart.draw_series(LineSeries::new(points, colour.stroke_width(2))).map_err(|e| fail(e.to_string()))?;
-            if labels {
+                chart.draw_series(LineSeries::new(points, colour.stroke_width(2))).map_err(|e| e.to_string())?;
+            if self.labels {
                 drawn
                     .label(s.name)
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
             }
         }
-        if labels {
+        if self.labels {
             chart
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
                 .draw()
-                .map_err(|e| fail(e.to_string()))?;
+                .map_err(|e| e.to_string())?;
         }
-        root.present().map_err(|e| fail(e.to_string()))?;
+        root.present().map_err(|e| e.to_string())
     }
-    let mut pixmap = tiny_skia::Pixmap::new(width, height).ok_or_else(|| fail("image".into()))?;
-    for (dst, src) in pixmap.pixels_mut().iter_mut().zip(buffer.chunks_exact(3)) {
-        *dst = tiny_skia::ColorU8::from_rgba(src[0], src[1], src[2], 255).premultiply();
-    }
-    let png = pixmap.encode_png().map_err(|e| fail(e.to_string()))?;
-    manifold_motion::fsutil::write_atomic(path, &png).map_err(|source| Error::Io { path: path.into(), source })?;
-    Ok(if labels { Labels::Drawn } else { Labels::Missing })
 }
 
 #[cfg(test)]
