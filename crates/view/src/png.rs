@@ -118,62 +118,63 @@ pub fn render(clips: &[ViewClip], strip: Filmstrip) -> Result<Pixmap> {
         for (column, frame) in frames_shown(clip, strip.columns).into_iter().enumerate() {
             let cam = camera(clips, strip, row, column, frame);
             let root = clip.frame(frame)[clip.root];
-            // Ground grid, 4 units apart, around the root.
-            let (gx, gz) = ((root.x / 4.0).round() * 4.0, (root.z / 4.0).round() * 4.0);
-            for k in -4..=4 {
-                let k = k as f32 * 4.0;
-                line(
-                    &mut pixmap,
-                    cam.project(Vec3::new(gx + k, 0.0, gz - 16.0)),
-                    cam.project(Vec3::new(gx + k, 0.0, gz + 16.0)),
-                    GRID,
-                    255,
-                    1.0,
-                );
-                line(
-                    &mut pixmap,
-                    cam.project(Vec3::new(gx - 16.0, 0.0, gz + k)),
-                    cam.project(Vec3::new(gx + 16.0, 0.0, gz + k)),
-                    GRID,
-                    255,
-                    1.0,
-                );
-            }
-            // The trajectory on the ground, as far as the grid reaches.
-            let near = |p: &Vec3| (p.x - root.x).abs() < 15.0 && (p.z - root.z).abs() < 15.0;
-            let track: Vec<Vec3> = (0..clip.frames()).map(|f| clip.frame(f)[clip.root]).collect();
-            for w in track.windows(2) {
-                if near(&w[0]) && near(&w[1]) {
-                    let (a, b) = (Vec3::new(w[0].x, 0.0, w[0].z), Vec3::new(w[1].x, 0.0, w[1].z));
-                    line(&mut pixmap, cam.project(a), cam.project(b), colour, 110, 1.5);
-                }
-            }
-            let joints: Vec<(f32, f32)> = clip.frame(frame).iter().map(|&p| cam.project(p)).collect();
-            for (j, parent) in clip.parents.iter().enumerate() {
-                if let Some(p) = parent {
-                    line(&mut pixmap, joints[*p], joints[j], colour, 255, 3.0);
-                }
-            }
-            // Dots on bone ends only: the reference joint and joints above the root are not bones.
-            for (j, &at) in joints.iter().enumerate() {
-                if clip.parents[j].is_some() || clip.parents.contains(&Some(j)) {
-                    dot(&mut pixmap, at, 2.5, colour);
-                }
-            }
-            if let Some(contacts) = &clip.contacts {
-                for (k, &on) in contacts.get(frame).copied().unwrap_or_default().iter().enumerate() {
-                    if on {
-                        dot(&mut pixmap, joints[clip.feet[k]], 4.5, [255, 255, 255]);
-                        dot(&mut pixmap, joints[clip.feet[k]], 2.5, colour);
-                    }
-                }
-            }
+            ground(&mut pixmap, &cam, root);
+            track(&mut pixmap, &cam, clip, root, colour);
+            pose(&mut pixmap, &cam, clip, frame, colour);
         }
     }
     Ok(pixmap)
 }
 
-/// Writes the filmstrip as PNG.
+/// The ground grid, 4 units apart, around `root`.
+fn ground(pixmap: &mut Pixmap, cam: &Camera, root: Vec3) {
+    let (gx, gz) = ((root.x / 4.0).round() * 4.0, (root.z / 4.0).round() * 4.0);
+    for k in -4..=4 {
+        let k = k as f32 * 4.0;
+        let (a, b) = (Vec3::new(gx + k, 0.0, gz - 16.0), Vec3::new(gx + k, 0.0, gz + 16.0));
+        line(pixmap, cam.project(a), cam.project(b), GRID, 255, 1.0);
+        let (a, b) = (Vec3::new(gx - 16.0, 0.0, gz + k), Vec3::new(gx + 16.0, 0.0, gz + k));
+        line(pixmap, cam.project(a), cam.project(b), GRID, 255, 1.0);
+    }
+}
+
+/// The clip's trajectory on the ground, as far as the grid around `root` reaches.
+fn track(pixmap: &mut Pixmap, cam: &Camera, clip: &ViewClip, root: Vec3, colour: [u8; 3]) {
+    let near = |p: &Vec3| (p.x - root.x).abs() < 15.0 && (p.z - root.z).abs() < 15.0;
+    let track: Vec<Vec3> = (0..clip.frames()).map(|f| clip.frame(f)[clip.root]).collect();
+    for w in track.windows(2) {
+        if near(&w[0]) && near(&w[1]) {
+            let (a, b) = (Vec3::new(w[0].x, 0.0, w[0].z), Vec3::new(w[1].x, 0.0, w[1].z));
+            line(pixmap, cam.project(a), cam.project(b), colour, 110, 1.5);
+        }
+    }
+}
+
+/// The skeleton at `frame`: its bones, a dot on each bone end, and a ringed dot on each foot in
+/// contact.
+fn pose(pixmap: &mut Pixmap, cam: &Camera, clip: &ViewClip, frame: usize, colour: [u8; 3]) {
+    let joints: Vec<(f32, f32)> = clip.frame(frame).iter().map(|&p| cam.project(p)).collect();
+    for (j, parent) in clip.parents.iter().enumerate() {
+        if let Some(p) = parent {
+            line(pixmap, joints[*p], joints[j], colour, 255, 3.0);
+        }
+    }
+    // Dots on bone ends only: the reference joint and joints above the root are not bones.
+    for (j, &at) in joints.iter().enumerate() {
+        if clip.parents[j].is_some() || clip.parents.contains(&Some(j)) {
+            dot(pixmap, at, 2.5, colour);
+        }
+    }
+    if let Some(contacts) = &clip.contacts {
+        for (k, &on) in contacts.get(frame).copied().unwrap_or_default().iter().enumerate() {
+            if on {
+                dot(pixmap, joints[clip.feet[k]], 4.5, [255, 255, 255]);
+                dot(pixmap, joints[clip.feet[k]], 2.5, colour);
+            }
+        }
+    }
+}
+
 /// A default filmstrip of feature clips `(name, frame-major features)` that share a frame time and a
 /// placement: an input and what a command made of it.
 pub fn write_features(
@@ -187,6 +188,7 @@ pub fn write_features(
     write(&views, Filmstrip::default(), path)
 }
 
+/// Writes the filmstrip as PNG, atomically.
 pub fn write(clips: &[ViewClip], strip: Filmstrip, path: &std::path::Path) -> Result<()> {
     let bytes = render(clips, strip)?.encode_png().map_err(|e| Error::Render(e.to_string()))?;
     manifold_motion::fsutil::write_atomic(path, &bytes).map_err(|source| Error::Io { path: path.into(), source })
