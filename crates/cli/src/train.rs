@@ -215,7 +215,8 @@ fn arch(args: &Args) -> anyhow::Result<Arch> {
     }
 }
 
-fn train(job: Job, args: &Args) -> anyhow::Result<()> {
+/// Each flag refused where `job` has nothing it sets, or out of its range.
+fn check_flags(job: Job, args: &Args) -> anyhow::Result<()> {
     if job != Job::Cae && args.tied {
         bail!("--tied chooses an autoencoder: it is for `train cae`");
     }
@@ -259,6 +260,11 @@ fn train(job: Job, args: &Args) -> anyhow::Result<()> {
             "--bone-pass places the bone-length term, which the foot-contact network, whose output is a gait, has not"
         );
     }
+    Ok(())
+}
+
+fn train(job: Job, args: &Args) -> anyhow::Result<()> {
+    check_flags(job, args)?;
     let data: Dataset = match &args.data {
         Some(path) => dataset::read(path)?,
         None => dataset::synthetic(&PrepareOptions::default()),
