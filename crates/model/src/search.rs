@@ -175,31 +175,9 @@ impl Index {
             return Err(fail("not a Manifold index; make one with `manifold index`".into()));
         }
         let tensors = SafeTensors::deserialize(buffer).map_err(|e| fail(format!("corrupted tensors: {e}")))?;
-        let get = |name: &str, dtype: Dtype| -> Result<(Vec<usize>, Vec<[u8; 4]>), IndexError> {
-            let t = tensors.tensor(name).map_err(|e| fail(format!("tensor `{name}`: {e}")))?;
-            if t.dtype() != dtype {
-                return Err(fail(format!("tensor `{name}` is {:?}, expected {dtype:?}", t.dtype())));
-            }
-            Ok((t.shape().to_vec(), t.data().chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect()))
-        };
-        let floats = |name: &str| -> Result<(Vec<usize>, Vec<f32>), IndexError> {
-            let (shape, words) = get(name, Dtype::F32)?;
-            let data: Vec<f32> = words.into_iter().map(f32::from_le_bytes).collect();
-            match data.iter().position(|v| !v.is_finite()) {
-                Some(i) => Err(fail(format!("tensor `{name}` holds {} at index {i}: the file is damaged", data[i]))),
-                None => Ok((shape, data)),
-            }
-        };
-        let ints = |name: &str| -> Result<Vec<u32>, IndexError> {
-            let (shape, words) = get(name, Dtype::I32)?;
-            let values: Vec<i32> = words.into_iter().map(i32::from_le_bytes).collect();
-            if shape.len() != 1 || values.iter().any(|&v| v < 0) {
-                return Err(fail(format!("tensor `{name}` must be one list of numbers ≥ 0")));
-            }
-            Ok(values.into_iter().map(|v| v as u32).collect())
-        };
-        let (shape, descriptors) = floats("descriptors")?;
-        let (scale_shape, scale) = floats("scale")?;
+        let tensors = Checked { tensors, path };
+        let (shape, descriptors) = tensors.floats("descriptors")?;
+        let (scale_shape, scale) = tensors.floats("scale")?;
         let [n, dim] = shape[..] else { return Err(fail(format!("descriptors have shape {shape:?}, not (N, D)"))) };
         if dim == 0 {
             return Err(fail("descriptors of no values".into()));
@@ -207,7 +185,7 @@ impl Index {
         if scale_shape != [2, dim] || scale[dim..].iter().any(|&s| s <= 0.0) {
             return Err(fail(format!("scale has shape {scale_shape:?} (expected [2, {dim}]) or a std ≤ 0")));
         }
-        let (window_file, window_start) = (ints("window_file")?, ints("window_start")?);
+        let (window_file, window_start) = (tensors.ints("window_file")?, tensors.ints("window_start")?);
         if window_file.len() != n || window_start.len() != n {
             return Err(fail(format!(
                 "{n} descriptors but {} files and {} starts",
@@ -234,5 +212,46 @@ impl Index {
             window,
             model: meta.get("model").cloned().unwrap_or_default(),
         })
+    }
+}
+
+/// An index file's tensors, each read with the checks it needs; `path` names the file in errors.
+struct Checked<'a> {
+    tensors: SafeTensors<'a>,
+    path: &'a Path,
+}
+
+impl Checked<'_> {
+    fn fail(&self, problem: String) -> IndexError {
+        IndexError { path: self.path.into(), problem }
+    }
+
+    /// Tensor `name`'s shape and 4-byte words, refused unless it is of `dtype`.
+    fn words(&self, name: &str, dtype: Dtype) -> Result<(Vec<usize>, Vec<[u8; 4]>), IndexError> {
+        let t = self.tensors.tensor(name).map_err(|e| self.fail(format!("tensor `{name}`: {e}")))?;
+        if t.dtype() != dtype {
+            return Err(self.fail(format!("tensor `{name}` is {:?}, expected {dtype:?}", t.dtype())));
+        }
+        Ok((t.shape().to_vec(), t.data().chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect()))
+    }
+
+    /// An f32 tensor, every value finite.
+    fn floats(&self, name: &str) -> Result<(Vec<usize>, Vec<f32>), IndexError> {
+        let (shape, words) = self.words(name, Dtype::F32)?;
+        let data: Vec<f32> = words.into_iter().map(f32::from_le_bytes).collect();
+        match data.iter().position(|v| !v.is_finite()) {
+            Some(i) => Err(self.fail(format!("tensor `{name}` holds {} at index {i}: the file is damaged", data[i]))),
+            None => Ok((shape, data)),
+        }
+    }
+
+    /// An i32 list, every value ≥ 0.
+    fn ints(&self, name: &str) -> Result<Vec<u32>, IndexError> {
+        let (shape, words) = self.words(name, Dtype::I32)?;
+        let values: Vec<i32> = words.into_iter().map(i32::from_le_bytes).collect();
+        if shape.len() != 1 || values.iter().any(|&v| v < 0) {
+            return Err(self.fail(format!("tensor `{name}` must be one list of numbers ≥ 0")));
+        }
+        Ok(values.into_iter().map(|v| v as u32).collect())
     }
 }
