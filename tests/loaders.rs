@@ -280,3 +280,18 @@ fn search_indexes_never_panic() {
     });
     assert!(refused > 1500, "most mutations must be refused: {refused} of 3000");
 }
+
+#[test]
+fn a_search_index_with_a_zero_std_is_refused_by_name() {
+    use manifold_model::search::Index;
+    let raw: Vec<f32> = (0..4 * 3).map(|i| (i as f32 * 0.61).cos()).collect();
+    let mut index = Index::new(3, raw, vec![0, 0, 0, 0], vec![0, 120, 240, 360], vec!["a.bvh".into()]);
+    index.window = 240;
+    index.std[1] = 0.0;
+    let path = std::env::temp_dir().join(format!("manifold-loaders-zero-std-{}.safetensors", std::process::id()));
+    index.write(&path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    let error = Index::parse(&bytes, &path).unwrap_err().to_string();
+    assert!(error.contains("the std of descriptor value 1 is 0") && error.contains("manifold index"), "{error}");
+}

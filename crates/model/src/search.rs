@@ -182,8 +182,12 @@ impl Index {
         if dim == 0 {
             return Err(fail("descriptors of no values".into()));
         }
-        if scale_shape != [2, dim] || scale[dim..].iter().any(|&s| s <= 0.0) {
-            return Err(fail(format!("scale has shape {scale_shape:?} (expected [2, {dim}]) or a std ≤ 0")));
+        if scale_shape != [2, dim] {
+            return Err(fail(format!("scale has shape {scale_shape:?}, expected [2, {dim}]")));
+        }
+        if let Some(i) = scale[dim..].iter().position(|&s| s <= 0.0) {
+            let problem = format!("the std of descriptor value {i} is {}, not a positive scale", scale[dim + i]);
+            return Err(fail(format!("{problem}: the file is damaged; build it again with `manifold index`")));
         }
         let (window_file, window_start) = (tensors.ints("window_file")?, tensors.ints("window_start")?);
         if window_file.len() != n || window_start.len() != n {
