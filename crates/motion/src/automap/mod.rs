@@ -239,18 +239,28 @@ pub fn find(motion: &Motion) -> Result<Found, Unmapped> {
 
     let (unit, unit_cm, length) = unit(&motion.keyed_rest_positions(), &rig.at, &limbs.legs);
     let sources: Vec<Source> = partial.iter().map(|s| s.clone().unwrap_or(Source::Extend)).collect();
+    if !one_each(&sources, spine.spine == spine.chest) {
+        return Err(fail("two canonical joints fell on the same joint".into(), &partial));
+    }
+    let confidence = confidence(&bases, up_sure);
+    let map = JointMap { name: "auto".into(), unit_cm, sources, up };
+    Ok(Found { map, bases, unit, leg_cm: length * unit_cm, confidence })
+}
+
+/// Whether no two canonical joints take the same joint of the rig, but the spine and the chest
+/// where `shared_spine` says they share one.
+fn one_each(sources: &[Source], shared_spine: bool) -> bool {
     let distinct: BTreeSet<&str> =
         sources.iter().filter_map(|s| if let Source::Joint(n) = s { Some(n.as_str()) } else { None }).collect();
     let joints = sources.iter().filter(|s| matches!(s, Source::Joint(_))).count();
-    if distinct.len() + usize::from(spine.spine == spine.chest) < joints {
-        return Err(fail("two canonical joints fell on the same joint".into(), &partial));
-    }
-    let mut confidence = bases.iter().map(|b| b.confidence()).fold(1.0, f32::min);
-    if up_sure < 0.8 {
-        confidence = confidence.min(0.5);
-    }
-    let map = JointMap { name: "auto".into(), unit_cm, sources, up };
-    Ok(Found { map, bases, unit, leg_cm: length * unit_cm, confidence })
+    distinct.len() + usize::from(shared_spine) >= joints
+}
+
+/// The map's confidence: its least sure joint's, and at most a half where which way is up is in
+/// doubt (`up_sure` under 0.8).
+fn confidence(bases: &[Basis], up_sure: f32) -> f32 {
+    let confidence = bases.iter().map(|b| b.confidence()).fold(1.0, f32::min);
+    if up_sure < 0.8 { confidence.min(0.5) } else { confidence }
 }
 
 /// The unit, of [`UNITS`], that makes the legs' length nearest a human's: its name, centimetres per
