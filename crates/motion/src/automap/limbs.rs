@@ -126,6 +126,13 @@ impl Rig<'_> {
                 self.next(calf).ok_or_else(|| format!("nothing below the shin `{}` to be the foot", self.name(calf)))?
             }
         };
+        let (toe, toe_basis) = self.toe(foot)?;
+        b[3] = toe_basis;
+        Ok((Leg { thigh, calf, foot, toe }, b))
+    }
+
+    /// The toe of `foot`, and how it was found.
+    fn toe(&self, foot: usize) -> Result<(End, Basis), String> {
         // A second foot on the way to the toe is the ball of the foot: Second Life's `mFootLeft`
         // below `mAnkleLeft`, with `mToeLeft` at the tip beyond it. A second foot off that way (a
         // `LeftFootHeel` beside the toe) is not, and two of them settle nothing.
@@ -137,39 +144,31 @@ impl Rig<'_> {
         // A joint found as the toe that sits at the ankle (a zero-length end marker, as some
         // writers add below a leaf) says nothing of where the toe is: its End Site is the toe
         // where that reaches out, and the toe is derived where it does not.
-        let toe_at = |t: usize, basis: Basis, b: &mut [Basis; 4]| {
+        let toe_at = |t: usize, basis: Basis| {
             if !self.at_parent(t) {
-                b[3] = basis;
-                End::Joint(t)
+                (End::Joint(t), basis)
             } else if self.skeleton.joints[t].end_site.is_some() && !self.stub(t) {
-                b[3] = Basis::Derived;
-                End::Site(t)
+                (End::Site(t), Basis::Derived)
             } else {
-                b[3] = Basis::Derived;
-                End::Past(foot)
+                (End::Past(foot), Basis::Derived)
             }
         };
-        let toe = match ball.or(named) {
-            Some(t) => toe_at(t, Basis::Name, &mut b),
+        Ok(match ball.or(named) {
+            Some(t) => toe_at(t, Basis::Name),
             None => match self.next(foot) {
-                Some(t) => toe_at(t, Basis::Hierarchy, &mut b),
+                Some(t) => toe_at(t, Basis::Hierarchy),
                 None if self.skeleton.joints[foot].end_site.is_some() && !self.stub(foot) => {
-                    b[3] = Basis::Derived;
-                    End::Site(foot)
+                    (End::Site(foot), Basis::Derived)
                 }
                 // Nothing below the foot but an end marker (`LeftFoot_End`): its tip is the toe.
                 None => match self.skeleton.children(foot).next() {
-                    Some(t) => toe_at(t, Basis::Hierarchy, &mut b),
+                    Some(t) => toe_at(t, Basis::Hierarchy),
                     // A foot with nothing below it but an End Site at its own place (as a writer
                     // gives a bare leaf) or not even that: the toe is derived.
-                    None => {
-                        b[3] = Basis::Derived;
-                        End::Past(foot)
-                    }
+                    None => (End::Past(foot), Basis::Derived),
                 },
             },
-        };
-        Ok((Leg { thigh, calf, foot, toe }, b))
+        })
     }
 
     /// The arm of `forearm`, with how each of its four joints was found.
