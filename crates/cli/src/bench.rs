@@ -561,27 +561,12 @@ fn train_step(gpu: &Gpu, args: &Args, batch: usize) -> Result<()> {
     let mut step = model.train_step(gpu, shape, Adam::default(), seed)?;
     let x = seeded(shape.len(), 5);
     step.input().upload(gpu, &x)?;
-    let get = |name| model.store.download(gpu, Part::Value, name);
-    let weights = Weights {
-        encoder_weight: get(ENCODER_WEIGHT)?,
-        encoder_bias: get(ENCODER_BIAS)?,
-        decoder_weight: get(DECODER_WEIGHT)?,
-        decoder_bias: get(DECODER_BIAS)?,
-    };
+    let weights = weights_of(gpu, &model)?;
     let first = Instant::now();
     let losses = step.step(gpu, true)?.context("the first step returns its loss")?;
     let first_seconds = started.elapsed().as_secs_f64();
     let first_step_only = first.elapsed().as_secs_f64();
-    // Validate: the first item of the batch against the reference forward pass (the masks depend on
-    // the element index, so item 0 of any batch is item 0 of a batch of one), and the loss against
-    // the mean squared error of the GPU's own output.
-    let frames = shape.frames;
-    let item = config.channels * frames;
-    let y = step.output().download(gpu)?;
-    let want = manifold_model::reference::forward(config, &weights, 1, frames, &x[..item], step_seeds(seed, 1));
-    let mut error = validate("cae/train_step output", &y[..item], &want.y, 1e-4, 1e-3)?;
-    let mse = reference::mse::forward(1.0, &y, &x);
-    error = error.max(validate("cae/train_step loss", &[losses[0]], &[mse], 0.0, 1e-4)?);
+    let error = first_step_error(gpu, &step, &weights, &x, losses[0], seed)?;
     if batch == 1 {
         emit(
             gpu,
@@ -624,4 +609,29 @@ fn train_step(gpu: &Gpu, args: &Args, batch: usize) -> Result<()> {
         },
     );
     Ok(())
+}
+
+/// The model's four weight tensors as the CPU reference takes them.
+fn weights_of(gpu: &Gpu, model: &Autoencoder) -> Result<Weights> {
+    let get = |name| model.store.download(gpu, Part::Value, name);
+    Ok(Weights {
+        encoder_weight: get(ENCODER_WEIGHT)?,
+        encoder_bias: get(ENCODER_BIAS)?,
+        decoder_weight: get(DECODER_WEIGHT)?,
+        decoder_bias: get(DECODER_BIAS)?,
+    })
+}
+
+/// The first step checked: the first item of the batch `x` against the reference forward pass at
+/// `weights` (the masks depend on the element index, so item 0 of any batch is item 0 of a batch of
+/// one), and its `loss` against the mean squared error of the GPU's own output. The larger error.
+fn first_step_error(gpu: &Gpu, step: &TrainGraph, weights: &Weights, x: &[f32], loss: f32, seed: Seed) -> Result<f64> {
+    let config = AutoencoderConfig::default();
+    let frames = step.output().shape().frames;
+    let item = config.channels * frames;
+    let y = step.output().download(gpu)?;
+    let want = manifold_model::reference::forward(config, weights, 1, frames, &x[..item], step_seeds(seed, 1));
+    let error = validate("cae/train_step output", &y[..item], &want.y, 1e-4, 1e-3)?;
+    let mse = reference::mse::forward(1.0, &y, x);
+    Ok(error.max(validate("cae/train_step loss", &[loss], &[mse], 0.0, 1e-4)?))
 }
