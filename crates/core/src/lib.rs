@@ -1,6 +1,6 @@
 //! Manifold's GPU engine. Every layer, backward pass and optimiser step is a WGSL compute kernel in
 //! `shaders/`, dispatched through wgpu; each has a plain-loop CPU reference of the same name in
-//! [`reference`] that the tests hold it to.
+//! [`mod@reference`] that the tests hold it to.
 //!
 //! | piece | where |
 //! |---|---|
@@ -9,7 +9,7 @@
 //! | tensors `(batch, channels, frames)` | [`tensor`] |
 //! | flat parameters, gradients and Adam moments | [`params`] |
 //! | GPU ops | [`ops`] |
-//! | CPU references | [`reference`] |
+//! | CPU references | [`mod@reference`] |
 
 pub mod error;
 pub mod gpu;

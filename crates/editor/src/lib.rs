@@ -10,7 +10,7 @@
 //! | the encoder a style term can measure the decoded motion through | [`encoder`] |
 //! | cost terms and the skeleton's channels | [`cost`] |
 //! | the GPU graph: decode, gradients, Adam on H, in few submits | [`graph`] |
-//! | the same cost and gradient from the engine's CPU references | [`reference`] |
+//! | the same cost and gradient from the engine's CPU references | [`mod@reference`] |
 //! | clips longer than one pass: overlapping chunks, blended seams | [`chunks`] |
 //! | blends and transitions in hidden space, and the naive blend beside them | [`blend`] |
 //! | what a broken capture still knows, and plain interpolation over its gaps | [`fill`] |

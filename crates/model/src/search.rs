@@ -3,7 +3,7 @@
 //!
 //! The descriptor of hidden units H `(hidden, frames)` is each unit's mean and standard deviation
 //! over time (2 × hidden values): the mean says which features a window holds, the deviation how
-//! much they move. The Gram's diagonal is E[h²] = mean² + var, so this keeps that diagonal at
+//! much they move. The Gram's diagonal is E\[h²\] = mean² + var, so this keeps that diagonal at
 //! 1/128 of the Gram's size; the Gram's off-diagonal terms (which units move together) are left
 //! out, so an index of 10⁵ windows is 200 MB rather than 26 GB. Distances are Euclidean after each
 //! dimension is z-scored over the index, so no unit's scale dominates. The scan is brute force on

@@ -14,7 +14,7 @@ use crate::retarget::CanonicalMotion;
 /// they were this build's. What each version changed:
 /// - 1: every build before the version was recorded (a dataset or checkpoint without one).
 /// - 2: the floor under a rig without toe joints lies under its standing toes when its lowest point
-///   lies far under them ([`floor_height`]). The same features as 1 on every rig with toe joints,
+///   lies far under them (`floor_height`). The same features as 1 on every rig with toe joints,
 ///   and under [`Quirks::Original`].
 pub const VERSION: u32 = 2;
 

@@ -1,6 +1,6 @@
 //! `manifold edit`: a clip projected onto the manifold and edited in its hidden space (spec §1.10):
 //! its own contacts kept still, its bone lengths, its trajectory, and joints pinned where a
-//! constraints file says. `manifold fix` ([`fix`]) mends a broken capture the same way.
+//! constraints file says. `manifold fix` ([`fix()`]) mends a broken capture the same way.
 
 mod chunked;
 mod fix;

@@ -79,7 +79,7 @@ pub fn canonical_shoulders() -> Vec3 {
 }
 
 /// Turns both shoulders about Neck1 by `turn` in each frame's chest ([`chest`]), the right one by its
-/// mirror image: the two shoulders' mean place ([`shoulders_in`]) turns, and each arm moves with its
+/// mirror image: the two shoulders' mean place (`shoulders_in`) turns, and each arm moves with its
 /// shoulder. The line between the shoulders keeps its direction, so the chest's frame is the same
 /// after, and the inverse turn undoes it.
 pub fn turn_shoulders(positions: &mut [Vec3], turn: Quat) {
