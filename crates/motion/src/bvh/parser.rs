@@ -1,75 +1,16 @@
-//! BVH in and out: our own small parser and writer (README, "Dependencies", says why not `bvh_anim`).
-//!
-//! The reader rejects, with the file, the line and the problem: motion rows whose value count does not
-//! match the hierarchy's channels, non-finite values, zero frames or no motion rows, unsupported
-//! channel layouts, duplicate joint names, and sizes past [`Limits`]. It never panics and never
-//! allocates more than the file's own size suggests.
-//!
-//! What Blender's importer, the client our output is checked against, reads, it reads too, and says
-//! so in a [`BvhWarning`] (`read_noting`): a row count other than `Frames:` declares (every row is
-//! read), and, where Blender gives up, a last row cut short (it is left out). Keywords are read in any case, and a file may
-//! hold several hierarchies, each under its own ROOT, as Blender reads them.
+//! The BVH reader: a hierarchy of joints with their offsets and channels, then one motion row a
+//! frame, every token checked as it is read.
 
-use std::io::Read;
 use std::path::Path;
 
 use glam::{Quat, Vec3};
 
+use super::Limits;
 use crate::error::{BvhError, BvhErrorKind, BvhWarning, BvhWarningKind};
-use crate::skeleton::{Channel, Joint, Motion, Skeleton, degrees_from_rotation, rotation_from_degrees};
+use crate::skeleton::{Channel, Joint, Motion, Skeleton, rotation_from_degrees};
 
-/// Sizes past which a file is refused rather than read.
-#[derive(Clone, Copy, Debug)]
-pub struct Limits {
-    pub max_bytes: u64,
-    pub max_joints: usize,
-    pub max_frames: usize,
-}
-
-impl Default for Limits {
-    fn default() -> Self {
-        // 1 GiB of text, 1024 joints, 24 hours at 60 fps.
-        Limits { max_bytes: 1 << 30, max_joints: 1024, max_frames: 24 * 3600 * 60 }
-    }
-}
-
-/// Reads a BVH file; what it accepted against the letter of the format is dropped ([`read_noting`]
-/// keeps it).
-pub fn read(path: &Path) -> Result<Motion, BvhError> {
-    read_with(path, Limits::default())
-}
-
-pub fn read_with(path: &Path, limits: Limits) -> Result<Motion, BvhError> {
-    read_noting(path, limits).map(|(motion, _)| motion)
-}
-
-/// Reads a BVH file, with what it accepted against the letter of the format, for the user to hear.
-pub fn read_noting(path: &Path, limits: Limits) -> Result<(Motion, Vec<BvhWarning>), BvhError> {
-    let fail = |kind| BvhError { path: path.to_path_buf(), line: None, kind };
-    let file = std::fs::File::open(path).map_err(|e| fail(e.into()))?;
-    let size = file.metadata().map_err(|e| fail(e.into()))?.len();
-    if size > limits.max_bytes {
-        return Err(fail(BvhErrorKind::TooLarge {
-            what: "the file size in bytes",
-            value: size,
-            limit: limits.max_bytes,
-        }));
-    }
-    let mut bytes = Vec::with_capacity(size as usize);
-    file.take(limits.max_bytes + 1).read_to_end(&mut bytes).map_err(|e| fail(e.into()))?;
-    parse_noting(&String::from_utf8_lossy(&bytes), path, limits)
-}
-
-/// Parses BVH text; `path` only names the source in errors.
-pub fn parse(text: &str, path: &Path) -> Result<Motion, BvhError> {
-    parse_with(text, path, Limits::default())
-}
-
-pub fn parse_with(text: &str, path: &Path, limits: Limits) -> Result<Motion, BvhError> {
-    parse_noting(text, path, limits).map(|(motion, _)| motion)
-}
-
-pub fn parse_noting(text: &str, path: &Path, limits: Limits) -> Result<(Motion, Vec<BvhWarning>), BvhError> {
+/// `text` parsed, with its warnings.
+pub(super) fn parse(text: &str, path: &Path, limits: Limits) -> Result<(Motion, Vec<BvhWarning>), BvhError> {
     // Windows tools may start the file with a UTF-8 byte order mark.
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut parser =
@@ -460,109 +401,4 @@ fn build_motion(skeleton: Skeleton, frame_time: f64, values: &[f32]) -> Motion {
         }
     }
     motion
-}
-
-/// BVH text for `motion`, every number at full f32 precision (Rust's shortest round-trip form). The
-/// joints are written depth first, children in index order, whatever order the skeleton holds them
-/// in, and each frame's values follow the hierarchy's order.
-pub fn to_string(motion: &Motion) -> String {
-    use std::fmt::Write;
-    let order = depth_first(&motion.skeleton);
-    let mut out = String::from("HIERARCHY\n");
-    write_hierarchy(&mut out, &motion.skeleton, &order);
-    let _ = writeln!(out, "MOTION\nFrames: {}\nFrame Time: {}", motion.frames(), motion.frame_time);
-    let mut row = String::new();
-    for f in 0..motion.frames() {
-        row.clear();
-        write_row(&mut row, motion, f, &order);
-        out.push_str(row.trim_end());
-        out.push('\n');
-    }
-    out
-}
-
-/// The joints of `skeleton` depth first from each root, children in index order.
-fn depth_first(skeleton: &Skeleton) -> Vec<usize> {
-    let mut order: Vec<usize> = Vec::with_capacity(skeleton.len());
-    let mut stack: Vec<usize> = (0..skeleton.len()).rev().filter(|&j| skeleton.joints[j].parent.is_none()).collect();
-    while let Some(j) = stack.pop() {
-        order.push(j);
-        let mut children: Vec<usize> = skeleton.children(j).collect();
-        children.reverse();
-        stack.extend(children);
-    }
-    order
-}
-
-/// How many parents joint `j` has above it.
-fn depth(skeleton: &Skeleton, mut j: usize) -> usize {
-    let mut d = 0;
-    while let Some(p) = skeleton.joints[j].parent {
-        d += 1;
-        j = p;
-    }
-    d
-}
-
-/// The HIERARCHY section's joints in `order`, each closed when the next is not its child.
-fn write_hierarchy(out: &mut String, skeleton: &Skeleton, order: &[usize]) {
-    use std::fmt::Write;
-    let mut open: Vec<usize> = Vec::new();
-    for &j in order {
-        let joint = &skeleton.joints[j];
-        while let Some(&top) = open.last() {
-            if Some(top) == joint.parent {
-                break;
-            }
-            close_joint(out, skeleton, top, depth(skeleton, top));
-            open.pop();
-        }
-        let indent = "\t".repeat(depth(skeleton, j));
-        let keyword = if joint.parent.is_none() { "ROOT" } else { "JOINT" };
-        let o = joint.offset;
-        let _ = writeln!(out, "{indent}{keyword} {}\n{indent}{{\n{indent}\tOFFSET {} {} {}", joint.name, o.x, o.y, o.z);
-        let names: Vec<_> = joint.channels.iter().map(|c| c.bvh_name()).collect();
-        let _ = writeln!(out, "{indent}\tCHANNELS {} {}", names.len(), names.join(" "));
-        open.push(j);
-    }
-    while let Some(top) = open.pop() {
-        close_joint(out, skeleton, top, depth(skeleton, top));
-    }
-}
-
-/// Frame `f`'s channel values, each followed by a space, the joints in `order`.
-fn write_row(row: &mut String, motion: &Motion, f: usize, order: &[usize]) {
-    use std::fmt::Write;
-    let (t, r) = (motion.local_translations(f), motion.local_rotations(f));
-    for &j in order {
-        let joint = &motion.skeleton.joints[j];
-        let rotation_order: Vec<Channel> = joint.rotation_order().collect();
-        let angles = <[Channel; 3]>::try_from(rotation_order).map(|o| degrees_from_rotation(o, r[j])).ok();
-        let mut next_angle = angles.into_iter().flatten();
-        for channel in &joint.channels {
-            let value = match channel {
-                Channel::PositionX => t[j].x,
-                Channel::PositionY => t[j].y,
-                Channel::PositionZ => t[j].z,
-                _ => next_angle.next().unwrap_or(0.0) as f32,
-            };
-            let _ = write!(row, "{value} ");
-        }
-    }
-}
-
-fn close_joint(out: &mut String, skeleton: &Skeleton, joint: usize, depth: usize) {
-    use std::fmt::Write;
-    let indent = "\t".repeat(depth);
-    let has_children = skeleton.children(joint).next().is_some();
-    if let Some(e) = skeleton.joints[joint].end_site.or((!has_children).then_some(Vec3::ZERO)) {
-        let _ =
-            writeln!(out, "{indent}\tEnd Site\n{indent}\t{{\n{indent}\t\tOFFSET {} {} {}\n{indent}\t}}", e.x, e.y, e.z);
-    }
-    let _ = writeln!(out, "{indent}}}");
-}
-
-/// Writes `motion` to `path` atomically (a temporary file beside it, then a rename).
-pub fn write(motion: &Motion, path: &Path) -> std::io::Result<()> {
-    crate::fsutil::write_atomic(path, to_string(motion).as_bytes())
 }
