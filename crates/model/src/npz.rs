@@ -103,33 +103,14 @@ impl Header {
                     rest = after;
                 }
                 "fortran_order" if fortran.is_none() => {
-                    let (value, after) = if let Some(after) = rest.strip_prefix("False") {
-                        (false, after)
-                    } else if let Some(after) = rest.strip_prefix("True") {
-                        (true, after)
-                    } else {
-                        return Err("fortran_order is neither True nor False".into());
-                    };
+                    let (value, after) = boolean(rest).ok_or("fortran_order is neither True nor False")?;
                     fortran = Some(value);
                     rest = after;
                 }
                 "shape" if shape.is_none() => {
-                    let inner = rest.strip_prefix('(').ok_or("shape is not a tuple")?;
-                    let close = inner.find(')').ok_or("shape's tuple is not closed")?;
-                    let tuple = inner[..close].trim();
-                    let mut dims: Vec<&str> = tuple.split(',').map(str::trim).collect();
-                    if dims.len() > 1 && dims.last() == Some(&"") {
-                        dims.pop(); // `(5,)`, `(2, 3, )`
-                    }
-                    let parse = |d: &&str| {
-                        d.parse::<usize>().map_err(|_| format!("shape dimension {d:?} is not a whole number"))
-                    };
-                    shape = Some(if tuple.is_empty() {
-                        Vec::new()
-                    } else {
-                        dims.iter().map(parse).collect::<Result<_, _>>()?
-                    });
-                    rest = &inner[close + 1..];
+                    let (value, after) = tuple(rest)?;
+                    shape = Some(value);
+                    rest = after;
                 }
                 "descr" | "fortran_order" | "shape" => return Err(format!("'{key}' appears twice")),
                 other => return Err(format!("unknown key '{other}'")),
@@ -151,6 +132,29 @@ impl Header {
         }
         Ok(Header { little_f8, shape: shape.ok_or("no 'shape'")? })
     }
+}
+
+/// A Python `True` or `False` at the start of `text`, and what follows it.
+fn boolean(text: &str) -> Option<(bool, &str)> {
+    match text.strip_prefix("False") {
+        Some(after) => Some((false, after)),
+        None => text.strip_prefix("True").map(|after| (true, after)),
+    }
+}
+
+/// A Python tuple of whole numbers at the start of `text` (`()`, `(5,)`, `(2, 3, )`), and what
+/// follows it.
+fn tuple(text: &str) -> Result<(Vec<usize>, &str), String> {
+    let inner = text.strip_prefix('(').ok_or("shape is not a tuple")?;
+    let close = inner.find(')').ok_or("shape's tuple is not closed")?;
+    let tuple = inner[..close].trim();
+    let mut dims: Vec<&str> = tuple.split(',').map(str::trim).collect();
+    if dims.len() > 1 && dims.last() == Some(&"") {
+        dims.pop(); // `(5,)`, `(2, 3, )`
+    }
+    let parse = |d: &&str| d.parse::<usize>().map_err(|_| format!("shape dimension {d:?} is not a whole number"));
+    let shape = if tuple.is_empty() { Vec::new() } else { dims.iter().map(parse).collect::<Result<_, _>>()? };
+    Ok((shape, &inner[close + 1..]))
 }
 
 /// A single-quoted Python string at the start of `text`, and what follows it.
