@@ -196,17 +196,13 @@ pub fn infer(gpu: &Gpu, layers: &[Layer], stores: Stores<'_>, x: &Tensor) -> Res
         };
         current = Some(output);
     }
-    match current {
-        Some(y) => {
-            gpu.run(&dispatches)?;
-            Ok(y)
-        }
-        None => {
-            let y = copy(gpu, x, &mut dispatches)?;
-            gpu.run(&dispatches)?;
-            Ok(y)
-        }
-    }
+    // No layer but dropout: the identity, as a copy.
+    let y = match current {
+        Some(y) => y,
+        None => copy(gpu, x, &mut dispatches)?,
+    };
+    gpu.run(&dispatches)?;
+    Ok(y)
 }
 
 /// A copy of `x` (dropout at rate 0 is the identity).
