@@ -88,7 +88,7 @@ pub(super) fn train_step(gpu: &Gpu, args: &Args, batch: usize) -> Result<()> {
     let losses = step.step(gpu, true)?.context("the first step returns its loss")?;
     let first_seconds = started.elapsed().as_secs_f64();
     let first_step_only = first.elapsed().as_secs_f64();
-    let error = first_step_error(gpu, &step, &weights, &x, losses[0], seed)?;
+    let error = first_step_error(gpu, config, &step, &weights, &x, losses[0], seed)?;
     if batch == 1 {
         emit(
             gpu,
@@ -144,11 +144,19 @@ fn weights_of(gpu: &Gpu, model: &Autoencoder) -> Result<Weights> {
     })
 }
 
-/// The first step checked: the first item of the batch `x` against the reference forward pass at
-/// `weights` (the masks depend on the element index, so item 0 of any batch is item 0 of a batch of
-/// one), and its `loss` against the mean squared error of the GPU's own output. The larger error.
-fn first_step_error(gpu: &Gpu, step: &TrainGraph, weights: &Weights, x: &[f32], loss: f32, seed: Seed) -> Result<f64> {
-    let config = AutoencoderConfig::default();
+/// The first step of a model of `config` checked: the first item of the batch `x` against the
+/// reference forward pass at `weights`, the model's before the step (the masks depend on the element
+/// index, so item 0 of any batch is item 0 of a batch of one), and its `loss` against the mean
+/// squared error of the GPU's own output. The larger error.
+fn first_step_error(
+    gpu: &Gpu,
+    config: AutoencoderConfig,
+    step: &TrainGraph,
+    weights: &Weights,
+    x: &[f32],
+    loss: f32,
+    seed: Seed,
+) -> Result<f64> {
     let frames = step.output().shape().frames;
     let item = config.channels * frames;
     let y = step.output().download(gpu)?;
